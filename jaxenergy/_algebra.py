@@ -104,3 +104,131 @@ def _cis_jvp(primals, tangents):
     (x,), (dx,) = primals, tangents
     c, s = cis(x)
     return (c, s), (-s * dx, c * dx)
+
+
+# ---------------------------------------------------------------------------------------
+# Second-order Taylor arithmetic along time: a scalar with its first two time derivatives.
+# The pipeline propagates the tool pose's (value, d/dt, d2/dt2) through the inverse
+# kinematics with these rules instead of nesting jax.jvp twice: the same exact derivatives,
+# with about one division or square root per primal one (the nested jvp's rules create
+# several), a smaller program to compile and a cheaper one to differentiate
+# (docs/performance.md).
+
+
+class J2:
+    """``(v, d, dd)``: a scalar (array) value and its first and second time derivatives.
+
+    Supports ``+ - * /`` with another ``J2`` or a plain scalar/array (a constant in time).
+    Not a pytree: lives inside one traced function.
+    """
+
+    __slots__ = ("v", "d", "dd")
+    __array_ufunc__ = None  # NumPy scalars defer to the reflected operators below
+
+    def __init__(self, v, d, dd):
+        self.v, self.d, self.dd = v, d, dd
+
+    def __add__(self, o):
+        if isinstance(o, J2):
+            return J2(self.v + o.v, self.d + o.d, self.dd + o.dd)
+        return J2(self.v + o, self.d, self.dd)
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return J2(-self.v, -self.d, -self.dd)
+
+    def __sub__(self, o):
+        if isinstance(o, J2):
+            return J2(self.v - o.v, self.d - o.d, self.dd - o.dd)
+        return J2(self.v - o, self.d, self.dd)
+
+    def __rsub__(self, o):
+        return J2(o - self.v, -self.d, -self.dd)
+
+    def __mul__(self, o):
+        if isinstance(o, J2):
+            # (ab)'' = a'' b + 2 a' b' + a b''
+            return J2(self.v * o.v, self.d * o.v + self.v * o.d,
+                      self.dd * o.v + 2.0 * (self.d * o.d) + self.v * o.dd)
+        return J2(self.v * o, self.d * o, self.dd * o)
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, o):
+        if isinstance(o, J2):
+            return self * jet_recip(o)
+        return J2(self.v / o, self.d / o, self.dd / o)
+
+
+def jet_value(x):
+    """The value of a ``J2`` (or ``x`` itself)."""
+    return x.v if isinstance(x, J2) else x
+
+
+def jet_const(x):
+    """``x`` as a ``J2`` constant in time."""
+    z = jnp.zeros_like(x)
+    return J2(x, z, z)
+
+
+def jet_recip(x):
+    """``1 / x``: y' = -y^2 x', y'' = y^2 (2 y x'^2 - x'')."""
+    y = 1.0 / x.v
+    y2 = y * y
+    return J2(y, -y2 * x.d, y2 * (2.0 * y * x.d * x.d - x.dd))
+
+
+def jet_where(c, a, b):
+    """``jnp.where`` on values and both derivatives (``a``, ``b``: J2 or constants)."""
+    a = a if isinstance(a, J2) else jet_const(jnp.asarray(a) + 0.0 * b.v)
+    b = b if isinstance(b, J2) else jet_const(jnp.asarray(b) + 0.0 * a.v)
+    return J2(jnp.where(c, a.v, b.v), jnp.where(c, a.d, b.d), jnp.where(c, a.dd, b.dd))
+
+
+def jet_sqrt0(x):
+    """``sqrt(max(x, 0))`` with derivatives 0 where ``x <= 0`` (the double-where rule).
+
+    y' = x' / (2 y), y'' = (x'' - 2 y'^2) / (2 y).
+    """
+    ok = x.v > 0
+    y = jnp.sqrt(jnp.where(ok, x.v, 1.0))
+    inv = 0.5 / y
+    d = x.d * inv
+    dd = (x.dd - 2.0 * d * d) * inv
+    return J2(jnp.where(ok, y, 0.0), jnp.where(ok, d, 0.0), jnp.where(ok, dd, 0.0))
+
+
+def jet_angle(y, x, theta):
+    """The ``J2`` of ``theta = atan2(y, x)`` (value given): derivatives 0 where x = y = 0.
+
+    theta' = (x y' - y x') / r^2,  theta'' = (x y'' - y x'') / r^2 - 2 theta' (x x' + y y') / r^2.
+    """
+    y = y if isinstance(y, J2) else jet_const(y)
+    x = x if isinstance(x, J2) else jet_const(x)
+    r2 = x.v * x.v + y.v * y.v
+    ok = r2 > 0
+    inv = 1.0 / jnp.where(ok, r2, 1.0)
+    d = (x.v * y.d - y.v * x.d) * inv
+    dd = (x.v * y.dd - y.v * x.dd) * inv - 2.0 * d * (x.v * x.d + y.v * y.d) * inv
+    return J2(theta, jnp.where(ok, d, 0.0), jnp.where(ok, dd, 0.0))
+
+
+def jet_cos_sin(c, s, theta):
+    """``J2`` of ``(cos theta, sin theta)`` from their values and the angle's ``J2``."""
+    return (J2(c, -s * theta.d, -c * theta.d * theta.d - s * theta.dd),
+            J2(s, c * theta.d, -s * theta.d * theta.d + c * theta.dd))
+
+
+def jet_of(fn, t):
+    """``(f, f', f'')`` of a function of time (tuple-valued allowed) by nested ``jax.jvp``.
+
+    For the cheap inputs of the pipeline only (profile angles, the path's speed law).
+    """
+    one = jnp.ones_like(t)
+
+    def f1(s):
+        return jax.jvp(fn, (s,), (one,))
+
+    (v, d), (_, dd) = jax.jvp(f1, (t,), (one,))
+    return v, d, dd

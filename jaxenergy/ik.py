@@ -167,20 +167,57 @@ def _flange_frame(robot: Robot, R_0e, p_0e):
     return A.column(R, 0), A.column(R, 1), A.column(R, 2), o6
 
 
+# Each stage is written once for two arithmetics: plain scalars (the IK itself) and
+# second-order Taylor jets along time (``A.J2``: value, d/dt, d2/dt2; the trajectory's qd,
+# qdd). The helpers below dispatch on the type at trace time; the values are computed by the
+# same operations either way.
+
+
+def _is_jet(*xs):
+    return any(isinstance(x, A.J2) for x in xs)
+
+
+def _sqrt0(x):
+    return A.jet_sqrt0(x) if _is_jet(x) else _safe_sqrt(x)
+
+
+def _angle(y, x):
+    """``_safe_atan2(y, x)`` (a ``J2`` if y or x is one)."""
+    theta = _safe_atan2(A.jet_value(y), A.jet_value(x))
+    return A.jet_angle(y, x, theta) if _is_jet(y, x) else theta
+
+
+def _cos_sin(x, y, theta):
+    """(cos, sin) of ``theta = _angle(y, x)`` without trigonometry (``J2`` pair for a jet)."""
+    c, s = _unit(A.jet_value(x), A.jet_value(y))
+    return A.jet_cos_sin(c, s, theta) if _is_jet(theta) else (c, s)
+
+
+def _select(c, a, b):
+    return A.jet_where(c, a, b) if _is_jet(a, b) else jnp.where(c, a, b)
+
+
+def _clip_unit(x):
+    """``clip(x, -1, 1)``; for a jet, derivatives 0 outside (-1, 1)."""
+    if _is_jet(x):
+        return A.jet_where(jnp.abs(x.v) < 1.0, x, jnp.clip(x.v, -1.0, 1.0))
+    return jnp.clip(x, -1.0, 1.0)
+
+
 def _shoulder(robot: Robot, z6, o6, s1, tol):
-    """theta1 and its reachability for shoulder sign s1."""
+    """theta1, its (cos, sin) and its reachability for shoulder sign s1."""
     d4, d6 = robot.dh_d[3], robot.dh_d[5]
     # wrist centre o5 = o6 - d6 z6
     px = o6[0] - d6 * z6[0]
     py = o6[1] - d6 * z6[1]
     r2 = px * px + py * py
     # theta1 = phi + pi/2 + s1 acos(d4/r) = arg((px + i py) (-s1 w + i d4)), w = sqrt(r^2 - d4^2)
-    w = _safe_sqrt(r2 - d4 * d4)
+    w = _sqrt0(r2 - d4 * d4)
     re = px * (-s1 * w) - py * d4
     im = px * d4 + py * (-s1 * w)
-    theta1 = _safe_atan2(im, re)
-    valid = d4 * d4 <= (1.0 + tol) ** 2 * r2
-    return theta1, _unit(re, im), valid
+    theta1 = _angle(im, re)
+    valid = d4 * d4 <= (1.0 + tol) ** 2 * A.jet_value(r2)
+    return theta1, _cos_sin(re, im, theta1), valid
 
 
 def _wrist(robot: Robot, c1, sn1, x6, y6, z6, o6, s5, sing_tol):
@@ -191,15 +228,15 @@ def _wrist(robot: Robot, c1, sn1, x6, y6, z6, o6, s5, sing_tol):
     b = sn1 * y6[0] - c1 * y6[1]
     cos5 = sn1 * z6[0] - c1 * z6[1]
     h2 = a * a + b * b
-    sin5 = s5 * _safe_sqrt(h2)
-    theta5 = _safe_atan2(sin5, cos5)
+    sin5 = s5 * _sqrt0(h2)
+    theta5 = _angle(sin5, cos5)
     # theta6 = atan2(-b / sin5, a / sin5); undefined at sin5 = 0: choose theta6 = 0 there.
-    regular = h2 > sing_tol * sing_tol
-    theta6 = jnp.where(regular, jnp.arctan2(jnp.where(regular, -s5 * b, 0.0),
-                                            jnp.where(regular, s5 * a, 1.0)), 0.0)
+    regular = A.jet_value(h2) > sing_tol * sing_tol
+    y6a, x6a = _select(regular, -s5 * b, 0.0), _select(regular, s5 * a, 1.0)
+    theta6 = _select(regular, _angle(y6a, x6a), 0.0)
     # (cos, sin) of theta6 from the same arguments, without trigonometry (theta6 = 0 if singular)
-    c6r, sn6r = _unit(jnp.where(regular, s5 * a, 1.0), jnp.where(regular, -s5 * b, 0.0))
-    c6, sn6 = jnp.where(regular, c6r, 1.0), jnp.where(regular, sn6r, 0.0)
+    c6r, sn6r = _cos_sin(x6a, y6a, theta6)
+    c6, sn6 = _select(regular, c6r, 1.0), _select(regular, sn6r, 0.0)
     # x4 = c5 x5 - s5 z5 with x5 = c6 x6 - s6 y6, z5 = z6
     x5 = A.sub(A.scale(c6, x6), A.scale(sn6, y6))
     x4 = A.sub(A.scale(cos5, x5), A.scale(sin5, z6))
@@ -211,30 +248,32 @@ def _wrist(robot: Robot, c1, sn1, x6, y6, z6, o6, s5, sing_tol):
 
 
 def _elbow(robot: Robot, c1, sn1, x4, o4, s3, tol):
-    """theta2, theta3, theta4 and elbow reachability for elbow sign s3."""
+    """theta2, theta3, theta4, their (cos, sin) and elbow reachability for elbow sign s3."""
     a2, a3, d1 = robot.dh_a[1], robot.dh_a[2], robot.dh_d[0]
     # o4 in the plane of frame 1: x1 = (c1, s1, 0), y1 = (0, 0, 1), origin (0, 0, d1)
     X = c1 * o4[0] + sn1 * o4[1]
     Y = o4[2] - d1
     # X + iY = e^{i theta2} (a2 + a3 e^{i theta3});  c3 = (X^2 + Y^2 - a2^2 - a3^2) / (2 a2 a3)
     c3 = (X * X + Y * Y - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
-    valid = jnp.abs(c3) <= 1.0 + tol
-    cos3 = jnp.clip(c3, -1.0, 1.0)
-    sin3 = s3 * _safe_sqrt(1.0 - c3 * c3)
-    theta3 = jnp.arctan2(sin3, cos3)  # (sin3, cos3) never both 0
+    valid = jnp.abs(A.jet_value(c3)) <= 1.0 + tol
+    cos3 = _clip_unit(c3)
+    sin3 = s3 * _sqrt0(1.0 - c3 * c3)
+    theta3 = _angle(sin3, cos3)  # (sin3, cos3) never both 0
     # theta2 = arg((X + iY) conj(k)), k = a2 + a3 cos3 + i a3 sin3
     kx = a2 + a3 * cos3
     ky = a3 * sin3
-    theta2 = _safe_atan2(Y * kx - X * ky, X * kx + Y * ky)
+    theta2 = _angle(Y * kx - X * ky, X * kx + Y * ky)
     # theta2 + theta3 + theta4 = angle of x4 in the (x1, y1) plane
-    theta234 = _safe_atan2(x4[2], c1 * x4[0] + sn1 * x4[1])
+    u4, v4 = c1 * x4[0] + sn1 * x4[1], x4[2]
+    theta234 = _angle(v4, u4)
     theta4 = theta234 - theta2 - theta3
     # (cos, sin) of theta2, theta3, theta4 without trigonometry (angle-difference formulas)
-    c2, s2 = _unit(X * kx + Y * ky, Y * kx - X * ky)
-    c234, s234 = _unit(c1 * x4[0] + sn1 * x4[1], x4[2])
-    c23, s23 = c2 * cos3 - s2 * sin3, s2 * cos3 + c2 * sin3
+    c2, s2 = _unit(A.jet_value(X * kx + Y * ky), A.jet_value(Y * kx - X * ky))
+    c234, s234 = _unit(A.jet_value(u4), A.jet_value(v4))
+    cv3, sv3 = A.jet_value(cos3), A.jet_value(sin3)
+    c23, s23 = c2 * cv3 - s2 * sv3, s2 * cv3 + c2 * sv3
     cs4 = (c234 * c23 + s234 * s23, s234 * c23 - c234 * s23)
-    return theta2, theta3, theta4, (c2, s2), (cos3, sin3), cs4, valid
+    return theta2, theta3, theta4, (c2, s2), (cv3, sv3), cs4, valid
 
 
 def _assemble(robot: Robot, thetas):
@@ -256,19 +295,23 @@ def _ik_full(robot: Robot, R_0e, p_0e, s1, s5, s3):
     needs only them, and derivatives of the angles, never evaluates ``atan2`` or ``cos``
     (the dead angles are removed by the compiler; docs/performance.md).
 
+    The pose may also be given as second-order Taylor jets along time (``A.J2`` entries):
+    the angles then come back as jets (value, d/dt, d2/dt2; the ``(cos, sin)`` pairs as
+    values), which is how the trajectory gets exact qd, qdd (docs/performance.md).
+
     Returns:
       thetas: 6-tuple of DH joint angles [rad] (not wrapped); cs: 6-tuple of
       ``(cos theta_i, sin theta_i)``; valid: () bool.
     """
-    dtype = jnp.result_type(*A.vec(p_0e))
+    dtype = jnp.result_type(*[A.jet_value(x) for x in A.vec(p_0e)])
     tol, sing_tol = reach_tol(dtype), singular_tol(dtype)
     x6, y6, z6, o6 = _flange_frame(robot, R_0e, p_0e)
     theta1, cs1, valid1 = _shoulder(robot, z6, o6, s1, tol)
     c1, sn1 = cs1
     theta5, theta6, cs5, cs6, x4, o4 = _wrist(robot, c1, sn1, x6, y6, z6, o6, s5, sing_tol)
     theta2, theta3, theta4, cs2, cs3, cs4, valid3 = _elbow(robot, c1, sn1, x4, o4, s3, tol)
-    return ((theta1, theta2, theta3, theta4, theta5, theta6), (cs1, cs2, cs3, cs4, cs5, cs6),
-            valid1 & valid3)
+    cs = tuple((A.jet_value(c), A.jet_value(s)) for c, s in (cs1, cs2, cs3, cs4, cs5, cs6))
+    return (theta1, theta2, theta3, theta4, theta5, theta6), cs, valid1 & valid3
 
 
 def _ik_thetas(robot: Robot, R_0e, p_0e, s1, s5, s3):

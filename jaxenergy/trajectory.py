@@ -2,7 +2,9 @@
 
 q(t) comes from the closed-form IK on one branch (chosen at t = 0 as the valid branch
 nearest the task's reference configuration); qd and qdd are exact, by forward-mode
-differentiation of the IK along time (``jax.jvp`` twice), not by finite differences.
+differentiation of the IK along time (second-order Taylor jets propagated through the
+closed-form IK, :func:`joint_state_cs`; equal to ``jax.jvp`` twice to rounding), not by
+finite differences.
 
 An *orientation function* ``rpy_fn(t) -> (3,)`` gives the task angles ``[roll, pitch, yaw]``
 [rad] at time t; :mod:`jaxenergy.profiles` builds them from profile parameters.
@@ -102,6 +104,25 @@ def select_branch(robot: Robot, task: Task, rpy_fn: OrientationFn, t0=None):
     return jnp.asarray(ik_mod.BRANCHES, dtype=sol.q.dtype)[index]
 
 
+def tool_pose_jet(task: Task, rpy_fn: OrientationFn, t):
+    """:func:`tool_pose_tuple` as second-order Taylor jets along time (``A.J2`` entries).
+
+    The angles' and the speed law's derivatives come from nested ``jax.jvp`` of those cheap
+    scalar functions; the orientation's cosines and sines from :func:`A.cis`, their
+    derivatives by the chain rule. Values equal :func:`tool_pose_tuple`'s.
+    """
+    dtype = jnp.result_type(t)
+    rpy, drpy, ddrpy = A.jet_of(lambda s: _angles(rpy_fn(s)), t)
+    cs = [A.jet_cos_sin(*A.cis(rpy[i]), A.J2(rpy[i], drpy[i], ddrpy[i])) for i in range(3)]
+    s = A.J2(*A.jet_of(lambda u: trapezoidal_law(u, task.duration, task.ramp), t))
+    start = np.asarray(task.start, dtype=np.float64)
+    delta = (np.asarray(task.end, dtype=np.float64) - start).astype(dtype)
+    start = start.astype(dtype)
+    # same operation order as tool_pose_tuple: start + s * delta
+    p = tuple(A.J2(start[i] + s.v * delta[i], s.d * delta[i], s.dd * delta[i]) for i in range(3))
+    return _rpy_matrix_cs(*cs), p
+
+
 def joint_state_cs(robot: Robot, task: Task, rpy_fn: OrientationFn, branch, t):
     """:func:`joint_state` as tuples, plus ``(cos, sin)`` of every DH joint angle.
 
@@ -109,10 +130,28 @@ def joint_state_cs(robot: Robot, task: Task, rpy_fn: OrientationFn, branch, t):
       q, qd, qdd: 6-tuples of scalars; cs: 6-tuple of ``(cos, sin)`` of ``dh_theta_i + q_i``
       (from the IK itself, no trigonometric call); valid: () bool.
 
-    The fused pipeline's form: no (6,) array between the IK and the dynamics, and a caller
-    that uses ``cs, qd, qdd`` but not ``q`` never evaluates an ``atan2`` (the compiler drops
-    the dead angles; their derivatives do not need them). The IK's validity and ``cs`` come
-    out of the same forward-mode pass as auxiliary data.
+    qd and qdd are exact: the tool pose's second-order Taylor jet (:func:`tool_pose_jet`)
+    propagated through the closed-form IK (``ik._ik_full`` on ``A.J2`` jets), i.e. forward-mode
+    differentiation written out to second order. Equal to the nested-``jvp`` derivatives
+    (:func:`_joint_state_cs_jvp`) to rounding, with fewer divisions and square roots, a
+    smaller program to compile and a cheaper one to differentiate (docs/performance.md).
+    A caller that uses ``cs, qd, qdd`` but not ``q`` never evaluates an ``atan2``.
+    """
+    dtype = jnp.result_type(t)
+    signs = jnp.asarray(branch).astype(dtype)
+    R, p = tool_pose_jet(task, rpy_fn, t)
+    thetas, cs, valid = ik_mod._ik_full(robot, R, p, signs[0], signs[1], signs[2])
+    q = ik_mod._assemble_tuple(robot, tuple(th.v for th in thetas))
+    q = tuple(ik_mod.unwrap_near(qi, jnp.asarray(task.ik_reference[i], dtype)) for i, qi in enumerate(q))
+    # wrapping and unwrapping add constants 2 pi k: q' = theta', q'' = theta''
+    return q, tuple(th.d for th in thetas), tuple(th.dd for th in thetas), cs, valid
+
+
+def _joint_state_cs_jvp(robot: Robot, task: Task, rpy_fn: OrientationFn, branch, t):
+    """:func:`joint_state_cs` by nested ``jax.jvp`` of the IK along time (the reference).
+
+    The first formulation of the trajectory's derivatives, kept to test the Taylor form
+    against (tests/test_fast_paths.py).
     """
     dtype = jnp.result_type(t)
     signs = jnp.asarray(branch).astype(dtype)

@@ -93,6 +93,63 @@ def test_cis_values_and_derivatives():
     np.testing.assert_allclose(d2, -np.cos(x), atol=1e-15)
 
 
+def _jet_by_jvp(fn, t):
+    one = jnp.ones_like(t)
+    (v, d), (_, dd) = jax.jvp(lambda s: jax.jvp(fn, (s,), (one,)), (t,), (one,))
+    return np.array([v, d, dd])
+
+
+@pytest.mark.parametrize("t", [-0.7, 0.0, 0.3, 1.9])
+def test_taylor_rules_equal_nested_jvp(t):
+    """Each second-order rule of A.J2 equals jax.jvp twice of the plain function."""
+    t = jnp.asarray(t)
+
+    def lift(fn):  # a J2 expression of the curve x(t) = (t, 1, 0) -> (v, d, dd)
+        out = fn(A.J2(t, jnp.ones_like(t), jnp.zeros_like(t)))
+        return np.array([out.v, out.d, out.dd])
+
+    def plain_sqrt0(u):
+        ok = u > 0
+        return jnp.where(ok, jnp.sqrt(jnp.where(ok, u, 1.0)), 0.0)
+
+    cases = [
+        (lambda x: x * x * 3.0 - x / 2.0 + 1.0, lambda u: u * u * 3.0 - u / 2.0 + 1.0),
+        (lambda x: A.jet_recip(x * x + 0.5), lambda u: 1.0 / (u * u + 0.5)),
+        (lambda x: A.jet_sqrt0(2.0 - x * x), lambda u: plain_sqrt0(2.0 - u * u)),
+        (lambda x: A.jet_sqrt0(x * x * x), lambda u: plain_sqrt0(u * u * u)),  # 0 branch for t <= 0
+        (lambda x: A.jet_angle(x * x - 0.3, 1.0 - x, jnp.arctan2(t * t - 0.3, 1.0 - t)),
+         lambda u: jnp.arctan2(u * u - 0.3, 1.0 - u)),
+        (lambda x: A.jet_cos_sin(jnp.cos(t * t), jnp.sin(t * t), x * x)[1], lambda u: jnp.sin(u * u)),
+        (lambda x: A.jet_where(t > 0.2, x * x, -x), lambda u: jnp.where(u > 0.2, u * u, -u)),
+    ]
+    for jet_fn, plain in cases:
+        np.testing.assert_allclose(lift(jet_fn), _jet_by_jvp(plain, t), rtol=1e-13, atol=1e-14)
+
+
+def test_taylor_joint_state_equals_nested_jvp(rng):
+    """The trajectory's qd, qdd by Taylor jets equal jax.jvp twice of the IK (any profile)."""
+    from jaxenergy import trajectory
+
+    robot = random_ur(rng)
+    task = dataclasses.replace(paper_tc1(), ik_reference=(0.0,) * 6)
+    t = jnp.linspace(0.0, task.duration, 61)
+
+    @jax.jit
+    def both(p):
+        rpy = profiles.orientation(task, "trapezoidal", p)
+        branch = jnp.asarray(ik.BRANCHES[3], dtype=jnp.float64)
+        a = jax.vmap(lambda s: trajectory._joint_state_cs_jvp(robot, task, rpy, branch, s))(t)
+        b = jax.vmap(lambda s: trajectory.joint_state_cs(robot, task, rpy, branch, s))(t)
+        return a, b
+
+    lo, hi = map(np.asarray, profiles.param_bounds(task, "trapezoidal"))
+    for p in rng.uniform(lo, hi, (3, lo.size)):
+        a, b = both(jnp.asarray(p))
+        for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
+            x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+            np.testing.assert_allclose(y, x, rtol=1e-11, atol=1e-11 * (1.0 + np.max(np.abs(x))))
+
+
 TASK = paper_tc1()
 KIND = "poly5"
 SMOOTH = EnergyOptions().smooth(temperature=0.5, sign_eps=0.05)
