@@ -196,7 +196,8 @@ def jet_sqrt0(x):
     inv = 0.5 / y
     d = x.d * inv
     dd = (x.dd - 2.0 * d * d) * inv
-    return J2(jnp.where(ok, y, 0.0), jnp.where(ok, d, 0.0), jnp.where(ok, dd, 0.0))
+    nan0 = 0.0 * x.v  # NaN stays NaN (ik._safe_sqrt)
+    return J2(jnp.where(ok, y, nan0), jnp.where(ok, d, nan0), jnp.where(ok, dd, nan0))
 
 
 def jet_angle(y, x, theta):
@@ -211,7 +212,8 @@ def jet_angle(y, x, theta):
     inv = 1.0 / jnp.where(ok, r2, 1.0)
     d = (x.v * y.d - y.v * x.d) * inv
     dd = (x.v * y.dd - y.v * x.dd) * inv - 2.0 * d * (x.v * x.d + y.v * y.d) * inv
-    return J2(theta, jnp.where(ok, d, 0.0), jnp.where(ok, dd, 0.0))
+    nan0 = 0.0 * r2  # NaN stays NaN (ik._safe_sqrt)
+    return J2(theta, jnp.where(ok, d, nan0), jnp.where(ok, dd, nan0))
 
 
 def jet_cos_sin(c, s, theta):

@@ -5,7 +5,8 @@ side, as Harmonic Drive catalogues give them):
 
     tau_m = (J_m + J_r) n qdd + f_v n qd + (T_C,motor + T_C,reducer) sign(qd) + tau_link / (n eta)
 
-``sign`` is exact for reporting (sign(0) = 0) or ``tanh(qd / eps)`` in the smooth variant.
+``sign`` is exact for reporting (0 at rest: ``|qd| <= rest_speed``) or ``tanh(qd / eps)`` in the
+smooth variant.
 With ``directional_efficiency`` the reducer loss follows the power flow: divide by eta while
 the motor drives the link (tau_link * qd >= 0), multiply by eta while the link back-drives.
 """
@@ -27,15 +28,33 @@ class DriveOptions:
     Attributes:
       sign_eps: None for the exact ``sign(qd)``; a joint speed [rad/s] for ``tanh(qd/eps)``.
       directional_efficiency: eta divides while driving and multiplies while back-driven.
+      rest_speed: the exact sign's dead band [rad/s]: a joint with ``|qd| <= rest_speed``
+        is at rest (no Coulomb torque). A still joint's computed speed is rounding noise
+        (1e-16 rad/s in float64, 1e-7 in float32; a joint passing through zero exactly at a
+        sample: up to 1e-5 in float32), and ``sign`` of it would charge the full
+        Coulomb current to it (docs/model.md, "Coulomb friction at rest"). 0 gives the bare
+        ``sign``. Not used by the smooth variant (``tanh`` of noise is noise).
     """
 
     sign_eps: float | None = None
     directional_efficiency: bool = False
+    rest_speed: float = 1e-4
+
+    def __post_init__(self):
+        import math
+
+        if self.sign_eps is not None and not (isinstance(self.sign_eps, (int, float)) and self.sign_eps > 0
+                                              and math.isfinite(self.sign_eps)):
+            raise ValueError(f"sign_eps {self.sign_eps!r}: expected None or a positive joint speed [rad/s]")
+        if not (isinstance(self.rest_speed, (int, float)) and 0 <= self.rest_speed < math.inf):
+            raise ValueError(f"rest_speed {self.rest_speed!r}: expected a joint speed >= 0 [rad/s]")
 
 
-def smooth_sign(x, eps: float | None):
-    """``sign(x)`` (eps None, sign(0) = 0) or ``tanh(x / eps)``."""
-    return jnp.sign(x) if eps is None else jnp.tanh(x / eps)
+def smooth_sign(x, eps: float | None, rest: float = 0.0):
+    """``sign(x)`` with 0 for ``|x| <= rest`` (eps None) or ``tanh(x / eps)``."""
+    if eps is not None:
+        return jnp.tanh(x / eps)
+    return jnp.where(jnp.abs(x) > rest, jnp.sign(x), 0.0) if rest > 0 else jnp.sign(x)
 
 
 def reflected_inertia(robot: Robot):
@@ -62,7 +81,7 @@ def motor_torque_from_link(robot: Robot, tau_link, qd, qdd, options: DriveOption
         load = tau_link / (n * eta)
     inertial = (robot.motor_Jm + robot.reducer_Jr) * n * qdd
     viscous = robot.motor_fv * n * qd
-    coulomb = (robot.motor_Tc + robot.reducer_Tc) * smooth_sign(qd, options.sign_eps)
+    coulomb = (robot.motor_Tc + robot.reducer_Tc) * smooth_sign(qd, options.sign_eps, options.rest_speed)
     return inertial + viscous + coulomb + load
 
 
@@ -84,7 +103,7 @@ def motor_torque_from_link_tuple(robot: Robot, tau_link, qd, qdd, options: Drive
             load = tau_link[i] * inv_n_eta
         inertial = (robot.motor_Jm[i] + robot.reducer_Jr[i]) * n * qdd[i]
         viscous = robot.motor_fv[i] * n * qd[i]
-        coulomb = (robot.motor_Tc[i] + robot.reducer_Tc[i]) * smooth_sign(qd[i], options.sign_eps)
+        coulomb = (robot.motor_Tc[i] + robot.reducer_Tc[i]) * smooth_sign(qd[i], options.sign_eps, options.rest_speed)
         out.append(inertial + viscous + coulomb + load)
     return tuple(out)
 

@@ -153,6 +153,16 @@ def samples(robot: Robot, task: Task, rpy_fn: OrientationFn,
     return t, branch, series
 
 
+def _nan_where(bad, x):
+    """``x``, NaN where ``bad``.
+
+    XLA:CPU's max/min reductions skip NaN (an all-NaN series reduces to -inf/inf, measured
+    with jax 0.10.2), so the peaks of a NaN series are poisoned from its energy sum, which
+    does propagate NaN: a NaN candidate never reports a finite peak.
+    """
+    return jnp.where(bad, jnp.asarray(jnp.nan, x.dtype), x)
+
+
 def metrics_from_samples(task: Task, branch, s: Sample) -> Metrics:
     """Reduce a sample time series to :class:`Metrics`."""
     h = task.step
@@ -161,13 +171,14 @@ def metrics_from_samples(task: Task, branch, s: Sample) -> Metrics:
     inv_m = 1.0 / jnp.maximum(m, MIN_MANIPULABILITY)
     peak_torque = jnp.max(jnp.abs(s.tau_m))
     finite = jnp.isfinite(energy) & jnp.all(jnp.isfinite(s.tau_m)) & jnp.all(jnp.isfinite(m))
+    bad = jnp.isnan(energy) | jnp.isnan(jnp.sum(s.qd))
     return Metrics(
         energy=energy,
         manipulability_index=trapezoid(m, h),
         inverse_manipulability=trapezoid(inv_m, h),
-        min_manipulability=jnp.min(m),
-        peak_joint_speed=jnp.max(jnp.abs(s.qd)),
-        peak_motor_torque=peak_torque,
+        min_manipulability=_nan_where(bad, jnp.min(m)),
+        peak_joint_speed=_nan_where(bad, jnp.max(jnp.abs(s.qd))),
+        peak_motor_torque=_nan_where(bad, peak_torque),
         valid=jnp.all(s.valid),
         finite=finite,
         q0=s.q[0],
@@ -195,15 +206,17 @@ def evaluate(robot: Robot, task: Task, rpy_fn: OrientationFn,
     h = task.step
     energy, m_index = h * e, h * m_sum
     q0, _, _, _ = joint_state_tuple(robot, task, rpy_fn, branch, t[0])
-    # all(isfinite) of the torques and m follows from their max / sum: NaN and inf propagate.
+    # all(isfinite) of the torques and m follows from their max / sum: inf propagates, and
+    # NaN through the sums (the max/min reductions skip NaN: _nan_where).
     finite = jnp.isfinite(energy) & jnp.isfinite(tau_max) & jnp.isfinite(m_index)
+    bad = jnp.isnan(energy) | jnp.isnan(m_index)
     return Metrics(
         energy=energy,
         manipulability_index=m_index,
         inverse_manipulability=h * inv_sum,
-        min_manipulability=m_min,
-        peak_joint_speed=qd_max,
-        peak_motor_torque=tau_max,
+        min_manipulability=_nan_where(bad, m_min),
+        peak_joint_speed=_nan_where(bad, qd_max),
+        peak_motor_torque=_nan_where(bad, tau_max),
         valid=valid > 0.5,
         finite=finite,
         q0=jnp.stack(q0),

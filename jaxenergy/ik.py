@@ -112,15 +112,21 @@ def validate_ur_geometry(robot: Robot, atol: float = 1e-12) -> None:
 
 
 def _safe_sqrt(x):
-    """sqrt(max(x, 0)) with gradient 0 (not inf/NaN) where x <= 0."""
+    """sqrt(max(x, 0)) with gradient 0 (not inf/NaN) where x <= 0; NaN stays NaN.
+
+    The guards of this module fall back to ``0 * x`` rather than a constant, so that a NaN
+    input (a NaN parameter, pose or robot leaf) propagates to the energy instead of being
+    silently replaced by a finite value.
+    """
     ok = x > 0
-    return jnp.where(ok, jnp.sqrt(jnp.where(ok, x, 1.0)), 0.0)
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, x, 1.0)), 0.0 * x)
 
 
 def _safe_atan2(y, x):
     """atan2(y, x), 0 with zero gradient at y = x = 0."""
-    ok = x * x + y * y > 0
-    return jnp.where(ok, jnp.arctan2(jnp.where(ok, y, 0.0), jnp.where(ok, x, 1.0)), 0.0)
+    r2 = x * x + y * y
+    ok = r2 > 0
+    return jnp.where(ok, jnp.arctan2(jnp.where(ok, y, 0.0), jnp.where(ok, x, 1.0)), 0.0 * r2)
 
 
 def _unit(x, y):
@@ -128,9 +134,11 @@ def _unit(x, y):
 
     ``(1, 0)`` (angle 0) where ``x = y = 0``; gradients finite there (double-where).
     """
-    ok = x * x + y * y > 0
-    inv = jnp.where(ok, jax.lax.rsqrt(jnp.where(ok, x * x + y * y, 1.0)), 0.0)
-    return jnp.where(ok, x * inv, 1.0), jnp.where(ok, y * inv, 0.0)
+    r2 = x * x + y * y
+    ok = r2 > 0
+    inv = jnp.where(ok, jax.lax.rsqrt(jnp.where(ok, r2, 1.0)), 0.0)
+    nan0 = 0.0 * r2  # NaN stays NaN (see _safe_sqrt)
+    return jnp.where(ok, x * inv, 1.0 + nan0), jnp.where(ok, y * inv, nan0)
 
 
 def wrap_to_pi(x):

@@ -62,7 +62,7 @@ GPU_PEAK = {
 
 # paper-tc1, nominal orientation, exact model: the value of the plain (pre-fusion) kernels at
 # commit a823902 (speed law clamped with where); the fused kernels must reproduce it to 1e-12.
-TC1_NOMINAL_ENERGY = 82.29165241713635
+TC1_NOMINAL_ENERGY = 82.2183533434481
 
 
 def cpu_peak():
@@ -412,8 +412,7 @@ def main() -> int:
 
     t_start = time.perf_counter()
     load_start = os.getloadavg()
-    if not os.environ.get("JAXENERGY_NO_CPU_FLAGS"):  # jaxlib 0.11 (device machine) rejects the CPU flag
-        set_cpu_xla_flags()
+    set_cpu_xla_flags()  # none on a jaxlib that does not know them (config.CPU_XLA_FLAGS_JAXLIB)
     enable_x64()
     import jax
     import jax.numpy as jnp

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from jax.test_util import check_grads
 
-from jaxenergy.drive import DriveOptions, motor_torque, reflected_inertia
+from jaxenergy.drive import DriveOptions, motor_torque, motor_torque_from_link, reflected_inertia
 from jaxenergy.dynamics import kinetic_energy, mass_matrix, potential_energy, rnea
 from jaxenergy.electrical import EnergyOptions, electrical_power, energy, positive_part
 from jaxenergy.robot import ur5
@@ -185,3 +185,35 @@ def test_vmap_equals_loop(rng, dtype):
     assert batched.dtype == dtype
     tol = 1e-4 if dtype == np.float32 else 1e-11
     np.testing.assert_allclose(batched, looped, rtol=tol, atol=tol)
+
+
+def test_exact_sign_dead_band():
+    """|qd| <= rest_speed is rest (no Coulomb torque); above it the full Coulomb torque."""
+    robot = ur5()
+    tau_link = np.array([3.0, -40.0, 12.0, -1.5, 0.7, 0.0])
+    qdd = np.zeros(6)
+    tc = np.asarray(robot.motor_Tc) + np.asarray(robot.reducer_Tc)
+    fv_n = np.asarray(robot.motor_fv) * np.asarray(robot.gear_ratio)
+
+    def drive_terms(qd, options=DriveOptions()):  # tau_m less the link and viscous parts
+        tau_m = np.asarray(motor_torque_from_link(robot, tau_link, qd, qdd, options))
+        return tau_m - np.asarray(motor_torque_from_link(robot, tau_link, 0 * qd, qdd, options)) - fv_n * qd
+
+    # rounding noise on a still joint (1e-16 rad/s: tc1 joint 6; up to 1e-5 in float32) is rest
+    noise = np.array([1e-16, -1e-16, 5e-5, -5e-5, 0.0, 1e-9])
+    np.testing.assert_allclose(drive_terms(noise), 0.0, atol=1e-15)
+    # just above the band: the full Coulomb torque with the speed's sign
+    moving = np.array([2e-4, -2e-4, 2e-4, -2e-4, 2e-4, -2e-4])
+    np.testing.assert_allclose(drive_terms(moving), np.sign(moving) * tc, rtol=1e-12)
+    # rest_speed = 0: the bare sign, which noise switches on
+    bare = drive_terms(noise, DriveOptions(rest_speed=0.0))
+    np.testing.assert_allclose(bare, np.sign(noise) * tc, rtol=1e-12)
+    assert abs(bare[0]) > 0.01
+
+
+@pytest.mark.parametrize("kwargs", [dict(rest_speed=-1e-4), dict(rest_speed=float("nan")),
+                                    dict(rest_speed=float("inf")), dict(sign_eps=0.0), dict(sign_eps=-1.0)])
+def test_drive_options_reject_bad_values(kwargs):
+    name = next(iter(kwargs))
+    with pytest.raises(ValueError, match=name):
+        DriveOptions(**kwargs)

@@ -263,3 +263,19 @@ def test_fused_metrics_reverse_gradients_equal_series_gradients():
         rev_fused, rev_ref, de = jac(p)
         _check_jacobians(rev_fused, rev_ref)
         np.testing.assert_allclose(de, rev_fused[0], rtol=1e-9, atol=1e-12)
+
+
+def test_nan_parameter_gives_nan_figures_not_finite_ones():
+    """A NaN parameter propagates through the IK guards and the fused reduction: every
+    figure is NaN (XLA:CPU's max reductions skip NaN; the guards used to fall back to
+    constants, which turned a NaN candidate into a finite energy of a frozen arm)."""
+    import math
+
+    from jaxenergy import api
+    from jaxenergy.task import paper_tc1
+
+    m = api.evaluate_params(ur5(), jnp.array([math.nan, 0.1]), paper_tc1(), "constant")
+    for name in ("energy", "manipulability_index", "inverse_manipulability", "min_manipulability",
+                 "peak_joint_speed", "peak_motor_torque"):
+        assert np.isnan(float(getattr(m, name))), name
+    assert not bool(m.finite)

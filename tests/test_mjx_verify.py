@@ -115,7 +115,7 @@ def test_planned_energy_is_the_pipeline_energy(c_results):
         e = float(energy(ur5(), jnp.asarray(s["plan_q"]), jnp.asarray(s["plan_qd"]), jnp.asarray(s["plan_qdd"]),
                          task.step))
         assert r["energy_planned_J"] == pytest.approx(e, rel=1e-12)
-    assert c_results[0]["energy_planned_J"] == pytest.approx(82.2917, abs=1e-3)  # tc1 baseline (docs/model.md)
+    assert c_results[0]["energy_planned_J"] == pytest.approx(82.2184, abs=1e-3)  # tc1 baseline (docs/model.md)
     assert c_results[0]["energy_row_J"] == 82.277
 
 

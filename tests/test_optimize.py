@@ -148,7 +148,7 @@ def test_exact_evaluation_equals_public_evaluate(rng):
     # the nominal-as-linear point is the baseline; evaluate_candidates("none") computes the same
     base = O.baseline(TC1)
     np.testing.assert_allclose(base.energy, ours.energy[:1], rtol=1e-13)
-    assert abs(base.energy[0] - 82.3) < 0.1  # docs/model.md: nominal test case 1, ~82.3 J
+    assert abs(base.energy[0] - 82.22) < 0.1  # docs/model.md: nominal test case 1, 82.22 J
 
 
 def test_series_matches_figures():

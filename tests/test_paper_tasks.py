@@ -97,5 +97,7 @@ def test_vmap_over_trajectories_equals_loop(dtype):
     for k, m in enumerate(loop):
         np.testing.assert_allclose(float(batch.energy[k]), float(m.energy), rtol=tol)
         np.testing.assert_allclose(float(batch.manipulability_index[k]), float(m.manipulability_index), rtol=tol)
-    # float32 stays within 1e-4 of the float64 figure; float64 equals the reference value.
-    np.testing.assert_allclose(float(loop[0].energy), 82.2916524171, rtol=1e-4 if dtype == np.float32 else 1e-9)
+    # float32 stays within 1e-6 of the float64 figure (2e-7 measured; the exact sign's dead band
+    # keeps rounding noise on the still joint 6 from switching its friction on); float64 equals
+    # the reference value.
+    np.testing.assert_allclose(float(loop[0].energy), 82.2183533434, rtol=1e-6 if dtype == np.float32 else 1e-9)

@@ -172,7 +172,7 @@ def test_traced_line_equals_library_pipeline():
     # the figures: the library's (its own reduction), and the measured baseline of test case 1
     assert float(out["metrics"].energy) == pytest.approx(float(fig.energy[0]), rel=1e-12)
     assert float(out["metrics"].manipulability_index) == pytest.approx(float(fig.manipulability_index[0]), rel=1e-12)
-    assert 82.2 < float(out["metrics"].energy) < 82.4 and abs(float(out["metrics"].manipulability_index) - 0.04766) < 1e-4
+    assert 82.1 < float(out["metrics"].energy) < 82.3 and abs(float(out["metrics"].manipulability_index) - 0.04766) < 1e-4
 
 
 def rpy_from_matrix(R):
