@@ -223,10 +223,17 @@ def cmd_reproduce(args) -> int:
 
     if not args.no_cache:
         enable_compilation_cache()
-    result = reproduce(args.out, figures=not args.no_figures, progress=not args.quiet)
+    result = reproduce(args.out, figures=not args.no_figures, progress=not args.quiet,
+                       verify=None if args.verify == "none" else args.verify)
     t = result["timing"]
     print(f"wrote {args.out}/results.json, results.md and {len(result.get('figures', []))} figures "
           f"({len([r for r in result['rows'] if r['profile'] != 'none'])} optimisations, {t['total_s']:.1f} s)")
+    checked = [r["verified"] for r in result["rows"] if r.get("verified")]
+    if checked:
+        bad = [f"{r['test_case']} {r['objective']} {r['profile']}" for r in result["rows"]
+               if r.get("verified") and not r["verified"]["ok"]]
+        print(f"verified by simulation ({checked[0]['backend']}, {t.get('verify_s', 0.0):.1f} s): "
+              f"{len(checked) - len(bad)} of {len(checked)} rows pass" + (f"; FAILED: {'; '.join(bad)}" if bad else ""))
     return 0
 
 
@@ -267,6 +274,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("reproduce", help="the 20 optimisations of the paper's Tables 5-8, tables and figures")
     p.add_argument("--out", default="results", metavar="DIR", help="output folder (default: results)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--verify", choices=("mujoco", "mjx", "none"), default="mujoco",
+                   help="re-simulate every row (C MuJoCo float64 by default, mjx, or none) and add a Verified column")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
     p.set_defaults(func=cmd_reproduce)

@@ -250,7 +250,8 @@ def _figures_of(fig, k=0) -> dict:
 
 def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES, profiles=PROFILE_ROWS,
               opt: OptimizerOptions = OptimizerOptions(), options: EnergyOptions = EnergyOptions(),
-              figures: bool = True, figure_cases=("paper-tc1",), progress: bool = True, stream=None) -> dict:
+              figures: bool = True, figure_cases=("paper-tc1",), progress: bool = True, stream=None,
+              verify: str | None = None) -> dict:
     """Run the study into folder ``out`` (resumable); returns the results.json content.
 
     Args:
@@ -260,6 +261,10 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
       figures: also write the PNG figures (matplotlib, Agg) of the cases in ``figure_cases``
         (default test case 1, as in the paper; test case 2 adds ``*_tc2.png``).
       progress: show a status line on ``stream`` (default stderr).
+      verify: re-simulate every row with :func:`jaxenergy.mjx_verify.verify_rows` on this
+        backend (``"mujoco"``: C MuJoCo, float64, no compilation; ``"mjx"``) and add its
+        figures and pass/fail as each row's ``verified`` (the CLI's default is ``"mujoco"``);
+        None: no verification.
     """
     t_start = time.perf_counter()
     robot = ur5()
@@ -342,6 +347,12 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
             series[case] = data
         timing["cases"][case] = time.perf_counter() - t_case
     timing["optimise_s"] = time.perf_counter() - t_start
+    if verify:
+        if bar:
+            bar.stage(f"verifying {len(rows)} rows by simulation ({verify})")
+        t0 = time.perf_counter()
+        verify_study_rows(rows, robot, verify, options)
+        timing["verify_s"] = time.perf_counter() - t0
     findings = assess(rows)
     result = {
         "study": "Boscariol & Richiedei (2020), Tables 5-8, reproduced with jaxenergy",
@@ -374,6 +385,33 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
 
 # ---------------------------------------------------------------------------------------
 # Findings and the Markdown report.
+
+
+VERIFIED_KEYS = ("ok", "failed", "max_torque_error_Nm", "max_tracking_error_rad", "max_path_deviation_mm",
+                 "max_orientation_error_deg", "energy_planned_J", "energy_rollout_J", "energy_rel_error")
+
+
+def verify_study_rows(rows, robot: Robot, backend: str = "mujoco", options: EnergyOptions = EnergyOptions()) -> None:
+    """Re-simulate the study's rows (:func:`jaxenergy.mjx_verify.verify_rows`); adds ``verified``.
+
+    Rows that plan the same motion (a baseline appears under both objectives) are simulated
+    once.
+    """
+    from jaxenergy.mjx_verify import verify_rows
+
+    unique: dict = {}
+    for r in rows:
+        unique.setdefault((r["test_case"], r["profile"], tuple(r["params"])), r)
+    reports = verify_rows(list(unique.values()), robot, backend=backend, options=options)
+    by_key = dict(zip(unique, reports))
+    for r in rows:
+        rep = by_key[(r["test_case"], r["profile"], tuple(r["params"]))]
+        r["verified"] = {"backend": backend, **{k: rep[k] for k in VERIFIED_KEYS if k in rep}}
+
+
+def _verified_cell(r) -> str:
+    v = r.get("verified")
+    return "-" if v is None else ("yes" if v["ok"] else "**no** (" + ", ".join(v.get("failed", [])) + ")")
 
 
 def _get(rows, case, objective, profile):
@@ -461,17 +499,17 @@ def markdown(result) -> str:
             continue
         lines += [f"## Table {number}. {titles[number]}", ""]
         if objective == "energy":
-            lines += ["| Optimization Variables | Energy [J] | Energy Saving | Manipulability Index | Parameters [rad] |",
-                      "|---|---|---|---|---|"]
+            lines += ["| Optimization Variables | Energy [J] | Energy Saving | Manipulability Index | Parameters [rad] "
+                      "| Verified |", "|---|---|---|---|---|---|"]
             for r in table:
                 p = r["paper"]
                 save = "-" if r["profile"] == "none" else f"{r['saving_percent']:.2f} % ({_fmt(p['saving_percent'], '.2f', ' %')})"
                 lines.append(f"| {r['label']} | {r['energy_J']:.2f} ({_fmt(p['energy_J'], '.1f')}) | {save} | "
                              f"{r['manipulability_index']:.4f} ({_fmt(p['manipulability_index'], '.4f')}) | "
-                             f"{', '.join(f'{v:.4f}' for v in r['params'])} |")
+                             f"{', '.join(f'{v:.4f}' for v in r['params'])} | {_verified_cell(r)} |")
         else:
             lines += ["| Optimization Variables | Manipulability Index | Delta | Energy [J] | Energy Saving | "
-                      "Parameters [rad] |", "|---|---|---|---|---|---|"]
+                      "Parameters [rad] | Verified |", "|---|---|---|---|---|---|---|"]
             for r in table:
                 p = r["paper"]
                 none = r["profile"] == "none"
@@ -479,8 +517,16 @@ def markdown(result) -> str:
                 save = "-" if none else f"{r['saving_percent']:.2f} % ({_fmt(p['saving_percent'], '.2f', ' %')})"
                 lines.append(f"| {r['label']} | {r['manipulability_index']:.4f} ({_fmt(p['manipulability_index'], '.4f')}) | "
                              f"{delta} | {r['energy_J']:.2f} ({_fmt(p['energy_J'], '.1f')}) | {save} | "
-                             f"{', '.join(f'{v:.4f}' for v in r['params'])} |")
+                             f"{', '.join(f'{v:.4f}' for v in r['params'])} | {_verified_cell(r)} |")
         lines.append("")
+    checked = [r["verified"] for r in rows if r.get("verified")]
+    if checked:
+        worst = {k: max(abs(float(v[k])) for v in checked) for k in VERIFIED_KEYS[2:7] if k in checked[0]}
+        worst["energy_rel_error"] = max(abs(float(v["energy_rel_error"])) for v in checked)
+        lines += ["## Verification by simulation", "",
+                  f"Every row re-simulated (`jaxenergy.mjx_verify`, backend {checked[0]['backend']}, feedforward of the "
+                  f"planned torque, RK4 at the plan step): {sum(bool(v['ok']) for v in checked)} of {len(checked)} pass. "
+                  "Worst over the rows: " + ", ".join(f"{k} {v:.2g}" for k, v in worst.items()) + ".", ""]
     over = [r for r in rows if r.get("within_limits") is False]
     if over:
         lines += ["## Joint limits", "",
@@ -503,5 +549,5 @@ def markdown(result) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["PAPER", "PAPER_INCONSISTENCIES", "TEST_CASES", "OBJECTIVE_NAMES", "PROFILE_ROWS", "reproduce", "markdown", "assess",
+__all__ = ["verify_study_rows", "PAPER", "PAPER_INCONSISTENCIES", "TEST_CASES", "OBJECTIVE_NAMES", "PROFILE_ROWS", "reproduce", "markdown", "assess",
            "row_key", "code_fingerprint", "atomic_write", "write_json", "paper_numbers", "Progress"]

@@ -7,7 +7,7 @@ Prints one JSON object: ``reproduce_wall_s`` (cold), ``compile_s`` (kernel compi
 it, lowering included), ``rows``, the warm figures, the CPU count and the load average (the
 2-core machine is shared: compare runs made at the same load only).
 
-Usage: python scripts/bench_reproduce.py [--warm] [--keep DIR]
+Usage: python scripts/bench_reproduce.py [--warm] [--keep DIR] [--verify none|mujoco|mjx]
 """
 
 from __future__ import annotations
@@ -24,11 +24,11 @@ import time
 JAXENERGY = os.path.join(os.path.dirname(sys.executable), "jaxenergy")
 
 
-def run_once(out: str, cache: str) -> dict:
+def run_once(out: str, cache: str, verify: str = "none") -> dict:
     env = dict(os.environ, JAXENERGY_CACHE_DIR=cache)
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
-    proc = subprocess.run([JAXENERGY, "reproduce", "--out", out, "--quiet"], env=env, capture_output=True, text=True)
+    proc = subprocess.run([JAXENERGY, "reproduce", "--out", out, "--quiet", "--verify", verify], env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
         sys.stderr.write(proc.stderr)
@@ -38,6 +38,8 @@ def run_once(out: str, cache: str) -> dict:
     rows = [r for r in res["rows"] if r["profile"] != "none"]
     return {"wall_s": round(wall, 2), "in_process_s": round(res["timing"]["total_s"], 2),
             "compile_s": round(res["compile"]["total_s"], 2), "kernels": res["compile"]["count"],
+            "optimise_s": round(res["timing"]["optimise_s"], 2), "verify": verify,
+            "verify_s": round(res["timing"].get("verify_s", 0.0), 2),
             "rows": len(rows), "load_average_before": load0, "load_average_after": os.getloadavg()[0]}
 
 
@@ -45,15 +47,18 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--warm", action="store_true", help="also time a second run with the warm compilation cache")
     ap.add_argument("--keep", default=None, help="copy the cold run's output folder here")
+    ap.add_argument("--verify", default="none", choices=("none", "mujoco", "mjx"),
+                    help="reproduce's --verify (default none: the 20 optimisations alone; make reproduce verifies "
+                         "with mujoco)")
     args = ap.parse_args(argv)
     tmp = tempfile.mkdtemp(prefix="bench-reproduce-")
     try:
         cache = os.path.join(tmp, "xla-cache")
-        cold = run_once(os.path.join(tmp, "cold"), cache)
+        cold = run_once(os.path.join(tmp, "cold"), cache, args.verify)
         out = {"reproduce_wall_s": cold["wall_s"], "compile_s": cold["compile_s"], "rows": cold["rows"],
                "cold": cold, "cpus": os.cpu_count()}
         if args.warm:
-            out["warm"] = run_once(os.path.join(tmp, "warm"), cache)
+            out["warm"] = run_once(os.path.join(tmp, "warm"), cache, args.verify)
         if args.keep:
             shutil.copytree(os.path.join(tmp, "cold"), args.keep, dirs_exist_ok=True)
     finally:

@@ -75,7 +75,7 @@ def test_atomic_write_leaves_no_partial_file(tmp_path, monkeypatch):
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("study")
-    result = R.reproduce(str(out), **SUBSET, progress=False)
+    result = R.reproduce(str(out), **SUBSET, progress=False, verify="mujoco")
     return out, result
 
 
@@ -110,6 +110,13 @@ def test_results_json(study):
 
     row = parse_row(trap)
     assert row.task.name == "paper-tc1" and row.profile == "trapezoidal" and len(row.params) == 4
+    # every row re-simulated by C MuJoCo: planned and simulated energy agree, all checks pass
+    for r in rows:
+        v = r["verified"]
+        assert v["backend"] == "mujoco" and v["ok"] is True and v["failed"] == []
+        assert v["energy_planned_J"] == pytest.approx(r["energy_J"], rel=1e-9)
+        assert abs(v["energy_rel_error"]) < 1e-6 and v["max_torque_error_Nm"] < 1e-8
+    assert d["timing"]["verify_s"] > 0
 
 
 def test_markdown_and_figures(study):
@@ -120,6 +127,8 @@ def test_markdown_and_figures(study):
     e0 = result["rows"][0]["energy_J"]
     assert any(line.startswith(f"| No optimization | {e0:.2f} (220.4) | - |") for line in table), table
     assert any(line.startswith("| Constant pitch and yaw |") and "(2.68 %)" in line for line in table)
+    assert all(line.endswith("| yes |") for line in table if line.startswith(("| No optimization", "| Constant")))
+    assert "## Verification by simulation" in md and "3 of 3 pass" in md
     for name in ("fig2_motor_speed", "fig3_motor_torque", "fig4_motor_power", "fig5_optimal_tool_angles",
                  "fig6_power_nominal_vs_optimal"):
         path = out / f"{name}.png"
@@ -136,7 +145,9 @@ def test_rerun_resumes_from_the_row_cache(study, monkeypatch):
     assert len([c for c in cached if c.endswith(".json")]) == 3  # baseline + 2 rows
     monkeypatch.setattr(R, "optimize_many", lambda *a, **k: pytest.fail("a cached row was optimised again"))
     again = R.reproduce(str(out), **SUBSET, progress=False)
-    assert json.dumps(again["rows"]) == json.dumps(result["rows"])
+    # the same rows, less the verification (not cached: this rerun did not verify)
+    unverified = [{k: v for k, v in r.items() if k != "verified"} for r in result["rows"]]
+    assert "verified" not in again["rows"][0] and json.dumps(again["rows"]) == json.dumps(unverified)
     # an interrupted run: delete one row's cache file -> only that row is optimised again
     victim = next(c for c in cached if "-energy-constant-" in c)
     os.remove(rows_dir / victim)
