@@ -437,10 +437,14 @@ class Evaluator:
         self.items = 0
         self.penalty = None   # (scale, margin) of the limit penalty in run(); set by LimitOptions.enforce
 
-    def streams(self, family, params, t) -> Streams:
-        """Items: family (n,), padded params (n, P), times (n, block) -> per-sample streams (NumPy)."""
-        n = params.shape[0]
-        key = ("forward", self.task, self.options, self.smooth)
+    def _chunked(self, key, build, n: int, args_of):
+        """Run the compiled kernel ``build()`` over ``n`` items in chunks of ``self.chunk``.
+
+        ``args_of(take)`` gives the kernel's arguments, applying ``take`` to each per-item
+        array (leading axis n): ``take`` slices one chunk, padding the last one by repeating
+        its first item, so that every call has one shape (one compile). Returns the outputs,
+        each concatenated over the items (NumPy).
+        """
         out = []
         for a in range(0, n, self.chunk):
             b = min(a + self.chunk, n)
@@ -450,14 +454,19 @@ class Evaluator:
                 x = np.asarray(x[a:b])
                 return np.concatenate([x, np.repeat(x[:1], pad, axis=0)]) if pad else x
 
-            args = (self.robot, take(family).astype(np.int32), take(params), take(t))
-            exe, dt = _executable(key, lambda: _forward_fn(self.task, self.options, self.smooth), args)
+            args = args_of(take)
+            exe, dt = _executable(key, build, args)
             self.compile_s += dt
-            res = jax.device_get(exe(*args))
-            out.append([np.asarray(x)[:b - a] for x in res])
+            out.append([np.asarray(x)[:b - a] for x in jax.device_get(exe(*args))])
         self.items += n
-        return _streams_from_flat([np.concatenate([o[i] for o in out]) for i in range(len(out[0]))],
-                                  self.robot.n_joints)
+        return [np.concatenate([o[i] for o in out]) for i in range(len(out[0]))]
+
+    def streams(self, family, params, t) -> Streams:
+        """Items: family (n,), padded params (n, P), times (n, block) -> per-sample streams (NumPy)."""
+        flat = self._chunked(("forward", self.task, self.options, self.smooth),
+                             lambda: _forward_fn(self.task, self.options, self.smooth), params.shape[0],
+                             lambda take: (self.robot, take(family).astype(np.int32), take(params), take(t)))
+        return _streams_from_flat(flat, self.robot.n_joints)
 
     def run(self, family, params, t, w) -> Partial:
         """Partial figures of items (times and weights (n, block))."""
@@ -478,23 +487,10 @@ class Evaluator:
         screening grid; chunked like :meth:`streams` (one more compiled kernel).
         """
         ts, ws = screening_grid(self.task, self.block)
-        n = padded.shape[0]
-        key = ("gradient", self.task, self.smooth, self.penalty)
-        out = []
-        for a in range(0, n, self.chunk):
-            b = min(a + self.chunk, n)
-            pad = self.chunk - (b - a)
-
-            def take(x):
-                x = np.asarray(x[a:b])
-                return np.concatenate([x, np.repeat(x[:1], pad, axis=0)]) if pad else x
-
-            args = (self.robot, take(family).astype(np.int32), take(padded), ts, ws, take(weights))
-            exe, dt = _executable(key, lambda: _gradient_fn(self.task, self.smooth, self.penalty), args)
-            self.compile_s += dt
-            out.append([np.asarray(x)[:b - a] for x in jax.device_get(exe(*args))])
-        self.items += n
-        return tuple(np.concatenate([o[i] for o in out]) for i in range(3))
+        return tuple(self._chunked(
+            ("gradient", self.task, self.smooth, self.penalty),
+            lambda: _gradient_fn(self.task, self.smooth, self.penalty), padded.shape[0],
+            lambda take: (self.robot, take(family).astype(np.int32), take(padded), ts, ws, take(weights))))
 
     def screen(self, family, padded) -> Partial:
         """Every padded candidate (n, P) of ``family`` (n,) on the screening grid."""
