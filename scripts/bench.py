@@ -237,11 +237,14 @@ def pinocchio_anchor(np, robot, n):
     model = ref.pin_model(robot)
     data = model.createData()
     q, qd, qdd = random_states(np, n, np.float64)
+    # one contiguous (6,) array per sample, made before timing (rows of the (n, 6) arrays
+    # as views measured 15-25 % slower): the anchor is the fastest per-sample Python loop
+    ql, qdl, qddl = ([np.ascontiguousarray(x) for x in arr] for arr in (q, qd, qdd))
     runs = []
-    for _ in range(3):
+    for _ in range(5):
         t0 = time.perf_counter()
-        for i in range(n):
-            pin.rnea(model, data, q[i], qd[i], qdd[i])
+        for a, b, c in zip(ql, qdl, qddl):
+            pin.rnea(model, data, a, b, c)
         runs.append(time.perf_counter() - t0)
     t = median(runs[1:])
     tau_pin = np.array(pin.rnea(model, data, q[0], qd[0], qdd[0]))
