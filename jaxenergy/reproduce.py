@@ -521,7 +521,7 @@ def markdown(result) -> str:
         lines.append("")
     checked = [r["verified"] for r in rows if r.get("verified")]
     if checked:
-        worst = {k: max(abs(float(v[k])) for v in checked) for k in VERIFIED_KEYS[2:7] if k in checked[0]}
+        worst = {k: max(abs(float(v[k])) for v in checked) for k in VERIFIED_KEYS if k.startswith("max_") and k in checked[0]}
         worst["energy_rel_error"] = max(abs(float(v["energy_rel_error"])) for v in checked)
         lines += ["## Verification by simulation", "",
                   f"Every row re-simulated (`jaxenergy.mjx_verify`, backend {checked[0]['backend']}, feedforward of the "

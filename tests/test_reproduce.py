@@ -128,7 +128,7 @@ def test_markdown_and_figures(study):
     assert any(line.startswith(f"| No optimization | {e0:.2f} (220.4) | - |") for line in table), table
     assert any(line.startswith("| Constant pitch and yaw |") and "(2.68 %)" in line for line in table)
     assert all(line.endswith("| yes |") for line in table if line.startswith(("| No optimization", "| Constant")))
-    assert "## Verification by simulation" in md and "3 of 3 pass" in md
+    assert "## Verification by simulation" in md and "3 of 3 pass" in md and "energy_planned" not in md
     for name in ("fig2_motor_speed", "fig3_motor_torque", "fig4_motor_power", "fig5_optimal_tool_angles",
                  "fig6_power_nominal_vs_optimal"):
         path = out / f"{name}.png"
