@@ -146,11 +146,17 @@ def _reduce_streams_jvp(primals, tangents):
 
 def samples(robot: Robot, task: Task, rpy_fn: OrientationFn,
             options: EnergyOptions = EnergyOptions(), dtype=None):
-    """Time grid (N,) and the :class:`Sample` time series (leading axis N) of a candidate."""
+    """Time grid (N,) and the :class:`Sample` time series (leading axis N) of a candidate.
+
+    ``q`` is continuous along time: each sample's IK angle lies within pi of the task's
+    reference configuration, and ``jnp.unwrap`` along time removes the 2 pi steps of a joint
+    that travels further than that (a step between samples is ~1e-2 rad, far below pi).
+    ``q[0]`` is the start configuration near the reference.
+    """
     t = time_grid(task, dtype)
     branch = select_branch(robot, task, rpy_fn, t[0])
     series = jax.vmap(lambda s: sample(robot, task, rpy_fn, branch, s, options))(t)
-    return t, branch, series
+    return t, branch, series._replace(q=jnp.unwrap(series.q, axis=0))
 
 
 def _nan_where(bad, x):

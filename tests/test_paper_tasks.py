@@ -101,3 +101,29 @@ def test_vmap_over_trajectories_equals_loop(dtype):
     # keeps rounding noise on the still joint 6 from switching its friction on); float64 equals
     # the reference value.
     np.testing.assert_allclose(float(loop[0].energy), 82.2183533434, rtol=1e-6 if dtype == np.float32 else 1e-9)
+
+
+def test_time_series_q_is_continuous_when_a_joint_leaves_pi_of_the_reference():
+    """Test case 1 with the IK reference of joint 1 moved to pi from the middle of its travel:
+    each sample's IK angle lies within pi of the reference, so without unwrapping along time
+    q1 would step by 2 pi mid-path. The series equals the original task's (same branch)."""
+    import math
+
+    from jaxenergy import api
+    from jaxenergy.task import Task
+
+    task = paper_tc1()
+    empty = jnp.zeros((0,))
+    _, b0, s0 = api.time_series(ur5(), empty, task, "none")
+    q0 = np.asarray(s0.q)
+    mid = 0.5 * (q0[:, 0].min() + q0[:, 0].max())
+    ref = list(task.ik_reference)
+    ref[0] = mid + math.pi - 1e-3
+    shifted = Task.from_dict(dict(task.to_dict(), ik_reference=ref, name="tc1-shifted-reference"))
+    _, b1, s1 = api.time_series(ur5(), empty, shifted, "none")
+    q1 = np.asarray(s1.q)
+    assert np.all(np.asarray(b1) == np.asarray(b0))
+    assert q0[:, 0].max() - q0[:, 0].min() > 1.5  # joint 1 travels far enough to cross the wrap
+    assert np.abs(np.diff(q1, axis=0)).max() < 0.01
+    np.testing.assert_allclose(q1, q0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(s1.qd), np.asarray(s0.qd), atol=1e-12)
