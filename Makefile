@@ -30,7 +30,7 @@ reproduce: $(VENV)/.runtime
 	$(VENV)/bin/jaxenergy reproduce --out results
 
 bench: $(VENV)/.dev
-	$(PY) scripts/bench.py
+	$(PY) scripts/bench.py --reproduce
 
 clean:
 	rm -rf $(VENV) results .pytest_cache .hypothesis
