@@ -167,11 +167,23 @@ def test_gradients_finite_at_rest():
     q = np.zeros((11, 6))
     z = np.zeros((11, 6))
     opts = EnergyOptions().smooth()
-    grads = jax.jit(jax.grad(lambda a, b, c: energy(robot, a, b, c, 1e-3, opts), argnums=(0, 1, 2)))(q, z, z)
-    assert all(np.all(np.isfinite(g)) for g in grads)
     # Arrays as arguments, not closure constants: XLA constant-folds closures very slowly.
-    g = jax.jit(jax.grad(lambda r, a, b: energy(r, a, b, b, 1e-3)))(robot, q, z)
-    assert all(np.all(np.isfinite(leaf)) for leaf in jax.tree_util.tree_leaves(g))
+    grads = jax.jit(jax.grad(lambda r, a, b, c: energy(r, a, b, c, 1e-3, opts), argnums=(1, 2, 3)))(robot, q, z, z)
+    assert all(np.all(np.isfinite(g)) for g in grads)
+
+    # The exact model at rest, w.r.t. the parameters the sign and the drive act on. (All robot
+    # leaves at once compile for ~150 s on the 2-core CPU: docs/performance.md; 4 leaves: ~7 s.)
+    def exact(p, r, a, b):
+        r = dataclasses.replace(r, mass=p[0], motor_Tc=p[1], reducer_Tc=p[2], motor_fv=p[3])
+        return energy(r, a, b, b, 1e-3)
+
+    p = (robot.mass, robot.motor_Tc, robot.reducer_Tc, robot.motor_fv)
+    g = jax.jit(jax.grad(exact))(p, robot, q, z)
+    assert all(np.all(np.isfinite(leaf)) for leaf in g)
+    # at rest the Coulomb and viscous terms draw no power (the dead band and qd = 0): their
+    # gradients vanish; the holding torque's copper loss depends on the masses
+    np.testing.assert_allclose(np.asarray(g[3]), 0.0, atol=1e-12)
+    assert np.abs(np.asarray(g[0])).max() > 0
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
