@@ -14,6 +14,7 @@ the motor drives the link (tau_link * qd >= 0), multiply by eta while the link b
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import jax.numpy as jnp
 
@@ -41,8 +42,6 @@ class DriveOptions:
     rest_speed: float = 1e-4
 
     def __post_init__(self):
-        import math
-
         if self.sign_eps is not None and not (isinstance(self.sign_eps, (int, float)) and self.sign_eps > 0
                                               and math.isfinite(self.sign_eps)):
             raise ValueError(f"sign_eps {self.sign_eps!r}: expected None or a positive joint speed [rad/s]")

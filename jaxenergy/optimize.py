@@ -858,6 +858,22 @@ def _optimize_task(ev: Evaluator, problems, opt: OptimizerOptions, progress,
     tx, update = _descent_step(opt.steps, float(opt.learning_rate), float(opt.final_learning_rate))
     state = tx.init(jnp.asarray(U))
     dims = [np.flatnonzero(m > 0) for m in masks]
+
+    def record(step, r, J):
+        """Value J of start r at this step: history, best point, convergence."""
+        hist[step, r] = J
+        if J < best_J[r]:
+            best_J[r], best_u[r] = J, U[r].copy()
+        if step >= opt.window and last_move[r] <= opt.xtol:
+            past = np.nanmin(hist[:step - opt.window + 1, r])
+            if abs(past - best_J[r]) <= opt.rtol * max(abs(best_J[r]), 1e-12):
+                converged[r] = True
+                active[r] = False
+
+    def fail(r):
+        ok[r] = False
+        active[r] = False
+
     for step in range(opt.steps):
         rows = np.flatnonzero(active)
         if rows.size == 0:
@@ -873,62 +889,43 @@ def _optimize_task(ev: Evaluator, problems, opt: OptimizerOptions, progress,
                 g = gx[i] * probs[owner[r]].span  # chain rule to unit-box coordinates
                 stencil_evals[r] += 1
                 if not (valid[i] and np.isfinite(vals[i]) and np.all(np.isfinite(g))):
-                    ok[r] = False
-                    active[r] = False
+                    fail(r)
                     continue
-                hist[step, r] = vals[i]
-                if vals[i] < best_J[r]:
-                    best_J[r], best_u[r] = vals[i], U[r].copy()
                 G[r] = g
-                if step >= opt.window and last_move[r] <= opt.xtol:
-                    past = np.nanmin(hist[:step - opt.window + 1, r])
-                    if abs(past - best_J[r]) <= opt.rtol * max(abs(best_J[r]), 1e-12):
-                        converged[r] = True
-                        active[r] = False
-            state, Un = update(state, jnp.asarray(U), jnp.asarray(G * masks), jnp.asarray(active))
-            Un = np.asarray(Un)
-            last_move = np.where(active, np.max(np.abs(Un - U), axis=1), last_move)
-            U = Un
-            continue
-        # stencil: the point, then one step along each active parameter, into the box
-        pts, fams, where_ = [], [], []
-        for r in rows:
-            pts.append(U[r])
-            fams.append(probs[owner[r]].family)
-            for d in dims[r]:
-                e = U[r].copy()
-                h = opt.fd_step if U[r, d] + opt.fd_step <= 1.0 else -opt.fd_step
-                e[d] += h
-                pts.append(e)
+                record(step, r, vals[i])
+        else:
+            # stencil: the point, then one step along each active parameter, into the box
+            pts, fams, where_ = [], [], []
+            for r in rows:
+                pts.append(U[r])
                 fams.append(probs[owner[r]].family)
-            where_.append(len(pts))
-        pts = np.array(pts)
-        X = np.stack([probs[owner[r]].to_x(u) for r, u in zip(np.repeat(rows, [1 + len(dims[r]) for r in rows]), pts)])
-        part = ev.screen(np.array(fams), X)
-        start = 0
-        for r, stop in zip(rows, where_):
-            p = probs[owner[r]]
-            vals = p.obj(Partial(*(x[start:stop] for x in part)), smooth=True)
-            feas = part.valid[start:stop] & part.finite[start:stop] & np.isfinite(vals)
-            stencil_evals[r] += stop - start
-            if not feas.all():
-                ok[r] = False
-                active[r] = False
+                for d in dims[r]:
+                    e = U[r].copy()
+                    h = opt.fd_step if U[r, d] + opt.fd_step <= 1.0 else -opt.fd_step
+                    e[d] += h
+                    pts.append(e)
+                    fams.append(probs[owner[r]].family)
+                where_.append(len(pts))
+            pts = np.array(pts)
+            X = np.stack([probs[owner[r]].to_x(u)
+                          for r, u in zip(np.repeat(rows, [1 + len(dims[r]) for r in rows]), pts)])
+            part = ev.screen(np.array(fams), X)
+            start = 0
+            for r, stop in zip(rows, where_):
+                p = probs[owner[r]]
+                vals = p.obj(Partial(*(x[start:stop] for x in part)), smooth=True)
+                feas = part.valid[start:stop] & part.finite[start:stop] & np.isfinite(vals)
+                stencil_evals[r] += stop - start
+                if not feas.all():
+                    fail(r)
+                    start = stop
+                    continue
+                J = vals[0]
+                for j, d in enumerate(dims[r]):
+                    h = pts[start + 1 + j][d] - pts[start][d]
+                    G[r, d] = (vals[1 + j] - J) / h
                 start = stop
-                continue
-            J = vals[0]
-            hist[step, r] = J
-            if J < best_J[r]:
-                best_J[r], best_u[r] = J, U[r].copy()
-            for j, d in enumerate(dims[r]):
-                h = pts[start + 1 + j][d] - pts[start][d]
-                G[r, d] = (vals[1 + j] - J) / h
-            start = stop
-            if step >= opt.window and last_move[r] <= opt.xtol:
-                past = np.nanmin(hist[:step - opt.window + 1, r])
-                if abs(past - best_J[r]) <= opt.rtol * max(abs(best_J[r]), 1e-12):
-                    converged[r] = True
-                    active[r] = False
+                record(step, r, J)
         state, Un = update(state, jnp.asarray(U), jnp.asarray(G * masks), jnp.asarray(active))
         Un = np.asarray(Un)
         last_move = np.where(active, np.max(np.abs(Un - U), axis=1), last_move)
