@@ -31,8 +31,9 @@ import numpy as np
 
 from jaxenergy import profiles as prof
 from jaxenergy.electrical import EnergyOptions
+from jaxenergy.mjx_verify import SUMMARY_KEYS, verify_rows
 from jaxenergy.optimize import OptimizerOptions, _evaluator, compile_stats, optimize_many
-from jaxenergy.robot import ur5
+from jaxenergy.robot import Robot, ur5
 from jaxenergy.task import BUILTIN_TASKS
 
 # Bump when the optimiser or the model changes results (invalidates the row cache).
@@ -387,8 +388,8 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
 # Findings and the Markdown report.
 
 
-VERIFIED_KEYS = ("ok", "failed", "max_torque_error_Nm", "max_tracking_error_rad", "max_path_deviation_mm",
-                 "max_orientation_error_deg", "energy_planned_J", "energy_rollout_J", "energy_rel_error")
+# what a row keeps of its verification: the figures `jaxenergy verify` reports, and the failed checks
+VERIFIED_KEYS = SUMMARY_KEYS + ("failed",)
 
 
 def verify_study_rows(rows, robot: Robot, backend: str = "mujoco", options: EnergyOptions = EnergyOptions()) -> None:
@@ -397,8 +398,6 @@ def verify_study_rows(rows, robot: Robot, backend: str = "mujoco", options: Ener
     Rows that plan the same motion (a baseline appears under both objectives) are simulated
     once.
     """
-    from jaxenergy.mjx_verify import verify_rows
-
     unique: dict = {}
     for r in rows:
         unique.setdefault((r["test_case"], r["profile"], tuple(r["params"])), r)
