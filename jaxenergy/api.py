@@ -1,8 +1,10 @@
 """High-level entry points: compiled, cached evaluation of tasks and profiles.
 
-This is where jaxenergy jit-compiles (the core modules never do). Each function compiles
-once per (task, profile kind, options, dtype) and is reused by the CLI, the optimiser and
-the experiments.
+This is where jaxenergy jit-compiles (the core modules never do). The task is a traced
+argument (a pytree, :class:`jaxenergy.task.Task`): each function compiles once per profile
+kind, options, dtype and task *shape* (free angles, sample count), so tasks of one shape
+share a compilation. Every function takes one task; for a batch of tasks, vmap the core
+functions (:func:`jaxenergy.evaluate.evaluate`) over :func:`jaxenergy.task.stack_tasks`.
 """
 
 from __future__ import annotations
@@ -15,55 +17,58 @@ import numpy as np
 
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError
-from jaxenergy.evaluate import Metrics, evaluate, metrics_from_samples, samples
+from jaxenergy.evaluate import Metrics, evaluate, metrics_from_series
 from jaxenergy.limits import SINGULARITY_THRESHOLD, limit_summary
-from jaxenergy.profiles import n_params, orientation
+from jaxenergy.pipeline import series
+from jaxenergy.profiles import orientation
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.task import Task
+from jaxenergy.taskfile import check_profile_params
 
 
-@functools.partial(jax.jit, static_argnames=("task", "kind", "options"))
+def _dtype(robot: Robot):
+    return jnp.result_type(robot.mass)
+
+
+@functools.partial(jax.jit, static_argnames=("kind", "options"))
 def evaluate_params(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()) -> Metrics:
     """Compiled :func:`jaxenergy.evaluate.evaluate` of a profile's parameters (one candidate)."""
-    return evaluate(robot, task, orientation(task, kind, params), options, dtype=jnp.result_type(robot.mass))
+    return evaluate(robot, task, orientation(task, kind, params), options, dtype=_dtype(robot))
 
 
-@functools.partial(jax.jit, static_argnames=("task", "kind", "options"))
+@functools.partial(jax.jit, static_argnames=("kind", "options"))
 def evaluate_batch(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()) -> Metrics:
     """:func:`evaluate_params` vmapped over a (K, P) batch of parameter vectors."""
-    return jax.vmap(lambda p: evaluate(robot, task, orientation(task, kind, p), options,
-                                       dtype=jnp.result_type(robot.mass)))(params)
+    return jax.vmap(lambda p: evaluate(robot, task, orientation(task, kind, p), options, dtype=_dtype(robot)))(params)
 
 
-@functools.partial(jax.jit, static_argnames=("task", "kind", "options"))
+@functools.partial(jax.jit, static_argnames=("kind", "options"))
 def time_series(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()):
-    """Time grid (N,), IK branch (3,) and every pipeline quantity over time (for plots)."""
-    return samples(robot, task, orientation(task, kind, params), options, dtype=jnp.result_type(robot.mass))
+    """Time grid (N,), IK branch (3,) and every pipeline quantity over time, stacked
+    (:class:`jaxenergy.pipeline.Sample` with (N, n) joint fields; for plots and checks)."""
+    return series(robot, task, orientation(task, kind, params), options, dtype=_dtype(robot))
 
 
 def check_params(task: Task, kind: str, params) -> np.ndarray:
-    """Validate a parameter vector's length and finiteness in Python; returns it as float array."""
-    expected = n_params(task, kind)  # raises on an unknown profile name
-    arr = np.asarray(params, dtype=float).reshape(-1)
-    if arr.size != expected:
-        names = ", ".join(task.free)
-        raise JaxEnergyError(
-            f"profile {kind!r} on task {task.name!r} takes {expected} parameters "
-            f"({'one' if kind == 'constant' else 'start and end'} per free angle: {names}), got {arr.size}: {arr.tolist()}")
-    if not np.all(np.isfinite(arr)):
-        raise JaxEnergyError(f"profile parameters {arr.tolist()}: expected finite numbers")
-    return arr
+    """A profile's parameter vector validated in Python (:func:`jaxenergy.taskfile.check_profile_params`:
+    name, count, finite values; bounds not enforced), as a float array."""
+    return np.asarray(check_profile_params(task, kind, np.asarray(params, dtype=object).reshape(-1).tolist()
+                                           if np.ndim(params) else params, check_bounds=False), dtype=float)
 
 
 def evaluate_profile(task: Task, kind: str = "none", params=(), robot: Robot | None = None,
                      options: EnergyOptions = EnergyOptions()) -> Metrics:
     """Evaluate one profile on a task (validated, compiled, cached). Python floats in, Metrics out."""
     robot = ur5() if robot is None else robot
-    arr = check_params(task, kind, params)
-    return evaluate_params(robot, jnp.asarray(arr), task, kind, options)
+    return evaluate_params(robot, jnp.asarray(check_params(task, kind, params)), task, kind, options)
 
 
-@functools.partial(jax.jit, static_argnames=("task", "kind", "options"))
+def _with_limits(robot, params, task, kind, options, threshold):
+    t, branch, s = series(robot, task, orientation(task, kind, params), options, dtype=_dtype(robot))
+    return metrics_from_series(task, branch, s), limit_summary(robot, t, s, threshold)
+
+
+@functools.partial(jax.jit, static_argnames=("kind", "options"))
 def evaluate_with_limits(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions(),
                          threshold=SINGULARITY_THRESHOLD):
     """:func:`evaluate_params` plus the feasibility report (:func:`jaxenergy.limits.limit_summary`).
@@ -71,19 +76,14 @@ def evaluate_with_limits(robot: Robot, params, task: Task, kind: str, options: E
     Returns:
       (Metrics, LimitSummary) of one candidate; ``threshold`` (manipulability [m^3]) is traced.
     """
-    t, branch, s = samples(robot, task, orientation(task, kind, params), options, dtype=jnp.result_type(robot.mass))
-    return metrics_from_samples(task, branch, s), limit_summary(robot, t, s, threshold)
+    return _with_limits(robot, params, task, kind, options, threshold)
 
 
-@functools.partial(jax.jit, static_argnames=("task", "kind", "options"))
+@functools.partial(jax.jit, static_argnames=("kind", "options"))
 def evaluate_batch_with_limits(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions(),
                                threshold=SINGULARITY_THRESHOLD):
     """:func:`evaluate_with_limits` vmapped over a (K, P) batch of parameter vectors."""
-    def one(p):
-        t, branch, s = samples(robot, task, orientation(task, kind, p), options, dtype=jnp.result_type(robot.mass))
-        return metrics_from_samples(task, branch, s), limit_summary(robot, t, s, threshold)
-
-    return jax.vmap(one)(params)
+    return jax.vmap(lambda p: _with_limits(robot, p, task, kind, options, threshold))(params)
 
 
 def evaluate_profile_with_limits(task: Task, kind: str = "none", params=(), robot: Robot | None = None,

@@ -61,35 +61,24 @@ def reflected_inertia(robot: Robot):
     return (robot.motor_Jm + robot.reducer_Jr) * robot.gear_ratio**2
 
 
-def motor_torque_from_link(robot: Robot, tau_link, qd, qdd, options: DriveOptions = DriveOptions()):
-    """Motor-side torque from the link torques (Eq. 1, Tables 3-4).
+def joints(x, n: int) -> tuple:
+    """An (..., n) array (or an n-sequence) as an n-tuple along its last axis."""
+    if isinstance(x, (tuple, list)):
+        return tuple(x)
+    return tuple(x[..., i] for i in range(n))
+
+
+def motor_torque_tuple(robot: Robot, tau_link, qd, qdd, options: DriveOptions = DriveOptions()):
+    """Motor-side torques (Eq. 1, Tables 3-4) as an n-tuple: the one implementation of the law.
+
+        tau_m = (J_m + J_r) n qdd + f_v n qd + (T_C,m + T_C,r) sign(qd) + tau_link / (n eta)
 
     Args:
-      tau_link: (n,) link torques from :func:`jaxenergy.dynamics.rnea` [Nm].
-      qd, qdd: (n,) joint velocity [rad/s] and acceleration [rad/s^2].
+      tau_link, qd, qdd: n-tuples (or (n,) arrays) of link torques [Nm] (RNEA), joint
+        velocities [rad/s] and accelerations [rad/s^2].
 
-    Returns:
-      tau_m: (n,) motor shaft torques [Nm].
-    """
-    n = robot.gear_ratio
-    eta = robot.reducer_eta
-    if options.directional_efficiency:
-        driving = tau_link * qd >= 0
-        load = jnp.where(driving, tau_link / (n * eta), tau_link * eta / n)
-    else:
-        load = tau_link / (n * eta)
-    inertial = (robot.motor_Jm + robot.reducer_Jr) * n * qdd
-    viscous = robot.motor_fv * n * qd
-    coulomb = (robot.motor_Tc + robot.reducer_Tc) * smooth_sign(qd, options.sign_eps, options.rest_speed)
-    return inertial + viscous + coulomb + load
-
-
-def motor_torque_from_link_tuple(robot: Robot, tau_link, qd, qdd, options: DriveOptions = DriveOptions()):
-    """:func:`motor_torque_from_link` on n-tuples of scalars (the fused pipeline's form).
-
-    The divisions by the (per-call constant) gear ratio and efficiency are multiplications
-    by reciprocals computed once, so the values may differ from the array form's by a
-    rounding unit.
+    The division by the (per-call constant) ``n eta`` is a multiplication by its reciprocal,
+    computed once per call, not once per sample.
     """
     out = []
     for i in range(robot.n_joints):
@@ -107,19 +96,29 @@ def motor_torque_from_link_tuple(robot: Robot, tau_link, qd, qdd, options: Drive
     return tuple(out)
 
 
+def motor_torque_from_link(robot: Robot, tau_link, qd, qdd, options: DriveOptions = DriveOptions()):
+    """:func:`motor_torque_tuple` stacked: (..., n) arrays in, motor torques (..., n) [Nm] out."""
+    n = robot.n_joints
+    return jnp.stack(motor_torque_tuple(robot, joints(tau_link, n), joints(qd, n), joints(qdd, n), options), axis=-1)
+
+
 def motor_torque(robot: Robot, q, qd, qdd, options: DriveOptions = DriveOptions()):
     """Motor-side torques (n,) [Nm] for a joint state: RNEA followed by the drive model."""
     return motor_torque_from_link(robot, rnea(robot, q, qd, qdd), qd, qdd, options)
 
 
-def joint_torque(robot: Robot, q, qd, qdd):
-    """Joint-side torque of links + reflected rotor inertia + viscous friction [Nm], (n,).
+def joint_torque_from_link(robot: Robot, tau_link, qd, qdd):
+    """Joint-side torque of links + reflected rotor inertia + viscous friction [Nm], (..., n).
 
     The quantity a rigid-body simulator with ``armature = (J_m + J_r) n^2`` and
     ``damping = f_v n^2`` reproduces (Coulomb friction and efficiency excluded).
     """
-    n = robot.gear_ratio
-    return rnea(robot, q, qd, qdd) + reflected_inertia(robot) * qdd + robot.motor_fv * n**2 * qd
+    return tau_link + reflected_inertia(robot) * qdd + robot.motor_fv * robot.gear_ratio**2 * qd
+
+
+def joint_torque(robot: Robot, q, qd, qdd):
+    """:func:`joint_torque_from_link` of the link RNEA torques at a joint state, (n,) [Nm]."""
+    return joint_torque_from_link(robot, rnea(robot, q, qd, qdd), qd, qdd)
 
 
 def motor_speed(robot: Robot, qd):

@@ -12,13 +12,12 @@ bus sharing (``max(sum_i W_i, 0)``) are options, off by default.
 from __future__ import annotations
 
 import dataclasses
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-from jaxenergy.drive import DriveOptions, motor_torque_from_link_tuple
-from jaxenergy.dynamics import rnea_tuple
+from jaxenergy.drive import DriveOptions, joints, motor_torque_tuple
 from jaxenergy.robot import Robot
 
 PowerMode = Literal["per_motor", "regeneration", "bus"]
@@ -58,79 +57,69 @@ def positive_part(x, temperature: float | None = None):
     return temperature * jax.nn.softplus(x / temperature)
 
 
-def current(robot: Robot, tau_m):
-    """Motor currents I = tau_m / k_t [A] (Eq. 2)."""
-    return tau_m / robot.motor_kt
+def _current(robot: Robot, i: int, tau_m):
+    # I = tau_m / k_t  (Eq. 2), a product with the reciprocal: one division per call, not per sample
+    return tau_m * (1.0 / robot.motor_kt[i])
 
 
-def voltage(robot: Robot, i_m, qd):
-    """Motor voltages V = R I + k_b n qd [V] (Eq. 3)."""
-    return robot.motor_R * i_m + robot.motor_kb * robot.gear_ratio * qd
+def _voltage(robot: Robot, i: int, i_m, qd):
+    # V = R I + k_b n qd  (Eq. 3)
+    return robot.motor_R[i] * i_m + robot.motor_kb[i] * robot.gear_ratio[i] * qd
 
 
-def electrical_power(robot: Robot, q, qd, qdd, options: EnergyOptions = EnergyOptions()):
-    """Per-motor electrical power W_i = V_i I_i [W] (Eq. 4), (n,), and motor torques (n,)."""
-    power, tau_m, _, _ = electrical_power_tuple(robot, q, qd, qdd, options)
-    return jnp.stack(power), jnp.stack(tau_m)
+class MotorState(NamedTuple):
+    """The electrical state of the n motors at one instant (n-tuples of scalars, Eqs. 1-4)."""
+
+    tau_m: tuple     # motor torque [Nm]
+    current: tuple   # I [A]
+    voltage: tuple   # V [V]
+    power: tuple     # W = V I [W]
 
 
-def electrical_power_tuple(robot: Robot, q, qd, qdd, options: EnergyOptions = EnergyOptions()):
-    """:func:`electrical_power` on n-tuples of scalars: (W, tau_m, I, V), each an n-tuple.
+def motor_state(robot: Robot, tau_link, qd, qdd, options: EnergyOptions = EnergyOptions()) -> MotorState:
+    """Motor torque, current, voltage and power from the link torques (Eqs. 1-4).
 
-    ``q, qd, qdd`` may be arrays or tuples. The fused pipeline's form: no (n,) array is
-    built, so under ``vmap`` the whole per-sample computation stays elementwise.
+    Args:
+      tau_link, qd, qdd: n-tuples (or (n,) arrays) [Nm], [rad/s], [rad/s^2].
     """
-    return power_from_link_tuple(robot, rnea_tuple(robot, q, qd, qdd), qd, qdd, options)
+    n = robot.n_joints
+    tau_m = motor_torque_tuple(robot, tau_link, qd, qdd, options.drive)
+    i_m = tuple(_current(robot, i, tau_m[i]) for i in range(n))
+    v_m = tuple(_voltage(robot, i, i_m[i], qd[i]) for i in range(n))
+    # W = V I  (Eq. 4)
+    return MotorState(tau_m, i_m, v_m, tuple(v * c for v, c in zip(v_m, i_m)))
 
 
-def power_from_link_tuple(robot: Robot, tau_link, qd, qdd, options: EnergyOptions = EnergyOptions()):
-    """(W, tau_m, I, V) n-tuples from link torques ``tau_link`` (n-tuple) and qd, qdd."""
-    tau_m = motor_torque_from_link_tuple(robot, tau_link, qd, qdd, options.drive)
-    # I = tau_m / k_t, as a product with the reciprocal (one division per call, not per sample)
-    i_m = tuple(tau_m[i] * (1.0 / robot.motor_kt[i]) for i in range(robot.n_joints))
-    v_m = tuple(robot.motor_R[i] * i_m[i] + robot.motor_kb[i] * robot.gear_ratio[i] * qd[i]
-                for i in range(robot.n_joints))
-    return tuple(v * c for v, c in zip(v_m, i_m)), tau_m, i_m, v_m
+def drawn_power(power, options: EnergyOptions = EnergyOptions()):
+    """Power drawn from the supply at one instant [W] (Eq. 5 with the options' mode).
 
-
-def drawn_power_tuple(power, options: EnergyOptions = EnergyOptions()):
-    """:func:`drawn_power` of an n-tuple of per-motor powers [W] (scalar)."""
+    Args:
+      power: per-motor powers, an n-tuple of scalars or an (..., n) array [W].
+    """
+    w = list(power) if isinstance(power, (tuple, list)) else [power[..., i] for i in range(power.shape[-1])]
     if options.mode == "per_motor":
-        return _tuple_sum([positive_part(w, options.temperature) for w in power])
+        return _sum([positive_part(x, options.temperature) for x in w])
     if options.mode == "regeneration":
-        return _tuple_sum(list(power))
-    return positive_part(_tuple_sum(list(power)), options.temperature)
+        return _sum(w)
+    return positive_part(_sum(w), options.temperature)
 
 
-def _tuple_sum(xs):
+def _sum(xs):
     total = xs[0]
     for x in xs[1:]:
         total = total + x
     return total
 
 
-def drawn_power(power, options: EnergyOptions = EnergyOptions()):
-    """Power drawn from the supply at one instant [W] from per-motor powers (n,) (Eq. 5)."""
-    if options.mode == "per_motor":
-        return jnp.sum(positive_part(power, options.temperature))
-    if options.mode == "regeneration":
-        return jnp.sum(power)
-    return positive_part(jnp.sum(power), options.temperature)
+def current(robot: Robot, tau_m):
+    """Motor currents (..., n) [A] of (..., n) motor torques (Eq. 2)."""
+    n = robot.n_joints
+    tau_m = joints(tau_m, n)
+    return jnp.stack([_current(robot, i, tau_m[i]) for i in range(n)], axis=-1)
 
 
-def trapezoid(values, dt):
-    """Trapezoidal rule on a uniform grid, both ends included: values (N,) -> scalar."""
-    return dt * (jnp.sum(values) - 0.5 * (values[0] + values[-1]))
-
-
-def energy(robot: Robot, q, qd, qdd, dt, options: EnergyOptions = EnergyOptions()):
-    """Energy drawn over a sampled joint trajectory (Eq. 6) [J].
-
-    Args:
-      q, qd, qdd: (N, n) joint trajectory on a uniform grid of step ``dt`` [s].
-
-    Returns:
-      E: scalar energy [J] by the trapezoidal rule.
-    """
-    drawn = jax.vmap(lambda a, b, c: drawn_power_tuple(electrical_power_tuple(robot, a, b, c, options)[0], options))
-    return trapezoid(drawn(q, qd, qdd), dt)
+def voltage(robot: Robot, i_m, qd):
+    """Motor voltages (..., n) [V] of (..., n) currents and joint speeds (Eq. 3)."""
+    n = robot.n_joints
+    i_m, qd = joints(i_m, n), joints(qd, n)
+    return jnp.stack([_voltage(robot, i, i_m[i], qd[i]) for i in range(n)], axis=-1)

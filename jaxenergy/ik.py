@@ -284,17 +284,12 @@ def _elbow(robot: Robot, c1, sn1, x4, o4, s3, tol):
     return theta2, theta3, theta4, (c2, s2), (cv3, sv3), cs4, valid
 
 
-def _assemble(robot: Robot, thetas):
-    """q = wrap(theta - dh_theta), (6,)."""
-    return jnp.stack(_assemble_tuple(robot, thetas))
-
-
-def _assemble_tuple(robot: Robot, thetas):
+def joint_angles(robot: Robot, thetas):
     """q_i = wrap(theta_i - dh_theta_i) as a 6-tuple of scalars."""
     return tuple(wrap_to_pi(th - robot.dh_theta[i]) for i, th in enumerate(thetas))
 
 
-def _ik_full(robot: Robot, R_0e, p_0e, s1, s5, s3):
+def ik_solve_branch(robot: Robot, R_0e, p_0e, s1, s5, s3):
     """DH angles ``theta_1..6``, their ``(cos, sin)`` pairs and validity of one branch.
 
     The tuple-of-scalars core of :func:`ik_branch` (pose as arrays or tuples, signs as
@@ -322,12 +317,6 @@ def _ik_full(robot: Robot, R_0e, p_0e, s1, s5, s3):
     return (theta1, theta2, theta3, theta4, theta5, theta6), cs, valid1 & valid3
 
 
-def _ik_thetas(robot: Robot, R_0e, p_0e, s1, s5, s3):
-    """DH angles ``theta_1..6`` (tuple of scalars) and validity of one branch."""
-    thetas, _, valid = _ik_full(robot, R_0e, p_0e, s1, s5, s3)
-    return thetas, valid
-
-
 # ---------------------------------------------------------------------------------------
 # Public API.
 
@@ -347,8 +336,8 @@ def ik_branch(robot: Robot, R_0e, p_0e, branch):
     """
     dtype = jnp.result_type(p_0e)
     branch = jnp.asarray(branch).astype(dtype)
-    thetas, valid = _ik_thetas(robot, R_0e, p_0e, branch[0], branch[1], branch[2])
-    return _assemble(robot, thetas), valid
+    thetas, _, valid = ik_solve_branch(robot, R_0e, p_0e, branch[0], branch[1], branch[2])
+    return jnp.stack(joint_angles(robot, thetas)), valid
 
 
 def ik(robot: Robot, R_0e, p_0e) -> IKSolution:

@@ -29,17 +29,16 @@ near-step each time a zero crossing passes a sample. Stage 3 reports the exact m
 Stage 3 (final) re-evaluates the finalists (each start's best point and the best screening
 candidate) with the *exact* model on the task's own time grid and returns the best feasible.
 
-Compile once: every evaluation of a task goes through one compiled forward kernel over a
-fixed-size chunk of *work items*, an item being (family index, padded parameters, a block of
-``screen_samples`` sample times, their quadrature weights). Stage 1 and 2 give each item the
-screening grid; stage 3 splits the task's exact grid into blocks of that size (zero weights
-pad the last one) and adds the partial sums, so the exact figures equal
-:func:`jaxenergy.evaluate.evaluate`'s up to summation order. The family is a traced integer
-(:func:`jaxenergy.profiles.unified_orientation`) and the kernel returns the exact and the
-smoothed energy and both manipulability figures, so one compile per task serves every
-family, both objectives and all three stages: the paper's 20 optimisations compile twice.
-Compiled executables are cached per process; :func:`enable_compilation_cache` adds JAX's
-persistent cache on disk so that a later process skips XLA compilation too.
+Compile once: every evaluation goes through the compiled, chunked kernels of
+:mod:`jaxenergy.batch` (work items of ``screen_samples`` sample times). Stages 1 and 2 give
+each item the screening grid; stage 3 splits the task's exact grid into blocks of that size
+and adds the partial sums, so the exact figures equal :func:`jaxenergy.evaluate.evaluate`'s
+up to summation order. One compile per task shape serves every family, both objectives and
+all three stages: the paper's 20 optimisations compile twice (one kernel per sample count).
+
+State is declared: stage 1 returns a :class:`Screening` per problem, stage 2 steps a
+:class:`Descent` (NamedTuple of named (M, ...) arrays over all starts of all problems),
+stage 3 reduces the :class:`Finalists`.
 
 Limits (:mod:`jaxenergy.limits`): the result carries the feasibility report of the returned
 motion on the exact grid (joint position, speed, peak and RMS torque, singularity). By default
@@ -61,7 +60,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import os
 import time
 from typing import Callable, NamedTuple
 
@@ -70,29 +68,21 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from jaxenergy import grid
 from jaxenergy import limits as lim
 from jaxenergy import profiles as prof
-from jaxenergy.electrical import EnergyOptions, drawn_power, electrical_power
+from jaxenergy.batch import Evaluator, Figures, Partial, compile_stats, clear_compiled, enable_compilation_cache
+from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError, NumericalError, UnreachableError
-from jaxenergy.evaluate import MIN_MANIPULABILITY, sample
+from jaxenergy.results import limits_report_dict, violations_text
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.task import ANGLES, Task
-from jaxenergy.trajectory import select_branch
-
-try:  # the fused per-sample kernels of the core (tuple-of-scalars form)
-    from jaxenergy.electrical import drawn_power_tuple, electrical_power_tuple
-    from jaxenergy.kinematics import manipulability_ur
-    from jaxenergy.trajectory import joint_state_tuple
-
-    _TUPLE_KERNELS = (joint_state_tuple, electrical_power_tuple, drawn_power_tuple, manipulability_ur)
-except ImportError:  # pragma: no cover
-    _TUPLE_KERNELS = None
+from jaxenergy.taskfile import check_profile_params
 
 # Objective weights (w_energy, w_inverse_manipulability): Eq. 8 and Eq. 10.
 OBJECTIVES = {"energy": (1.0, 0.0), "manipulability": (0.0, 1.0)}
 
 
-@dataclasses.dataclass(frozen=True)
 class OptimizerOptions:
     """Settings of the three stages (all deterministic; see the module docstring).
 
@@ -218,360 +208,12 @@ class OptimizeResult(NamedTuple):
     infeasible_reason: str = ""
 
 
-# ---------------------------------------------------------------------------------------
-# Time grids.
-
-
-def exact_blocks(task: Task, block: int):
-    """The task's exact grid in blocks: times (nb, block) [s] and trapezoid weights (nb, block).
-
-    Blocks past the end repeat the final time with weight 0; the weights sum to the
-    trapezoidal rule of :func:`jaxenergy.electrical.trapezoid` (h, and h / 2 at both ends).
-    """
-    n = task.samples
-    h = task.step
-    nb = -(-n // block)
-    t = np.full(nb * block, float(task.duration))
-    t[:n] = np.linspace(0.0, task.duration, n)
-    w = np.zeros(nb * block)
-    w[:n] = h
-    w[0] = w[n - 1] = 0.5 * h
-    return t.reshape(nb, block), w.reshape(nb, block)
-
-
-def screening_grid(task: Task, samples: int):
-    """Coarse uniform grid of ``samples`` times over [0, T] [s] and its trapezoid weights."""
-    t = np.linspace(0.0, task.duration, samples)
-    h = task.duration / (samples - 1)
-    w = np.full(samples, h)
-    w[0] = w[-1] = 0.5 * h
-    return t, w
-
-
-# ---------------------------------------------------------------------------------------
-# The forward kernel (one work item; vmapped over a chunk and jitted below).
-
-
-class Partial(NamedTuple):
-    """Figures of one work item: sums (and extrema) over its block of samples (NumPy)."""
-
-    energy: np.ndarray
-    energy_smooth: np.ndarray
-    inverse_manipulability: np.ndarray
-    manipulability_index: np.ndarray
-    min_manipulability: np.ndarray
-    peak_joint_speed: np.ndarray
-    peak_motor_torque: np.ndarray
-    valid: np.ndarray
-    finite: np.ndarray
-    penalty: np.ndarray       # limit penalty (LimitOptions.enforce; zeros otherwise)
-    within_limits: np.ndarray  # every limit ratio <= 1 on the block (LimitOptions.enforce; True otherwise)
-
-
-class Streams(NamedTuple):
-    """Per-sample output of the kernel for one work item: (b,) or (b, n) arrays."""
-
-    drawn: jax.Array          # power drawn, exact model [W]
-    drawn_smooth: jax.Array   # power drawn, smoothed model [W]
-    manipulability: jax.Array
-    valid: jax.Array          # bool
-    rpy: jax.Array            # (b, 3) task angles [rad]
-    qd: jax.Array             # (b, n) joint speeds [rad/s]
-    tau_m: jax.Array          # (b, n) motor torques [Nm]
-    power: jax.Array          # (b, n) per-motor electrical power [W]
-    q: jax.Array              # (b, n) joint angles [rad] (for the limit report)
-
-
-def _sample_scalars(robot: Robot, task: Task, rpy_fn, branch, t, exact: EnergyOptions, smooth: EnergyOptions):
-    """The per-sample quantities of :class:`Streams` as a flat tuple of scalars.
-
-    Flat scalar outputs (no stacked (n,) arrays) keep the whole per-sample pipeline one
-    elementwise multi-output loop under ``vmap``: 2.5-3x faster on the CPU than the stacked
-    :func:`jaxenergy.evaluate.sample` form (measured, 64 x 64 sample chunks). Uses the
-    tuple-form kernels of the core when present, else :func:`jaxenergy.evaluate.sample`.
-    """
-    n = robot.n_joints
-    rpy = rpy_fn(t)
-    if _TUPLE_KERNELS is not None:
-        joint_state_tuple, electrical_power_tuple, drawn_power_tuple, manipulability_ur = _TUPLE_KERNELS
-        q, qd, qdd, valid = joint_state_tuple(robot, task, rpy_fn, branch, t)
-        power, tau_m, _, _ = electrical_power_tuple(robot, q, qd, qdd, exact)
-        power_s, _, _, _ = electrical_power_tuple(robot, q, qd, qdd, smooth)
-        drawn, drawn_s, m = drawn_power_tuple(power, exact), drawn_power_tuple(power_s, smooth), manipulability_ur(robot, q)
-    else:  # pragma: no cover - older core without the tuple-form kernels
-        smp = sample(robot, task, rpy_fn, branch, t, exact)
-        power_s, _ = electrical_power(robot, smp.q, smp.qd, smp.qdd, smooth)
-        q, qd, tau_m, power = ([x[i] for i in range(n)] for x in (smp.q, smp.qd, smp.tau_m, smp.power))
-        drawn, drawn_s, m, valid = smp.drawn, drawn_power(power_s, smooth), smp.manipulability, smp.valid
-    return (drawn, drawn_s, m, valid, *[rpy[i] for i in range(3)], *qd, *tau_m, *power, *q)
-
-
-def _streams_from_flat(flat, n: int) -> Streams:
-    """Reassemble the flat kernel outputs (each (items, b)) into :class:`Streams` (NumPy)."""
-    flat = [np.asarray(x) for x in flat]
-    vec = [np.stack(flat[k:k + m], axis=-1) for k, m in ((4, 3), (7, n), (7 + n, n), (7 + 2 * n, n), (7 + 3 * n, n))]
-    return Streams(flat[0], flat[1], flat[2], flat[3], *vec)
-
-
-def _item(robot: Robot, task: Task, family, params, t, exact: EnergyOptions, smooth: EnergyOptions):
-    """The pipeline of one candidate at a block of sample times ``t`` (b,) [s]: flat (b,) outputs.
-
-    Elementwise over the samples (the reductions happen outside, in NumPy, so XLA fuses the
-    whole per-sample pipeline into one loop and computes it once).
-    """
-    rpy_fn = prof.unified_orientation(task, family, params)
-    branch = select_branch(robot, task, rpy_fn, jnp.zeros((), dtype=t.dtype))
-    return jax.vmap(lambda ti: _sample_scalars(robot, task, rpy_fn, branch, ti, exact, smooth))(t)
-
-
-def _gradient_fn(task: Task, smooth: EnergyOptions, penalty):
-    """Value, gradient and validity of the smoothed objective of items (autodiff, screening grid)."""
-
-    def objective(robot, family, params, t, w, weights):
-        st = _item(robot, task, family, params, t, smooth, smooth)
-        n = robot.n_joints
-        value = (weights[0] * jnp.sum(w * st[1])
-                 + weights[1] * jnp.sum(w / jnp.maximum(st[2], MIN_MANIPULABILITY)))
-        if penalty is not None:
-            q, qd, tau = (jnp.stack(st[k:k + n], axis=-1) for k in (7 + 3 * n, 7, 7 + n))
-            value = value + lim.limit_penalty_weighted(robot, q, qd, tau, w, penalty[0], penalty[1], xp=jnp)
-        return value, jnp.all(st[3] | (w <= 0))
-
-    def run(robot, family, params, t, w, weights):
-        vg = jax.value_and_grad(lambda p, f, wt: objective(robot, f, p, t, w, wt), has_aux=True)
-        (value, valid), grad = jax.vmap(vg)(params, family, weights)
-        return value, grad, valid
-
-    return run
-
-
-def _forward_fn(task: Task, exact: EnergyOptions, smooth: EnergyOptions):
-    def run(robot, family, params, t):
-        return jax.vmap(lambda a, b, c: _item(robot, task, a, b, c, exact, smooth))(family, params, t)
-
-    return run
-
-
-def _reduce(st: Streams, w: np.ndarray) -> Partial:
-    """Partial figures of items from their streams (n, b) and quadrature weights (n, b)."""
-    live = w > 0
-    m = st.manipulability
-    tau = np.max(np.abs(st.tau_m), axis=-1)
-    speed = np.max(np.abs(st.qd), axis=-1)
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        finite = np.all((np.isfinite(st.drawn) & np.isfinite(st.drawn_smooth) & np.isfinite(tau)
-                         & np.isfinite(m)) | ~live, axis=1)
-        return Partial(
-            energy=np.sum(np.where(live, w * st.drawn, 0.0), axis=1),
-            energy_smooth=np.sum(np.where(live, w * st.drawn_smooth, 0.0), axis=1),
-            inverse_manipulability=np.sum(np.where(live, w / np.maximum(m, MIN_MANIPULABILITY), 0.0), axis=1),
-            manipulability_index=np.sum(np.where(live, w * m, 0.0), axis=1),
-            min_manipulability=np.min(np.where(live, m, np.inf), axis=1),
-            peak_joint_speed=np.max(np.where(live, speed, 0.0), axis=1),
-            peak_motor_torque=np.max(np.where(live, tau, 0.0), axis=1),
-            valid=np.all(st.valid | ~live, axis=1),
-            finite=finite,
-            penalty=np.zeros(w.shape[0]),
-            within_limits=np.ones(w.shape[0], dtype=bool),
-        )
-
-
-_COMPILED: dict = {}
-_COMPILE_SECONDS: dict = {}
-
-
-def _executable(key, build, args):
-    """Compile ``build()`` for ``args`` once per (key, shapes) in this process; (exe, seconds)."""
-    leaves = jax.tree_util.tree_leaves(args)
-    full = (key, tuple((np.shape(x), np.asarray(x).dtype.str) for x in leaves))
-    if full in _COMPILED:
-        return _COMPILED[full], 0.0
-    t0 = time.perf_counter()
-    exe = jax.jit(build()).lower(*args).compile()
-    dt = time.perf_counter() - t0
-    _COMPILED[full] = exe
-    _COMPILE_SECONDS[full] = dt
-    return exe, dt
-
-
-def compile_stats() -> dict:
-    """Kernels compiled in this process: ``count`` and ``total_s`` (lowering included)."""
-    return {"count": len(_COMPILE_SECONDS), "total_s": float(sum(_COMPILE_SECONDS.values())),
-            "each_s": [round(v, 3) for v in _COMPILE_SECONDS.values()]}
-
-
-def clear_compiled() -> None:
-    """Forget the compiled kernels of this process (the next call compiles again)."""
-    _COMPILED.clear()
-    _COMPILE_SECONDS.clear()
-
-
-def enable_compilation_cache(path: str | None = None) -> str:
-    """Switch on JAX's persistent compilation cache: a later process skips XLA compilation.
-
-    Directory: ``path``, else ``$JAXENERGY_CACHE_DIR``, else ``~/.cache/jaxenergy/xla``.
-    Tracing still runs (a few seconds per kernel). Returns the directory.
-    """
-    path = path or os.environ.get("JAXENERGY_CACHE_DIR") or os.path.join(
-        os.path.expanduser("~"), ".cache", "jaxenergy", "xla")
-    os.makedirs(path, exist_ok=True)
-    jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-    return path
-
-
-class Evaluator:
-    """Batched, chunked, compiled evaluation of work items of one task.
-
-    Args:
-      robot, task: what is evaluated.
-      options: the exact energy model; ``smooth`` its smoothed variant (stage 2).
-      chunk: items per compiled call; block: samples per item.
-    """
-
-    def __init__(self, robot: Robot, task: Task, options: EnergyOptions, smooth: EnergyOptions,
-                 chunk: int, block: int):
-        self.robot, self.task, self.options, self.smooth = robot, task, options, smooth
-        self.chunk, self.block = chunk, block
-        self.compile_s = 0.0
-        self.items = 0
-        self.penalty = None   # (scale, margin) of the limit penalty in run(); set by LimitOptions.enforce
-
-    def _chunked(self, key, build, n: int, args_of):
-        """Run the compiled kernel ``build()`` over ``n`` items in chunks of ``self.chunk``.
-
-        ``args_of(take)`` gives the kernel's arguments, applying ``take`` to each per-item
-        array (leading axis n): ``take`` slices one chunk, padding the last one by repeating
-        its first item, so that every call has one shape (one compile). Returns the outputs,
-        each concatenated over the items (NumPy).
-        """
-        out = []
-        for a in range(0, n, self.chunk):
-            b = min(a + self.chunk, n)
-            pad = self.chunk - (b - a)
-
-            def take(x):
-                x = np.asarray(x[a:b])
-                return np.concatenate([x, np.repeat(x[:1], pad, axis=0)]) if pad else x
-
-            args = args_of(take)
-            exe, dt = _executable(key, build, args)
-            self.compile_s += dt
-            out.append([np.asarray(x)[:b - a] for x in jax.device_get(exe(*args))])
-        self.items += n
-        return [np.concatenate([o[i] for o in out]) for i in range(len(out[0]))]
-
-    def streams(self, family, params, t) -> Streams:
-        """Items: family (n,), padded params (n, P), times (n, block) -> per-sample streams (NumPy)."""
-        flat = self._chunked(("forward", self.task, self.options, self.smooth),
-                             lambda: _forward_fn(self.task, self.options, self.smooth), params.shape[0],
-                             lambda take: (self.robot, take(family).astype(np.int32), take(params), take(t)))
-        return _streams_from_flat(flat, self.robot.n_joints)
-
-    def run(self, family, params, t, w) -> Partial:
-        """Partial figures of items (times and weights (n, block))."""
-        st = self.streams(family, params, t)
-        part = _reduce(st, np.asarray(w))
-        if self.penalty is not None:  # smooth limit penalty of each item's block (one block: screening grid)
-            scale, margin = self.penalty
-            with np.errstate(invalid="ignore", over="ignore"):
-                pen = lim.limit_penalty_weighted(self.robot, st.q, st.qd, st.tau_m, np.asarray(w), scale, margin)
-                inside = lim.limit_penalty_weighted(self.robot, st.q, st.qd, st.tau_m, np.asarray(w), 1.0, 0.0) == 0
-            part = part._replace(penalty=pen, within_limits=inside)
-        return part
-
-    def value_and_grad(self, family, padded, weights):
-        """Smoothed objective, its gradient w.r.t. the padded parameters and validity (autodiff).
-
-        Items (n,) of family, padded parameters (n, P) and objective weights (n, 2) on the
-        screening grid; chunked like :meth:`streams` (one more compiled kernel).
-        """
-        ts, ws = screening_grid(self.task, self.block)
-        return tuple(self._chunked(
-            ("gradient", self.task, self.smooth, self.penalty),
-            lambda: _gradient_fn(self.task, self.smooth, self.penalty), padded.shape[0],
-            lambda take: (self.robot, take(family).astype(np.int32), take(padded), ts, ws, take(weights))))
-
-    def screen(self, family, padded) -> Partial:
-        """Every padded candidate (n, P) of ``family`` (n,) on the screening grid."""
-        ts, ws = screening_grid(self.task, self.block)
-        n = padded.shape[0]
-        return self.run(family, padded, np.broadcast_to(ts, (n, self.block)), np.broadcast_to(ws, (n, self.block)))
-
-    def exact(self, family, padded) -> "Figures":
-        """Exact figures of padded candidates (n, P) on the task's grid (every block of every one)."""
-        return self.exact_series(family, padded)[0]
-
-    def exact_series(self, family, padded):
-        """:meth:`exact` and the candidates' streams on the task's grid, (n, N, ...) each."""
-        tb, wb = exact_blocks(self.task, self.block)
-        nb = tb.shape[0]
-        n = padded.shape[0]
-        st = self.streams(np.repeat(family, nb), np.repeat(padded, nb, axis=0), np.tile(tb, (n, 1)))
-        part = _reduce(st, np.tile(wb, (n, 1)))
-        N = self.task.samples
-        series = Streams(*(np.asarray(x).reshape((n, nb * self.block) + np.shape(x)[2:])[:, :N] for x in st))
-        return self._figures(part, n, nb), series
-
-    @staticmethod
-    def _figures(part: Partial, n: int, nb: int) -> "Figures":
-        """Figures of n candidates from the partials of their nb blocks each."""
-
-        def red(x, f):
-            return f(x.reshape(n, nb), axis=1)
-
-        return Figures(
-            energy=red(part.energy, np.sum), inverse_manipulability=red(part.inverse_manipulability, np.sum),
-            manipulability_index=red(part.manipulability_index, np.sum),
-            min_manipulability=red(part.min_manipulability, np.min),
-            peak_joint_speed=red(part.peak_joint_speed, np.max),
-            peak_motor_torque=red(part.peak_motor_torque, np.max),
-            valid=red(part.valid, np.all), finite=red(part.finite, np.all))
-
-
-    def series(self, kind: str, params) -> dict:
-        """Time series of one candidate on the task's exact grid (for plots), NumPy arrays.
-
-        Keys: ``t`` (N,) [s], ``rpy`` (N, 3) [rad], ``qd`` (N, n) [rad/s], ``motor_speed``
-        (N, n) [rad/s] (``gear_ratio * qd``), ``tau_m`` (N, n) [Nm], ``power`` (N, n) [W],
-        ``drawn`` (N,) [W], ``manipulability`` (N,).
-        """
-        padded = prof.pad_params(self.task, kind, params)[None]
-        tb, _ = exact_blocks(self.task, self.block)
-        nb = tb.shape[0]
-        st = self.streams(np.full(nb, prof.family_index(kind)), np.repeat(padded, nb, axis=0), tb)
-        n = self.task.samples
-
-        def flat(x):
-            return np.asarray(x).reshape((nb * self.block,) + np.shape(x)[2:])[:n]
-
-        qd = flat(st.qd)
-        return {"t": flat(tb), "rpy": flat(st.rpy), "qd": qd,
-                "motor_speed": qd * np.asarray(self.robot.gear_ratio)[None, :], "tau_m": flat(st.tau_m),
-                "power": flat(st.power), "drawn": flat(st.drawn), "manipulability": flat(st.manipulability)}
-
-
-class Figures(NamedTuple):
-    """Exact figures of a batch of candidates, NumPy arrays (B,)."""
-
-    energy: np.ndarray
-    inverse_manipulability: np.ndarray
-    manipulability_index: np.ndarray
-    min_manipulability: np.ndarray
-    peak_joint_speed: np.ndarray
-    peak_motor_torque: np.ndarray
-    valid: np.ndarray
-    finite: np.ndarray
-
-    @property
-    def feasible(self) -> np.ndarray:
-        """Reachable on the chosen branch and every figure finite."""
-        return self.valid & self.finite & np.isfinite(self.energy) & np.isfinite(self.inverse_manipulability)
-
-
-def _evaluator(robot, task, options, opt: OptimizerOptions) -> Evaluator:
+def evaluator(robot: Robot, task: Task, options: EnergyOptions, opt: OptimizerOptions,
+              limits: lim.LimitOptions = lim.LimitOptions()) -> Evaluator:
+    """The :class:`jaxenergy.batch.Evaluator` the optimiser uses for ``task`` (its kernels and grids)."""
+    penalty = (float(limits.scale), float(limits.margin)) if limits.enforce else None
     return Evaluator(robot, task, options, options.smooth(opt.temperature, opt.sign_eps), opt.chunk,
-                     opt.screen_samples)
+                     opt.screen_samples, penalty)
 
 
 def evaluate_candidates(task: Task, kind: str, params, robot: Robot | None = None,
@@ -579,21 +221,20 @@ def evaluate_candidates(task: Task, kind: str, params, robot: Robot | None = Non
                         opt: OptimizerOptions = OptimizerOptions()) -> Figures:
     """Exact figures of a batch of candidates (B, n_params) on the task's own grid.
 
-    Compiled once per task (shared with :func:`optimize`), chunked; equal to
+    Compiled once per task shape (shared with :func:`optimize`), chunked; equal to
     :func:`jaxenergy.api.evaluate_batch` up to summation order. ``kind="none"``: nominal.
     """
     robot = ur5() if robot is None else robot
     if kind == "none":
         kind, params = "constant", [prof.nominal_params(task, "constant")]
-    params = np.asarray(params, dtype=float)
-    params = params.reshape(1, -1) if params.ndim == 1 else params
-    expected = prof.n_params(task, kind)
-    if params.ndim != 2 or params.shape[1] != expected:
-        raise JaxEnergyError(f"profile {kind!r} on task {task.name!r} takes {expected} parameters, "
-                             f"got an array of shape {params.shape}")
-    padded = np.stack([prof.pad_params(task, kind, p) for p in params])
-    ev = _evaluator(robot, task, options, opt)
-    return ev.exact(np.full(len(padded), prof.family_index(kind)), padded)
+    rows = np.asarray(params, dtype=float)
+    rows = rows.reshape(1, -1) if rows.ndim == 1 else rows
+    if rows.ndim != 2:
+        raise JaxEnergyError(f"profile {kind!r} on task {task.name!r}: params of shape {rows.shape}: "
+                             "expected (B, n_params)")
+    padded = np.stack([prof.pad_params(task, kind, check_profile_params(task, kind, p, check_bounds=False))
+                       for p in rows])
+    return evaluator(robot, task, options, opt).exact(np.full(len(padded), prof.family_index(kind)), padded)
 
 
 def baseline(task: Task, robot: Robot | None = None, options: EnergyOptions = EnergyOptions(),
@@ -652,7 +293,7 @@ def candidates(task: Task, kind: str, n: int, seed: int = 0) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------
-# The optimiser.
+# The optimiser: problems, the three stages over declared state.
 
 
 def _validate(task: Task, kind: str, objective: str) -> None:
@@ -673,28 +314,130 @@ def _validate(task: Task, kind: str, objective: str) -> None:
                                  "expected lower < upper")
 
 
-class _Problem:
-    """Book-keeping of one (task, kind, objective) inside :func:`optimize_many`."""
+@dataclasses.dataclass(frozen=True, eq=False)
+class Problem:
+    """One (task, kind, objective) of :func:`optimize_many` in the padded, unit-box coordinates.
 
-    def __init__(self, task, kind, objective):
-        self.task, self.kind, self.objective = task, kind, objective
-        self.weights = np.array(OBJECTIVES[objective])
-        self.family = prof.family_index(kind)
+    Attributes:
+      weights: (2,) objective weights (Eq. 8 / Eq. 10); family: the kind's family index.
+      lower_n, upper_n: (n_params,) native bounds [rad].
+      mask: (P,) 1 on the kind's slots of the padded vector; lower, span: (P,) padded box
+        (``x = lower + span u``, span 1 on unused slots).
+    """
+
+    task: Task
+    kind: str
+    objective: str
+    weights: np.ndarray
+    family: int
+    lower_n: np.ndarray
+    upper_n: np.ndarray
+    mask: np.ndarray
+    lower: np.ndarray
+    span: np.ndarray
+
+    @classmethod
+    def of(cls, task: Task, kind: str, objective: str) -> "Problem":
         lo, hi = (np.asarray(b, dtype=float) for b in prof.param_bounds(task, kind))
-        self.lower_n, self.upper_n = lo, hi
-        self.mask = prof.param_mask(task, kind)
-        self.lower = prof.pad_params(task, kind, lo)
-        self.span = np.where(self.mask > 0, prof.pad_params(task, kind, hi) - self.lower, 1.0)
-        self.stages = {}
+        mask = prof.param_mask(task, kind)
+        lower = prof.pad_params(task, kind, lo)
+        return cls(task, kind, objective, np.array(OBJECTIVES[objective]), prof.family_index(kind), lo, hi, mask,
+                   lower, np.where(mask > 0, prof.pad_params(task, kind, hi) - lower, 1.0))
 
     def to_x(self, u):
+        """Padded parameters of unit-box coordinates ``u``."""
         return self.lower + self.span * u
 
-    def obj(self, part, smooth=False, penalty=True):
+    def obj(self, part: Partial, smooth: bool = False, penalty: bool = True):
+        """Objective of partial figures (exact or smoothed energy; with the limit penalty)."""
         e = part.energy_smooth if smooth else part.energy
         value = self.weights[0] * e + self.weights[1] * part.inverse_manipulability
-        # the limit penalty (zeros unless LimitOptions.enforce)
         return value + part.penalty if penalty else value
+
+
+class Screening(NamedTuple):
+    """Stage-1 outcome of one problem."""
+
+    u0: np.ndarray                  # (K, P) unit-box starts of stage 2
+    best: np.ndarray                # (P,) best screening candidate (padded)
+    best_within_limits: np.ndarray | None  # (P,) best candidate within the limits (enforce only)
+    history: dict                   # "screening" best-so-far, "screening_reasons" counts
+    stage: Stage
+
+
+class Descent(NamedTuple):
+    """Stage-2 state of all M = problems x K starts, stepped in lockstep."""
+
+    u: np.ndarray            # (M, P) current unit-box points
+    best_u: np.ndarray       # (M, P) best point so far
+    best_J: np.ndarray       # (M,) best smoothed objective so far
+    history: np.ndarray      # (steps, M) smoothed objective per step (NaN after a stop)
+    active: np.ndarray       # (M,) bool, still stepping
+    ok: np.ndarray           # (M,) bool, never met an infeasible point
+    converged: np.ndarray    # (M,) bool
+    evaluations: np.ndarray  # (M,) int, stencil / gradient evaluations
+    last_move: np.ndarray    # (M,) largest parameter change of the last step (unit box)
+
+
+def _screen(ev: Evaluator, probs, opt: OptimizerOptions, progress, limits: lim.LimitOptions) -> list:
+    """Stage 1: every candidate of every kind on the coarse grid (exact power model), shared per kind."""
+    task = ev.task
+    t0, c0 = time.perf_counter(), ev.compile_s
+    kinds = list(dict.fromkeys(p.kind for p in probs))
+    padded = {}
+    for k in kinds:
+        n = opt.candidates if prof.get_profile(k).n_params == 1 else opt.candidates_4
+        padded[k] = np.stack([prof.pad_params(task, k, x) for x in candidates(task, k, n, opt.seed)])
+    fam = np.concatenate([np.full(len(padded[k]), prof.family_index(k)) for k in kinds])
+    allp = np.concatenate([padded[k] for k in kinds])
+    if progress:
+        progress("screening", 0, len(allp))
+    parts, step = [], 16 * opt.chunk  # a few chunks at a time, for the progress display
+    for a in range(0, len(allp), step):
+        parts.append(ev.screen(fam[a:a + step], allp[a:a + step]))
+        if progress:
+            progress("screening", min(a + step, len(allp)), len(allp))
+    part = Partial(*(np.concatenate(xs) for xs in zip(*parts)))
+    by_kind, offset = {}, 0
+    for k in kinds:
+        by_kind[k] = Partial(*(x[offset:offset + len(padded[k])] for x in part))
+        offset += len(padded[k])
+    wall, compile_s = time.perf_counter() - t0, ev.compile_s - c0
+
+    out = []
+    for p in probs:
+        pk, cand = by_kind[p.kind], padded[p.kind]
+        val = p.obj(pk)
+        feas = pk.valid & pk.finite & np.isfinite(val)
+        if not feas.any():
+            if not pk.valid.any():
+                raise UnreachableError(f"task {task.name!r}, profile {p.kind!r}: no screening candidate keeps "
+                                       "the path inside the arm's workspace on the IK branch (stage 1: screening)")
+            raise NumericalError(f"task {task.name!r}, profile {p.kind!r}: every screening candidate is "
+                                 "non-finite (stage 1: screening)")
+        val = np.where(feas, val, np.inf)
+        order = np.argsort(val, kind="stable")
+        starts = []
+        for i in order:
+            if not feas[i] or len(starts) == opt.n_starts:
+                break
+            if all(np.max(np.abs(cand[i] - cand[j]) * p.mask) > 1e-12 for j in starts):
+                starts.append(i)
+        while len(starts) < opt.n_starts:  # fewer distinct feasible candidates than starts
+            starts.append(starts[len(starts) % len(starts)])
+        within = None
+        if limits.enforce:  # also a finalist: the best candidate within the limits
+            zero = feas & pk.within_limits
+            j = int(np.argmin(np.where(zero, p.obj(pk, penalty=False), np.inf)))
+            if zero.any() and j != order[0]:
+                within = cand[j]
+        out.append(Screening(
+            u0=np.clip((cand[starts] - p.lower) / p.span, 0.0, 1.0) * p.mask, best=cand[order[0]],
+            best_within_limits=within,
+            history={"screening": np.minimum.accumulate(val),
+                     "screening_reasons": lim.reason_counts(lim.reason_codes(pk))},  # why candidates were excluded
+            stage=Stage(len(val), int((~feas).sum()), float(val[order[0]]), wall, compile_s)))
+    return out
 
 
 def _schedule(steps: int, learning_rate: float, final_learning_rate: float):
@@ -716,6 +459,177 @@ def _descent_step(steps: int, learning_rate: float, final_learning_rate: float):
         return new_state, jnp.where(active[:, None], u_new, u)
 
     return tx, update
+
+
+def _values_and_gradients(ev: Evaluator, probs, owner, rows, d: Descent, dims, opt: OptimizerOptions):
+    """Smoothed objective J (len(rows),), its unit-box gradient (len(rows), P), feasibility and
+    evaluations of the active starts ``rows``: autodiff, or one-sided finite differences of the
+    forward kernel (``fd_step`` along each active parameter, pointing into the box)."""
+    M, P = d.u.shape
+    J, G = np.full(len(rows), np.nan), np.zeros((len(rows), P))
+    feasible, evals = np.zeros(len(rows), dtype=bool), np.zeros(len(rows), dtype=int)
+    if opt.gradient == "autodiff":
+        X = np.stack([probs[owner[r]].to_x(d.u[r]) for r in rows])
+        vals, gx, valid = ev.value_and_grad(np.array([probs[owner[r]].family for r in rows]), X,
+                                            np.stack([probs[owner[r]].weights for r in rows]))
+        for i, r in enumerate(rows):
+            g = gx[i] * probs[owner[r]].span  # chain rule to unit-box coordinates
+            evals[i] = 1
+            feasible[i] = bool(valid[i] and np.isfinite(vals[i]) and np.all(np.isfinite(g)))
+            J[i], G[i] = vals[i], np.where(feasible[i], g, 0.0)
+        return J, G, feasible, evals
+    pts, fams, stops = [], [], []
+    for r in rows:
+        pts.append(d.u[r])
+        for k in dims[r]:
+            e = d.u[r].copy()
+            e[k] += opt.fd_step if d.u[r, k] + opt.fd_step <= 1.0 else -opt.fd_step
+            pts.append(e)
+        fams += [probs[owner[r]].family] * (1 + len(dims[r]))
+        stops.append(len(pts))
+    owners = np.repeat(rows, [1 + len(dims[r]) for r in rows])
+    part = ev.screen(np.array(fams), np.stack([probs[owner[r]].to_x(u) for r, u in zip(owners, pts)]))
+    start = 0
+    for i, (r, stop) in enumerate(zip(rows, stops)):
+        vals = probs[owner[r]].obj(Partial(*(x[start:stop] for x in part)), smooth=True)
+        evals[i] = stop - start
+        feasible[i] = bool((part.valid[start:stop] & part.finite[start:stop] & np.isfinite(vals)).all())
+        if feasible[i]:
+            J[i] = vals[0]
+            for j, k in enumerate(dims[r]):
+                G[i, k] = (vals[1 + j] - vals[0]) / (pts[start + 1 + j][k] - pts[start][k])
+        start = stop
+    return J, G, feasible, evals
+
+
+def _descend(ev: Evaluator, probs, screens, opt: OptimizerOptions, progress):
+    """Stage 2: projected gradient descent (optax) on the smoothed objective, all starts in lockstep.
+
+    Returns the final :class:`Descent` state, the owner (problem index) of each start, and the
+    stage's wall and compile seconds.
+    """
+    t0, c0 = time.perf_counter(), ev.compile_s
+    U = np.concatenate([s.u0 for s in screens])                       # (M, P)
+    M, P = U.shape
+    owner = np.repeat(np.arange(len(probs)), opt.n_starts)
+    masks = np.stack([probs[o].mask for o in owner])
+    dims = [np.flatnonzero(m > 0) for m in masks]
+    d = Descent(u=U, best_u=U.copy(), best_J=np.full(M, np.inf), history=np.full((opt.steps, M), np.nan),
+                active=np.ones(M, dtype=bool), ok=np.ones(M, dtype=bool), converged=np.zeros(M, dtype=bool),
+                evaluations=np.zeros(M, dtype=int), last_move=np.full(M, np.inf))
+    tx, update = _descent_step(opt.steps, float(opt.learning_rate), float(opt.final_learning_rate))
+    state = tx.init(jnp.asarray(U))
+    for step in range(opt.steps):
+        rows = np.flatnonzero(d.active)
+        if rows.size == 0:
+            break
+        if progress:
+            progress("descent", step, opt.steps)
+        J, g, feasible, evals = _values_and_gradients(ev, probs, owner, rows, d, dims, opt)
+        G = np.zeros((M, P))
+        d.evaluations[rows] += evals
+        for i, r in enumerate(rows):
+            if not feasible[i]:  # a start that meets an infeasible point stops there
+                d.ok[r] = d.active[r] = False
+                continue
+            G[r] = g[i]
+            d.history[step, r] = J[i]
+            if J[i] < d.best_J[r]:
+                d.best_J[r], d.best_u[r] = J[i], d.u[r].copy()
+            if step >= opt.window and d.last_move[r] <= opt.xtol:
+                past = np.nanmin(d.history[:step - opt.window + 1, r])
+                if abs(past - d.best_J[r]) <= opt.rtol * max(abs(d.best_J[r]), 1e-12):
+                    d.converged[r], d.active[r] = True, False
+        state, Un = update(state, jnp.asarray(d.u), jnp.asarray(G * masks), jnp.asarray(d.active))
+        Un = np.asarray(Un)
+        d = d._replace(u=Un, last_move=np.where(d.active, np.max(np.abs(Un - d.u), axis=1), d.last_move))
+    if progress:
+        progress("descent", opt.steps, opt.steps)
+    return d, owner, time.perf_counter() - t0, ev.compile_s - c0
+
+
+class Finalists(NamedTuple):
+    """Stage-3 candidates of one problem: padded parameters and where each came from."""
+
+    x: np.ndarray       # (F, P) padded parameters
+    source: list        # "descent" or "screening" per finalist
+    start: list         # index of the descent start (-1 for screening finalists)
+
+
+def _finalists(p: Problem, s: Screening, d: Descent, rows) -> Finalists:
+    live = [r for r in rows if np.isfinite(d.best_J[r])]
+    extra = [] if s.best_within_limits is None else [s.best_within_limits[None]]
+    x = np.vstack([p.to_x(d.best_u[r]) for r in live] + [s.best[None]] + extra)
+    return Finalists(x, ["descent"] * len(live) + ["screening"] * (1 + len(extra)), live + [-1] * (1 + len(extra)))
+
+
+def _optimize_task(ev: Evaluator, problems, opt: OptimizerOptions, progress, limits: lim.LimitOptions) -> list:
+    """The three stages for the problems of one task (one evaluator)."""
+    task = ev.task
+    t_start = time.perf_counter()
+    probs = [Problem.of(*p) for p in problems]
+    screens = _screen(ev, probs, opt, progress, limits)
+    d, owner, descent_wall, descent_compile = _descend(ev, probs, screens, opt, progress)
+    rows_of = [np.flatnonzero(owner == i) for i in range(len(probs))]
+    for p, rows in zip(probs, rows_of):
+        if not np.isfinite(d.best_J[rows]).any():
+            raise NumericalError(f"task {task.name!r}, profile {p.kind!r}, objective {p.objective!r}: every "
+                                 "descent start met a non-finite or unreachable point (stage 2: descent)")
+
+    # Stage 3: exact re-evaluation of the finalists on the task's grid, with their limit reports.
+    t0, c0 = time.perf_counter(), ev.compile_s
+    if progress:
+        progress("final", 0, 1)
+    fins = [_finalists(p, s, d, rows) for p, s, rows in zip(probs, screens, rows_of)]
+    fig_all, series_all = ev.exact_series(np.concatenate([np.full(len(f.x), p.family) for p, f in zip(probs, fins)]),
+                                          np.vstack([f.x for f in fins]))
+    t_grid, _ = grid.uniform(float(task.duration), task.samples)
+    with np.errstate(invalid="ignore"):
+        summ_all = lim.limit_summary_batch(ev.robot, t_grid, series_all, limits.singularity_threshold)
+    lim_ok_all = np.asarray(lim.feasible(summ_all))
+    final_wall = time.perf_counter() - t0
+    if progress:
+        progress("final", 1, 1)
+
+    out, offset = [], 0
+    for p, s, f, rows in zip(probs, screens, fins, rows_of):
+        n = len(f.x)
+        fig = Figures(*(x[offset:offset + n] for x in fig_all))
+        lim_ok = lim_ok_all[offset:offset + n]
+        summ = lim.take(summ_all, slice(offset, offset + n))
+        offset += n
+        val = p.weights[0] * fig.energy + p.weights[1] * fig.inverse_manipulability
+        feas = fig.feasible & np.isfinite(val)
+        if not feas.any():
+            raise NumericalError(f"task {task.name!r}, profile {p.kind!r}, objective {p.objective!r}: every "
+                                 "finalist is non-finite or unreachable (stage 3: final)")
+        if limits.enforce and (feas & lim_ok).any():
+            feas = feas & lim_ok  # never return a limit-violating finalist while a feasible one exists
+        k = int(np.argmin(np.where(feas, val, np.inf)))
+        report = limits_report_dict(lim.take(summ, k))
+        reason = ""
+        if not report["all_ok"]:
+            reason = ("no finalist satisfies the limits; the best violates: " if limits.enforce
+                      else "limits not enforced; the optimum violates: ") + violations_text(report)
+        history = dict(s.history, descent=d.history[:, rows], finalists=val, finalists_within_limits=lim_ok,
+                       finalist_reasons=np.asarray(lim.reason_codes(fig, None, summ)))  # jaxenergy.limits bitmask
+        stages = {"screening": s.stage,
+                  "descent": Stage(int(d.evaluations[rows].sum()), int((~d.ok[rows]).sum()),
+                                   float(np.min(d.best_J[rows])), descent_wall, descent_compile),
+                  "final": Stage(n, int((~feas).sum()), float(val[k]), final_wall, ev.compile_s - c0)}
+        out.append(OptimizeResult(
+            task=task.name, profile=p.kind, objective=p.objective,
+            params=np.clip(prof.unpad_params(task, p.kind, f.x[k]), p.lower_n, p.upper_n),
+            energy=float(fig.energy[k]), manipulability_index=float(fig.manipulability_index[k]),
+            inverse_manipulability=float(fig.inverse_manipulability[k]),
+            min_manipulability=float(fig.min_manipulability[k]), peak_joint_speed=float(fig.peak_joint_speed[k]),
+            peak_motor_torque=float(fig.peak_motor_torque[k]), objective_value=float(val[k]),
+            winner=f.source[k], converged=d.converged[rows], ok=d.ok[rows],
+            winner_converged=bool(d.converged[f.start[k]]) if f.start[k] >= 0 else True,
+            history=history, stages=stages, evaluations=int(sum(st.evaluations for st in stages.values())),
+            wall_s=time.perf_counter() - t_start, limits=report, feasible=bool(report["all_ok"]),
+            infeasible_reason=reason))
+    return out
 
 
 def optimize(task: Task, kind: str, objective: str = "energy", robot: Robot | None = None,
@@ -751,8 +665,8 @@ def optimize_many(problems, robot: Robot | None = None, options: EnergyOptions =
                   limits: lim.LimitOptions = lim.LimitOptions()) -> list:
     """Optimise several (task, kind, objective) problems in lockstep (same results as one by one).
 
-    Problems of one task share the compiled kernel and every batch of work items; problems
-    with the same (task, kind) share the stage-1 evaluations.
+    Problems of one task share every batch of work items; problems with the same (task, kind)
+    share the stage-1 evaluations; tasks of one shape share the compiled kernels.
 
     Returns:
       list of :class:`OptimizeResult`, in the order of ``problems``.
@@ -763,252 +677,16 @@ def optimize_many(problems, robot: Robot | None = None, options: EnergyOptions =
     for task, kind, objective in problems:
         _validate(task, kind, objective)
     results = [None] * len(problems)
-    tasks = list(dict.fromkeys(p[0] for p in problems))
-    for task in tasks:
+    for task in dict.fromkeys(p[0] for p in problems):
         idx = [i for i, p in enumerate(problems) if p[0] == task]
-        ev = _evaluator(robot, task, options, opt)
+        ev = evaluator(robot, task, options, opt, limits)
         for i, r in zip(idx, _optimize_task(ev, [problems[i] for i in idx], opt, progress, limits)):
             results[i] = r
-    wall = time.perf_counter() - t_all
     if len(problems) == 1:
-        results[0] = results[0]._replace(wall_s=wall)
+        results[0] = results[0]._replace(wall_s=time.perf_counter() - t_all)
     return results
 
 
-def _optimize_task(ev: Evaluator, problems, opt: OptimizerOptions, progress,
-                   limits: lim.LimitOptions = lim.LimitOptions()) -> list:
-    task = ev.task
-    ev.penalty = (float(limits.scale), float(limits.margin)) if limits.enforce else None
-    probs = [_Problem(*p) for p in problems]
-    t_start = time.perf_counter()
-
-    # Stage 1: screening on the coarse grid (exact power model), shared per kind.
-    t0 = time.perf_counter()
-    c0 = ev.compile_s
-    kinds = list(dict.fromkeys(p.kind for p in probs))
-    native = {k: candidates(task, k, opt.candidates if prof.get_profile(k).n_params == 1 else opt.candidates_4,
-                            opt.seed) for k in kinds}
-    padded = {k: np.stack([prof.pad_params(task, k, x) for x in native[k]]) for k in kinds}
-    fam = np.concatenate([np.full(len(padded[k]), prof.family_index(k)) for k in kinds])
-    allp = np.concatenate([padded[k] for k in kinds])
-    if progress:
-        progress("screening", 0, len(allp))
-    parts, offset = {}, 0
-    for a in range(0, len(allp), 16 * opt.chunk):  # a few chunks at a time, for the progress display
-        parts[a] = ev.screen(fam[a:a + 16 * opt.chunk], allp[a:a + 16 * opt.chunk])
-        if progress:
-            progress("screening", min(a + 16 * opt.chunk, len(allp)), len(allp))
-    part = Partial(*(np.concatenate([getattr(parts[a], f) for a in sorted(parts)]) for f in Partial._fields))
-    by_kind = {}
-    for k in kinds:
-        n = len(padded[k])
-        by_kind[k] = Partial(*(x[offset:offset + n] for x in part))
-        offset += n
-    t1 = time.perf_counter()
-    screen_wall, screen_compile = t1 - t0, ev.compile_s - c0
-
-    for p in probs:
-        pk = by_kind[p.kind]
-        val = p.obj(pk)
-        feas = pk.valid & pk.finite & np.isfinite(val)
-        if not feas.any():
-            if not pk.valid.any():
-                raise UnreachableError(f"task {task.name!r}, profile {p.kind!r}: no screening candidate keeps "
-                                       "the path inside the arm's workspace on the IK branch (stage 1: screening)")
-            raise NumericalError(f"task {task.name!r}, profile {p.kind!r}: every screening candidate is "
-                                 "non-finite (stage 1: screening)")
-        val = np.where(feas, val, np.inf)
-        order = np.argsort(val, kind="stable")
-        starts = []
-        for i in order:
-            if not feas[i] or len(starts) == opt.n_starts:
-                break
-            if all(np.max(np.abs(padded[p.kind][i] - padded[p.kind][j]) * p.mask) > 1e-12 for j in starts):
-                starts.append(i)
-        while len(starts) < opt.n_starts:  # fewer distinct feasible candidates than starts
-            starts.append(starts[len(starts) % len(starts)])
-        p.screen_best = padded[p.kind][order[0]]
-        p.screen_feasible = None  # enforce: also finalist, the best candidate within the limits
-        if limits.enforce:
-            zero = feas & pk.within_limits
-            j = int(np.argmin(np.where(zero, p.obj(pk, penalty=False), np.inf)))
-            if zero.any() and j != order[0]:
-                p.screen_feasible = padded[p.kind][j]
-        p.u0 = np.clip((padded[p.kind][starts] - p.lower) / p.span, 0.0, 1.0) * p.mask
-        p.history = {"screening": np.minimum.accumulate(val),
-                     "screening_reasons": lim.reason_counts(lim.reason_codes(pk))}  # why candidates were excluded
-        p.stages["screening"] = Stage(len(val), int((~feas).sum()), float(val[order[0]]), screen_wall, screen_compile)
-
-    # Stage 2: projected gradient descent (optax) on the smoothed objective, all starts in lockstep.
-    t0 = time.perf_counter()
-    c0 = ev.compile_s
-    K = opt.n_starts
-    U = np.concatenate([p.u0 for p in probs])                       # (M, P)
-    M, P = U.shape
-    owner = np.repeat(np.arange(len(probs)), K)
-    masks = np.stack([probs[o].mask for o in owner])
-    active = np.ones(M, dtype=bool)
-    ok = np.ones(M, dtype=bool)
-    converged = np.zeros(M, dtype=bool)
-    best_u = U.copy()
-    best_J = np.full(M, np.inf)
-    hist = np.full((opt.steps, M), np.nan)
-    stencil_evals = np.zeros(M, dtype=int)
-    last_move = np.full(M, np.inf)
-    tx, update = _descent_step(opt.steps, float(opt.learning_rate), float(opt.final_learning_rate))
-    state = tx.init(jnp.asarray(U))
-    dims = [np.flatnonzero(m > 0) for m in masks]
-
-    def record(step, r, J):
-        """Value J of start r at this step: history, best point, convergence."""
-        hist[step, r] = J
-        if J < best_J[r]:
-            best_J[r], best_u[r] = J, U[r].copy()
-        if step >= opt.window and last_move[r] <= opt.xtol:
-            past = np.nanmin(hist[:step - opt.window + 1, r])
-            if abs(past - best_J[r]) <= opt.rtol * max(abs(best_J[r]), 1e-12):
-                converged[r] = True
-                active[r] = False
-
-    def fail(r):
-        ok[r] = False
-        active[r] = False
-
-    for step in range(opt.steps):
-        rows = np.flatnonzero(active)
-        if rows.size == 0:
-            break
-        if progress:
-            progress("descent", step, opt.steps)
-        G = np.zeros((M, P))
-        if opt.gradient == "autodiff":
-            X = np.stack([probs[owner[r]].to_x(U[r]) for r in rows])
-            vals, gx, valid = ev.value_and_grad(np.array([probs[owner[r]].family for r in rows]), X,
-                                                np.stack([probs[owner[r]].weights for r in rows]))
-            for i, r in enumerate(rows):
-                g = gx[i] * probs[owner[r]].span  # chain rule to unit-box coordinates
-                stencil_evals[r] += 1
-                if not (valid[i] and np.isfinite(vals[i]) and np.all(np.isfinite(g))):
-                    fail(r)
-                    continue
-                G[r] = g
-                record(step, r, vals[i])
-        else:
-            # stencil: the point, then one step along each active parameter, into the box
-            pts, fams, where_ = [], [], []
-            for r in rows:
-                pts.append(U[r])
-                fams.append(probs[owner[r]].family)
-                for d in dims[r]:
-                    e = U[r].copy()
-                    h = opt.fd_step if U[r, d] + opt.fd_step <= 1.0 else -opt.fd_step
-                    e[d] += h
-                    pts.append(e)
-                    fams.append(probs[owner[r]].family)
-                where_.append(len(pts))
-            pts = np.array(pts)
-            X = np.stack([probs[owner[r]].to_x(u)
-                          for r, u in zip(np.repeat(rows, [1 + len(dims[r]) for r in rows]), pts)])
-            part = ev.screen(np.array(fams), X)
-            start = 0
-            for r, stop in zip(rows, where_):
-                p = probs[owner[r]]
-                vals = p.obj(Partial(*(x[start:stop] for x in part)), smooth=True)
-                feas = part.valid[start:stop] & part.finite[start:stop] & np.isfinite(vals)
-                stencil_evals[r] += stop - start
-                if not feas.all():
-                    fail(r)
-                    start = stop
-                    continue
-                J = vals[0]
-                for j, d in enumerate(dims[r]):
-                    h = pts[start + 1 + j][d] - pts[start][d]
-                    G[r, d] = (vals[1 + j] - J) / h
-                start = stop
-                record(step, r, J)
-        state, Un = update(state, jnp.asarray(U), jnp.asarray(G * masks), jnp.asarray(active))
-        Un = np.asarray(Un)
-        last_move = np.where(active, np.max(np.abs(Un - U), axis=1), last_move)
-        U = Un
-    t1 = time.perf_counter()
-    descent_wall, descent_compile = t1 - t0, ev.compile_s - c0
-    if progress:
-        progress("descent", opt.steps, opt.steps)
-    for n_, p in enumerate(probs):
-        rows = np.flatnonzero(owner == n_)
-        if not np.isfinite(best_J[rows]).any():
-            raise NumericalError(f"task {task.name!r}, profile {p.kind!r}, objective {p.objective!r}: every "
-                                 "descent start met a non-finite or unreachable point (stage 2: descent)")
-        p.rows = rows
-        p.history["descent"] = hist[:, rows]
-        p.stages["descent"] = Stage(int(stencil_evals[rows].sum()), int((~ok[rows]).sum()),
-                                    float(np.min(best_J[rows])), descent_wall, descent_compile)
-
-    # Stage 3: exact re-evaluation of the finalists on the task's grid.
-    t0 = time.perf_counter()
-    c0 = ev.compile_s
-    if progress:
-        progress("final", 0, 1)
-    fin, fam_f = [], []
-    for p in probs:
-        rows = [r for r in p.rows if np.isfinite(best_J[r])]
-        extra = [] if p.screen_feasible is None else [p.screen_feasible[None]]
-        p.finalists = np.vstack([p.to_x(best_u[r]) for r in rows] + [p.screen_best[None]] + extra)
-        p.sources = ["descent"] * len(rows) + ["screening"] * (1 + len(extra))
-        p.start_of = rows + [-1] * (1 + len(extra))
-        fin.append(p.finalists)
-        fam_f += [p.family] * len(p.finalists)
-    fig_all, series_all = ev.exact_series(np.array(fam_f), np.vstack(fin))
-    # the limit report of every finalist on the exact grid (jaxenergy.limits; eager, no compile)
-    t_grid = np.linspace(0.0, task.duration, task.samples)
-    with np.errstate(invalid="ignore"):
-        summ_all = lim.limit_summary_batch(ev.robot, t_grid, series_all, limits.singularity_threshold)
-    lim_ok_all = np.asarray(lim.feasible(summ_all))
-    t1 = time.perf_counter()
-    if progress:
-        progress("final", 1, 1)
-    out, offset = [], 0
-    for n_, p in enumerate(probs):
-        n = len(p.finalists)
-        fig = Figures(*(x[offset:offset + n] for x in fig_all))
-        lim_ok = lim_ok_all[offset:offset + n]
-        summ = lim.take(summ_all, slice(offset, offset + n))
-        offset += n
-        val = p.weights[0] * fig.energy + p.weights[1] * fig.inverse_manipulability
-        feas = fig.feasible & np.isfinite(val)
-        if not feas.any():
-            raise NumericalError(f"task {task.name!r}, profile {p.kind!r}, objective {p.objective!r}: every "
-                                 "finalist is non-finite or unreachable (stage 3: final)")
-        if limits.enforce and (feas & lim_ok).any():
-            feas = feas & lim_ok  # never return a limit-violating finalist while a feasible one exists
-        k = int(np.argmin(np.where(feas, val, np.inf)))
-        report = lim.limits_report_dict(lim.take(summ, k))
-        reason = ""
-        if not report["all_ok"]:
-            reason = ("no finalist satisfies the limits; the best violates: " if limits.enforce
-                      else "limits not enforced; the optimum violates: ") + lim.violations_text(report)
-        p.history["finalists_within_limits"] = lim_ok
-        p.history["finalist_reasons"] = np.asarray(lim.reason_codes(fig, None, summ))  # jaxenergy.limits bitmask
-        p.stages["final"] = Stage(n, int((~feas).sum()), float(val[k]), t1 - t0, ev.compile_s - c0)
-        p.history["finalists"] = val
-        params = np.clip(prof.unpad_params(task, p.kind, p.finalists[k]), p.lower_n, p.upper_n)
-        rows = p.rows
-        conv = converged[rows]
-        winner_conv = bool(converged[p.start_of[k]]) if p.start_of[k] >= 0 else True
-        out.append(OptimizeResult(
-            task=task.name, profile=p.kind, objective=p.objective, params=params,
-            energy=float(fig.energy[k]), manipulability_index=float(fig.manipulability_index[k]),
-            inverse_manipulability=float(fig.inverse_manipulability[k]),
-            min_manipulability=float(fig.min_manipulability[k]), peak_joint_speed=float(fig.peak_joint_speed[k]),
-            peak_motor_torque=float(fig.peak_motor_torque[k]), objective_value=float(val[k]),
-            winner=p.sources[k], converged=conv, ok=ok[rows], winner_converged=winner_conv,
-            history=p.history, stages=p.stages,
-            evaluations=int(sum(s.evaluations for s in p.stages.values())),
-            wall_s=time.perf_counter() - t_start,
-            limits=report, feasible=bool(report["all_ok"]), infeasible_reason=reason))
-    return out
-
-
-__all__ = ["OBJECTIVES", "OptimizerOptions", "OptimizeResult", "Stage", "Figures", "Evaluator", "optimize",
-           "optimize_many", "evaluate_candidates", "baseline", "candidates", "halton", "exact_blocks",
-           "screening_grid", "compile_stats", "clear_compiled", "enable_compilation_cache"]
+__all__ = ["OBJECTIVES", "OptimizerOptions", "OptimizeResult", "Stage", "Figures", "Evaluator", "evaluator",
+           "optimize", "optimize_many", "evaluate_candidates", "baseline", "candidates", "halton",
+           "compile_stats", "clear_compiled", "enable_compilation_cache"]

@@ -32,8 +32,15 @@ def trapezoidal_law(t, duration, ramp):
     return jnp.where(t < ramp - tol, s_up, jnp.where(t <= duration - ramp + tol, s_mid, s_down))
 
 
+def line_point(start, end, s):
+    """Point ``start + s (end - start)`` of a segment as a 3-tuple, for a path parameter ``s``.
+
+    ``s`` may be a scalar, an array or a Taylor jet (:class:`jaxenergy._algebra.J2`); start and
+    end are 3-sequences [m].
+    """
+    return tuple(start[i] + s * (end[i] - start[i]) for i in range(3))
+
+
 def straight_line(t, start, end, duration, ramp):
-    """Point on the straight line from ``start`` to ``end`` (3,) [m] at time t [s]."""
-    s = trapezoidal_law(t, duration, ramp)
-    start = jnp.asarray(start)
-    return start + s * (jnp.asarray(end) - start)
+    """Point (3,) on the straight line from ``start`` to ``end`` [m] at time t [s]."""
+    return jnp.stack(line_point(start, end, trapezoidal_law(t, duration, ramp)))

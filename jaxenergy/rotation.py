@@ -12,11 +12,13 @@ import jax.numpy as jnp
 from jaxenergy import _algebra as A
 
 
-def rpy_to_matrix_tuple(rpy):
-    """Rotation ``Rx(yaw) Ry(pitch) Rz(roll)`` as row tuples; ``rpy``: (3,) [rad]."""
-    cr, sr = jnp.cos(rpy[0]), jnp.sin(rpy[0])
-    cp, sp = jnp.cos(rpy[1]), jnp.sin(rpy[1])
-    cy, sy = jnp.cos(rpy[2]), jnp.sin(rpy[2])
+def rpy_matrix_cs(roll, pitch, yaw):
+    """Rotation ``Rx(yaw) Ry(pitch) Rz(roll)`` as row tuples from ``(cos, sin)`` pairs.
+
+    The one implementation of Eq. 7's rotation; the pairs may be scalars, arrays or Taylor
+    jets (:class:`jaxenergy._algebra.J2`).
+    """
+    (cr, sr), (cp, sp), (cy, sy) = roll, pitch, yaw
     # Ry(p) Rz(r)
     ryz = ((cp * cr, -cp * sr, sp), (sr, cr, 0.0 * cr), (-sp * cr, sp * sr, cp))
     # Rx(y) @ ryz
@@ -25,6 +27,11 @@ def rpy_to_matrix_tuple(rpy):
         A.sub(A.scale(cy, ryz[1]), A.scale(sy, ryz[2])),
         A.add(A.scale(sy, ryz[1]), A.scale(cy, ryz[2])),
     )
+
+
+def rpy_to_matrix_tuple(rpy):
+    """Rotation ``Rx(yaw) Ry(pitch) Rz(roll)`` as row tuples; ``rpy``: (3,) [rad]."""
+    return rpy_matrix_cs(*[(jnp.cos(rpy[i]), jnp.sin(rpy[i])) for i in range(3)])
 
 
 def rpy_to_matrix(rpy):

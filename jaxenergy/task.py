@@ -1,7 +1,16 @@
 """Functionally redundant tasks: a tool path in time plus the free orientation angles.
 
-A :class:`Task` is static data (hashable Python floats and tuples), so it can be a static
-argument of a compiled function: its duration and ``dt`` fix the number of samples.
+A :class:`Task` is data. It is a pytree: its geometry and timing (start, end, duration,
+ramp, nominal orientation, angle bounds, sampling step, IK reference) are leaves, so a
+compiled function takes a task as an ordinary argument, one compiled kernel serves every
+task of the same *shape*, a batch of tasks can be stacked (:func:`stack_tasks`) and
+evaluated under ``jax.vmap``, and ``jax.grad`` reaches the task's scalars. Static (the
+pytree's structure) is only what fixes shapes: the free angles and the number of samples.
+The name is a label outside the pytree: a task rebuilt from its leaves (inside ``jit``,
+``vmap`` or ``tree_map``) is named ``""``.
+
+Tasks are read from TOML files (:mod:`jaxenergy.taskfile`, which also validates tasks built
+in Python); the paper's two test cases are the built-in files ``jaxenergy/tasks/*.toml``.
 """
 
 from __future__ import annotations
@@ -9,7 +18,20 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import jax
+import numpy as np
+
 ANGLES = ("roll", "pitch", "yaw")
+
+_DATA_FIELDS = ("start", "end", "duration", "ramp", "nominal", "lower", "upper", "dt", "ik_reference")
+
+
+def sample_count(duration: float, dt: float) -> int:
+    """Samples of the grid over [0, duration] with step at most ``dt``, both ends included.
+
+    ``ceil(T / dt) + 1``; when dt divides T (to 1e-9 of a step) that is ``T / dt + 1``.
+    """
+    return int(math.ceil(duration / dt - 1e-9)) + 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -21,12 +43,14 @@ class Task:
       duration: T [s].
       ramp: acceleration / deceleration time of the trapezoidal speed law [s].
       nominal: (3,) nominal ``[roll, pitch, yaw]`` [rad], ``R = Rx(yaw) Ry(pitch) Rz(roll)``.
-      free: names of the angles the optimiser may vary (subset of roll, pitch, yaw).
+      free: names of the angles the optimiser may vary (subset of roll, pitch, yaw). Static.
       lower, upper: (3,) bounds of the three angles [rad]; fixed angles have
         lower = upper = nominal.
-      dt: sampling step [s]; the grid has ``samples`` points, both ends included.
+      dt: requested sampling step [s]; the grid has ``samples`` points, both ends included,
+        and its actual step is :attr:`step`.
       ik_reference: (6,) joint angles [rad]; the IK branch nearest it at t = 0 is used.
-      name: label.
+      name: label (not a pytree field).
+      samples: N, points of the time grid. Static. Default ``sample_count(duration, dt)``.
     """
 
     start: tuple
@@ -40,10 +64,20 @@ class Task:
     dt: float = 1e-3
     ik_reference: tuple = (0.0,) * 6
     name: str = "task"
+    samples: int | None = None
+
+    def __post_init__(self):
+        if self.samples is None:
+            object.__setattr__(self, "samples", sample_count(float(self.duration), float(self.dt)))
 
     def to_dict(self) -> dict:
         """JSON-ready dict (lists for tuples); inverse of :meth:`from_dict`."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+        out = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = [float(x) for x in v] if f.name in _DATA_FIELDS and isinstance(v, (tuple, list)) else (
+                list(v) if isinstance(v, tuple) else v)
+        return out
 
     @classmethod
     def from_dict(cls, d: dict) -> "Task":
@@ -56,12 +90,7 @@ class Task:
                       for k, v in d.items()})
 
     @property
-    def samples(self) -> int:
-        """Number of samples N of the time grid (both ends included)."""
-        return int(math.ceil(self.duration / self.dt - 1e-9)) + 1
-
-    @property
-    def step(self) -> float:
+    def step(self):
         """Actual grid step duration / (N - 1) [s] (equals dt when dt divides duration)."""
         return self.duration / (self.samples - 1)
 
@@ -82,6 +111,41 @@ class Task:
     def free_nominal(self) -> tuple:
         return tuple(self.nominal[i] for i in self.free_index)
 
+    @property
+    def shape_key(self) -> tuple:
+        """What fixes the shapes of a compiled function of this task: (free, samples)."""
+        return self.free, self.samples
+
+
+def _flatten(task: Task):
+    return tuple(getattr(task, f) for f in _DATA_FIELDS), (task.free, task.samples)
+
+
+def _unflatten(meta, leaves):
+    free, samples = meta
+    return Task(**dict(zip(_DATA_FIELDS, leaves)), free=free, samples=samples, name="")
+
+
+jax.tree_util.register_pytree_node(Task, _flatten, _unflatten)
+
+
+def stack_tasks(tasks) -> Task:
+    """Tasks of one shape (free angles, sample count) stacked leaf by leaf, for ``jax.vmap``.
+
+    Every leaf of the result has a leading axis of ``len(tasks)`` (NumPy arrays); the name is
+    ``"batch"``. A batch of different durations must share the sample count: give each task
+    ``samples`` explicitly (its ``dt`` is then only the requested step).
+    """
+    tasks = list(tasks)
+    if not tasks:
+        raise ValueError("stack_tasks: expected at least one task")
+    shapes = {t.shape_key for t in tasks}
+    if len(shapes) > 1:
+        raise ValueError(f"stack_tasks: tasks of different shapes (free angles, samples) {sorted(shapes)}: "
+                         "expected one shape (group the tasks, or give them the same sample count)")
+    stacked = jax.tree_util.tree_map(lambda *xs: np.asarray(xs, dtype=np.float64), *tasks)
+    return dataclasses.replace(stacked, name="batch")
+
 
 def symmetric_bounds(nominal, free, bound):
     """Lower/upper angle bounds ``nominal +/- bound`` on the free angles, fixed elsewhere."""
@@ -90,26 +154,12 @@ def symmetric_bounds(nominal, free, bound):
     return lower, upper
 
 
-def _paper_task(name, start, end, duration, ramp, nominal, reference):
-    free = ("pitch", "yaw")
-    lower, upper = symmetric_bounds(nominal, free, math.pi / 9)
-    return Task(
-        start=start, end=end, duration=duration, ramp=ramp, nominal=nominal, free=free,
-        lower=lower, upper=upper, dt=1e-3, ik_reference=reference, name=name)
+def _builtin(name):  # TEMPORARY during the restructuring: removed at integration
+    def load():
+        from jaxenergy.taskfile import load_builtin
+        return load_builtin(name)
+    return load
 
 
-def paper_tc1() -> Task:
-    """Test-case 1 (Section 4.1): horizontal line, T = 0.75 s, 0.15 s ramps."""
-    return _paper_task(
-        "paper-tc1", (-0.5, 0.5, 0.3), (0.5, 0.5, 0.3), 0.75, 0.15, (0.0, 0.0, 1.5 * math.pi),
-        (-0.864, -0.937, 1.031, -0.094, 2.277, -math.pi))
-
-
-def paper_tc2() -> Task:
-    """Test-case 2 (Section 4.2) with the printed y = 3 m read as y = 0.3 m (docs/model.md)."""
-    return _paper_task(
-        "paper-tc2", (0.5, 0.3, -0.4), (0.5, 0.3, 0.6), 1.25, 0.312,
-        (0.0, 0.5 * math.pi, 1.5 * math.pi), (0.837, 1.955, 0.682, 0.505, 0.734, 0.0))
-
-
-BUILTIN_TASKS = {"paper-tc1": paper_tc1, "paper-tc2": paper_tc2}
+BUILTIN_TASKS = {"paper-tc1": _builtin("paper-tc1"), "paper-tc2": _builtin("paper-tc2")}
+paper_tc1, paper_tc2 = BUILTIN_TASKS["paper-tc1"], BUILTIN_TASKS["paper-tc2"]

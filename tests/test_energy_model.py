@@ -10,7 +10,9 @@ from jax.test_util import check_grads
 
 from jaxenergy.drive import DriveOptions, motor_torque, motor_torque_from_link, reflected_inertia
 from jaxenergy.dynamics import kinetic_energy, mass_matrix, potential_energy, rnea
-from jaxenergy.electrical import EnergyOptions, electrical_power, energy, positive_part
+from jaxenergy.electrical import EnergyOptions, positive_part
+from jaxenergy.pipeline import joint_trajectory_energy as energy
+from jaxenergy.pipeline import motor_state_at
 from jaxenergy.robot import ur5
 
 
@@ -123,7 +125,7 @@ def test_drive_equation_by_hand():
     R = np.array([9.0] * 3 + [2.9] * 3)
     current = expected / kt
     power = (R * current + kb * n * qd) * current
-    np.testing.assert_allclose(electrical_power(robot, q, qd, qdd)[0], power, rtol=1e-12)
+    np.testing.assert_allclose(motor_state_at(robot, q, qd, qdd).power, power, rtol=1e-12)
 
 
 def test_directional_efficiency():
@@ -190,9 +192,9 @@ def test_gradients_finite_at_rest():
 def test_vmap_equals_loop(rng, dtype):
     robot = ur5().astype(dtype)
     states = rng.normal(size=(20, 3, 6)).astype(dtype)
-    f = jax.jit(jax.vmap(lambda s: electrical_power(robot, s[0], s[1], s[2])[0]))
+    f = jax.jit(jax.vmap(lambda s: motor_state_at(robot, s[0], s[1], s[2]).power))
     batched = np.asarray(f(states))
-    single = jax.jit(lambda a, b, c: electrical_power(robot, a, b, c)[0])
+    single = jax.jit(lambda a, b, c: motor_state_at(robot, a, b, c).power)
     looped = np.stack([np.asarray(single(*s)) for s in states])
     assert batched.dtype == dtype
     tol = 1e-4 if dtype == np.float32 else 1e-11

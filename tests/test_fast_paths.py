@@ -2,8 +2,9 @@
 
 * closed-form det J of the UR geometry vs ``jnp.linalg.det`` of the geometric Jacobian;
 * the IK's trigonometry-free ``(cos, sin)`` pairs vs ``cos``/``sin`` of its angles;
-* ``rnea_cs`` / tuple forms vs the array forms;
-* ``evaluate`` (one fused variadic reduction, custom JVP) vs ``metrics_from_samples`` of the
+* ``rnea_cs`` fed with the IK's pairs vs ``rnea`` of the angles;
+* the trajectory's Taylor jets vs nested ``jax.jvp`` of the plain pose and IK;
+* ``evaluate`` (one fused variadic reduction, custom JVP) vs ``metrics_from_series`` of the
   sample series, values and gradients (forward and reverse mode);
 * ``candidate_energy`` vs ``evaluate(...).energy``.
 """
@@ -19,9 +20,10 @@ from jaxenergy import _algebra as A
 from jaxenergy import ik, kinematics, profiles
 from jaxenergy.dynamics import rnea, rnea_cs
 from jaxenergy.electrical import EnergyOptions
-from jaxenergy.evaluate import candidate_energy, evaluate, metrics_from_samples, samples
+from jaxenergy.evaluate import candidate_energy, evaluate, metrics_from_series
+from jaxenergy.pipeline import series
 from jaxenergy.robot import ur5
-from jaxenergy.task import paper_tc1
+from jaxenergy.taskfile import paper_tc1
 
 
 def random_ur(rng):
@@ -66,7 +68,7 @@ def test_ik_cos_sin_pairs_equal_trig_of_angles(rng):
     @jax.jit
     def pairs(q, branch):
         R, p = kinematics.fk(robot, q)
-        thetas, cs, valid = ik._ik_full(robot, R, p, branch[0], branch[1], branch[2])
+        thetas, cs, valid = ik.ik_solve_branch(robot, R, p, branch[0], branch[1], branch[2])
         return jnp.stack(thetas), jnp.array(cs), valid
 
     for q in rng.uniform(-np.pi, np.pi, (40, 6)):
@@ -129,6 +131,8 @@ def test_taylor_rules_equal_nested_jvp(t):
 def test_taylor_joint_state_equals_nested_jvp(rng):
     """The trajectory's qd, qdd by Taylor jets equal jax.jvp twice of the IK (any profile)."""
     from jaxenergy import trajectory
+    from jaxenergy.path import straight_line
+    from jaxenergy.rotation import rpy_to_matrix
 
     robot = random_ur(rng)
     task = dataclasses.replace(paper_tc1(), ik_reference=(0.0,) * 6)
@@ -138,8 +142,22 @@ def test_taylor_joint_state_equals_nested_jvp(rng):
     def both(p):
         rpy = profiles.orientation(task, "trapezoidal", p)
         branch = jnp.asarray(ik.BRANCHES[3], dtype=jnp.float64)
-        a = jax.vmap(lambda s: trajectory._joint_state_cs_jvp(robot, task, rpy, branch, s))(t)
-        b = jax.vmap(lambda s: trajectory.joint_state_cs(robot, task, rpy, branch, s))(t)
+        def q_of_t(s):  # the plain pose and IK, differentiated twice by jax.jvp (the reference)
+            R, p = rpy_to_matrix(rpy(s)), straight_line(s, task.start, task.end, task.duration, task.ramp)
+            thetas, cs, valid = ik.ik_solve_branch(robot, R, p, branch[0], branch[1], branch[2])
+            q = ik.joint_angles(robot, thetas)
+            return tuple(ik.unwrap_near(q[i], task.ik_reference[i]) for i in range(6)), (cs, valid)
+
+        def q_and_qd(s):
+            q, qd, aux = jax.jvp(q_of_t, (s,), (jnp.ones_like(s),), has_aux=True)
+            return (q, qd), aux
+
+        def reference(s):
+            (q, qd), (_, qdd), (cs, valid) = jax.jvp(q_and_qd, (s,), (jnp.ones_like(s),), has_aux=True)
+            return q, qd, qdd, cs, valid
+
+        a = jax.vmap(reference)(t)
+        b = jax.vmap(lambda s: tuple(trajectory.joint_state(robot, task, rpy, branch, s)))(t)
         return a, b
 
     lo, hi = map(np.asarray, profiles.param_bounds(task, "trapezoidal"))
@@ -158,8 +176,8 @@ SMOOTH = EnergyOptions().smooth(temperature=0.5, sign_eps=0.05)
 def _fused_and_reference(robot, params, options):
     rpy = profiles.orientation(TASK, KIND, params)
     fused = evaluate(robot, TASK, rpy, options, dtype=jnp.float64)
-    _, branch, s = samples(robot, TASK, rpy, options, dtype=jnp.float64)
-    return fused, metrics_from_samples(TASK, branch, s)
+    _, branch, s = series(robot, TASK, rpy, options, dtype=jnp.float64)
+    return fused, metrics_from_series(TASK, branch, s)
 
 
 NAMES = ("energy", "manipulability_index", "inverse_manipulability", "min_manipulability",
@@ -217,7 +235,8 @@ def _check_jacobians(a, b):
 
 def test_fused_reduction_derivatives_equal_plain_reductions(rng):
     """The custom JVP of the one-pass reduction equals JAX's rules for sum / min / max."""
-    from jaxenergy.evaluate import _reduce_streams, _trapezoid_weights
+    from jaxenergy.evaluate import _reduce_streams
+    from jaxenergy.grid import trapezoid_weights
 
     n = 37
     x = [jnp.asarray(rng.uniform(0.1, 2.0, n)) for _ in range(5)]
@@ -229,7 +248,7 @@ def test_fused_reduction_derivatives_equal_plain_reductions(rng):
         return jnp.stack(_reduce_streams(*a, valid)[:6])
 
     def plain(*a):
-        w = _trapezoid_weights(n, a[0].dtype)
+        w = trapezoid_weights(n, a[0].dtype)
         return jnp.stack([jnp.sum(w * a[0]), jnp.sum(w * a[1]), jnp.sum(w * a[2]), jnp.min(a[1]),
                           jnp.max(a[3]), jnp.max(a[4])])
 
@@ -272,7 +291,7 @@ def test_nan_parameter_gives_nan_figures_not_finite_ones():
     import math
 
     from jaxenergy import api
-    from jaxenergy.task import paper_tc1
+    from jaxenergy.taskfile import paper_tc1
 
     m = api.evaluate_params(ur5(), jnp.array([math.nan, 0.1]), paper_tc1(), "constant")
     for name in ("energy", "manipulability_index", "inverse_manipulability", "min_manipulability",

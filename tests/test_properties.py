@@ -1,18 +1,17 @@
 """Property-based tests (hypothesis) of the whole pipeline on random straight-line tasks, and
 the trajectory-level singularity cases.
 
-A :class:`Task` is static (its path constants are compile-time NumPy values), so every new
-start/end point would compile the pipeline again (20-100 s on the 2-core CPU). Here the
-straight line is therefore rebuilt from the library's per-sample kernels with start, end,
-orientation and IK reference as traced arrays -- the same operations as
-:func:`jaxenergy.trajectory.joint_state` and :func:`jaxenergy.evaluate.sample` (trapezoidal
-law, ``rpy_to_matrix``, ``ik_branch``, ``unwrap_near``, nested ``jvp`` in time,
-``electrical_power``, ``manipulability``) -- and :func:`test_traced_line_equals_library_pipeline`
-checks it sample by sample against ``jaxenergy.evaluate.samples`` on a static task. One
-compilation (fixed duration, ramp and dt) then serves every example. Per example it returns
-the exact time series, metrics and feasibility report (:mod:`jaxenergy.limits`), the
-smoothed energy and the limit penalty with their gradients with respect to the profile
-parameters, and the IK solution tracked sample by sample (``ik.track_branches``).
+The straight line of every example is built here from the library's lower-level pieces with
+start, end, orientation and IK reference as traced arrays, by a different route than
+:func:`jaxenergy.pipeline.sample`: nested ``jax.jvp`` in time of ``ik_branch`` (the pipeline
+uses second-order Taylor jets), the array forms of RNEA and the drive, the generic
+manipulability (LU determinant; the pipeline uses the UR closed form) -- and
+:func:`test_traced_line_equals_library_pipeline` checks it sample by sample against the
+optimiser's compiled kernel. One compilation (fixed duration, ramp and dt) serves every
+example. Per example it returns the exact time series, metrics and feasibility report
+(:mod:`jaxenergy.limits`), the smoothed energy and the limit penalty with their gradients with
+respect to the profile parameters, and the IK solution tracked sample by sample
+(``ik.track_branches``).
 """
 
 from __future__ import annotations
@@ -27,8 +26,11 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from jaxenergy import ik as ik_mod
-from jaxenergy.electrical import EnergyOptions, current, drawn_power, electrical_power, trapezoid, voltage
-from jaxenergy.evaluate import Sample, metrics_from_samples
+from jaxenergy.dynamics import rnea
+from jaxenergy.electrical import EnergyOptions, current, drawn_power, voltage
+from jaxenergy.evaluate import metrics_from_series
+from jaxenergy.grid import trapezoid
+from jaxenergy.pipeline import Sample, motor_state_at
 from jaxenergy.kinematics import fk, manipulability
 from jaxenergy.limits import (
     NONFINITE_ENERGY, describe_reasons, feasible, limit_penalty, limit_summary, reason_codes)
@@ -37,7 +39,7 @@ from jaxenergy import profiles as prof
 from jaxenergy.profiles import get_profile
 from jaxenergy.robot import ur5
 from jaxenergy.rotation import rpy_to_matrix
-from jaxenergy.task import paper_tc1
+from jaxenergy.taskfile import paper_tc1
 
 ROBOT = ur5()
 KIND = "poly5"                                # [pitch0, pitch_f, yaw0, yaw_f]
@@ -75,10 +77,10 @@ def _line_sample(robot, start, end, rpy_fn, branch, q_ref, t, options):
 
     (q, qd), (_, qdd) = jax.jvp(q_and_qd, (t,), (jnp.ones_like(t),))
     _, valid = ik_mod.ik_branch(robot, *pose(t), branch)
-    power, tau_m = electrical_power(robot, q, qd, qdd, options)
-    i_m = current(robot, tau_m)
-    return Sample(q, qd, qdd, tau_m, i_m, voltage(robot, i_m, qd), power, drawn_power(power, options),
-                  manipulability(robot, q), valid)
+    ms = motor_state_at(robot, q, qd, qdd, options)
+    i_m = current(robot, ms.tau_m)
+    return Sample(rpy_fn(t), q, qd, qdd, rnea(robot, q, qd, qdd), ms.tau_m, i_m, voltage(robot, i_m, qd), ms.power,
+                  drawn_power(ms.power, options), manipulability(robot, q), valid)
 
 
 def _line_samples(robot, start, end, rpy_fn, q_ref, options=EnergyOptions()):
@@ -103,7 +105,7 @@ def pipeline(robot, start, end, nominal, params, q_ref):
     """Everything the forward properties check, for one line task and one parameter vector."""
     rpy_fn = _rpy_fn(nominal[0], params)
     t, branch, s = _line_samples(robot, start, end, rpy_fn, q_ref)
-    metrics = metrics_from_samples(GRID_TASK, branch, s)
+    metrics = metrics_from_series(GRID_TASK, branch, s)
     summary = limit_summary(robot, t, s)
     R, p = jax.vmap(lambda ti: (rpy_to_matrix(rpy_fn(ti)), start + trapezoidal_law(ti, DURATION, RAMP) * (end - start)))(t)
     sol = jax.vmap(lambda a, b: ik_mod.ik(robot, a, b))(R, p)
@@ -156,8 +158,7 @@ def test_traced_line_equals_library_pipeline():
 
     task = GRID_TASK
     opt = O.OptimizerOptions()
-    ev = O.Evaluator(ROBOT, task, EnergyOptions(), EnergyOptions().smooth(opt.temperature, opt.sign_eps),
-                     opt.chunk, opt.screen_samples)
+    ev = O.evaluator(ROBOT, task, EnergyOptions(), opt)
     padded = prof.pad_params(task, "constant", prof.nominal_params(task, "constant"))[None]
     fig, lib = ev.exact_series(np.full(1, prof.family_index("constant")), padded)
     pitch, yaw = task.nominal[1], task.nominal[2]

@@ -1,0 +1,342 @@
+"""Compiled, chunked batch evaluation of candidates: the optimiser's kernels.
+
+A *work item* is (family index, padded profile parameters, a block of ``block`` sample
+times); its kernel runs the per-sample pipeline (:func:`jaxenergy.pipeline.sample`) at those
+times, with the exact energy model and, for the same kinematics and link torques, the
+smoothed one (:func:`jaxenergy.pipeline.power_from_link`). The family is a traced integer
+(:func:`jaxenergy.profiles.unified_orientation`) and the task a traced argument, so one
+compiled kernel serves every family, both objectives, all three stages of the optimiser and
+every task of one shape (free angles, sample count).
+
+:class:`Evaluator` feeds the kernel fixed-size chunks of items (bounded memory, one shape:
+one compile), screening grids and the task's exact grid in blocks
+(:func:`jaxenergy.grid.blocks`, zero weights pad the last block), and reduces the per-sample
+streams to figures in NumPy. The reductions happen outside the kernel so that XLA fuses the
+whole per-sample pipeline into one elementwise loop and computes it once
+(docs/performance.md). Compiled executables are cached per process;
+:func:`enable_compilation_cache` adds JAX's persistent cache on disk.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxenergy import grid
+from jaxenergy import limits as lim
+from jaxenergy import profiles as prof
+from jaxenergy.electrical import EnergyOptions
+from jaxenergy.pipeline import MIN_MANIPULABILITY, power_from_link, sample
+from jaxenergy.robot import Robot
+from jaxenergy.task import Task
+from jaxenergy.trajectory import select_branch
+
+
+class Streams(NamedTuple):
+    """Per-sample outputs of the kernel for a batch of items.
+
+    Inside the kernel every joint field is an n-tuple of (items, block) arrays (structure of
+    arrays: the kernel stays one elementwise loop); :meth:`stacked` gives NumPy arrays with a
+    last joint axis, (items, block, n).
+    """
+
+    drawn: jax.Array          # (items, block) power drawn, exact model [W]
+    drawn_smooth: jax.Array   # (items, block) power drawn, smoothed model [W]
+    manipulability: jax.Array  # (items, block)
+    valid: jax.Array          # (items, block) bool
+    rpy: tuple                # 3 x (items, block) task angles [rad]
+    q: tuple                  # n x (items, block) joint angles [rad]
+    qd: tuple                 # n x (items, block) joint speeds [rad/s]
+    tau_m: tuple              # n x (items, block) motor torques [Nm]
+    power: tuple              # n x (items, block) per-motor electrical power [W]
+
+    def stacked(self) -> "Streams":
+        """NumPy arrays, the tuple fields stacked along a last axis."""
+        return Streams(*(np.stack([np.asarray(x) for x in f], axis=-1) if isinstance(f, tuple) else np.asarray(f)
+                         for f in self))
+
+
+class Partial(NamedTuple):
+    """Figures of items: sums (and extrema) over each item's block of samples (NumPy (items,))."""
+
+    energy: np.ndarray
+    energy_smooth: np.ndarray
+    inverse_manipulability: np.ndarray
+    manipulability_index: np.ndarray
+    min_manipulability: np.ndarray
+    peak_joint_speed: np.ndarray
+    peak_motor_torque: np.ndarray
+    valid: np.ndarray
+    finite: np.ndarray
+    penalty: np.ndarray        # limit penalty (zeros without a penalty)
+    within_limits: np.ndarray  # every limit ratio <= 1 on the block (True without a penalty)
+
+
+class Figures(NamedTuple):
+    """Exact figures of a batch of candidates on the task's grid, NumPy arrays (B,)."""
+
+    energy: np.ndarray
+    inverse_manipulability: np.ndarray
+    manipulability_index: np.ndarray
+    min_manipulability: np.ndarray
+    peak_joint_speed: np.ndarray
+    peak_motor_torque: np.ndarray
+    valid: np.ndarray
+    finite: np.ndarray
+
+    @property
+    def feasible(self) -> np.ndarray:
+        """Reachable on the chosen branch and every figure finite."""
+        return self.valid & self.finite & np.isfinite(self.energy) & np.isfinite(self.inverse_manipulability)
+
+
+# ---------------------------------------------------------------------------------------
+# Kernels (one work item; vmapped over a chunk and compiled by the Evaluator).
+
+
+def item_streams(robot: Robot, task: Task, family, params, t, exact: EnergyOptions, smooth: EnergyOptions) -> Streams:
+    """The pipeline of one candidate at a block of sample times ``t`` (b,) [s]."""
+    rpy_fn = prof.unified_orientation(task, family, params)
+    branch = select_branch(robot, task, rpy_fn, jnp.zeros((), dtype=t.dtype))
+
+    def one(ti):
+        s = sample(robot, task, rpy_fn, branch, ti, exact)
+        _, drawn_s = power_from_link(robot, s.tau_link, s.qd, s.qdd, smooth)
+        return Streams(s.drawn, drawn_s, s.manipulability, s.valid, s.rpy, s.q, s.qd, s.tau_m, s.power)
+
+    return jax.vmap(one)(t)
+
+
+def forward_kernel(exact: EnergyOptions, smooth: EnergyOptions):
+    """``run(robot, task, family (C,), params (C, P), t (C, b)) -> Streams`` of a chunk."""
+
+    def run(robot, task, family, params, t):
+        return jax.vmap(lambda f, p, ti: item_streams(robot, task, f, p, ti, exact, smooth))(family, params, t)
+
+    return run
+
+
+def gradient_kernel(smooth: EnergyOptions, penalty):
+    """``run(robot, task, family, params, t, w, weights) -> (value, grad, valid)`` of a chunk.
+
+    The smoothed objective ``w_E E + w_m integral 1/m`` (+ the limit penalty when ``penalty``
+    is ``(scale, margin)``) of each item on one grid ``t`` (b,) with weights ``w`` (b,),
+    and its gradient with respect to the padded parameters (``jax.value_and_grad``).
+    """
+
+    def objective(robot, task, family, params, t, w, weights):
+        st = item_streams(robot, task, family, params, t, smooth, smooth)
+        value = (weights[0] * jnp.sum(w * st.drawn_smooth)
+                 + weights[1] * jnp.sum(w / jnp.maximum(st.manipulability, MIN_MANIPULABILITY)))
+        if penalty is not None:
+            q, qd, tau = (jnp.stack(x, axis=-1) for x in (st.q, st.qd, st.tau_m))
+            value = value + lim.limit_penalty_weighted(robot, q, qd, tau, w, penalty[0], penalty[1], xp=jnp)
+        return value, jnp.all(st.valid | (w <= 0))
+
+    def run(robot, task, family, params, t, w, weights):
+        vg = jax.value_and_grad(lambda p, f, wt: objective(robot, task, f, p, t, w, wt), has_aux=True)
+        (value, valid), g = jax.vmap(vg)(params, family, weights)
+        return value, g, valid
+
+    return run
+
+
+def reduce_streams(st: Streams, w: np.ndarray) -> Partial:
+    """Partial figures of items from their stacked streams and quadrature weights (items, b)."""
+    live = w > 0
+    m = st.manipulability
+    tau = np.max(np.abs(st.tau_m), axis=-1)
+    speed = np.max(np.abs(st.qd), axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        finite = np.all((np.isfinite(st.drawn) & np.isfinite(st.drawn_smooth) & np.isfinite(tau)
+                         & np.isfinite(m)) | ~live, axis=1)
+        return Partial(
+            energy=np.sum(np.where(live, w * st.drawn, 0.0), axis=1),
+            energy_smooth=np.sum(np.where(live, w * st.drawn_smooth, 0.0), axis=1),
+            inverse_manipulability=np.sum(np.where(live, w / np.maximum(m, MIN_MANIPULABILITY), 0.0), axis=1),
+            manipulability_index=np.sum(np.where(live, w * m, 0.0), axis=1),
+            min_manipulability=np.min(np.where(live, m, np.inf), axis=1),
+            peak_joint_speed=np.max(np.where(live, speed, 0.0), axis=1),
+            peak_motor_torque=np.max(np.where(live, tau, 0.0), axis=1),
+            valid=np.all(st.valid | ~live, axis=1),
+            finite=finite,
+            penalty=np.zeros(w.shape[0]),
+            within_limits=np.ones(w.shape[0], dtype=bool),
+        )
+
+
+# ---------------------------------------------------------------------------------------
+# Compiled executables, cached per process.
+
+_COMPILED: dict = {}
+_COMPILE_SECONDS: dict = {}
+
+
+def executable(key, build, args):
+    """``jax.jit(build())`` compiled for ``args`` once per (key, argument structure and shapes)."""
+    leaves, treedef = jax.tree_util.tree_flatten(args)
+    full = (key, treedef, tuple((np.shape(x), np.asarray(x).dtype.str) for x in leaves))
+    if full in _COMPILED:
+        return _COMPILED[full], 0.0
+    t0 = time.perf_counter()
+    exe = jax.jit(build()).lower(*args).compile()
+    dt = time.perf_counter() - t0
+    _COMPILED[full] = exe
+    _COMPILE_SECONDS[full] = dt
+    return exe, dt
+
+
+def compile_stats() -> dict:
+    """Kernels compiled in this process: ``count`` and ``total_s`` (lowering included)."""
+    return {"count": len(_COMPILE_SECONDS), "total_s": float(sum(_COMPILE_SECONDS.values())),
+            "each_s": [round(v, 3) for v in _COMPILE_SECONDS.values()]}
+
+
+def clear_compiled() -> None:
+    """Forget the compiled kernels of this process (the next call compiles again)."""
+    _COMPILED.clear()
+    _COMPILE_SECONDS.clear()
+
+
+def enable_compilation_cache(path: str | None = None) -> str:
+    """Switch on JAX's persistent compilation cache: a later process skips XLA compilation.
+
+    Directory: ``path``, else ``$JAXENERGY_CACHE_DIR``, else ``~/.cache/jaxenergy/xla``.
+    Tracing still runs (a few seconds per kernel). Returns the directory.
+    """
+    path = path or os.environ.get("JAXENERGY_CACHE_DIR") or os.path.join(
+        os.path.expanduser("~"), ".cache", "jaxenergy", "xla")
+    os.makedirs(path, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    return path
+
+
+# ---------------------------------------------------------------------------------------
+# The evaluator.
+
+
+class Evaluator:
+    """Batched, chunked, compiled evaluation of work items of one task.
+
+    Args:
+      robot, task: what is evaluated (both traced arguments of the kernels).
+      options: the exact energy model; ``smooth`` its smoothed variant (optimiser stage 2).
+      chunk: items per compiled call; block: samples per item (the screening grid's size).
+      penalty: ``(scale, margin)`` of the limit penalty added to the partial figures
+        (:func:`jaxenergy.limits.limit_penalty_weighted`), or None.
+    """
+
+    def __init__(self, robot: Robot, task: Task, options: EnergyOptions, smooth: EnergyOptions,
+                 chunk: int, block: int, penalty: tuple | None = None):
+        self.robot, self.task, self.options, self.smooth = robot, task, options, smooth
+        self.chunk, self.block, self.penalty = chunk, block, penalty
+        self.compile_s = 0.0   # compilation spent by this evaluator's calls [s]
+        self.items = 0         # work items evaluated
+
+    def _chunked(self, key, build, n: int, args_of):
+        """Run the compiled kernel ``build()`` over ``n`` items in chunks of ``self.chunk``.
+
+        ``args_of(take)`` gives the kernel's arguments, applying ``take`` to each per-item
+        array (leading axis n): ``take`` slices one chunk, padding the last one by repeating
+        its first item, so that every call has one shape (one compile). Returns the outputs
+        (a pytree), each leaf concatenated over the items (NumPy).
+        """
+        out = []
+        for a in range(0, n, self.chunk):
+            b = min(a + self.chunk, n)
+            pad = self.chunk - (b - a)
+
+            def take(x):
+                x = np.asarray(x[a:b])
+                return np.concatenate([x, np.repeat(x[:1], pad, axis=0)]) if pad else x
+
+            args = args_of(take)
+            exe, dt = executable(key, build, args)
+            self.compile_s += dt
+            out.append(jax.tree_util.tree_map(lambda x: np.asarray(x)[:b - a], jax.device_get(exe(*args))))
+        self.items += n
+        return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *out)
+
+    def streams(self, family, params, t) -> Streams:
+        """Items: family (n,), padded params (n, P), times (n, block) -> stacked streams (NumPy)."""
+        st = self._chunked(("forward", self.options, self.smooth), lambda: forward_kernel(self.options, self.smooth),
+                           params.shape[0],
+                           lambda take: (self.robot, self.task, take(family).astype(np.int32), take(params), take(t)))
+        return st.stacked()
+
+    def run(self, family, params, t, w) -> Partial:
+        """Partial figures of items (times and weights (n, block))."""
+        st = self.streams(family, params, t)
+        part = reduce_streams(st, np.asarray(w))
+        if self.penalty is not None:  # smooth limit penalty of each item's block (one block: screening grid)
+            scale, margin = self.penalty
+            with np.errstate(invalid="ignore", over="ignore"):
+                pen = lim.limit_penalty_weighted(self.robot, st.q, st.qd, st.tau_m, np.asarray(w), scale, margin)
+                inside = lim.limit_penalty_weighted(self.robot, st.q, st.qd, st.tau_m, np.asarray(w), 1.0, 0.0) == 0
+            part = part._replace(penalty=pen, within_limits=inside)
+        return part
+
+    def value_and_grad(self, family, padded, weights):
+        """Smoothed objective, its gradient w.r.t. the padded parameters and validity (autodiff).
+
+        Items (n,) of family, padded parameters (n, P) and objective weights (n, 2) on the
+        screening grid; chunked like :meth:`streams` (one more compiled kernel).
+        """
+        ts, ws = grid.uniform(float(self.task.duration), self.block)
+        return self._chunked(
+            ("gradient", self.smooth, self.penalty), lambda: gradient_kernel(self.smooth, self.penalty),
+            padded.shape[0],
+            lambda take: (self.robot, self.task, take(family).astype(np.int32), take(padded), ts, ws, take(weights)))
+
+    def screen(self, family, padded) -> Partial:
+        """Every padded candidate (n, P) of ``family`` (n,) on the screening grid."""
+        ts, ws = grid.uniform(float(self.task.duration), self.block)
+        n = padded.shape[0]
+        return self.run(family, padded, np.broadcast_to(ts, (n, self.block)), np.broadcast_to(ws, (n, self.block)))
+
+    def exact(self, family, padded) -> Figures:
+        """Exact figures of padded candidates (n, P) on the task's grid (every block of every one)."""
+        return self.exact_series(family, padded)[0]
+
+    def exact_series(self, family, padded):
+        """:meth:`exact` and the candidates' stacked streams on the task's grid, (n, N, ...) each."""
+        tb, wb = grid.blocks(self.task, self.block)
+        nb = tb.shape[0]
+        n = padded.shape[0]
+        st = self.streams(np.repeat(family, nb), np.repeat(padded, nb, axis=0), np.tile(tb, (n, 1)))
+        part = reduce_streams(st, np.tile(wb, (n, 1)))
+        N = self.task.samples
+        series = Streams(*(np.asarray(x).reshape((n, nb * self.block) + np.shape(x)[2:])[:, :N] for x in st))
+
+        def red(x, f):
+            return f(x.reshape(n, nb), axis=1)
+
+        figures = Figures(
+            energy=red(part.energy, np.sum), inverse_manipulability=red(part.inverse_manipulability, np.sum),
+            manipulability_index=red(part.manipulability_index, np.sum),
+            min_manipulability=red(part.min_manipulability, np.min),
+            peak_joint_speed=red(part.peak_joint_speed, np.max),
+            peak_motor_torque=red(part.peak_motor_torque, np.max),
+            valid=red(part.valid, np.all), finite=red(part.finite, np.all))
+        return figures, series
+
+    def series(self, kind: str, params) -> dict:
+        """Time series of one candidate on the task's exact grid (for plots), NumPy arrays.
+
+        Keys: ``t`` (N,) [s], ``rpy`` (N, 3) [rad], ``qd`` (N, n) [rad/s], ``motor_speed``
+        (N, n) [rad/s] (``gear_ratio * qd``), ``tau_m`` (N, n) [Nm], ``power`` (N, n) [W],
+        ``drawn`` (N,) [W], ``manipulability`` (N,).
+        """
+        padded = prof.pad_params(self.task, kind, params)[None]
+        _, st = self.exact_series(np.array([prof.family_index(kind)]), padded)
+        t, _ = grid.uniform(float(self.task.duration), self.task.samples)
+        qd = st.qd[0]
+        return {"t": t, "rpy": st.rpy[0], "qd": qd,
+                "motor_speed": qd * np.asarray(self.robot.gear_ratio)[None, :], "tau_m": st.tau_m[0],
+                "power": st.power[0], "drawn": st.drawn[0], "manipulability": st.manipulability[0]}

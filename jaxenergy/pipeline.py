@@ -1,0 +1,127 @@
+"""The per-sample pipeline, written once: every consumer calls it.
+
+    rpy_fn(t)                        orientation profile (jaxenergy.profiles)
+    -> tool pose (jet in t)          straight line + trapezoidal speed law, Eq. 7 rotation
+    -> IK -> q, qd, qdd, (cos, sin)  closed-form UR IK on one branch (jaxenergy.trajectory)
+    -> RNEA -> tau_link              link dynamics (jaxenergy.dynamics, Eq. 1 without drive)
+    -> drive -> tau_m, I, V, W       Eqs. 1-4 (jaxenergy.drive, jaxenergy.electrical)
+    -> drawn power                   Eq. 5 with the options' mode
+    and m(q) = |det J|               closed-form UR manipulability (jaxenergy.kinematics)
+
+:func:`sample` is that sequence at one instant; :func:`series` runs it over the task's grid
+(one candidate) for reports, limits and plots; :func:`power_from_link` is its electrical tail
+for consumers that already have link torques (a MuJoCo rollout, a joint trajectory given as
+data). The metrics (:mod:`jaxenergy.evaluate`), the optimiser's kernels (:mod:`jaxenergy.batch`),
+the limits report and the MuJoCo plan (:mod:`jaxenergy.simulate`) all call these.
+
+Quantities are n-tuples of scalars (structure of arrays): under ``jax.vmap`` the whole
+per-sample computation stays elementwise, so XLA fuses it into one loop; unused fields are
+dead code and cost nothing under ``jit``. :meth:`Sample.stacked` is the array view.
+One sample per call; batch with ``jax.vmap`` at the call site.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxenergy.dynamics import rnea, rnea_cs
+from jaxenergy.electrical import EnergyOptions, MotorState, drawn_power, motor_state
+from jaxenergy.grid import time_grid, trapezoid
+from jaxenergy.kinematics import det_jacobian_ur_cs
+from jaxenergy.robot import Robot
+from jaxenergy.task import Task
+from jaxenergy.trajectory import OrientationFn, joint_state, select_branch
+
+# Below this manipulability 1/m is capped (keeps Eq. 10 finite at exact singularities).
+MIN_MANIPULABILITY = 1e-9
+
+_JOINT_FIELDS = ("q", "qd", "qdd", "tau_link", "tau_m", "current", "voltage", "power")
+
+
+class Sample(NamedTuple):
+    """Every quantity of the pipeline at one instant.
+
+    Joint quantities are n-tuples of scalars (or, after :meth:`stacked`, arrays whose last
+    axis is the joint); ``rpy`` a 3-tuple; the rest scalars.
+    """
+
+    rpy: tuple             # task angles [roll, pitch, yaw] [rad]
+    q: tuple               # joint angles [rad]
+    qd: tuple              # [rad/s]
+    qdd: tuple             # [rad/s^2]
+    tau_link: tuple        # link torques from RNEA [Nm]
+    tau_m: tuple           # motor torques [Nm]
+    current: tuple         # [A]
+    voltage: tuple         # [V]
+    power: tuple           # per-motor electrical power [W]
+    drawn: jax.Array       # power drawn from the supply [W] (Eq. 5 with the options' mode)
+    manipulability: jax.Array  # m(q) = |det J|
+    valid: jax.Array       # the pose has an IK solution on the branch (bool)
+
+    def stacked(self) -> "Sample":
+        """The same sample with every tuple field stacked along a last axis (arrays)."""
+        return self._replace(rpy=jnp.stack(self.rpy, axis=-1),
+                             **{f: jnp.stack(getattr(self, f), axis=-1) for f in _JOINT_FIELDS})
+
+
+def power_from_link(robot: Robot, tau_link, qd, qdd, options: EnergyOptions = EnergyOptions()):
+    """The pipeline's electrical tail: (:class:`MotorState`, drawn power [W]) from link torques.
+
+    Args:
+      tau_link, qd, qdd: n-tuples or (n,) arrays [Nm], [rad/s], [rad/s^2].
+    """
+    ms: MotorState = motor_state(robot, tau_link, qd, qdd, options)
+    return ms, drawn_power(ms.power, options)
+
+
+def motor_state_at(robot: Robot, q, qd, qdd, options: EnergyOptions = EnergyOptions()) -> MotorState:
+    """The motors' electrical state at a joint state (RNEA, then :func:`power_from_link`), each
+    field stacked to an (n,) array: torque [Nm], current [A], voltage [V], power [W]."""
+    ms, _ = power_from_link(robot, rnea(robot, q, qd, qdd), qd, qdd, options)
+    return MotorState(*(jnp.stack(x) for x in ms))
+
+
+def sample(robot: Robot, task: Task, rpy_fn: OrientationFn, branch, t,
+           options: EnergyOptions = EnergyOptions()) -> Sample:
+    """The full pipeline at one time instant ``t`` [s] on the IK branch ``branch``.
+
+    The manipulability is the UR closed form (:func:`jaxenergy.kinematics.det_jacobian_ur_cs`):
+    the pipeline rests on the UR inverse kinematics, so it assumes the UR geometry anyway.
+    """
+    js = joint_state(robot, task, rpy_fn, branch, t)
+    tau_link = rnea_cs(robot, js.cs, js.qd, js.qdd)
+    ms, drawn = power_from_link(robot, tau_link, js.qd, js.qdd, options)
+    rpy = rpy_fn(t)
+    return Sample(rpy=(rpy[0], rpy[1], rpy[2]), q=js.q, qd=js.qd, qdd=js.qdd, tau_link=tau_link,
+                  tau_m=ms.tau_m, current=ms.current, voltage=ms.voltage, power=ms.power, drawn=drawn,
+                  manipulability=jnp.abs(det_jacobian_ur_cs(robot, js.cs)), valid=js.valid)
+
+
+def series(robot: Robot, task: Task, rpy_fn: OrientationFn, options: EnergyOptions = EnergyOptions(),
+           dtype=None):
+    """Time grid (N,), IK branch (3,) and the stacked :class:`Sample` series (leading axis N).
+
+    ``q`` is continuous along time: each sample's IK angle lies within pi of the task's
+    reference configuration, and ``jnp.unwrap`` along time removes the 2 pi steps of a joint
+    that travels further than that (a step between samples is ~1e-2 rad, far below pi).
+    ``q[0]`` is the start configuration near the reference.
+    """
+    t = time_grid(task, dtype)
+    branch = select_branch(robot, task, rpy_fn, t[0])
+    s = jax.vmap(lambda ti: sample(robot, task, rpy_fn, branch, ti, options))(t).stacked()
+    return t, branch, s._replace(q=jnp.unwrap(s.q, axis=0))
+
+
+def joint_trajectory_energy(robot: Robot, q, qd, qdd, h, options: EnergyOptions = EnergyOptions()):
+    """Energy drawn [J] (Eq. 6) along a joint trajectory given as data.
+
+    Args:
+      q, qd, qdd: (N, n) joint trajectory on a uniform grid of step ``h`` [s].
+    """
+    def drawn(a, b, c):
+        return power_from_link(robot, rnea(robot, a, b, c), b, c, options)[1]
+
+    return trapezoid(jax.vmap(drawn)(q, qd, qdd), h)
