@@ -1,0 +1,34 @@
+"""jaxenergy: energy-optimal motions of functionally redundant robot arms, in JAX.
+
+The public API (each name is documented in docs/api.md with a runnable example). Switch on
+float64 first with :func:`enable_x64` (never a side effect of this import).
+"""
+
+from jaxenergy.api import (evaluate_batch, evaluate_batch_with_limits, evaluate_params, evaluate_profile,
+                           evaluate_profile_with_limits, evaluate_with_limits, time_series)
+from jaxenergy.config import enable_x64, set_cpu_xla_flags
+from jaxenergy.drive import DriveOptions
+from jaxenergy.electrical import EnergyOptions
+from jaxenergy.errors import JaxEnergyError, NumericalError, OptionsError, RobotError, TaskError, UnreachableError
+from jaxenergy.evaluate import Metrics, candidate_energy, evaluate, metrics_from_series
+from jaxenergy.limits import LimitOptions, limit_summary
+from jaxenergy.optimize import OptimizeResult, OptimizerOptions, baseline, evaluate_candidates, optimize, optimize_many
+from jaxenergy.pipeline import Sample, joint_trajectory_energy, power_from_link, sample, series
+from jaxenergy.profiles import orientation, param_bounds, nominal_params, register_profile
+from jaxenergy.reproduce import reproduce
+from jaxenergy.robot import Robot, ur5
+from jaxenergy.task import Task, stack_tasks
+from jaxenergy.taskfile import load_builtin, load_task, loads_task, paper_tc1, paper_tc2, validate_task
+from jaxenergy.verify import Tolerances, verify_results_file, verify_rows
+
+__all__ = [
+    "DriveOptions", "EnergyOptions", "JaxEnergyError", "LimitOptions", "Metrics", "NumericalError",
+    "OptimizeResult", "OptimizerOptions", "OptionsError", "Robot", "RobotError", "Sample", "Task", "TaskError",
+    "Tolerances", "UnreachableError", "baseline", "candidate_energy", "enable_x64", "evaluate", "evaluate_batch",
+    "evaluate_batch_with_limits", "evaluate_candidates", "evaluate_params", "evaluate_profile",
+    "evaluate_profile_with_limits", "evaluate_with_limits", "joint_trajectory_energy", "limit_summary",
+    "load_builtin", "load_task", "loads_task", "metrics_from_series", "nominal_params", "optimize", "optimize_many",
+    "orientation", "paper_tc1", "paper_tc2", "param_bounds", "power_from_link", "register_profile", "reproduce",
+    "sample", "series", "set_cpu_xla_flags", "stack_tasks", "time_series", "ur5", "validate_task",
+    "verify_results_file", "verify_rows",
+]

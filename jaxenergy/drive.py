@@ -1,7 +1,7 @@
 """The drive train of each joint: rotor + harmonic reducer + friction + efficiency (Eq. 1).
 
-Motor-side torque of joint i (core issue; J_r and the reducer's T_C are quoted at the input
-side, as Harmonic Drive catalogues give them):
+Motor-side torque of joint i (docs/model.md, "Dynamics"; J_r and the reducer's T_C are quoted at
+the input side, as Harmonic Drive catalogues give them):
 
     tau_m = (J_m + J_r) n qdd + f_v n qd + (T_C,motor + T_C,reducer) sign(qd) + tau_link / (n eta)
 
@@ -18,6 +18,7 @@ import math
 
 import jax.numpy as jnp
 
+from jaxenergy.errors import OptionsError
 from jaxenergy.dynamics import rnea
 from jaxenergy.robot import Robot
 
@@ -44,9 +45,9 @@ class DriveOptions:
     def __post_init__(self):
         if self.sign_eps is not None and not (isinstance(self.sign_eps, (int, float)) and self.sign_eps > 0
                                               and math.isfinite(self.sign_eps)):
-            raise ValueError(f"sign_eps {self.sign_eps!r}: expected None or a positive joint speed [rad/s]")
+            raise OptionsError(f"sign_eps {self.sign_eps!r}: expected None or a positive joint speed [rad/s]")
         if not (isinstance(self.rest_speed, (int, float)) and 0 <= self.rest_speed < math.inf):
-            raise ValueError(f"rest_speed {self.rest_speed!r}: expected a joint speed >= 0 [rad/s]")
+            raise OptionsError(f"rest_speed {self.rest_speed!r}: expected a joint speed >= 0 [rad/s]")
 
 
 def smooth_sign(x, eps: float | None, rest: float = 0.0):

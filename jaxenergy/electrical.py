@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxenergy.drive import DriveOptions, joints, motor_torque_tuple
+from jaxenergy.errors import OptionsError
 from jaxenergy.robot import Robot
 
 PowerMode = Literal["per_motor", "regeneration", "bus"]
@@ -40,9 +41,9 @@ class EnergyOptions:
 
     def __post_init__(self):
         if self.mode not in ("per_motor", "regeneration", "bus"):
-            raise ValueError(f"energy mode {self.mode!r}: expected 'per_motor', 'regeneration' or 'bus'")
+            raise OptionsError(f"energy mode {self.mode!r}: expected 'per_motor', 'regeneration' or 'bus'")
         if self.temperature is not None and not self.temperature > 0:
-            raise ValueError(f"softplus temperature {self.temperature!r}: expected a positive number of watts")
+            raise OptionsError(f"softplus temperature {self.temperature!r}: expected a positive number of watts")
 
     def smooth(self, temperature: float = 1.0, sign_eps: float = 1e-3) -> "EnergyOptions":
         """The smoothed variant used for gradients (softplus + tanh sign)."""

@@ -15,3 +15,11 @@ class UnreachableError(JaxEnergyError):
 
 class NumericalError(JaxEnergyError):
     """A non-finite result of a whole stage (names the stage)."""
+
+
+class RobotError(JaxEnergyError):
+    """Robot parameters that fail validation, or a geometry a solver does not support."""
+
+
+class OptionsError(JaxEnergyError):
+    """A modelling or solver option outside its domain."""

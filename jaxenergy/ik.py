@@ -51,6 +51,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxenergy import _algebra as A
+from jaxenergy.errors import RobotError
 from jaxenergy.robot import Robot
 
 PI = math.pi
@@ -89,10 +90,10 @@ def validate_ur_geometry(robot: Robot, atol: float = 1e-12) -> None:
     """Check in Python (before tracing) that ``robot`` has the UR geometry the IK assumes.
 
     Raises:
-      ValueError: naming the DH entry that differs and the expected value.
+      RobotError: naming the DH entry that differs and the expected value.
     """
     if robot.n_joints != 6:
-        raise ValueError(f"robot {robot.name!r}: UR inverse kinematics needs 6 joints, got {robot.n_joints}")
+        raise RobotError(f"robot {robot.name!r}: UR inverse kinematics needs 6 joints, got {robot.n_joints}")
     a = np.asarray(robot.dh_a)
     d = np.asarray(robot.dh_d)
     alpha = np.asarray(robot.dh_alpha)
@@ -101,10 +102,10 @@ def validate_ur_geometry(robot: Robot, atol: float = 1e-12) -> None:
     expected += [("dh_alpha", alpha, i, v) for i, v in enumerate((PI / 2, 0.0, 0.0, PI / 2, -PI / 2, 0.0))]
     for name, arr, i, value in expected:
         if abs(float(arr[i]) - value) > atol:
-            raise ValueError(f"robot {robot.name!r}: {name}[{i}] = {float(arr[i])}, UR IK expects {value}")
+            raise RobotError(f"robot {robot.name!r}: {name}[{i}] = {float(arr[i])}, UR IK expects {value}")
     for name, arr, i in (("dh_a", a, 1), ("dh_a", a, 2), ("dh_d", d, 5)):
         if float(arr[i]) == 0.0:
-            raise ValueError(f"robot {robot.name!r}: {name}[{i}] = 0, UR IK expects a nonzero length")
+            raise RobotError(f"robot {robot.name!r}: {name}[{i}] = 0, UR IK expects a nonzero length")
 
 
 # ---------------------------------------------------------------------------------------

@@ -9,6 +9,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxenergy import _algebra as A
+from jaxenergy.errors import RobotError
+from jaxenergy.ik import validate_ur_geometry
 from jaxenergy.robot import Robot
 
 
@@ -138,14 +140,12 @@ def manipulability_ur(robot: Robot, q):
 
 def _concrete_ur_geometry(robot: Robot) -> bool:
     """True if the robot's DH leaves are concrete (not traced) and have the UR geometry."""
-    from jaxenergy.ik import validate_ur_geometry
-
     leaves = (robot.dh_a, robot.dh_d, robot.dh_alpha)
     if any(isinstance(x, jax.core.Tracer) for x in leaves):
         return False
     try:
         validate_ur_geometry(robot)
-    except ValueError:
+    except RobotError:
         return False
     return True
 

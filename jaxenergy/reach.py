@@ -181,10 +181,7 @@ def check_reachable(robot: Robot, task: Task, rpy_fn=None, n_check: int | None =
       UnreachableError: one line naming the first unreachable time, the position, its
         distance from the shoulder and the arm's reach.
     """
-    try:
-        ik_mod.validate_ur_geometry(robot)
-    except ValueError as e:
-        raise JaxEnergyError(str(e)) from None
+    ik_mod.validate_ur_geometry(robot)  # RobotError (a JaxEnergyError) naming the DH entry
     dtype = jnp.result_type(float)
     idx, t = _grid(task, n_check, dtype)
     reach, wrist_reach = arm_reach(robot)

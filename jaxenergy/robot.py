@@ -18,6 +18,8 @@ from typing import Any
 import jax
 import numpy as np
 
+from jaxenergy.errors import RobotError
+
 Array = Any
 
 _ARRAY_FIELDS = (
@@ -159,7 +161,7 @@ def ur5(*, point_masses: bool = False, dtype=np.float64) -> Robot:
             [0.0, 0.0, -0.001159],
         ]),
         inertia=f(inertia),
-        gravity=f([0.0, 0.0, -9.81]),  # 9.81 m/s^2 along -z of the base (core issue)
+        gravity=f([0.0, 0.0, -9.81]),  # 9.81 m/s^2 along -z of the base (docs/model.md)
         tool_offset=f([0.0, 0.0, 0.0]),  # tool centre point at the flange
         gear_ratio=six(100.0),  # HFUS-2SH 100:1 (Section 3)
         # Table 3 (joints 1-3 "size 3", joints 4-6 "size 1")
@@ -188,38 +190,38 @@ def validate_robot(robot: Robot) -> None:
     """Check shapes and physical sanity in Python, before tracing.
 
     Raises:
-      ValueError: naming the offending field, its value and what was expected.
+      RobotError: naming the offending field, its value and what was expected.
     """
     n = robot.n_joints
     if n < 1:
-        raise ValueError(f"robot {robot.name!r}: expected at least one joint, got {n}")
+        raise RobotError(f"robot {robot.name!r}: expected at least one joint, got {n}")
     expected = {name: (n,) for name in _ARRAY_FIELDS}
     expected.update(com=(n, 3), inertia=(n, 3, 3), gravity=(3,), tool_offset=(3,))
     for name, shape in expected.items():
         value = np.asarray(getattr(robot, name))
         if value.shape != shape:
-            raise ValueError(f"robot {robot.name!r}: field {name} has shape {value.shape}, expected {shape}")
+            raise RobotError(f"robot {robot.name!r}: field {name} has shape {value.shape}, expected {shape}")
         if not np.all(np.isfinite(value)):
-            raise ValueError(f"robot {robot.name!r}: field {name} = {value.tolist()} is not finite")
+            raise RobotError(f"robot {robot.name!r}: field {name} = {value.tolist()} is not finite")
     positive = ("mass", "gear_ratio", "motor_kt", "reducer_eta", "qd_max", "tau_peak", "tau_cont")
     for name in positive:
         value = np.asarray(getattr(robot, name))
         if np.any(value <= 0):
-            raise ValueError(f"robot {robot.name!r}: field {name} = {value.tolist()}, expected > 0")
+            raise RobotError(f"robot {robot.name!r}: field {name} = {value.tolist()}, expected > 0")
     nonneg = ("motor_kb", "motor_R", "motor_Jm", "motor_Tc", "motor_fv", "reducer_Tc", "reducer_Jr")
     for name in nonneg:
         value = np.asarray(getattr(robot, name))
         if np.any(value < 0):
-            raise ValueError(f"robot {robot.name!r}: field {name} = {value.tolist()}, expected >= 0")
+            raise RobotError(f"robot {robot.name!r}: field {name} = {value.tolist()}, expected >= 0")
     eta = np.asarray(robot.reducer_eta)
     if np.any(eta > 1):
-        raise ValueError(f"robot {robot.name!r}: reducer_eta = {eta.tolist()}, expected in (0, 1]")
+        raise RobotError(f"robot {robot.name!r}: reducer_eta = {eta.tolist()}, expected in (0, 1]")
     if np.any(np.asarray(robot.q_min) >= np.asarray(robot.q_max)):
-        raise ValueError(
+        raise RobotError(
             f"robot {robot.name!r}: q_min = {np.asarray(robot.q_min).tolist()} not below "
             f"q_max = {np.asarray(robot.q_max).tolist()}")
     inertia = np.asarray(robot.inertia)
     if not np.allclose(inertia, np.swapaxes(inertia, -1, -2)):
-        raise ValueError(f"robot {robot.name!r}: inertia tensors are not symmetric")
+        raise RobotError(f"robot {robot.name!r}: inertia tensors are not symmetric")
     if np.any(np.linalg.eigvalsh(inertia) < -1e-12):
-        raise ValueError(f"robot {robot.name!r}: an inertia tensor is not positive semi-definite")
+        raise RobotError(f"robot {robot.name!r}: an inertia tensor is not positive semi-definite")

@@ -21,6 +21,8 @@ import math
 import jax
 import numpy as np
 
+from jaxenergy.errors import TaskError
+
 ANGLES = ("roll", "pitch", "yaw")
 
 _DATA_FIELDS = ("start", "end", "duration", "ramp", "nominal", "lower", "upper", "dt", "ik_reference")
@@ -85,7 +87,7 @@ class Task:
         fields = {f.name for f in dataclasses.fields(cls)}
         unknown = set(d) - fields
         if unknown:
-            raise ValueError(f"task dict has unknown keys {sorted(unknown)}: expected a subset of {sorted(fields)}")
+            raise TaskError(f"task dict has unknown keys {sorted(unknown)}: expected a subset of {sorted(fields)}")
         return cls(**{k: tuple(float(x) if not isinstance(x, str) else x for x in v) if isinstance(v, list) else v
                       for k, v in d.items()})
 
@@ -138,10 +140,10 @@ def stack_tasks(tasks) -> Task:
     """
     tasks = list(tasks)
     if not tasks:
-        raise ValueError("stack_tasks: expected at least one task")
+        raise TaskError("stack_tasks: expected at least one task")
     shapes = {t.shape_key for t in tasks}
     if len(shapes) > 1:
-        raise ValueError(f"stack_tasks: tasks of different shapes (free angles, samples) {sorted(shapes)}: "
+        raise TaskError(f"stack_tasks: tasks of different shapes (free angles, samples) {sorted(shapes)}: "
                          "expected one shape (group the tasks, or give them the same sample count)")
     stacked = jax.tree_util.tree_map(lambda *xs: np.asarray(xs, dtype=np.float64), *tasks)
     return dataclasses.replace(stacked, name="batch")
