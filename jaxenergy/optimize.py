@@ -83,6 +83,7 @@ from jaxenergy.taskfile import check_profile_params
 OBJECTIVES = {"energy": (1.0, 0.0), "manipulability": (0.0, 1.0)}
 
 
+@dataclasses.dataclass(frozen=True)
 class OptimizerOptions:
     """Settings of the three stages (all deterministic; see the module docstring).
 
