@@ -1,6 +1,6 @@
 """Tool orientation from the task angles of Eq. 7.
 
-Convention (core issue, docs/model.md): ``[roll, pitch, yaw]`` with
+Convention (docs/model.md, "Tasks, orientation and inverse kinematics"): ``[roll, pitch, yaw]`` with
 ``R = Rx(yaw) Ry(pitch) Rz(roll)``; roll turns about the tool approach axis z6.
 With ``[0, 0, 3 pi / 2]`` the approach axis points along +Y of the base (paper, test-case 1).
 """
