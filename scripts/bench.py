@@ -9,9 +9,22 @@ Times, for K candidates x N samples (K in 1, 64, 1024, 16384; N = 751 of test-ca
 * ``grad``: ``jax.value_and_grad`` of the smoothed energy
   (:func:`jaxenergy.evaluate.candidate_energy`) with respect to every candidate's profile
   parameters, reverse mode (what ``jax.grad`` gives a user) and forward mode (``jacfwd``);
-* anchors: Pinocchio ``pin.rnea`` called per sample from a Python loop (what a Python user
-  does today; CPU only), MJX ``mjx.inverse`` batched with ``vmap``, and our
+* anchors: Pinocchio (CPU only, float64, the model of ``scripts/pin_reference.py``):
+  ``pin.rnea`` called per sample from a Python loop (what a Python user does today), its
+  batched multi-threaded ``pin.rneaInParallel`` over a ``pin.ModelPool`` (1 thread and every
+  core), and ``pin.computeRNEADerivatives`` per sample (the figure for the gradients; pinocchio
+  4.1.0 binds no parallel form of it); MJX ``mjx.inverse`` batched with ``vmap``; and our
   :func:`jaxenergy.dynamics.rnea` alone under ``vmap`` (a (B, 6) torque array out).
+* check: the energy every timed kernel (each dtype and K) returns for two candidates (the
+  nominal orientation and a random poly5 profile) against an independent float64 reference:
+  Pinocchio ``pin.rnea`` torques on the library's joint trajectory of that candidate, then the
+  drive and electrical law of docs/model.md (Eqs. 1-6) in a plain Python loop; the joint
+  trajectory itself is checked against the task (Pinocchio's tool pose, central differences).
+  Tolerance 1e-9 relative for float64 kernels, 1e-5 for float32. A failed check makes the
+  run exit with status 1 and ``"check_ok": false``: a wrong kernel is never reported as fast.
+  Without Pinocchio (e.g. a GPU machine) the nominal candidate is checked against the pinned
+  ``TC1_NOMINAL_ENERGY`` and the other against the library's unfused RNEA with the same
+  NumPy drive law; ``check_reference`` says which was used.
 
 Every timing: compile separate from run (``jit(...).lower(...).compile()``), the output
 blocked on, the first run dropped, the median (and min) of the rest. Also: the device kind,
@@ -219,37 +232,301 @@ def random_states(np, b, dtype, seed=1):
     return q.astype(dtype), qd.astype(dtype), qdd.astype(dtype)
 
 
+# ----------------------------------------------------------------------------- independent check
+#
+# The energies the benchmarked kernels return are compared with a reference computed here,
+# independently of the kernels' RNEA, drive, electrical model and reduction: Pinocchio's
+# ``pin.rnea`` on the library's joint trajectory of the same candidate, then the drive and
+# electrical law of docs/model.md (Eqs. 1-6) in a plain Python loop, float64. The joint
+# trajectory itself is checked too: Pinocchio's tool pose against the task's straight line
+# (trapezoidal law, NumPy) and the profile's orientation, and qd, qdd against central
+# differences of q, qd. A run whose check fails exits non-zero with ``"check_ok": false``.
+
+# relative tolerance of a kernel's energy against the float64 reference, per kernel dtype
+CHECK_RTOL = {"float64": 1e-9, "float32": 1e-5}
+# the exact model's Coulomb dead band [rad/s] (docs/model.md, "Coulomb friction at rest")
+REST_SPEED = 1e-4
+# joint-trajectory checks: tool position [m] and rotation-matrix entries against the task;
+# central differences relative to the series' peak, samples within 2.5 steps of a speed-law
+# switch (where qdd jumps) and the two end samples left out (measured: 1.2e-5 / 2.3e-5)
+TRAJ_POS_TOL, TRAJ_ROT_TOL, TRAJ_FD_RTOL = 1e-9, 1e-9, 1e-3
+
+
+def load_pin_reference():
+    """(pinocchio, scripts/pin_reference.py as a module); raises if Pinocchio is missing."""
+    import pinocchio as pin
+
+    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "pin_reference.py")
+    spec = importlib.util.spec_from_file_location("pin_reference", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return pin, mod
+
+
+def reference_energy(np, robot, h, qd, qdd, tau_link, rest_speed=REST_SPEED):
+    """Energy [J] of a sampled joint trajectory by docs/model.md's Eqs. 1-6, one sample at a time.
+
+    Per joint i, on the motor side of the gear:
+      tau_m = (J_m + J_r) n qdd + f_v n qd + (T_C,motor + T_C,reducer) sign(qd) + tau_link / (n eta),
+    sign(qd) = 0 for |qd| <= rest_speed; I = tau_m / k_t; V = R I + k_b n qd; W = V I;
+    E = trapezoid over the grid (step h, both ends) of sum_i max(W_i, 0).
+    """
+    f = lambda x: [float(v) for v in np.asarray(x, dtype=np.float64)]  # noqa: E731
+    n, eta, jm, jr = f(robot.gear_ratio), f(robot.reducer_eta), f(robot.motor_Jm), f(robot.reducer_Jr)
+    fv, tcm, tcr = f(robot.motor_fv), f(robot.motor_Tc), f(robot.reducer_Tc)
+    kt, res, kb = f(robot.motor_kt), f(robot.motor_R), f(robot.motor_kb)
+    drawn = []
+    for w_q, a_q, tau in zip(np.asarray(qd, np.float64).tolist(), np.asarray(qdd, np.float64).tolist(),
+                             np.asarray(tau_link, np.float64).tolist()):
+        total = 0.0
+        for i in range(len(n)):
+            sign = 0.0 if abs(w_q[i]) <= rest_speed else math.copysign(1.0, w_q[i])
+            tau_m = ((jm[i] + jr[i]) * n[i] * a_q[i] + fv[i] * n[i] * w_q[i] + (tcm[i] + tcr[i]) * sign
+                     + tau[i] / (n[i] * eta[i]))
+            current = tau_m / kt[i]
+            voltage = res[i] * current + kb[i] * n[i] * w_q[i]
+            total += max(voltage * current, 0.0)
+        drawn.append(total)
+    return h * (math.fsum(drawn) - 0.5 * (drawn[0] + drawn[-1]))
+
+
+def library_trajectories(jax, jnp, np, robot, task, kind, params):
+    """The library's float64 joint trajectories of candidates ``params`` (C, P), plus what the
+    check compares them with: t (C, N), q, qd, qdd (C, N, n), rpy (C, N, 3), valid (C, N),
+    and the library's plain (unfused) RNEA torques (C, N, n) (the fallback without Pinocchio)."""
+    from jaxenergy.dynamics import rnea
+    from jaxenergy.profiles import orientation
+
+    try:
+        from jaxenergy.evaluate import samples
+    except ImportError:  # the package's restructure moves it (same signature)
+        from jaxenergy.pipeline import series as samples
+
+    def one(rb, p):
+        rpy_fn = orientation(task, kind, p)
+        t, _, s = samples(rb, task, rpy_fn, dtype=jnp.float64)
+        tau = jax.vmap(lambda a, b, c: rnea(rb, a, b, c))(s.q, s.qd, s.qdd)
+        return t, s.q, s.qd, s.qdd, jax.vmap(rpy_fn)(t), s.valid, tau
+
+    cached = _TRAJECTORY_FNS.get(kind)
+    if cached is None or cached[0] is not task:  # one jit per (task object, profile)
+        cached = _TRAJECTORY_FNS[kind] = (task, jax.jit(jax.vmap(one, in_axes=(None, 0))))
+    out = cached[1](robot, jnp.asarray(params, jnp.float64))
+    return [np.asarray(x) for x in out]
+
+
+_TRAJECTORY_FNS = {}
+
+
+def trajectory_errors(np, task, model, pin_ref, t, q, qd, qdd, rpy):
+    """Largest deviations of one joint trajectory from the task it should follow.
+
+    Tool position (Pinocchio forward kinematics) against the straight line with the
+    trapezoidal speed law written here in NumPy [m]; tool rotation against Rx(yaw) Ry(pitch)
+    Rz(roll) of the profile's angles (max entry difference); qd and qdd against central
+    differences of q and qd, relative to the peak |qd|, |qdd|, away from the switches.
+    """
+    errs = {}
+    T, ramp = float(task.duration), float(task.ramp)
+    h = t[1] - t[0]
+    if model is not None:
+        rot, pos = pin_ref.tool_poses(model, q)
+        v = 1.0 / (T - ramp)
+        acc = v / ramp
+        s = np.where(t < ramp, 0.5 * acc * t**2, np.where(t <= T - ramp, v * (t - 0.5 * ramp),
+                                                          1.0 - 0.5 * acc * (T - t) ** 2))
+        start, end = np.asarray(task.start, np.float64), np.asarray(task.end, np.float64)
+        line = start + s[:, None] * (end - start)
+        c, sn = np.cos(rpy), np.sin(rpy)
+        cr, sr, cp, sp, cy, sy = c[:, 0], sn[:, 0], c[:, 1], sn[:, 1], c[:, 2], sn[:, 2]
+        one, zero = np.ones_like(cr), np.zeros_like(cr)
+        rx = np.stack([np.stack([one, zero, zero], -1), np.stack([zero, cy, -sy], -1),
+                       np.stack([zero, sy, cy], -1)], -2)
+        ry = np.stack([np.stack([cp, zero, sp], -1), np.stack([zero, one, zero], -1),
+                       np.stack([-sp, zero, cp], -1)], -2)
+        rz = np.stack([np.stack([cr, -sr, zero], -1), np.stack([sr, cr, zero], -1),
+                       np.stack([zero, zero, one], -1)], -2)
+        errs["tool_position_m"] = float(np.max(np.abs(pos - line)))
+        errs["tool_rotation"] = float(np.max(np.abs(rot - rx @ ry @ rz)))
+    inner = t[1:-1]
+    away = (np.abs(inner - ramp) > 2.5 * h) & (np.abs(inner - (T - ramp)) > 2.5 * h)
+    for name, x, dx in (("qd_fd_rel", q, qd), ("qdd_fd_rel", qd, qdd)):
+        fd = (x[2:] - x[:-2]) / (2.0 * h)
+        errs[name] = float(np.max(np.abs(fd - dx[1:-1])[away]) / max(np.max(np.abs(dx)), 1e-300))
+    return errs
+
+
+def kernel_check_rows(jax, jnp, np, robot, params, dtype, k, check_params):
+    """What the kernel just timed (``timed.last_output``, ``timed.last_compiled``) returned for
+    the checked candidates: candidate 0 (nominal) and candidate 1 (``check_params[1]``; with
+    K = 1 the compiled kernel is called once more on it alone)."""
+    energy = np.asarray(timed.last_output.energy)
+    p = np.asarray(params)
+    rows = [{"dtype": dtype, "K": k, "candidate": "nominal", "params": p[0], "energy_J": float(energy[0])}]
+    if k >= 2:
+        rows.append({"dtype": dtype, "K": k, "candidate": "random1", "params": p[1], "energy_J": float(energy[1])})
+    else:
+        extra = jnp.asarray(np.asarray(check_params[1:2]).astype(p.dtype))
+        e = np.asarray(block(jax, timed.last_compiled(robot, extra)).energy)
+        rows.append({"dtype": dtype, "K": k, "candidate": "random1", "params": np.asarray(extra)[0],
+                     "energy_J": float(e[0])})
+    return rows
+
+
+def check_energies(jax, jnp, np, robot, task, kind, rows, perturb=0.0):
+    """Compare each checked kernel energy with its independent reference.
+
+    ``rows``: dicts with ``dtype``, ``K``, ``candidate``, ``params`` (the exact parameters the
+    kernel got, any dtype) and ``energy_J`` (what the kernel returned). Fills in
+    ``reference_J``, ``reference``, ``rel_err``, ``rtol`` and ``ok`` and returns the check's
+    summary (``ok``, ``reference``, the worst error per dtype, the trajectory checks).
+    ``perturb`` multiplies the kernels' energies by ``1 + perturb`` (a self-test of the check).
+    """
+    try:
+        pin, pin_ref = load_pin_reference()
+        model = pin_ref.pin_model(robot)
+        why_not = None
+    except Exception as e:  # noqa: BLE001 - e.g. a GPU machine without Pinocchio
+        pin = pin_ref = model = None
+        why_not = f"{type(e).__name__}: {e}"
+    keys, unique = [], []
+    for r in rows:
+        p = np.asarray(r["params"], np.float64)
+        key = p.tobytes()
+        if key not in keys:
+            keys.append(key)
+            unique.append(p)
+    t, q, qd, qdd, rpy, valid, tau_lib = library_trajectories(jax, jnp, np, robot, task, kind, np.stack(unique))
+    h = float(task.duration) / (task.samples - 1)
+    refs, traj = [], []
+    for c in range(len(unique)):
+        if model is not None:
+            tau = pin_ref.rnea_series(model, q[c], qd[c], qdd[c])
+            label = "pinocchio rnea + numpy drive/electrical (docs/model.md Eqs. 1-6)"
+            torque_diff = float(np.max(np.abs(tau - tau_lib[c])))
+        else:
+            tau, torque_diff = tau_lib[c], None
+            label = "jaxenergy.dynamics.rnea (unfused) + numpy drive/electrical (Pinocchio not importable)"
+        refs.append((reference_energy(np, robot, h, qd[c], qdd[c], tau), label))
+        errs = trajectory_errors(np, task, model, pin_ref, t[c], q[c], qd[c], qdd[c], rpy[c])
+        errs.update(valid=bool(np.all(valid[c])), library_vs_pinocchio_torque_Nm=torque_diff)
+        errs["ok"] = bool(errs["valid"] and errs.get("tool_position_m", 0.0) <= TRAJ_POS_TOL
+                          and errs.get("tool_rotation", 0.0) <= TRAJ_ROT_TOL
+                          and errs["qd_fd_rel"] <= TRAJ_FD_RTOL and errs["qdd_fd_rel"] <= TRAJ_FD_RTOL)
+        traj.append(errs)
+    worst = {}
+    for r in rows:
+        c = keys.index(np.asarray(r["params"], np.float64).tobytes())
+        ref, label = refs[c]
+        if model is None and r["candidate"] == "nominal":
+            ref, label = TC1_NOMINAL_ENERGY, "pinned TC1_NOMINAL_ENERGY (Pinocchio not importable)"
+        e = float(r["energy_J"]) * (1.0 + perturb)
+        rel = abs(e / ref - 1.0) if ref else float("inf")
+        rtol = CHECK_RTOL.get(r["dtype"], 1e-5)
+        r.update(energy_checked_J=e, reference_J=ref, reference=label, rel_err=rel, rtol=rtol,
+                 ok=bool(rel <= rtol), trajectory=c)  # NaN compares False: fails
+        prev = worst.get(r["dtype"], 0.0)
+        worst[r["dtype"]] = prev if (prev != prev or rel <= prev) else rel  # a NaN error sticks
+        r["params"] = [float(x) for x in np.asarray(r["params"]).ravel()]
+    ok = bool(rows) and all(r["ok"] for r in rows) and all(x["ok"] for x in traj)
+    reference = ("pinocchio" if model is not None
+                 else f"pinned (nominal) + jaxenergy rnea (others); Pinocchio not importable: {why_not}")
+    return {"ok": ok, "reference": reference, "max_rel_err": worst, "perturb": perturb,
+            "trajectories": traj, "pin_version": getattr(pin, "__version__", None)}
+
+
 # ----------------------------------------------------------------------------- anchors
 
 
-def pinocchio_anchor(np, robot, n):
-    """pin.rnea called once per sample from Python, on the same UR5 model (tests/references.py)."""
-    try:
-        import pinocchio as pin  # noqa: F401
+def _pin_runs(fn, repeats=5):
+    """Wall and CPU seconds of ``fn()``: medians of ``repeats`` runs after the first (dropped)."""
+    wall, cpu = [], []
+    for _ in range(repeats + 1):
+        t0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return median(wall[1:]), median(cpu[1:])
 
-        spec = importlib.util.spec_from_file_location("references", os.path.join(ROOT, "tests", "references.py"))
-        ref = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(ref)
+
+def pinocchio_anchor(np, robot, n, n_batch=None, n_deriv=None, threads=None):
+    """Pinocchio on the same UR5 model (scripts/pin_reference.py), float64, CPU:
+
+    * ``pin.rnea`` called once per sample from Python (what a Python user writes);
+    * ``pin.rneaInParallel`` (one call for a (6, B) batch, OpenMP over a ``pin.ModelPool``,
+      the in-place form that writes into a preallocated tau), with 1 thread and with
+      ``threads`` (default: every core); the fastest is the headline;
+    * ``pin.computeRNEADerivatives`` (dtau/dq, dtau/dv, dtau/da) per sample from Python, and
+      ``computeRNEADerivativesInParallel`` where the bindings have it (pinocchio 4.1.0: not).
+
+    Inputs are made before timing (one contiguous (6,) array per sample for the loops,
+    measured 15-25 % faster than rows of an (n, 6) array; Fortran-ordered (6, B) for the
+    batch, Pinocchio's column-major layout). ``cpu_over_wall`` is the cores actually busy.
+    """
+    try:
+        pin, pin_ref = load_pin_reference()
     except Exception as e:  # noqa: BLE001
         return {"skipped": f"Pinocchio not available ({type(e).__name__}: {e})"}
-    import pinocchio as pin
-
-    model = ref.pin_model(robot)
+    n_batch = n_batch or 4 * n
+    n_deriv = n_deriv or max(n // 4, 100)
+    threads = threads or os.cpu_count() or 1
+    model = pin_ref.pin_model(robot)
     data = model.createData()
-    q, qd, qdd = random_states(np, n, np.float64)
-    # one contiguous (6,) array per sample, made before timing (rows of the (n, 6) arrays
-    # as views measured 15-25 % slower): the anchor is the fastest per-sample Python loop
-    ql, qdl, qddl = ([np.ascontiguousarray(x) for x in arr] for arr in (q, qd, qdd))
-    runs = []
-    for _ in range(5):
-        t0 = time.perf_counter()
+    q, qd, qdd = random_states(np, max(n, n_batch, n_deriv), np.float64)
+    out = {"pin_version": pin.__version__, "samples": n}
+
+    # per-sample loop
+    ql, qdl, qddl = ([np.ascontiguousarray(x) for x in arr[:n]] for arr in (q, qd, qdd))
+
+    def loop():
         for a, b, c in zip(ql, qdl, qddl):
             pin.rnea(model, data, a, b, c)
-        runs.append(time.perf_counter() - t0)
-    t = median(runs[1:])
-    tau_pin = np.array(pin.rnea(model, data, q[0], qd[0], qdd[0]))
-    return {"samples": n, "run_s": t, "samples_per_s": n / t, "pin_version": pin.__version__,
-            "tau0": tau_pin.tolist()}
+
+    t, _ = _pin_runs(loop)
+    tau_ref = np.stack([np.array(pin.rnea(model, data, q[i], qd[i], qdd[i])) for i in range(8)])
+    out.update(run_s=t, samples_per_s=n / t, tau0=tau_ref[0].tolist())
+
+    # batched, multi-threaded (OpenMP) RNEA
+    par = {"available": hasattr(pin, "rneaInParallel") and hasattr(pin, "ModelPool"), "samples": n_batch}
+    if par["available"]:
+        qb, qdb, qddb = (np.asfortranarray(x[:n_batch].T) for x in (q, qd, qdd))
+        tau_b = np.zeros((model.nv, n_batch), order="F")
+        for nt in sorted({1, threads}):
+            pool = pin.ModelPool(model, nt)
+            t, c = _pin_runs(lambda: pin.rneaInParallel(nt, pool, qb, qdb, qddb, tau_b))
+            par[f"threads_{nt}"] = {"run_s": t, "samples_per_s": n_batch / t, "cpu_over_wall": c / t}
+        best = max((k for k in par if k.startswith("threads_")), key=lambda k: par[k]["samples_per_s"])
+        par.update(samples_per_s=par[best]["samples_per_s"], threads=int(best.split("_")[1]),
+                   max_abs_diff_vs_loop_Nm=float(np.max(np.abs(tau_b[:, :8].T - tau_ref))))
+    else:
+        par["note"] = f"pinocchio {pin.__version__} binds no rneaInParallel/ModelPool"
+    out["parallel"] = par
+
+    # RNEA derivatives (what a gradient through the dynamics needs)
+    dl = ([np.ascontiguousarray(x) for x in arr[:n_deriv]] for arr in (q, qd, qdd))
+    dq, dqd, dqdd = dl
+
+    def dloop():
+        for a, b, c in zip(dq, dqd, dqdd):
+            pin.computeRNEADerivatives(model, data, a, b, c)
+
+    t, _ = _pin_runs(dloop)
+    der = {"samples": n_deriv, "run_s": t, "samples_per_s": n_deriv / t,
+           "outputs": "dtau/dq, dtau/dv, dtau/da (6 x 6 each)"}
+    if hasattr(pin, "computeRNEADerivativesInParallel"):
+        # not bound in pinocchio 4.1.0; the signature of rneaInParallel is assumed
+        try:
+            qb, qdb, qddb = (np.asfortranarray(x[:n_batch].T) for x in (q, qd, qdd))
+            pool = pin.ModelPool(model, threads)
+            t, c = _pin_runs(lambda: pin.computeRNEADerivativesInParallel(threads, pool, qb, qdb, qddb))
+            der["parallel"] = {"samples": n_batch, "threads": threads, "run_s": t, "samples_per_s": n_batch / t,
+                               "cpu_over_wall": c / t}
+        except Exception as e:  # noqa: BLE001
+            der["parallel"] = {"skipped": f"computeRNEADerivativesInParallel failed ({type(e).__name__}: {e})"}
+    else:
+        der["parallel"] = {"skipped": f"pinocchio {pin.__version__} binds no computeRNEADerivativesInParallel"}
+    out["derivatives"] = der
+    return out
 
 
 def mjx_anchor(jax, jnp, np, robot, b, dtype, repeats):
@@ -341,7 +618,14 @@ def summarize(results, dev, flops, load_start, t_start, jax, reproduce_s, reprod
         return flops[dt]["flops_per_sample"] * row["samples_per_s"] / peak[dt]
 
     pin = pin_r.get("samples_per_s")
+    pin_par = pin_r.get("parallel", {})
+    pin_der = pin_r.get("derivatives", {})
+    check = results.get("check", {})
     return {
+        "check_ok": check.get("ok"),  # None until the check has run (intermediate --out files)
+        "check_reference": check.get("reference"),
+        "check_max_rel_err": check.get("max_rel_err"),
+        "check_rtol": CHECK_RTOL,
         "device": dev["device"],
         "platform": dev["platform"],
         "pipeline_f64_samples_per_s": rate(p64),
@@ -356,6 +640,11 @@ def summarize(results, dev, flops, load_start, t_start, jax, reproduce_s, reprod
         "rnea_f32_samples_per_s": rnea32.get("samples_per_s"),
         "rnea_fused_f64_samples_per_s": rnea64.get("fused_samples_per_s"),
         "pinocchio_rnea_samples_per_s": pin,
+        "pinocchio_rnea_parallel_per_s": pin_par.get("samples_per_s"),
+        "pinocchio_rnea_parallel_threads": pin_par.get("threads"),
+        "pinocchio_rnea_parallel_1thread_per_s": pin_par.get("threads_1", {}).get("samples_per_s"),
+        "pinocchio_rnea_derivatives_per_s": pin_der.get("samples_per_s"),
+        "pinocchio_rnea_derivatives_parallel_per_s": pin_der.get("parallel", {}).get("samples_per_s"),
         "mjx_inverse_samples_per_s": mjx_best,
         "reproduce_wall_s": reproduce_s,
         "reproduce_note": reproduce_note,
@@ -370,6 +659,11 @@ def summarize(results, dev, flops, load_start, t_start, jax, reproduce_s, reprod
             "pipeline_f64_over_pinocchio_rnea": ratio(rate(p64), pin),
             "rnea_f64_over_pinocchio_rnea": ratio(rnea64.get("samples_per_s"), pin),
             "rnea_fused_f64_over_pinocchio_rnea": ratio(rnea64.get("fused_samples_per_s"), pin),
+            "pipeline_f64_over_pinocchio_rnea_parallel": ratio(rate(p64), pin_par.get("samples_per_s")),
+            "rnea_f64_over_pinocchio_rnea_parallel": ratio(rnea64.get("samples_per_s"), pin_par.get("samples_per_s")),
+            "rnea_fused_f64_over_pinocchio_rnea_parallel": ratio(rnea64.get("fused_samples_per_s"),
+                                                                 pin_par.get("samples_per_s")),
+            "grad_f64_over_pinocchio_rnea_derivatives": ratio(rate(g64), pin_der.get("samples_per_s")),
             "pipeline_f64_over_mjx_inverse": ratio(rate(p64), mjx_best),
             "grad_over_pipeline_f64": ratio(rate(g64), rate(p64)),
             "grad_over_pipeline_f32": ratio(rate(g32), rate(p32)),
@@ -411,6 +705,9 @@ def main() -> int:
     ap.add_argument("--rnea-batch", type=int, default=None)
     ap.add_argument("--out", default=None, help="also write the JSON object here (rewritten after every step)")
     ap.add_argument("--dump-hlo", default=None, help="write the optimised HLO of the K=64 pipeline into this folder")
+    # self-test of the energy check: the kernels' energies are multiplied by 1 + this before
+    # the comparison (tests/test_bench_script.py shows that 1e-6 fails the run)
+    ap.add_argument("--self-test-perturb", type=float, default=0.0, help=argparse.SUPPRESS)
     args = ap.parse_args()
 
     t_start = time.perf_counter()
@@ -459,6 +756,10 @@ def main() -> int:
 
     p_nominal = np.asarray(nominal_params(task, args.profile))
     kf = 64  # the FLOP count comes from an unchunked compile of this many candidates
+    # checked candidates: the nominal one (candidate 0 of every run) and candidate 1 of the
+    # random draw (a poly5 profile inside the bounds; run alone through K = 1's kernel)
+    check_params = np.stack([p_nominal, random_params(np, task, args.profile, 2, np.float64)[1]])
+    check_rows = []
     unchunked = {}
 
     # --- full pipeline (candidate 0 is the nominal orientation: the correctness check)
@@ -473,6 +774,7 @@ def main() -> int:
                      chunk=min(chunk, k), load=os.getloadavg()[0])
             e0 = float(timed.last_output.energy[0])
             r["nominal_energy_J"] = e0
+            check_rows.extend(kernel_check_rows(jax, jnp, np, robots[dt], params, dt, k, check_params))
             if dt == "float64" and "check" not in results:
                 results["check"] = {"energy_J": e0, "energy_rel_err": abs(e0 / TC1_NOMINAL_ENERGY - 1.0),
                                     "manipulability_index": float(timed.last_output.manipulability_index[0])}
@@ -485,6 +787,26 @@ def main() -> int:
                 f"(best {r['best_samples_per_s']:.3g}; run {r['run_s'] * 1e3:.1f} ms, compile {r['compile_s']:.1f} s, "
                 f"{r['runs']} runs, load {r['load']:.1f})")
             checkpoint()
+
+    # the independent energy check of every (dtype, K) kernel just timed (fails the run)
+    results["check"] = results.get("check", {})
+    try:
+        results["check"].update(check_energies(jax, jnp, np, robots["float64"], task, args.profile, check_rows,
+                                               args.self_test_perturb))
+    except Exception as e:  # noqa: BLE001 - a reference that cannot be computed fails the check
+        results["check"].update(ok=False, reference=f"failed: {type(e).__name__}: {e}", trajectories=[])
+        for row in check_rows:
+            row.update(params=[float(x) for x in np.asarray(row["params"]).ravel()], ok=False)
+    results["check"]["rows"] = check_rows
+    for row in check_rows:
+        if "reference_J" in row:
+            log(f"check {row['dtype']:7s} K={row['K']:6d} {row['candidate']:8s}: "
+                f"kernel {row['energy_checked_J']:.12g} J, reference {row['reference_J']:.12g} J, rel. err {row['rel_err']:.1e} (tol {row['rtol']:.0e}) "
+                f"{'ok' if row['ok'] else 'FAILED'}")
+    for i, tr in enumerate(results["check"]["trajectories"]):
+        log(f"check trajectory {i}: {tr}")
+    log(f"check: {'ok' if results['check']['ok'] else 'FAILED'} (reference: {results['check']['reference']})")
+    checkpoint()
 
     # FLOPs of one sample: the unchunked compile (a chunked lax.map counts its body once)
     for dt in dtypes:
@@ -511,9 +833,17 @@ def main() -> int:
         if gpu:
             results["anchors"]["pinocchio"] = {"skipped": "CPU anchor (per-sample Python loop): see the CPU table"}
         else:
-            results["anchors"]["pinocchio"] = pinocchio_anchor(np, robots["float64"], 5000 if args.quick else 20000)
+            results["anchors"]["pinocchio"] = pinocchio_anchor(
+                np, robots["float64"], 5000 if args.quick else 20000, n_batch=20000 if args.quick else 200000,
+                n_deriv=2000 if args.quick else 20000)
         pr = results["anchors"]["pinocchio"]
         log(f"pinocchio rnea loop: {pr.get('samples_per_s', pr.get('skipped'))}")
+        if "parallel" in pr:
+            par = {k: v for k, v in pr["parallel"].items() if k.startswith("threads_")}
+            log(f"pinocchio rneaInParallel: {pr['parallel'].get('samples_per_s', pr['parallel'].get('note'))} "
+                f"(best of {par})")
+            log(f"pinocchio computeRNEADerivatives loop: {pr['derivatives']['samples_per_s']:.3g} samples/s; "
+                f"parallel: {pr['derivatives']['parallel']}")
         mjx_b = 4096 if args.quick else (262144 if gpu else 20000)
         results["anchors"]["mjx"] = {}
         for dt in (dtypes if gpu else ["float64"]):
@@ -562,6 +892,10 @@ def main() -> int:
         log("\nsummary:")
         for key, value in summary.items():
             log(f"  {key}: {value}")
+    if not summary["check_ok"]:
+        log("ENERGY CHECK FAILED: a benchmarked kernel disagrees with the independent reference "
+            "(details.check.rows); its rates are not valid")
+        return 1
     return 0
 
 
