@@ -14,9 +14,10 @@ from jaxenergy.config import enable_x64, set_cpu_xla_flags  # noqa: E402
 set_cpu_xla_flags()
 enable_x64()
 
+from jaxenergy.cli import Progress  # noqa: E402
 from jaxenergy.electrical import EnergyOptions  # noqa: E402
 from jaxenergy.optimize import OptimizerOptions, enable_compilation_cache  # noqa: E402
-from jaxenergy.reproduce import OBJECTIVE_NAMES, PROFILE_ROWS, TEST_CASES, reproduce  # noqa: E402
+from jaxenergy.reproduce import OBJECTIVE_NAMES, PROFILE_ROWS, TEST_CASES, reproduce, row_count  # noqa: E402
 
 OUT = "results"
 CASES = TEST_CASES                 # paper-tc1, paper-tc2
@@ -27,5 +28,6 @@ ENERGY = EnergyOptions()           # the paper's model: per-motor positive power
 
 if __name__ == "__main__":
     enable_compilation_cache()
-    result = reproduce(OUT, CASES, OBJECTIVES, PROFILES, opt=OPTIMIZER, options=ENERGY)
+    result = reproduce(OUT, CASES, OBJECTIVES, PROFILES, opt=OPTIMIZER, options=ENERGY,
+                       progress=Progress(row_count(CASES, OBJECTIVES, PROFILES)))
     print(f"{len(result['rows'])} table rows, {result['timing']['total_s']:.1f} s -> {OUT}/results.md")

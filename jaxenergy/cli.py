@@ -1,19 +1,46 @@
 """Command-line interface: ``jaxenergy evaluate|optimize|reproduce|verify``.
 
-Every user error is printed as one line naming the value and what was expected, with exit
-status 2 and no traceback.
+All argument parsing and all printing of the package are here; the modules below compute
+and write files. Every user error is printed as one line naming the value and what was
+expected, with exit status 2 and no traceback.
+
+Options that take numbers accept negative values where users type them:
+``--params -0.349,0.349,4.363,4.363`` and ``--kp -1e-3`` as well as ``--params=-0.349,...``
+(:func:`join_negative_values`).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import os
+import re
 import sys
+import time
 
+import numpy as np
+
+from jaxenergy.api import evaluate_profile_with_limits
+from jaxenergy.batch import enable_compilation_cache
 from jaxenergy.config import enable_x64, set_cpu_xla_flags
 from jaxenergy.errors import JaxEnergyError
+from jaxenergy.limits import SINGULARITY_THRESHOLD, LimitOptions, check_finite_result
+from jaxenergy.mjcf import write_mjcf
+from jaxenergy.optimize import OptimizerOptions, baseline, optimize
+from jaxenergy.profiles import nominal_params
+from jaxenergy.reach import check_reachable
+from jaxenergy.reproduce import reproduce, row_count
+from jaxenergy.results import dumps_json, format_limits, limits_report_dict, load_rows, write_json
+from jaxenergy.robot import ur5
+from jaxenergy.simulate import BACKENDS, FEEDFORWARD
+from jaxenergy.taskfile import check_profile_name, check_profile_params, resolve_task
+from jaxenergy.verify import verify_rows
 
 EXIT_USAGE = 2
+
+# Options whose value is a number or a comma-separated list of numbers (see join_negative_values).
+NUMBER_OPTIONS = ("--params", "--singularity-threshold", "--seed", "--substeps", "--kp", "--kd")
+# A value that starts like a negative number: -1, -0.349, -.5, -1e-3, -0.349,0.349,...
+_NEGATIVE_VALUE = re.compile(r"-\.?\d")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -21,6 +48,31 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message):  # pragma: no cover - exercised through main()
         self.exit(EXIT_USAGE, f"jaxenergy: error: {message}\n")
+
+
+def join_negative_values(argv, options=NUMBER_OPTIONS) -> list:
+    """``[..., "--params", "-0.3,0.3", ...]`` -> ``[..., "--params=-0.3,0.3", ...]``.
+
+    argparse reads a token that starts with ``-`` as an option unless it is a plain negative
+    number (``-1``, ``-0.5``), so ``--params -0.349,0.349`` or ``--kp -1e-3`` would fail with
+    "expected one argument"; the ``--option=value`` form is always read as a value. Only the
+    options in ``options`` whose next token starts like a negative number are joined, and
+    nothing after ``--``.
+    """
+    argv = list(argv)
+    out, i = [], 0
+    while i < len(argv):
+        tok = argv[i]
+        if tok == "--":
+            out += argv[i:]
+            break
+        if tok in options and i + 1 < len(argv) and _NEGATIVE_VALUE.match(argv[i + 1]):
+            out.append(f"{tok}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
 
 
 def parse_floats(text: str) -> list[float]:
@@ -36,37 +88,18 @@ def parse_floats(text: str) -> list[float]:
     return values
 
 
-def resolve_task(spec: str):
-    """A built-in task name (``paper-tc1``, ``paper-tc2``, ``paper-tc2-as-printed``) or a TOML path.
-
-    Validated (:mod:`jaxenergy.taskfile`), no JAX computation; see :func:`prepare_task`.
-    """
-    from jaxenergy.task import BUILTIN_TASKS
-    from jaxenergy.taskfile import builtin_task_names, load_builtin, load_task
-
-    if spec in BUILTIN_TASKS:
-        return BUILTIN_TASKS[spec]()
-    if spec in builtin_task_names():
-        return load_builtin(spec)
-    return load_task(spec)
-
-
 def prepare_task(spec: str, profile: str | None = None, params=None, robot=None):
     """Resolve and check a task before any evaluation or optimisation; returns the Task.
 
     Order (cheapest first, all before tracing): the task file's rules
-    (:func:`resolve_task`); the profile name and, when ``params`` is given, their count,
-    finiteness and bounds (:func:`jaxenergy.taskfile.check_profile_params`); then
-    reachability of the nominal path and of the bound box on ``robot`` (default UR5;
+    (:func:`jaxenergy.taskfile.resolve_task`); the profile name and, when ``params`` is
+    given, their count, finiteness and bounds (:func:`jaxenergy.taskfile.check_profile_params`);
+    then reachability of the nominal path and of the bound box on ``robot`` (default UR5;
     :func:`jaxenergy.reach.check_reachable`, a small compiled IK check, ~2 s on CPU).
 
     Raises:
       TaskError, UnreachableError: one line each (printed by :func:`main`, exit status 2).
     """
-    from jaxenergy.reach import check_reachable
-    from jaxenergy.robot import ur5
-    from jaxenergy.taskfile import check_profile_name, check_profile_params
-
     task = resolve_task(spec)
     if profile is not None:
         check_profile_name(profile)
@@ -76,22 +109,57 @@ def prepare_task(spec: str, profile: str | None = None, params=None, robot=None)
     return task
 
 
-def _json_default(x):
-    import numpy as np
-
-    if isinstance(x, (np.ndarray, np.generic)):
-        return x.tolist()
-    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
-
-
 def print_json(obj) -> None:
-    print(json.dumps(obj, indent=2, default=_json_default))
+    print(dumps_json(obj))
+
+
+class Progress:
+    """One status line of ``jaxenergy reproduce`` on stderr (rewritten in place on a terminal,
+    plain lines otherwise): the reporter :func:`jaxenergy.reproduce.reproduce` calls."""
+
+    def __init__(self, total_rows: int, stream=None):
+        self.stream = sys.stderr if stream is None else stream
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.total = total_rows
+        self.done = 0
+        self.t0 = time.perf_counter()
+        self.label = ""
+        self._last = None
+
+    def _emit(self, text: str, final: bool = False):
+        line = f"[{self.done:2d}/{self.total} rows, {time.perf_counter() - self.t0:6.1f} s] {text}"
+        if self.tty:
+            self.stream.write("\r\x1b[2K" + line + ("\n" if final else ""))
+        elif final or text.split(" ")[:2] != (self._last or "").split(" ")[:2]:
+            self.stream.write(line + "\n")
+        self._last = text
+        self.stream.flush()
+
+    def stage(self, label: str):
+        """A new stage of the study begins."""
+        self.label = label
+        self._emit(label)
+
+    def __call__(self, stage: str, done: int, total: int):
+        """The optimiser's progress callback (:func:`jaxenergy.optimize.optimize_many`)."""
+        self._emit(f"{self.label} {stage} {done}/{total}")
+
+    def row_done(self, n: int = 1, text: str = ""):
+        """``n`` more rows finished."""
+        self.done += n
+        self._emit(text or self.label, final=True)
+
+    def finish(self, text: str):
+        """The last line of the run."""
+        self._emit(text, final=True)
+
+
+# ---------------------------------------------------------------------------------------
+# evaluate, optimize
 
 
 def metrics_dict(task, metrics) -> dict:
     """JSON-ready figures of one evaluated motion."""
-    import numpy as np
-
     m = {k: np.asarray(v) for k, v in metrics._asdict().items()}
     return {
         "task": task.name,
@@ -111,14 +179,9 @@ def metrics_dict(task, metrics) -> dict:
 
 
 def cmd_evaluate(args) -> int:
-    from jaxenergy.api import evaluate_profile_with_limits
-    from jaxenergy.limits import SINGULARITY_THRESHOLD, check_finite_result, format_limits, limits_report_dict
-
     params = parse_floats(args.params) if args.params is not None else None
     task = prepare_task(args.task, args.profile, params)
     if params is None:
-        from jaxenergy.profiles import nominal_params
-
         params = nominal_params(task, args.profile)
     threshold = SINGULARITY_THRESHOLD if args.singularity_threshold is None else args.singularity_threshold
     metrics, limits = evaluate_profile_with_limits(task, args.profile, params, threshold=threshold)
@@ -169,10 +232,6 @@ def optimize_dict(task, result, base) -> dict:
 
 
 def cmd_optimize(args) -> int:
-    import time
-
-    from jaxenergy.optimize import OptimizerOptions, baseline, enable_compilation_cache, optimize
-
     t0 = time.perf_counter()
     task = prepare_task(args.task, args.profile)
     if args.profile == "none":
@@ -181,8 +240,6 @@ def cmd_optimize(args) -> int:
     if not args.no_cache:
         enable_compilation_cache()
     opt = OptimizerOptions(seed=args.seed)
-    from jaxenergy.limits import LimitOptions, format_limits
-
     limits = LimitOptions(enforce=args.enforce_limits)
     progress = None
     if not args.quiet and sys.stderr.isatty():
@@ -196,8 +253,6 @@ def cmd_optimize(args) -> int:
     out = optimize_dict(task, result, base)
     out["wall_s"] = time.perf_counter() - t0
     if args.out:
-        from jaxenergy.reproduce import write_json
-
         write_json(args.out, out)
     if args.json:
         print_json(out)
@@ -217,13 +272,14 @@ def cmd_optimize(args) -> int:
     return 0
 
 
-def cmd_reproduce(args) -> int:
-    from jaxenergy.optimize import enable_compilation_cache
-    from jaxenergy.reproduce import reproduce
+# ---------------------------------------------------------------------------------------
+# reproduce
 
+
+def cmd_reproduce(args) -> int:
     if not args.no_cache:
         enable_compilation_cache()
-    result = reproduce(args.out, figures=not args.no_figures, progress=not args.quiet,
+    result = reproduce(args.out, figures=not args.no_figures, progress=None if args.quiet else Progress(row_count()),
                        verify=None if args.verify == "none" else args.verify)
     t = result["timing"]
     print(f"wrote {args.out}/results.json, results.md and {len(result.get('figures', []))} figures "
@@ -237,11 +293,73 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
-def cmd_verify(args) -> int:
-    """``jaxenergy verify RESULTS.json``: see :func:`jaxenergy.mjx_verify.cli_verify`."""
-    from jaxenergy.mjx_verify import cli_verify
+# ---------------------------------------------------------------------------------------
+# verify
 
-    return cli_verify(args)
+
+def add_verify_arguments(p) -> None:
+    """Arguments of ``jaxenergy verify`` (added to an argparse sub-parser)."""
+    p.add_argument("results", help="results file (JSON) of optimize --out or reproduce: {'rows': [...]}, a list "
+                                   "of rows or one row; a row has task_spec (or task), profile, params")
+    p.add_argument("--json", action="store_true", help="print one JSON object {'rows': [...], 'ok': ...}")
+    p.add_argument("--backend", choices=BACKENDS, default="mjx",
+                   help="mjx (batched JAX, default) or mujoco (C MuJoCo, float64, Python loop)")
+    p.add_argument("--dtype", choices=("float64", "float32"), default="float64", help="MJX precision")
+    p.add_argument("--feedforward", choices=FEEDFORWARD, default="exact",
+                   help="torque between plan samples: exact (at the RK4 stage times, default), linear or zoh")
+    p.add_argument("--substeps", type=int, default=1, help="simulation steps per plan step (default 1)")
+    p.add_argument("--kp", type=float, default=0.0, help="PD stiffness on the planned path [Nm/rad] (default 0)")
+    p.add_argument("--kd", type=float, default=0.0, help="PD damping on the planned path [Nm s/rad] (default 0)")
+    p.add_argument("--out", default=None, metavar="FILE", help="also write the JSON report to FILE")
+    p.add_argument("--mjcf", default=None, metavar="FILE", help="write the simulated model's MJCF (for MuJoCo's viewer)")
+    p.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
+
+
+def format_table(results: list[dict]) -> str:
+    """Fixed-width text table of :func:`jaxenergy.verify.verify_rows` results."""
+    head = (f"{'#':>3} {'task':<12} {'objective':<9} {'profile':<11} {'torque_err':>10} {'track_rad':>10} {'path_mm':>9} "
+            f"{'orient_deg':>10} {'E_plan_J':>9} {'E_roll_J':>9} {'E_rel':>9}  ok")
+    lines = [head]
+    for i, r in enumerate(results):
+        lines.append(
+            f"{i:>3} {r['task'][:12]:<12} {str(r.get('objective', '-'))[:9]:<9} {r['profile'][:11]:<11} "
+            f"{r['max_torque_error_Nm']:>10.2e} "
+            f"{r['max_tracking_error_rad']:>10.2e} {r['max_path_deviation_mm']:>9.2e} "
+            f"{r['max_orientation_error_deg']:>10.2e} {r['energy_planned_J']:>9.3f} {r['energy_rollout_J']:>9.3f} "
+            f"{r['energy_rel_error']:>9.2e}  {'yes' if r['ok'] else 'NO (' + ', '.join(r['failed']) + ')'}")
+    return "\n".join(lines)
+
+
+def cmd_verify(args) -> int:
+    """``jaxenergy verify RESULTS.json``: exit 0 when every row passes, 1 when one fails (2: bad input)."""
+    if args.substeps < 1:
+        raise JaxEnergyError(f"--substeps {args.substeps}: expected an integer >= 1")
+    rows = load_rows(args.results)
+    if not args.no_cache:
+        enable_compilation_cache()
+    if args.mjcf:
+        write_mjcf(ur5(), args.mjcf)
+    t = time.perf_counter()
+    results = verify_rows(rows, backend=args.backend, dtype=args.dtype, feedforward=args.feedforward,
+                          substeps=args.substeps, kp=args.kp, kd=args.kd)
+    elapsed = time.perf_counter() - t
+    ok = all(r["ok"] for r in results)
+    report = {"results": os.fspath(args.results), "ok": ok, "seconds": elapsed, "rows": results}
+    if args.out:
+        write_json(args.out, report)
+    if args.json:
+        print_json(report)
+    else:
+        r0 = results[0]
+        print(f"verify {args.results}: {len(results)} rows, backend {r0['backend']} {r0['dtype']}, feedforward "
+              f"{r0['feedforward']}, step {r0['timestep_s'] * 1e3:g} ms, {elapsed:.1f} s")
+        print(format_table(results))
+        print("all rows ok" if ok else f"{sum(not r['ok'] for r in results)} of {len(results)} rows FAILED")
+    return 0 if ok else 1
+
+
+# ---------------------------------------------------------------------------------------
+# The parser and the entry point.
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -280,8 +398,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
     p.set_defaults(func=cmd_reproduce)
 
-    from jaxenergy.mjx_verify import add_arguments as add_verify_arguments
-
     p = sub.add_parser("verify", help="re-simulate planned motions with MuJoCo/MJX (torques, tracking, energy)")
     add_verify_arguments(p)
     p.set_defaults(func=cmd_verify)
@@ -292,7 +408,7 @@ def main(argv=None) -> int:
     set_cpu_xla_flags()
     enable_x64()
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else argv))
     try:
         return args.func(args)
     except JaxEnergyError as e:

@@ -13,6 +13,7 @@ import os
 
 import numpy as np
 
+from jaxenergy.results import atomic_write
 from jaxenergy.task import ANGLES
 
 FIGURES = {
@@ -25,6 +26,9 @@ FIGURES = {
 
 
 def _plt():
+    """``matplotlib.pyplot`` on the Agg backend. Imported on first use, not at module level:
+    the backend must be chosen before pyplot is imported, and the import (~0.3 s) is kept
+    out of every command that draws nothing (the CLI imports this module via reproduce)."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -34,8 +38,6 @@ def _plt():
 
 
 def _save(fig, path):
-    from jaxenergy.reproduce import atomic_write
-
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     atomic_write(path, buf.getvalue(), mode="wb")

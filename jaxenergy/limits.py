@@ -37,8 +37,10 @@ rows is within it. Test case 2 is within every limit (worst: 89 % of the speed l
 
 Everything here is traced JAX code for one candidate (vmap for a batch; no jit), except the
 NumPy/Python helpers (:func:`limit_penalty_weighted` with ``xp=numpy``,
-:func:`limit_summary_batch`, :func:`limits_report_dict`, :func:`format_limits`,
-:func:`violations_text`, :func:`describe_reasons`, :func:`check_finite_result`).
+:func:`limit_summary_batch`, :func:`describe_reasons`, :func:`check_finite_result`). The
+report of a :class:`LimitSummary` as JSON and as text is :mod:`jaxenergy.results`
+(:func:`~jaxenergy.results.limits_report_dict`, :func:`~jaxenergy.results.violations_text`,
+:func:`~jaxenergy.results.format_limits`).
 """
 
 from __future__ import annotations
@@ -61,11 +63,6 @@ from jaxenergy.robot import Robot
 SINGULARITY_THRESHOLD = 0.01
 
 CHECKS = ("position", "speed", "torque_peak", "torque_rms")
-_REPORT_KEYS = {"position": "joint_position", "speed": "joint_speed",
-                "torque_peak": "joint_torque_peak", "torque_rms": "motor_torque_rms"}
-_UNITS = {"position": "rad", "speed": "rad/s", "torque_peak": "Nm", "torque_rms": "Nm"}
-_LABELS = {"position": "joint position", "speed": "joint speed",
-           "torque_peak": "peak joint torque", "torque_rms": "RMS motor torque"}
 
 
 class Check(NamedTuple):
@@ -436,101 +433,3 @@ def check_finite_result(stage: str, *, batch: bool = False, **arrays) -> None:
             bad = int(np.size(value) - np.count_nonzero(finite))
             shown = value.tolist() if value.size <= 8 else f"{bad} of {value.size} entries"
             raise NumericalError(f"{stage}: {name} is not finite ({shown})")
-
-
-# ---------------------------------------------------------------------------------------
-# Python reporting.
-
-
-def _num(x):
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
-def _check_dict(name: str, c: Check) -> dict:
-    per = np.asarray(c.per_joint, dtype=float)
-    d = {
-        "ok": bool(c.ok),
-        "worst_joint": int(c.joint) + 1,
-        "peak": _num(c.peak),
-        "limit": _num(c.limit),
-        "ratio": _num(c.ratio),
-        "time_s": None if name == "torque_rms" else _num(c.time),
-        "unit": _UNITS[name],
-        "per_joint_peak": [_num(v) for v in per],
-        "per_joint_ratio": [_num(v) for v in np.asarray(c.per_joint_ratio, dtype=float)],
-    }
-    ratios = np.asarray(c.per_joint_ratio, dtype=float)
-    d["violating_joints"] = [int(i) + 1 for i in np.flatnonzero(~(ratios <= 1.0))]
-    if name == "torque_peak":
-        d["quantity"] = "n * eta * |tau_m| (motor torque at the joint) vs peak joint torque"
-    elif name == "torque_rms":
-        d["quantity"] = "RMS of tau_m over the motion vs continuous torque T_cs (motor side)"
-    elif name == "position":
-        d["quantity"] = "q unwrapped along time vs [q_min, q_max]"
-    else:
-        d["quantity"] = "|qd| vs qd_max"
-    return d
-
-
-def limits_report_dict(summary: LimitSummary) -> dict:
-    """JSON-ready feasibility report of one candidate (joints 1-based, None for NaN).
-
-    Keys: ``joint_position``, ``joint_speed``, ``joint_torque_peak``, ``motor_torque_rms``
-    (each ``ok, worst_joint, peak, limit, ratio, time_s, unit, per_joint_peak,
-    per_joint_ratio, violating_joints, quantity``), ``singularity`` (``ok, min_manipulability,
-    time_s, threshold, below_threshold, first_time_below_s``) and ``all_ok`` (the four limit
-    checks; singularities are reported only).
-    """
-    out = {_REPORT_KEYS[name]: _check_dict(name, getattr(summary, name)) for name in CHECKS}
-    s = summary.singularity
-    out["singularity"] = {
-        "ok": bool(s.ok),
-        "min_manipulability": _num(s.min),
-        "time_s": _num(s.time),
-        "threshold": _num(s.threshold),
-        "below_threshold": bool(s.below),
-        "first_time_below_s": _num(s.first_time) if bool(s.below) else None,
-    }
-    out["all_ok"] = all(out[_REPORT_KEYS[name]]["ok"] for name in CHECKS)
-    return out
-
-
-def violations_text(report: dict) -> str:
-    """One line naming every violated limit of a :func:`limits_report_dict` report ("" if none)."""
-    parts = []
-    for name in CHECKS:
-        d = report[_REPORT_KEYS[name]]
-        if d["ok"]:
-            continue
-        joints = ", ".join(f"joint {j}: {_fmt(d['per_joint_peak'][j - 1])}" for j in d["violating_joints"])
-        when = "" if d["time_s"] is None else f", worst at t = {_fmt(d['time_s'])} s"
-        parts.append(f"{_LABELS[name]} over its limit ({joints} {d['unit']}; limit {_fmt(d['limit'])}{when})")
-    return "; ".join(parts)
-
-
-def _fmt(x, digits=3):
-    return "nan" if x is None else f"{x:.{digits}f}"
-
-
-def format_limits(report: dict) -> str:
-    """Screen text of :func:`limits_report_dict` output (one line per check)."""
-    lines = [f"limits ({'all ok' if report['all_ok'] else 'VIOLATED'})"]
-    for name in CHECKS:
-        d = report[_REPORT_KEYS[name]]
-        status = "ok  " if d["ok"] else "OVER"
-        when = "over the motion" if d["time_s"] is None else f"at t = {_fmt(d['time_s'])} s"
-        line = (f"  {status} {_LABELS[name]:<18} joint {d['worst_joint']}: {_fmt(d['peak'])} {d['unit']}"
-                f" (limit {_fmt(d['limit'])}, {_fmt(100 * d['ratio'] if d['ratio'] is not None else None, 0)}%) {when}")
-        if d["violating_joints"]:
-            over = ", ".join(f"{j}: {_fmt(d['per_joint_peak'][j - 1])}" for j in d["violating_joints"])
-            line += f"; over on joints {over}"
-        lines.append(line)
-    s = report["singularity"]
-    if s["below_threshold"]:
-        lines.append(f"  NEAR singularity: manipulability {_fmt(s['min_manipulability'], 5)} at t = {_fmt(s['time_s'])} s"
-                     f" (below {s['threshold']:g} from t = {_fmt(s['first_time_below_s'])} s)")
-    else:
-        lines.append(f"  ok   singularity: min manipulability {_fmt(s['min_manipulability'], 5)} at t = {_fmt(s['time_s'])} s"
-                     f" (threshold {s['threshold']:g})")
-    return "\n".join(lines)

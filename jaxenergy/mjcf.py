@@ -17,18 +17,19 @@ Physics is the rigid-body model plus, optionally, the drive's reflected inertia 
 visual geoms carry no mass (``inertiafromgeom="false"``). Each joint has a ``motor``
 actuator with gear 1, so ``ctrl`` is the joint torque [Nm].
 
-Only numpy here (and ``mujoco`` inside :func:`mj_model`); nothing is traced by JAX.
+NumPy and ``mujoco`` (:func:`mj_model`) only; nothing here is traced by JAX.
 """
 
 from __future__ import annotations
 
 import math
 import os
-import tempfile
 from xml.sax.saxutils import quoteattr
 
+import mujoco
 import numpy as np
 
+from jaxenergy.results import atomic_write
 from jaxenergy.robot import Robot, validate_robot
 
 # Visual capsule radius [m] (looks only; geoms carry no mass or inertia).
@@ -222,7 +223,7 @@ def to_mjcf(robot: Robot, *, armature: bool = True, damping: bool = True,
 
 
 def write_mjcf(robot: Robot, path, **kw) -> str:
-    """Write :func:`to_mjcf` to ``path`` atomically (temporary file, then ``os.replace``).
+    """Write :func:`to_mjcf` to ``path`` atomically (:func:`jaxenergy.results.atomic_write`).
 
     Args:
       robot: parameters.
@@ -232,23 +233,11 @@ def write_mjcf(robot: Robot, path, **kw) -> str:
     Returns:
       The path written, as a string.
     """
-    xml = to_mjcf(robot, **kw)
     path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".mjcf-", suffix=".xml", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="ascii") as f:
-            f.write(xml)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write(path, to_mjcf(robot, **kw))
     return path
 
 
 def mj_model(robot: Robot, **kw):
     """Compiled ``mujoco.MjModel`` of :func:`to_mjcf` (``**kw`` forwarded)."""
-    import mujoco
-
     return mujoco.MjModel.from_xml_string(to_mjcf(robot, **kw))

@@ -10,31 +10,34 @@ is the nominal orientation. :func:`reproduce` writes into ``out``:
 * ``fig2_motor_speed.png`` ... ``fig6_power_nominal_vs_optimal.png`` (Figures 2-6, test
   case 1, as in the paper; ``*_tc2.png`` for test case 2 on request);
 * ``rows/``: one cache file per finished row, keyed by a hash of the task, profile,
-  objective, every option and the source of the model and optimiser modules
+  objective, every option and the source of every module that shapes a row
   (:func:`code_fingerprint`); a rerun skips finished rows (resume after an interruption).
   Rows of one test case are optimised together (lockstep) and written when that case ends,
   so an interruption loses at most the rows of the case in progress.
 
-Every file is written atomically (temporary file in the same folder, then ``os.replace``).
+Every file is written atomically (:func:`jaxenergy.results.atomic_write`). Progress is
+reported to an optional reporter (the command line's is :class:`jaxenergy.cli.Progress`);
+this module prints nothing.
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
-import sys
-import tempfile
 import time
 
 import numpy as np
 
 from jaxenergy import profiles as prof
 from jaxenergy.electrical import EnergyOptions
-from jaxenergy.mjx_verify import SUMMARY_KEYS, verify_rows
-from jaxenergy.optimize import OptimizerOptions, _evaluator, compile_stats, optimize_many
+from jaxenergy.figures import paper_figures
+from jaxenergy.optimize import OptimizerOptions, compile_stats, evaluator, optimize_many
+from jaxenergy.results import atomic_write, write_json
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.task import BUILTIN_TASKS
+from jaxenergy.verify import SUMMARY_KEYS, verify_rows
 
 # Bump when the optimiser or the model changes results (invalidates the row cache).
 CODE_VERSION = "optimize-2"
@@ -104,49 +107,19 @@ def paper_numbers(case: str, objective: str, profile: str) -> dict:
 
 
 # ---------------------------------------------------------------------------------------
-# Atomic files.
-
-
-def atomic_write(path: str, data, mode: str = "w") -> None:
-    """Write ``data`` (str or bytes) to ``path`` via a temporary file in the same folder + rename."""
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, mode) as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
-def _json_default(x):
-    if isinstance(x, (np.ndarray, np.generic)):
-        return x.tolist()
-    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
-
-
-def write_json(path: str, obj) -> None:
-    atomic_write(path, json.dumps(obj, indent=2, default=_json_default) + "\n")
-
-
-# ---------------------------------------------------------------------------------------
 # Row cache.
 
 
-# Modules whose source does not change a row's numbers (presentation, other tools).
-_NOT_IN_FINGERPRINT = {"cli.py", "figures.py", "reproduce.py", "mjx_verify.py", "mjcf.py", "__main__.py"}
+# Modules whose source does not shape a row (the command line, the figures, ``python -m``).
+# Every other module does: the model, the optimiser, the limits, this study, the rows'
+# verification (simulate, verify, mjcf) and the files written (results).
+_NOT_IN_FINGERPRINT = {"cli.py", "figures.py", "__main__.py"}
 
 
 def code_fingerprint() -> str:
-    """Hash of the source of every module a row's numbers depend on (model, kinematics, IK,
-    optimiser, limits): a change of the model invalidates the row cache."""
+    """Hash of the source of every module that shapes a row (all of ``jaxenergy/*.py`` but
+    the command line, the figures and ``__main__``): a change of the model, the optimiser,
+    the study or the verification invalidates the row cache."""
     folder = os.path.dirname(os.path.abspath(__file__))
     h = hashlib.sha256(CODE_VERSION.encode())
     for name in sorted(os.listdir(folder)):
@@ -170,43 +143,6 @@ def _load_row(path: str):
             return json.load(f)
     except (FileNotFoundError, json.JSONDecodeError):
         return None
-
-
-# ---------------------------------------------------------------------------------------
-# Progress display.
-
-
-class Progress:
-    """One status line on stderr (rewritten in place on a terminal, plain lines otherwise)."""
-
-    def __init__(self, total_rows: int, stream=None):
-        self.stream = sys.stderr if stream is None else stream
-        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.total = total_rows
-        self.done = 0
-        self.t0 = time.perf_counter()
-        self.label = ""
-        self._last = None
-
-    def _emit(self, text: str, final: bool = False):
-        line = f"[{self.done:2d}/{self.total} rows, {time.perf_counter() - self.t0:6.1f} s] {text}"
-        if self.tty:
-            self.stream.write("\r\x1b[2K" + line + ("\n" if final else ""))
-        elif final or text.split(" ")[:2] != (self._last or "").split(" ")[:2]:
-            self.stream.write(line + "\n")
-        self._last = text
-        self.stream.flush()
-
-    def stage(self, label: str):
-        self.label = label
-        self._emit(label)
-
-    def __call__(self, stage: str, done: int, total: int):
-        self._emit(f"{self.label} {stage} {done}/{total}")
-
-    def row_done(self, n: int = 1, text: str = ""):
-        self.done += n
-        self._emit(text or self.label, final=True)
 
 
 # ---------------------------------------------------------------------------------------
@@ -249,9 +185,14 @@ def _figures_of(fig, k=0) -> dict:
     return {f: float(np.asarray(getattr(fig, f))[k]) for f in fig._fields}
 
 
+def row_count(cases=TEST_CASES, objectives=OBJECTIVE_NAMES, profiles=PROFILE_ROWS) -> int:
+    """Rows :func:`reproduce` reports progress for: one baseline per case, then the optimisations."""
+    return len(cases) * (1 + len(objectives) * len(profiles))
+
+
 def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES, profiles=PROFILE_ROWS,
               opt: OptimizerOptions = OptimizerOptions(), options: EnergyOptions = EnergyOptions(),
-              figures: bool = True, figure_cases=("paper-tc1",), progress: bool = True, stream=None,
+              figures: bool = True, figure_cases=("paper-tc1",), progress=None,
               verify: str | None = None) -> dict:
     """Run the study into folder ``out`` (resumable); returns the results.json content.
 
@@ -261,8 +202,12 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
       opt, options: optimiser and energy-model settings (part of each row's cache key).
       figures: also write the PNG figures (matplotlib, Agg) of the cases in ``figure_cases``
         (default test case 1, as in the paper; test case 2 adds ``*_tc2.png``).
-      progress: show a status line on ``stream`` (default stderr).
-      verify: re-simulate every row with :func:`jaxenergy.mjx_verify.verify_rows` on this
+      progress: None, or a reporter of the study's progress for :func:`row_count` rows, with
+        ``stage(label)`` (a new stage begins), ``progress(stage, done, total)`` (the
+        optimiser's callback, :func:`jaxenergy.optimize.optimize_many`), ``row_done(n, text)``
+        (n more rows finished) and ``finish(text)`` (the run ended); e.g.
+        :class:`jaxenergy.cli.Progress`.
+      verify: re-simulate every row with :func:`jaxenergy.verify.verify_rows` on this
         backend (``"mujoco"``: C MuJoCo, float64, no compilation; ``"mjx"``) and add its
         figures and pass/fail as each row's ``verified`` (the CLI's default is ``"mujoco"``);
         None: no verification.
@@ -271,8 +216,7 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
     robot = ur5()
     rows_dir = os.path.join(out, "rows")
     os.makedirs(rows_dir, exist_ok=True)
-    n_rows = len(cases) * (1 + len(objectives) * len(profiles))
-    bar = Progress(n_rows, stream) if progress else None
+    bar = progress or None
     rows = []
     series = {}
     timing = {"cases": {}}
@@ -287,7 +231,7 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
         if cached is None:
             if bar:
                 bar.stage(f"{case} baseline (compiling the kernel on first use)")
-            ev = _evaluator(robot, task, options, opt)
+            ev = evaluator(robot, task, options, opt)
             fig = ev.exact(np.array([prof.family_index("constant")]),
                            prof.pad_params(task, "constant", prof.nominal_params(task, "constant"))[None])
             cached = {"figures": _figures_of(fig), "params": []}
@@ -336,12 +280,10 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
             if data is None:
                 if bar:
                     bar.stage(f"{case}: time series for the figures")
-                ev = ev or _evaluator(robot, task, options, opt)
+                ev = ev or evaluator(robot, task, options, opt)
                 nominal = ev.series("constant", prof.nominal_params(task, "constant"))
                 optimal = ev.series("trapezoidal", done[("energy", "trapezoidal")]["params"])
                 data = {f"nominal_{k}": v for k, v in nominal.items()} | {f"optimal_{k}": v for k, v in optimal.items()}
-                import io
-
                 buf = io.BytesIO()
                 np.savez(buf, **data)
                 atomic_write(spath, buf.getvalue(), mode="wb")
@@ -370,8 +312,6 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
     if figures and series:
         if bar:
             bar.stage("figures")
-        from jaxenergy.figures import paper_figures
-
         t0 = time.perf_counter()
         result["figures"] = paper_figures(series, out)
         timing["figures_s"] = time.perf_counter() - t0
@@ -379,8 +319,8 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
     write_json(os.path.join(out, "results.json"), result)
     atomic_write(os.path.join(out, "results.md"), markdown(result))
     if bar:
-        bar._emit(f"done: {os.path.join(out, 'results.json')}, results.md"
-                  + (", figures" if figures and series else ""), final=True)
+        bar.finish(f"done: {os.path.join(out, 'results.json')}, results.md"
+                   + (", figures" if figures and series else ""))
     return result
 
 
@@ -393,7 +333,7 @@ VERIFIED_KEYS = SUMMARY_KEYS + ("failed",)
 
 
 def verify_study_rows(rows, robot: Robot, backend: str = "mujoco", options: EnergyOptions = EnergyOptions()) -> None:
-    """Re-simulate the study's rows (:func:`jaxenergy.mjx_verify.verify_rows`); adds ``verified``.
+    """Re-simulate the study's rows (:func:`jaxenergy.verify.verify_rows`); adds ``verified``.
 
     Rows that plan the same motion (a baseline appears under both objectives) are simulated
     once.
@@ -523,7 +463,7 @@ def markdown(result) -> str:
         worst = {k: max(abs(float(v[k])) for v in checked) for k in VERIFIED_KEYS if k.startswith("max_") and k in checked[0]}
         worst["energy_rel_error"] = max(abs(float(v["energy_rel_error"])) for v in checked)
         lines += ["## Verification by simulation", "",
-                  f"Every row re-simulated (`jaxenergy.mjx_verify`, backend {checked[0]['backend']}, feedforward of the "
+                  f"Every row re-simulated (`jaxenergy.verify`, backend {checked[0]['backend']}, feedforward of the "
                   f"planned torque, RK4 at the plan step): {sum(bool(v['ok']) for v in checked)} of {len(checked)} pass. "
                   "Worst over the rows: " + ", ".join(f"{k} {v:.2g}" for k, v in worst.items()) + ".", ""]
     over = [r for r in rows if r.get("within_limits") is False]
@@ -548,5 +488,5 @@ def markdown(result) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["verify_study_rows", "PAPER", "PAPER_INCONSISTENCIES", "TEST_CASES", "OBJECTIVE_NAMES", "PROFILE_ROWS", "reproduce", "markdown", "assess",
-           "row_key", "code_fingerprint", "atomic_write", "write_json", "paper_numbers", "Progress"]
+__all__ = ["verify_study_rows", "PAPER", "PAPER_INCONSISTENCIES", "TEST_CASES", "OBJECTIVE_NAMES", "PROFILE_ROWS",
+           "reproduce", "row_count", "markdown", "assess", "row_key", "code_fingerprint", "paper_numbers"]

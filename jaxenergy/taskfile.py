@@ -45,6 +45,7 @@ import tomllib
 from importlib import resources
 
 from jaxenergy.errors import TaskError
+from jaxenergy.profiles import PROFILES, get_profile, profile_names
 from jaxenergy.task import ANGLES, Task, symmetric_bounds
 
 MAX_DURATION = 1.0e4
@@ -473,8 +474,6 @@ BOUND_SLACK = 1e-9
 
 def param_names(task: Task, kind: str) -> list:
     """Names of the parameters of profile ``kind`` on ``task``, e.g. ``pitch0, pitch_f, ...``."""
-    from jaxenergy.profiles import get_profile
-
     if kind == "none":
         return []
     k = get_profile(kind).n_params
@@ -484,8 +483,6 @@ def param_names(task: Task, kind: str) -> list:
 
 def check_profile_name(kind) -> str:
     """The profile name if it exists (``none`` or a registered family), else :class:`TaskError`."""
-    from jaxenergy.profiles import PROFILES, profile_names
-
     if not isinstance(kind, str) or (kind != "none" and kind not in PROFILES):
         raise TaskError(f"profile {_fmt(kind)}: unknown, expected one of {', '.join(profile_names())}")
     return kind
@@ -598,5 +595,30 @@ def load_builtin(name: str) -> Task:
     return loads_task(ref.read_text(encoding="utf-8"), source=f"{name}.toml (built-in)", default_name=name)
 
 
-__all__ = ["load_task", "loads_task", "task_to_toml", "validate_task", "check_profile_params", "check_profile_name", "param_names", "builtin_task_names", "load_builtin",
+def resolve_task(spec: str) -> Task:
+    """The task a user names: a built-in task name (:func:`builtin_task_names`: ``paper-tc1``,
+    ``paper-tc2``, ``paper-tc2-as-printed``) or the path of a TOML task file.
+
+    Validated here, in Python, before any JAX computation.
+
+    Raises:
+      TaskError: unknown name, unreadable file or any rule of the format violated (one line).
+    """
+    if spec in builtin_task_names():
+        return load_builtin(spec)
+    return load_task(spec)
+
+
+__all__ = ["load_task", "loads_task", "task_to_toml", "validate_task", "check_profile_params", "check_profile_name",
+           "param_names", "builtin_task_names", "load_builtin", "resolve_task",
            "MAX_DURATION", "MAX_SAMPLES", "MAX_COORDINATE", "DEFAULT_DT"]
+
+
+def paper_tc1() -> Task:
+    """Test case 1 of the paper (Section 4.1): the built-in file ``paper-tc1.toml``."""
+    return load_builtin("paper-tc1")
+
+
+def paper_tc2() -> Task:
+    """Test case 2 of the paper (Section 4.2, y = 0.3 m): the built-in file ``paper-tc2.toml``."""
+    return load_builtin("paper-tc2")

@@ -532,13 +532,13 @@ def pinocchio_anchor(np, robot, n, n_batch=None, n_deriv=None, threads=None):
 def mjx_anchor(jax, jnp, np, robot, b, dtype, repeats):
     """mjx.inverse under jit(vmap) on the MJCF export of the same arm (no drive terms)."""
     try:
-        from jaxenergy import mjx_verify
+        from jaxenergy import simulate
         from jaxenergy.mjcf import mj_model
 
         model = mj_model(robot, armature=False, damping=False)
-        mx = mjx_verify.mjx_model(model, dtype)
-        dx = mjx_verify.make_data(mx)
-        mjx = mjx_verify._mjx()
+        mx = simulate.mjx_model(model, dtype)
+        dx = simulate.make_data(mx)
+        mjx = simulate.import_mjx()
     except Exception as e:  # noqa: BLE001
         return {"skipped": f"MJX not available ({type(e).__name__}: {e})"}
     q, qd, qdd = (jnp.asarray(x) for x in random_states(np, b, dtype))
@@ -546,7 +546,7 @@ def mjx_anchor(jax, jnp, np, robot, b, dtype, repeats):
     def run(mx, dx, q, qd, qdd):
         return jax.vmap(lambda a, c, e: mjx.inverse(mx, dx.replace(qpos=a, qvel=c, qacc=e)).qfrc_inverse)(q, qd, qdd)
 
-    with mjx_verify._mjx_config():
+    with simulate.allow_rank_promotion():
         r = timed(jax, run, (mx, dx, q, qd, qdd), repeats)
     r.update(samples=b, samples_per_s=b / r["run_s"], dtype=np.dtype(dtype).name)
     return r

@@ -1,4 +1,4 @@
-"""Time one verification (jaxenergy.mjx_verify.verify_rows) of 20 rows; prints one JSON object.
+"""Time one verification (jaxenergy.verify.verify_rows) of 20 rows; prints one JSON object.
 
 Usage:
   python scripts/bench_verify.py [RESULTS.json] [--backend mjx|mujoco|both] [--dtype float64|float32]
@@ -59,9 +59,10 @@ def main() -> int:
     enable_x64()
     import jax
 
-    from jaxenergy import mjx_verify as mv
+    from jaxenergy.results import load_rows, parse_row
+    from jaxenergy.verify import SUMMARY_KEYS, verify_rows
 
-    rows = mv.load_rows(args.results) if args.results else [mv.parse_row(r) for r in constructed_rows()]
+    rows = load_rows(args.results) if args.results else [parse_row(r) for r in constructed_rows()]
     dev = jax.devices()[0]
     report = {"rows": len(rows), "source": args.results or "constructed (2 tasks x 10)",
               "device": f"{dev.platform}:{getattr(dev, 'device_kind', '?')}", "jax": jax.__version__,
@@ -71,13 +72,13 @@ def main() -> int:
         dtype = args.dtype if backend == "mjx" else "float64"
         first = {}
         t = time.perf_counter()
-        res = mv.verify_rows(rows, backend=backend, dtype=dtype, timings=first)
+        res = verify_rows(rows, backend=backend, dtype=dtype, timings=first)
         first_s = time.perf_counter() - t
         runs, phases = [], []
         for _ in range(args.repeat):
             tm = {}
             t = time.perf_counter()
-            res = mv.verify_rows(rows, backend=backend, dtype=dtype, timings=tm)
+            res = verify_rows(rows, backend=backend, dtype=dtype, timings=tm)
             runs.append(time.perf_counter() - t)
             phases.append(tm)
         worst = {k: max(r[k] for r in res) for k in ("max_torque_error_Nm", "max_tracking_error_rad",
@@ -88,7 +89,7 @@ def main() -> int:
                  "median_phases_s": {k: statistics.median(p[k] for p in phases) for k in phases[0]} if phases else None,
                  "all_ok": all(r["ok"] for r in res), "worst": worst}
         if args.rows:
-            entry["per_row"] = [{k: r[k] for k in ("task", "profile", "params", *mv.SUMMARY_KEYS)} for r in res]
+            entry["per_row"] = [{k: r[k] for k in ("task", "profile", "params", *SUMMARY_KEYS)} for r in res]
         report["backends"][backend] = entry
         print(f"# {backend}: first {first_s:.1f} s, median {entry['median_s']:.2f} s, ok={entry['all_ok']}",
               file=sys.stderr, flush=True)

@@ -48,6 +48,7 @@ from jaxenergy.api import evaluate_batch  # noqa: E402
 from jaxenergy.electrical import EnergyOptions  # noqa: E402
 from jaxenergy.evaluate import evaluate  # noqa: E402
 from jaxenergy.optimize import optimize_many  # noqa: E402
+from jaxenergy.results import write_json  # noqa: E402
 from jaxenergy.robot import ur5  # noqa: E402
 from jaxenergy.task import BUILTIN_TASKS  # noqa: E402
 
@@ -199,10 +200,7 @@ def main(argv=None) -> int:
               f"{r['optimiser']:12.5f} {r['reference']:12.5f} {r['difference']:10.5f} {r['tolerance']:6.2f}  "
               f"{'PASS' if r['pass'] else 'FAIL'}   [{unit[r['objective']]}]")
     if args.json:
-        tmp = args.json + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump({"device": jax.devices()[0].device_kind, "rows": rows}, f, indent=2)
-        os.replace(tmp, args.json)
+        write_json(args.json, {"device": jax.devices()[0].device_kind, "rows": rows})
     return 0 if all(r["pass"] for r in rows) else 1
 
 

@@ -1,11 +1,13 @@
 """Bad task files and arguments on the command line: exit status 2, one line on stderr naming
-the value and what was expected, no traceback (issue 6).
+the value and what was expected, no traceback (the rules: jaxenergy/taskfile.py's docstring and
+docs/model.md, "Task files and input validation"). Negative numbers are values, not options.
 
 Most cases call :func:`jaxenergy.cli.main` in-process (they fail before any JAX computation);
 three run the installed console script / ``python -m`` in a subprocess to check the real
 process: exit status, stderr, no traceback.
 """
 
+import json
 import os
 import subprocess
 import sys
@@ -42,7 +44,7 @@ def _assert_one_line_error(rc, err, parts):
         assert part in lines[0], (part, lines[0])
 
 
-# (replacement in the paper-tc1 file, parts of the message): one per rule of issue 6
+# (replacement in the paper-tc1 file, parts of the message): one per rule of the task-file format
 FILE_CASES = {
     "unknown key": ("ramp = 0.15", "ramp = 0.15\nspeed = 3", ["[path] speed = 3", "unknown key"]),
     "unknown table": ("[sampling]", "[foo]\nx = 1\n[sampling]", ["[foo]", "unknown table"]),
@@ -79,6 +81,13 @@ def test_bad_task_file(tmp_path, capsys, case):
     (["evaluate", "paper-tc1", "--profile", "linear", "--params", "0,0,4.7,5.5"],
      ["params[3] (yaw_f) = 5.5", "bounds of yaw"]),
     (["evaluate", "paper-tc1", "--profile", "constant", "--params", "nan,4.7"], ["params[0] (pitch) = nan", "finite"]),
+    # a negative first value is the option's value (not "expected one argument")
+    (["evaluate", "paper-tc1", "--profile", "constant", "--params", "-0.5,4.7"],
+     ["params[0] (pitch) = -0.5", "bounds of pitch"]),
+    (["evaluate", "paper-tc1", "--profile", "trapezoidal", "--params", "-0.349,0.349,4.363,4.363"],
+     ["params[2] (yaw0) = 4.363", "bounds of yaw"]),
+    (["evaluate", "paper-tc1", "--profile", "constant", "--params", "-1e-3"],
+     ["params = [-0.001]", "expected 2 values"]),
     (["evaluate", "paper-tc1", "--profile", "constant", "--params", "0.1,fast"], ["'fast'", "comma-separated"]),
     (["evaluate", "no-such-task"], ["task file no-such-task: not found", "paper-tc1, paper-tc2"]),
     (["evaluate", "paper-tc1", "--bogus"], ["unrecognized arguments: --bogus"]),
@@ -89,6 +98,36 @@ def test_bad_arguments(capsys, argv, parts):
     except SystemExit as e:  # argparse errors exit through the parser
         rc, err = e.code, capsys.readouterr().err
     _assert_one_line_error(rc, err, parts)
+
+
+def test_join_negative_values():
+    j = cli.join_negative_values
+    assert j(["evaluate", "t", "--params", "-0.349,0.349", "--json"]) == ["evaluate", "t", "--params=-0.349,0.349",
+                                                                         "--json"]
+    assert j(["verify", "r.json", "--kp", "-1e-3", "--kd", "-.5"]) == ["verify", "r.json", "--kp=-1e-3", "--kd=-.5"]
+    assert j(["--params", "0.1,-0.2"]) == ["--params", "0.1,-0.2"]          # not negative first: untouched
+    assert j(["--params", "--json"]) == ["--params", "--json"]              # a missing value stays an error
+    assert j(["--profile", "-1"]) == ["--profile", "-1"]                    # not an option that takes numbers
+    assert j(["--", "--params", "-1"]) == ["--", "--params", "-1"]          # nothing after --
+
+
+def test_negative_params_evaluate(capsys):
+    """``--params`` with a negative first value runs (as users type it, and in the = form)."""
+    params = [-0.349, 0.349, 4.4, 5.0]
+    for argv in (["--params", ",".join(map(str, params))], ["--params=" + ",".join(map(str, params))]):
+        rc, out, err = _run_main(capsys, ["evaluate", "paper-tc1", "--profile", "trapezoidal", *argv, "--json"])
+        assert rc == 0, err
+        d = json.loads(out)
+        assert d["params"] == params and d["profile"] == "trapezoidal" and d["energy_J"] > 0
+
+
+def test_negative_numbers_of_other_options(tmp_path, capsys):
+    rc, out, err = _run_main(capsys, ["evaluate", "paper-tc1", "--singularity-threshold", "-1e-3"])
+    _assert_one_line_error(rc, err, ["singularity threshold -0.001", "non-negative"])
+    path = tmp_path / "rows.json"
+    path.write_text(json.dumps({"task": "paper-tc1", "profile": "none", "params": []}))
+    rc, out, err = _run_main(capsys, ["verify", str(path), "--backend", "mujoco", "--kp", "-1e-3", "--no-cache"])
+    _assert_one_line_error(rc, err, ["PD gains kp=-0.001", "non-negative"])
 
 
 def test_paper_tc2_as_printed_in_process(tmp_path, capsys):

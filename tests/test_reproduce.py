@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 
 from jaxenergy import reproduce as R
+from jaxenergy.cli import Progress
 from jaxenergy.optimize import OptimizerOptions
+from jaxenergy.results import atomic_write, parse_row
 
 SUBSET = dict(cases=("paper-tc1",), objectives=("energy",), profiles=("constant", "trapezoidal"))
 
@@ -59,14 +61,14 @@ def test_row_key_depends_on_everything():
 def test_atomic_write_leaves_no_partial_file(tmp_path, monkeypatch):
     """An interruption between writing and renaming leaves the old file and no temporary file."""
     path = tmp_path / "x.json"
-    R.atomic_write(str(path), "old\n")
+    atomic_write(str(path), "old\n")
 
     def interrupted(src, dst):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(os, "replace", interrupted)
     with pytest.raises(KeyboardInterrupt):
-        R.atomic_write(str(path), "new content\n" * 1000)
+        atomic_write(str(path), "new content\n" * 1000)
     monkeypatch.undo()
     assert path.read_text() == "old\n"
     assert sorted(os.listdir(tmp_path)) == ["x.json"]
@@ -75,7 +77,7 @@ def test_atomic_write_leaves_no_partial_file(tmp_path, monkeypatch):
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("study")
-    result = R.reproduce(str(out), **SUBSET, progress=False, verify="mujoco")
+    result = R.reproduce(str(out), **SUBSET, verify="mujoco")
     return out, result
 
 
@@ -106,8 +108,6 @@ def test_results_json(study):
     # the trapezoidal pitch/yaw profile saves more than constant angles (paper: 18.60 % vs 2.68 %)
     assert trap["saving_percent"] > const["saving_percent"]
     # a results row is what `jaxenergy verify` reads
-    from jaxenergy.mjx_verify import parse_row
-
     row = parse_row(trap)
     assert row.task.name == "paper-tc1" and row.profile == "trapezoidal" and len(row.params) == 4
     # every row re-simulated by C MuJoCo: planned and simulated energy agree, all checks pass
@@ -144,7 +144,7 @@ def test_rerun_resumes_from_the_row_cache(study, monkeypatch):
     cached = sorted(os.listdir(rows_dir))
     assert len([c for c in cached if c.endswith(".json")]) == 3  # baseline + 2 rows
     monkeypatch.setattr(R, "optimize_many", lambda *a, **k: pytest.fail("a cached row was optimised again"))
-    again = R.reproduce(str(out), **SUBSET, progress=False)
+    again = R.reproduce(str(out), **SUBSET)
     # the same rows, less the verification (not cached: this rerun did not verify)
     unverified = [{k: v for k, v in r.items() if k != "verified"} for r in result["rows"]]
     assert "verified" not in again["rows"][0] and json.dumps(again["rows"]) == json.dumps(unverified)
@@ -159,7 +159,7 @@ def test_rerun_resumes_from_the_row_cache(study, monkeypatch):
         return O.optimize_many(problems, *a, **k)
 
     monkeypatch.setattr(R, "optimize_many", counting)
-    third = R.reproduce(str(out), **SUBSET, progress=False, figures=False)
+    third = R.reproduce(str(out), **SUBSET, figures=False)
     assert calls == [[("constant", "energy")]]
     np.testing.assert_allclose(third["rows"][1]["params"], result["rows"][1]["params"], rtol=0, atol=1e-12)
     # no temporary files are left behind
@@ -172,7 +172,7 @@ def test_corrupt_cache_file_is_recomputed(tmp_path, study, monkeypatch):
     rows_dir = out / "rows"
     victim = next(c for c in sorted(os.listdir(rows_dir)) if "-energy-trapezoidal-" in c)
     (rows_dir / victim).write_text('{"truncated": ')
-    again = R.reproduce(str(out), **SUBSET, progress=False, figures=False)
+    again = R.reproduce(str(out), **SUBSET, figures=False)
     assert again["rows"][2]["energy_J"] == pytest.approx(result["rows"][2]["energy_J"], abs=1e-9)
     json.loads((rows_dir / victim).read_text())
 
@@ -181,17 +181,19 @@ def test_progress_lines_on_a_plain_stream():
     import io
 
     s = io.StringIO()
-    p = R.Progress(3, stream=s)
+    p = Progress(3, stream=s)
     p.stage("paper-tc1 baseline")
     p("screening", 10, 100)
     p("screening", 20, 100)
     p("descent", 1, 60)
     p.row_done(1, "paper-tc1 baseline: 82.277 J")
+    p.finish("done: results.json")
     lines = s.getvalue().splitlines()
     assert lines[0].startswith("[ 0/3 rows,") and lines[0].endswith("paper-tc1 baseline")
-    assert lines[-1].startswith("[ 1/3 rows,") and "82.277 J" in lines[-1]
+    assert lines[-2].startswith("[ 1/3 rows,") and "82.277 J" in lines[-2]
+    assert lines[-1].startswith("[ 1/3 rows,") and lines[-1].endswith("done: results.json")
     assert "\r" not in s.getvalue()
-    assert len(lines) < 6  # not one line per update on a plain stream
+    assert len(lines) < 7  # not one line per update on a plain stream
 
 
 def test_findings_logic():
@@ -211,8 +213,9 @@ def test_findings_logic():
     assert low["ours"] and not low["paper"] and not low["reproduced"]
 
 
-def test_code_fingerprint_changes_with_the_model(tmp_path, monkeypatch):
-    """A change of a model module's source changes every row key (no stale rows after a fix)."""
+def test_code_fingerprint_changes_with_every_module_that_shapes_a_row(tmp_path, monkeypatch):
+    """A change of any module that shapes a row changes every row key (no stale rows after a
+    fix); the command line, the figures and ``__main__`` do not."""
     import shutil
 
     import jaxenergy
@@ -222,8 +225,13 @@ def test_code_fingerprint_changes_with_the_model(tmp_path, monkeypatch):
     shutil.copytree(src, fake, ignore=shutil.ignore_patterns("__pycache__", "tasks"))
     monkeypatch.setattr(R, "__file__", str(fake / "reproduce.py"))
     a = R.code_fingerprint()
-    (fake / "figures.py").write_text("# presentation only\n")
-    assert R.code_fingerprint() == a
-    with open(fake / "drive.py", "a") as f:
-        f.write("\n# a model change\n")
-    assert R.code_fingerprint() != a
+    for name in ("figures.py", "cli.py", "__main__.py"):  # presentation only
+        (fake / name).write_text("# presentation only\n")
+        assert R.code_fingerprint() == a, name
+    # the model, the study itself, the verification of its rows and the files written
+    for name in ("drive.py", "reproduce.py", "simulate.py", "verify.py", "mjcf.py", "results.py"):
+        with open(fake / name, "a") as f:
+            f.write("\n# a change that shapes a row\n")
+        b = R.code_fingerprint()
+        assert b != a, name
+        a = b

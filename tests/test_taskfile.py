@@ -8,9 +8,9 @@ import pytest
 from jaxenergy.errors import TaskError
 from jaxenergy.task import BUILTIN_TASKS, paper_tc1, paper_tc2, symmetric_bounds
 from jaxenergy.taskfile import (MAX_SAMPLES, builtin_task_names, check_profile_params, load_builtin,
-                                load_task, loads_task, param_names, task_to_toml, validate_task)
+                                load_task, loads_task, param_names, resolve_task, task_to_toml, validate_task)
 
-ISSUE_EXAMPLE = """
+FORMAT_EXAMPLE = """
 [path]         # straight line, trapezoidal speed law
 start = [-0.5, 0.5, 0.3]
 end = [0.5, 0.5, 0.3]
@@ -49,7 +49,8 @@ def test_builtin_file_by_path_and_bounds(tmp_path):
     path = jaxenergy.__path__[0] + "/tasks/paper-tc1.toml"
     task = load_task(path)
     assert task == paper_tc1()
-    # pitch and yaw nominal +/- pi/9, roll fixed (issue 3)
+    # pitch and yaw nominal +/- pi/9, roll fixed (Eq. 8; docs/model.md, "Tasks, orientation and
+    # inverse kinematics")
     assert task.lower == (0.0, -math.pi / 9, 1.5 * math.pi - math.pi / 9)
     assert task.upper == (0.0, math.pi / 9, 1.5 * math.pi + math.pi / 9)
 
@@ -60,8 +61,8 @@ def test_as_printed_differs_from_tc2_only_in_y():
     assert dataclasses.replace(printed, start=(0.5, 0.3, -0.4), end=(0.5, 0.3, 0.6), name="paper-tc2") == paper_tc2()
 
 
-def test_issue_example_loads():
-    task = loads_task(ISSUE_EXAMPLE)
+def test_format_example_loads():
+    task = loads_task(FORMAT_EXAMPLE)
     assert task.start == (-0.5, 0.5, 0.3) and task.duration == 0.75 and task.ramp == 0.15
     assert task.free == ("pitch", "yaw") and task.dt == 0.001
     assert task.ik_reference[-1] == -3.14159
@@ -70,7 +71,7 @@ def test_issue_example_loads():
 
 
 def test_defaults_and_name_from_file(tmp_path):
-    text = "\n".join(line for line in ISSUE_EXAMPLE.splitlines()
+    text = "\n".join(line for line in FORMAT_EXAMPLE.splitlines()
                      if not line.startswith(("[sampling]", "dt", "[ik]", "reference")))
     path = tmp_path / "my-line.toml"
     path.write_text(text)
@@ -81,13 +82,13 @@ def test_defaults_and_name_from_file(tmp_path):
 
 
 def test_integers_accepted_as_floats():
-    task = loads_task(ISSUE_EXAMPLE.replace("duration = 0.75", "duration = 1").replace("end = [0.5,", "end = [1,"))
+    task = loads_task(FORMAT_EXAMPLE.replace("duration = 0.75", "duration = 1").replace("end = [0.5,", "end = [1,"))
     assert task.duration == 1.0 and isinstance(task.duration, float)
     assert task.end == (1.0, 0.5, 0.3) and all(isinstance(x, float) for x in task.end)
 
 
 def test_asymmetric_bounds_forms():
-    base = ISSUE_EXAMPLE.replace("bound = 0.3490658503988659", "{}")
+    base = FORMAT_EXAMPLE.replace("bound = 0.3490658503988659", "{}")
     t_lu = loads_task(base.format("lower = [0.0, -0.1, 4.5]\nupper = [0.0, 0.3, 4.8]"))
     assert t_lu.lower == (0.0, -0.1, 4.5) and t_lu.upper == (0.0, 0.3, 4.8)
     t_tab = loads_task(base.format("bound = {pitch = 0.1, yaw = 0.2}"))
@@ -191,6 +192,18 @@ def test_deep_nesting_and_non_toml():
     for text in ("a = " + "[" * 5000 + "]" * 5000, "\x00\x01", "[path\n", "= 3"):
         with pytest.raises(TaskError, match="invalid TOML"):
             loads_task(text)
+
+
+def test_resolve_task(tmp_path):
+    """A built-in name or a TOML path, as the command line and results files name tasks."""
+    for name in builtin_task_names():
+        assert resolve_task(name) == load_builtin(name)
+    assert resolve_task("paper-tc1") == paper_tc1()
+    path = tmp_path / "mine.toml"
+    path.write_text(FORMAT_EXAMPLE)
+    assert resolve_task(str(path)) == loads_task(FORMAT_EXAMPLE, default_name="mine")
+    with pytest.raises(TaskError, match="no-such-task: not found.*paper-tc1, paper-tc2"):
+        resolve_task("no-such-task")
 
 
 def test_load_task_file_errors(tmp_path):

@@ -1,4 +1,4 @@
-"""Physics check of planned motions by MuJoCo simulation (jaxenergy.mjx_verify).
+"""Physics check of planned motions by MuJoCo simulation (jaxenergy.simulate, jaxenergy.verify).
 
 The default tests use MJX for the inverse check and C MuJoCo (float64) for the rollout; the
 MJX rollout (one ~20-50 s XLA compile on the 2-core CPU) is in the slow tests, where it is
@@ -14,12 +14,16 @@ import mujoco
 import numpy as np
 import pytest
 
-from jaxenergy import mjx_verify as mv
-from jaxenergy.electrical import energy
+from jaxenergy import results as res_mod
+from jaxenergy import simulate as sim
+from jaxenergy import verify as vf
+from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError
 from jaxenergy.mjcf import mj_model
+from jaxenergy.pipeline import joint_trajectory_energy
 from jaxenergy.robot import ur5
 from jaxenergy.task import paper_tc1, paper_tc2
+from references import paper_energy, paper_grid
 
 TC1, TC2 = paper_tc1(), paper_tc2()
 # Rows of both paper tasks: nominal orientation and profiles with parameters inside the
@@ -31,7 +35,7 @@ ROWS = [
     {"task": "paper-tc2", "profile": "linear", "params": [1.7, 1.4, 4.5, 5.0]},
 ]
 
-# The issue's thresholds (jaxenergy.mjx_verify.Tolerances).
+# The default thresholds (jaxenergy.verify.Tolerances).
 TORQUE_TOL = 1e-8       # inverse check, float64 [Nm]
 TRACK_TOL = 1e-3        # [rad]
 PATH_TOL = 0.5          # [mm]
@@ -47,14 +51,14 @@ ENERGY_F64 = 1e-9
 @pytest.fixture(scope="module")
 def c_results():
     """The rows verified with C MuJoCo (float64), feedforward only."""
-    return mv.verify_rows(ROWS, backend="mujoco", series=True)
+    return vf.verify_rows(ROWS, backend="mujoco", series=True)
 
 
 def _planned(rows=ROWS):
     """Plan of ROWS, grouped by task as verify_rows does (same compiled kernels)."""
     out = {}
     for task in (TC1, TC2):
-        sel = [mv.parse_row(r) for r in rows]
+        sel = [res_mod.parse_row(r) for r in rows]
         sel = [r for r in sel if r.task == task]
         kinds = tuple(sorted({r.profile for r in sel}))
         P = max(1, max(len(r.params) for r in sel))
@@ -62,7 +66,7 @@ def _planned(rows=ROWS):
         for j, r in enumerate(sel):
             params[j, :len(r.params)] = r.params
         kind_index = np.array([kinds.index(r.profile) for r in sel])
-        out[task.name] = jax.device_get(mv.plan(ur5(), jnp.asarray(params), jnp.asarray(kind_index), task, kinds, 1,
+        out[task.name] = jax.device_get(sim.plan(ur5(), jnp.asarray(params), jnp.asarray(kind_index), task, kinds, 1,
                                                 jnp.float64))
     return out
 
@@ -70,16 +74,16 @@ def _planned(rows=ROWS):
 def test_inverse_check_mjx_float64():
     """mjx.inverse on every planned sample equals our joint-side torque to < 1e-8 Nm."""
     model = mj_model(ur5())
-    mx = mv.mjx_model(model)
-    dx = mv.make_data(mx)
+    mx = sim.mjx_model(model)
+    dx = sim.make_data(mx)
     assert mx.body_mass.dtype == jnp.float64 and dx.qpos.dtype == jnp.float64  # MJX runs in float64
     for name, pl in _planned().items():
-        tau_mj = mv.mjx_inverse_batch(mx, dx, pl["q"], pl["qd"], pl["qdd"])
+        tau_mj = sim.mjx_inverse_batch(mx, dx, pl["q"], pl["qd"], pl["qdd"])
         assert tau_mj.dtype == np.float64
         err = np.abs(tau_mj - pl["tau"]).max()
         assert err < TORQUE_TOL, (name, err)
         # the same against C MuJoCo's mj_inverse on a subsample
-        tau_c = mv.mujoco_inverse_batch(model, pl["q"][:, ::25], pl["qd"][:, ::25], pl["qdd"][:, ::25])
+        tau_c = sim.mujoco_inverse_batch(model, pl["q"][:, ::25], pl["qd"][:, ::25], pl["qdd"][:, ::25])
         assert np.abs(tau_c - tau_mj[:, ::25]).max() < TORQUE_TOL
         assert np.abs(pl["tau"]).max() > 10.0  # a real load, not a trivial comparison
 
@@ -109,13 +113,16 @@ def test_rollout_moves_the_arm_along_the_line(c_results):
 
 
 def test_planned_energy_is_the_pipeline_energy(c_results):
-    """energy_planned_J equals electrical.energy of the planned samples (Eq. 6) and the row's energy."""
+    """energy_planned_J equals the pipeline's energy of the planned samples (Eq. 6) and the row's energy."""
     for r, task in zip(c_results, (TC1, TC1, TC2, TC2)):
         s = r["series"]
-        e = float(energy(ur5(), jnp.asarray(s["plan_q"]), jnp.asarray(s["plan_qd"]), jnp.asarray(s["plan_qdd"]),
-                         task.step))
+        e = float(joint_trajectory_energy(ur5(), jnp.asarray(s["plan_q"]), jnp.asarray(s["plan_qd"]),
+                                          jnp.asarray(s["plan_qdd"]), task.step))
         assert r["energy_planned_J"] == pytest.approx(e, rel=1e-12)
-    assert c_results[0]["energy_planned_J"] == pytest.approx(82.2184, abs=1e-3)  # tc1 baseline (docs/model.md)
+        # and the independent reference of the planned samples (tests/references.py: Pinocchio
+        # link torques, Eqs. 1-6 in NumPy; measured 1e-15 relative)
+        ref = paper_energy(ur5(), paper_grid(task), s["plan_q"], s["plan_qd"], s["plan_qdd"], EnergyOptions())
+        assert r["energy_planned_J"] == pytest.approx(ref, rel=1e-10)
     assert c_results[0]["energy_row_J"] == 82.277
 
 
@@ -129,7 +136,7 @@ def test_a_ten_percent_mass_error_is_detected(link):
     else:
         mass[link] *= 1.1
     wrong = dataclasses.replace(robot, mass=mass)
-    res = mv.verify_rows(ROWS, backend="mujoco", model_robot=wrong)
+    res = vf.verify_rows(ROWS, backend="mujoco", model_robot=wrong)
     for r in res:
         assert not r["ok"], r
         assert "torque" in r["failed"]
@@ -141,7 +148,7 @@ def test_a_ten_percent_mass_error_is_detected(link):
 def test_zoh_feedforward_is_sampled_data_drift():
     """Holding the 1 ms torque samples (what MuJoCo's RK4 does with a constant ctrl) drifts by
     more than 1e-3 rad open loop: the rollout is sensitive to the torque between samples."""
-    res = mv.verify_rows(ROWS[:2], backend="mujoco", feedforward="zoh")
+    res = vf.verify_rows(ROWS[:2], backend="mujoco", feedforward="zoh")
     assert all(r["max_tracking_error_rad"] > TRACK_TOL for r in res)
     assert all(r["max_torque_error_Nm"] < TORQUE_TOL for r in res)  # the model itself is right
 
@@ -149,14 +156,14 @@ def test_zoh_feedforward_is_sampled_data_drift():
 def test_pd_on_the_planned_path(c_results):
     """A light PD does nothing on an exact feedforward and pulls a drifting one back."""
     kp, kd = 400.0, 40.0
-    exact = mv.verify_rows(ROWS[:2], backend="mujoco", kp=kp, kd=kd)
+    exact = vf.verify_rows(ROWS[:2], backend="mujoco", kp=kp, kd=kd)
     for r, r0 in zip(exact, c_results[:2]):
         assert r["pd_torque_share"] < 1e-7  # measured 9e-9: the PD only sees the 1e-11 rad residual
         # the PD makes the error dynamics stiffer (kd / armature ~ 100 1/s): RK4's residual
         # grows from 3e-11 to 5e-10 rad, still far below the tolerance
         assert r["max_tracking_error_rad"] < TRACK_F64 and r0["max_tracking_error_rad"] < TRACK_F64
-    zoh = mv.verify_rows(ROWS[:2], backend="mujoco", feedforward="zoh")
-    zoh_pd = mv.verify_rows(ROWS[:2], backend="mujoco", feedforward="zoh", kp=kp, kd=kd)
+    zoh = vf.verify_rows(ROWS[:2], backend="mujoco", feedforward="zoh")
+    zoh_pd = vf.verify_rows(ROWS[:2], backend="mujoco", feedforward="zoh", kp=kp, kd=kd)
     for a, b in zip(zoh, zoh_pd):
         # measured 0.202 (1.56e-3 vs 7.70e-3 rad on tc1) after the speed-law fix of the end samples
         assert b["max_tracking_error_rad"] < 0.25 * a["max_tracking_error_rad"]
@@ -170,13 +177,13 @@ def test_stage_scan_is_fourth_order():
         per, L = 5, N * 5 + 1
         c, w, end = np.zeros(L), np.zeros(L), np.zeros(L, bool)
         for j in range(N):
-            c[j * per + 1:j * per + 5] = mv._RK_C
-            w[j * per + 1:j * per + 5] = mv._RK_W
+            c[j * per + 1:j * per + 5] = sim.RK_C
+            w[j * per + 1:j * per + 5] = sim.RK_W
             end[j * per + 4] = True
         xs = {"c": c, "w": w, "end": end, "tau": np.zeros((L, 1)), "q_p": np.zeros((L, 1)), "qd_p": np.zeros((L, 1))}
         fwd = lambda q, v, u: (-q + u, jnp.zeros(3), jnp.eye(3))  # noqa: E731
         z = jnp.zeros(1)
-        _, out = jax.jit(lambda x: mv._stage_scan(fwd, (jnp.ones(1), z, z, z, z, z), x, h, 0.0, 0.0))(
+        _, out = jax.jit(lambda x: sim.stage_scan(fwd, (jnp.ones(1), z, z, z, z, z), x, h, 0.0, 0.0))(
             {k: jnp.asarray(v) for k, v in xs.items()})
         return float(out["q"][-1, 0]) - np.cos(1.0)
 
@@ -187,12 +194,12 @@ def test_stage_scan_is_fourth_order():
 def test_sim_grid_contains_the_switch_instants():
     for task in (TC1, TC2):
         for S in (1, 3):
-            ts = np.asarray(mv.sim_grid(task, S))
+            ts = np.asarray(sim.sim_grid(task, S))
             assert ts.shape == ((task.samples - 1) * S + 1,)
             assert task.ramp in ts and (task.duration - task.ramp) in ts
-            assert mv.breakpoints_on_grid(task, S)
+            assert sim.breakpoints_on_grid(task, S)
     odd = dataclasses.replace(TC1, ramp=0.1505)
-    assert not mv.breakpoints_on_grid(odd, 1)
+    assert not sim.breakpoints_on_grid(odd, 1)
 
 
 def test_stage_sequence_layout():
@@ -200,7 +207,7 @@ def test_stage_sequence_layout():
     pl["tau"] = np.arange(4.0)[None, :, None] * np.ones((2, 4, 6))
     for k in ("stage_q", "stage_qd", "stage_tau"):
         pl[k] = np.zeros((2, 6, 3, 6))
-    seq, rec = mv.stage_sequence(pl, 10.0 + np.arange(6.0)[None, :, None, None] * np.ones((2, 6, 3, 6)), 2)
+    seq, rec = sim.stage_sequence(pl, 10.0 + np.arange(6.0)[None, :, None, None] * np.ones((2, 6, 3, 6)), 2)
     assert seq["c"].shape == (2, 3 * 9 + 1) and list(rec) == [0, 9, 18, 27]
     assert seq["tau"][0, rec, 0].tolist() == [0.0, 1.0, 2.0, 3.0]  # records: plan-sample torque
     assert seq["tau"][0, 1:9, 0].tolist() == [10.0] * 4 + [11.0] * 4  # two sim steps per plan step
@@ -213,25 +220,25 @@ def test_results_file_formats(tmp_path):
     for obj in ({"rows": rows}, rows, rows[0]):
         path = tmp_path / "r.json"
         path.write_text(json.dumps(obj))
-        (row,) = mv.load_rows(path)
+        (row,) = res_mod.load_rows(path)
         assert row.task == TC1 and row.profile == "constant" and row.params == (0.1, 4.6)
         assert row.extra == {"objective": "energy"}
-    assert mv.parse_row({"task_spec": TC2.to_dict(), "profile": "none", "params": []}).task == TC2
+    assert res_mod.parse_row({"task_spec": TC2.to_dict(), "profile": "none", "params": []}).task == TC2
 
 
 @pytest.mark.parametrize("obj, match", [
     ({"rows": []}, "expected"),
     ({"rows": [{"profile": "none"}]}, "task_spec"),
-    ({"rows": [{"task": "paper-tc1", "profile": "poly5", "params": [0.1]}]}, "4 parameters"),
+    ({"rows": [{"task": "paper-tc1", "profile": "poly5", "params": [0.1]}]}, "expected 4 values"),
     ({"rows": [{"task": "paper-tc1", "profile": "wobble", "params": []}]}, "wobble"),
     ({"rows": [{"task_spec": {"bogus": 1}, "profile": "none"}]}, "task_spec"),
-    ({"rows": [{"task": "paper-tc1", "params": [float("nan")], "profile": "constant"}]}, "parameters"),
+    ({"rows": [{"task": "paper-tc1", "params": [float("nan"), 4.7], "profile": "constant"}]}, "finite"),
 ])
 def test_bad_results_rows_are_one_line_errors(tmp_path, obj, match):
     path = tmp_path / "bad.json"
     path.write_text(json.dumps(obj))
     with pytest.raises(JaxEnergyError, match=match) as e:
-        mv.load_rows(path)
+        res_mod.load_rows(path)
     assert "\n" not in str(e.value)
 
 
@@ -239,11 +246,11 @@ def test_bad_options_are_one_line_errors():
     for kw in ({"backend": "bullet"}, {"dtype": "float16"}, {"feedforward": "cubic"}, {"substeps": 0},
                {"kp": -1.0}, {"backend": "mujoco", "dtype": "float32"}):
         with pytest.raises(JaxEnergyError):
-            mv.verify_rows(ROWS[:1], **kw)
+            vf.verify_rows(ROWS[:1], **kw)
     with pytest.raises(JaxEnergyError, match="tool"):
-        mv.verify_rows(ROWS[:1], model=mujoco.MjModel.from_xml_string(_xml_without_tool()))
+        vf.verify_rows(ROWS[:1], model=mujoco.MjModel.from_xml_string(_xml_without_tool()))
     with pytest.raises(JaxEnergyError, match="nq"):
-        mv.check_model(mujoco.MjModel.from_xml_string("<mujoco/>"), ur5())
+        sim.check_model(mujoco.MjModel.from_xml_string("<mujoco/>"), ur5())
 
 
 def _xml_without_tool():
@@ -262,7 +269,7 @@ def test_cli_verify(tmp_path, capsys, c_results):
     assert main([*argv, "--json", "--out", str(out), "--mjcf", str(xml)]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["ok"] and len(report["rows"]) == len(ROWS)
-    for key in mv.SUMMARY_KEYS:
+    for key in vf.SUMMARY_KEYS:
         assert key in report["rows"][0]
     assert report["rows"][2]["energy_rollout_J"] == pytest.approx(c_results[2]["energy_rollout_J"], rel=1e-12)
     assert json.loads(out.read_text())["rows"][1]["profile"] == "poly5"
@@ -280,7 +287,7 @@ def test_cli_verify(tmp_path, capsys, c_results):
 @pytest.mark.slow
 def test_mjx_rollout_equals_c_mujoco(c_results):
     """The batched MJX rollout (float64) reproduces the C MuJoCo rollout and passes."""
-    res = mv.verify_rows(ROWS, backend="mjx", series=True)
+    res = vf.verify_rows(ROWS, backend="mjx", series=True)
     for a, b in zip(res, c_results):
         assert a["ok"], a
         assert a["dtype"] == "float64" and a["backend"] == "mjx"
@@ -293,7 +300,7 @@ def test_mjx_rollout_equals_c_mujoco(c_results):
 def test_mjx_rollout_float32():
     """float32 (x64 off inside): passes with the float32 torque tolerance (measured 2e-6 rad,
     1e-3 mm, 4e-5 Nm on these rows)."""
-    res = mv.verify_rows(ROWS, backend="mjx", dtype="float32")
+    res = vf.verify_rows(ROWS, backend="mjx", dtype="float32")
     for r in res:
         assert r["ok"], r
         assert r["max_torque_error_Nm"] < 1e-3

@@ -1,0 +1,258 @@
+"""The files jaxenergy writes: atomic writes, JSON, the rows of a results file, the limits report.
+
+* :func:`atomic_write` is the one writer of every file the package produces (results.json,
+  results.md, the row cache, figures, MJCF, verification reports): a temporary file in the
+  destination's folder, flushed and fsync'ed, then ``os.replace`` onto the destination, so
+  that a reader (or an interrupted run) sees the old file or the new one, never a part.
+* :func:`dumps_json` / :func:`write_json` are the one JSON encoding: two-space indent,
+  NumPy arrays and scalars as lists and numbers (:func:`json_default`). Non-finite floats
+  are written as Python's ``json`` writes them (``NaN``, ``Infinity``: read back by
+  ``json.load``, not strict JSON); the limits report (:func:`limits_report_dict`) carries
+  ``null`` for them instead.
+* A *results file* (``jaxenergy optimize --out``, ``jaxenergy reproduce``'s results.json) is
+  ``{"rows": [...]}``, a list of rows or one row object; a row names a task (``task_spec``,
+  :meth:`jaxenergy.task.Task.to_dict`, or ``task``, a built-in name or TOML path), a
+  ``profile`` and its ``params`` (:class:`Row`, :func:`parse_row`, :func:`load_rows`).
+* The feasibility report of one motion as JSON (:func:`limits_report_dict`), as a one-line
+  note (:func:`violations_text`, a row's ``limits_note``) and as screen text
+  (:func:`format_limits`) of the checks of :mod:`jaxenergy.limits`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import tempfile
+
+import numpy as np
+
+from jaxenergy.errors import JaxEnergyError, TaskError
+from jaxenergy.limits import CHECKS, Check, LimitSummary
+from jaxenergy.task import Task
+from jaxenergy.taskfile import check_profile_params, resolve_task
+
+# ---------------------------------------------------------------------------------------
+# Atomic files and JSON.
+
+
+def atomic_write(path, data, mode: str = "w") -> None:
+    """Write ``data`` (str, or bytes with ``mode="wb"``) to ``path`` atomically.
+
+    A temporary file in the same folder (created if missing) receives the data, is flushed
+    to disk, then renamed onto ``path`` (``os.replace``); on any error or interruption the
+    temporary file is removed and ``path`` keeps its old content. Text is UTF-8.
+    """
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, mode, **({} if "b" in mode else {"encoding": "utf-8"})) as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def json_default(x):
+    """``json.dumps(default=...)``: NumPy arrays -> lists, NumPy scalars -> Python numbers."""
+    if isinstance(x, (np.ndarray, np.generic)):
+        return x.tolist()
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def dumps_json(obj) -> str:
+    """The package's JSON text of ``obj`` (indent 2, NumPy values converted)."""
+    return json.dumps(obj, indent=2, default=json_default)
+
+
+def write_json(path, obj) -> None:
+    """:func:`dumps_json` of ``obj`` written atomically to ``path`` (newline-terminated)."""
+    atomic_write(path, dumps_json(obj) + "\n")
+
+
+# ---------------------------------------------------------------------------------------
+# Rows of a results file.
+
+
+@dataclasses.dataclass(frozen=True)
+class Row:
+    """One planned motion of a results file: a task, a profile kind and its parameters."""
+
+    task: Task
+    profile: str
+    params: tuple
+    extra: dict = dataclasses.field(default_factory=dict, hash=False, compare=False)
+
+
+def parse_row(obj, index: int = 0) -> Row:
+    """A :class:`Row` from a results-file row (``task_spec`` dict or ``task`` name, ``profile``,
+    ``params``); other keys (objective, energy_J, ...) are kept in ``extra``.
+
+    The parameters are checked for count and finiteness
+    (:func:`jaxenergy.taskfile.check_profile_params`), not against the task's bounds: any
+    motion may be re-simulated.
+
+    Raises:
+      JaxEnergyError: one line naming the row (``index``) and what was expected.
+    """
+    if isinstance(obj, Row):
+        return obj
+    if not isinstance(obj, dict):
+        raise JaxEnergyError(f"results row {index}: expected an object, got {type(obj).__name__}")
+    if "task_spec" in obj and obj["task_spec"] is not None:
+        spec = obj["task_spec"]
+        if not isinstance(spec, dict):
+            raise JaxEnergyError(f"results row {index}: task_spec must be an object (Task.to_dict()), got {spec!r}")
+        try:
+            task = Task.from_dict(spec)
+        except (TypeError, ValueError) as e:
+            raise JaxEnergyError(f"results row {index}: bad task_spec: {e}") from None
+    elif "task" in obj:
+        task = resolve_task(str(obj["task"]))
+    else:
+        raise JaxEnergyError(f"results row {index}: expected a 'task_spec' object or a 'task' name, "
+                             f"got keys {sorted(obj)}")
+    profile = obj.get("profile", "none")
+    try:
+        params = check_profile_params(task, profile, obj.get("params", []) or [], check_bounds=False)
+    except TaskError as e:
+        raise JaxEnergyError(f"results row {index}: {e}") from None
+    extra = {k: v for k, v in obj.items() if k not in ("task_spec", "task", "profile", "params")}
+    return Row(task, profile, tuple(params), extra)
+
+
+def load_rows(path) -> list[Row]:
+    """Rows of a results file: ``{"rows": [...]}``, a list of rows, or a single row object."""
+    path = os.fspath(path)
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = json.load(f)
+    except OSError as e:
+        raise JaxEnergyError(f"results file {path!r}: {e.strerror}") from None
+    except json.JSONDecodeError as e:
+        raise JaxEnergyError(f"results file {path!r}: not valid JSON ({e})") from None
+    if isinstance(data, dict) and "rows" in data:
+        data = data["rows"]
+    elif isinstance(data, dict):
+        data = [data]
+    if not isinstance(data, list) or not data:
+        raise JaxEnergyError(f"results file {path!r}: expected {{'rows': [...]}}, a list of rows or one row object")
+    return [parse_row(r, i) for i, r in enumerate(data)]
+
+
+# ---------------------------------------------------------------------------------------
+# The limits report (of jaxenergy.limits.limit_summary), as JSON and as text.
+
+REPORT_KEYS = {"position": "joint_position", "speed": "joint_speed",
+               "torque_peak": "joint_torque_peak", "torque_rms": "motor_torque_rms"}
+"""JSON key of each check of :data:`jaxenergy.limits.CHECKS`."""
+_UNITS = {"position": "rad", "speed": "rad/s", "torque_peak": "Nm", "torque_rms": "Nm"}
+_LABELS = {"position": "joint position", "speed": "joint speed",
+           "torque_peak": "peak joint torque", "torque_rms": "RMS motor torque"}
+
+
+def _num(x):
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _check_dict(name: str, c: Check) -> dict:
+    per = np.asarray(c.per_joint, dtype=float)
+    d = {
+        "ok": bool(c.ok),
+        "worst_joint": int(c.joint) + 1,
+        "peak": _num(c.peak),
+        "limit": _num(c.limit),
+        "ratio": _num(c.ratio),
+        "time_s": None if name == "torque_rms" else _num(c.time),
+        "unit": _UNITS[name],
+        "per_joint_peak": [_num(v) for v in per],
+        "per_joint_ratio": [_num(v) for v in np.asarray(c.per_joint_ratio, dtype=float)],
+    }
+    ratios = np.asarray(c.per_joint_ratio, dtype=float)
+    d["violating_joints"] = [int(i) + 1 for i in np.flatnonzero(~(ratios <= 1.0))]
+    if name == "torque_peak":
+        d["quantity"] = "n * eta * |tau_m| (motor torque at the joint) vs peak joint torque"
+    elif name == "torque_rms":
+        d["quantity"] = "RMS of tau_m over the motion vs continuous torque T_cs (motor side)"
+    elif name == "position":
+        d["quantity"] = "q unwrapped along time vs [q_min, q_max]"
+    else:
+        d["quantity"] = "|qd| vs qd_max"
+    return d
+
+
+def limits_report_dict(summary: LimitSummary) -> dict:
+    """JSON-ready feasibility report of one candidate (joints 1-based, None for NaN).
+
+    Keys: ``joint_position``, ``joint_speed``, ``joint_torque_peak``, ``motor_torque_rms``
+    (each ``ok, worst_joint, peak, limit, ratio, time_s, unit, per_joint_peak,
+    per_joint_ratio, violating_joints, quantity``), ``singularity`` (``ok, min_manipulability,
+    time_s, threshold, below_threshold, first_time_below_s``) and ``all_ok`` (the four limit
+    checks; singularities are reported only).
+    """
+    out = {REPORT_KEYS[name]: _check_dict(name, getattr(summary, name)) for name in CHECKS}
+    s = summary.singularity
+    out["singularity"] = {
+        "ok": bool(s.ok),
+        "min_manipulability": _num(s.min),
+        "time_s": _num(s.time),
+        "threshold": _num(s.threshold),
+        "below_threshold": bool(s.below),
+        "first_time_below_s": _num(s.first_time) if bool(s.below) else None,
+    }
+    out["all_ok"] = all(out[REPORT_KEYS[name]]["ok"] for name in CHECKS)
+    return out
+
+
+def _fmt(x, digits=3):
+    return "nan" if x is None else f"{x:.{digits}f}"
+
+
+def violations_text(report: dict) -> str:
+    """One line naming every violated limit of a :func:`limits_report_dict` report ("" if none)."""
+    parts = []
+    for name in CHECKS:
+        d = report[REPORT_KEYS[name]]
+        if d["ok"]:
+            continue
+        joints = ", ".join(f"joint {j}: {_fmt(d['per_joint_peak'][j - 1])}" for j in d["violating_joints"])
+        when = "" if d["time_s"] is None else f", worst at t = {_fmt(d['time_s'])} s"
+        parts.append(f"{_LABELS[name]} over its limit ({joints} {d['unit']}; limit {_fmt(d['limit'])}{when})")
+    return "; ".join(parts)
+
+
+def format_limits(report: dict) -> str:
+    """Screen text of :func:`limits_report_dict` output (one line per check)."""
+    lines = [f"limits ({'all ok' if report['all_ok'] else 'VIOLATED'})"]
+    for name in CHECKS:
+        d = report[REPORT_KEYS[name]]
+        status = "ok  " if d["ok"] else "OVER"
+        when = "over the motion" if d["time_s"] is None else f"at t = {_fmt(d['time_s'])} s"
+        line = (f"  {status} {_LABELS[name]:<18} joint {d['worst_joint']}: {_fmt(d['peak'])} {d['unit']}"
+                f" (limit {_fmt(d['limit'])}, {_fmt(100 * d['ratio'] if d['ratio'] is not None else None, 0)}%) {when}")
+        if d["violating_joints"]:
+            over = ", ".join(f"{j}: {_fmt(d['per_joint_peak'][j - 1])}" for j in d["violating_joints"])
+            line += f"; over on joints {over}"
+        lines.append(line)
+    s = report["singularity"]
+    if s["below_threshold"]:
+        lines.append(f"  NEAR singularity: manipulability {_fmt(s['min_manipulability'], 5)} at t = {_fmt(s['time_s'])} s"
+                     f" (below {s['threshold']:g} from t = {_fmt(s['first_time_below_s'])} s)")
+    else:
+        lines.append(f"  ok   singularity: min manipulability {_fmt(s['min_manipulability'], 5)} at t = {_fmt(s['time_s'])} s"
+                     f" (threshold {s['threshold']:g})")
+    return "\n".join(lines)
+
+
+__all__ = ["atomic_write", "json_default", "dumps_json", "write_json", "Row", "parse_row", "load_rows",
+           "REPORT_KEYS", "limits_report_dict", "violations_text", "format_limits"]

@@ -1,0 +1,436 @@
+"""Simulation of planned motions with MuJoCo (MJX or C MuJoCo): the plan, the rollout, the inverse.
+
+A planned motion (task + orientation profile + parameters) is simulated on a MuJoCo model
+of the same arm, built independently as MJCF by :mod:`jaxenergy.mjcf` (bodies with the
+links' mass, COM and inertia; hinges on the DH z axes; ``armature = (J_m + J_r) n^2``;
+``damping = f_v n^2``; a gear-1 motor per joint, so ``ctrl`` is the joint torque).
+:mod:`jaxenergy.verify` turns what is simulated here into figures and pass/fail verdicts;
+docs/model.md, "MJX verification", records the decisions.
+
+Plan (:func:`plan`).
+  The planned joint trajectory ``(q, qd, qdd)`` of every plan sample and the planned
+  joint-side torque :func:`jaxenergy.drive.joint_torque` (link RNEA + armature + viscous),
+  also at the stage times of the rollout below. Coulomb friction and the reducer efficiency
+  are not in MuJoCo: they are motor-side losses that the simulator never sees.
+
+Inverse (:func:`mjx_inverse_batch`, :func:`mujoco_inverse_batch`).
+  ``mjx.inverse`` (or ``mj_inverse``) on the planned ``(q, qd, qdd)`` of every plan sample,
+  the torque that :mod:`jaxenergy.verify` compares with the planned one.
+
+Forward rollout (:func:`stage_sequence`, :func:`mjx_rollout`, :func:`mujoco_rollout`).
+  From the planned ``q(0), qd(0)`` the planned joint torque is applied as actuator input and
+  the state is integrated with classical RK4 built on ``mjx.forward`` (MuJoCo's own
+  ``qacc``: CRBA mass matrix with armature, its own RNE bias forces, passive damping).
+  The feedforward torque is a known, piecewise-smooth function of time, so the RK4 stages
+  are given the torque *at the stage times* (``feedforward="exact"``): the controller knows
+  its planned trajectory. The first and last stage of a step take the one-sided limits
+  ``t0 + eps`` and ``t1 - eps`` (eps = 64 machine epsilons x T, :func:`stage_offset`), so
+  that the speed law's switch instants (where qdd, hence the torque, jumps) fall between
+  steps, never inside one (RK4 across a jump is first order: 4e-3 rad of drift at 1 ms on
+  paper-tc1). The simulation grid is the plan grid (step ``task.step``) subdivided
+  ``substeps`` times with its points nearest the switch instants set onto them; this is
+  exact whenever the ramp is a multiple of the step (the paper's tasks; flagged in
+  ``breakpoints_on_grid`` otherwise). ``feedforward="linear"`` (torque interpolated between
+  the 1 ms plan samples) and ``"zoh"`` (held for a plan step, which is what MuJoCo's own RK4
+  does with a constant ``ctrl``) show what a sampled-data controller that ignores the switch
+  instants gets: about 1e-2 rad of open-loop drift. An optional PD on the planned path,
+  ``kp (q_p - q) + kd (qd_p - qd)``, is added to the applied torque.
+
+  The whole rollout is one flat sequence of forward-dynamics "stages" (a record stage at
+  each plan sample, then 4 RK4 stages per step), so that ``mjx.forward`` appears once in the
+  compiled program: each copy costs ~15 s of XLA compile on the 2-core CPU.
+
+Precision. MJX runs in float64 when ``jax_enable_x64`` is on (the jaxenergy default):
+``put_model`` keeps float64 leaves and ``mjx.inverse`` agrees with our torque to 1e-13 Nm;
+:func:`mjx_model` with ``dtype=float32`` casts the model for float32 runs. The C MuJoCo
+functions (``backend="mujoco"``) run the same stage sequence over ``mj_forward`` /
+``mj_inverse`` in float64, one row at a time in a Python loop.
+
+Like :mod:`jaxenergy.api` this module jit-compiles its batched kernels (the plan once per
+task and set of profile kinds, rows vmapped; the MJX stage scan and inverse once per
+row-count bucket, in fixed-size chunks shared by all tasks).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import io
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from jaxenergy.drive import joint_torque_from_link
+from jaxenergy.errors import JaxEnergyError
+from jaxenergy.profiles import n_params, orientation
+from jaxenergy.pipeline import sample
+from jaxenergy.robot import Robot
+from jaxenergy.task import Task
+from jaxenergy.trajectory import select_branch, tool_pose
+
+FEEDFORWARD = ("exact", "linear", "zoh")
+"""Torque between plan samples: at the RK4 stage times, linear, or held (zero-order hold)."""
+BACKENDS = ("mjx", "mujoco")
+"""Simulators: MJX (batched JAX) or C MuJoCo (float64, Python loop)."""
+
+
+# ----------------------------------------------------------------------------- models
+
+
+def import_mjx():
+    """``mujoco.mjx``, imported with stdout silenced (its optional Warp backend prints
+    "Failed to import warp" to stdout when warp is absent, which would corrupt --json).
+
+    Imported on first use, not at module level, to keep ``import jaxenergy`` light (the
+    package imports this module through :mod:`jaxenergy.verify`, and so do ``jaxenergy
+    evaluate`` and ``optimize`` through the CLI): MJX costs ~0.5 s of import on the 2-core
+    CPU, C MuJoCo (imported above) ~0.07 s.
+    """
+    with contextlib.redirect_stdout(io.StringIO()):
+        from mujoco import mjx
+    return mjx
+
+
+def allow_rank_promotion():
+    """MJX relies on NumPy rank promotion; allow it while MJX traces (tests raise on it)."""
+    return jax.numpy_rank_promotion("allow")
+
+
+def make_data(mx):
+    """``mjx.make_data`` of an ``mjx.Model`` (the data template of the rollout)."""
+    with allow_rank_promotion():
+        return import_mjx().make_data(mx)
+
+
+def mjx_model(model, dtype=None):
+    """``mjx.Model`` (JAX implementation) of an ``MjModel``, float leaves cast to ``dtype``."""
+    with allow_rank_promotion():
+        mx = import_mjx().put_model(model, impl="jax")
+    if dtype is not None and np.dtype(dtype) != np.float64:
+        mx = cast_floats(mx, dtype)
+    return mx
+
+
+def cast_floats(tree, dtype):
+    """``tree`` with its floating-point array leaves cast to ``dtype`` (other leaves kept)."""
+
+    def f(x):
+        if isinstance(x, (jax.Array, np.ndarray)) and jnp.issubdtype(x.dtype, jnp.floating):
+            return x.astype(dtype)
+        return x
+
+    return jax.tree_util.tree_map(f, tree)
+
+
+def check_model(model, robot: Robot) -> None:
+    """The MuJoCo model must be a hinge chain of ``robot.n_joints`` joints with one gear-1
+    joint motor each and a ``tool`` site (the layout :func:`jaxenergy.mjcf.to_mjcf` writes)."""
+    n = robot.n_joints
+    if (model.nq, model.nv, model.nu) != (n, n, n):
+        raise JaxEnergyError(f"MuJoCo model has nq={model.nq}, nv={model.nv}, nu={model.nu}: "
+                             f"expected {n} each (one hinge and one motor per joint)")
+    if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tool") < 0:
+        raise JaxEnergyError("MuJoCo model has no site named 'tool': expected the MJCF of jaxenergy.mjcf")
+    if not (np.allclose(model.actuator_gear[:, 0], 1.0) and np.array_equal(model.actuator_trnid[:, 0], np.arange(n))):
+        raise JaxEnergyError("MuJoCo model actuators: expected one gear-1 motor per joint, in joint order")
+
+
+def tool_site(model) -> int:
+    """Index of the site ``tool`` of a MuJoCo model (-1 if absent)."""
+    return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tool")
+
+
+# ----------------------------------------------------------------------------- plan
+
+
+def _rpy_fn(task: Task, kinds: tuple, kind_index, params):
+    """One orientation function for rows of several profile kinds (selected by index)."""
+    fns = [orientation(task, k, params[:n_params(task, k)]) for k in kinds]
+    if len(fns) == 1:
+        return fns[0]
+    return lambda t: jnp.stack([f(t) for f in fns])[kind_index]
+
+
+def sim_grid(task: Task, substeps: int, dtype=None):
+    """(M + 1,) simulation times: the plan grid subdivided ``substeps`` times, with the
+    points nearest the speed law's switch instants (ramp, T - ramp) set to them exactly."""
+    ts = jnp.linspace(0.0, task.duration, (task.samples - 1) * substeps + 1, dtype=dtype)
+    h = task.step / substeps
+    for b in (task.ramp, task.duration - task.ramp):
+        ts = jnp.where(jnp.abs(ts - b) < 0.25 * h, jnp.asarray(b, dtype=ts.dtype), ts)
+    return ts
+
+
+def breakpoints_on_grid(task: Task, substeps: int) -> bool:
+    """Whether the speed law's switch instants (ramp, T - ramp) are simulation grid points."""
+    h = task.step / substeps
+    return all(abs(b / h - round(b / h)) < 1e-6 for b in (task.ramp, task.duration - task.ramp))
+
+
+def stage_offset(task: Task, dtype) -> float:
+    """Offset [s] of the first and last RK4 stage into the step: one-sided limits at the
+    step's ends. Larger than the rounding band the speed law puts around its switch
+    instants (16 eps T, :func:`jaxenergy.path.trapezoidal_law`), and than 0 (where the
+    clamp of t has a one-sided derivative), and negligible against the step."""
+    return 64.0 * float(jnp.finfo(dtype).eps) * task.duration
+
+
+def _plan_one(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: int, dtype):
+    """Planned quantities of one row (no simulation): see :func:`plan`."""
+    rpy = _rpy_fn(task, kinds, kind_index, params)
+    t_plan = jnp.linspace(0.0, task.duration, task.samples, dtype=dtype)
+    branch = select_branch(robot, task, rpy, t_plan[0])
+
+    def state(t):  # the pipeline's joint motion and link torques; MuJoCo's joint-side torque
+        s = sample(robot, task, rpy, branch, t).stacked()
+        return s.q, s.qd, s.qdd, joint_torque_from_link(robot, s.tau_link, s.qd, s.qdd), s.tau_link, s.valid
+
+    # RK4 stage times of every simulation step: t0+, (t0 + t1) / 2, t1- (one-sided limits)
+    ts = sim_grid(task, substeps, dtype)
+    t0, t1 = ts[:-1], ts[1:]
+    eps = stage_offset(task, dtype)
+    stages = jnp.stack([t0 + eps, 0.5 * (t0 + t1), t1 - eps], axis=1)
+    # one vmapped pipeline over plan samples and stage times (one copy in the compiled graph)
+    N, M = task.samples, stages.shape[0]
+    q, qd, qdd, tau, tau_link, valid = jax.vmap(state)(jnp.concatenate([t_plan, stages.reshape(-1)]))
+    sq, sqd, stau = (x[N:].reshape(M, 3, -1) for x in (q, qd, tau))
+    q, qd, qdd, tau, tau_link, valid = q[:N], qd[:N], qdd[:N], tau[:N], tau_link[:N], valid[:N]
+    R, p = jax.vmap(lambda t: tool_pose(task, rpy, t))(t_plan)
+    return dict(q=q, qd=qd, qdd=qdd, tau=tau, tau_link=tau_link, valid=jnp.all(valid), R=R, p=p,
+                stage_q=sq, stage_qd=sqd, stage_tau=stau)
+
+
+@functools.partial(jax.jit, static_argnames=("kinds", "substeps", "dtype"))
+def plan(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: int, dtype=jnp.float64):
+    """Planned trajectory of a batch of rows (R rows, N plan samples, M simulation steps).
+
+    Args:
+      robot: parameters of the planner.
+      params: (R, P) profile parameters, each row zero-padded to P.
+      kind_index: (R,) index into ``kinds`` of each row's profile kind.
+      task: the task (traced; its shape is static).
+      kinds, substeps, dtype: static.
+
+    Returns:
+      dict of arrays with a leading R axis: q, qd, qdd, tau, tau_link (N, n) (tau: joint-side
+      torque; tau_link: the link RNEA torque of the pipeline),
+      R (N, 3, 3), p (N, 3) planned tool pose, valid (), and the values at
+      the RK4 stages (t0+, t_mid, t1-) of every simulation step: stage_q, stage_qd,
+      stage_tau (M, 3, n).
+    """
+    return jax.vmap(lambda p, k: _plan_one(robot, p, k, task, kinds, substeps, dtype))(params, kind_index)
+
+
+def stage_feedforward(planned, feedforward: str, substeps: int) -> np.ndarray:
+    """(R, M, 3, n) feedforward torque at the RK4 stages (t0+, t_mid, t1-) of every step."""
+    if feedforward == "exact":
+        return np.asarray(planned["stage_tau"])
+    tau = np.asarray(planned["tau"])  # (R, N, n) plan samples
+    M = planned["stage_tau"].shape[1]
+    k = np.arange(M)
+    j = k // substeps
+    if feedforward == "zoh":
+        return np.repeat(tau[:, j, None, :], 3, axis=2)
+    w = ((k % substeps)[:, None] + np.array([0.0, 0.5, 1.0])[None, :]) / substeps
+    w = w[None, :, :, None]
+    return (1.0 - w) * tau[:, j, None, :] + w * tau[:, j + 1, None, :]
+
+
+# ----------------------------------------------------------------------------- stage sequence
+#
+# The rollout is one flat sequence of "stages", each one call of forward dynamics, so that
+# MuJoCo's forward appears once in the compiled program (a copy of mjx.forward costs ~15 s
+# of XLA compile on the 2-core CPU). Per plan interval j: a record stage at the plan sample
+# (its output is the simulated state, qacc and tool pose at t_j, under the plan-sample
+# torque), then 4 RK4 stages per simulation step. A stage evaluates
+#     x_in = x0 + c h k_prev,  k = f(x_in, tau + kp (q_p - q_in) + kd (qd_p - v_in)),
+#     acc += w h k,  and at the last stage of a step  x0 += acc, acc = 0.
+# Record (and padding) stages have c = w = 0 and move nothing.
+
+RK_C = (0.0, 0.5, 0.5, 1.0)
+RK_W = (1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0)
+RK_SLOT = (0, 1, 1, 2)  # stage time: t0+, mid, mid, t1-
+
+
+def stage_sequence(planned: dict, stage_tau: np.ndarray, substeps: int):
+    """Flat stage sequence of a batch of rows (numpy).
+
+    Returns:
+      seq: dict of (R, L, ...) arrays tau, q_p, qd_p (n) and c, w, end (scalars per stage),
+        L = (N - 1)(1 + 4 substeps) + 1; rec: (N,) indices of the record stages.
+    """
+    q_p, qd_p, tau_p = (np.asarray(planned[k]) for k in ("q", "qd", "tau"))
+    sq, sqd = np.asarray(planned["stage_q"]), np.asarray(planned["stage_qd"])
+    R, N, n = q_p.shape
+    S = substeps
+    per = 1 + 4 * S
+    L = (N - 1) * per + 1
+    rec = np.arange(N) * per
+    j, s, i = np.meshgrid(np.arange(N - 1), np.arange(S), np.arange(4), indexing="ij")
+    pos = (j * per + 1 + 4 * s + i).ravel()
+    k = (j * S + s).ravel()
+    slot = np.asarray(RK_SLOT)[i.ravel()]
+    seq = {name: np.zeros((R, L, n), dtype=q_p.dtype) for name in ("tau", "q_p", "qd_p")}
+    for name, src, rec_src in (("tau", stage_tau, tau_p), ("q_p", sq, q_p), ("qd_p", sqd, qd_p)):
+        seq[name][:, pos] = src[:, k, slot]
+        seq[name][:, rec] = rec_src
+    c, w, end = np.zeros(L), np.zeros(L), np.zeros(L, dtype=bool)
+    c[pos] = np.asarray(RK_C)[i.ravel()]
+    w[pos] = np.asarray(RK_W)[i.ravel()]
+    end[pos] = i.ravel() == 3
+    for name, v in (("c", c), ("w", w), ("end", end)):
+        seq[name] = np.broadcast_to(v.astype(q_p.dtype if v.dtype != bool else bool), (R, L)).copy()
+    return seq, rec
+
+
+def pad_sequence(seq: dict, length: int) -> dict:
+    """Pad the stage axis to ``length`` with inert stages (c = w = 0, zero torque)."""
+    L = next(iter(seq.values())).shape[1]
+    return {k: np.concatenate([v, np.zeros((v.shape[0], length - L) + v.shape[2:], v.dtype)], axis=1)
+            for k, v in seq.items()}
+
+
+# ----------------------------------------------------------------------------- MJX rollout
+
+
+def stage_scan(fwd, carry, xs, h, kp, kd):
+    """Scan of stages (see the comment above ``RK_C``) for one row; ``fwd(q, v, u)`` returns
+    (qacc, tool_p, tool_R)."""
+
+    def body(carry, x):
+        q0, v0, aq, av, kq, kv = carry
+        q = q0 + x["c"] * h * kq
+        v = v0 + x["c"] * h * kv
+        u = x["tau"] + kp * (x["q_p"] - q) + kd * (x["qd_p"] - v)
+        a, tp, tR = fwd(q, v, u)
+        aq, av = aq + x["w"] * h * v, av + x["w"] * h * a
+        q0, v0 = jnp.where(x["end"], q0 + aq, q0), jnp.where(x["end"], v0 + av, v0)
+        aq, av = jnp.where(x["end"], 0.0 * aq, aq), jnp.where(x["end"], 0.0 * av, av)
+        return (q0, v0, aq, av, v, a), dict(q=q, v=v, qacc=a, tau_applied=u, tool_p=tp, tool_R=tR)
+
+    return jax.lax.scan(body, carry, xs)
+
+
+@functools.partial(jax.jit, static_argnames=("site",))
+def mjx_stages(mx, dx, carry, xs, h, kp, kd, site: int):
+    """A chunk of the stage sequence of a batch of rows with MJX (leading axis R on
+    ``carry``, ``xs`` and ``h``; ``mx``/``dx`` shared model and data template).
+
+    Returns (carry, outputs (R, K, ...)): q, v, qacc, tau_applied, tool_p, tool_R.
+    """
+    mjx = import_mjx()
+
+    def fwd(q, v, u):
+        d = mjx.forward(mx, dx.replace(qpos=q, qvel=v, ctrl=u))
+        return d.qacc, d.site_xpos[site], d.site_xmat[site].reshape(3, 3)
+
+    return jax.vmap(lambda c, x, hh: stage_scan(fwd, c, x, hh, kp, kd))(carry, xs, h)
+
+
+@jax.jit
+def mjx_inverse(mx, dx, q, qd, qdd):
+    """``mjx.inverse`` joint torques of a (B, n) batch of states."""
+    mjx = import_mjx()
+    return jax.vmap(lambda a, b, c: mjx.inverse(mx, dx.replace(qpos=a, qvel=b, qacc=c)).qfrc_inverse)(q, qd, qdd)
+
+
+# Fixed chunk sizes so that one compile serves every task and row count of the same bucket.
+STAGE_CHUNK = 1024
+INVERSE_CHUNK = 4096
+
+
+def _row_bucket(R: int) -> int:
+    return 4 * -(-R // 4)
+
+
+def mjx_rollout(mx, dx, seq: dict, x0, h, kp, kd, site: int):
+    """Run a padded stage sequence (R, L) with MJX in chunks; numpy outputs (R, L, ...)."""
+    R, L = seq["c"].shape
+    Rb = _row_bucket(R)
+    pad_r = lambda a: np.concatenate([a, np.repeat(a[-1:], Rb - R, axis=0)]) if Rb > R else a  # noqa: E731
+    seq = {k: pad_r(v) for k, v in seq.items()}
+    q0, v0 = (jnp.asarray(pad_r(np.asarray(x))) for x in x0)
+    z = jnp.zeros_like(q0)
+    carry = (q0, v0, z, z, z, z)
+    hb = jnp.asarray(pad_r(np.asarray(h)))
+    outs = []
+    for k0 in range(0, L, STAGE_CHUNK):
+        xs = {k: jnp.asarray(v[:, k0:k0 + STAGE_CHUNK]) for k, v in seq.items()}
+        with allow_rank_promotion():
+            carry, out = mjx_stages(mx, dx, carry, xs, hb, kp, kd, site)
+        outs.append(out)
+    outs = jax.device_get(outs)
+    return {k: np.concatenate([o[k] for o in outs], axis=1)[:R] for k in outs[0]}
+
+
+def mjx_inverse_batch(mx, dx, q, qd, qdd):
+    """:func:`mjx_inverse` over any (..., n) batch, in fixed chunks (numpy out)."""
+    shape = q.shape
+    flat = [np.asarray(x).reshape(-1, shape[-1]) for x in (q, qd, qdd)]
+    B = flat[0].shape[0]
+    out = []
+    for b0 in range(0, B, INVERSE_CHUNK):
+        part = [x[b0:b0 + INVERSE_CHUNK] for x in flat]
+        m = part[0].shape[0]
+        if m < INVERSE_CHUNK:
+            part = [np.concatenate([x, np.repeat(x[-1:], INVERSE_CHUNK - m, axis=0)]) for x in part]
+        with allow_rank_promotion():
+            out.append(np.asarray(mjx_inverse(mx, dx, *map(jnp.asarray, part)))[:m])
+    return np.concatenate(out).reshape(shape)
+
+
+# ----------------------------------------------------------------------------- C MuJoCo rollout
+
+
+def mujoco_rollout(model, seq: dict, x0, h, kp, kd, site: int):
+    """The stage sequence with C MuJoCo ``mj_forward`` in float64, row after row (numpy)."""
+    data = mujoco.MjData(model)
+    R, L = seq["c"].shape
+    n = model.nv
+    out = {k: np.zeros((R, L, n)) for k in ("q", "v", "qacc", "tau_applied")}
+    out["tool_p"], out["tool_R"] = np.zeros((R, L, 3)), np.zeros((R, L, 3, 3))
+    kp, kd = np.asarray(kp, np.float64), np.asarray(kd, np.float64)
+    for r in range(R):
+        hr = float(h[r])
+        q0, v0 = np.array(x0[0][r], np.float64), np.array(x0[1][r], np.float64)
+        aq, av, kq, kv = (np.zeros(n) for _ in range(4))
+        tau, qp, qdp = (np.asarray(seq[k][r], np.float64) for k in ("tau", "q_p", "qd_p"))
+        c, w, end = seq["c"][r], seq["w"][r], seq["end"][r]
+        for i in range(L):
+            q = q0 + c[i] * hr * kq
+            v = v0 + c[i] * hr * kv
+            u = tau[i] + kp * (qp[i] - q) + kd * (qdp[i] - v)
+            data.qpos[:], data.qvel[:], data.ctrl[:] = q, v, u
+            mujoco.mj_forward(model, data)
+            a = data.qacc.copy()
+            out["q"][r, i], out["v"][r, i], out["qacc"][r, i], out["tau_applied"][r, i] = q, v, a, u
+            out["tool_p"][r, i] = data.site_xpos[site]
+            out["tool_R"][r, i] = data.site_xmat[site].reshape(3, 3)
+            aq, av = aq + w[i] * hr * v, av + w[i] * hr * a
+            if end[i]:
+                q0, v0 = q0 + aq, v0 + av
+                aq, av = np.zeros(n), np.zeros(n)
+            kq, kv = v, a
+    return out
+
+
+def mujoco_inverse_batch(model, q, qd, qdd):
+    """C MuJoCo ``mj_inverse`` over any (..., n) batch of states (numpy, float64)."""
+    data = mujoco.MjData(model)
+    shape = q.shape
+    flat = [np.asarray(x, np.float64).reshape(-1, shape[-1]) for x in (q, qd, qdd)]
+    out = np.empty_like(flat[0])
+    for b in range(flat[0].shape[0]):
+        data.qpos[:], data.qvel[:], data.qacc[:] = flat[0][b], flat[1][b], flat[2][b]
+        mujoco.mj_inverse(model, data)
+        out[b] = data.qfrc_inverse
+    return out.reshape(shape)
+
+
+__all__ = ["FEEDFORWARD", "BACKENDS", "import_mjx", "allow_rank_promotion", "make_data", "mjx_model", "cast_floats",
+           "check_model", "tool_site", "sim_grid", "breakpoints_on_grid", "stage_offset", "plan", "stage_feedforward",
+           "RK_C", "RK_W", "RK_SLOT", "stage_sequence", "pad_sequence", "stage_scan", "mjx_stages", "mjx_inverse",
+           "STAGE_CHUNK", "INVERSE_CHUNK", "mjx_rollout", "mjx_inverse_batch", "mujoco_rollout",
+           "mujoco_inverse_batch"]

@@ -1,0 +1,353 @@
+"""Verification of planned motions by MuJoCo simulation: figures and pass/fail of each row.
+
+The motions are simulated by :mod:`jaxenergy.simulate` (plan, inverse dynamics at the
+planned states, feedforward RK4 rollout with MJX or C MuJoCo); docs/model.md, "MJX
+verification", records the decisions. For each row :func:`verify_rows` reports:
+
+Inverse check: ``max |tau_MuJoCo - tau_ours|`` of MuJoCo's inverse dynamics at every
+planned sample against our joint-side torque :func:`jaxenergy.drive.joint_torque` (link
+RNEA + armature + viscous; Coulomb friction and the reducer efficiency are motor-side
+losses MuJoCo never sees, so the comparison is joint side).
+
+Measured on the rollout (at the plan samples): joint tracking error ``max |q_sim - q_p|``;
+tool-point deviation from the planned straight segment [mm] and from the planned point at
+the same time [mm]; orientation error, the angle of ``R_p^T R_sim`` [deg], the tool pose
+coming from MuJoCo's own kinematics (site ``tool``); the RMS share of a PD on the planned
+path in the applied torque; and the electrical energy recomputed by our electrical model
+from the *simulated* motion and the *applied* torque:
+
+    tau_link = tau_applied - armature qacc_sim - damping qd_sim   (what MuJoCo's links got)
+    tau_m    = motor_torque_from_link(tau_link, qd_sim, qacc_sim)  (drive: Eq. 1)
+    E        = trapezoid(sum_i max(V_i I_i, 0))                    (Eqs. 2-6)
+
+so the link torques are not recomputed by our RNEA (they are the applied torque less the
+drive terms of the simulated motion; armature and damping are read from the MuJoCo model),
+and qacc is MuJoCo's. One exception concerns Coulomb friction's ``sign(qd)``, which is
+discontinuous at rest: a joint that is still in the plan (qd exactly 0, or round-off such
+as 1e-16 rad/s) is still in the simulation only up to integration noise (1e-12 rad/s in
+float64, 1e-6 in float32), and the noise's sign would switch friction on or off (0.5 % of
+the energy on paper-tc2, whose joints 1, 5, 6 never move). Where both speeds are below
+:data:`REST_SPEED` the planned speed is used; ``energy_rollout_sim_sign_J`` is the energy
+without this rule. The planned energy is the pipeline's (Eq. 6), recomputed from the planned
+joint torque less our drive terms (= RNEA) to round-off.
+
+Each figure is compared with its threshold (:class:`Tolerances`). ``dtype="float32"`` runs
+the whole check with x64 switched off (``jax.enable_x64(False)``), so MJX's intermediates
+are float32 too; ``backend="mujoco"`` is C MuJoCo in float64.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import time
+from typing import Any, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxenergy.electrical import EnergyOptions
+from jaxenergy.errors import JaxEnergyError
+from jaxenergy.grid import trapezoid
+from jaxenergy.mjcf import mj_model
+from jaxenergy.pipeline import power_from_link
+from jaxenergy.results import load_rows, parse_row
+from jaxenergy.robot import Robot, ur5
+from jaxenergy.simulate import (BACKENDS, FEEDFORWARD, STAGE_CHUNK, breakpoints_on_grid, cast_floats, check_model,
+                                make_data, mjx_inverse_batch, mjx_model, mjx_rollout, mujoco_inverse_batch,
+                                mujoco_rollout, pad_sequence, plan, stage_feedforward, stage_sequence, tool_site)
+from jaxenergy.task import Task
+
+# Keys of the per-row summary (the CLI table, its --json objects and a reproduced row's
+# ``verified`` keep them all).
+SUMMARY_KEYS = ("max_torque_error_Nm", "max_tracking_error_rad", "max_path_deviation_mm", "max_orientation_error_deg",
+                "energy_planned_J", "energy_rollout_J", "energy_rel_error", "ok")
+
+# Joint speed [rad/s] below which the rollout energy takes a joint as still for the sign of
+# Coulomb friction (when the plan is still there too). Far above the integration noise of a
+# still joint (float64 ~1e-12, float32 ~1e-6 rad/s measured on the paper tasks) and far
+# below any planned motion.
+REST_SPEED = {"float64": 1e-8, "float32": 1e-4}
+
+
+@dataclasses.dataclass(frozen=True)
+class Tolerances:
+    """Pass/fail thresholds of one verified row.
+
+    Attributes:
+      torque_Nm: inverse check, max |tau_MuJoCo - tau_ours| over joints and samples [Nm].
+      tracking_rad: max |q_sim - q_plan| [rad].
+      path_mm: max distance of the simulated tool point from the planned segment [mm].
+      orientation_deg: max angle between simulated and planned tool rotation [deg].
+      energy_rel: |E_rollout - E_planned| / E_planned.
+    """
+
+    torque_Nm: float = 1e-8
+    tracking_rad: float = 1e-3
+    path_mm: float = 0.5
+    orientation_deg: float = 0.1
+    energy_rel: float = 5e-3
+
+    @classmethod
+    def float32(cls) -> "Tolerances":
+        """Thresholds for float32 runs: only the inverse check is looser (float32 round-off
+        on O(100 Nm) torques is ~1e-5 Nm; measured max 8e-5 Nm on 20 paper-task rows)."""
+        return cls(torque_Nm=1e-3)
+
+
+# ----------------------------------------------------------------------------- metrics
+
+
+def _segment_distance(p, a, b):
+    """Distance of point p (3,) from the segment [a, b]."""
+    ab = b - a
+    s = jnp.clip(jnp.dot(p - a, ab) / jnp.dot(ab, ab), 0.0, 1.0)
+    return jnp.linalg.norm(p - (a + s * ab))
+
+
+def _angle(Ra, Rb):
+    """Angle of Ra^T Rb [rad], accurate near 0 (atan2 of the sine and cosine parts)."""
+    Rr = Ra.T @ Rb
+    s = 0.5 * jnp.sqrt((Rr[2, 1] - Rr[1, 2]) ** 2 + (Rr[0, 2] - Rr[2, 0]) ** 2 + (Rr[1, 0] - Rr[0, 1]) ** 2)
+    c = 0.5 * (jnp.trace(Rr) - 1.0)
+    return jnp.arctan2(s, c)
+
+
+@functools.partial(jax.jit, static_argnames=("options",))
+def rollout_metrics(robot: Robot, armature, damping, planned: dict, sim: dict, rest_speed, task: Task,
+                    options: EnergyOptions = EnergyOptions()):
+    """Per-row figures (R,) from the planned and simulated arrays (see the module docstring).
+
+    Args:
+      robot: the planner's parameters (drive + electrical model of the energy).
+      armature, damping: (n,) the simulator's joint armature and damping (MuJoCo model).
+      planned: :func:`jaxenergy.simulate.plan` output.
+      sim: the rollout at the plan samples (q, v, qacc, tau_applied, tool_p, tool_R, each
+        (R, N, ...)) and tau_mj (R, N, n), MuJoCo's inverse-dynamics torque at the planned
+        states.
+      rest_speed: () joint speed [rad/s] below which a joint counts as still for the sign
+        of Coulomb friction (see :data:`REST_SPEED`).
+    """
+    a, b = jnp.asarray(task.start), jnp.asarray(task.end)
+
+    def one(pl, sm):
+        err_tau = jnp.max(jnp.abs(sm["tau_mj"] - pl["tau"]))
+        err_q = jnp.max(jnp.abs(sm["q"] - pl["q"]))
+        err_v = jnp.max(jnp.abs(sm["v"] - pl["qd"]))
+        dev = jax.vmap(lambda p: _segment_distance(p, a.astype(p.dtype), b.astype(p.dtype)))(sm["tool_p"])
+        pos = jnp.linalg.norm(sm["tool_p"] - pl["p"], axis=-1)
+        ang = jax.vmap(_angle)(pl["R"], sm["tool_R"])
+        # energy from the simulated motion and the applied torque (module docstring)
+        tau_link = sm["tau_applied"] - armature[None] * sm["qacc"] - damping[None] * sm["v"]
+
+        def drawn(tl, qd, qdd):  # the pipeline's electrical tail (Eqs. 1-5)
+            return power_from_link(robot, tl, qd, qdd, options)[1]
+
+        # Coulomb friction's sign(qd) is discontinuous at rest: where both the simulated
+        # and the planned speed are below rest_speed (round-off level), the planned speed is
+        # used, so that integration noise on a still joint does not switch friction on or off
+        v_still = (jnp.abs(sm["v"]) < rest_speed) & (jnp.abs(pl["qd"]) < rest_speed)
+        v_model = jnp.where(v_still, pl["qd"], sm["v"])
+        e_roll = trapezoid(jax.vmap(drawn)(tau_link, v_model, sm["qacc"]), task.step)
+        e_raw = trapezoid(jax.vmap(drawn)(tau_link, sm["v"], sm["qacc"]), task.step)
+        # planned energy (Eq. 6, as jaxenergy.evaluate): the pipeline's link torques of the plan
+        e_plan = trapezoid(jax.vmap(drawn)(pl["tau_link"], pl["qd"], pl["qdd"]), task.step)
+        tau_pd = sm["tau_applied"] - pl["tau"]
+        pd_share = jnp.sqrt(jnp.sum(tau_pd**2) / jnp.sum(sm["tau_applied"] ** 2))
+        return dict(
+            max_torque_error_Nm=err_tau, max_tracking_error_rad=err_q, max_velocity_error_rad_s=err_v,
+            max_path_deviation_mm=1e3 * jnp.max(dev), max_position_error_mm=1e3 * jnp.max(pos),
+            max_orientation_error_deg=jnp.degrees(jnp.max(ang)),
+            energy_planned_J=e_plan, energy_rollout_J=e_roll,
+            energy_rel_error=jnp.abs(e_roll - e_plan) / jnp.abs(e_plan),
+            energy_rollout_sim_sign_J=e_raw,
+            pd_torque_share=pd_share, planned_valid=pl["valid"],
+        )
+
+    keys = ("q", "qd", "qdd", "tau", "tau_link", "p", "R", "valid")
+    return jax.vmap(one)({k: planned[k] for k in keys}, sim)
+
+
+# ----------------------------------------------------------------------------- driver
+
+
+def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, model_robot: Robot | None = None,
+                backend: str = "mjx", dtype: str = "float64", feedforward: str = "exact", substeps: int = 1,
+                kp: float = 0.0, kd: float = 0.0, tolerances: Tolerances | None = None,
+                options: EnergyOptions = EnergyOptions(), series: bool = False,
+                timings: dict | None = None) -> list[dict]:
+    """Verify planned motions by MuJoCo simulation (module docstring); one dict per row.
+
+    Args:
+      rows: results-file rows (dicts, see :func:`jaxenergy.results.parse_row`) or
+        :class:`jaxenergy.results.Row` objects.
+      robot: the planner's parameters (default UR5); plans, torques and energies use it.
+      model: a ``mujoco.MjModel`` to simulate (default: the MJCF of ``model_robot``).
+      model_robot: the robot the MJCF is built from (default ``robot``); a perturbed one
+        tests that the check detects model errors.
+      backend: ``"mjx"`` (batched, vmapped over the rows of each task) or ``"mujoco"`` (C
+        MuJoCo float64, Python loop).
+      dtype: ``"float64"`` or ``"float32"`` (MJX only).
+      feedforward: ``"exact"`` (torque at the RK4 stage times), ``"linear"`` or ``"zoh"``
+        (from the plan samples).
+      substeps: simulation steps per plan step (h = task.step / substeps).
+      kp, kd: PD gains on the planned path [Nm/rad, Nm s/rad], scalars or (n,); 0 = off.
+      tolerances: pass/fail thresholds (default :class:`Tolerances`, float32 variant for
+        float32).
+      options: energy model of the planned and the rollout energy (exact by default).
+      series: also return the time series (numpy) under key ``"series"``.
+      timings: a dict that receives the wall time [s] of the phases (plan_s, rollout_s,
+        inverse_s, metrics_s), compile included.
+
+    Returns:
+      list of dicts in the order of ``rows``: task, profile, params, the figures of
+      :func:`rollout_metrics`, ``ok``, ``failed`` (names of the failed checks) and settings.
+    """
+    if backend not in BACKENDS:
+        raise JaxEnergyError(f"backend {backend!r}: expected one of {', '.join(BACKENDS)}")
+    if dtype not in ("float64", "float32"):
+        raise JaxEnergyError(f"dtype {dtype!r}: expected 'float64' or 'float32'")
+    if backend == "mujoco" and dtype != "float64":
+        raise JaxEnergyError("backend 'mujoco' runs in float64 only: expected dtype 'float64'")
+    if feedforward not in FEEDFORWARD:
+        raise JaxEnergyError(f"feedforward {feedforward!r}: expected one of {', '.join(FEEDFORWARD)}")
+    if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
+        raise JaxEnergyError(f"substeps {substeps!r}: expected an integer >= 1")
+    if dtype == "float64" and not jax.config.jax_enable_x64:
+        raise JaxEnergyError("dtype 'float64' needs jax_enable_x64: call jaxenergy.config.enable_x64() first")
+    robot = ur5() if robot is None else robot
+    model_robot = robot if model_robot is None else model_robot
+    if model is None:
+        model = mj_model(model_robot)
+    check_model(model, robot)
+    tol = tolerances or (Tolerances.float32() if dtype == "float32" else Tolerances())
+    rows = [parse_row(r, i) for i, r in enumerate(rows)]
+    if not rows:
+        return []
+    n = robot.n_joints
+    kp_a, kd_a = (np.broadcast_to(np.asarray(x, float), (n,)).copy() for x in (kp, kd))
+    if not (np.all(np.isfinite(kp_a)) and np.all(np.isfinite(kd_a)) and np.all(kp_a >= 0) and np.all(kd_a >= 0)):
+        raise JaxEnergyError(f"PD gains kp={kp!r}, kd={kd!r}: expected finite non-negative numbers")
+    # float32 runs with x64 off, so that MJX's own intermediates are float32 too
+    with jax.enable_x64(dtype == "float64"):
+        return _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_a, tol, options, series,
+                       timings)
+
+
+def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_a, tol, options, series, timings):
+    """The body of :func:`verify_rows` (arguments validated)."""
+    n = robot.n_joints
+    jdt = jnp.float64 if dtype == "float64" else jnp.float32
+    site = tool_site(model)
+    rob = robot if dtype == "float64" else robot.astype(np.float32)
+    if backend == "mjx":
+        mx = mjx_model(model, None if dtype == "float64" else np.float32)
+        dx = make_data(mx)
+        if dtype == "float32":
+            dx = cast_floats(dx, np.float32)
+    armature = jnp.asarray(model.dof_armature, dtype=jdt)
+    damping = jnp.asarray(model.dof_damping, dtype=jdt)
+
+    clock = _Clock(timings)
+    groups: dict[Task, list[int]] = {}
+    for i, r in enumerate(rows):
+        groups.setdefault(r.task, []).append(i)
+    # 1. plan every group (one compile per task and set of kinds), build the stage sequences
+    plans, seqs, recs = {}, {}, {}
+    for task, idx in groups.items():
+        kinds = tuple(sorted({rows[i].profile for i in idx}))
+        P = max(1, max(len(rows[i].params) for i in idx))
+        params = np.zeros((len(idx), P))
+        for j, i in enumerate(idx):
+            params[j, :len(rows[i].params)] = rows[i].params
+        kind_index = np.array([kinds.index(rows[i].profile) for i in idx])
+        planned = jax.device_get(plan(rob, jnp.asarray(params, dtype=jdt), jnp.asarray(kind_index), task, kinds,
+                                      substeps, jdt))
+        plans[task] = planned
+        seqs[task], recs[task] = stage_sequence(planned, stage_feedforward(planned, feedforward, substeps), substeps)
+    clock("plan_s")
+    # 2. one rollout of all rows (sequences padded to a common length)
+    L = max(v["c"].shape[1] for v in seqs.values())
+    L = -(-L // STAGE_CHUNK) * STAGE_CHUNK if backend == "mjx" else L
+    seq = {k: np.concatenate([pad_sequence(seqs[t], L)[k] for t in groups]) for k in seqs[next(iter(groups))]}
+    x0 = (np.concatenate([plans[t]["q"][:, 0] for t in groups]), np.concatenate([plans[t]["qd"][:, 0] for t in groups]))
+    h = np.concatenate([np.full(len(idx), task.step / substeps) for task, idx in groups.items()]).astype(jdt)
+    if backend == "mjx":
+        out = mjx_rollout(mx, dx, seq, x0, h, jnp.asarray(kp_a, jdt), jnp.asarray(kd_a, jdt), site)
+    else:
+        out = mujoco_rollout(model, seq, x0, h, kp_a, kd_a, site)
+    clock("rollout_s")
+    # 3. inverse check on every planned sample of every row
+    flat = {k: np.concatenate([plans[t][k].reshape(-1, n) for t in groups]) for k in ("q", "qd", "qdd")}
+    if backend == "mjx":
+        tau_mj = mjx_inverse_batch(mx, dx, flat["q"], flat["qd"], flat["qdd"])
+    else:
+        tau_mj = mujoco_inverse_batch(model, flat["q"], flat["qd"], flat["qdd"])
+    clock("inverse_s")
+    # 4. figures per group
+    results: list[dict | None] = [None] * len(rows)
+    r0, b0 = 0, 0
+    for task, idx in groups.items():
+        planned, rec, Rg, N = plans[task], recs[task], len(idx), task.samples
+        sim = {k: jnp.asarray(v[r0:r0 + Rg][:, rec], dtype=jdt) for k, v in out.items()}
+        sim["tau_mj"] = jnp.asarray(tau_mj[b0:b0 + Rg * N].reshape(Rg, N, n), dtype=jdt)
+        r0, b0 = r0 + Rg, b0 + Rg * N
+        metrics = jax.device_get(rollout_metrics(rob, armature, damping, planned, sim,
+                                                 jnp.asarray(REST_SPEED[dtype], jdt), task, options))
+        on_grid = breakpoints_on_grid(task, substeps)
+        for j, i in enumerate(idx):
+            m = {k: (bool(v[j]) if v.dtype == bool else float(v[j])) for k, v in metrics.items()}
+            checks = {
+                "torque": m["max_torque_error_Nm"] <= tol.torque_Nm,
+                "tracking": m["max_tracking_error_rad"] <= tol.tracking_rad,
+                "path": m["max_path_deviation_mm"] <= tol.path_mm,
+                "orientation": m["max_orientation_error_deg"] <= tol.orientation_deg,
+                "energy": m["energy_rel_error"] <= tol.energy_rel,
+                "reachable": m.pop("planned_valid"),
+            }
+            finite = all(math.isfinite(v) for v in m.values())
+            failed = [k for k, ok in checks.items() if not ok] + ([] if finite else ["finite"])
+            row = rows[i]
+            res = {"task": task.name, "profile": row.profile, "params": list(row.params), **m,
+                   "ok": not failed, "failed": failed,
+                   "backend": backend, "dtype": dtype, "feedforward": feedforward,
+                   "timestep_s": task.step / substeps, "breakpoints_on_grid": on_grid}
+            if "objective" in row.extra:
+                res["objective"] = row.extra["objective"]
+            if "energy_J" in row.extra:
+                res["energy_row_J"] = row.extra["energy_J"]
+            if series:
+                res["series"] = {
+                    "t": np.linspace(0.0, task.duration, N),
+                    **{f"plan_{k}": np.asarray(planned[k][j]) for k in ("q", "qd", "qdd", "tau", "p")},
+                    **{f"sim_{k}": np.asarray(sim[k][j]) for k in ("q", "v", "qacc", "tau_applied", "tool_p",
+                                                                   "tau_mj")},
+                }
+            results[i] = res
+    clock("metrics_s")
+    return results
+
+
+class _Clock:
+    """Wall time of the phases of :func:`verify_rows`, into a dict (or nowhere)."""
+
+    def __init__(self, store):
+        self._time = time.perf_counter
+        self._store = store
+        self._last = self._time()
+
+    def __call__(self, name):
+        now = self._time()
+        if self._store is not None:
+            self._store[name] = self._store.get(name, 0.0) + now - self._last
+        self._last = now
+
+
+def verify_results_file(path, **kw) -> list[dict]:
+    """:func:`verify_rows` of the rows of a results file (``optimize --out`` / ``reproduce``)."""
+    return verify_rows(load_rows(path), **kw)
+
+
+__all__ = ["Tolerances", "REST_SPEED", "SUMMARY_KEYS", "rollout_metrics", "verify_rows", "verify_results_file"]
