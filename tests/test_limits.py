@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from jaxenergy import limits as L
+from jaxenergy import results
 from jaxenergy.api import evaluate_batch_with_limits, time_series
 from jaxenergy.errors import NumericalError
 from jaxenergy.evaluate import Metrics, Sample
@@ -94,13 +95,13 @@ def test_tc1_exceeds_speed_limit_on_joints_1_3_5(tc1):
     assert float(c.time) == pytest.approx(t[speed[:, j].argmax()], abs=1e-12)
     assert 0.15 < float(c.time) < 0.6                       # in the cruise phase of the line
 
-    report = L.limits_report_dict(summary)
+    report = results.limits_report_dict(summary)
     d = report["joint_speed"]
     assert d["ok"] is False and d["violating_joints"] == [1, 3, 5] and d["worst_joint"] in (1, 5)
     assert d["peak"] == pytest.approx(4.0606, abs=5e-4) and d["limit"] == pytest.approx(math.pi)
     assert report["all_ok"] is False
     json.dumps(report, allow_nan=False)                    # strict JSON
-    text = L.format_limits(report)
+    text = results.format_limits(report)
     assert "OVER joint speed" in text and "joints 1: 4.061, 3: 3.816, 5: 4.061" in text
 
 
@@ -167,7 +168,7 @@ def test_position_limits_on_unwrapped_synthetic_trajectory():
     assert float(c.time) == pytest.approx(2.0)
     np.testing.assert_allclose(c.per_joint[:3], [7.0, -6.5, q_true[:, 2].max()], atol=1e-12)
     np.testing.assert_allclose(c.per_joint_ratio[:2], [7.0 / (2 * math.pi), 6.5 / (2 * math.pi)], rtol=1e-12)
-    d = L.limits_report_dict(summary)["joint_position"]
+    d = results.limits_report_dict(summary)["joint_position"]
     assert d["violating_joints"] == [1, 2] and d["worst_joint"] == 1
     # within the limits: the same motion scaled down is ok, and its penalty is exactly 0
     ok = summary_jit(ROBOT, jnp.asarray(t), as_jnp(synthetic_series(t, q=0.85 * q_true)))
@@ -191,7 +192,7 @@ def test_torque_peak_and_rms_on_sinusoids():
     np.testing.assert_allclose(p.per_joint, 75.0 * amp, rtol=1e-9)
     assert int(p.joint) == 3 and not bool(p.ok)
     assert float(p.time) in (pytest.approx(0.125), pytest.approx(0.375), pytest.approx(0.625), pytest.approx(0.875))
-    violating = L.limits_report_dict(summary)["joint_torque_peak"]["violating_joints"]
+    violating = results.limits_report_dict(summary)["joint_torque_peak"]["violating_joints"]
     assert violating == [4]                                 # joint 5: 15 Nm, joint 2: 112.5 of 150 Nm
     # penalty > 0 with a finite, nonzero gradient with respect to the torques
     series = as_jnp(synthetic_series(t, tau_m=tau))
@@ -255,7 +256,7 @@ def test_nan_series_fails_every_check_and_is_reported():
     summary = summary_jit(ROBOT, jnp.asarray(t), as_jnp(synthetic_series(t, qd=qd)))
     assert not bool(summary.speed.ok) and int(summary.speed.joint) == 2
     assert float(summary.speed.time) == pytest.approx(0.4)
-    d = L.limits_report_dict(summary)
+    d = results.limits_report_dict(summary)
     assert d["joint_speed"]["peak"] is None and d["joint_speed"]["violating_joints"] == [3]
     json.dumps(d, allow_nan=False)
 
