@@ -1,8 +1,13 @@
 """jaxenergy: energy-optimal motions of functionally redundant robot arms, in JAX.
 
 The public API (each name is documented in docs/api.md with a runnable example). Switch on
-float64 first with :func:`enable_x64` (never a side effect of this import).
+float64 first with :func:`enable_x64` (never a side effect of this import). Three entry points
+share their module's name and are called through it, so that no name here hides a module:
+``jaxenergy.evaluate.evaluate``, ``jaxenergy.optimize.optimize`` and
+``jaxenergy.reproduce.reproduce``.
 """
+
+from jaxenergy import evaluate, optimize, reproduce  # the modules (see above)
 
 from jaxenergy.api import (evaluate_batch, evaluate_batch_with_limits, evaluate_params, evaluate_profile,
                            evaluate_profile_with_limits, evaluate_with_limits, time_series)
@@ -10,12 +15,11 @@ from jaxenergy.config import enable_x64, set_cpu_xla_flags
 from jaxenergy.drive import DriveOptions
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError, NumericalError, OptionsError, RobotError, TaskError, UnreachableError
-from jaxenergy.evaluate import Metrics, candidate_energy, evaluate, metrics_from_series
+from jaxenergy.evaluate import Metrics, candidate_energy, metrics_from_series
 from jaxenergy.limits import LimitOptions, limit_summary
-from jaxenergy.optimize import OptimizeResult, OptimizerOptions, baseline, evaluate_candidates, optimize, optimize_many
+from jaxenergy.optimize import OptimizeResult, OptimizerOptions, baseline, evaluate_candidates, optimize_many
 from jaxenergy.pipeline import Sample, joint_trajectory_energy, power_from_link, sample, series
 from jaxenergy.profiles import orientation, param_bounds, nominal_params, register_profile
-from jaxenergy.reproduce import reproduce
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.task import Task, stack_tasks
 from jaxenergy.taskfile import load_builtin, load_task, loads_task, paper_tc1, paper_tc2, validate_task

@@ -3,7 +3,7 @@
 A 3-vector is a tuple ``(x, y, z)`` of scalar arrays and a 3x3 matrix a tuple of three row
 tuples. Under ``jax.vmap`` every component becomes one flat batch array, so the kinematics
 and dynamics kernels are purely elementwise and XLA fuses them into a few loops instead of
-many tiny batched matmuls (../shared/notes/measurements.md: 2-5x on CPU and GPU).
+many tiny batched matmuls (docs/performance.md).
 """
 
 from __future__ import annotations

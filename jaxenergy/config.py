@@ -18,8 +18,8 @@ def enable_x64(enable: bool = True) -> None:
 
 
 # XLA's CPU fusion emitters turn the elementwise structure-of-arrays kernels of this
-# package into slow loops; the legacy emitters fuse them well (docs/performance.md,
-# ../shared/notes/measurements.md: 9e4 -> 2.3e6 samples/s for a probe RNEA).
+# package into slow loops; the legacy emitters fuse them well (docs/performance.md: 1.6e5
+# against 6.4e5 samples/s for the pipeline at the same load).
 CPU_XLA_FLAGS = ("--xla_cpu_use_fusion_emitters=false",)
 
 # XLA aborts the process on a flag it does not know, and jaxlib 0.11 removed this one

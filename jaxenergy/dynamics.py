@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxenergy import _algebra as A
-from jaxenergy.kinematics import _frames, dh_transform_cs
+from jaxenergy.kinematics import dh_transform_cs, link_frames
 from jaxenergy.robot import Robot
 
 
@@ -136,7 +136,7 @@ def potential_energy(robot: Robot, q):
     """Gravitational potential energy of the links, -sum_i m_i g . p_Ci [J]."""
     total = jnp.zeros_like(q[0] * robot.mass[0])
     g = A.vec(robot.gravity)
-    for i, (R, p) in enumerate(_frames(robot, q)):
+    for i, (R, p) in enumerate(link_frames(robot, q)):
         p_com = A.add(p, A.matvec(R, A.vec(robot.com[i])))
         total = total - robot.mass[i] * A.dot(g, p_com)
     return total

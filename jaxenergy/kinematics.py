@@ -28,7 +28,7 @@ def dh_transform_cs(a, d, alpha, ct, st):
     return R, p
 
 
-def _frames(robot: Robot, q):
+def link_frames(robot: Robot, q):
     """World poses (R_0i, p_0i) of DH frames 1..n as tuples."""
     frames = []
     R, p = None, None
@@ -58,7 +58,7 @@ def fk_frames(robot: Robot, q):
     Returns:
       R_0i: (n, 3, 3) orientations; p_0i: (n, 3) origins [m].
     """
-    frames = _frames(robot, q)
+    frames = link_frames(robot, q)
     return (jnp.stack([A.mat_to_array(R) for R, _ in frames]), jnp.stack([A.to_array(p) for _, p in frames]))
 
 
@@ -71,7 +71,7 @@ def fk(robot: Robot, q):
     Returns:
       R_0e: (3, 3) tool orientation (= flange frame n); p_0e: (3,) tool point [m].
     """
-    R, p = _frames(robot, q)[-1]
+    R, p = link_frames(robot, q)[-1]
     return A.mat_to_array(R), A.to_array(_tool(robot, R, p))
 
 
@@ -82,7 +82,7 @@ def jacobian(robot: Robot, q):
       J: (6, n); rows 0-2 linear velocity of the tool point [m/s per rad/s],
       rows 3-5 angular velocity [rad/s per rad/s].
     """
-    frames = _frames(robot, q)
+    frames = link_frames(robot, q)
     R_e, p_e = frames[-1]
     p_e = _tool(robot, R_e, p_e)
     zero = jnp.zeros_like(q[0])

@@ -36,7 +36,7 @@ from jaxenergy.figures import paper_figures
 from jaxenergy.optimize import OptimizerOptions, compile_stats, evaluator, optimize_many
 from jaxenergy.results import atomic_write, write_json
 from jaxenergy.robot import Robot, ur5
-from jaxenergy.task import BUILTIN_TASKS
+from jaxenergy.taskfile import load_builtin
 from jaxenergy.verify import SUMMARY_KEYS, verify_rows
 
 # Bump when the optimiser or the model changes results (invalidates the row cache).
@@ -153,7 +153,7 @@ def _row_dict(case, objective, profile, params, fig, base, opt_result=None):
     e = float(fig["energy"])
     m = float(fig["manipulability_index"])
     row = {
-        "test_case": case, "task": case, "task_spec": BUILTIN_TASKS[case]().to_dict(),
+        "test_case": case, "task": case, "task_spec": load_builtin(case).to_dict(),
         "objective": objective, "profile": profile, "label": ROW_LABELS[profile],
         "table": TABLE_NUMBER[(case, objective)],
         "params": [float(x) for x in params],
@@ -222,7 +222,7 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
     timing = {"cases": {}}
     for case in cases:
         t_case = time.perf_counter()
-        task = BUILTIN_TASKS[case]()
+        task = load_builtin(case)
         ev = None
         # baseline (the "no optimisation" row of both tables)
         bkey = row_key(task, "none", "baseline", opt, options)
@@ -303,7 +303,7 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
         "code_fingerprint": code_fingerprint(),
         "optimizer_options": opt.to_dict(),
         "energy_options": repr(options),
-        "tasks": {c: BUILTIN_TASKS[c]().to_dict() for c in cases},
+        "tasks": {c: load_builtin(c).to_dict() for c in cases},
         "rows": rows,
         "findings": findings,
         "compile": compile_stats(),

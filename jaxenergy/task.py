@@ -52,7 +52,10 @@ class Task:
         and its actual step is :attr:`step`.
       ik_reference: (6,) joint angles [rad]; the IK branch nearest it at t = 0 is used.
       name: label (not a pytree field).
-      samples: N, points of the time grid. Static. Default ``sample_count(duration, dt)``.
+      samples: N = ``sample_count(duration, dt)``, points of the time grid (static; not a
+        constructor argument: ``dataclasses.replace`` recomputes it from duration and dt).
+        :meth:`replace` keeps it (for traced values: the shape stays), :meth:`with_samples`
+        sets it.
     """
 
     start: tuple
@@ -66,11 +69,23 @@ class Task:
     dt: float = 1e-3
     ik_reference: tuple = (0.0,) * 6
     name: str = "task"
-    samples: int | None = None
+    samples: int = dataclasses.field(init=False)
 
     def __post_init__(self):
-        if self.samples is None:
-            object.__setattr__(self, "samples", sample_count(float(self.duration), float(self.dt)))
+        object.__setattr__(self, "samples", sample_count(float(self.duration), float(self.dt)))
+
+    def replace(self, **changes) -> "Task":
+        """A copy with some fields changed and the same sample count (shape): works on traced
+        values (inside ``jit``/``vmap``/``grad``), e.g. ``task.replace(duration=T)``."""
+        if "samples" in changes:
+            raise TaskError("Task.replace keeps the sample count: use with_samples(n) to change it")
+        return _build(dict(_fields(self), **changes))
+
+    def with_samples(self, samples: int) -> "Task":
+        """The task on a grid of ``samples`` points (dt = duration / (samples - 1)); concrete values."""
+        if isinstance(samples, bool) or not isinstance(samples, int) or samples < 2:
+            raise TaskError(f"samples = {samples!r}: expected an integer >= 2")
+        return _build(dict(_fields(self), dt=float(self.duration) / (samples - 1), samples=samples))
 
     def to_dict(self) -> dict:
         """JSON-ready dict (lists for tuples); inverse of :meth:`from_dict`."""
@@ -83,13 +98,18 @@ class Task:
 
     @classmethod
     def from_dict(cls, d: dict) -> "Task":
-        """Rebuild a task from :meth:`to_dict` output (lists become tuples)."""
+        """Rebuild a task from :meth:`to_dict` output (lists become tuples; ``samples`` kept)."""
         fields = {f.name for f in dataclasses.fields(cls)}
         unknown = set(d) - fields
         if unknown:
             raise TaskError(f"task dict has unknown keys {sorted(unknown)}: expected a subset of {sorted(fields)}")
-        return cls(**{k: tuple(float(x) if not isinstance(x, str) else x for x in v) if isinstance(v, list) else v
-                      for k, v in d.items()})
+        kw = {k: tuple(float(x) if not isinstance(x, str) else x for x in v) if isinstance(v, list) else v
+              for k, v in d.items() if k != "samples"}
+        task = cls(**kw)
+        n = d.get("samples", task.samples)
+        if isinstance(n, bool) or not isinstance(n, int) or n < 2:
+            raise TaskError(f"task dict: samples = {n!r}: expected an integer >= 2")
+        return _build(dict(_fields(task), samples=n))
 
     @property
     def step(self):
@@ -119,13 +139,25 @@ class Task:
         return self.free, self.samples
 
 
+def _fields(task: Task) -> dict:
+    return {f.name: getattr(task, f.name) for f in dataclasses.fields(task)}
+
+
+def _build(values: dict) -> Task:
+    """A Task from every field's value, ``samples`` included, without recomputing it."""
+    task = object.__new__(Task)
+    for k, v in values.items():
+        object.__setattr__(task, k, v)
+    return task
+
+
 def _flatten(task: Task):
     return tuple(getattr(task, f) for f in _DATA_FIELDS), (task.free, task.samples)
 
 
 def _unflatten(meta, leaves):
     free, samples = meta
-    return Task(**dict(zip(_DATA_FIELDS, leaves)), free=free, samples=samples, name="")
+    return _build(dict(zip(_DATA_FIELDS, leaves), free=free, samples=samples, name=""))
 
 
 jax.tree_util.register_pytree_node(Task, _flatten, _unflatten)
@@ -135,8 +167,8 @@ def stack_tasks(tasks) -> Task:
     """Tasks of one shape (free angles, sample count) stacked leaf by leaf, for ``jax.vmap``.
 
     Every leaf of the result has a leading axis of ``len(tasks)`` (NumPy arrays); the name is
-    ``"batch"``. A batch of different durations must share the sample count: give each task
-    ``samples`` explicitly (its ``dt`` is then only the requested step).
+    ``"batch"``. A batch of different durations must share the sample count
+    (:meth:`Task.with_samples`).
     """
     tasks = list(tasks)
     if not tasks:
@@ -146,7 +178,7 @@ def stack_tasks(tasks) -> Task:
         raise TaskError(f"stack_tasks: tasks of different shapes (free angles, samples) {sorted(shapes)}: "
                          "expected one shape (group the tasks, or give them the same sample count)")
     stacked = jax.tree_util.tree_map(lambda *xs: np.asarray(xs, dtype=np.float64), *tasks)
-    return dataclasses.replace(stacked, name="batch")
+    return _build(dict(_fields(stacked), name="batch"))
 
 
 def symmetric_bounds(nominal, free, bound):
@@ -155,13 +187,3 @@ def symmetric_bounds(nominal, free, bound):
     upper = tuple(n + bound if a in free else n for a, n in zip(ANGLES, nominal))
     return lower, upper
 
-
-def _builtin(name):  # TEMPORARY during the restructuring: removed at integration
-    def load():
-        from jaxenergy.taskfile import load_builtin
-        return load_builtin(name)
-    return load
-
-
-BUILTIN_TASKS = {"paper-tc1": _builtin("paper-tc1"), "paper-tc2": _builtin("paper-tc2")}
-paper_tc1, paper_tc2 = BUILTIN_TASKS["paper-tc1"], BUILTIN_TASKS["paper-tc2"]

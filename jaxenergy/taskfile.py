@@ -32,8 +32,8 @@ the wrong length), non-finite numbers (TOML ``nan``, ``inf``) are all rejected.
 :func:`validate_task` applies the same value rules to a :class:`Task` built in Python.
 
 Built-in task files ship in ``jaxenergy/tasks/`` (:func:`builtin_task_names`,
-:func:`load_builtin`): ``paper-tc1``, ``paper-tc2`` (equal to :func:`jaxenergy.task.paper_tc1`
-and :func:`~jaxenergy.task.paper_tc2`) and ``paper-tc2-as-printed`` (y = 3 m, unreachable).
+:func:`load_builtin`): ``paper-tc1``, ``paper-tc2`` (:func:`paper_tc1`, :func:`paper_tc2`) and
+``paper-tc2-as-printed`` (y = 3 m, unreachable). They are the only definition of the paper's tasks.
 """
 
 from __future__ import annotations
@@ -609,9 +609,7 @@ def resolve_task(spec: str) -> Task:
     return load_task(spec)
 
 
-__all__ = ["load_task", "loads_task", "task_to_toml", "validate_task", "check_profile_params", "check_profile_name",
-           "param_names", "builtin_task_names", "load_builtin", "resolve_task",
-           "MAX_DURATION", "MAX_SAMPLES", "MAX_COORDINATE", "DEFAULT_DT"]
+
 
 
 def paper_tc1() -> Task:
@@ -622,3 +620,8 @@ def paper_tc1() -> Task:
 def paper_tc2() -> Task:
     """Test case 2 of the paper (Section 4.2, y = 0.3 m): the built-in file ``paper-tc2.toml``."""
     return load_builtin("paper-tc2")
+
+
+__all__ = ["load_task", "loads_task", "task_to_toml", "validate_task", "check_profile_params", "check_profile_name",
+           "param_names", "builtin_task_names", "load_builtin", "resolve_task", "paper_tc1", "paper_tc2",
+           "MAX_DURATION", "MAX_SAMPLES", "MAX_COORDINATE", "DEFAULT_DT"]

@@ -719,7 +719,7 @@ def main() -> int:
     import numpy as np
 
     from jaxenergy.robot import ur5
-    from jaxenergy.task import paper_tc1
+    from jaxenergy.taskfile import paper_tc1
 
     dev = device_info(jax)
     gpu = dev["platform"] != "cpu"

@@ -34,7 +34,7 @@ def constructed_rows(seed: int = 0) -> list[dict]:
     import numpy as np
 
     from jaxenergy.profiles import param_bounds
-    from jaxenergy.task import paper_tc1, paper_tc2
+    from jaxenergy.taskfile import paper_tc1, paper_tc2
 
     rng = np.random.default_rng(seed)
     rows = []

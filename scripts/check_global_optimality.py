@@ -50,7 +50,7 @@ from jaxenergy.evaluate import evaluate  # noqa: E402
 from jaxenergy.optimize import optimize_many  # noqa: E402
 from jaxenergy.results import write_json  # noqa: E402
 from jaxenergy.robot import ur5  # noqa: E402
-from jaxenergy.task import BUILTIN_TASKS  # noqa: E402
+from jaxenergy.taskfile import load_builtin  # noqa: E402
 
 TOL = {"constant": 0.01}
 TOL_DEFAULT = 0.05
@@ -146,7 +146,7 @@ def main(argv=None) -> int:
                 recorded[(r["test_case"], r["objective"], r["profile"])] = r["params"]
     print(f"device: {jax.devices()[0].device_kind}", flush=True)
     for case in cases:
-        task = BUILTIN_TASKS[case]()
+        task = load_builtin(case)
         t0 = time.perf_counter()
         problems = [(task, k, o) for o in objectives for k in kinds]
         vg = _exact_fns(task)

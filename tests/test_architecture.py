@@ -158,8 +158,9 @@ def test_package_names_do_not_shadow_modules():
     x`` in ``__init__``, ``from jaxenergy import x`` gives the function, not the module."""
     with open(os.path.join(ROOT, "__init__.py"), encoding="utf-8") as f:
         tree = ast.parse(f.read())
-    exported = {a.asname or a.name for node in tree.body if isinstance(node, (ast.Import, ast.ImportFrom))
-                for a in node.names}
+    # ``from jaxenergy import x`` binds the module x itself: allowed
+    exported = {a.asname or a.name for node in tree.body if isinstance(node, ast.ImportFrom)
+                and node.module != "jaxenergy" for a in node.names}
     shadowed = sorted(exported & (set(MODULES) - {"__init__"}))
     assert not shadowed, f"jaxenergy/__init__.py binds module names to other objects: {shadowed}"
 

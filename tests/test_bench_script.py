@@ -106,7 +106,7 @@ def test_check_without_pinocchio_uses_the_pinned_value_and_the_unfused_rnea(monk
     bench = _load("bench_script", BENCH)
     from jaxenergy.profiles import nominal_params
     from jaxenergy.robot import ur5
-    from jaxenergy.task import paper_tc1
+    from jaxenergy.taskfile import paper_tc1
     import jax
     import jax.numpy as jnp
 

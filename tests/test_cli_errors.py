@@ -15,7 +15,7 @@ import sys
 import pytest
 
 from jaxenergy import cli
-from jaxenergy.task import paper_tc1
+from jaxenergy.taskfile import paper_tc1
 from jaxenergy.taskfile import task_to_toml
 
 TC1 = task_to_toml(paper_tc1())

@@ -24,7 +24,7 @@ TC1 = paper_tc1()
 
 def _variant(task, duration, ramp, start=None):
     """The task with another duration and ramp and the same sample count (same shape)."""
-    return dataclasses.replace(task, duration=duration, ramp=ramp, start=start or task.start, samples=task.samples)
+    return task.replace(duration=duration, ramp=ramp, start=start or task.start)
 
 
 def test_builtin_tasks_are_the_paper_values():
@@ -92,7 +92,7 @@ def test_derivative_with_respect_to_the_duration_matches_central_difference():
     @jax.jit
     def energy_and_slope(T):
         def e(T):
-            task = dataclasses.replace(TC1, duration=T, samples=TC1.samples)
+            task = TC1.replace(duration=T)
             return candidate_energy(ROBOT, task, orientation(task, "poly5", params), smooth)
         return jax.jvp(e, (T,), (jnp.ones_like(T),))
 
@@ -118,3 +118,7 @@ def test_sample_stacked_is_the_array_view():
 def test_task_dict_round_trip_keeps_the_sample_count():
     t = _variant(TC1, 0.9, 0.2)
     assert Task.from_dict(t.to_dict()) == t and t.samples == 751 and t.step == pytest.approx(0.9 / 750)
+    # dataclasses.replace recomputes the grid from dt; with_samples fixes it
+    assert dataclasses.replace(TC1, duration=0.9).samples == 901
+    assert TC1.replace(duration=0.9, ramp=0.2).with_samples(751) == t.with_samples(751)
+    assert dataclasses.replace(TC1, dt=0.002).samples == 376

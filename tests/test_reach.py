@@ -15,7 +15,7 @@ from jaxenergy.path import trapezoidal_law
 from jaxenergy.profiles import orientation
 from jaxenergy.reach import arm_reach, box_orientations, check_reachable, shoulder_point
 from jaxenergy.robot import ur5
-from jaxenergy.task import paper_tc1, paper_tc2
+from jaxenergy.taskfile import paper_tc1, paper_tc2
 from jaxenergy.taskfile import load_builtin
 
 

@@ -43,7 +43,7 @@ def test_paper_numbers_are_self_consistent():
 
 
 def test_row_key_depends_on_everything():
-    from jaxenergy.task import paper_tc1, paper_tc2
+    from jaxenergy.taskfile import paper_tc1, paper_tc2
 
     opt = OptimizerOptions()
     from jaxenergy.electrical import EnergyOptions
@@ -95,7 +95,7 @@ def test_results_json(study):
         assert r["test_case"] == "paper-tc1" and r["table"] == 5
     base, const, trap = rows
     from jaxenergy.optimize import baseline
-    from jaxenergy.task import paper_tc1
+    from jaxenergy.taskfile import paper_tc1
 
     assert base["energy_J"] == pytest.approx(float(baseline(paper_tc1()).energy[0]), rel=1e-13)
     assert base["saving_percent"] == 0.0 and base["params"] == []

@@ -1,4 +1,4 @@
-"""Task files: built-ins equal the Python tasks, round trips, and one-line errors per rule."""
+"""Task files: the built-ins, round trips, and one-line errors per rule."""
 
 import dataclasses
 import math
@@ -6,9 +6,10 @@ import math
 import pytest
 
 from jaxenergy.errors import TaskError
-from jaxenergy.task import BUILTIN_TASKS, paper_tc1, paper_tc2, symmetric_bounds
+from jaxenergy.task import symmetric_bounds
 from jaxenergy.taskfile import (MAX_SAMPLES, builtin_task_names, check_profile_params, load_builtin,
-                                load_task, loads_task, param_names, resolve_task, task_to_toml, validate_task)
+                                load_task, loads_task, paper_tc1, paper_tc2, param_names, resolve_task,
+                                task_to_toml, validate_task)
 
 FORMAT_EXAMPLE = """
 [path]         # straight line, trapezoidal speed law
@@ -35,12 +36,12 @@ def _tc1_text():
 # Built-ins and the format.
 
 
-def test_builtin_files_equal_python_tasks():
+def test_builtin_files():
+    """The TOML files are the one definition of the built-in tasks (values: tests/test_pipeline.py)."""
     assert {"paper-tc1", "paper-tc2", "paper-tc2-as-printed"} <= set(builtin_task_names())
-    assert load_builtin("paper-tc1") == paper_tc1()
-    assert load_builtin("paper-tc2") == paper_tc2()
-    for name, fn in BUILTIN_TASKS.items():
-        assert load_builtin(name) == fn(), name
+    assert load_builtin("paper-tc1") == paper_tc1() and paper_tc1().name == "paper-tc1"
+    assert load_builtin("paper-tc2") == paper_tc2() and paper_tc2().name == "paper-tc2"
+    assert resolve_task("paper-tc1") == paper_tc1()
 
 
 def test_builtin_file_by_path_and_bounds(tmp_path):
@@ -244,8 +245,8 @@ def test_validate_task(changes, parts):
 
 
 def test_validate_builtins_pass():
-    for fn in BUILTIN_TASKS.values():
-        assert validate_task(fn()) == fn()
+    for name in builtin_task_names():
+        assert validate_task(load_builtin(name)) == load_builtin(name)
     lo, up = symmetric_bounds(paper_tc1().nominal, ("yaw",), 0.2)
     validate_task(dataclasses.replace(paper_tc1(), free=("yaw",), lower=lo, upper=up))
 

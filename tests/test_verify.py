@@ -22,7 +22,7 @@ from jaxenergy.errors import JaxEnergyError
 from jaxenergy.mjcf import mj_model
 from jaxenergy.pipeline import joint_trajectory_energy
 from jaxenergy.robot import ur5
-from jaxenergy.task import paper_tc1, paper_tc2
+from jaxenergy.taskfile import paper_tc1, paper_tc2
 from references import paper_energy, paper_grid
 
 TC1, TC2 = paper_tc1(), paper_tc2()
