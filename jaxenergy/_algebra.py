@@ -8,6 +8,7 @@ many tiny batched matmuls (docs/performance.md).
 
 from __future__ import annotations
 
+
 import jax
 import jax.numpy as jnp
 
@@ -234,3 +235,45 @@ def jet_of(fn, t):
 
     (v, d), (_, dd) = jax.jvp(f1, (t,), (one,))
     return v, d, dd
+
+
+# ---------------------------------------------------------------------------------------
+# Materialisation points of derivative passes.
+#
+# XLA:CPU's fusion copies cheap elementwise producers into every consumer fusion instead of
+# storing them. In a forward pass that is what makes the per-sample pipeline one loop; in a
+# derivative pass, whose many outputs (one per parameter) all read the same forward values,
+# it copies the forward computation into each of them: the module of the full-robot reverse
+# gradient grew from 1 MB to 120 MB of HLO (docs/performance.md). A division is "expensive"
+# to XLA and is never duplicated: it is computed once and stored. :func:`keep` is the
+# identity, and under differentiation (its JVP rule, hence also its transpose) it divides
+# the value and the tangent by a runtime 1.0 (exact: x / 1 == x): the stage boundaries of
+# the pipeline are then stored once in every derivative pass, while the forward pass is
+# unchanged (its primal is the plain identity).
+
+
+def _one(x):
+    """A runtime 1.0 of x's dtype that XLA cannot fold (2 where x is NaN; x / 2 stays NaN)."""
+    return jax.lax.stop_gradient(jnp.where(x == x, 1.0, 2.0).astype(jnp.result_type(x)))
+
+
+@jax.custom_jvp
+def _keep(x):
+    return x
+
+
+@_keep.defjvp
+def _keep_jvp(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    one = _one(x)
+    return x / one, dx / one
+
+
+def keep(x):
+    """``x`` (a scalar array, a tuple of them, or a :class:`J2`), stored once in derivative
+    passes: the identity, whose derivative rules materialise the value, tangent and cotangent."""
+    if isinstance(x, (tuple, list)):
+        return type(x)(keep(y) for y in x)
+    if isinstance(x, J2):
+        return J2(keep(x.v), keep(x.d), keep(x.dd))
+    return _keep(x)

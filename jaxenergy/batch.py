@@ -6,7 +6,7 @@ times, with the exact energy model and, for the same kinematics and link torques
 smoothed one (:func:`jaxenergy.pipeline.power_from_link`). The family is a traced integer
 (:func:`jaxenergy.profiles.unified_orientation`) and the task a traced argument, so one
 compiled kernel serves every family, both objectives, all three stages of the optimiser and
-every task of one shape (free angles, sample count).
+every task with the same free angles (the kernels get their sample times explicitly).
 
 :class:`Evaluator` feeds the kernel fixed-size chunks of items (bounded memory, one shape:
 one compile), screening grids and the task's exact grid in blocks
@@ -31,7 +31,7 @@ from jaxenergy import grid
 from jaxenergy import limits as lim
 from jaxenergy import profiles as prof
 from jaxenergy.electrical import EnergyOptions
-from jaxenergy.pipeline import MIN_MANIPULABILITY, power_from_link, sample
+from jaxenergy.pipeline import MIN_MANIPULABILITY, map_samples, power_from_link, sample
 from jaxenergy.robot import Robot
 from jaxenergy.task import Task
 from jaxenergy.trajectory import select_branch
@@ -101,15 +101,15 @@ class Figures(NamedTuple):
 
 def item_streams(robot: Robot, task: Task, family, params, t, exact: EnergyOptions, smooth: EnergyOptions) -> Streams:
     """The pipeline of one candidate at a block of sample times ``t`` (b,) [s]."""
-    rpy_fn = prof.unified_orientation(task, family, params)
-    branch = select_branch(robot, task, rpy_fn, jnp.zeros((), dtype=t.dtype))
+    branch = select_branch(robot, task, prof.unified_orientation(task, family, params), jnp.zeros((), dtype=t.dtype))
 
-    def one(ti):
-        s = sample(robot, task, rpy_fn, branch, ti, exact)
-        _, drawn_s = power_from_link(robot, s.tau_link, s.qd, s.qdd, smooth)
+    def one(args, ti):
+        r, tk, p = args
+        s = sample(r, tk, prof.unified_orientation(tk, family, p), branch, ti, exact)
+        _, drawn_s = power_from_link(r, s.tau_link, s.qd, s.qdd, smooth)
         return Streams(s.drawn, drawn_s, s.manipulability, s.valid, s.rpy, s.q, s.qd, s.tau_m, s.power)
 
-    return jax.vmap(one)(t)
+    return map_samples(one, (robot, task, params), t)
 
 
 def forward_kernel(exact: EnergyOptions, smooth: EnergyOptions):
@@ -235,6 +235,10 @@ class Evaluator:
     def __init__(self, robot: Robot, task: Task, options: EnergyOptions, smooth: EnergyOptions,
                  chunk: int, block: int, penalty: tuple | None = None):
         self.robot, self.task, self.options, self.smooth = robot, task, options, smooth
+        # The kernels take their sample times explicitly and never read the task's own grid,
+        # so they get the task on a 2-point grid: one compiled kernel serves every task with
+        # the same free angles, whatever its sample count (test cases 1 and 2 share it).
+        self.kernel_task = task.with_samples(2)
         self.chunk, self.block, self.penalty = chunk, block, penalty
         self.compile_s = 0.0   # compilation spent by this evaluator's calls [s]
         self.items = 0         # work items evaluated
@@ -267,7 +271,7 @@ class Evaluator:
         """Items: family (n,), padded params (n, P), times (n, block) -> stacked streams (NumPy)."""
         st = self._chunked(("forward", self.options, self.smooth), lambda: forward_kernel(self.options, self.smooth),
                            params.shape[0],
-                           lambda take: (self.robot, self.task, take(family).astype(np.int32), take(params), take(t)))
+                           lambda take: (self.robot, self.kernel_task, take(family).astype(np.int32), take(params), take(t)))
         return st.stacked()
 
     def run(self, family, params, t, w) -> Partial:
@@ -292,7 +296,8 @@ class Evaluator:
         return self._chunked(
             ("gradient", self.smooth, self.penalty), lambda: gradient_kernel(self.smooth, self.penalty),
             padded.shape[0],
-            lambda take: (self.robot, self.task, take(family).astype(np.int32), take(padded), ts, ws, take(weights)))
+            lambda take: (self.robot, self.kernel_task, take(family).astype(np.int32), take(padded), ts, ws,
+                          take(weights)))
 
     def screen(self, family, padded) -> Partial:
         """Every padded candidate (n, P) of ``family`` (n,) on the screening grid."""

@@ -55,17 +55,20 @@ def rnea_cs(robot: Robot, cs, qd, qdd, *, gravity: bool = True):
     from the inverse kinematics without any trigonometric call (docs/performance.md).
     """
     n = robot.n_joints
+    # stored once in derivative passes (A.keep, the identity here): inputs, per-link
+    # recursion values and torques
+    cs, qd, qdd = A.keep(tuple(cs)), A.keep(tuple(qd)), A.keep(tuple(qdd))
     zero = jnp.zeros_like(cs[0][0] * qd[0] * qdd[0] * robot.mass[0])
     # Link-fixed data in frame i: rotation R_{i-1,i}, r_{i-1,i}^i = (a, d sin(alpha), d cos(alpha)).
     rots, r_orig, r_com, inertia, axis = [], [], [], [], []
     for i in range(n):
         R, _ = dh_transform_cs(robot.dh_a[i], robot.dh_d[i], robot.dh_alpha[i], cs[i][0], cs[i][1])
         ca, sa = A.cis(robot.dh_alpha[i])  # computed once per call, not per fused sample
-        rots.append(R)
-        r_orig.append((robot.dh_a[i] + zero, robot.dh_d[i] * sa + zero, robot.dh_d[i] * ca + zero))
+        rots.append(A.keep(R))
+        r_orig.append(A.keep((robot.dh_a[i] + zero, robot.dh_d[i] * sa + zero, robot.dh_d[i] * ca + zero)))
         r_com.append(A.vec(robot.com[i]))
         inertia.append(A.mat(robot.inertia[i]))
-        axis.append((zero, sa + zero, ca + zero))  # z_{i-1} in frame i = R_i^T z0
+        axis.append(A.keep((zero, sa + zero, ca + zero)))  # z_{i-1} in frame i = R_i^T z0
 
     # Forward recursion: angular velocity/acceleration, linear acceleration of origin and COM.
     w = (zero, zero, zero)
@@ -83,8 +86,8 @@ def rnea_cs(robot: Robot, cs, qd, qdd, *, gravity: bool = True):
         acc = A.add(A.add(A.matTvec(R, acc), A.cross(wd_new, r)), A.cross(w_new, A.cross(w_new, r)))
         rc = r_com[i]
         # a_Ci = a_i + wd_i x r_Ci + w_i x (w_i x r_Ci)                     (7.110)
-        acc_c.append(A.add(A.add(acc, A.cross(wd_new, rc)), A.cross(w_new, A.cross(w_new, rc))))
-        w, wd = w_new, wd_new
+        acc_c.append(A.keep(A.add(A.add(acc, A.cross(wd_new, rc)), A.cross(w_new, A.cross(w_new, rc)))))
+        w, wd, acc = A.keep(w_new), A.keep(wd_new), A.keep(acc)
         w_l.append(w)
         wd_l.append(wd)
 
@@ -104,9 +107,10 @@ def rnea_cs(robot: Robot, cs, qd, qdd, *, gravity: bool = True):
             A.add(A.neg(A.cross(f, A.add(r_orig[i], rc))), mu_in_i),
             A.add(A.cross(f_in_i, rc), A.add(A.matvec(I, wdi), A.cross(wi, A.matvec(I, wi)))),
         )
+        f, mu = A.keep(f), A.keep(mu)
         tau[i] = A.dot(mu, axis[i])
         f_next, mu_next = f, mu
-    return tuple(tau)
+    return A.keep(tuple(tau))
 
 
 def gravity_torque(robot: Robot, q):

@@ -17,6 +17,7 @@ from typing import Literal, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxenergy import _algebra as A
 from jaxenergy.drive import DriveOptions, joints, motor_torque_tuple
 from jaxenergy.errors import OptionsError
 from jaxenergy.robot import Robot
@@ -84,11 +85,12 @@ def motor_state(robot: Robot, tau_link, qd, qdd, options: EnergyOptions = Energy
       tau_link, qd, qdd: n-tuples (or (n,) arrays) [Nm], [rad/s], [rad/s^2].
     """
     n = robot.n_joints
-    tau_m = motor_torque_tuple(robot, tau_link, qd, qdd, options.drive)
-    i_m = tuple(_current(robot, i, tau_m[i]) for i in range(n))
-    v_m = tuple(_voltage(robot, i, i_m[i], qd[i]) for i in range(n))
+    # A.keep: stored once in derivative passes (the identity here; jaxenergy/_algebra.py)
+    tau_m = A.keep(motor_torque_tuple(robot, tau_link, qd, qdd, options.drive))
+    i_m = A.keep(tuple(_current(robot, i, tau_m[i]) for i in range(n)))
+    v_m = A.keep(tuple(_voltage(robot, i, i_m[i], qd[i]) for i in range(n)))
     # W = V I  (Eq. 4)
-    return MotorState(tau_m, i_m, v_m, tuple(v * c for v, c in zip(v_m, i_m)))
+    return MotorState(tau_m, i_m, v_m, A.keep(tuple(v * c for v, c in zip(v_m, i_m))))
 
 
 def drawn_power(power, options: EnergyOptions = EnergyOptions()):

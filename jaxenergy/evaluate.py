@@ -16,7 +16,7 @@ from jax import lax
 
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.grid import time_grid, trapezoid, trapezoid_weights
-from jaxenergy.pipeline import MIN_MANIPULABILITY, Sample, sample
+from jaxenergy.pipeline import MIN_MANIPULABILITY, Sample, map_samples, sample
 from jaxenergy.robot import Robot
 from jaxenergy.task import Task
 from jaxenergy.trajectory import OrientationFn, joint_state, select_branch
@@ -156,7 +156,7 @@ def evaluate(robot: Robot, task: Task, rpy_fn: OrientationFn,
     # The pipeline's per-instant scalars, reduced in one fused pass over the samples.
     t = time_grid(task, dtype)
     branch = select_branch(robot, task, rpy_fn, t[0])
-    streams = jax.vmap(lambda ti: _streams(sample(robot, task, rpy_fn, branch, ti, options)))(t)
+    streams = map_samples(lambda a, ti: _streams(sample(a[0], a[1], rpy_fn, branch, ti, options)), (robot, task), t)
     q0 = jnp.stack(joint_state(robot, task, rpy_fn, branch, t[0]).q)
     return _metrics(task, branch, streams, q0)
 
@@ -170,4 +170,5 @@ def candidate_energy(robot: Robot, task: Task, rpy_fn: OrientationFn,
     """
     t = time_grid(task, dtype)
     branch = select_branch(robot, task, rpy_fn, t[0])
-    return trapezoid(jax.vmap(lambda ti: sample(robot, task, rpy_fn, branch, ti, options).drawn)(t), task.step)
+    drawn = map_samples(lambda a, ti: sample(a[0], a[1], rpy_fn, branch, ti, options).drawn, (robot, task), t)
+    return trapezoid(drawn, task.step)

@@ -67,6 +67,40 @@ class Sample(NamedTuple):
                              **{f: jnp.stack(getattr(self, f), axis=-1) for f in _JOINT_FIELDS})
 
 
+def map_samples(fn, args, t):
+    """``jax.vmap(lambda ti: fn(args, ti))(t)``, with ``args`` given to every sample as its own row.
+
+    The floating leaves of ``args`` (robot, task, parameters) are concatenated, per dtype,
+    into one vector and broadcast to (N, P); each sample unflattens its row. The values are
+    those of the plain ``vmap``. A reverse pass then sums the per-sample cotangents of all of
+    ``args`` in one reduction over the samples (the transpose of the one broadcast) instead
+    of one reduction per scalar, each of which XLA:CPU fuses with its own copy of the
+    backward pass (docs/performance.md).
+    """
+    leaves, treedef = jax.tree_util.tree_flatten(args)
+    arrays = [jnp.asarray(x) for x in leaves]
+    groups: dict = {}
+    for k, x in enumerate(arrays):
+        if jnp.issubdtype(x.dtype, jnp.floating):
+            groups.setdefault(x.dtype, []).append(k)
+    n = t.shape[0]
+    rows = {d: jnp.broadcast_to(jnp.concatenate([jnp.ravel(arrays[k]) for k in ks]),
+                                (n, sum(arrays[k].size for k in ks)))
+            for d, ks in groups.items()}
+
+    def one(ti, row):
+        out = list(arrays)
+        for d, ks in groups.items():
+            at = 0
+            for k in ks:
+                size = arrays[k].size
+                out[k] = row[d][at:at + size].reshape(arrays[k].shape)
+                at += size
+        return fn(jax.tree_util.tree_unflatten(treedef, out), ti)
+
+    return jax.vmap(one)(t, rows)
+
+
 def power_from_link(robot: Robot, tau_link, qd, qdd, options: EnergyOptions = EnergyOptions()):
     """The pipeline's electrical tail: (:class:`MotorState`, drawn power [W]) from link torques.
 
@@ -111,7 +145,7 @@ def series(robot: Robot, task: Task, rpy_fn: OrientationFn, options: EnergyOptio
     """
     t = time_grid(task, dtype)
     branch = select_branch(robot, task, rpy_fn, t[0])
-    s = jax.vmap(lambda ti: sample(robot, task, rpy_fn, branch, ti, options))(t).stacked()
+    s = map_samples(lambda a, ti: sample(a[0], a[1], rpy_fn, branch, ti, options), (robot, task), t).stacked()
     return t, branch, s._replace(q=jnp.unwrap(s.q, axis=0))
 
 
