@@ -227,3 +227,172 @@ def random_robot(seed: int = 0) -> Robot:
         tool_offset=rng.uniform(-0.1, 0.1, 3) + np.array([0.0, 0.0, 0.1]),
         name=f"random{seed}",
     )
+
+
+# ---------------------------------------------------------------------------------------
+# The energy model of Boscariol et al. 2020 (Section 2, Eqs. 1-6), written from the paper's
+# equations and the drive-term placement of docs/model.md ("Dynamics", "Electrical model and
+# energy", "Coulomb friction at rest"), one sample and one joint at a time, in plain Python
+# floats. Link torques come from Pinocchio (``pin.rnea``), not from jaxenergy's RNEA. Used by
+# tests/test_energy_reference.py and, for figures that were once pinned to the library's own
+# output, by tests/test_limits.py, test_paper_tasks.py, test_optimize.py, test_verify.py.
+
+
+def paper_sign(x: float, rest_speed: float) -> float:
+    """sign(x) of Eq. 1's Coulomb term, zero in the dead band |x| <= rest_speed (at rest)."""
+    if abs(x) <= rest_speed:
+        return 0.0
+    return 1.0 if x > 0.0 else -1.0
+
+
+def paper_motor_sample(robot: Robot, tau_link, qd, qdd, options) -> dict:
+    """Eqs. 1-4 at one instant, joint by joint: motor torque, current, voltage, power (n,) each.
+
+    Per joint i, with n = gear ratio, eta = reducer efficiency (Tables 3-4; docs/model.md):
+      tau_m = (J_m + J_r) n qdd + f_v n qd + (T_C,motor + T_C,reducer) sign(qd) + load,
+      load  = tau_link / (n eta)          (constant efficiency, the default), or, with
+              ``directional_efficiency``: tau_link / (n eta) while the motor drives the link
+              (tau_link qd >= 0) and tau_link eta / n while the link back-drives the motor;
+      I = tau_m / k_t  (Eq. 2),   V = R I + k_b (n qd)  (Eq. 3, motor speed n qd),   W = V I  (Eq. 4).
+
+    ``options``: a ``jaxenergy.electrical.EnergyOptions`` of the exact model (read-only: mode,
+    drive.directional_efficiency, drive.rest_speed).
+    """
+    drive = options.drive
+    assert options.temperature is None and drive.sign_eps is None, "the reference is the exact model"
+    f = lambda name, i: float(np.asarray(getattr(robot, name))[i])  # noqa: E731
+    out = {k: np.zeros(robot.n_joints) for k in ("tau_m", "current", "voltage", "power")}
+    for i in range(robot.n_joints):
+        n, eta = f("gear_ratio", i), f("reducer_eta", i)
+        w, a, tl = float(qd[i]), float(qdd[i]), float(tau_link[i])
+        rotor_inertia = f("motor_Jm", i) + f("reducer_Jr", i)     # both quoted at the motor side
+        coulomb = f("motor_Tc", i) + f("reducer_Tc", i)           # both at the motor side
+        if drive.directional_efficiency and tl * w < 0.0:
+            load = tl * eta / n                                   # back-driven: the reducer loss helps
+        else:
+            load = tl / (n * eta)                                 # driving: the motor pays the loss
+        tau_m = rotor_inertia * n * a + f("motor_fv", i) * n * w + coulomb * paper_sign(w, drive.rest_speed) + load
+        current = tau_m / f("motor_kt", i)
+        voltage = f("motor_R", i) * current + f("motor_kb", i) * (n * w)
+        out["tau_m"][i], out["current"][i], out["voltage"][i] = tau_m, current, voltage
+        out["power"][i] = voltage * current
+    return out
+
+
+def paper_drawn(power_row, mode: str) -> float:
+    """Power drawn from the supply at one instant from the per-motor powers (Eq. 5, Section 2).
+
+    "per_motor": only positive motor powers count (no regenerative drives, no sharing: a
+    motor's braking power goes to its resistor); "regeneration": the plain sum of Eq. 5;
+    "bus": the motors share a bus, the sum is drawn when positive.
+    """
+    if mode == "per_motor":
+        total = 0.0
+        for w in power_row:
+            total += w if w > 0.0 else 0.0
+        return total
+    total = 0.0
+    for w in power_row:
+        total += w
+    if mode == "regeneration":
+        return total
+    assert mode == "bus", mode
+    return total if total > 0.0 else 0.0
+
+
+def paper_trapezoid(t, values) -> float:
+    """Eq. 6's integral by the trapezoidal rule, interval by interval: sum (t_k+1 - t_k)(f_k + f_k+1)/2."""
+    total = 0.0
+    for k in range(len(t) - 1):
+        total += 0.5 * (float(t[k + 1]) - float(t[k])) * (float(values[k]) + float(values[k + 1]))
+    return total
+
+
+def paper_grid(task) -> np.ndarray:
+    """The sample times of a task whose dt divides its duration: 0, dt, ..., T (both ends)."""
+    steps = int(round(task.duration / task.dt))
+    assert abs(steps * task.dt - task.duration) < 1e-12 * task.duration, "dt must divide the duration here"
+    return np.linspace(0.0, task.duration, steps + 1)
+
+
+def paper_link_torques(robot: Robot, q, qd, qdd) -> np.ndarray:
+    """(N, n) link torques of a joint trajectory, sample by sample, from Pinocchio's ``rnea``."""
+    return np.stack([pin_rnea(robot, q[k], qd[k], qdd[k]) for k in range(len(q))])
+
+
+def paper_series(robot: Robot, qd, qdd, tau_link, options) -> dict:
+    """Eqs. 1-5 along a trajectory: (N, n) tau_m, current, voltage, power and (N,) drawn."""
+    rows = [paper_motor_sample(robot, tau_link[k], qd[k], qdd[k], options) for k in range(len(qd))]
+    out = {key: np.stack([r[key] for r in rows]) for key in rows[0]}
+    out["drawn"] = np.array([paper_drawn(r["power"], options.mode) for r in rows])
+    return out
+
+
+def paper_energy(robot: Robot, t, q, qd, qdd, options, tau_link=None) -> float:
+    """Eq. 6: energy [J] drawn along a sampled joint trajectory on the time grid ``t``."""
+    tau_link = paper_link_torques(robot, q, qd, qdd) if tau_link is None else tau_link
+    return paper_trapezoid(t, paper_series(robot, qd, qdd, tau_link, options)["drawn"])
+
+
+# Independent joint rates of a task at constant orientation (its "none" profile): from the
+# paper's trapezoidal speed law of the tool (Section 4) and Pinocchio's tool Jacobian, not
+# from jaxenergy's differentiated inverse kinematics.
+
+
+def paper_speed_law(t: float, duration: float, ramp: float):
+    """Arc length s, speed and acceleration (s in [0, 1]) of the symmetric trapezoidal law.
+
+    Constant acceleration for ``ramp`` seconds, cruise at 1 / (T - ramp), constant
+    deceleration; at a switch instant (to 1e-12 s) the cruise value is taken, the convention
+    of docs/model.md ("a grid point that falls on a switch takes the cruise-phase value").
+    """
+    cruise = 1.0 / (duration - ramp)
+    acc = cruise / ramp
+    eps = 1e-12
+    if t < ramp - eps:
+        return 0.5 * acc * t * t, acc * t, acc
+    if t <= duration - ramp + eps:
+        return cruise * (t - 0.5 * ramp), cruise, 0.0
+    r = duration - t
+    return 1.0 - 0.5 * acc * r * r, acc * r, -acc
+
+
+def pin_tool_drift(robot: Robot, q, qd) -> np.ndarray:
+    """Classical acceleration [a; alpha] (6,) of the tool frame at qdd = 0 (J' qd), world axes."""
+    model, data = _pin(robot)
+    pin.forwardKinematics(model, data, _f64(q), _f64(qd), np.zeros(model.nv))
+    pin.updateFramePlacements(model, data)
+    acc = pin.getFrameClassicalAcceleration(model, data, model.getFrameId("tool"),
+                                            pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    return np.concatenate([acc.linear, acc.angular])
+
+
+def path_joint_rates(robot: Robot, task, t, q):
+    """Joint speeds and accelerations (N, n) of a constant-orientation straight-line task.
+
+    At each sample, with u = end - start and the speed law s(t): the tool moves at
+    v = s' u with no rotation, so J(q) qd = [s' u; 0] and J(q) qdd = [s'' u; 0] - J'(q, qd) qd
+    (Pinocchio's LOCAL_WORLD_ALIGNED tool Jacobian and drift). ``q`` (N, n) are joint angles
+    on the path (checked here against Pinocchio's forward kinematics to 1e-9 m).
+    """
+    u = np.asarray(task.end, float) - np.asarray(task.start, float)
+    qd, qdd = np.zeros_like(q), np.zeros_like(q)
+    for k, tk in enumerate(t):
+        s, sd, sdd = paper_speed_law(float(tk), task.duration, task.ramp)
+        _, p = pin_fk(robot, q[k])
+        assert np.abs(p - (np.asarray(task.start, float) + s * u)).max() < 1e-9, (k, tk)
+        J = pin_jacobian(robot, q[k])
+        qd[k] = np.linalg.solve(J, np.concatenate([sd * u, np.zeros(3)]))
+        qdd[k] = np.linalg.solve(J, np.concatenate([sdd * u, np.zeros(3)]) - pin_tool_drift(robot, q[k], qd[k]))
+    return qd, qdd
+
+
+def paper_energy_from_q(robot: Robot, task, q, options) -> float:
+    """Eq. 6 of a constant-orientation task from its joint angles alone (N, n) [J].
+
+    Joint rates from :func:`path_joint_rates` (speed law + Pinocchio Jacobian), link torques
+    from Pinocchio, Eqs. 1-6 from :func:`paper_series`, on :func:`paper_grid`."""
+    t = paper_grid(task)
+    q = np.asarray(q, dtype=np.float64)
+    qd, qdd = path_joint_rates(robot, task, t, q)
+    return paper_energy(robot, t, q, qd, qdd, options)

@@ -14,11 +14,13 @@ import pytest
 from jaxenergy import limits as L
 from jaxenergy import results
 from jaxenergy.api import evaluate_batch_with_limits, time_series
+from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import NumericalError
 from jaxenergy.evaluate import Metrics, Sample
 from jaxenergy.ik import wrap_to_pi
 from jaxenergy.robot import ur5
-from jaxenergy.task import paper_tc1
+from jaxenergy.taskfile import paper_tc1
+from references import paper_grid, paper_link_torques, paper_series, path_joint_rates
 
 ROBOT = ur5()
 summary_jit = jax.jit(L.limit_summary)
@@ -64,19 +66,41 @@ def tc1():
     return task, t, s, summary
 
 
+@pytest.fixture(scope="module")
+def tc1_reference():
+    """Independent peak joint speeds and peak joint torques of test case 1 (tests/references.py).
+
+    Joint speeds and accelerations solve J(q) qd = [v; 0] and J(q) qdd = [a; 0] - J' qd with
+    the tool's trapezoidal speed law (v, a) and Pinocchio's tool Jacobian at the library's
+    joint angles (public ``api.time_series``; that compile is shared with
+    tests/test_paper_tasks.py), not the AD derivatives; motor torques from Pinocchio's rnea
+    and Eq. 1 written from the paper; joint torque n eta |tau_m| (docs/model.md, limits).
+    """
+    task = paper_tc1()
+    _, _, s = jax.device_get(time_series(ROBOT, jnp.zeros(0), task, "none"))
+    q = np.asarray(s.q)
+    qd, qdd = path_joint_rates(ROBOT, task, paper_grid(task), q)
+    tau_m = paper_series(ROBOT, qd, qdd, paper_link_torques(ROBOT, q, qd, qdd), EnergyOptions())["tau_m"]
+    n_eta = np.asarray(ROBOT.gear_ratio) * np.asarray(ROBOT.reducer_eta)
+    return {"speed_peak": np.abs(qd).max(axis=0), "torque_peak": (n_eta * np.abs(tau_m)).max(axis=0)}
+
+
 # ---------------------------------------------------------------------------------------
 # Test-case 1: the joint speed limit (pi rad/s) is exceeded on joints 1, 3 and 5.
 
 
-def test_tc1_exceeds_speed_limit_on_joints_1_3_5(tc1):
+def test_tc1_exceeds_speed_limit_on_joints_1_3_5(tc1, tc1_reference):
     task, t, s, summary = tc1
     speed = np.abs(s.qd)                                   # direct numpy on the series
     per_joint = speed.max(axis=0)
     assert np.flatnonzero(per_joint > math.pi).tolist() == [0, 2, 4]
-    # measured: joints 1 and 5 peak at 4.0606 rad/s (equal: theta5 = pi - |theta1| with the
-    # tool axis horizontal), joint 3 at 3.8157 rad/s; joints 2, 4 within the limit
-    assert per_joint[0] == pytest.approx(4.0606, abs=5e-4) and per_joint[4] == pytest.approx(per_joint[0], rel=1e-9)
-    assert per_joint[2] == pytest.approx(3.8157, abs=5e-4)
+    # every joint's peak equals the independent one (tc1_reference: the tool's speed law
+    # through Pinocchio's Jacobian; measured agreement 3e-15 rad/s): joints 1 and 5 peak at
+    # 4.06 rad/s (equal: theta5 = pi - |theta1| with the tool axis horizontal), joint 3 at
+    # 3.82 rad/s; joints 2, 4 within the limit, joint 6 still
+    ref = tc1_reference["speed_peak"]
+    np.testing.assert_allclose(per_joint, ref, rtol=1e-10, atol=1e-12)
+    assert per_joint[4] == pytest.approx(per_joint[0], rel=1e-9)
     # independent of the AD joint speeds: differences of q on the 1 ms grid, which differ
     # from the sampled qd by at most max|qdd| dt / 2 ~ max|delta qd| / 2 (at the ramp ends)
     fd = np.abs(np.diff(s.q, axis=0) / task.step).max(axis=0)
@@ -98,14 +122,14 @@ def test_tc1_exceeds_speed_limit_on_joints_1_3_5(tc1):
     report = results.limits_report_dict(summary)
     d = report["joint_speed"]
     assert d["ok"] is False and d["violating_joints"] == [1, 3, 5] and d["worst_joint"] in (1, 5)
-    assert d["peak"] == pytest.approx(4.0606, abs=5e-4) and d["limit"] == pytest.approx(math.pi)
+    assert d["peak"] == pytest.approx(ref.max(), rel=1e-10) and d["limit"] == pytest.approx(math.pi)
     assert report["all_ok"] is False
     json.dumps(report, allow_nan=False)                    # strict JSON
     text = results.format_limits(report)
-    assert "OVER joint speed" in text and "joints 1: 4.061, 3: 3.816, 5: 4.061" in text
+    assert "OVER joint speed" in text and f"joints 1: {ref[0]:.3f}, 3: {ref[2]:.3f}, 5: {ref[4]:.3f}" in text
 
 
-def test_tc1_position_torque_rms_against_numpy(tc1):
+def test_tc1_position_torque_rms_against_numpy(tc1, tc1_reference):
     task, t, s, summary = tc1
     # position: within +/-2 pi, the worst is joint 6 held at -pi (ratio 1/2)
     q = np.unwrap(s.q, axis=0)
@@ -118,7 +142,10 @@ def test_tc1_position_torque_rms_against_numpy(tc1):
     ratio = tau_joint.max(axis=0) / limits
     j = int(ratio.argmax())
     assert int(summary.torque_peak.joint) == j == 1               # joint 2 (shoulder), ~106.6 Nm
-    assert float(summary.torque_peak.peak) == pytest.approx(106.56, abs=0.01)
+    # every joint's peak equals the independent one (Pinocchio rnea + Eq. 1 on the speed-law
+    # joint rates; measured agreement 1e-13 Nm); atol for the still joint 6 (1e-15 Nm)
+    np.testing.assert_allclose(summary.torque_peak.per_joint, tc1_reference["torque_peak"], rtol=1e-10, atol=1e-10)
+    assert float(summary.torque_peak.peak) == pytest.approx(tc1_reference["torque_peak"][1], rel=1e-10)
     assert float(summary.torque_peak.time) == pytest.approx(t[tau_joint[:, j].argmax()])
     assert bool(summary.torque_peak.ok)
     # RMS motor torque over the motion vs T_cs (Table 3)

@@ -18,7 +18,8 @@ import pytest
 from jaxenergy import optimize as O
 from jaxenergy import profiles as prof
 from jaxenergy.errors import JaxEnergyError, NumericalError
-from jaxenergy.task import Task, paper_tc1, paper_tc2
+from jaxenergy.task import Task
+from jaxenergy.taskfile import paper_tc1, paper_tc2
 
 KINDS = prof.family_names()
 TC1 = paper_tc1()
@@ -148,7 +149,15 @@ def test_exact_evaluation_equals_public_evaluate(rng):
     # the nominal-as-linear point is the baseline; evaluate_candidates("none") computes the same
     base = O.baseline(TC1)
     np.testing.assert_allclose(base.energy, ours.energy[:1], rtol=1e-13)
-    assert abs(base.energy[0] - 82.22) < 0.1  # docs/model.md: nominal test case 1, 82.22 J
+    # docs/model.md: nominal test case 1, 82.22 J; equal to the independent reference
+    # (tests/references.py: speed-law joint rates through Pinocchio's Jacobian at the public
+    # api.time_series joint angles, Pinocchio link torques, Eqs. 1-6 in NumPy; that compile is
+    # shared with tests/test_paper_tasks.py)
+    from jaxenergy.api import time_series
+    from references import paper_energy_from_q
+
+    q = np.asarray(time_series(ur5(), jnp.zeros(0), TC1, "none")[2].q)
+    np.testing.assert_allclose(base.energy[0], paper_energy_from_q(ur5(), TC1, q, O.EnergyOptions()), rtol=1e-10)
 
 
 def test_series_matches_figures():

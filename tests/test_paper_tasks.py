@@ -1,8 +1,10 @@
 """The paper's kinematic figures and baseline energies (Section 4, Tables 5-8).
 
 Manipulability indices are the paper's published numbers (3 significant digits); the
-energies are checked only against the range the Tables 1-4 model gives (docs/model.md:
-the paper's 220.4 / 222.7 J are not reachable with its own tables read literally).
+energies are checked against an independent computation of the Tables 1-4 model
+(tests/references.py: joint rates from the tool's speed law and Pinocchio's Jacobian,
+link torques from Pinocchio, Eqs. 1-6 in NumPy), which gives 82-90 J (docs/model.md: the
+paper's 220.4 / 222.7 J are not reachable with its own tables read literally).
 """
 
 import jax
@@ -11,10 +13,12 @@ import numpy as np
 import pytest
 
 from jaxenergy.api import evaluate_batch, evaluate_params, time_series
+from jaxenergy.electrical import EnergyOptions
 from jaxenergy.kinematics import fk
 from jaxenergy.profiles import nominal_params
 from jaxenergy.robot import ur5
-from jaxenergy.task import paper_tc1, paper_tc2
+from jaxenergy.taskfile import paper_tc1, paper_tc2
+from references import paper_energy_from_q
 
 PAPER = {"paper-tc1": 0.0476, "paper-tc2": 0.0654}
 
@@ -27,6 +31,15 @@ def nominal():
         out[task.name] = (task, evaluate_params(robot, jnp.zeros(0), task, "none"),
                           time_series(robot, jnp.zeros(0), task, "none"))
     return out
+
+
+@pytest.fixture(scope="module")
+def reference_energy(nominal):
+    """Independent baseline energies [J] of both tasks, from the nominal joint angles alone
+    (``references.paper_energy_from_q``; measured agreement with the library 1e-15 relative)."""
+    robot = ur5()
+    return {name: paper_energy_from_q(robot, task, np.asarray(s.q), EnergyOptions())
+            for name, (task, _, (_, _, s)) in nominal.items()}
 
 
 @pytest.mark.parametrize("name", ["paper-tc1", "paper-tc2"])
@@ -45,9 +58,13 @@ def test_manipulability_index_values(nominal):
 
 
 @pytest.mark.parametrize("name", ["paper-tc1", "paper-tc2"])
-def test_baseline_energy_in_literal_tables_range(nominal, name):
+def test_baseline_energy_in_literal_tables_range(nominal, reference_energy, name):
     _, m, _ = nominal[name]
-    assert 80.0 <= float(m.energy) <= 90.0
+    # the library's baseline is the independent reference's, which with Tables 1-4 read
+    # literally lies in 80-90 J (82.22 J and 89.99 J)
+    e = reference_energy[name]
+    assert 80.0 <= e <= 90.0
+    assert float(m.energy) == pytest.approx(e, rel=1e-10)
 
 
 def test_tc1_start_configuration_and_still_joint6(nominal):
@@ -84,7 +101,7 @@ def test_exact_derivatives_against_finite_differences(nominal):
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
-def test_vmap_over_trajectories_equals_loop(dtype):
+def test_vmap_over_trajectories_equals_loop(dtype, reference_energy):
     """A batch of candidate profiles gives the same numbers as one-by-one evaluation."""
     robot = ur5().astype(dtype)  # the pipeline computes in the robot's dtype
     task = paper_tc1()
@@ -97,10 +114,11 @@ def test_vmap_over_trajectories_equals_loop(dtype):
     for k, m in enumerate(loop):
         np.testing.assert_allclose(float(batch.energy[k]), float(m.energy), rtol=tol)
         np.testing.assert_allclose(float(batch.manipulability_index[k]), float(m.manipulability_index), rtol=tol)
-    # float32 stays within 1e-6 of the float64 figure (2e-7 measured; the exact sign's dead band
-    # keeps rounding noise on the still joint 6 from switching its friction on); float64 equals
-    # the reference value.
-    np.testing.assert_allclose(float(loop[0].energy), 82.2183533434, rtol=1e-6 if dtype == np.float32 else 1e-9)
+    # float32 stays within 1e-6 of the independent float64 reference (2e-7 measured; the exact
+    # sign's dead band keeps rounding noise on the still joint 6 from switching its friction
+    # on); float64 equals it.
+    np.testing.assert_allclose(float(loop[0].energy), reference_energy["paper-tc1"],
+                               rtol=1e-6 if dtype == np.float32 else 1e-9)
 
 
 def test_time_series_q_is_continuous_when_a_joint_leaves_pi_of_the_reference():
