@@ -10,6 +10,7 @@ functions (:func:`jaxenergy.evaluate.evaluate`) over :func:`jaxenergy.task.stack
 from __future__ import annotations
 
 import functools
+import inspect
 
 import jax
 import jax.numpy as jnp
@@ -30,19 +31,36 @@ def _dtype(robot: Robot):
     return jnp.result_type(robot.mass)
 
 
-@functools.partial(jax.jit, static_argnames=("kind", "options"))
+def _compiled(fn):
+    """``jax.jit(fn)`` with ``kind`` and ``options`` static, every argument bound by name with
+    its default filled in: a call that omits ``options`` and one that passes the default share
+    one compilation (``jax.jit`` alone keys them apart)."""
+    jitted = jax.jit(fn, static_argnames=("kind", "options"))
+    signature = inspect.signature(fn)
+
+    @functools.wraps(fn)
+    def call(*args, **kwargs):
+        bound = signature.bind(*args, **kwargs)
+        bound.apply_defaults()
+        return jitted(**bound.arguments)
+
+    call.jitted = jitted
+    return call
+
+
+@_compiled
 def evaluate_params(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()) -> Metrics:
     """Compiled :func:`jaxenergy.evaluate.evaluate` of a profile's parameters (one candidate)."""
     return evaluate(robot, task, orientation(task, kind, params), options, dtype=_dtype(robot))
 
 
-@functools.partial(jax.jit, static_argnames=("kind", "options"))
+@_compiled
 def evaluate_batch(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()) -> Metrics:
     """:func:`evaluate_params` vmapped over a (K, P) batch of parameter vectors."""
     return jax.vmap(lambda p: evaluate(robot, task, orientation(task, kind, p), options, dtype=_dtype(robot)))(params)
 
 
-@functools.partial(jax.jit, static_argnames=("kind", "options"))
+@_compiled
 def time_series(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()):
     """Time grid (N,), IK branch (3,) and every pipeline quantity over time, stacked
     (:class:`jaxenergy.pipeline.Sample` with (N, n) joint fields; for plots and checks)."""
@@ -68,7 +86,7 @@ def _with_limits(robot, params, task, kind, options, threshold):
     return metrics_from_series(task, branch, s), limit_summary(robot, t, s, threshold)
 
 
-@functools.partial(jax.jit, static_argnames=("kind", "options"))
+@_compiled
 def evaluate_with_limits(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions(),
                          threshold=SINGULARITY_THRESHOLD):
     """:func:`evaluate_params` plus the feasibility report (:func:`jaxenergy.limits.limit_summary`).
@@ -79,7 +97,7 @@ def evaluate_with_limits(robot: Robot, params, task: Task, kind: str, options: E
     return _with_limits(robot, params, task, kind, options, threshold)
 
 
-@functools.partial(jax.jit, static_argnames=("kind", "options"))
+@_compiled
 def evaluate_batch_with_limits(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions(),
                                threshold=SINGULARITY_THRESHOLD):
     """:func:`evaluate_with_limits` vmapped over a (K, P) batch of parameter vectors."""

@@ -233,7 +233,7 @@ def evaluate_candidates(task: Task, kind: str, params, robot: Robot | None = Non
     if rows.ndim != 2:
         raise JaxEnergyError(f"profile {kind!r} on task {task.name!r}: params of shape {rows.shape}: "
                              "expected (B, n_params)")
-    padded = np.stack([prof.pad_params(task, kind, check_profile_params(task, kind, p, check_bounds=False))
+    padded = np.stack([prof.pad_params(task, kind, check_profile_params(task, kind, p.tolist(), check_bounds=False))
                        for p in rows])
     return evaluator(robot, task, options, opt).exact(np.full(len(padded), prof.family_index(kind)), padded)
 
@@ -564,7 +564,8 @@ def _finalists(p: Problem, s: Screening, d: Descent, rows) -> Finalists:
     return Finalists(x, ["descent"] * len(live) + ["screening"] * (1 + len(extra)), live + [-1] * (1 + len(extra)))
 
 
-def _optimize_task(ev: Evaluator, problems, opt: OptimizerOptions, progress, limits: lim.LimitOptions) -> list:
+def _optimize_task(ev: Evaluator, problems, opt: OptimizerOptions, progress,
+                   limits: lim.LimitOptions = lim.LimitOptions()) -> list:
     """The three stages for the problems of one task (one evaluator)."""
     task = ev.task
     t_start = time.perf_counter()

@@ -16,8 +16,9 @@ from jaxenergy import results
 from jaxenergy.api import evaluate_batch_with_limits, time_series
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import NumericalError
-from jaxenergy.evaluate import Metrics, Sample
+from jaxenergy.evaluate import Metrics
 from jaxenergy.ik import wrap_to_pi
+from jaxenergy.pipeline import Sample
 from jaxenergy.robot import ur5
 from jaxenergy.taskfile import paper_tc1
 from references import paper_grid, paper_link_torques, paper_series, path_joint_rates
@@ -31,8 +32,8 @@ def synthetic_series(t, q=None, qd=None, tau_m=None, m=None):
     """A Sample time series (N, 6) with the given fields, zeros elsewhere."""
     n = len(t)
     z = np.zeros((n, 6))
-    return Sample(q=z if q is None else q, qd=z if qd is None else qd, qdd=z, tau_m=z if tau_m is None else tau_m,
-                  current=z, voltage=z, power=z, drawn=np.zeros(n),
+    return Sample(rpy=np.zeros((n, 3)), q=z if q is None else q, qd=z if qd is None else qd, qdd=z, tau_link=z,
+                  tau_m=z if tau_m is None else tau_m, current=z, voltage=z, power=z, drawn=np.zeros(n),
                   manipulability=np.full(n, 0.05) if m is None else m, valid=np.ones(n, dtype=bool))
 
 
@@ -54,8 +55,7 @@ def tc1():
 
     task = paper_tc1()
     opt = O.OptimizerOptions()
-    ev = O.Evaluator(ROBOT, task, O.EnergyOptions(), O.EnergyOptions().smooth(opt.temperature, opt.sign_eps),
-                     opt.chunk, opt.screen_samples)
+    ev = O.evaluator(ROBOT, task, O.EnergyOptions(), opt)
     padded = prof.pad_params(task, "constant", prof.nominal_params(task, "constant"))[None]
     _, st = ev.exact_series(np.full(1, prof.family_index("constant")), padded)
     s = synthetic_series(np.zeros(task.samples))._replace(

@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxenergy import grid
 from jaxenergy import optimize as O
 from jaxenergy import profiles as prof
 from jaxenergy.errors import JaxEnergyError, NumericalError
@@ -118,7 +119,7 @@ def test_candidates_in_bounds_with_nominal_and_corners(kind):
 
 def test_exact_blocks_are_the_trapezoidal_rule():
     for task in (paper_tc1(), paper_tc2()):
-        t, w = O.exact_blocks(task, 64)
+        t, w = grid.blocks(task, 64)
         live = w > 0
         assert live.sum() == task.samples
         np.testing.assert_allclose(t[live], np.linspace(0, task.duration, task.samples), rtol=0, atol=0)
@@ -161,7 +162,7 @@ def test_exact_evaluation_equals_public_evaluate(rng):
 
 
 def test_series_matches_figures():
-    ev = O._evaluator(O.ur5(), TC1, O.EnergyOptions(), O.OptimizerOptions())
+    ev = O.evaluator(O.ur5(), TC1, O.EnergyOptions(), O.OptimizerOptions())
     s = ev.series("constant", prof.nominal_params(TC1, "constant"))
     assert s["t"].shape == (TC1.samples,) and s["qd"].shape == (TC1.samples, 6)
     h = TC1.step
@@ -302,7 +303,7 @@ def test_bad_options(field, value, match):
 
 
 def test_parameter_count_mismatch():
-    with pytest.raises(JaxEnergyError, match="takes 4 parameters, got an array of shape"):
+    with pytest.raises(JaxEnergyError, match=r"params = \[0.0, 4.7\]: expected 4 values \[pitch0, pitch_f, yaw0, yaw_f\]"):
         O.evaluate_candidates(TC1, "linear", [[0.0, 4.7]])
 
 
@@ -390,7 +391,7 @@ def test_autodiff_gradient_equals_finite_differences(rng):
     """The autodiff option: jax.value_and_grad of the smoothed objective == the FD stencil's slope,
     and the optimiser reaches the same optimum with it (compiles the gradient kernel: slow on CPU)."""
     opt = O.OptimizerOptions()
-    ev = O._evaluator(O.ur5(), TC1, O.EnergyOptions(), opt)
+    ev = O.evaluator(O.ur5(), TC1, O.EnergyOptions(), opt)
     lo, hi = (np.asarray(b) for b in prof.param_bounds(TC1, "linear"))
     X = lo + (hi - lo) * rng.uniform(size=(3, 4))
     fam = np.full(3, prof.family_index("linear"))

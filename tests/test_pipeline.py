@@ -54,12 +54,14 @@ def test_task_is_a_pytree_with_static_shape():
 
 def test_one_compile_serves_tasks_of_one_shape():
     """A new task value of the same shape reuses the compiled kernel; the figures are its own."""
-    before = api.evaluate_params._cache_size()
+    before = api.evaluate_params.jitted._cache_size()
     e1 = float(api.evaluate_profile(TC1, "none").energy)
-    mid = api.evaluate_params._cache_size()
+    mid = api.evaluate_params.jitted._cache_size()
     slow = _variant(TC1, 1.0, 0.2)
     e2 = float(api.evaluate_profile(slow, "none").energy)
-    assert api.evaluate_params._cache_size() == mid <= before + 1
+    assert api.evaluate_params.jitted._cache_size() == mid <= before + 1
+    api.evaluate_params(ROBOT, jnp.zeros(0), slow, "none", EnergyOptions())  # the default, passed
+    assert api.evaluate_params.jitted._cache_size() == mid
     assert e2 < e1  # the same path in more time draws less energy (speeds and torques fall)
 
 
