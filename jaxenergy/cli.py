@@ -33,7 +33,7 @@ from jaxenergy.results import dumps_json, format_limits, limits_report_dict, loa
 from jaxenergy.robot import ur5
 from jaxenergy.simulate import BACKENDS, FEEDFORWARD
 from jaxenergy.taskfile import check_profile_name, check_profile_params, resolve_task
-from jaxenergy.verify import verify_rows
+from jaxenergy.verify import CLAIM_RTOL, verify_rows
 
 EXIT_USAGE = 2
 
@@ -330,8 +330,25 @@ def format_table(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def format_claims(results: list[dict]) -> str:
+    """The claimed figures' check: one summary line, then one line per failed claim (row,
+    claim, the value in the file and the recomputed one)."""
+    from_rows = [r.get("claims", {}) for r in results]
+    stated = sum(len(c) for c in from_rows)
+    bad = [(i, k, c) for i, claims in enumerate(from_rows) for k, c in claims.items() if not c["ok"]]
+    with_claims = sum(bool(c) for c in from_rows)
+    head = (f"claims: {stated - len(bad)} of {stated} figures stated by {with_claims} of {len(results)} rows agree "
+            f"with the recomputed ones (relative tolerance {CLAIM_RTOL:g})")
+    lines = [head + ("" if not bad else f"; {len(bad)} DISAGREE:")]
+    for i, k, c in bad:
+        r = results[i]
+        lines.append(f"  row {i} ({r['task']} {r.get('objective', '-')} {r['profile']}) {k}: {c['reason']}")
+    return "\n".join(lines)
+
+
 def cmd_verify(args) -> int:
-    """``jaxenergy verify RESULTS.json``: exit 0 when every row passes, 1 when one fails (2: bad input)."""
+    """``jaxenergy verify RESULTS.json``: exit 0 when every row passes (simulation and claimed
+    figures), 1 when one fails (2: bad input)."""
     if args.substeps < 1:
         raise JaxEnergyError(f"--substeps {args.substeps}: expected an integer >= 1")
     rows = load_rows(args.results)
@@ -344,7 +361,8 @@ def cmd_verify(args) -> int:
                           substeps=args.substeps, kp=args.kp, kd=args.kd)
     elapsed = time.perf_counter() - t
     ok = all(r["ok"] for r in results)
-    report = {"results": os.fspath(args.results), "ok": ok, "seconds": elapsed, "rows": results}
+    report = {"results": os.fspath(args.results), "ok": ok, "claims_ok": all(r["claims_ok"] for r in results),
+              "seconds": elapsed, "rows": results}
     if args.out:
         write_json(args.out, report)
     if args.json:
@@ -354,6 +372,7 @@ def cmd_verify(args) -> int:
         print(f"verify {args.results}: {len(results)} rows, backend {r0['backend']} {r0['dtype']}, feedforward "
               f"{r0['feedforward']}, step {r0['timestep_s'] * 1e3:g} ms, {elapsed:.1f} s")
         print(format_table(results))
+        print(format_claims(results))
         print("all rows ok" if ok else f"{sum(not r['ok'] for r in results)} of {len(results)} rows FAILED")
     return 0 if ok else 1
 
@@ -398,7 +417,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
     p.set_defaults(func=cmd_reproduce)
 
-    p = sub.add_parser("verify", help="re-simulate planned motions with MuJoCo/MJX (torques, tracking, energy)")
+    p = sub.add_parser("verify", help="re-simulate planned motions with MuJoCo/MJX (torques, tracking, energy) and "
+                                      "recompute the figures each row claims (energy, saving, manipulability)")
     add_verify_arguments(p)
     p.set_defaults(func=cmd_verify)
     return parser

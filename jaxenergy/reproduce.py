@@ -11,9 +11,29 @@ is the nominal orientation. :func:`reproduce` writes into ``out``:
   case 1, as in the paper; ``*_tc2.png`` for test case 2 on request);
 * ``rows/``: one cache file per finished row, keyed by a hash of the task, profile,
   objective, every option and the source of every module that shapes a row
-  (:func:`code_fingerprint`); a rerun skips finished rows (resume after an interruption).
-  Rows of one test case are optimised together (lockstep) and written when that case ends,
-  so an interruption loses at most the rows of the case in progress.
+  (:func:`row_key`, :func:`code_fingerprint`); a rerun skips finished rows (resume after an
+  interruption). Rows of one test case are optimised together (lockstep) and written when
+  that case ends, so an interruption loses at most the rows of the case in progress.
+
+The row cache is validated before it is trusted (:func:`load_cached_row`). A cache file is
+``{"cache_schema", "key", "code_fingerprint", "sha256", "row"}``: the row as it goes into
+results.json, with the key and fingerprint it was computed under and the SHA-256 of its
+canonical JSON (:func:`content_hash`). An entry is used only if it is UTF-8 JSON of that
+layout, its key is the key of the row looked up and its fingerprint the current code's, its
+hash matches its row (any edit of any field, the parameters and the optimiser's report
+included), its row has every key and type a row needs (:data:`ROW_SCHEMA`) and describes the
+row looked up (test case, objective, profile, task, label, table, the paper's numbers), and
+its figures equal an exact re-evaluation of its parameters (the optimiser's exact kernel, one
+batch per test case with the baseline; milliseconds once compiled, and the kernel is the one
+the optimiser and the baseline compile anyway) to the tolerance of
+:func:`jaxenergy.verify.compare_claim`. Both checks, because they guard different things: the
+hash that the file is what this code wrote (a hand-edited hash or a copied entry passes it),
+the re-evaluation that the numbers that reach results.md are this model's numbers for the
+row's parameters, whatever the file says. Any other entry (truncated, not JSON, ``{}``,
+tampered, stale, for another row) is recomputed, logged (``logging``, logger
+``jaxenergy.reproduce``) and named in the progress and in results.json's ``row_cache``;
+never a ``KeyError``. The baseline ("no optimisation") row is evaluated on every run (it is
+the same batch that checks the cached rows).
 
 Every file is written atomically (:func:`jaxenergy.results.atomic_write`). Progress is
 reported to an optional reporter (the command line's is :class:`jaxenergy.cli.Progress`);
@@ -25,6 +45,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import logging
 import os
 import time
 
@@ -34,10 +55,13 @@ from jaxenergy import profiles as prof
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.figures import paper_figures
 from jaxenergy.optimize import OptimizerOptions, compile_stats, evaluator, optimize_many
-from jaxenergy.results import atomic_write, write_json
+from jaxenergy.errors import JaxEnergyError
+from jaxenergy.results import CLAIMS, atomic_write, describe, dumps_json, parse_row, schema_problems, write_json
 from jaxenergy.robot import Robot, ur5
-from jaxenergy.taskfile import load_builtin
-from jaxenergy.verify import SUMMARY_KEYS, verify_rows
+from jaxenergy.taskfile import check_profile_params, load_builtin
+from jaxenergy.verify import SUMMARY_KEYS, compare_claim, verify_rows
+
+log = logging.getLogger(__name__)
 
 # Bump when the optimiser or the model changes results (invalidates the row cache).
 CODE_VERSION = "optimize-2"
@@ -137,12 +161,112 @@ def row_key(task, profile: str, objective: str, opt: OptimizerOptions, options: 
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
 
-def _load_row(path: str):
+# Layout of a row-cache file (bump when it changes: older files are recomputed).
+CACHE_SCHEMA = 2
+_ENTRY_SCHEMA = {"cache_schema": "int", "key": "str", "code_fingerprint": "str", "sha256": "str", "row": "object"}
+
+# Every key and value kind of a study row (what results.json, results.md, the findings and
+# the verification read of it); jaxenergy.results.KINDS names the kinds.
+ROW_SCHEMA = {
+    "test_case": "str", "task": "str", "task_spec": "object", "objective": "str", "profile": "str",
+    "label": "str", "table": "int", "params": "numbers",
+    "energy_J": "finite", "saving_percent": "finite", "manipulability_index": "finite",
+    "manipulability_change_percent": "finite", "inverse_manipulability_s": "number",
+    "min_manipulability": "number", "peak_joint_speed_rad_s": "number", "peak_motor_torque_Nm": "number",
+    "paper": "object", "optimizer": "object", "limits": "object?", "within_limits": "bool?", "limits_note": "str",
+}
+# The keys that name what a row is (equal to what this study would write for it).
+_IDENTITY = ("test_case", "task", "task_spec", "objective", "profile", "label", "table", "paper")
+
+
+def content_hash(row: dict) -> str:
+    """SHA-256 of the canonical JSON of a row (sorted keys, the package's number encoding)."""
+    canonical = json.dumps(json.loads(dumps_json(row)), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canonical.encode()).hexdigest()
+
+
+def cache_entry(key: str, row: dict) -> dict:
+    """The content of a row-cache file (module docstring)."""
+    row = json.loads(dumps_json(row))
+    return {"cache_schema": CACHE_SCHEMA, "key": key, "code_fingerprint": code_fingerprint(),
+            "sha256": content_hash(row), "row": row}
+
+
+def _read_json(path: str):
+    """(content, "") of a JSON file; (None, "") when absent; (None, reason) when unreadable."""
     try:
-        with open(path) as f:
-            return json.load(f)
-    except (FileNotFoundError, json.JSONDecodeError):
-        return None
+        with open(path, "rb") as f:
+            raw = f.read()
+    except FileNotFoundError:
+        return None, ""
+    except OSError as e:
+        return None, f"unreadable ({e.strerror or e})"
+    try:
+        return json.loads(raw.decode("utf-8")), ""
+    except UnicodeDecodeError:
+        return None, "not UTF-8 text"
+    except json.JSONDecodeError as e:
+        return None, f"not valid JSON ({e.msg} at line {e.lineno} column {e.colno}: truncated or edited)"
+    except (ValueError, RecursionError) as e:
+        return None, f"not valid JSON ({type(e).__name__}: {str(e)[:60]})"
+
+
+def load_cached_row(path: str, key: str, case: str, objective: str, profile: str):
+    """A cached study row if its entry is valid (module docstring), with the reason if not.
+
+    The figures are not checked here (:func:`cached_row_figures_problem`, after the batch
+    re-evaluation).
+
+    Returns:
+      ``(row, "")`` for a valid entry, ``(None, "")`` when there is none, ``(None, reason)``
+      for an entry that must be recomputed (reason: one phrase).
+    """
+    entry, reason = _read_json(path)
+    if entry is None:
+        return None, reason
+    problems = schema_problems(entry, _ENTRY_SCHEMA)
+    if problems:
+        return None, "not a row-cache entry: " + "; ".join(problems[:3])
+    if entry["cache_schema"] != CACHE_SCHEMA:
+        return None, f"cache layout {entry['cache_schema']} (expected {CACHE_SCHEMA})"
+    if entry["key"] != key:
+        return None, f"key {entry['key']!r}: expected {key!r} (an entry of another row)"
+    fp = code_fingerprint()
+    if entry["code_fingerprint"] != fp:
+        return None, f"stale: written by code {entry['code_fingerprint']!r}, this code is {fp!r}"
+    row = entry["row"]
+    if content_hash(row) != entry["sha256"]:
+        return None, "content hash mismatch (the row was edited after it was written)"
+    problems = schema_problems(row, ROW_SCHEMA)
+    if problems:
+        return None, "row " + "; ".join(problems[:3])
+    task = load_builtin(case)
+    expected = {"test_case": case, "task": case, "objective": objective, "profile": profile,
+                "label": ROW_LABELS[profile], "table": TABLE_NUMBER[(case, objective)],
+                "paper": paper_numbers(case, objective, profile), "task_spec": task.to_dict()}
+    for k in _IDENTITY:
+        if row[k] != expected[k]:
+            return None, f"{k} = {describe(row[k])}: expected {describe(expected[k])} (an entry of another row)"
+    try:
+        parsed = parse_row(row)  # the task spec and the parameters' count
+        check_profile_params(task, profile, row["params"])  # an optimum lies within the bounds
+    except JaxEnergyError as e:
+        return None, str(e)
+    if parsed.task != task:
+        return None, "task_spec is not the test case's task"
+    return row, ""
+
+
+def cached_row_figures_problem(row: dict, recomputed: dict) -> str:
+    """"" if every figure of a cached row agrees with ``recomputed`` (the row :func:`_row_dict`
+    builds from an exact re-evaluation of its parameters), else the disagreements."""
+    bad = []
+    for k in CLAIMS:
+        if k in recomputed:
+            c = compare_claim(k, row.get(k), recomputed[k])
+            if not c["ok"]:
+                bad.append(f"{k}: {c['reason']}")
+    return "" if not bad else "figures disagree with the exact re-evaluation of its parameters: " + "; ".join(bad)
 
 
 # ---------------------------------------------------------------------------------------
@@ -220,40 +344,53 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
     rows = []
     series = {}
     timing = {"cases": {}}
+    cache_report = {"reused": 0, "recomputed": []}
     for case in cases:
         t_case = time.perf_counter()
         task = load_builtin(case)
-        ev = None
-        # baseline (the "no optimisation" row of both tables)
-        bkey = row_key(task, "none", "baseline", opt, options)
-        bpath = os.path.join(rows_dir, f"{case}-baseline-{bkey}.json")
-        cached = _load_row(bpath)
-        if cached is None:
-            if bar:
-                bar.stage(f"{case} baseline (compiling the kernel on first use)")
-            ev = evaluator(robot, task, options, opt)
-            fig = ev.exact(np.array([prof.family_index("constant")]),
-                           prof.pad_params(task, "constant", prof.nominal_params(task, "constant"))[None])
-            cached = {"figures": _figures_of(fig), "params": []}
-            write_json(bpath, cached)
-        base = cached["figures"]
+        ev = evaluator(robot, task, options, opt)
+        # the cache entries of the case's rows, validated (load_cached_row); their figures are
+        # checked below against the exact re-evaluation of their parameters
+        order = [(o, p) for o in objectives for p in profiles]
+        keys, paths, cached, rejected = {}, {}, {}, []
+        for objective, profile in order:
+            keys[(objective, profile)] = key = row_key(task, profile, objective, opt, options)
+            paths[(objective, profile)] = path = os.path.join(rows_dir, f"{case}-{objective}-{profile}-{key}.json")
+            row, reason = load_cached_row(path, key, case, objective, profile)
+            if row is not None:
+                cached[(objective, profile)] = row
+            elif reason:
+                rejected.append((path, reason))
+        # one batch: the baseline (the "no optimisation" row of both tables) and every cached row
+        if bar:
+            bar.stage(f"{case} baseline" + (f" and the figures of {len(cached)} cached rows" if cached else "")
+                      + " (compiling the kernel on first use)")
+        family = [prof.family_index("constant")] + [prof.family_index(p) for _, p in cached]
+        padded = [prof.pad_params(task, "constant", prof.nominal_params(task, "constant"))]
+        padded += [prof.pad_params(task, p, row["params"]) for (_, p), row in cached.items()]
+        fig = ev.exact(np.array(family), np.stack(padded))
+        base = _figures_of(fig, 0)
         if bar:
             bar.row_done(1, f"{case} baseline: {base['energy']:.3f} J")
-        todo, done = [], {}
-        for objective in objectives:
-            for profile in profiles:
-                key = row_key(task, profile, objective, opt, options)
-                path = os.path.join(rows_dir, f"{case}-{objective}-{profile}-{key}.json")
-                row = _load_row(path)
-                if row is None:
-                    todo.append((objective, profile, path))
-                else:
-                    done[(objective, profile)] = row
+        done = {}
+        for k, ((objective, profile), row) in enumerate(cached.items(), start=1):
+            expected = _row_dict(case, objective, profile, row["params"], _figures_of(fig, k), base)
+            problem = cached_row_figures_problem(row, expected)
+            if problem:
+                rejected.append((paths[(objective, profile)], problem))
+            else:
+                done[(objective, profile)] = row
+        for path, reason in rejected:
+            log.warning("row cache %s: %s; recomputing the row", path, reason)
+            cache_report["recomputed"].append({"file": os.path.basename(path), "reason": reason})
+        cache_report["reused"] += len(done)
+        todo = [(o, p, paths[(o, p)]) for o, p in order if (o, p) not in done]
         if bar and done:
             bar.row_done(len(done), f"{case}: {len(done)} rows from the cache")
         if todo:
             if bar:
-                bar.stage(f"{case}: optimising {len(todo)} rows")
+                bar.stage(f"{case}: optimising {len(todo)} rows"
+                          + (f" ({len(rejected)} cache entries rejected: corrupt, edited or stale)" if rejected else ""))
             results = optimize_many([(task, p, o) for o, p, _ in todo], robot, options, opt,
                                     progress=bar)
             for (objective, profile, path), r in zip(todo, results):
@@ -261,9 +398,10 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
                        "inverse_manipulability": r.inverse_manipulability,
                        "min_manipulability": r.min_manipulability, "peak_joint_speed": r.peak_joint_speed,
                        "peak_motor_torque": r.peak_motor_torque}
-                row = _row_dict(case, objective, profile, r.params, fig, base, r)
-                write_json(path, row)
-                done[(objective, profile)] = row
+                entry = cache_entry(keys[(objective, profile)],
+                                    _row_dict(case, objective, profile, r.params, fig, base, r))
+                write_json(path, entry)
+                done[(objective, profile)] = entry["row"]
             if bar:
                 bar.row_done(len(todo), f"{case}: {len(todo)} rows optimised")
         for objective in objectives:
@@ -306,6 +444,7 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
         "tasks": {c: load_builtin(c).to_dict() for c in cases},
         "rows": rows,
         "findings": findings,
+        "row_cache": cache_report,
         "compile": compile_stats(),
         "timing": timing,
     }
@@ -481,7 +620,8 @@ def markdown(result) -> str:
     t = result.get("timing", {})
     c = result.get("compile", {})
     lines += ["", f"Wall time of this run {t.get('total_s', float('nan')):.1f} s (compilation {c.get('total_s', 0.0):.1f} s, "
-              f"{c.get('count', 0)} kernels; rows taken from the cache in rows/ cost nothing); optimiser settings: "
+              f"{c.get('count', 0)} kernels; a row taken from the cache in rows/ costs one exact re-evaluation of its "
+              "parameters, which checks it); optimiser settings: "
               + ", ".join(f"{k}={v}" for k, v in result["optimizer_options"].items()) + ".", ""]
     if result.get("figures"):
         lines += ["## Figures", ""] + [f"- `{os.path.basename(f)}`" for f in result["figures"]] + [""]
@@ -489,4 +629,5 @@ def markdown(result) -> str:
 
 
 __all__ = ["verify_study_rows", "PAPER", "PAPER_INCONSISTENCIES", "TEST_CASES", "OBJECTIVE_NAMES", "PROFILE_ROWS",
-           "reproduce", "row_count", "markdown", "assess", "row_key", "code_fingerprint", "paper_numbers"]
+           "reproduce", "row_count", "markdown", "assess", "row_key", "code_fingerprint", "paper_numbers",
+           "CACHE_SCHEMA", "ROW_SCHEMA", "content_hash", "cache_entry", "load_cached_row", "cached_row_figures_problem"]

@@ -12,7 +12,13 @@
 * A *results file* (``jaxenergy optimize --out``, ``jaxenergy reproduce``'s results.json) is
   ``{"rows": [...]}``, a list of rows or one row object; a row names a task (``task_spec``,
   :meth:`jaxenergy.task.Task.to_dict`, or ``task``, a built-in name or TOML path), a
-  ``profile`` and its ``params`` (:class:`Row`, :func:`parse_row`, :func:`load_rows`).
+  ``profile`` and its ``params`` (:class:`Row`, :func:`parse_row`, :func:`load_rows`), and
+  may state figures of that motion, its *claims* (:data:`CLAIMS`: ``energy_J``,
+  ``saving_percent``, ``manipulability_index``, ...), which :mod:`jaxenergy.verify`
+  recomputes. A row written by ``optimize`` or ``reproduce`` (it names its ``objective``)
+  states at least :data:`REQUIRED_CLAIMS`. :func:`schema_problems` checks a row (or any
+  object) against a schema of keys and value kinds (the row cache of
+  :mod:`jaxenergy.reproduce` uses it).
 * The feasibility report of one motion as JSON (:func:`limits_report_dict`), as a one-line
   note (:func:`violations_text`, a row's ``limits_note``) and as screen text
   (:func:`format_limits`) of the checks of :mod:`jaxenergy.limits`.
@@ -31,7 +37,8 @@ import numpy as np
 from jaxenergy.errors import JaxEnergyError, TaskError
 from jaxenergy.limits import CHECKS, Check, LimitSummary
 from jaxenergy.task import Task
-from jaxenergy.taskfile import check_profile_params, resolve_task
+from jaxenergy.taskfile import (MAX_SAMPLES, check_profile_name, check_profile_params, param_names, resolve_task,
+                                validate_task)
 
 # ---------------------------------------------------------------------------------------
 # Atomic files and JSON.
@@ -83,6 +90,71 @@ def write_json(path, obj) -> None:
 # Rows of a results file.
 
 
+# Figures a results row may state about its motion (key -> unit), each recomputed by
+# jaxenergy.verify from the row's task and parameters: the exact figures of the motion, the
+# task's nominal orientation ("baseline_*") and the changes against it (percent).
+CLAIMS = {
+    "energy_J": "J",
+    "saving_percent": "%",
+    "manipulability_index": "s",
+    "manipulability_change_percent": "%",
+    "inverse_manipulability_s": "s",
+    "min_manipulability": "m^3",
+    "peak_joint_speed_rad_s": "rad/s",
+    "peak_motor_torque_Nm": "Nm",
+    "baseline_energy_J": "J",
+    "baseline_manipulability_index": "s",
+}
+# The claims a row written by `optimize --out` or `reproduce` always states.
+REQUIRED_CLAIMS = ("energy_J", "saving_percent", "manipulability_index")
+
+
+def describe(value, limit: int = 60) -> str:
+    """Short text of a value for an error message (JSON-like, cut at ``limit`` characters)."""
+    try:
+        text = json.dumps(value, default=json_default, allow_nan=True)
+    except (TypeError, ValueError, RecursionError):
+        text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+# Value kinds of a schema (see schema_problems): name -> (test, what is expected).
+KINDS = {
+    "str": (lambda v: isinstance(v, str), "a string"),
+    "int": (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
+    "bool": (lambda v: isinstance(v, bool), "true or false"),
+    "bool?": (lambda v: v is None or isinstance(v, bool), "true, false or null"),
+    "number": (_is_number, "a number"),
+    "finite": (lambda v: _is_number(v) and math.isfinite(v), "a finite number"),
+    "numbers": (lambda v: isinstance(v, list) and all(_is_number(x) and math.isfinite(x) for x in v),
+                "a list of finite numbers"),
+    "object": (lambda v: isinstance(v, dict), "an object"),
+    "object?": (lambda v: v is None or isinstance(v, dict), "an object or null"),
+}
+
+
+def schema_problems(obj, schema: dict) -> list[str]:
+    """What ``obj`` lacks against ``schema`` (key -> a kind of :data:`KINDS`); [] when it fits.
+
+    Each problem is one phrase naming the key, the value found and the kind expected,
+    e.g. ``"energy_J = \"abc\": expected a finite number"``.
+    """
+    if not isinstance(obj, dict):
+        return [f"{describe(obj)}: expected an object"]
+    out = []
+    for key, kind in schema.items():
+        test, expected = KINDS[kind]
+        if key not in obj:
+            out.append(f"{key}: missing, expected {expected}")
+        elif not test(obj[key]):
+            out.append(f"{key} = {describe(obj[key])}: expected {expected}")
+    return out
+
+
 @dataclasses.dataclass(frozen=True)
 class Row:
     """One planned motion of a results file: a task, a profile kind and its parameters."""
@@ -93,37 +165,68 @@ class Row:
     extra: dict = dataclasses.field(default_factory=dict, hash=False, compare=False)
 
 
+def _task_of(obj, index: int) -> Task:
+    """The task a results row names (``task_spec`` object or ``task`` name), validated."""
+    if "task_spec" in obj and obj["task_spec"] is not None:
+        spec = obj["task_spec"]
+        if not isinstance(spec, dict):
+            raise JaxEnergyError(f"results row {index}: task_spec = {describe(spec)}: expected an object "
+                                 "(Task.to_dict())")
+        try:
+            task = Task.from_dict(spec)
+        except (TypeError, ValueError, OverflowError) as e:
+            raise JaxEnergyError(f"results row {index}: bad task_spec: {e}") from None
+        # the rules of a task file (positive duration, sampling, bounds, ...) hold for a spec too
+        try:
+            validate_task(task)
+        except TaskError as e:
+            raise JaxEnergyError(f"results row {index}: bad task_spec: {e}") from None
+        if task.samples > MAX_SAMPLES:
+            raise JaxEnergyError(f"results row {index}: bad task_spec: samples = {task.samples}: expected at most "
+                                 f"{MAX_SAMPLES}")
+        return task
+    if "task" in obj:
+        name = obj["task"]
+        if not isinstance(name, str):
+            raise JaxEnergyError(f"results row {index}: task = {describe(name)}: expected a built-in task name "
+                                 "or the path of a TOML task file")
+        try:
+            return resolve_task(name)
+        except TaskError as e:
+            raise JaxEnergyError(f"results row {index}: {e}") from None
+    raise JaxEnergyError(f"results row {index}: expected a 'task_spec' object or a 'task' name, "
+                         f"got keys {sorted(map(str, obj))}")
+
+
 def parse_row(obj, index: int = 0) -> Row:
     """A :class:`Row` from a results-file row (``task_spec`` dict or ``task`` name, ``profile``,
     ``params``); other keys (objective, energy_J, ...) are kept in ``extra``.
 
-    The parameters are checked for count and finiteness
-    (:func:`jaxenergy.taskfile.check_profile_params`), not against the task's bounds: any
-    motion may be re-simulated.
+    The task spec is checked against the task-file rules
+    (:func:`jaxenergy.taskfile.validate_task`); the parameters for their kind (a list),
+    count and finiteness (:func:`jaxenergy.taskfile.check_profile_params`), not against the
+    task's bounds: any motion may be re-simulated. Claims are kept as they are (their
+    checks are :mod:`jaxenergy.verify`'s).
 
     Raises:
-      JaxEnergyError: one line naming the row (``index``) and what was expected.
+      JaxEnergyError: one line naming the row (``index``), the value and what was expected.
     """
     if isinstance(obj, Row):
         return obj
     if not isinstance(obj, dict):
-        raise JaxEnergyError(f"results row {index}: expected an object, got {type(obj).__name__}")
-    if "task_spec" in obj and obj["task_spec"] is not None:
-        spec = obj["task_spec"]
-        if not isinstance(spec, dict):
-            raise JaxEnergyError(f"results row {index}: task_spec must be an object (Task.to_dict()), got {spec!r}")
-        try:
-            task = Task.from_dict(spec)
-        except (TypeError, ValueError) as e:
-            raise JaxEnergyError(f"results row {index}: bad task_spec: {e}") from None
-    elif "task" in obj:
-        task = resolve_task(str(obj["task"]))
-    else:
-        raise JaxEnergyError(f"results row {index}: expected a 'task_spec' object or a 'task' name, "
-                             f"got keys {sorted(obj)}")
+        raise JaxEnergyError(f"results row {index}: {describe(obj)}: expected an object")
+    task = _task_of(obj, index)
     profile = obj.get("profile", "none")
+    params = obj.get("params", [])
     try:
-        params = check_profile_params(task, profile, obj.get("params", []) or [], check_bounds=False)
+        check_profile_name(profile)
+        if params is None:
+            params = []
+        if not isinstance(params, (list, tuple)):
+            names = param_names(task, profile)
+            raise TaskError(f"params = {describe(params)}: expected a list of {len(names)} numbers "
+                            f"[{', '.join(names)}] [rad]")
+        params = check_profile_params(task, profile, params, check_bounds=False)
     except TaskError as e:
         raise JaxEnergyError(f"results row {index}: {e}") from None
     extra = {k: v for k, v in obj.items() if k not in ("task_spec", "task", "profile", "params")}
@@ -131,15 +234,30 @@ def parse_row(obj, index: int = 0) -> Row:
 
 
 def load_rows(path) -> list[Row]:
-    """Rows of a results file: ``{"rows": [...]}``, a list of rows, or a single row object."""
+    """Rows of a results file: ``{"rows": [...]}``, a list of rows, or a single row object.
+
+    Raises:
+      JaxEnergyError: one line naming the file and what was wrong (unreadable, not UTF-8
+        text, not JSON, not rows) or the row (:func:`parse_row`).
+    """
     path = os.fspath(path)
     try:
-        with open(path, encoding="utf-8") as f:
-            data = json.load(f)
+        with open(path, "rb") as f:
+            raw = f.read()
     except OSError as e:
-        raise JaxEnergyError(f"results file {path!r}: {e.strerror}") from None
+        raise JaxEnergyError(f"results file {path!r}: {e.strerror or e}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise JaxEnergyError(f"results file {path!r}: not UTF-8 text (byte 0x{raw[e.start]:02x} at offset "
+                             f"{e.start}): expected a JSON results file") from None
+    try:
+        data = json.loads(text)
     except json.JSONDecodeError as e:
         raise JaxEnergyError(f"results file {path!r}: not valid JSON ({e})") from None
+    except (ValueError, RecursionError) as e:  # e.g. nesting too deep, integers too long
+        raise JaxEnergyError(f"results file {path!r}: not a JSON results file ({type(e).__name__}: "
+                             f"{str(e)[:80]})") from None
     if isinstance(data, dict) and "rows" in data:
         data = data["rows"]
     elif isinstance(data, dict):
@@ -254,5 +372,6 @@ def format_limits(report: dict) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["atomic_write", "json_default", "dumps_json", "write_json", "Row", "parse_row", "load_rows",
+__all__ = ["atomic_write", "json_default", "dumps_json", "write_json", "CLAIMS", "REQUIRED_CLAIMS", "KINDS",
+           "describe", "schema_problems", "Row", "parse_row", "load_rows",
            "REPORT_KEYS", "limits_report_dict", "violations_text", "format_limits"]

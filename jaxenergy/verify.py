@@ -34,6 +34,35 @@ joint torque less our drive terms (= RNEA) to round-off.
 Each figure is compared with its threshold (:class:`Tolerances`). ``dtype="float32"`` runs
 the whole check with x64 switched off (``jax.enable_x64(False)``), so MJX's intermediates
 are float32 too; ``backend="mujoco"`` is C MuJoCo in float64.
+
+Claims. A row may state figures of its motion (:data:`jaxenergy.results.CLAIMS`:
+``energy_J``, ``saving_percent``, ``manipulability_index``, ...); a row that names its
+``objective`` (written by ``optimize --out`` or ``reproduce``) or states any of
+:data:`jaxenergy.results.REQUIRED_CLAIMS` must state all three of those. Every claim is
+recomputed (:func:`recompute_claims`) from the row's task and parameters with the library's
+exact pipeline (:func:`jaxenergy.optimize.evaluate_candidates`, the optimiser's own exact
+kernel, in float64 whatever ``dtype`` the simulation runs in), the saving against the task's
+nominal orientation (:func:`jaxenergy.optimize.baseline`): ``100 (E_nominal - E) /
+E_nominal``. A claim passes when ``|claim - recomputed| <= CLAIM_RTOL |recomputed| +
+CLAIM_ATOL[unit]``; a claim that is absent where required, null, not a number or not finite
+fails, and so does one whose recomputed value is not finite. The row's ``claims`` hold, per
+claim, the value in the file, the recomputed value and ``ok``; ``claims_ok`` is their
+conjunction, each failed claim is named in ``failed`` (``"claim energy_J"``) and the row's
+``ok`` includes them.
+
+Why :data:`CLAIM_RTOL` = 1e-6: the file's numbers are float64 from the same model and, for
+``optimize``/``reproduce`` rows, the same compiled kernel, so an untampered claim agrees to
+round-off (measured: bit for bit on ``optimize`` and ``reproduce`` rows of both paper tasks,
+since the optimiser's stage 3 and :func:`~jaxenergy.optimize.evaluate_candidates` run the same
+executable; other optimiser block sizes change only the summation order, ~1e-15). 1e-6 leaves
+nine orders of magnitude for other platforms, BLAS builds and XLA versions, and is still 100x
+below the last digit the reports print (results.md: 0.01 J of ~80-110 J = 1e-4, an index
+of 0.05 to 1e-4 = 2e-3, a saving to 0.01 points): any edit a reader could see fails. A
+change of the model that moves a figure by more than that makes a file written before it fail,
+as it should (its numbers are no longer this model's). The
+absolute floors (:data:`CLAIM_ATOL`) only matter near zero (a baseline row's saving is 0):
+1e-9 J, 1e-12 s or m^3, 1e-4 percentage points (an energy off by 1e-6 relative moves a
+saving by 1e-4 points).
 """
 
 from __future__ import annotations
@@ -53,7 +82,8 @@ from jaxenergy.errors import JaxEnergyError
 from jaxenergy.grid import trapezoid
 from jaxenergy.mjcf import mj_model
 from jaxenergy.pipeline import power_from_link
-from jaxenergy.results import load_rows, parse_row
+from jaxenergy.optimize import baseline, evaluate_candidates
+from jaxenergy.results import CLAIMS, REQUIRED_CLAIMS, load_rows, parse_row
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.simulate import (BACKENDS, FEEDFORWARD, STAGE_CHUNK, breakpoints_on_grid, cast_floats, check_model,
                                 make_data, mjx_inverse_batch, mjx_model, mjx_rollout, mujoco_inverse_batch,
@@ -63,7 +93,12 @@ from jaxenergy.task import Task
 # Keys of the per-row summary (the CLI table, its --json objects and a reproduced row's
 # ``verified`` keep them all).
 SUMMARY_KEYS = ("max_torque_error_Nm", "max_tracking_error_rad", "max_path_deviation_mm", "max_orientation_error_deg",
-                "energy_planned_J", "energy_rollout_J", "energy_rel_error", "ok")
+                "energy_planned_J", "energy_rollout_J", "energy_rel_error", "claims_ok", "ok")
+
+# Claims (module docstring): relative tolerance, and an absolute floor per unit of
+# jaxenergy.results.CLAIMS (what matters only near zero).
+CLAIM_RTOL = 1e-6
+CLAIM_ATOL = {"J": 1e-9, "s": 1e-12, "m^3": 1e-12, "%": 1e-4, "rad/s": 1e-9, "Nm": 1e-9}
 
 # Joint speed [rad/s] below which the rollout energy takes a joint as still for the sign of
 # Coulomb friction (when the plan is still there too). Far above the integration noise of a
@@ -170,6 +205,132 @@ def rollout_metrics(robot: Robot, armature, damping, planned: dict, sim: dict, r
     return jax.vmap(one)({k: planned[k] for k in keys}, sim)
 
 
+# ----------------------------------------------------------------------------- claims
+
+
+def recompute_claims(task: Task, profile: str, params, robot: Robot | None = None,
+                     options: EnergyOptions = EnergyOptions()) -> list[dict]:
+    """Every figure of :data:`jaxenergy.results.CLAIMS` of candidates on one task, recomputed.
+
+    Args:
+      task: the task (validated).
+      profile: the profile kind (``"none"``: nominal orientation).
+      params: (B, n_params) parameters [rad] (B rows of ``[]`` for ``"none"``).
+      robot, options: the model (default UR5, exact energy).
+
+    Returns:
+      B dicts keyed like :data:`~jaxenergy.results.CLAIMS`, Python floats (NaN where the
+      motion is not finite): the exact figures (:func:`jaxenergy.optimize.evaluate_candidates`)
+      and the nominal's (:func:`jaxenergy.optimize.baseline`), saving and manipulability
+      change in percent of the nominal.
+    """
+    robot = ur5() if robot is None else robot
+    params = [list(p) for p in params]
+    if not params:
+        return []
+    nominal = baseline(task, robot, options)
+    e0, m0 = float(nominal.energy[0]), float(nominal.manipulability_index[0])
+    fig = evaluate_candidates(task, profile, params if profile != "none" else None, robot, options)
+    if profile == "none":
+        fig = type(fig)(*(np.repeat(np.asarray(f), len(params), axis=0) for f in fig))
+    out = []
+    for k in range(len(params)):
+        e, m = float(fig.energy[k]), float(fig.manipulability_index[k])
+        out.append({
+            "energy_J": e,
+            "saving_percent": 100.0 * (e0 - e) / e0,
+            "manipulability_index": m,
+            "manipulability_change_percent": 100.0 * (m - m0) / m0,
+            "inverse_manipulability_s": float(fig.inverse_manipulability[k]),
+            "min_manipulability": float(fig.min_manipulability[k]),
+            "peak_joint_speed_rad_s": float(fig.peak_joint_speed[k]),
+            "peak_motor_torque_Nm": float(fig.peak_motor_torque[k]),
+            "baseline_energy_J": e0,
+            "baseline_manipulability_index": m0,
+        })
+    return out
+
+
+def stated_claims(extra: dict) -> dict:
+    """The claims a row states (key -> value as in the file); a required claim it omits maps
+    to :data:`ABSENT` (module docstring: which rows must state which claims)."""
+    stated = {k: extra[k] for k in CLAIMS if k in extra}
+    if "objective" in extra or any(k in extra for k in REQUIRED_CLAIMS):
+        for k in REQUIRED_CLAIMS:
+            stated.setdefault(k, ABSENT)
+    return stated
+
+
+class _Absent:
+    """Marker of a required claim that a row does not state."""
+
+    def __repr__(self):
+        return "ABSENT"
+
+
+ABSENT = _Absent()
+
+
+def compare_claim(name: str, claimed, recomputed: float) -> dict:
+    """One claim against its recomputed value: ``{"file", "recomputed", "ok", "reason"}``.
+
+    ``file`` is the value as in the file (None where absent); ``reason`` is "" when ok, else
+    one phrase (absent, not a number, not finite, or the difference against the tolerance).
+    """
+    unit = CLAIMS[name]
+    tol = CLAIM_RTOL * abs(recomputed) + CLAIM_ATOL[unit] if math.isfinite(recomputed) else float("nan")
+    file_value = None if claimed is ABSENT else claimed
+    if claimed is ABSENT:
+        reason = "absent (a row of optimize or reproduce states energy_J, saving_percent and manipulability_index)"
+    elif claimed is None:
+        reason = "null in the file"
+    elif isinstance(claimed, bool) or not isinstance(claimed, (int, float)):
+        reason = f"{type(claimed).__name__} in the file: expected a number"
+    elif not math.isfinite(claimed):
+        reason = f"{claimed} in the file: expected a finite number"
+    elif not math.isfinite(recomputed):
+        reason = f"recomputed value {recomputed} is not finite"
+    elif abs(claimed - recomputed) > tol:
+        reason = (f"{claimed:.10g} {unit} in the file, recomputed {recomputed:.10g} {unit} "
+                  f"(difference {abs(claimed - recomputed):.3g}, tolerance {tol:.3g})")
+    else:
+        reason = ""
+    return {"file": file_value, "recomputed": recomputed, "ok": not reason, "reason": reason}
+
+
+def check_claims(rows: Sequence[Any], robot: Robot | None = None,
+                 options: EnergyOptions = EnergyOptions()) -> list[dict]:
+    """Recompute and compare every row's claims (module docstring, "Claims").
+
+    Args:
+      rows: results-file rows (dicts or :class:`jaxenergy.results.Row`).
+      robot, options: the model the claims are recomputed with (default UR5, exact energy).
+
+    Returns:
+      per row ``{"claims_ok": bool, "claims": {name: compare_claim(...)}}`` (``claims`` is
+      empty and ``claims_ok`` True for a row that states none; nothing is evaluated for it).
+    """
+    robot = ur5() if robot is None else robot
+    rows = [parse_row(r, i) for i, r in enumerate(rows)]
+    stated = [stated_claims(r.extra) for r in rows]
+    groups: dict = {}
+    for i, (r, c) in enumerate(zip(rows, stated)):
+        if c:
+            groups.setdefault((r.task, r.profile), []).append(i)
+    recomputed: dict[int, dict] = {}
+    # claims are float64 numbers: recompute them in float64 whatever the simulation's dtype
+    with jax.enable_x64(True):
+        rob = robot.astype(np.float64)
+        for (task, profile), idx in groups.items():
+            for i, figs in zip(idx, recompute_claims(task, profile, [rows[i].params for i in idx], rob, options)):
+                recomputed[i] = figs
+    out = []
+    for i, c in enumerate(stated):
+        claims = {k: compare_claim(k, v, recomputed[i][k]) for k, v in c.items()}
+        out.append({"claims_ok": all(x["ok"] for x in claims.values()), "claims": claims})
+    return out
+
+
 # ----------------------------------------------------------------------------- driver
 
 
@@ -177,8 +338,9 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
                 backend: str = "mjx", dtype: str = "float64", feedforward: str = "exact", substeps: int = 1,
                 kp: float = 0.0, kd: float = 0.0, tolerances: Tolerances | None = None,
                 options: EnergyOptions = EnergyOptions(), series: bool = False,
-                timings: dict | None = None) -> list[dict]:
-    """Verify planned motions by MuJoCo simulation (module docstring); one dict per row.
+                timings: dict | None = None, claims: bool = True) -> list[dict]:
+    """Verify planned motions by MuJoCo simulation and their claimed figures (module
+    docstring); one dict per row.
 
     Args:
       rows: results-file rows (dicts, see :func:`jaxenergy.results.parse_row`) or
@@ -199,11 +361,13 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
       options: energy model of the planned and the rollout energy (exact by default).
       series: also return the time series (numpy) under key ``"series"``.
       timings: a dict that receives the wall time [s] of the phases (plan_s, rollout_s,
-        inverse_s, metrics_s), compile included.
+        inverse_s, metrics_s, claims_s), compile included.
+      claims: also recompute and compare the figures each row states (:func:`check_claims`).
 
     Returns:
       list of dicts in the order of ``rows``: task, profile, params, the figures of
-      :func:`rollout_metrics`, ``ok``, ``failed`` (names of the failed checks) and settings.
+      :func:`rollout_metrics`, ``claims_ok`` and ``claims`` (:func:`check_claims`), ``ok``,
+      ``failed`` (names of the failed checks, ``"claim <name>"`` for a claim) and settings.
     """
     if backend not in BACKENDS:
         raise JaxEnergyError(f"backend {backend!r}: expected one of {', '.join(BACKENDS)}")
@@ -232,8 +396,17 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
         raise JaxEnergyError(f"PD gains kp={kp!r}, kd={kd!r}: expected finite non-negative numbers")
     # float32 runs with x64 off, so that MJX's own intermediates are float32 too
     with jax.enable_x64(dtype == "float64"):
-        return _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_a, tol, options, series,
-                       timings)
+        results = _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_a, tol, options, series,
+                          timings)
+    t0 = time.perf_counter()
+    reports = check_claims(rows, robot, options) if claims else [{"claims_ok": True, "claims": {}} for _ in rows]
+    if timings is not None:
+        timings["claims_s"] = timings.get("claims_s", 0.0) + time.perf_counter() - t0
+    for res, rep in zip(results, reports):
+        bad = [f"claim {k}" for k, c in rep["claims"].items() if not c["ok"]]
+        res.update(claims_ok=rep["claims_ok"], claims=rep["claims"], failed=res["failed"] + bad)
+        res["ok"] = not res["failed"]
+    return results
 
 
 def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_a, tol, options, series, timings):
@@ -350,4 +523,5 @@ def verify_results_file(path, **kw) -> list[dict]:
     return verify_rows(load_rows(path), **kw)
 
 
-__all__ = ["Tolerances", "REST_SPEED", "SUMMARY_KEYS", "rollout_metrics", "verify_rows", "verify_results_file"]
+__all__ = ["Tolerances", "REST_SPEED", "SUMMARY_KEYS", "CLAIM_RTOL", "CLAIM_ATOL", "ABSENT", "rollout_metrics",
+           "recompute_claims", "stated_claims", "compare_claim", "check_claims", "verify_rows", "verify_results_file"]

@@ -142,7 +142,7 @@ def test_rerun_resumes_from_the_row_cache(study, monkeypatch):
     out, result = study
     rows_dir = out / "rows"
     cached = sorted(os.listdir(rows_dir))
-    assert len([c for c in cached if c.endswith(".json")]) == 3  # baseline + 2 rows
+    assert len([c for c in cached if c.endswith(".json")]) == 2  # 2 rows (the baseline is evaluated every run)
     monkeypatch.setattr(R, "optimize_many", lambda *a, **k: pytest.fail("a cached row was optimised again"))
     again = R.reproduce(str(out), **SUBSET)
     # the same rows, less the verification (not cached: this rerun did not verify)

@@ -29,7 +29,7 @@ TC1, TC2 = paper_tc1(), paper_tc2()
 # Rows of both paper tasks: nominal orientation and profiles with parameters inside the
 # bounds (nominal +/- pi/9 on pitch and yaw).
 ROWS = [
-    {"task_spec": TC1.to_dict(), "profile": "none", "params": [], "energy_J": 82.277},
+    {"task_spec": TC1.to_dict(), "profile": "none", "params": []},
     {"task": "paper-tc1", "profile": "poly5", "params": [0.2, -0.2, 4.9, 4.5]},
     {"task_spec": TC2.to_dict(), "profile": "none", "params": []},
     {"task": "paper-tc2", "profile": "linear", "params": [1.7, 1.4, 4.5, 5.0]},
@@ -123,7 +123,8 @@ def test_planned_energy_is_the_pipeline_energy(c_results):
         # link torques, Eqs. 1-6 in NumPy; measured 1e-15 relative)
         ref = paper_energy(ur5(), paper_grid(task), s["plan_q"], s["plan_qd"], s["plan_qdd"], EnergyOptions())
         assert r["energy_planned_J"] == pytest.approx(ref, rel=1e-10)
-    assert c_results[0]["energy_row_J"] == 82.277
+    # these rows state no figures: nothing to recompute, nothing failed (tests/test_trust.py)
+    assert all(r["claims_ok"] and r["claims"] == {} for r in c_results)
 
 
 @pytest.mark.parametrize("link", [None, 2, 5])
