@@ -5,25 +5,45 @@ float64 first with :func:`enable_x64` (never a side effect of this import). Thre
 share their module's name and are called through it, so that no name here hides a module:
 ``jaxenergy.evaluate.evaluate``, ``jaxenergy.optimize.optimize`` and
 ``jaxenergy.reproduce.reproduce``.
+
+The names are imported on first use (PEP 562 ``__getattr__``): ``import jaxenergy`` itself
+imports neither JAX nor MuJoCo, so that ``jaxenergy --help`` and argument errors answer at
+once; the first access of any public name imports the API. ``__version__`` is the installed
+package's version (its metadata).
 """
 
-from jaxenergy import evaluate, optimize, reproduce  # the modules (see above)
+import importlib
+from importlib import metadata as _metadata
 
-from jaxenergy.api import (evaluate_batch, evaluate_batch_with_limits, evaluate_params, evaluate_profile,
-                           evaluate_profile_with_limits, evaluate_with_limits, time_series)
-from jaxenergy.config import enable_x64, set_cpu_xla_flags
-from jaxenergy.drive import DriveOptions
-from jaxenergy.electrical import EnergyOptions
-from jaxenergy.errors import JaxEnergyError, NumericalError, OptionsError, RobotError, TaskError, UnreachableError
-from jaxenergy.evaluate import Metrics, candidate_energy, metrics_from_series
-from jaxenergy.limits import LimitOptions, limit_summary
-from jaxenergy.optimize import OptimizeResult, OptimizerOptions, baseline, evaluate_candidates, optimize_many
-from jaxenergy.pipeline import Sample, joint_trajectory_energy, power_from_link, sample, series
-from jaxenergy.profiles import orientation, param_bounds, nominal_params, register_profile
-from jaxenergy.robot import Robot, ur5
-from jaxenergy.task import Task, stack_tasks
-from jaxenergy.taskfile import load_builtin, load_task, loads_task, paper_tc1, paper_tc2, validate_task
-from jaxenergy.verify import Tolerances, verify_results_file, verify_rows
+try:
+    __version__ = _metadata.version("jaxenergy")
+except _metadata.PackageNotFoundError:  # a source tree that was never installed
+    __version__ = "0+unknown"
+
+# Public names that are modules (imported as modules, see above).
+_MODULES = ("evaluate", "optimize", "reproduce")
+
+
+def _import_api() -> dict:
+    """The public API, name -> object (all but the modules)."""
+    from jaxenergy.api import (evaluate_batch, evaluate_batch_with_limits, evaluate_params, evaluate_profile,
+                               evaluate_profile_with_limits, evaluate_with_limits, time_series)
+    from jaxenergy.config import enable_x64, set_cpu_xla_flags
+    from jaxenergy.drive import DriveOptions
+    from jaxenergy.electrical import EnergyOptions
+    from jaxenergy.errors import JaxEnergyError, NumericalError, OptionsError, RobotError, TaskError, UnreachableError
+    from jaxenergy.evaluate import Metrics, candidate_energy, metrics_from_series
+    from jaxenergy.limits import LimitOptions, limit_summary
+    from jaxenergy.optimize import OptimizeResult, OptimizerOptions, baseline, evaluate_candidates, optimize_many
+    from jaxenergy.pipeline import Sample, joint_trajectory_energy, power_from_link, sample, series
+    from jaxenergy.profiles import orientation, param_bounds, nominal_params, register_profile
+    from jaxenergy.robot import Robot, ur5
+    from jaxenergy.task import Task, stack_tasks
+    from jaxenergy.taskfile import load_builtin, load_task, loads_task, paper_tc1, paper_tc2, validate_task
+    from jaxenergy.verify import Tolerances, verify_results_file, verify_rows
+
+    return {name: value for name, value in locals().items() if name in __all__}
+
 
 __all__ = [
     "DriveOptions", "EnergyOptions", "JaxEnergyError", "LimitOptions", "Metrics", "NumericalError",
@@ -36,3 +56,17 @@ __all__ = [
     "sample", "series", "set_cpu_xla_flags", "stack_tasks", "time_series", "ur5", "validate_task",
     "verify_results_file", "verify_rows",
 ]
+
+
+def __getattr__(name: str):
+    if name in _MODULES:
+        return importlib.import_module(f"{__name__}.{name}")
+    if name in __all__:
+        api = _import_api()
+        globals().update(api)
+        return api[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -7,33 +7,47 @@ expected, with exit status 2 and no traceback.
 Options that take numbers accept negative values where users type them:
 ``--params -0.349,0.349,4.363,4.363`` and ``--kp -1e-3`` as well as ``--params=-0.349,...``
 (:func:`join_negative_values`).
+
+Imports: at module level only the standard library, tqdm and :mod:`jaxenergy.errors`. The
+library (JAX, MuJoCo) is imported inside the function that uses it, after the arguments are
+parsed, so that ``--help``, ``--version`` and argument errors answer without importing JAX
+(about 0.1 s instead of 2 s; tests/test_files_and_cli.py checks ``sys.modules``). Keep new
+library imports inside functions. (``verify --help`` lists the backends of
+:mod:`jaxenergy.simulate` and imports it: :class:`LibraryChoices`.)
+
+Every command (the options of :func:`common_options`):
+
+* logs through the ``jaxenergy`` logger (:func:`configure_logging`): ``-q/--quiet`` keeps
+  warnings and errors only, the default adds progress, ``-v/--verbose`` debug notes (the
+  cache folder, timings) and XLA's own log lines, hidden otherwise
+  (:func:`quiet_native_logs`: "Very slow compile?", constant-folding alarms);
+* shows the progress of long work with its rate and ETA (:class:`Progress`, tqdm): bars on a
+  terminal, one line per stage on any other stream;
+* uses JAX's persistent compilation cache unless ``--no-cache``
+  (:func:`use_compilation_cache`; a cache folder that cannot be written is a one-line error);
+* checks every output path before any work (:func:`check_output_path`, the paths named by
+  the sub-command's ``outputs`` default); a file that still cannot be written after the work
+  (:func:`save_json`) leaves the result printed and one error line naming the path.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections.abc
+import importlib
+import logging
 import os
 import re
 import sys
+import tempfile
 import time
 
-import numpy as np
+from tqdm import tqdm
 
-from jaxenergy.api import evaluate_profile_with_limits
-from jaxenergy.batch import enable_compilation_cache
-from jaxenergy.config import enable_x64, set_cpu_xla_flags
+from jaxenergy import __version__
 from jaxenergy.errors import JaxEnergyError
-from jaxenergy.limits import SINGULARITY_THRESHOLD, LimitOptions, check_finite_result
-from jaxenergy.mjcf import write_mjcf
-from jaxenergy.optimize import OptimizerOptions, baseline, optimize
-from jaxenergy.profiles import nominal_params
-from jaxenergy.reach import check_reachable
-from jaxenergy.reproduce import reproduce, row_count
-from jaxenergy.results import dumps_json, format_limits, limits_report_dict, load_rows, write_json
-from jaxenergy.robot import ur5
-from jaxenergy.simulate import BACKENDS, FEEDFORWARD
-from jaxenergy.taskfile import check_profile_name, check_profile_params, resolve_task
-from jaxenergy.verify import CLAIM_RTOL, verify_rows
+
+LOG = logging.getLogger("jaxenergy")
 
 EXIT_USAGE = 2
 
@@ -84,8 +98,48 @@ def parse_floats(text: str) -> list[float]:
         try:
             values.append(float(item))
         except ValueError:
-            raise JaxEnergyError(f"--params value {item!r} in {text!r}: expected a comma-separated list of numbers") from None
+            raise JaxEnergyError(f"value {item!r} in {text!r}: expected a comma-separated list of numbers") from None
     return values
+
+
+def floats_argument(text: str) -> list[float]:
+    """argparse ``type`` of ``--params``: :func:`parse_floats`, its error reported by argparse."""
+    try:
+        return parse_floats(text)
+    except JaxEnergyError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def seed_argument(text: str) -> int:
+    """argparse ``type`` of ``--seed``: an integer >= 0 (NumPy's generators take no negative seed)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected an integer >= 0") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value}: expected an integer >= 0")
+    return value
+
+
+class LibraryChoices(collections.abc.Sequence):
+    """argparse ``choices`` that are a library constant, imported when argparse first reads
+    them (to check a value, or for the sub-command's help), not when the parser is built:
+    ``LibraryChoices("jaxenergy.simulate", "BACKENDS")``."""
+
+    def __init__(self, module: str, name: str):
+        self.module, self.name = module, name
+
+    def _values(self) -> tuple:
+        return tuple(getattr(importlib.import_module(self.module), self.name))
+
+    def __getitem__(self, i):
+        return self._values()[i]
+
+    def __len__(self) -> int:
+        return len(self._values())
+
+    def __repr__(self) -> str:
+        return repr(self._values())
 
 
 def prepare_task(spec: str, profile: str | None = None, params=None, robot=None):
@@ -100,6 +154,10 @@ def prepare_task(spec: str, profile: str | None = None, params=None, robot=None)
     Raises:
       TaskError, UnreachableError: one line each (printed by :func:`main`, exit status 2).
     """
+    from jaxenergy.reach import check_reachable
+    from jaxenergy.robot import ur5
+    from jaxenergy.taskfile import check_profile_name, check_profile_params, resolve_task
+
     task = resolve_task(spec)
     if profile is not None:
         check_profile_name(profile)
@@ -110,48 +168,270 @@ def prepare_task(spec: str, profile: str | None = None, params=None, robot=None)
 
 
 def print_json(obj) -> None:
+    from jaxenergy.results import dumps_json
+
     print(dumps_json(obj))
 
 
-class Progress:
-    """One status line of ``jaxenergy reproduce`` on stderr (rewritten in place on a terminal,
-    plain lines otherwise): the reporter :func:`jaxenergy.reproduce.reproduce` calls."""
+# ---------------------------------------------------------------------------------------
+# Logging, XLA's own log lines, the compilation cache, output paths.
 
-    def __init__(self, total_rows: int, stream=None):
+
+class _LogFormatter(logging.Formatter):
+    """Progress and notes as they are; warnings, errors and debug notes prefixed like the
+    error line (``jaxenergy: warning: ...``)."""
+
+    def format(self, record):
+        text = record.getMessage()
+        if record.levelno != logging.INFO:
+            text = f"jaxenergy: {record.levelname.lower()}: {text}"
+        if record.exc_info:
+            text += "\n" + self.formatException(record.exc_info)
+        return text
+
+
+class _TqdmHandler(logging.StreamHandler):
+    """Writes through ``tqdm.write`` so that a line does not tear a progress bar."""
+
+    def emit(self, record):
+        try:
+            tqdm.write(self.format(record), file=self.stream)
+            self.flush()
+        except Exception:  # pragma: no cover - logging's own policy
+            self.handleError(record)
+
+
+def configure_logging(verbosity: int = 0, stream=None) -> int:
+    """Level of the ``jaxenergy`` logger from ``-q`` (``verbosity`` -1: warnings and errors),
+    the default (0: + progress and notes) or ``-v`` (1: + debug notes); returns the level.
+    Messages go to ``stream`` (default ``sys.stderr``), replacing the handler of an earlier
+    call."""
+    level = logging.WARNING if verbosity < 0 else logging.INFO if verbosity == 0 else logging.DEBUG
+    for h in [h for h in LOG.handlers if isinstance(h, _TqdmHandler)]:
+        LOG.removeHandler(h)
+    handler = _TqdmHandler(sys.stderr if stream is None else stream)
+    handler.setFormatter(_LogFormatter())
+    LOG.addHandler(handler)
+    LOG.setLevel(level)
+    return level
+
+
+def quiet_native_logs(verbosity: int = 0) -> None:
+    """Hide XLA's and JAX's own log lines ("Very slow compile?", "Constant folding an
+    instruction is taking > 1s", the absl banner) unless ``-v``.
+
+    Runs before the first JAX import: XLA's C++ logging reads ``TF_CPP_MIN_LOG_LEVEL`` when
+    jaxlib loads (3 hides its INFO, WARNING and ERROR lines; a real error still reaches the
+    user as a Python exception), and JAX sets the C++ level again from its Python logger's
+    level when it loads (``jax_logging_level``: CRITICAL maps to 3, ERROR to 2, which would
+    let the alarms through). A ``TF_CPP_MIN_LOG_LEVEL`` or ``JAX_LOGGING_LEVEL`` the user set
+    wins. The command line only: importing the library changes nothing.
+    """
+    if verbosity > 0 or "TF_CPP_MIN_LOG_LEVEL" in os.environ or "JAX_LOGGING_LEVEL" in os.environ:
+        return
+    os.environ["TF_CPP_MIN_LOG_LEVEL"] = "3"
+    logging.getLogger("jax").setLevel(logging.CRITICAL)
+
+
+def check_output_path(path, folder: bool = False) -> str:
+    """Check, before any work, that ``path`` can be written; returns ``path``.
+
+    As :func:`jaxenergy.results.atomic_write` writes it: symbolic links followed, a
+    temporary file created beside the destination, missing folders created. The nearest
+    existing folder on the way receives a probe file, removed at once; nothing else is
+    created. ``folder``: ``path`` is an output folder (its files are written inside).
+
+    Raises:
+      JaxEnergyError: one line naming the path and why it cannot be written.
+    """
+    path = os.fspath(path)
+    what = "output folder" if folder else "output file"
+    target = os.path.realpath(path)
+    if os.path.exists(target):
+        if folder and not os.path.isdir(target):
+            raise JaxEnergyError(f"{what} {path}: exists and is not a folder")
+        if not folder and os.path.isdir(target):
+            raise JaxEnergyError(f"{what} {path}: is a folder, expected a file name")
+        if not folder and not os.path.isfile(target):  # a device or FIFO, written in place
+            if not os.access(target, os.W_OK):
+                raise JaxEnergyError(f"{what} {path}: not writable")
+            return path
+    probe_dir = target if folder else os.path.dirname(target)
+    while not os.path.exists(probe_dir) and os.path.dirname(probe_dir) != probe_dir:
+        probe_dir = os.path.dirname(probe_dir)
+    if not os.path.isdir(probe_dir):
+        raise JaxEnergyError(f"{what} {path}: {probe_dir} is not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".jaxenergy-probe-", dir=probe_dir)
+    except OSError as e:
+        raise JaxEnergyError(f"{what} {path}: cannot create files in {probe_dir} ({e.strerror})") from None
+    os.close(fd)
+    os.unlink(probe)
+    return path
+
+
+def use_compilation_cache() -> str:
+    """Switch on JAX's persistent compilation cache
+    (:func:`jaxenergy.batch.enable_compilation_cache`: ``$JAXENERGY_CACHE_DIR``, else
+    ``~/.cache/jaxenergy/xla``) once its folder is known to be writable; returns the folder.
+
+    Raises:
+      JaxEnergyError: the folder cannot be created or written (one line naming it).
+    """
+    from jaxenergy.batch import enable_compilation_cache
+
+    hint = "set JAXENERGY_CACHE_DIR to a writable folder or pass --no-cache"
+    try:
+        path = enable_compilation_cache()
+        check_output_path(path, folder=True)
+    except OSError as e:
+        name = e.filename or os.environ.get("JAXENERGY_CACHE_DIR", "")
+        reason = ("exists and is not a folder" if isinstance(e, FileExistsError) else
+                  "a part of the path is not a folder" if isinstance(e, NotADirectoryError) else e.strerror)
+        raise JaxEnergyError(f"compilation cache folder {name}: {reason}; {hint}") from None
+    except JaxEnergyError as e:
+        raise JaxEnergyError(f"compilation cache: {e}; {hint}") from None
+    LOG.debug("compilation cache: %s", path)
+    return path
+
+
+def save_json(args, path, obj) -> bool:
+    """Write ``obj`` as JSON to ``path`` (:func:`jaxenergy.results.write_json`); False when
+    that fails, with the reason kept in ``args.unwritten`` for :func:`main`, which prints
+    one error line naming the path after the command has printed its result."""
+    from jaxenergy.results import write_json
+
+    try:
+        write_json(path, obj)
+        return True
+    except OSError as e:
+        args.unwritten = getattr(args, "unwritten", []) + [f"{path}: {e.strerror or e}"]
+        return False
+
+
+def common_options() -> argparse.ArgumentParser:
+    """The options of every sub-command: ``-q/--quiet``, ``-v/--verbose``, ``--no-cache``."""
+    p = argparse.ArgumentParser(add_help=False)
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("-q", "--quiet", action="store_true", help="warnings and errors only (no progress)")
+    g.add_argument("-v", "--verbose", action="store_true",
+                   help="also debug notes (cache folder, timings) and XLA's own log lines")
+    p.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache "
+                                                           "($JAXENERGY_CACHE_DIR, else ~/.cache/jaxenergy/xla)")
+    return p
+
+
+def progress_reporter(total_rows: int = 0, label: str = "") -> Progress | None:
+    """A :class:`Progress` on stderr when the ``jaxenergy`` logger shows progress (not ``-q``)."""
+    return Progress(total_rows, label=label) if LOG.isEnabledFor(logging.INFO) else None
+
+
+class Progress:
+    """Progress of long work on stderr, drawn by tqdm: the reporter that
+    :func:`jaxenergy.reproduce.reproduce` calls and the optimiser's progress callback.
+
+    On a terminal every stage of the optimiser (screening, descent, final) is a tqdm bar with
+    its count, rate and ETA, under a bar of the study's rows when there are rows to count. On
+    any other stream (a log file, CI) nothing is redrawn: one line per stage at its end (its
+    count, wall time and rate), one line per new stage of the study and per finished row
+    (rows done, elapsed time and the ETA of the rest). The stage lines are written on a
+    terminal too, above the bars, as a record of the run.
+
+    Args:
+      total_rows: rows of the study (0: none to count, e.g. ``jaxenergy optimize``).
+      stream: where to write (default ``sys.stderr``).
+      label: prefix of the stage names (e.g. the task, profile and objective).
+      tty: draw bars (default: whether ``stream`` is a terminal).
+    """
+
+    UNITS = {"screening": "candidates", "descent": "steps", "final": "checks"}
+
+    def __init__(self, total_rows: int = 0, stream=None, label: str = "", tty: bool | None = None):
         self.stream = sys.stderr if stream is None else stream
-        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.tty = (hasattr(self.stream, "isatty") and self.stream.isatty()) if tty is None else tty
         self.total = total_rows
         self.done = 0
         self.t0 = time.perf_counter()
-        self.label = ""
-        self._last = None
+        self.label = label
+        self._rows = (tqdm(total=total_rows, desc="rows", unit="row", file=self.stream, dynamic_ncols=True)
+                      if self.tty and total_rows else None)
+        self._bar = None         # tqdm bar of the stage in progress (terminal)
+        self._stage = None       # (label, stage) in progress
+        self._ended = None       # (label, stage) last ended: a repeated "done" of it is ignored
+        self._stage_t0 = 0.0
+        self._count = (0, 0)     # (done, total) of the stage in progress
 
-    def _emit(self, text: str, final: bool = False):
-        line = f"[{self.done:2d}/{self.total} rows, {time.perf_counter() - self.t0:6.1f} s] {text}"
+    def _line(self, text: str) -> None:
+        elapsed = time.perf_counter() - self.t0
+        if self.total:
+            eta = ""
+            if 0 < self.done < self.total:
+                eta = f", ETA {tqdm.format_interval(elapsed / self.done * (self.total - self.done))}"
+            head = f"[{self.done:2d}/{self.total} rows, {elapsed:6.1f} s{eta}]"
+        else:
+            head = f"[{elapsed:6.1f} s]"
         if self.tty:
-            self.stream.write("\r\x1b[2K" + line + ("\n" if final else ""))
-        elif final or text.split(" ")[:2] != (self._last or "").split(" ")[:2]:
-            self.stream.write(line + "\n")
-        self._last = text
+            tqdm.write(f"{head} {text}", file=self.stream)
+        else:
+            self.stream.write(f"{head} {text}\n")
         self.stream.flush()
 
-    def stage(self, label: str):
+    def _end_stage(self) -> None:
+        if self._stage is None:
+            return
+        (label, stage), (done, total) = self._stage, self._count
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+        elapsed = time.perf_counter() - self._stage_t0
+        rate = f", {done / elapsed:.4g} {self.UNITS.get(stage, 'it')}/s" if elapsed > 0 and done else ""
+        self._line(f"{label} {stage}: {done}/{total} in {elapsed:.1f} s{rate}".strip())
+        self._ended, self._stage = self._stage, None
+
+    def stage(self, label: str) -> None:
         """A new stage of the study begins."""
+        self._end_stage()
         self.label = label
-        self._emit(label)
+        self._line(label)
 
-    def __call__(self, stage: str, done: int, total: int):
+    def __call__(self, stage: str, done: int, total: int) -> None:
         """The optimiser's progress callback (:func:`jaxenergy.optimize.optimize_many`)."""
-        self._emit(f"{self.label} {stage} {done}/{total}")
+        key = (self.label, stage)
+        if key != self._stage:
+            if done >= total and key == self._ended:
+                return
+            self._end_stage()
+            self._stage, self._stage_t0 = key, time.perf_counter()
+            if self.tty:
+                self._bar = tqdm(total=total, desc=f"{self.label} {stage}".strip(),
+                                 unit=" " + self.UNITS.get(stage, "it"), file=self.stream, leave=False,
+                                 dynamic_ncols=True)
+        self._count = (done, total)
+        if self._bar is not None:
+            self._bar.total = total
+            self._bar.update(done - self._bar.n)
+        if done >= total:
+            self._end_stage()
 
-    def row_done(self, n: int = 1, text: str = ""):
+    def row_done(self, n: int = 1, text: str = "") -> None:
         """``n`` more rows finished."""
+        self._end_stage()
         self.done += n
-        self._emit(text or self.label, final=True)
+        if self._rows is not None:
+            self._rows.update(n)
+        self._line(text or self.label)
 
-    def finish(self, text: str):
+    def finish(self, text: str) -> None:
         """The last line of the run."""
-        self._emit(text, final=True)
+        self.close()
+        self._line(text)
+
+    def close(self) -> None:
+        """End the stage in progress and remove the bars (the work ended or failed)."""
+        self._end_stage()
+        if self._rows is not None:
+            self._rows.close()
+            self._rows = None
 
 
 # ---------------------------------------------------------------------------------------
@@ -160,6 +440,8 @@ class Progress:
 
 def metrics_dict(task, metrics) -> dict:
     """JSON-ready figures of one evaluated motion."""
+    import numpy as np
+
     m = {k: np.asarray(v) for k, v in metrics._asdict().items()}
     return {
         "task": task.name,
@@ -179,7 +461,12 @@ def metrics_dict(task, metrics) -> dict:
 
 
 def cmd_evaluate(args) -> int:
-    params = parse_floats(args.params) if args.params is not None else None
+    from jaxenergy.api import evaluate_profile_with_limits
+    from jaxenergy.limits import SINGULARITY_THRESHOLD, check_finite_result
+    from jaxenergy.profiles import nominal_params
+    from jaxenergy.results import format_limits, limits_report_dict
+
+    params = args.params  # a list of floats (floats_argument) or None
     task = prepare_task(args.task, args.profile, params)
     if params is None:
         params = nominal_params(task, args.profile)
@@ -232,28 +519,28 @@ def optimize_dict(task, result, base) -> dict:
 
 
 def cmd_optimize(args) -> int:
+    from jaxenergy.limits import LimitOptions
+    from jaxenergy.optimize import OptimizerOptions, baseline, optimize
+    from jaxenergy.results import format_limits
+
     t0 = time.perf_counter()
     task = prepare_task(args.task, args.profile)
     if args.profile == "none":
         raise JaxEnergyError("--profile none has no parameters to optimise: expected constant, linear, "
                              "trapezoidal, poly3 or poly5")
-    if not args.no_cache:
-        enable_compilation_cache()
     opt = OptimizerOptions(seed=args.seed)
     limits = LimitOptions(enforce=args.enforce_limits)
-    progress = None
-    if not args.quiet and sys.stderr.isatty():
-        def progress(stage, done, total):
-            print(f"\r\x1b[2K{task.name} {args.profile} {args.objective}: {stage} {done}/{total} "
-                  f"({time.perf_counter() - t0:.1f} s)", end="", file=sys.stderr, flush=True)
-    result = optimize(task, args.profile, args.objective, opt=opt, progress=progress, limits=limits)
-    base = baseline(task, opt=opt)
-    if progress:
-        print("\r\x1b[2K", end="", file=sys.stderr, flush=True)
+    progress = progress_reporter(label=f"{task.name} {args.profile} {args.objective}")
+    try:
+        result = optimize(task, args.profile, args.objective, opt=opt, progress=progress, limits=limits)
+        base = baseline(task, opt=opt)
+    finally:
+        if progress:
+            progress.close()
     out = optimize_dict(task, result, base)
     out["wall_s"] = time.perf_counter() - t0
     if args.out:
-        write_json(args.out, out)
+        save_json(args, args.out, out)  # a failure: the result is printed, then one error line (main)
     if args.json:
         print_json(out)
     else:
@@ -277,10 +564,15 @@ def cmd_optimize(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    if not args.no_cache:
-        enable_compilation_cache()
-    result = reproduce(args.out, figures=not args.no_figures, progress=None if args.quiet else Progress(row_count()),
-                       verify=None if args.verify == "none" else args.verify)
+    from jaxenergy.reproduce import reproduce, row_count
+
+    progress = progress_reporter(row_count())
+    try:
+        result = reproduce(args.out, figures=not args.no_figures, progress=progress,
+                           verify=None if args.verify == "none" else args.verify)
+    finally:
+        if progress:
+            progress.close()
     t = result["timing"]
     print(f"wrote {args.out}/results.json, results.md and {len(result.get('figures', []))} figures "
           f"({len([r for r in result['rows'] if r['profile'] != 'none'])} optimisations, {t['total_s']:.1f} s)")
@@ -302,17 +594,19 @@ def add_verify_arguments(p) -> None:
     p.add_argument("results", help="results file (JSON) of optimize --out or reproduce: {'rows': [...]}, a list "
                                    "of rows or one row; a row has task_spec (or task), profile, params")
     p.add_argument("--json", action="store_true", help="print one JSON object {'rows': [...], 'ok': ...}")
-    p.add_argument("--backend", choices=BACKENDS, default="mjx",
+    # a metavar: argparse would otherwise read the choices (and import JAX) when the parser is built
+    p.add_argument("--backend", choices=LibraryChoices("jaxenergy.simulate", "BACKENDS"), default="mjx",
+                   metavar="NAME",
                    help="mjx (batched JAX, default) or mujoco (C MuJoCo, float64, Python loop)")
     p.add_argument("--dtype", choices=("float64", "float32"), default="float64", help="MJX precision")
-    p.add_argument("--feedforward", choices=FEEDFORWARD, default="exact",
+    p.add_argument("--feedforward", choices=LibraryChoices("jaxenergy.simulate", "FEEDFORWARD"), default="exact",
+                   metavar="MODE",
                    help="torque between plan samples: exact (at the RK4 stage times, default), linear or zoh")
     p.add_argument("--substeps", type=int, default=1, help="simulation steps per plan step (default 1)")
     p.add_argument("--kp", type=float, default=0.0, help="PD stiffness on the planned path [Nm/rad] (default 0)")
     p.add_argument("--kd", type=float, default=0.0, help="PD damping on the planned path [Nm s/rad] (default 0)")
     p.add_argument("--out", default=None, metavar="FILE", help="also write the JSON report to FILE")
     p.add_argument("--mjcf", default=None, metavar="FILE", help="write the simulated model's MJCF (for MuJoCo's viewer)")
-    p.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
 
 
 def format_table(results: list[dict]) -> str:
@@ -333,6 +627,8 @@ def format_table(results: list[dict]) -> str:
 def format_claims(results: list[dict]) -> str:
     """The claimed figures' check: one summary line, then one line per failed claim (row,
     claim, the value in the file and the recomputed one)."""
+    from jaxenergy.verify import CLAIM_RTOL
+
     from_rows = [r.get("claims", {}) for r in results]
     stated = sum(len(c) for c in from_rows)
     bad = [(i, k, c) for i, claims in enumerate(from_rows) for k, c in claims.items() if not c["ok"]]
@@ -349,6 +645,12 @@ def format_claims(results: list[dict]) -> str:
 def cmd_verify(args) -> int:
     """``jaxenergy verify RESULTS.json``: exit 0 when every row passes (simulation and claimed
     figures), 1 when one fails (2: bad input)."""
+    from jaxenergy.batch import enable_compilation_cache
+    from jaxenergy.mjcf import write_mjcf
+    from jaxenergy.results import load_rows, write_json
+    from jaxenergy.robot import ur5
+    from jaxenergy.verify import verify_rows
+
     if args.substeps < 1:
         raise JaxEnergyError(f"--substeps {args.substeps}: expected an integer >= 1")
     rows = load_rows(args.results)
@@ -380,63 +682,105 @@ def cmd_verify(args) -> int:
 # ---------------------------------------------------------------------------------------
 # The parser and the entry point.
 
+# The order of --params and of a result's params, for the help texts.
+PARAMS_ORDER = ("Parameters [rad] come per free angle of the task, in its order (the paper's tasks: pitch, "
+                "yaw): constant takes pitch,yaw; linear, trapezoidal, poly3 and poly5 take a start and an end "
+                "value each, pitch0,pitch_f,yaw0,yaw_f.")
+
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="jaxenergy", description="Energy-optimal motions of functionally redundant robot arms.")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser = _Parser(prog="jaxenergy", description="Energy-optimal motions of functionally redundant robot arms.",
+                     epilog="Every command takes -q/--quiet, -v/--verbose and --no-cache; "
+                            "'jaxenergy COMMAND --help' lists its options.")
+    parser.add_argument("--version", action="version", version=f"jaxenergy {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
+    common = [common_options()]
 
-    p = sub.add_parser("evaluate", help="energy and figures of one motion")
+    p = sub.add_parser("evaluate", parents=common, help="energy and figures of one motion", epilog=PARAMS_ORDER)
     p.add_argument("task", help="task file (TOML) or built-in name: paper-tc1, paper-tc2, paper-tc2-as-printed")
     p.add_argument("--profile", default="none", help="orientation profile: none, constant, linear, trapezoidal, poly3, poly5")
-    p.add_argument("--params", default=None, help="profile parameters v1,v2,... [rad] (default: nominal orientation)")
+    p.add_argument("--params", default=None, type=floats_argument, metavar="V1,V2,...",
+                   help="profile parameters [rad], comma-separated: constant pitch,yaw; the other families "
+                        "pitch0,pitch_f,yaw0,yaw_f (default: the nominal orientation)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--singularity-threshold", type=float, default=None, metavar="M",
                    help="report samples with manipulability below M [m^3] (default 0.01)")
-    p.set_defaults(func=cmd_evaluate)
+    p.set_defaults(func=cmd_evaluate, outputs=())
 
-    p = sub.add_parser("optimize", help="optimise a profile's parameters (energy or manipulability)")
+    p = sub.add_parser("optimize", parents=common, help="optimise a profile's parameters (energy or manipulability)",
+                       epilog=PARAMS_ORDER + " The result's params are in this order.")
     p.add_argument("task", help="task file (TOML) or built-in name: paper-tc1, paper-tc2")
-    p.add_argument("--profile", required=True, help="profile family: constant, linear, trapezoidal, poly3, poly5")
+    p.add_argument("--profile", required=True, help="profile family: constant (pitch,yaw), linear, trapezoidal, "
+                                                    "poly3, poly5 (pitch0,pitch_f,yaw0,yaw_f)")
     p.add_argument("--objective", default="energy", choices=("energy", "manipulability"),
                    help="energy (Eq. 8) or manipulability (Eq. 10: minimise the integral of 1/m)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--out", default=None, metavar="FILE", help="also write the JSON object to FILE (atomically)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the quasi-random screening (default 0)")
-    p.add_argument("--quiet", action="store_true", help="no progress display")
-    p.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
+    p.add_argument("--out", default=None, metavar="FILE",
+                   help="also write the JSON object to FILE (atomically; checked before the optimisation)")
+    p.add_argument("--seed", type=seed_argument, default=0, help="seed of the quasi-random screening, >= 0 (default 0)")
     p.add_argument("--enforce-limits", action="store_true",
                    help="constrain the optimum to the joint position, speed and torque limits (default: report them)")
-    p.set_defaults(func=cmd_optimize)
+    p.set_defaults(func=cmd_optimize, outputs=(("out", "file"),))
 
-    p = sub.add_parser("reproduce", help="the 20 optimisations of the paper's Tables 5-8, tables and figures")
-    p.add_argument("--out", default="results", metavar="DIR", help="output folder (default: results)")
-    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p = sub.add_parser("reproduce", parents=common,
+                       help="the 20 optimisations of the paper's Tables 5-8, tables and figures")
+    p.add_argument("--out", default="results", metavar="DIR",
+                   help="output folder (default: results; checked before the work)")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--verify", choices=("mujoco", "mjx", "none"), default="mujoco",
                    help="re-simulate every row (C MuJoCo float64 by default, mjx, or none) and add a Verified column")
-    p.add_argument("--quiet", action="store_true", help="no progress display")
-    p.add_argument("--no-cache", action="store_true", help="do not use the persistent compilation cache")
-    p.set_defaults(func=cmd_reproduce)
+    p.set_defaults(func=cmd_reproduce, outputs=(("out", "folder"),))
 
-    p = sub.add_parser("verify", help="re-simulate planned motions with MuJoCo/MJX (torques, tracking, energy) and "
-                                      "recompute the figures each row claims (energy, saving, manipulability)")
+    p = sub.add_parser("verify", parents=common,
+                       help="re-simulate planned motions with MuJoCo/MJX (torques, tracking, energy) and "
+                            "recompute the figures each row claims (energy, saving, manipulability)")
     add_verify_arguments(p)
-    p.set_defaults(func=cmd_verify)
+    p.set_defaults(func=cmd_verify, outputs=(("out", "file"), ("mjcf", "file")))
     return parser
 
 
+def _os_error_text(e: OSError) -> str:
+    return f"{e.filename}: {e.strerror}" if e.filename and e.strerror else str(e)
+
+
 def main(argv=None) -> int:
-    set_cpu_xla_flags()
-    enable_x64()
+    """``jaxenergy ...``; returns the exit status (2: bad input or an unwritable file, one line
+    on stderr). Parsing imports no JAX; the library is imported once the arguments are read."""
     parser = build_parser()
-    args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else argv))
     try:
-        return args.func(args)
+        args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else argv))
+    except SystemExit as e:  # --help and --version (0), argument errors (2): printed by argparse
+        return e.code if isinstance(e.code, int) else EXIT_USAGE
+    verbosity = 1 if args.verbose else -1 if args.quiet else 0
+    quiet_native_logs(verbosity)  # before the first JAX import
+    configure_logging(verbosity)
+    args.unwritten = []
+    t0 = time.perf_counter()
+    try:
+        for dest, kind in getattr(args, "outputs", ()):
+            if getattr(args, dest, None):
+                check_output_path(getattr(args, dest), folder=kind == "folder")
+        from jaxenergy.config import enable_x64, set_cpu_xla_flags
+
+        set_cpu_xla_flags()  # before the first JAX computation
+        enable_x64()
+        if not args.no_cache:
+            use_compilation_cache()
+        rc = args.func(args)
     except JaxEnergyError as e:
         print(f"jaxenergy: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as e:  # a file the work could not read or write
+        LOG.debug("%s", e, exc_info=True)
+        print(f"jaxenergy: error: {_os_error_text(e)}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("jaxenergy: interrupted", file=sys.stderr)
         return 130
+    LOG.debug("%s: %.2f s", args.command, time.perf_counter() - t0)
+    for text in args.unwritten:
+        print(f"jaxenergy: error: could not write {text} (the result is printed above)", file=sys.stderr)
+    return EXIT_USAGE if args.unwritten and rc == 0 else rc
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ import dataclasses
 import json
 import math
 import os
-import tempfile
+import stat
 
 import numpy as np
 
@@ -47,20 +47,63 @@ from jaxenergy.taskfile import (MAX_SAMPLES, check_profile_name, check_profile_p
 def atomic_write(path, data, mode: str = "w") -> None:
     """Write ``data`` (str, or bytes with ``mode="wb"``) to ``path`` atomically.
 
-    A temporary file in the same folder (created if missing) receives the data, is flushed
-    to disk, then renamed onto ``path`` (``os.replace``); on any error or interruption the
-    temporary file is removed and ``path`` keeps its old content. Text is UTF-8.
+    A temporary file in the destination's folder (created if missing) receives the data, is
+    flushed to disk, then renamed onto the destination (``os.replace``); on any error or
+    interruption the temporary file is removed and the destination keeps its old content.
+    Text is UTF-8.
+
+    Modes and links are left as ``open(path, "w")`` leaves them:
+
+    * a new file gets mode ``0o666`` less the process umask (the temporary file is created
+      by ``os.open`` with that mode, so the kernel applies the umask and a folder's default
+      ACL);
+    * an existing file keeps its permission bits and, where the process may set them, its
+      owner and group;
+    * a symbolic link is followed: the file it points to is replaced and the link stays (a
+      link to a missing file creates that file);
+    * an existing destination that is not a regular file or a folder (``/dev/stdout``, a
+      FIFO) is written in place, not replaced.
+
+    As with any atomic rename, a file with several hard links is replaced under this name
+    only (its other names keep the old content).
     """
     path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=folder)
+    target = os.path.realpath(path)  # a symbolic link: replace the file it points to
+    encoding = {} if "b" in mode else {"encoding": "utf-8"}
     try:
-        with os.fdopen(fd, mode, **({} if "b" in mode else {"encoding": "utf-8"})) as f:
+        st = os.stat(target)
+    except FileNotFoundError:
+        st = None
+    if st is not None and not (stat.S_ISREG(st.st_mode) or stat.S_ISDIR(st.st_mode)):
+        with open(target, mode, **encoding) as f:  # a device or a FIFO: no rename onto it
+            f.write(data)
+        return
+    folder = os.path.dirname(target)
+    os.makedirs(folder, exist_ok=True)
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
+    for _ in range(100):
+        tmp = os.path.join(folder, f".{os.path.basename(target)}.{os.urandom(6).hex()}.tmp")
+        try:
+            # new file: 0o666 less the umask (applied by the kernel); existing: private until chmod
+            fd = os.open(tmp, flags, 0o666 if st is None else 0o600)
+            break
+        except FileExistsError:
+            continue
+    else:
+        raise FileExistsError(f"no free temporary name in {folder!r}")
+    try:
+        if st is not None:
+            os.fchmod(fd, stat.S_IMODE(st.st_mode))
+            if (st.st_uid, st.st_gid) != (os.getuid(), os.getgid()):
+                try:
+                    os.fchown(fd, st.st_uid, st.st_gid)
+                except PermissionError:  # not ours to give away: the replacement is ours
+                    pass
+        with os.fdopen(fd, mode, **encoding) as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, path)
+        os.replace(tmp, target)
     except BaseException:
         try:
             os.unlink(tmp)
