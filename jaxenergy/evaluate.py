@@ -95,7 +95,7 @@ def _reduce_streams(drawn, m, inv_m, qd_peak, tau_peak, valid):
 def _reduce_streams_jvp(primals, tangents):
     drawn, m, inv_m, qd_peak, tau_peak, valid = primals
     d_drawn, d_m, d_inv, d_qd, d_tau, _ = tangents
-    out = _reduce_primal(*primals)
+    out = _reduce_streams(*primals)  # (not the primal reduce: higher derivatives use this rule again)
     w = trapezoid_weights(drawn.shape[0], drawn.dtype)
     d_out = (jnp.sum(w * d_drawn), jnp.sum(w * d_m), jnp.sum(w * d_inv),
              _chooser_tangent(m, out[3], d_m), _chooser_tangent(qd_peak, out[4], d_qd),

@@ -38,7 +38,8 @@ Usage:
                           [--reproduce]
 
 ``--quick`` (about a minute on the quiet 2-core CPU): K = 64, float64 and float32, small anchor
-batches, no gradient (it compiles for 1-2 minutes on that CPU), no reproduce. ``--json`` prints one JSON object
+batches, the gradients (every Robot leaf of one candidate; the profile parameters of K = 64,
+reverse mode), no reproduce. ``--json`` prints one JSON object
 (the keys of the summary first); otherwise a readable report.
 """
 
@@ -215,6 +216,27 @@ def grad_fn(jax, jnp, task, kind, dtype, chunk, mode):
         return e.reshape(k), g.reshape(k, p)
 
     return run
+
+
+def robot_grad_anchor(jax, jnp, np, robot, task, kind, repeats, budget):
+    """The README's example: reverse-mode gradient of the smoothed energy of one candidate with
+    respect to every Robot leaf, compile apart, beside the forward pass of the same candidate."""
+    from jaxenergy.electrical import EnergyOptions
+    from jaxenergy.evaluate import evaluate
+    from jaxenergy.profiles import nominal_params, orientation
+
+    smooth = EnergyOptions().smooth(temperature=0.5)
+    params = jnp.asarray(nominal_params(task, kind))
+
+    def energy(r):
+        return evaluate(r, task, orientation(task, kind, params), smooth).energy
+
+    g = timed(jax, jax.grad(energy), (robot,), repeats, budget)
+    f = timed(jax, energy, (robot,), repeats, budget)
+    leaves = sum(int(np.size(x)) for x in jax.tree_util.tree_leaves(robot))
+    return {"scalars": leaves, "compile_s": g["compile_s"], "run_s": g["run_s"],
+            "forward_compile_s": f["compile_s"], "forward_run_s": f["run_s"],
+            "grad_over_forward_rate": f["run_s"] / g["run_s"], "kind": kind, "N": task.samples}
 
 
 def random_params(np, task, kind, k, dtype, seed=0):
@@ -650,6 +672,9 @@ def summarize(results, dev, flops, load_start, t_start, jax, reproduce_s, reprod
         "reproduce_note": reproduce_note,
         "compile_s": p64["compile_s"] if p64 else None,
         "grad_compile_s": g64["compile_s"] if g64 else None,
+        "robot_grad_compile_s": (results.get("robot_grad") or {}).get("compile_s"),
+        "robot_grad_run_s": (results.get("robot_grad") or {}).get("run_s"),
+        "robot_grad_over_forward_rate": (results.get("robot_grad") or {}).get("grad_over_forward_rate"),
         "flops_per_sample_f64": flops.get("float64", {}).get("flops_per_sample"),
         "flops_per_sample_f32": flops.get("float32", {}).get("flops_per_sample"),
         "peak_fraction_f64": frac(p64, "float64"),
@@ -729,9 +754,9 @@ def main() -> int:
     if args.grad_ks:
         grad_ks = [int(x) for x in args.grad_ks.split(",")]
     else:
-        # CPU: each gradient compiles for 1-2 minutes there, so one size (docs/performance.md)
+        # CPU: one size (each gradient compiles apart)
         grad_ks = [k for k in ks if gpu or k == 64] or ks[:1]
-    no_grad = args.no_grad or args.quick
+    no_grad = args.no_grad
     dtypes = args.dtypes.split(",")
     chunk = args.chunk or (4096 if gpu else 64)
     grad_chunk = args.grad_chunk or (512 if gpu else 16)
@@ -860,12 +885,18 @@ def main() -> int:
                 f"{r['fused_samples_per_s']:.3g} consumed in-kernel (batch {rb}, {r['flops_per_sample']:.0f} FLOP/sample)")
             checkpoint()
 
-    # --- gradient of the smoothed energy
+    # --- gradient of the smoothed energy: every Robot leaf (one candidate), then the profile parameters
+    if not args.no_grad:
+        rg = robot_grad_anchor(jax, jnp, np, robots["float64"], task, "linear", repeats, budget)
+        results["robot_grad"] = rg
+        log(f"robot grad f64 ({rg['scalars']} scalars, N={rg['N']}): compile {rg['compile_s']:.1f} s "
+            f"(forward {rg['forward_compile_s']:.1f} s), run {rg['run_s'] * 1e3:.2f} ms "
+            f"(forward {rg['forward_run_s'] * 1e3:.2f} ms, ratio {rg['grad_over_forward_rate']:.2f})")
+        checkpoint()
     if no_grad:
-        results["grad_note"] = ("skipped in --quick: the gradient compiles for 1-2 min on the 2-core CPU"
-                                if args.quick else "skipped (--no-grad)")
+        results["grad_note"] = "skipped (--no-grad)"
     else:
-        for mode in args.grad_modes.split(","):
+        for mode in (["reverse"] if args.quick and args.grad_modes == "reverse,forward" else args.grad_modes.split(",")):
             for dt in dtypes:
                 for k in grad_ks:
                     c = min(grad_chunk, k)

@@ -1,0 +1,252 @@
+"""Gradients through the whole pipeline: every Robot leaf, the profile parameters and the task's
+scalars, by ``jax.grad`` / ``jax.vjp`` / ``jax.jacfwd`` / ``jax.vmap`` as a user calls them.
+
+References: central finite differences of the forward pass (to 1e-6 of each leaf group's
+largest component; the smoothed energy is C-infinity, the step 1e-6 relative), and jax's own
+AD of the plain forward pass (``A.keep`` replaced by the identity and a plain ``vmap`` over
+the samples: none of the library's derivative structure) to 1e-10. States: the nominal motion
+of test case 1 (joint 6 stands still: the smooth sign at rest), a poly5 candidate on a corner of
+the angle box, and a constant orientation near the wrist singularity (min manipulability 1/50
+of the nominal's). Derivatives with respect to the duration use T = 0.7537 s, where no grid point
+sits on a switch instant of the speed law (there the sampled energy jumps).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxenergy as je
+from jaxenergy import _algebra as A
+from jaxenergy import profiles as prof
+from jaxenergy.evaluate import evaluate
+from jaxenergy.grid import time_grid, trapezoid
+from jaxenergy.pipeline import sample
+from jaxenergy.trajectory import select_branch
+
+ROBOT = je.ur5()
+TASK = je.paper_tc1()
+SMOOTH = je.EnergyOptions().smooth(temperature=0.5, sign_eps=0.05)
+NOMINAL = ("linear", (0.0, 0.0, 1.5 * math.pi, 1.5 * math.pi))
+CORNER = ("poly5", (-math.pi / 9, math.pi / 9, 1.5 * math.pi + math.pi / 9, 1.5 * math.pi - math.pi / 9))
+NEAR_SINGULAR = ("constant", (-0.5, 1.5 * math.pi))  # wrist: min m(q) 9.5e-4 (nominal 4.6e-2)
+STATES = {"nominal": NOMINAL, "corner": CORNER, "near_singular": NEAR_SINGULAR}
+GROUPS = {  # leaf groups of the Robot
+    "inertial": ("mass", "com", "inertia"),
+    "drive": ("gear_ratio", "motor_kt", "motor_kb", "motor_R", "motor_Jm", "motor_Tc", "motor_fv", "reducer_Tc",
+              "reducer_Jr", "reducer_eta"),
+    "geometry": ("dh_a", "dh_d", "dh_alpha", "dh_theta", "tool_offset", "gravity"),
+}
+
+
+def energy(robot, task, kind, params, options=SMOOTH):
+    return evaluate(robot, task, je.orientation(task, kind, params), options).energy
+
+
+def energy_u(robot, task, family, padded, options=SMOOTH):
+    """:func:`energy` of any family with the family traced: one compilation serves every state."""
+    return evaluate(robot, task, prof.unified_orientation(task, family, padded), options).energy
+
+
+def _padded(kind, p):
+    return jnp.asarray(prof.family_index(kind)), jnp.asarray(prof.pad_params(TASK, kind, np.asarray(p)))
+
+
+def plain_energy(robot, task, kind, params, options=SMOOTH):
+    """The forward pass with none of the library's derivative structure (plain vmap, no keep)."""
+    rpy = je.orientation(task, kind, params)
+    t = time_grid(task)
+    branch = select_branch(robot, task, rpy, t[0])
+    return trapezoid(jax.vmap(lambda ti: sample(robot, task, rpy, branch, ti, options).drawn)(t), task.step)
+
+
+GRAD_U = jax.jit(jax.value_and_grad(lambda r, f, x: energy_u(r, TASK, f, x), argnums=(0, 2)))
+FORWARD_U = jax.jit(lambda r, f, x: energy_u(r, TASK, f, x))
+
+
+class _Grads(dict):
+    """dE/d(robot) and dE/d(params) per state, computed on first use (the nominal state by its
+    own compilation, the others by one shared one with the family traced)."""
+
+    def __missing__(self, name):
+        kind, p = STATES[name]
+        if name == "nominal":
+            f = jax.jit(jax.value_and_grad(lambda r, q: energy(r, TASK, kind, q), argnums=(0, 1)))
+            e, (gr, gp) = f(ROBOT, jnp.asarray(p))
+            self[name] = (float(e), gr, np.asarray(gp))
+        else:
+            fam, x = _padded(kind, p)
+            e, (gr, gx) = GRAD_U(ROBOT, fam, x)
+            self[name] = (float(e), gr, prof.unpad_params(TASK, kind, np.asarray(gx)))
+        return self[name]
+
+
+@pytest.fixture(scope="module")
+def grads():
+    return _Grads()
+
+
+@pytest.fixture(scope="module")
+def forward():
+    def make(kind):
+        if kind == NOMINAL[0]:
+            return jax.jit(lambda r, q: energy(r, TASK, kind, q))
+
+        def f(r, q):
+            fam, x = _padded(kind, q)
+            return FORWARD_U(r, fam, x)
+        return f
+    return {kind: make(kind) for kind, _ in STATES.values()}
+
+
+# the nominal state in the default suite; the others (each a few minutes of compilation on the
+# 2-core CPU) in the slow suite, which CI runs too
+PARAM_STATES = ["nominal", pytest.param("corner", marks=pytest.mark.slow),
+                pytest.param("near_singular", marks=pytest.mark.slow)]
+
+
+def _fd_leaf(f, robot, name, h_rel=1e-6):
+    """Central differences of f(robot) for every scalar of one Robot leaf."""
+    x = np.asarray(getattr(robot, name), dtype=float)
+    g = np.zeros_like(x)
+    for idx in np.ndindex(x.shape):
+        h = h_rel * max(abs(x[idx]), 1e-2)
+        xp, xm = x.copy(), x.copy()
+        xp[idx] += h
+        xm[idx] -= h
+        g[idx] = (float(f(dataclasses.replace(robot, **{name: xp}))) - float(f(dataclasses.replace(robot, **{name: xm})))) / (2 * h)
+    return g
+
+
+def _close_to_group(got: dict, want: dict, rel):
+    scale = max(np.max(np.abs(np.asarray(v))) for v in want.values())
+    assert scale > 0
+    for k in want:
+        np.testing.assert_allclose(np.asarray(got[k]), np.asarray(want[k]), rtol=0, atol=rel * scale, err_msg=k)
+
+
+@pytest.mark.parametrize("state", PARAM_STATES)
+def test_robot_gradient_is_finite_and_equals_central_differences(grads, forward, state):
+    kind, p = STATES[state]
+    e, gr, _ = grads[state]
+    assert np.isfinite(e)
+    for leaf in jax.tree_util.tree_leaves(gr):
+        assert np.all(np.isfinite(np.asarray(leaf)))
+    f = lambda r: forward[kind](r, jnp.asarray(p))  # noqa: E731
+    # limits (q_min ... tau_cont) do not enter the energy: exactly zero
+    for name in ("q_min", "q_max", "qd_max", "tau_peak", "tau_cont"):
+        assert np.all(np.asarray(getattr(gr, name)) == 0.0), name
+    for group, names in GROUPS.items():
+        fd = {n: _fd_leaf(f, ROBOT, n) for n in names}
+        _close_to_group({n: getattr(gr, n) for n in names}, fd, 1e-6)
+
+
+@pytest.mark.parametrize("state", PARAM_STATES)
+def test_profile_gradient_equals_central_differences(grads, forward, state):
+    kind, p = STATES[state]
+    _, _, gp = grads[state]
+    p = np.asarray(p)
+    fd = np.zeros_like(p)
+    for i in range(p.size):
+        h = 1e-7 * max(abs(p[i]), 1.0)  # near the singularity the curvature is large
+        a, b = p.copy(), p.copy()
+        a[i] += h
+        b[i] -= h
+        fd[i] = (float(forward[kind](ROBOT, jnp.asarray(a))) - float(forward[kind](ROBOT, jnp.asarray(b)))) / (2 * h)
+    _close_to_group({"p": gp}, {"p": fd}, 1e-6)
+
+
+def _plain_reference(grads, leaves, states):
+    def plain(sub, q, kind):
+        return plain_energy(dataclasses.replace(ROBOT, **dict(zip(leaves, sub))), TASK, kind, q)
+
+    keep = A.keep
+    A.keep = lambda x: x  # the identity: no materialisation points in this reference
+    try:
+        for state in states:
+            kind, p = STATES[state]
+            ref = jax.jit(jax.grad(plain, argnums=(0, 1)), static_argnums=2)(
+                tuple(getattr(ROBOT, n) for n in leaves), jnp.asarray(p), kind)
+            _, gr, gp = grads[state]
+            _close_to_group({n: getattr(gr, n) for n in leaves}, dict(zip(leaves, ref[0])), 1e-10)
+            _close_to_group({"p": gp}, {"p": ref[1]}, 1e-10)
+    finally:
+        A.keep = keep
+
+
+@pytest.mark.slow
+def test_gradients_equal_plain_autodiff(grads):
+    """The library's derivative structure changes no value: equal to jax's plain AD to 1e-10
+    (two leaves and the profile: plain AD of the full robot takes minutes to compile; slow)."""
+    _plain_reference(grads, ("mass", "motor_R"), ("nominal",))
+
+
+@pytest.mark.slow
+def test_gradients_equal_plain_autodiff_every_group(grads):
+    """As above for a leaf of every kind (inertial, drive, DH, tool) at three states (~10 min)."""
+    _plain_reference(grads, ("mass", "inertia", "motor_R", "reducer_eta", "dh_d", "tool_offset"),
+                     ("nominal", "corner", "near_singular"))
+
+
+@pytest.mark.slow
+def test_batch_vmap_vjp_and_jacfwd():
+    """A batch of candidates (vmap of grad) equals one by one; vjp and jacfwd equal grad."""
+    kind = "poly5"
+    rng = np.random.default_rng(4)
+    lo, hi = map(np.asarray, je.param_bounds(TASK, kind))
+    fam = jnp.asarray(prof.family_index(kind))
+    X = jnp.asarray(np.stack([prof.pad_params(TASK, kind, x) for x in rng.uniform(lo, hi, (3, lo.size))]))
+    f = lambda x: energy_u(ROBOT, TASK, fam, x)  # noqa: E731
+    g_batch = np.asarray(jax.jit(jax.vmap(jax.grad(f)))(X))
+    g_one = np.stack([np.asarray(GRAD_U(ROBOT, fam, x)[1][1]) for x in X])  # the fixture's compilation
+    np.testing.assert_allclose(g_batch, g_one, rtol=1e-12, atol=1e-12)
+    pull = jax.jit(lambda x: jax.vjp(f, x)[1](jnp.ones(()))[0])(X[0])
+    np.testing.assert_allclose(np.asarray(pull), g_one[0], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(jax.jit(jax.jacfwd(f))(X[0])), g_one[0], rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.slow
+def test_task_scalar_derivatives():
+    """d/d(duration) and d/d(ramp) by jacfwd and grad agree with central differences."""
+    base = TASK.replace(duration=0.7537)
+    kind, p = NOMINAL
+
+    def e(x):
+        return energy(ROBOT, base.replace(duration=x[0], ramp=x[1]), kind, jnp.asarray(p))
+
+    x0 = jnp.asarray([0.7537, 0.15])
+    g = np.asarray(jax.jit(jax.grad(e))(x0))
+    jf = np.asarray(jax.jit(jax.jacfwd(e))(x0))
+    np.testing.assert_allclose(jf, g, rtol=1e-10)
+    fe = jax.jit(e)
+    fd = [(float(fe(x0.at[i].add(h))) - float(fe(x0.at[i].add(-h)))) / (2 * h) for i, h in ((0, 1e-6), (1, 1e-6))]
+    np.testing.assert_allclose(g, fd, rtol=1e-5)
+    assert g[0] < 0  # more time, less energy
+
+
+@pytest.mark.slow
+def test_hessian_vector_product_equals_difference_of_gradients():
+    """Forward-over-reverse HVP of the smoothed energy w.r.t. the profile parameters (slow: its
+    compilation took 3.5 min on the loaded 2-core CPU)."""
+    kind, p = CORNER
+    p = jnp.asarray(p) * 0.999 + 0.001 * jnp.asarray(NOMINAL[1])  # inside the box
+    v = jnp.asarray([0.3, -0.2, 0.5, 0.1])
+    grad = jax.grad(lambda q: energy(ROBOT, TASK, kind, q))
+    hvp = np.asarray(jax.jit(lambda q, u: jax.jvp(grad, (q,), (u,))[1])(p, v))
+    g = jax.jit(grad)
+    h = 1e-5
+    fd = (np.asarray(g(p + h * v)) - np.asarray(g(p - h * v))) / (2 * h)
+    np.testing.assert_allclose(hvp, fd, rtol=0, atol=1e-6 * np.max(np.abs(fd)))
+    assert np.all(np.isfinite(hvp))
+
+
+def test_exact_energy_gradient_is_finite_at_rest():
+    """The exact model (sign with its dead band, max(W, 0)) has a finite gradient too."""
+    kind, p = NOMINAL
+    g = jax.jit(jax.grad(lambda q: energy(ROBOT, TASK, kind, q, je.EnergyOptions())))(jnp.asarray(p))
+    assert np.all(np.isfinite(np.asarray(g))) and np.max(np.abs(np.asarray(g))) > 1.0
