@@ -88,11 +88,14 @@ class Figures(NamedTuple):
     peak_motor_torque: np.ndarray
     valid: np.ndarray
     finite: np.ndarray
+    physical: np.ndarray   # a physical motion, not singular (jaxenergy.limits.physical_ok)
 
     @property
     def feasible(self) -> np.ndarray:
-        """Reachable on the chosen branch and every figure finite."""
-        return self.valid & self.finite & np.isfinite(self.energy) & np.isfinite(self.inverse_manipulability)
+        """Reachable on the chosen branch, every figure finite, and a physical motion (not singular:
+        :func:`jaxenergy.limits.physical_ok`)."""
+        return (self.valid & self.finite & np.isfinite(self.energy) & np.isfinite(self.inverse_manipulability)
+                & self.physical)
 
 
 # ---------------------------------------------------------------------------------------
@@ -328,7 +331,9 @@ class Evaluator:
             min_manipulability=red(part.min_manipulability, np.min),
             peak_joint_speed=red(part.peak_joint_speed, np.max),
             peak_motor_torque=red(part.peak_motor_torque, np.max),
-            valid=red(part.valid, np.all), finite=red(part.finite, np.all))
+            valid=red(part.valid, np.all), finite=red(part.finite, np.all),
+            physical=lim.physical_ok(self.robot, float(self.task.step), series.q, series.qd, series.tau_m,
+                                     series.manipulability))
         return figures, series
 
     def series(self, kind: str, params) -> dict:

@@ -4,6 +4,14 @@ All argument parsing and all printing of the package are here; the modules below
 and write files. Every user error is printed as one line naming the value and what was
 expected, with exit status 2 and no traceback.
 
+An infeasible outcome is not a result (:data:`EXIT_STATUS_HELP`, README.md "Command line"):
+a motion beyond a rated limit exits with 3 (:data:`EXIT_LIMITS`; its figures are printed), a
+singular or non-physical motion (:func:`jaxenergy.limits.physical_summary`) with 4
+(:data:`EXIT_INFEASIBLE`; no energy and no saving are reported for it). Either says so in
+the first output line, naming the time, joint and value (on stderr with ``--json``), and the
+JSON carries ``"feasible": false``, ``"status"`` and ``"reason"``. A saving is computed only
+between two physical motions.
+
 Options that take numbers accept negative values where users type them:
 ``--params -0.349,0.349,4.363,4.363`` and ``--kp -1e-3`` as well as ``--params=-0.349,...``
 (:func:`join_negative_values`).
@@ -45,11 +53,26 @@ import time
 from tqdm import tqdm
 
 from jaxenergy import __version__
-from jaxenergy.errors import JaxEnergyError
+from jaxenergy.errors import JaxEnergyError, NumericalError
 
 LOG = logging.getLogger("jaxenergy")
 
-EXIT_USAGE = 2
+# Exit statuses (documented in --help's epilog, EXIT_STATUS_HELP, and README.md, "Command line").
+EXIT_OK = 0
+EXIT_VERIFY_FAILED = 1   # verify: a row failed its simulation or its claimed figures
+EXIT_USAGE = 2           # bad input, an unreachable task, a file that cannot be written
+EXIT_LIMITS = 3          # a physical motion beyond a rated limit ("limits (VIOLATED)"; --enforce-limits: none within)
+EXIT_INFEASIBLE = 4      # a singular or non-physical motion (no energy reported), or no physical motion found
+EXIT_INTERRUPTED = 130
+
+EXIT_STATUS_HELP = (
+    "Exit status: 0 done, the motion feasible; 1 verify: a row failed; 2 bad input, an unreachable task "
+    "or an unwritable file; 3 limits violated: a rated joint limit is exceeded (the figures are printed; "
+    "optimize --enforce-limits: no finalist satisfies the limits); 4 infeasible: a singular or non-physical "
+    "motion (speeds or torques not finite or beyond 10 x the drive's ratings, a jump between samples, "
+    "manipulability below 1e-9 m^3), whose energy is not reported, or no physical motion found; 130 interrupted. "
+    "An outcome 3 or 4 says so in its first output line (stderr with --json) and in the JSON "
+    "(\"feasible\": false, \"reason\").")
 
 # Options whose value is a number or a comma-separated list of numbers (see join_negative_values).
 NUMBER_OPTIONS = ("--params", "--singularity-threshold", "--seed", "--substeps", "--kp", "--kd")
@@ -460,11 +483,32 @@ def metrics_dict(task, metrics) -> dict:
     }
 
 
+def outcome_status(status: str, line: str, energy=0.0) -> tuple[str, str, int]:
+    """(status, first line, exit status) of a motion's outcome (:func:`jaxenergy.results.outcome`);
+    an energy that is not finite makes a motion infeasible whatever its report says."""
+    import math
+
+    if status != "infeasible" and not math.isfinite(energy):
+        status, line = "infeasible", f"non-physical motion: the energy is not finite ({energy})"
+    if status == "infeasible":
+        return status, f"INFEASIBLE: {line}; no energy reported", EXIT_INFEASIBLE
+    if status == "limits":
+        return status, f"LIMITS VIOLATED: {line}", EXIT_LIMITS
+    return status, "", EXIT_OK
+
+
+def print_first_line(args, line: str) -> None:
+    """The outcome's line ("" for a feasible one: nothing): the first line of the output (on
+    stderr with --json, whose stdout is one JSON object)."""
+    if line:
+        print(line, file=sys.stderr if args.json else sys.stdout, flush=True)
+
+
 def cmd_evaluate(args) -> int:
     from jaxenergy.api import evaluate_profile_with_limits
-    from jaxenergy.limits import SINGULARITY_THRESHOLD, check_finite_result
+    from jaxenergy.limits import SINGULARITY_THRESHOLD
     from jaxenergy.profiles import nominal_params
-    from jaxenergy.results import format_limits, limits_report_dict
+    from jaxenergy.results import format_limits, limits_report_dict, outcome
 
     params = args.params  # a list of floats (floats_argument) or None
     task = prepare_task(args.task, args.profile, params)
@@ -477,30 +521,47 @@ def cmd_evaluate(args) -> int:
     out["limits"] = limits_report_dict(limits)
     if not out["reachable"]:
         raise JaxEnergyError(f"task {task.name!r}: the path leaves the arm's workspace on the chosen IK branch")
-    check_finite_result("evaluate (energy model)", energy=out["energy_J"], peak_motor_torque=out["peak_motor_torque_Nm"])
+    status, line, rc = outcome_status(*outcome(out["limits"]), out["energy_J"])
+    out.update(status=status, feasible=status == "feasible", reason=line)
+    if status == "infeasible":
+        out["energy_J"] = None  # not the energy of a motion
+    print_first_line(args, line)
     if args.json:
         print_json(out)
     else:
         print(f"task {task.name}  profile {args.profile}  params {list(params)}")
-        print(f"  energy                {out['energy_J']:.4f} J")
+        if status == "infeasible":
+            print("  energy                infeasible (a singular or non-physical motion)")
+        else:
+            print(f"  energy                {out['energy_J']:.4f} J")
         print(f"  manipulability index  {out['manipulability_index']:.5f}")
         print(f"  duration              {out['duration_s']} s, {out['samples']} samples")
         print(f"  peak joint speed      {out['peak_joint_speed_rad_s']:.3f} rad/s")
         print(f"  peak motor torque     {out['peak_motor_torque_Nm']:.3f} Nm")
         print(f"  q0                    {[round(v, 4) for v in out['q0']]}")
         print(format_limits(out["limits"]))
-    return 0
+    return rc
 
 
 def optimize_dict(task, result, base) -> dict:
-    """JSON-ready outcome of ``jaxenergy optimize`` (a results row ``jaxenergy verify`` reads)."""
+    """JSON-ready outcome of ``jaxenergy optimize`` (a results row ``jaxenergy verify`` reads).
+
+    A saving is computed only between two physical motions: ``energy_J`` is None for a
+    singular or non-physical optimum, ``baseline_energy_J`` for such a nominal motion
+    (``baseline_feasible`` False), and ``saving_percent`` None if either is.
+    """
+    import math
+
+    physical = bool(result.limits["physical"]["ok"]) and math.isfinite(result.energy)
     e0 = float(base.energy[0])
+    base_physical = bool(base.feasible[0])
     return {
         "task": task.name, "task_spec": task.to_dict(), "profile": result.profile, "objective": result.objective,
         "params": [float(x) for x in result.params],
-        "energy_J": result.energy,
-        "baseline_energy_J": e0,
-        "saving_percent": 100.0 * (e0 - result.energy) / e0,
+        "energy_J": result.energy if physical else None,
+        "baseline_energy_J": e0 if base_physical else None,
+        "baseline_feasible": base_physical,
+        "saving_percent": 100.0 * (e0 - result.energy) / e0 if physical and base_physical else None,
         "manipulability_index": result.manipulability_index,
         "baseline_manipulability_index": float(base.manipulability_index[0]),
         "inverse_manipulability_s": result.inverse_manipulability,
@@ -539,15 +600,29 @@ def cmd_optimize(args) -> int:
             progress.close()
     out = optimize_dict(task, result, base)
     out["wall_s"] = time.perf_counter() - t0
+    from jaxenergy.results import outcome
+
+    status, line = outcome(result.limits)
+    if status == "limits":  # the optimiser's own note: enforced (no finalist within) or not
+        line = result.infeasible_reason
+    status, line, rc = outcome_status(status, line, result.energy)
+    out.update(status=status, feasible=status == "feasible", reason=line)
     if args.out:
         save_json(args, args.out, out)  # a failure: the result is printed, then one error line (main)
+    print_first_line(args, line)
     if args.json:
         print_json(out)
     else:
         print(f"task {task.name}  profile {args.profile}  objective {args.objective}")
         print(f"  params                {[round(v, 6) for v in out['params']]} rad")
-        print(f"  energy                {out['energy_J']:.4f} J  (nominal {out['baseline_energy_J']:.4f} J, "
-              f"saving {out['saving_percent']:.2f} %)")
+        if out["saving_percent"] is not None:
+            print(f"  energy                {out['energy_J']:.4f} J  (nominal {out['baseline_energy_J']:.4f} J, "
+                  f"saving {out['saving_percent']:.2f} %)")
+        else:
+            energy = "infeasible" if out["energy_J"] is None else f"{out['energy_J']:.4f} J"
+            nominal = ("infeasible: a singular or non-physical motion (jaxenergy evaluate names where)"
+                       if out["baseline_energy_J"] is None else f"{out['baseline_energy_J']:.4f} J")
+            print(f"  energy                {energy}  (nominal {nominal}, saving infeasible)")
         print(f"  manipulability index  {out['manipulability_index']:.5f}  (nominal "
               f"{out['baseline_manipulability_index']:.5f})")
         print(f"  integral of 1/m       {out['inverse_manipulability_s']:.4f} s")
@@ -556,7 +631,7 @@ def cmd_optimize(args) -> int:
         print(format_limits(out["limits"]))
         if out["infeasible_reason"]:
             print(f"  note: {out['infeasible_reason']}")
-    return 0
+    return rc
 
 
 # ---------------------------------------------------------------------------------------
@@ -573,16 +648,23 @@ def cmd_reproduce(args) -> int:
     finally:
         if progress:
             progress.close()
+    bad = [r for r in result["rows"] if r.get("physical") is False]
+    if bad:  # never in the paper's study; a saving of such a row reads "infeasible"
+        first = bad[0]
+        print(f"INFEASIBLE: {len(bad)} rows are singular or non-physical motions (energy and saving not reported), "
+              f"e.g. {first['test_case']} {first['objective']} {first['profile']}: {first.get('physical_note', '')}",
+              flush=True)
     t = result["timing"]
     print(f"wrote {args.out}/results.json, results.md and {len(result.get('figures', []))} figures "
           f"({len([r for r in result['rows'] if r['profile'] != 'none'])} optimisations, {t['total_s']:.1f} s)")
     checked = [r["verified"] for r in result["rows"] if r.get("verified")]
     if checked:
-        bad = [f"{r['test_case']} {r['objective']} {r['profile']}" for r in result["rows"]
-               if r.get("verified") and not r["verified"]["ok"]]
+        failed = [f"{r['test_case']} {r['objective']} {r['profile']}" for r in result["rows"]
+                  if r.get("verified") and not r["verified"]["ok"]]
         print(f"verified by simulation ({checked[0]['backend']}, {t.get('verify_s', 0.0):.1f} s): "
-              f"{len(checked) - len(bad)} of {len(checked)} rows pass" + (f"; FAILED: {'; '.join(bad)}" if bad else ""))
-    return 0
+              f"{len(checked) - len(failed)} of {len(checked)} rows pass"
+              + (f"; FAILED: {'; '.join(failed)}" if failed else ""))
+    return EXIT_INFEASIBLE if bad else EXIT_OK
 
 
 # ---------------------------------------------------------------------------------------
@@ -691,12 +773,13 @@ PARAMS_ORDER = ("Parameters [rad] come per free angle of the task, in its order 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="jaxenergy", description="Energy-optimal motions of functionally redundant robot arms.",
                      epilog="Every command takes -q/--quiet, -v/--verbose and --no-cache; "
-                            "'jaxenergy COMMAND --help' lists its options.")
+                            "'jaxenergy COMMAND --help' lists its options. " + EXIT_STATUS_HELP)
     parser.add_argument("--version", action="version", version=f"jaxenergy {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
     common = [common_options()]
 
-    p = sub.add_parser("evaluate", parents=common, help="energy and figures of one motion", epilog=PARAMS_ORDER)
+    p = sub.add_parser("evaluate", parents=common, help="energy and figures of one motion",
+                       epilog=PARAMS_ORDER + " " + EXIT_STATUS_HELP)
     p.add_argument("task", help="task file (TOML) or built-in name: paper-tc1, paper-tc2, paper-tc2-as-printed")
     p.add_argument("--profile", default="none", help="orientation profile: none, constant, linear, trapezoidal, poly3, poly5")
     p.add_argument("--params", default=None, type=floats_argument, metavar="V1,V2,...",
@@ -708,7 +791,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_evaluate, outputs=())
 
     p = sub.add_parser("optimize", parents=common, help="optimise a profile's parameters (energy or manipulability)",
-                       epilog=PARAMS_ORDER + " The result's params are in this order.")
+                       epilog=PARAMS_ORDER + " The result's params are in this order. " + EXIT_STATUS_HELP)
     p.add_argument("task", help="task file (TOML) or built-in name: paper-tc1, paper-tc2")
     p.add_argument("--profile", required=True, help="profile family: constant (pitch,yaw), linear, trapezoidal, "
                                                     "poly3, poly5 (pitch0,pitch_f,yaw0,yaw_f)")
@@ -723,7 +806,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_optimize, outputs=(("out", "file"),))
 
     p = sub.add_parser("reproduce", parents=common,
-                       help="the 20 optimisations of the paper's Tables 5-8, tables and figures")
+                       help="the 20 optimisations of the paper's Tables 5-8, tables and figures",
+                       epilog=EXIT_STATUS_HELP + " reproduce: 4 when a row is singular or non-physical (never in "
+                              "the paper's study); its rows beyond a rated limit are the paper's unconstrained optima "
+                              "and listed in results.md, not an error.")
     p.add_argument("--out", default="results", metavar="DIR",
                    help="output folder (default: results; checked before the work)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
@@ -744,8 +830,9 @@ def _os_error_text(e: OSError) -> str:
 
 
 def main(argv=None) -> int:
-    """``jaxenergy ...``; returns the exit status (2: bad input or an unwritable file, one line
-    on stderr). Parsing imports no JAX; the library is imported once the arguments are read."""
+    """``jaxenergy ...``; returns the exit status (:data:`EXIT_STATUS_HELP`; 2: bad input or an
+    unwritable file, one line on stderr; 4: :class:`~jaxenergy.errors.NumericalError`, no
+    physical motion found). Parsing imports no JAX; the library is imported once the arguments are read."""
     parser = build_parser()
     try:
         args = parser.parse_args(join_negative_values(sys.argv[1:] if argv is None else argv))
@@ -767,6 +854,9 @@ def main(argv=None) -> int:
         if not args.no_cache:
             use_compilation_cache()
         rc = args.func(args)
+    except NumericalError as e:  # no physical motion found (e.g. every finalist non-finite or non-physical)
+        print(f"jaxenergy: infeasible: {e}", file=sys.stderr)
+        return EXIT_INFEASIBLE
     except JaxEnergyError as e:
         print(f"jaxenergy: error: {e}", file=sys.stderr)
         return EXIT_USAGE
@@ -776,7 +866,7 @@ def main(argv=None) -> int:
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("jaxenergy: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     LOG.debug("%s: %.2f s", args.command, time.perf_counter() - t0)
     for text in args.unwritten:
         print(f"jaxenergy: error: could not write {text} (the result is printed above)", file=sys.stderr)

@@ -25,9 +25,21 @@ Each check reports the worst joint (largest ``ratio`` = value / limit; for posit
 limit it is compared with, the time of the peak and ``ok = ratio <= 1``. Non-finite values make
 a check fail (NaN ratio compares False).
 
-Singularities are reported, not treated as infeasible: the minimum of the manipulability
+Near-singular poses are reported, not treated as infeasible: the minimum of the manipulability
 m = |det J| (Eq. 9) with its time, and the first time it drops below a threshold
-(:data:`SINGULARITY_THRESHOLD`).
+(:data:`SINGULARITY_THRESHOLD`, a warning).
+
+A *singular or non-physical* motion is infeasible (``physical``, :func:`physical_summary`;
+docs/model.md, "Singular and non-physical motions"): one whose sampled joint speeds or
+torques are not finite or exceed every drive of the arm by a wide factor
+(:data:`PHYSICAL_FACTOR` x the rated joint speed, x the larger of the peak joint torque and
+the continuous motor torque at the joint), at a sample or between two samples (a jump of q,
+or of qd, between neighbouring samples: where a fixed IK branch crosses a singularity
+between two grid points), whose manipulability falls below :data:`MANIPULABILITY_FLOOR`, or
+that passes a singular pose between two samples (:data:`PASSAGE_CURVATURE`).
+Its energy is not the energy of a motion: the report names the criterion, joint, time and
+value of the worst violation, :func:`feasible` is False, and the optimiser never returns it
+(:attr:`jaxenergy.batch.Figures.feasible`, :func:`physical_ok`).
 
 Measured on the paper's tasks (nominal orientation, UR5 Tables 1-4): test case 1 as the paper
 specifies it (1 m in 0.75 s) exceeds the UR5's pi rad/s joint speed limit on joints 1 and 5
@@ -36,8 +48,8 @@ within the +/-20 deg bounds brings it below (best 3.97 rad/s) and none of the pa
 rows is within it. Test case 2 is within every limit (worst: 89 % of the speed limit).
 
 Everything here is traced JAX code for one candidate (vmap for a batch; no jit), except the
-NumPy/Python helpers (:func:`limit_penalty_weighted` with ``xp=numpy``,
-:func:`limit_summary_batch`, :func:`describe_reasons`, :func:`check_finite_result`). The
+NumPy/Python helpers (:func:`limit_penalty_weighted` and :func:`physical_ok` with
+``xp=numpy``, :func:`limit_summary_batch`, :func:`describe_reasons`, :func:`check_finite_result`). The
 report of a :class:`LimitSummary` as JSON and as text is :mod:`jaxenergy.results`
 (:func:`~jaxenergy.results.limits_report_dict`, :func:`~jaxenergy.results.violations_text`,
 :func:`~jaxenergy.results.format_limits`).
@@ -53,7 +65,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxenergy.drive import reflected_inertia
 from jaxenergy.errors import JaxEnergyError, NumericalError
+from jaxenergy.pipeline import MIN_MANIPULABILITY
 from jaxenergy.robot import Robot
 
 # Manipulability m = |det J| [m^3] below which a sample counts as near-singular. UR5 figures
@@ -62,7 +76,38 @@ from jaxenergy.robot import Robot
 # (theta5 = 0) and m = 0.0075 with the elbow 0.1 rad from stretched (theta3 = 0).
 SINGULARITY_THRESHOLD = 0.01
 
+# Singular / non-physical motion (docs/model.md, "Singular and non-physical motions").
+# A sampled joint speed beyond PHYSICAL_FACTOR x qd_max (UR5 datasheet: pi rad/s), or a torque
+# at the joint beyond PHYSICAL_FACTOR x max(tau_peak, n eta T_cs) (Section 3: 150 / 28 Nm;
+# Table 3 T_cs = 2.87 / 1.41 Nm through n = 100, eta = 0.75 of Table 4: 215 / 106 Nm), is
+# beyond any drive of the arm: the hardware ceilings lie within ~3x the ratings (Harmonic
+# Drive gearheads take 4000-8500 rpm at the input, machinedesign.com/print/archive/
+# flat-and-compact-harmonic-drive-gearheads: 8.9 rad/s at the joint through 100:1 = 2.8
+# qd_max; a servo motor's peak torque is a few times its continuous torque), and the paper's
+# own motions reach 1.3 qd_max (a rated limit exceeded, reported as such, not non-physical).
+# 10 leaves a factor >= 3 above any ceiling and >= 6 above those motions (docs/model.md).
+PHYSICAL_FACTOR = 10.0
+# Manipulability [m^3] below which a sample counts as on a singularity: the pipeline's own
+# floor of 1/m (jaxenergy/pipeline.py). m = a2 a3 |s3| |s5| |a2 c2 + a3 c23 + d5 s234| with
+# the arm factors at most a2 a3 (|a2| + |a3| + d5) = 0.152 m^3 (Table 1), so m < 1e-9 puts one
+# factor (sin theta3, sin theta5 or the shoulder term) below 1e-8 ~ sqrt(float64 eps): the
+# closed form's derivatives there (of sqrt and acos near their branch points) are rounding
+# noise, and the joint rates are not defined.
+MANIPULABILITY_FLOOR = MIN_MANIPULABILITY
+# A singular pose passed between two samples (a fixed IK branch flips or kinks there, and no
+# sample shows it): m has a V-shaped local minimum, relative second difference
+# (m[k-1] + m[k+1] - 2 m[k]) / m[k] >= 2 (apex anywhere within the step); a smooth minimum
+# that lasts tau gives about (h / tau)^2 (paper tasks: below 2e-5). Above 1: the passage is
+# shorter than one sample step, and the sampled motion misses its kink (the C MuJoCo rollout
+# of such a plan leaves it: jaxenergy/verify.py, tests/test_infeasible.py).
+PASSAGE_CURVATURE = 1.0
+
 CHECKS = ("position", "speed", "torque_peak", "torque_rms")
+
+# The criteria of the physical check (PhysicalSummary.cause indexes them) and their units.
+PHYSICAL_CAUSES = ("joint speed", "joint speed between samples", "joint torque",
+                   "acceleration torque between samples", "manipulability", "singular passage between samples")
+PHYSICAL_UNITS = ("rad/s", "rad/s", "Nm", "Nm", "m^3", "1")
 
 
 class Check(NamedTuple):
@@ -109,6 +154,30 @@ class SingularitySummary(NamedTuple):
     ok: jax.Array
 
 
+class PhysicalSummary(NamedTuple):
+    """Whether a sampled motion is a motion at all (scalars; see :func:`physical_summary`).
+
+    Attributes:
+      ok: bool, every criterion finite and within its ceiling (the motion is physical).
+      cause: int32, index into :data:`PHYSICAL_CAUSES` of the worst criterion.
+      joint: int32, 0-based joint of the worst value (-1 for the manipulability; a singular
+        passage: the joint whose speed changes most across it).
+      time: time of the worst value [s] (a criterion between samples: the step's midpoint).
+      value: the worst value (rad/s, Nm at the joint, m^3, or the passage's relative
+        curvature of m); NaN or inf if not finite.
+      limit: its ceiling (the floor for the manipulability).
+      ratio: value / ceiling (floor / m for the manipulability); > 1 or NaN: not physical.
+    """
+
+    ok: jax.Array
+    cause: jax.Array
+    joint: jax.Array
+    time: jax.Array
+    value: jax.Array
+    limit: jax.Array
+    ratio: jax.Array
+
+
 class LimitSummary(NamedTuple):
     """Feasibility report of one candidate motion (see the module docstring)."""
 
@@ -118,6 +187,7 @@ class LimitSummary(NamedTuple):
     torque_rms: Check
     singularity: SingularitySummary
     duration: jax.Array   # motion duration T [s]
+    physical: PhysicalSummary
 
 
 @dataclasses.dataclass(frozen=True)
@@ -265,7 +335,7 @@ def limit_summary(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD) -> L
                       ratio=r_rms[j], per_joint=rms, per_joint_ratio=r_rms)
     return LimitSummary(position=position, speed=speed, torque_peak=torque, torque_rms=rms_check,
                         singularity=singularity_summary(t, series.manipulability, threshold),
-                        duration=t[-1] - t[0])
+                        duration=t[-1] - t[0], physical=physical_summary(robot, t, series))
 
 
 def limit_summary_batch(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD) -> LimitSummary:
@@ -295,8 +365,135 @@ def take(summary: LimitSummary, index) -> LimitSummary:
 
 
 def feasible(summary: LimitSummary):
-    """() bool: all four limit checks pass (singularities are reported, not required)."""
-    return summary.position.ok & summary.speed.ok & summary.torque_peak.ok & summary.torque_rms.ok
+    """() bool: the motion is physical and all four limit checks pass (a near-singular pose,
+    m below the report's threshold, is reported, not required)."""
+    return (summary.position.ok & summary.speed.ok & summary.torque_peak.ok & summary.torque_rms.ok
+            & summary.physical.ok)
+
+
+# ---------------------------------------------------------------------------------------
+# Singular and non-physical motions (docs/model.md, "Singular and non-physical motions").
+
+
+def physical_ceilings(robot: Robot, factor: float = PHYSICAL_FACTOR, xp=jnp):
+    """Ceilings of a physical motion: joint speed (n,) [rad/s] and torque at the joint (n,) [Nm].
+
+    ``factor * qd_max`` and ``factor * max(tau_peak, n eta tau_cont)``: beyond every drive of
+    the arm (the larger of the two torque ratings, so that a motor allowed more than the
+    controller's peak is not called non-physical below its own rating).
+    """
+    n_eta = xp.asarray(robot.gear_ratio) * xp.asarray(robot.reducer_eta)
+    return factor * xp.asarray(robot.qd_max), factor * xp.maximum(xp.asarray(robot.tau_peak), n_eta * robot.tau_cont)
+
+
+def _physical_ratios(xp, robot: Robot, q, qd, tau_m, m, h, factor: float, floor: float):
+    """Values and ratios (value / ceiling) of the six criteria, any leading batch shape.
+
+    Args:
+      xp: ``jax.numpy`` (traced) or ``numpy``.
+      q, qd, tau_m: (..., N, n) time series on a uniform grid of step ``h`` [s]; m: (..., N).
+
+    Returns:
+      (values, ratios), each a 6-tuple in the order of :data:`PHYSICAL_CAUSES`: at the samples
+      (..., N, n), between samples (..., N - 1, n), the manipulability (..., N) and the
+      passage (..., N - 2).
+    """
+    lead = (1,) * (q.ndim - 1)
+
+    def row(x):   # (n,) -> (1, ..., 1, n): explicit broadcasting (rank promotion "raise")
+        return xp.reshape(xp.asarray(x), lead + (-1,))
+
+    speed_max, torque_max = physical_ceilings(robot, factor, xp)
+    speed = xp.abs(qd)
+    # mean speed over a step: a jump of q (a fixed IK branch crossing a singularity between samples)
+    step_speed = xp.abs(xp.diff(xp.unwrap(q, axis=-2), axis=-2)) / h
+    torque = row(robot.gear_ratio * robot.reducer_eta) * xp.abs(tau_m)   # n eta |tau_m|, as torque_peak
+    # the torque at the joint that the rotor and reducer inertia alone need for the mean
+    # acceleration over a step: eta (J_m + J_r) n^2 |delta qd| / h (Eq. 1's first term)
+    step_torque = row(robot.reducer_eta * reflected_inertia(robot)) * xp.abs(xp.diff(qd, axis=-2)) / h
+    # a singular pose passed between samples: m has a V-shaped minimum (on the fixed IK branch a
+    # factor of det J is |x|, e.g. |sin theta5|), whose relative second difference
+    # (m[k-1] + m[k+1] - 2 m[k]) / m[k] is >= 2; a passage the grid resolves, lasting tau >> h,
+    # gives about (h / tau)^2
+    m0, m1, m2 = m[..., :-2], m[..., 1:-1], m[..., 2:]
+    passage = xp.where((m1 <= m0) & (m1 <= m2), (m0 + m2 - 2.0 * m1) / m1, 0.0)
+    values = (speed, step_speed, torque, step_torque, m, passage)
+    ratios = (speed / row(speed_max), step_speed / row(speed_max), torque / row(torque_max),
+              step_torque / row(torque_max), floor / m, passage / PASSAGE_CURVATURE)
+    return values, ratios
+
+
+def physical_summary(robot: Robot, t, series, factor: float = PHYSICAL_FACTOR,
+                     floor: float = MANIPULABILITY_FLOOR) -> PhysicalSummary:
+    """Whether one candidate's sampled motion is physical, and its worst violation.
+
+    The six criteria of :data:`PHYSICAL_CAUSES` on the grid ``t``: |qd| and |q_{k+1} - q_k| / h
+    against ``factor * qd_max``; n eta |tau_m| and eta (J_m + J_r) n^2 |qd_{k+1} - qd_k| / h
+    against ``factor * max(tau_peak, n eta tau_cont)`` (:func:`physical_ceilings`); m against
+    ``floor``; the relative second difference of m at its local minima against
+    :data:`PASSAGE_CURVATURE` (a singular pose passed between two samples; its joint is the one
+    whose speed changes most across the passage). The worst is the largest ratio (a NaN
+    first); a violated criterion at the samples is reported before one between samples.
+
+    Args:
+      t: (N,) uniform sample times [s], N >= 3.
+      series: :class:`jaxenergy.pipeline.Sample` with leading axis N (needs q, qd, tau_m,
+        manipulability).
+    """
+    t = jnp.asarray(t)
+    h = t[1] - t[0]
+    values, ratios = _physical_ratios(jnp, robot, series.q, series.qd, series.tau_m, series.manipulability,
+                                      h, factor, floor)
+    speed_max, torque_max = physical_ceilings(robot, factor)
+    mid = 0.5 * (t[:-1] + t[1:])
+    times = (t, mid, t, mid, t, t[1:-1])
+    limits = (speed_max, speed_max, torque_max, torque_max, None, None)
+    # the joint of a passage: the largest change of speed across it
+    swing = jnp.abs(series.qd[2:] - series.qd[:-2])
+    worst = []
+    for c, (v, r) in enumerate(zip(values, ratios)):
+        if r.size == 0:   # a grid of 2 samples has no passage to look at
+            zero = jnp.zeros((), t.dtype)
+            worst.append((zero, zero, jnp.asarray(PASSAGE_CURVATURE, t.dtype), jnp.int32(0), t[0]))
+            continue
+        r2 = r.reshape(r.shape[0], -1)
+        k = _argmax_nan_first(r2.reshape(-1), axis=0)
+        i, j = k // r2.shape[1], (k % r2.shape[1]).astype(jnp.int32)
+        if c == 4:     # the manipulability: one value per sample, no joint
+            worst.append((r2.reshape(-1)[k], v.reshape(-1)[k], jnp.asarray(floor, t.dtype), jnp.int32(-1), times[c][i]))
+        elif c == 5:   # the passage: relative curvature against its limit
+            joint = _argmax_nan_first(swing[i], axis=0).astype(jnp.int32)
+            worst.append((r2.reshape(-1)[k], v.reshape(-1)[k], jnp.asarray(PASSAGE_CURVATURE, t.dtype), joint,
+                          times[c][i]))
+        else:
+            worst.append((r2.reshape(-1)[k], v.reshape(-1)[k], limits[c][j], j, times[c][i]))
+    r_all = jnp.stack([w[0] for w in worst])
+    # report a violation at a sample before one between samples (a fast motion exceeds both;
+    # only a jump exceeds the second alone)
+    at_sample = jnp.asarray([True, False, True, False, True, False])
+    prefer = jnp.any(~(r_all <= 1.0) & at_sample)
+    c = _argmax_nan_first(jnp.where(prefer & ~at_sample, -jnp.inf, r_all), axis=0)
+    pick = lambda idx: jnp.stack([jnp.asarray(w[idx]) for w in worst])[c]  # noqa: E731
+    return PhysicalSummary(ok=jnp.all(r_all <= 1.0), cause=c.astype(jnp.int32), joint=pick(3).astype(jnp.int32),
+                           time=pick(4), value=pick(1), limit=pick(2), ratio=r_all[c])
+
+
+def physical_ok(robot: Robot, h, q, qd, tau_m, manipulability, factor: float = PHYSICAL_FACTOR,
+                floor: float = MANIPULABILITY_FLOOR, xp=np):
+    """(...,) bool: each motion of a batch is physical (:func:`physical_summary`'s ``ok``).
+
+    The form the optimiser's exact stage uses on its sample streams (NumPy by default).
+
+    Args:
+      h: grid step [s]; q, qd, tau_m: (..., N, n); manipulability: (..., N).
+    """
+    q, qd, tau_m, m = (xp.asarray(x) for x in (q, qd, tau_m, manipulability))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        _, ratios = _physical_ratios(xp, robot, q, qd, tau_m, m, h, factor, floor)
+        ok = xp.all(ratios[4] <= 1.0, axis=-1) & xp.all(ratios[5] <= 1.0, axis=-1)
+        for r in ratios[:4]:
+            ok = ok & xp.all(r <= 1.0, axis=(-2, -1))
+    return ok
 
 
 def limit_penalty(robot: Robot, series, scale=1.0, margin: float = 0.0):
@@ -352,6 +549,7 @@ POSITION_LIMIT = 1 << 4
 SPEED_LIMIT = 1 << 5
 TORQUE_PEAK_LIMIT = 1 << 6
 TORQUE_RMS_LIMIT = 1 << 7
+NONPHYSICAL = 1 << 8          # singular or non-physical motion (physical_summary)
 LIMIT_VIOLATION = POSITION_LIMIT | SPEED_LIMIT | TORQUE_PEAK_LIMIT | TORQUE_RMS_LIMIT
 NONFINITE = NONFINITE_ENERGY | NONFINITE_GRADIENT | NONFINITE_SERIES
 
@@ -364,6 +562,7 @@ REASONS = {
     SPEED_LIMIT: "joint speed limit exceeded",
     TORQUE_PEAK_LIMIT: "peak joint torque exceeded",
     TORQUE_RMS_LIMIT: "RMS motor torque above the continuous torque",
+    NONPHYSICAL: "singular or non-physical motion",
 }
 
 
@@ -376,7 +575,8 @@ def reason_codes(metrics, grad=None, summary: LimitSummary | None = None):
       metrics: :class:`jaxenergy.evaluate.Metrics` (``valid``, ``energy``, ``finite``).
       grad: optional gradient of the candidate's objective, (..., P); any non-finite entry
         sets NONFINITE_GRADIENT.
-      summary: optional :class:`LimitSummary`; each failed check sets its bit.
+      summary: optional :class:`LimitSummary`; each failed check sets its bit (the physical
+        check: NONPHYSICAL).
     """
     valid = jnp.asarray(metrics.valid)
     energy = jnp.asarray(metrics.energy)
@@ -391,6 +591,7 @@ def reason_codes(metrics, grad=None, summary: LimitSummary | None = None):
         for check, bit in ((summary.position, POSITION_LIMIT), (summary.speed, SPEED_LIMIT),
                            (summary.torque_peak, TORQUE_PEAK_LIMIT), (summary.torque_rms, TORQUE_RMS_LIMIT)):
             code = code | jnp.where(check.ok, 0, bit)
+        code = code | jnp.where(summary.physical.ok, 0, NONPHYSICAL)
     return code.astype(jnp.int32)
 
 

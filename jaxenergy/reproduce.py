@@ -46,6 +46,7 @@ import hashlib
 import io
 import json
 import logging
+import math
 import os
 import time
 
@@ -56,7 +57,8 @@ from jaxenergy.electrical import EnergyOptions
 from jaxenergy.figures import paper_figures
 from jaxenergy.optimize import OptimizerOptions, compile_stats, evaluator, optimize_many
 from jaxenergy.errors import JaxEnergyError
-from jaxenergy.results import CLAIMS, atomic_write, describe, dumps_json, parse_row, schema_problems, write_json
+from jaxenergy.results import (CLAIMS, atomic_write, describe, dumps_json, parse_row, physical_text, schema_problems,
+                               write_json)
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.taskfile import check_profile_params, load_builtin
 from jaxenergy.verify import SUMMARY_KEYS, compare_claim, verify_rows
@@ -273,16 +275,36 @@ def cached_row_figures_problem(row: dict, recomputed: dict) -> str:
 # The study.
 
 
+# A row whose motion is singular or non-physical (jaxenergy.limits.physical_summary) has no
+# energy and no saving (None; "infeasible" in results.md); a saving needs a physical baseline.
+_NOMINAL_INFEASIBLE = "a singular or non-physical motion (`jaxenergy evaluate` names the time, joint and value)"
+
+
+def _physical(fig, opt_result=None) -> tuple[bool, str]:
+    """(physical, note) of a row's motion: the optimiser's report, else the batch figures' flag."""
+    if opt_result is not None and opt_result.limits is not None:
+        ok = bool(opt_result.limits["physical"]["ok"])
+        note = physical_text(opt_result.limits)
+    else:
+        ok, note = bool(fig.get("physical", True)), ""
+    ok = ok and math.isfinite(float(fig["energy"]))
+    return ok, "" if ok else (note or _NOMINAL_INFEASIBLE)
+
+
 def _row_dict(case, objective, profile, params, fig, base, opt_result=None):
     e = float(fig["energy"])
     m = float(fig["manipulability_index"])
+    physical, note = _physical(fig, opt_result)
+    base_physical, _ = _physical(base)
     row = {
         "test_case": case, "task": case, "task_spec": load_builtin(case).to_dict(),
         "objective": objective, "profile": profile, "label": ROW_LABELS[profile],
         "table": TABLE_NUMBER[(case, objective)],
         "params": [float(x) for x in params],
-        "energy_J": e,
-        "saving_percent": 100.0 * (base["energy"] - e) / base["energy"],
+        "energy_J": e if physical else None,
+        "saving_percent": 100.0 * (base["energy"] - e) / base["energy"] if physical and base_physical else None,
+        "physical": physical,
+        "physical_note": note,
         "manipulability_index": m,
         "manipulability_change_percent": 100.0 * (m - base["manipulability_index"]) / base["manipulability_index"],
         "inverse_manipulability_s": float(fig["inverse_manipulability"]),
@@ -371,7 +393,7 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
         fig = ev.exact(np.array(family), np.stack(padded))
         base = _figures_of(fig, 0)
         if bar:
-            bar.row_done(1, f"{case} baseline: {base['energy']:.3f} J")
+            bar.row_done(1, f"{case} baseline: " + (f"{base['energy']:.3f} J" if _physical(base)[0] else "infeasible"))
         done = {}
         for k, ((objective, profile), row) in enumerate(cached.items(), start=1):
             expected = _row_dict(case, objective, profile, row["params"], _figures_of(fig, k), base)
@@ -508,9 +530,14 @@ def assess(rows) -> list:
         out.append({"claim": claim, "ours": bool(ours), "paper": bool(paper), "reproduced": bool(ours) == bool(paper),
                     "detail": detail})
 
+    def known(r):   # a row with an energy and a saving (a physical motion and baseline)
+        return r.get("energy_J") is not None and r.get("saving_percent") is not None
+
     for case in cases:
-        en = [r for r in rows if r["test_case"] == case and r["objective"] == "energy" and r["profile"] != "none"]
-        mn = [r for r in rows if r["test_case"] == case and r["objective"] == "manipulability" and r["profile"] != "none"]
+        en = [r for r in rows if r["test_case"] == case and r["objective"] == "energy" and r["profile"] != "none"
+              and known(r)]
+        mn = [r for r in rows if r["test_case"] == case and r["objective"] == "manipulability" and r["profile"] != "none"
+              and known(r)]
         if en:
             add(f"{case}: every energy optimisation saves energy",
                 all(r["saving_percent"] > 0 for r in en), all(r["paper"]["saving_percent"] > 0 for r in en),
@@ -535,7 +562,8 @@ def assess(rows) -> list:
         if en and mn:
             add(f"{case}: every energy-optimal motion uses less energy than the manipulability-optimal one "
                 "of the same family",
-                all(_get(rows, case, "energy", r["profile"])["energy_J"] < r["energy_J"] for r in mn),
+                all(known(_get(rows, case, "energy", r["profile"]))
+                    and _get(rows, case, "energy", r["profile"])["energy_J"] < r["energy_J"] for r in mn),
                 all(_get(rows, case, "energy", r["profile"])["paper"]["energy_J"] < r["paper"]["energy_J"] for r in mn),
                 "")
         base = _get(rows, case, "energy", "none") or _get(rows, case, "manipulability", "none")
@@ -547,7 +575,8 @@ def assess(rows) -> list:
     if {"paper-tc1", "paper-tc2"} <= set(cases):
         def best(case):
             en = [r for r in rows if r["test_case"] == case and r["objective"] == "energy" and r["profile"] != "none"]
-            return max(r["saving_percent"] for r in en), max(r["paper"]["saving_percent"] for r in en)
+            return (max((r["saving_percent"] for r in en if known(r)), default=float("nan")),
+                    max(r["paper"]["saving_percent"] for r in en))
 
         (o1, p1), (o2, p2) = best("paper-tc1"), best("paper-tc2")
         add("test case 2 saves less energy than test case 1 (best profile)", o2 < o1, p2 < p1,
@@ -557,6 +586,18 @@ def assess(rows) -> list:
 
 def _fmt(x, spec, suffix=""):
     return "-" if x is None else f"{x:{spec}}{suffix}"
+
+
+def _energy_cell(r) -> str:
+    p = _fmt(r["paper"]["energy_J"], ".1f")
+    return f"infeasible ({p})" if r.get("energy_J") is None else f"{r['energy_J']:.2f} ({p})"
+
+
+def _saving_cell(r) -> str:
+    if r["profile"] == "none":
+        return "-"
+    p = _fmt(r["paper"]["saving_percent"], ".2f", " %")
+    return f"infeasible ({p})" if r.get("saving_percent") is None else f"{r['saving_percent']:.2f} % ({p})"
 
 
 def markdown(result) -> str:
@@ -581,8 +622,7 @@ def markdown(result) -> str:
                       "| Verified |", "|---|---|---|---|---|---|"]
             for r in table:
                 p = r["paper"]
-                save = "-" if r["profile"] == "none" else f"{r['saving_percent']:.2f} % ({_fmt(p['saving_percent'], '.2f', ' %')})"
-                lines.append(f"| {r['label']} | {r['energy_J']:.2f} ({_fmt(p['energy_J'], '.1f')}) | {save} | "
+                lines.append(f"| {r['label']} | {_energy_cell(r)} | {_saving_cell(r)} | "
                              f"{r['manipulability_index']:.4f} ({_fmt(p['manipulability_index'], '.4f')}) | "
                              f"{', '.join(f'{v:.4f}' for v in r['params'])} | {_verified_cell(r)} |")
         else:
@@ -592,9 +632,8 @@ def markdown(result) -> str:
                 p = r["paper"]
                 none = r["profile"] == "none"
                 delta = "-" if none else f"{r['manipulability_change_percent']:.2f} % ({_fmt(p['manipulability_change_percent'], '.2f', ' %')})"
-                save = "-" if none else f"{r['saving_percent']:.2f} % ({_fmt(p['saving_percent'], '.2f', ' %')})"
                 lines.append(f"| {r['label']} | {r['manipulability_index']:.4f} ({_fmt(p['manipulability_index'], '.4f')}) | "
-                             f"{delta} | {r['energy_J']:.2f} ({_fmt(p['energy_J'], '.1f')}) | {save} | "
+                             f"{delta} | {_energy_cell(r)} | {_saving_cell(r)} | "
                              f"{', '.join(f'{v:.4f}' for v in r['params'])} | {_verified_cell(r)} |")
         lines.append("")
     checked = [r["verified"] for r in rows if r.get("verified")]
@@ -605,6 +644,12 @@ def markdown(result) -> str:
                   f"Every row re-simulated (`jaxenergy.verify`, backend {checked[0]['backend']}, feedforward of the "
                   f"planned torque, RK4 at the plan step): {sum(bool(v['ok']) for v in checked)} of {len(checked)} pass. "
                   "Worst over the rows: " + ", ".join(f"{k} {v:.2g}" for k, v in worst.items()) + ".", ""]
+    unphysical = [r for r in rows if r.get("physical") is False]
+    if unphysical:
+        lines += ["## Infeasible rows", "",
+                  "Singular or non-physical motions (docs/model.md, \"Singular and non-physical motions\"): no energy "
+                  "and no saving are reported for them.", ""]
+        lines += [f"- {r['test_case']} {r['objective']} {r['profile']}: {r['physical_note']}" for r in unphysical] + [""]
     over = [r for r in rows if r.get("within_limits") is False]
     if over:
         lines += ["## Joint limits", "",

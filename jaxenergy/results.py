@@ -20,8 +20,10 @@
   object) against a schema of keys and value kinds (the row cache of
   :mod:`jaxenergy.reproduce` uses it).
 * The feasibility report of one motion as JSON (:func:`limits_report_dict`), as a one-line
-  note (:func:`violations_text`, a row's ``limits_note``) and as screen text
-  (:func:`format_limits`) of the checks of :mod:`jaxenergy.limits`.
+  note (:func:`violations_text`, a row's ``limits_note``; :func:`physical_text` for a
+  singular or non-physical motion), as an outcome (:func:`outcome`: feasible, a rated limit
+  violated, or infeasible) and as screen text (:func:`format_limits`) of the checks of
+  :mod:`jaxenergy.limits`.
 """
 
 from __future__ import annotations
@@ -35,7 +37,8 @@ import stat
 import numpy as np
 
 from jaxenergy.errors import JaxEnergyError, TaskError
-from jaxenergy.limits import CHECKS, Check, LimitSummary
+from jaxenergy.limits import (CHECKS, MANIPULABILITY_FLOOR, PHYSICAL_CAUSES, PHYSICAL_FACTOR, PHYSICAL_UNITS, Check,
+                              LimitSummary, PhysicalSummary)
 from jaxenergy.task import Task
 from jaxenergy.taskfile import (MAX_SAMPLES, check_profile_name, check_profile_params, param_names, resolve_task,
                                 validate_task)
@@ -352,14 +355,35 @@ def _check_dict(name: str, c: Check) -> dict:
     return d
 
 
+def _physical_dict(p: PhysicalSummary) -> dict:
+    cause, joint, value = int(p.cause), int(p.joint), float(p.value)
+    return {
+        "ok": bool(p.ok),
+        "cause": PHYSICAL_CAUSES[cause],
+        "joint": None if joint < 0 else joint + 1,
+        "time_s": _num(p.time),
+        "value": _num(value),
+        "value_text": f"{value:.6g}",
+        "finite": math.isfinite(value),
+        "limit": _num(p.limit),
+        "ratio": _num(p.ratio),
+        "unit": PHYSICAL_UNITS[cause],
+        "factor": PHYSICAL_FACTOR,
+        "manipulability_floor": MANIPULABILITY_FLOOR,
+    }
+
+
 def limits_report_dict(summary: LimitSummary) -> dict:
     """JSON-ready feasibility report of one candidate (joints 1-based, None for NaN).
 
     Keys: ``joint_position``, ``joint_speed``, ``joint_torque_peak``, ``motor_torque_rms``
     (each ``ok, worst_joint, peak, limit, ratio, time_s, unit, per_joint_peak,
     per_joint_ratio, violating_joints, quantity``), ``singularity`` (``ok, min_manipulability,
-    time_s, threshold, below_threshold, first_time_below_s``) and ``all_ok`` (the four limit
-    checks; singularities are reported only).
+    time_s, threshold, below_threshold, first_time_below_s``: a near-singular pose, reported
+    only), ``physical`` (the worst criterion of :func:`jaxenergy.limits.physical_summary`:
+    ``ok, cause, joint, time_s, value, value_text, finite, limit, ratio, unit, factor,
+    manipulability_floor``) and ``all_ok`` (the motion is physical and the four limit checks
+    pass).
     """
     out = {REPORT_KEYS[name]: _check_dict(name, getattr(summary, name)) for name in CHECKS}
     s = summary.singularity
@@ -371,7 +395,8 @@ def limits_report_dict(summary: LimitSummary) -> dict:
         "below_threshold": bool(s.below),
         "first_time_below_s": _num(s.first_time) if bool(s.below) else None,
     }
-    out["all_ok"] = all(out[REPORT_KEYS[name]]["ok"] for name in CHECKS)
+    out["physical"] = _physical_dict(summary.physical)
+    out["all_ok"] = all(out[REPORT_KEYS[name]]["ok"] for name in CHECKS) and out["physical"]["ok"]
     return out
 
 
@@ -379,9 +404,41 @@ def _fmt(x, digits=3):
     return "nan" if x is None else f"{x:.{digits}f}"
 
 
+def physical_text(report: dict) -> str:
+    """One line naming the worst violation of a singular / non-physical motion ("" if physical):
+    the criterion, joint, time and value (:func:`limits_report_dict`'s ``physical``)."""
+    p = report["physical"]
+    if p["ok"]:
+        return ""
+    when = f"at t = {_fmt(p['time_s'], 4)} s"
+    if p["cause"] == "manipulability":
+        return (f"singular motion: manipulability {p['value_text']} m^3 {when}, below the floor "
+                f"{p['manipulability_floor']:g} m^3 (on a singularity: the joint rates are not defined)")
+    if p["cause"] == "singular passage between samples" and p["finite"]:
+        return (f"singular motion: a singular pose passed between two samples {when}, joint {p['joint']} kinks "
+                f"or flips there unresolved (relative curvature of the manipulability {float(p['value']):.3g}, "
+                f"above {float(p['limit']):g})")
+    if not p["finite"]:
+        return f"non-physical motion: {p['cause']} not finite ({p['value_text']}) on joint {p['joint']} {when}"
+    return (f"singular or non-physical motion: {p['cause']} {float(p['value']):.4g} {p['unit']} on joint "
+            f"{p['joint']} {when}, over {float(p['limit']):.4g} {p['unit']} ({p['factor']:g} x the drive's rating)")
+
+
+def outcome(report: dict) -> tuple[str, str]:
+    """``(status, line)`` of a :func:`limits_report_dict` report: ``("feasible", "")``,
+    ``("limits", what is violated)`` for a physical motion beyond a rated limit, or
+    ``("infeasible", what is singular or non-physical)`` (its energy is not an energy)."""
+    if not report["physical"]["ok"]:
+        return "infeasible", physical_text(report)
+    if not report["all_ok"]:
+        return "limits", violations_text(report)
+    return "feasible", ""
+
+
 def violations_text(report: dict) -> str:
-    """One line naming every violated limit of a :func:`limits_report_dict` report ("" if none)."""
-    parts = []
+    """One line naming every violated limit of a :func:`limits_report_dict` report ("" if
+    none), the singular or non-physical motion (:func:`physical_text`) first."""
+    parts = [physical_text(report)] if not report["physical"]["ok"] else []
     for name in CHECKS:
         d = report[REPORT_KEYS[name]]
         if d["ok"]:
@@ -395,6 +452,8 @@ def violations_text(report: dict) -> str:
 def format_limits(report: dict) -> str:
     """Screen text of :func:`limits_report_dict` output (one line per check)."""
     lines = [f"limits ({'all ok' if report['all_ok'] else 'VIOLATED'})"]
+    if not report["physical"]["ok"]:
+        lines.append(f"  INFEASIBLE {physical_text(report)}")
     for name in CHECKS:
         d = report[REPORT_KEYS[name]]
         status = "ok  " if d["ok"] else "OVER"
@@ -417,4 +476,4 @@ def format_limits(report: dict) -> str:
 
 __all__ = ["atomic_write", "json_default", "dumps_json", "write_json", "CLAIMS", "REQUIRED_CLAIMS", "KINDS",
            "describe", "schema_problems", "Row", "parse_row", "load_rows",
-           "REPORT_KEYS", "limits_report_dict", "violations_text", "format_limits"]
+           "REPORT_KEYS", "limits_report_dict", "physical_text", "outcome", "violations_text", "format_limits"]

@@ -116,7 +116,7 @@ def test_negative_params_evaluate(capsys):
     params = [-0.349, 0.349, 4.4, 5.0]
     for argv in (["--params", ",".join(map(str, params))], ["--params=" + ",".join(map(str, params))]):
         rc, out, err = _run_main(capsys, ["evaluate", "paper-tc1", "--profile", "trapezoidal", *argv, "--json"])
-        assert rc == 0, err
+        assert rc == cli.EXIT_LIMITS, err    # runs; test case 1 exceeds the joint speed limit (docs/model.md)
         d = json.loads(out)
         assert d["params"] == params and d["profile"] == "trapezoidal" and d["energy_J"] > 0
 

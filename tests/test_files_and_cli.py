@@ -272,7 +272,7 @@ def test_quiet_and_verbose_through_logging(capsys):
     base = ["evaluate", "paper-tc1", "--no-cache"]
     outs = {}
     for flag in ("-q", None, "-v"):
-        assert cli.main(base + ([flag] if flag else [])) == 0
+        assert cli.main(base + ([flag] if flag else [])) == cli.EXIT_LIMITS   # test case 1: over the speed limit
         outs[flag] = capsys.readouterr()
     assert outs["-q"].out == outs[None].out == outs["-v"].out
     assert outs["-q"].err == "" and "debug" not in outs[None].err

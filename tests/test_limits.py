@@ -341,15 +341,17 @@ def test_cli_evaluate_reports_limits(tc1, capsys):
     from jaxenergy.cli import main
 
     _, _, _, summary = tc1
-    assert main(["evaluate", "paper-tc1", "--json"]) == 0
+    assert main(["evaluate", "paper-tc1", "--json"]) == 3          # a rated limit exceeded (cli.EXIT_LIMITS)
     out = json.loads(capsys.readouterr().out)
     lim = out["limits"]
-    assert set(lim) == {"joint_position", "joint_speed", "joint_torque_peak", "motor_torque_rms", "singularity", "all_ok"}
+    assert set(lim) == {"joint_position", "joint_speed", "joint_torque_peak", "motor_torque_rms", "singularity",
+                        "physical", "all_ok"}
+    assert lim["physical"]["ok"] is True and out["feasible"] is False and out["status"] == "limits"
     assert lim["all_ok"] is False and lim["joint_speed"]["violating_joints"] == [1, 3, 5]
     assert lim["joint_speed"]["peak"] == pytest.approx(float(summary.speed.peak), rel=1e-12)
     assert lim["joint_torque_peak"]["peak"] == pytest.approx(float(summary.torque_peak.peak), rel=1e-12)
     assert lim["singularity"]["threshold"] == L.SINGULARITY_THRESHOLD
-    assert main(["evaluate", "paper-tc1"]) == 0
+    assert main(["evaluate", "paper-tc1"]) == 3
     text = capsys.readouterr().out
     assert "limits (VIOLATED)" in text and "OVER joint speed" in text
 
@@ -463,7 +465,7 @@ def test_optimizer_enforce_returns_a_feasible_optimum():
 def test_cli_optimize_json_has_limits(tc1_constant_default, capsys):
     from jaxenergy.cli import main
 
-    assert main(["optimize", "paper-tc1", "--profile", "constant", "--json", "--quiet", "--no-cache"]) == 0
+    assert main(["optimize", "paper-tc1", "--profile", "constant", "--json", "--quiet", "--no-cache"]) == 3
     out = json.loads(capsys.readouterr().out)
     assert out["feasible"] is False and out["limits"]["joint_speed"]["violating_joints"] == [1, 3, 5]
     assert out["limits"] == json.loads(json.dumps(tc1_constant_default.limits))

@@ -319,7 +319,7 @@ def test_cli_optimize_json_and_out(tmp_path, capsys):
     rc = cli.main(["optimize", "paper-tc1", "--profile", "constant", "--json", "--out", str(out), "--no-cache",
                    "--quiet"])
     stdout, err = capsys.readouterr()
-    assert rc == 0, err
+    assert rc == cli.EXIT_LIMITS, err      # test case 1 exceeds the joint speed limit (docs/model.md)
     d = json.loads(stdout)
     assert json.loads(out.read_text()) == {**d, "wall_s": json.loads(out.read_text())["wall_s"]}
     for key in ("params", "energy_J", "baseline_energy_J", "saving_percent", "manipulability_index",

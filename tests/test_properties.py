@@ -33,7 +33,8 @@ from jaxenergy.grid import trapezoid
 from jaxenergy.pipeline import Sample, motor_state_at
 from jaxenergy.kinematics import fk, manipulability
 from jaxenergy.limits import (
-    NONFINITE_ENERGY, describe_reasons, feasible, limit_penalty, limit_summary, reason_codes)
+    LIMIT_VIOLATION, NONFINITE_ENERGY, NONPHYSICAL, describe_reasons, feasible, limit_penalty, limit_summary,
+    reason_codes)
 from jaxenergy.path import trapezoidal_law
 from jaxenergy import profiles as prof
 from jaxenergy.profiles import get_profile
@@ -208,6 +209,25 @@ def numpy_report(robot, t, s):
     return out
 
 
+def numpy_physical(robot, t, s):
+    """The physical check of docs/model.md ("Singular and non-physical motions") in NumPy: every
+    sampled and between-sample speed and torque within 10 x the drive's ratings, m >= 1e-9, and no
+    V-shaped minimum of m (relative second difference above 1)."""
+    h = t[1] - t[0]
+    n_eta = np.asarray(robot.gear_ratio) * np.asarray(robot.reducer_eta)
+    speed_max = 10 * np.asarray(robot.qd_max)
+    torque_max = 10 * np.maximum(np.asarray(robot.tau_peak), n_eta * np.asarray(robot.tau_cont))
+    inertia = np.asarray(robot.reducer_eta) * (np.asarray(robot.motor_Jm) + np.asarray(robot.reducer_Jr)) \
+        * np.asarray(robot.gear_ratio) ** 2
+    m = s.manipulability
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vee = np.where((m[1:-1] <= m[:-2]) & (m[1:-1] <= m[2:]), (m[:-2] + m[2:] - 2 * m[1:-1]) / m[1:-1], 0.0)
+    return bool((np.abs(s.qd) <= speed_max).all() and (np.abs(np.diff(np.unwrap(s.q, axis=0), axis=0)) / h <= speed_max).all()
+                and (n_eta * np.abs(s.tau_m) <= torque_max).all()
+                and (inertia * np.abs(np.diff(s.qd, axis=0)) / h <= torque_max).all()
+                and (m >= 1e-9).all() and (vee <= 1.0).all())
+
+
 def assert_report_consistent(robot, t, s, summary):
     ref = numpy_report(robot, t, s)
     for name, (per, j, time, ok) in ref.items():
@@ -218,7 +238,8 @@ def assert_report_consistent(robot, t, s, summary):
         if int(c.joint) == j:
             assert float(c.time) == pytest.approx(time, abs=1e-12), name
         assert bool(c.ok) == ok, name
-    assert bool(feasible(summary)) == all(v[3] for v in ref.values())
+    assert bool(summary.physical.ok) == numpy_physical(robot, t, s)
+    assert bool(feasible(summary)) == (all(v[3] for v in ref.values()) and bool(summary.physical.ok))
     m = s.manipulability
     assert float(summary.singularity.min) == pytest.approx(m.min(), rel=1e-12)
     assert float(summary.singularity.time) == pytest.approx(t[m.argmin()], abs=1e-12)
@@ -264,7 +285,9 @@ def check_properties(start, end, nominal, params, k, grad=False):
     if grad:
         assert np.isfinite(out["values"]).all() and out["values"][0] > 0 and out["values"][1] >= 0
         assert np.isfinite(out["jac"]).all(), out["jac"]
-    assert int(out["code"]) & ~0xF0 == 0, describe_reasons(out["code"])   # only limit bits may be set
+    # only limit bits may be set (and the physical check's: a regular line may still run a
+    # joint beyond 10 x its rated speed)
+    assert int(out["code"]) & ~(LIMIT_VIOLATION | NONPHYSICAL) == 0, describe_reasons(out["code"])
     for name in ("q", "qd", "qdd", "tau_m", "power"):
         assert np.isfinite(getattr(s, name)).all(), name
 
@@ -292,8 +315,11 @@ def check_properties(start, end, nominal, params, k, grad=False):
 
     # feasibility report consistent with the series, and with the penalty (zero iff feasible)
     assert_report_consistent(ROBOT, t, s, summary)
-    assert (float(out["penalty"]) == 0.0) == bool(feasible(summary)), (float(out["penalty"]), summary)
-    assert ((int(out["code"]) & 0xF0) == 0) == bool(feasible(summary))
+    within = all(bool(getattr(summary, c).ok) for c in ("position", "speed", "torque_peak", "torque_rms"))
+    assert (float(out["penalty"]) == 0.0) == within, (float(out["penalty"]), summary)
+    assert ((int(out["code"]) & LIMIT_VIOLATION) == 0) == within
+    assert ((int(out["code"]) & NONPHYSICAL) == 0) == bool(summary.physical.ok)
+    assert bool(feasible(summary)) == (within and bool(summary.physical.ok))
     return out
 
 
@@ -339,7 +365,10 @@ def test_random_tasks_are_mostly_reachable():
 
 # ---------------------------------------------------------------------------------------
 # Trajectory-level singularities: paths through and near the wrist, elbow and shoulder
-# singularities keep values and gradients finite, and the report gives the time.
+# singularities keep values and gradients finite, and the report gives the time. A path
+# through the wrist or shoulder singularity, or so near one that a joint runs beyond 10 x its
+# rated speed, is singular / non-physical (jaxenergy.limits.physical_summary, docs/model.md):
+# infeasible, whatever its finite energy.
 
 
 def _rot_about(axis, angle):
@@ -385,6 +414,13 @@ def singular_line(case: str, offset: float):
 
 
 SINGULAR_CASES = [("wrist", 0.0), ("wrist", 0.02), ("elbow", 0.03), ("shoulder", 0.0), ("shoulder", 0.004)]
+# measured: through the wrist (joint 5's torque 7e14 Nm on the sample at the singularity) and
+# the shoulder (m = 1e-18 there) the motion is singular; 4 mm from the shoulder cylinder and
+# 0.05 rad from the wrist singularity joint 4 runs at 58 rad/s (18.5 x its rating); 0.02 rad
+# of tilt from the wrist singularity leaves 29.8 rad/s (9.5 x), and the elbow case 0.19 of a
+# ceiling: physical (beyond the rated limits, reported as such)
+SINGULAR_PHYSICAL = {("wrist", 0.0): False, ("wrist", 0.02): True, ("elbow", 0.03): True, ("shoulder", 0.0): False,
+                     ("shoulder", 0.004): False}
 
 
 def check_singular_case(case, offset, grad=False):
@@ -399,7 +435,9 @@ def check_singular_case(case, offset, grad=False):
         assert np.isfinite(getattr(s, name)).all(), name
     if grad:
         assert np.isfinite(out["values"]).all() and np.isfinite(out["jac"]).all(), out["jac"]
-    assert int(out["code"]) & ~0xF0 == 0, describe_reasons(out["code"])
+    assert int(out["code"]) & ~(LIMIT_VIOLATION | NONPHYSICAL) == 0, describe_reasons(out["code"])
+    assert bool(summary.physical.ok) == SINGULAR_PHYSICAL[(case, offset)], summary.physical
+    assert bool(int(out["code"]) & NONPHYSICAL) == (not SINGULAR_PHYSICAL[(case, offset)])
 
     # the report finds the singularity and its time (independently: numpy on the series)
     mm = s.manipulability
@@ -410,6 +448,8 @@ def check_singular_case(case, offset, grad=False):
     assert float(sing.first_time) == pytest.approx(t[np.flatnonzero(mm < float(sing.threshold))[0]], abs=1e-12)
     expected_time = {"wrist": 0.5 * DURATION, "shoulder": 0.5 * DURATION, "elbow": DURATION}[case]
     assert abs(float(sing.time) - expected_time) <= 0.05 * DURATION, (case, float(sing.time))
+    if offset == 0.0 and case != "elbow":   # through the singularity: the physical report names its time
+        assert abs(float(summary.physical.time) - expected_time) <= 2 * DT, summary.physical
     assert_report_consistent(ROBOT, t, s, summary)
 
 
