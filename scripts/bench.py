@@ -744,7 +744,10 @@ def main() -> int:
     import numpy as np
 
     from jaxenergy.robot import ur5
-    from jaxenergy.taskfile import paper_tc1
+    try:
+        from jaxenergy.taskfile import paper_tc1
+    except ImportError:  # an older copy of the package (JAXENERGY_BENCH_ROOT)
+        from jaxenergy.task import paper_tc1
 
     dev = device_info(jax)
     gpu = dev["platform"] != "cpu"
