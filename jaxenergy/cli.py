@@ -76,6 +76,9 @@ EXIT_STATUS_HELP = (
 
 # Options whose value is a number or a comma-separated list of numbers (see join_negative_values).
 NUMBER_OPTIONS = ("--params", "--singularity-threshold", "--seed", "--substeps", "--kp", "--kd")
+# File formats of reproduce --format: jaxenergy.figures.FORMATS, named here because that module
+# imports JAX and an argument error answers without it (tests/test_files_and_cli.py checks they agree).
+FIGURE_FORMATS = ("png", "svg", "pdf")
 # A value that starts like a negative number: -1, -0.349, -.5, -1e-3, -0.349,0.349,...
 _NEGATIVE_VALUE = re.compile(r"-\.?\d")
 
@@ -367,7 +370,9 @@ class Progress:
       tty: draw bars (default: whether ``stream`` is a terminal).
     """
 
-    UNITS = {"screening": "candidates", "descent": "steps", "final": "checks"}
+    # the optimiser's stages, then verify's (jaxenergy.verify.verify_rows), which count rows
+    UNITS = {"screening": "candidates", "descent": "steps", "final": "checks",
+             "plan": "rows", "rollout": "rows", "inverse": "rows", "metrics": "rows", "claims": "rows"}
 
     def __init__(self, total_rows: int = 0, stream=None, label: str = "", tty: bool | None = None):
         self.stream = sys.stderr if stream is None else stream
@@ -644,7 +649,7 @@ def cmd_reproduce(args) -> int:
     progress = progress_reporter(row_count())
     try:
         result = reproduce(args.out, figures=not args.no_figures, progress=progress,
-                           verify=None if args.verify == "none" else args.verify)
+                           verify=None if args.verify == "none" else args.verify, figure_format=args.format)
     finally:
         if progress:
             progress.close()
@@ -726,10 +731,12 @@ def format_claims(results: list[dict]) -> str:
 
 def cmd_verify(args) -> int:
     """``jaxenergy verify RESULTS.json``: exit 0 when every row passes (simulation and claimed
-    figures), 1 when one fails (2: bad input)."""
+    figures), 1 when one fails (2: bad input, or ``--out`` could not be written: the report is
+    printed all the same). Shows the progress of each stage (plan, rollout, inverse, metrics,
+    claims) unless ``-q``."""
     from jaxenergy.batch import enable_compilation_cache
     from jaxenergy.mjcf import write_mjcf
-    from jaxenergy.results import load_rows, write_json
+    from jaxenergy.results import load_rows
     from jaxenergy.robot import ur5
     from jaxenergy.verify import verify_rows
 
@@ -741,14 +748,19 @@ def cmd_verify(args) -> int:
     if args.mjcf:
         write_mjcf(ur5(), args.mjcf)
     t = time.perf_counter()
-    results = verify_rows(rows, backend=args.backend, dtype=args.dtype, feedforward=args.feedforward,
-                          substeps=args.substeps, kp=args.kp, kd=args.kd)
+    progress = progress_reporter(label=f"verify ({args.backend})")
+    try:
+        results = verify_rows(rows, backend=args.backend, dtype=args.dtype, feedforward=args.feedforward,
+                              substeps=args.substeps, kp=args.kp, kd=args.kd, progress=progress)
+    finally:
+        if progress:
+            progress.close()
     elapsed = time.perf_counter() - t
     ok = all(r["ok"] for r in results)
     report = {"results": os.fspath(args.results), "ok": ok, "claims_ok": all(r["claims_ok"] for r in results),
               "seconds": elapsed, "rows": results}
     if args.out:
-        write_json(args.out, report)
+        save_json(args, args.out, report)  # a failure: the report is printed, then one error line (main)
     if args.json:
         print_json(report)
     else:
@@ -813,6 +825,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="results", metavar="DIR",
                    help="output folder (default: results; checked before the work)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument("--format", choices=FIGURE_FORMATS, default="png",
+                   help="file format of the figures: png (default), svg or pdf (vector)")
     p.add_argument("--verify", choices=("mujoco", "mjx", "none"), default="mujoco",
                    help="re-simulate every row (C MuJoCo float64 by default, mjx, or none) and add a Verified column")
     p.set_defaults(func=cmd_reproduce, outputs=(("out", "folder"),))

@@ -8,7 +8,8 @@ is the nominal orientation. :func:`reproduce` writes into ``out``:
   figures and the paper's beside them, plus the settings, timings and findings;
 * ``results.md``: the four tables shaped like the paper's (ours, paper) and the findings;
 * ``fig2_motor_speed.png`` ... ``fig6_power_nominal_vs_optimal.png`` (Figures 2-6, test
-  case 1, as in the paper; ``*_tc2.png`` for test case 2 on request);
+  case 1, as in the paper; ``*_tc2.png`` for test case 2 on request; ``.svg`` or ``.pdf``
+  with ``figure_format``);
 * ``rows/``: one cache file per finished row, keyed by a hash of the task, profile,
   objective, every option and the source of every module that shapes a row
   (:func:`row_key`, :func:`code_fingerprint`); a rerun skips finished rows (resume after an
@@ -54,13 +55,13 @@ import numpy as np
 
 from jaxenergy import profiles as prof
 from jaxenergy.electrical import EnergyOptions
-from jaxenergy.figures import paper_figures
+from jaxenergy.figures import FORMATS, paper_figures
 from jaxenergy.optimize import OptimizerOptions, compile_stats, evaluator, optimize_many
 from jaxenergy.errors import JaxEnergyError
 from jaxenergy.results import (CLAIMS, atomic_write, describe, dumps_json, parse_row, physical_text, schema_problems,
                                write_json)
 from jaxenergy.robot import Robot, ur5
-from jaxenergy.taskfile import check_profile_params, load_builtin
+from jaxenergy.taskfile import check_profile_params, load_builtin, param_names
 from jaxenergy.verify import SUMMARY_KEYS, compare_claim, verify_rows
 
 log = logging.getLogger(__name__)
@@ -339,15 +340,17 @@ def row_count(cases=TEST_CASES, objectives=OBJECTIVE_NAMES, profiles=PROFILE_ROW
 def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES, profiles=PROFILE_ROWS,
               opt: OptimizerOptions = OptimizerOptions(), options: EnergyOptions = EnergyOptions(),
               figures: bool = True, figure_cases=("paper-tc1",), progress=None,
-              verify: str | None = None) -> dict:
+              verify: str | None = None, figure_format: str = "png") -> dict:
     """Run the study into folder ``out`` (resumable); returns the results.json content.
 
     Args:
       out: output folder (created); ``out/rows`` holds the per-row cache.
       cases, objectives, profiles: subsets of the study (default: all 20 optimisations).
       opt, options: optimiser and energy-model settings (part of each row's cache key).
-      figures: also write the PNG figures (matplotlib, Agg) of the cases in ``figure_cases``
+      figures: also write the figures (matplotlib, Agg) of the cases in ``figure_cases``
         (default test case 1, as in the paper; test case 2 adds ``*_tc2.png``).
+      figure_format: their file format, one of :data:`jaxenergy.figures.FORMATS` (``"png"``,
+        the default; ``"svg"`` or ``"pdf"``: vector), checked before any work.
       progress: None, or a reporter of the study's progress for :func:`row_count` rows, with
         ``stage(label)`` (a new stage begins), ``progress(stage, done, total)`` (the
         optimiser's callback, :func:`jaxenergy.optimize.optimize_many`), ``row_done(n, text)``
@@ -358,6 +361,8 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
         figures and pass/fail as each row's ``verified`` (the CLI's default is ``"mujoco"``);
         None: no verification.
     """
+    if figure_format not in FORMATS:
+        raise JaxEnergyError(f"figure format {figure_format!r}: expected one of {', '.join(FORMATS)}")
     t_start = time.perf_counter()
     robot = ur5()
     rows_dir = os.path.join(out, "rows")
@@ -454,7 +459,7 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
         if bar:
             bar.stage(f"verifying {len(rows)} rows by simulation ({verify})")
         t0 = time.perf_counter()
-        verify_study_rows(rows, robot, verify, options)
+        verify_study_rows(rows, robot, verify, options, progress=bar)
         timing["verify_s"] = time.perf_counter() - t0
     findings = assess(rows)
     result = {
@@ -474,7 +479,7 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
         if bar:
             bar.stage("figures")
         t0 = time.perf_counter()
-        result["figures"] = paper_figures(series, out)
+        result["figures"] = paper_figures(series, out, fmt=figure_format)
         timing["figures_s"] = time.perf_counter() - t0
     timing["total_s"] = time.perf_counter() - t_start
     write_json(os.path.join(out, "results.json"), result)
@@ -493,8 +498,10 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
 VERIFIED_KEYS = SUMMARY_KEYS + ("failed",)
 
 
-def verify_study_rows(rows, robot: Robot, backend: str = "mujoco", options: EnergyOptions = EnergyOptions()) -> None:
-    """Re-simulate the study's rows (:func:`jaxenergy.verify.verify_rows`); adds ``verified``.
+def verify_study_rows(rows, robot: Robot, backend: str = "mujoco", options: EnergyOptions = EnergyOptions(),
+                      progress=None) -> None:
+    """Re-simulate the study's rows (:func:`jaxenergy.verify.verify_rows`, ``progress`` its
+    callback); adds ``verified``.
 
     Rows that plan the same motion (a baseline appears under both objectives) are simulated
     once.
@@ -502,7 +509,7 @@ def verify_study_rows(rows, robot: Robot, backend: str = "mujoco", options: Ener
     unique: dict = {}
     for r in rows:
         unique.setdefault((r["test_case"], r["profile"], tuple(r["params"])), r)
-    reports = verify_rows(list(unique.values()), robot, backend=backend, options=options)
+    reports = verify_rows(list(unique.values()), robot, backend=backend, options=options, progress=progress)
     by_key = dict(zip(unique, reports))
     for r in rows:
         rep = by_key[(r["test_case"], r["profile"], tuple(r["params"]))]
@@ -600,8 +607,22 @@ def _saving_cell(r) -> str:
     return f"infeasible ({p})" if r.get("saving_percent") is None else f"{r['saving_percent']:.2f} % ({p})"
 
 
+def params_header(task, profiles) -> str:
+    """The header of a table's parameter column: the order of each family's parameters
+    (:func:`jaxenergy.taskfile.param_names`), families of the same order together, e.g.
+    ``Parameters [rad] (constant: pitch, yaw; linear, trapezoidal: pitch0, pitch_f, yaw0, yaw_f)``."""
+    groups: dict = {}
+    for profile in dict.fromkeys(profiles):
+        names = tuple(param_names(task, profile))
+        if names:  # "none" has no parameters
+            groups.setdefault(names, []).append(profile)
+    order = "; ".join(f"{', '.join(kinds)}: {', '.join(names)}" for names, kinds in groups.items())
+    return f"Parameters [rad] ({order})" if order else "Parameters [rad]"
+
+
 def markdown(result) -> str:
-    """The four tables shaped like the paper's (ours beside the paper's) and the findings."""
+    """The four tables shaped like the paper's (ours beside the paper's) and the findings; each
+    parameter column names its order (:func:`params_header`)."""
     rows = result["rows"]
     lines = ["# Tables 5-8 reproduced", "",
              "Ours beside the paper's published numbers (in parentheses). Energy [J] of the UR5 model of "
@@ -617,8 +638,9 @@ def markdown(result) -> str:
         if not table:
             continue
         lines += [f"## Table {number}. {titles[number]}", ""]
+        params = params_header(load_builtin(case), [r["profile"] for r in table])
         if objective == "energy":
-            lines += ["| Optimization Variables | Energy [J] | Energy Saving | Manipulability Index | Parameters [rad] "
+            lines += [f"| Optimization Variables | Energy [J] | Energy Saving | Manipulability Index | {params} "
                       "| Verified |", "|---|---|---|---|---|---|"]
             for r in table:
                 p = r["paper"]
@@ -627,7 +649,7 @@ def markdown(result) -> str:
                              f"{', '.join(f'{v:.4f}' for v in r['params'])} | {_verified_cell(r)} |")
         else:
             lines += ["| Optimization Variables | Manipulability Index | Delta | Energy [J] | Energy Saving | "
-                      "Parameters [rad] | Verified |", "|---|---|---|---|---|---|---|"]
+                      f"{params} | Verified |", "|---|---|---|---|---|---|---|"]
             for r in table:
                 p = r["paper"]
                 none = r["profile"] == "none"
@@ -675,4 +697,5 @@ def markdown(result) -> str:
 
 __all__ = ["verify_study_rows", "PAPER", "PAPER_INCONSISTENCIES", "TEST_CASES", "OBJECTIVE_NAMES", "PROFILE_ROWS",
            "reproduce", "row_count", "markdown", "assess", "row_key", "code_fingerprint", "paper_numbers",
-           "CACHE_SCHEMA", "ROW_SCHEMA", "content_hash", "cache_entry", "load_cached_row", "cached_row_figures_problem"]
+           "CACHE_SCHEMA", "ROW_SCHEMA", "content_hash", "cache_entry", "load_cached_row", "cached_row_figures_problem",
+           "params_header"]

@@ -384,8 +384,9 @@ def mjx_inverse_batch(mx, dx, q, qd, qdd):
 # ----------------------------------------------------------------------------- C MuJoCo rollout
 
 
-def mujoco_rollout(model, seq: dict, x0, h, kp, kd, site: int):
-    """The stage sequence with C MuJoCo ``mj_forward`` in float64, row after row (numpy)."""
+def mujoco_rollout(model, seq: dict, x0, h, kp, kd, site: int, on_row=None):
+    """The stage sequence with C MuJoCo ``mj_forward`` in float64, row after row (numpy);
+    ``on_row(done)``, if given, is called after each row with the count of rows done."""
     data = mujoco.MjData(model)
     R, L = seq["c"].shape
     n = model.nv
@@ -413,6 +414,8 @@ def mujoco_rollout(model, seq: dict, x0, h, kp, kd, site: int):
                 q0, v0 = q0 + aq, v0 + av
                 aq, av = np.zeros(n), np.zeros(n)
             kq, kv = v, a
+        if on_row is not None:
+            on_row(r + 1)
     return out
 
 

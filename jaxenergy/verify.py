@@ -299,12 +299,14 @@ def compare_claim(name: str, claimed, recomputed: float) -> dict:
 
 
 def check_claims(rows: Sequence[Any], robot: Robot | None = None,
-                 options: EnergyOptions = EnergyOptions()) -> list[dict]:
+                 options: EnergyOptions = EnergyOptions(), progress=None) -> list[dict]:
     """Recompute and compare every row's claims (module docstring, "Claims").
 
     Args:
       rows: results-file rows (dicts or :class:`jaxenergy.results.Row`).
       robot, options: the model the claims are recomputed with (default UR5, exact energy).
+      progress: None, or ``progress("claims", done, total)``, called with the rows that state
+        claims (``total``) before the first and after each (task, profile) group.
 
     Returns:
       per row ``{"claims_ok": bool, "claims": {name: compare_claim(...)}}`` (``claims`` is
@@ -318,12 +320,17 @@ def check_claims(rows: Sequence[Any], robot: Robot | None = None,
         if c:
             groups.setdefault((r.task, r.profile), []).append(i)
     recomputed: dict[int, dict] = {}
+    total = sum(len(idx) for idx in groups.values())
+    if progress is not None and total:
+        progress("claims", 0, total)
     # claims are float64 numbers: recompute them in float64 whatever the simulation's dtype
     with jax.enable_x64(True):
         rob = robot.astype(np.float64)
         for (task, profile), idx in groups.items():
             for i, figs in zip(idx, recompute_claims(task, profile, [rows[i].params for i in idx], rob, options)):
                 recomputed[i] = figs
+            if progress is not None:
+                progress("claims", len(recomputed), total)
     out = []
     for i, c in enumerate(stated):
         claims = {k: compare_claim(k, v, recomputed[i][k]) for k, v in c.items()}
@@ -338,7 +345,7 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
                 backend: str = "mjx", dtype: str = "float64", feedforward: str = "exact", substeps: int = 1,
                 kp: float = 0.0, kd: float = 0.0, tolerances: Tolerances | None = None,
                 options: EnergyOptions = EnergyOptions(), series: bool = False,
-                timings: dict | None = None, claims: bool = True) -> list[dict]:
+                timings: dict | None = None, claims: bool = True, progress=None) -> list[dict]:
     """Verify planned motions by MuJoCo simulation and their claimed figures (module
     docstring); one dict per row.
 
@@ -363,6 +370,11 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
       timings: a dict that receives the wall time [s] of the phases (plan_s, rollout_s,
         inverse_s, metrics_s, claims_s), compile included.
       claims: also recompute and compare the figures each row states (:func:`check_claims`).
+      progress: None, or a callback ``progress(stage, done, total)`` (the form of the
+        optimiser's, e.g. :class:`jaxenergy.cli.Progress`), called as the work goes: stages
+        ``"plan"``, ``"rollout"``, ``"inverse"``, ``"metrics"`` and ``"claims"`` in this
+        order, each counting rows from ``(stage, 0, total)`` to ``(stage, total, total)``
+        (the rollout row by row on ``"mujoco"``; the claims count the rows that state any).
 
     Returns:
       list of dicts in the order of ``rows``: task, profile, params, the figures of
@@ -397,9 +409,10 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
     # float32 runs with x64 off, so that MJX's own intermediates are float32 too
     with jax.enable_x64(dtype == "float64"):
         results = _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_a, tol, options, series,
-                          timings)
+                          timings, progress or _no_progress)
     t0 = time.perf_counter()
-    reports = check_claims(rows, robot, options) if claims else [{"claims_ok": True, "claims": {}} for _ in rows]
+    reports = (check_claims(rows, robot, options, progress) if claims
+               else [{"claims_ok": True, "claims": {}} for _ in rows])
     if timings is not None:
         timings["claims_s"] = timings.get("claims_s", 0.0) + time.perf_counter() - t0
     for res, rep in zip(results, reports):
@@ -409,7 +422,12 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
     return results
 
 
-def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_a, tol, options, series, timings):
+def _no_progress(stage: str, done: int, total: int) -> None:
+    """The progress callback of :func:`verify_rows` when none is given."""
+
+
+def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_a, tol, options, series, timings,
+            progress):
     """The body of :func:`verify_rows` (arguments validated)."""
     n = robot.n_joints
     jdt = jnp.float64 if dtype == "float64" else jnp.float32
@@ -429,6 +447,8 @@ def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_
         groups.setdefault(r.task, []).append(i)
     # 1. plan every group (one compile per task and set of kinds), build the stage sequences
     plans, seqs, recs = {}, {}, {}
+    R = len(rows)
+    progress("plan", 0, R)
     for task, idx in groups.items():
         kinds = tuple(sorted({rows[i].profile for i in idx}))
         P = max(1, max(len(rows[i].params) for i in idx))
@@ -440,6 +460,7 @@ def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_
                                       substeps, jdt))
         plans[task] = planned
         seqs[task], recs[task] = stage_sequence(planned, stage_feedforward(planned, feedforward, substeps), substeps)
+        progress("plan", sum(len(groups[t]) for t in plans), R)
     clock("plan_s")
     # 2. one rollout of all rows (sequences padded to a common length)
     L = max(v["c"].shape[1] for v in seqs.values())
@@ -447,21 +468,26 @@ def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_
     seq = {k: np.concatenate([pad_sequence(seqs[t], L)[k] for t in groups]) for k in seqs[next(iter(groups))]}
     x0 = (np.concatenate([plans[t]["q"][:, 0] for t in groups]), np.concatenate([plans[t]["qd"][:, 0] for t in groups]))
     h = np.concatenate([np.full(len(idx), task.step / substeps) for task, idx in groups.items()]).astype(jdt)
+    progress("rollout", 0, R)
     if backend == "mjx":
         out = mjx_rollout(mx, dx, seq, x0, h, jnp.asarray(kp_a, jdt), jnp.asarray(kd_a, jdt), site)
+        progress("rollout", R, R)
     else:
-        out = mujoco_rollout(model, seq, x0, h, kp_a, kd_a, site)
+        out = mujoco_rollout(model, seq, x0, h, kp_a, kd_a, site, on_row=lambda done: progress("rollout", done, R))
     clock("rollout_s")
     # 3. inverse check on every planned sample of every row
     flat = {k: np.concatenate([plans[t][k].reshape(-1, n) for t in groups]) for k in ("q", "qd", "qdd")}
+    progress("inverse", 0, R)
     if backend == "mjx":
         tau_mj = mjx_inverse_batch(mx, dx, flat["q"], flat["qd"], flat["qdd"])
     else:
         tau_mj = mujoco_inverse_batch(model, flat["q"], flat["qd"], flat["qdd"])
+    progress("inverse", R, R)
     clock("inverse_s")
     # 4. figures per group
     results: list[dict | None] = [None] * len(rows)
     r0, b0 = 0, 0
+    progress("metrics", 0, R)
     for task, idx in groups.items():
         planned, rec, Rg, N = plans[task], recs[task], len(idx), task.samples
         sim = {k: jnp.asarray(v[r0:r0 + Rg][:, rec], dtype=jdt) for k, v in out.items()}
@@ -499,6 +525,7 @@ def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_
                                                                    "tau_mj")},
                 }
             results[i] = res
+        progress("metrics", r0, R)
     clock("metrics_s")
     return results
 

@@ -10,13 +10,16 @@ functions alike, so a function-level import does not hide a cycle) into the grap
   purpose (``jaxenergy._algebra``) may be imported; names with a leading underscore
   inside another module may not.
 
-Nothing is imported: the source is read, so the tests run in milliseconds.
+Nothing is imported: the source is read, so the tests run in milliseconds. The exception is
+the check that no exported name hides a module (:func:`shadowed_modules`): ``__init__``
+loads its API lazily, so it checks what the package's names resolve to.
 """
 
 from __future__ import annotations
 
 import ast
 import os
+import types
 
 import pytest
 
@@ -153,16 +156,73 @@ def test_no_private_names_across_modules(module):
     assert not private, "private names taken from another module:\n" + "\n".join(private)
 
 
+def shadowed_modules(package, modules) -> list[str]:
+    """The names ``package`` exports that are one of its ``modules``' names but resolve to
+    something other than that module, each with what it resolves to.
+
+    Exported: ``__all__`` and the names of the lazy API table (``_import_api()``, PEP 562:
+    ``__init__`` imports them on first access). Every name is accessed first, so that the
+    table has been loaded into the package's namespace as it is after any use. A module's name
+    may be exported as the module itself (``_MODULES``: ``evaluate``, ``optimize``,
+    ``reproduce``), never as an entry of the table, whose objects would replace the module.
+    """
+    table = package._import_api()
+    exported = set(package.__all__) | set(table)
+    for name in sorted(exported):
+        getattr(package, name)
+    bad = []
+    for name in sorted(exported & set(modules)):
+        value = getattr(package, name)
+        module = f"{package.__name__}.{name}"
+        if name in table or not (isinstance(value, types.ModuleType) and value.__name__ == module):
+            bad.append(f"{name}: {_describe(value)}{' (an entry of the lazy table)' if name in table else ''}, "
+                       f"not the module {module}")
+    return bad
+
+
+def _describe(value) -> str:
+    if isinstance(value, types.ModuleType):
+        return f"the module {value.__name__}"
+    if hasattr(value, "__module__") and hasattr(value, "__qualname__"):
+        return f"{value.__module__}.{value.__qualname__}"
+    return repr(value)[:80]
+
+
 def test_package_names_do_not_shadow_modules():
-    """A name the package exports must not be a module's name: after ``from jaxenergy.x import
-    x`` in ``__init__``, ``from jaxenergy import x`` gives the function, not the module."""
-    with open(os.path.join(ROOT, "__init__.py"), encoding="utf-8") as f:
-        tree = ast.parse(f.read())
-    # ``from jaxenergy import x`` binds the module x itself: allowed
-    exported = {a.asname or a.name for node in tree.body if isinstance(node, ast.ImportFrom)
-                and node.module != "jaxenergy" for a in node.names}
-    shadowed = sorted(exported & (set(MODULES) - {"__init__"}))
-    assert not shadowed, f"jaxenergy/__init__.py binds module names to other objects: {shadowed}"
+    """A name the package exports must not be a module's name bound to another object: after
+    ``from jaxenergy.x import x`` in ``__init__``, ``from jaxenergy import x`` gives the
+    function, not the module. (Imports the package's API, unlike the tests above.)"""
+    import jaxenergy
+
+    modules = set(MODULES) - {"__init__", "__main__"}
+    assert {"evaluate", "optimize", "reproduce"} <= set(jaxenergy.__all__) & modules  # exported as modules
+    assert set(jaxenergy._MODULES) <= modules
+    bad = shadowed_modules(jaxenergy, modules)
+    assert not bad, "jaxenergy/__init__.py binds module names to other objects:\n" + "\n".join(bad)
+    from jaxenergy import evaluate, optimize, reproduce
+
+    assert all(isinstance(m, types.ModuleType) for m in (evaluate, optimize, reproduce))
+
+
+def test_shadowing_is_detected():
+    """The check above fails on the function ``evaluate`` exported under the name ``evaluate``
+    (a package like jaxenergy's ``__init__``, lazy table and all)."""
+    import jaxenergy
+    from jaxenergy.evaluate import candidate_energy
+
+    def fake(table):
+        pkg = types.ModuleType("jaxenergy")
+        pkg.__all__ = ["evaluate", "ur5"]
+        pkg._import_api = lambda: table
+        pkg.evaluate = table.get("evaluate", jaxenergy.evaluate)
+        pkg.ur5 = table["ur5"]
+        return pkg
+
+    assert shadowed_modules(fake({"ur5": jaxenergy.ur5}), MODULES) == []
+    bad = shadowed_modules(fake({"ur5": jaxenergy.ur5, "evaluate": candidate_energy}), MODULES)
+    assert len(bad) == 1 and bad[0].startswith("evaluate: jaxenergy.evaluate.candidate_energy"), bad
+    # the module itself, but through the lazy table (whose loading would overwrite it)
+    assert shadowed_modules(fake({"ur5": jaxenergy.ur5, "evaluate": jaxenergy.evaluate}), MODULES)
 
 
 @pytest.mark.parametrize("source, cycles", [

@@ -200,6 +200,16 @@ def test_unusable_compilation_cache_is_one_line(tmp_path, capsys, monkeypatch, w
     assert "JAXENERGY_CACHE_DIR" in lines[0] and "--no-cache" in lines[0]
 
 
+def test_the_tests_keep_out_of_the_users_cache():
+    """tests/conftest.py points JAXENERGY_CACHE_DIR at a folder of the test session (unless
+    it was set before, e.g. by CI): the command line run in-process caches its compilations
+    there, not in ~/.cache."""
+    path = os.environ["JAXENERGY_CACHE_DIR"]
+    assert cli.use_compilation_cache() == path and os.path.isdir(path)
+    default = os.path.join(os.path.expanduser("~"), ".cache", "jaxenergy", "xla")
+    assert os.path.realpath(path) != os.path.realpath(default)
+
+
 def test_a_file_that_fails_after_the_work_leaves_the_result_printed(tmp_path, capsys, monkeypatch):
     """The early check passed, the folder went away during the work: the result is on stdout,
     one error line names the path, exit status 2. (The command is a stand-in that prints and
@@ -227,9 +237,10 @@ def test_a_file_that_fails_after_the_work_leaves_the_result_printed(tmp_path, ca
 def test_help_version_and_argument_errors_import_no_jax():
     argvs = [["--help"], ["evaluate", "--help"], ["optimize", "--help"], ["reproduce", "--help"], ["--version"],
              ["bogus"], ["optimize", "paper-tc1"], ["optimize", "paper-tc1", "--profile", "linear", "--seed", "x"],
-             ["evaluate", "paper-tc1", "--params", "0.1,fast"], ["verify"], ["evaluate", "paper-tc1", "-q", "-v"]]
+             ["evaluate", "paper-tc1", "--params", "0.1,fast"], ["verify"], ["evaluate", "paper-tc1", "-q", "-v"],
+             ["reproduce", "--format", "eps"]]
     results, err = _run(argvs)
-    assert [r["rc"] for r in results] == [0, 0, 0, 0, 0, 2, 2, 2, 2, 2, 2]
+    assert [r["rc"] for r in results] == [0, 0, 0, 0, 0, 2, 2, 2, 2, 2, 2, 2]
     assert not any(r["jax"] for r in results), results
     assert "Traceback" not in err
 
@@ -395,6 +406,23 @@ def test_figures_in_each_format(tmp_path, umask, fmt, magic):
         assert data.startswith(magic) and _mode(p) == 0o644
         if fmt != "png":
             assert data == open(q, "rb").read(), p  # no time stamp: the same figure, the same bytes
+
+
+def test_reproduce_format_option(tmp_path, monkeypatch):
+    """``reproduce --format`` offers the figures' formats (named in the CLI, which must not
+    import the figures module to parse) and passes the choice on; png by default."""
+    import jaxenergy.reproduce as R
+    from jaxenergy.figures import FORMATS
+
+    assert cli.FIGURE_FORMATS == FORMATS
+    text = _subcommands()["reproduce"].format_help()
+    assert "--format {png,svg,pdf}" in text
+    seen = []
+    monkeypatch.setattr(R, "reproduce", lambda out, **kw: seen.append(kw["figure_format"]) or
+                        {"rows": [], "timing": {"total_s": 0.0}, "figures": []})
+    for argv, fmt in (([], "png"), (["--format", "pdf"], "pdf"), (["--format=svg"], "svg")):
+        assert cli.main(["reproduce", "--out", str(tmp_path / "r"), *argv, "--no-cache", "-q"]) == 0
+        assert seen[-1] == fmt
 
 
 def test_bad_figure_format(tmp_path):

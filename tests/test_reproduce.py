@@ -123,7 +123,11 @@ def test_markdown_and_figures(study):
     out, result = study
     md = (out / "results.md").read_text()
     assert "## Table 5. Energy minimization: test-case I" in md
-    table = [line for line in md.splitlines() if line.startswith("| ") and "(" in line and "Claim" not in line]
+    table = [line for line in md.splitlines() if line.startswith("| ") and "(" in line and "Claim" not in line
+             and not line.startswith("| Optimization Variables")]
+    # the parameter column names the order of each family's parameters
+    assert ("| Optimization Variables | Energy [J] | Energy Saving | Manipulability Index | Parameters [rad] "
+            "(constant: pitch, yaw; trapezoidal: pitch0, pitch_f, yaw0, yaw_f) | Verified |") in md.splitlines()
     e0 = result["rows"][0]["energy_J"]
     assert any(line.startswith(f"| No optimization | {e0:.2f} (220.4) | - |") for line in table), table
     assert any(line.startswith("| Constant pitch and yaw |") and "(2.68 %)" in line for line in table)
@@ -136,6 +140,41 @@ def test_markdown_and_figures(study):
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [f["claim"] for f in result["findings"]][0] == "paper-tc1: every energy optimisation saves energy"
     assert result["findings"][0]["reproduced"] is True
+
+
+def test_params_header_follows_the_task_and_the_families():
+    """The parameter column's header comes from jaxenergy.taskfile.param_names: the task's free
+    angles in their order, families with the same parameters together, none for "none"."""
+    from types import SimpleNamespace
+
+    from jaxenergy.taskfile import load_builtin
+
+    every = ["none", *R.PROFILE_ROWS]
+    assert R.params_header(load_builtin("paper-tc2"), every) == (
+        "Parameters [rad] (constant: pitch, yaw; linear, trapezoidal, poly3, poly5: pitch0, pitch_f, yaw0, yaw_f)")
+    assert R.params_header(SimpleNamespace(free=("yaw", "roll")), ["poly3", "constant", "poly3"]) == (
+        "Parameters [rad] (poly3: yaw0, yaw_f, roll0, roll_f; constant: yaw, roll)")
+    assert R.params_header(load_builtin("paper-tc1"), ["none"]) == "Parameters [rad]"
+
+
+def test_figures_in_a_vector_format(tmp_path):
+    """reproduce(figure_format="svg") writes the figures as SVG (no PNG) and lists them; an
+    unknown format is refused before any work."""
+    from jaxenergy.errors import JaxEnergyError
+    from jaxenergy.figures import FIGURES
+
+    quick = OptimizerOptions(candidates=64, candidates_4=64, n_starts=2, steps=10)
+    result = R.reproduce(str(tmp_path / "svg"), cases=("paper-tc1",), objectives=("energy",),
+                         profiles=("trapezoidal",), opt=quick, verify=None, figure_format="svg")
+    written = sorted(p.name for p in (tmp_path / "svg").glob("fig*"))
+    assert written == sorted(f"{name}.svg" for name in FIGURES)
+    assert [os.path.basename(p) for p in result["figures"]] == [f"{name}.svg" for name in FIGURES]
+    for name in written:
+        assert (tmp_path / "svg" / name).read_bytes().startswith(b"<?xml")
+    assert "- `fig2_motor_speed.svg`" in (tmp_path / "svg" / "results.md").read_text()
+    with pytest.raises(JaxEnergyError, match="figure format 'eps': expected one of png, svg, pdf"):
+        R.reproduce(str(tmp_path / "eps"), figure_format="eps")
+    assert not (tmp_path / "eps").exists()
 
 
 def test_rerun_resumes_from_the_row_cache(study, monkeypatch):

@@ -152,6 +152,40 @@ def test_cli_verify_fails_a_tampered_file(tmp_path, capsys, row):
     assert "all rows ok" in out and f"claims: {n} of {n} figures stated by 1 of 1 rows agree" in out
 
 
+def test_cli_verify_shows_progress_and_prints_the_report_if_out_fails(tmp_path, capsys, row, monkeypatch):
+    """`jaxenergy verify` is not silent: one line per stage on a plain stream (its rows, time
+    and rate), the claims' stage included; -q silences it. A report that cannot be written
+    after the work is printed all the same, then one line names the file (exit 2)."""
+    import jaxenergy.results
+
+    path = tmp_path / "results.json"
+    path.write_text(json.dumps({"rows": [row, row]}))
+    argv = ["verify", str(path), "--backend", "mujoco", "--no-cache"]
+    calls = []
+    assert all(r["claims_ok"] for r in vf.check_claims([row, row], progress=lambda *a: calls.append(a)))
+    assert calls == [("claims", 0, 2), ("claims", 2, 2)]
+    assert main(argv) == 0
+    out, err = capsys.readouterr()
+    assert "all rows ok" in out
+    lines = err.splitlines()
+    assert [line.split("] ", 1)[1].split(":")[0] for line in lines] == [
+        f"verify (mujoco) {stage}" for stage in ("plan", "rollout", "inverse", "metrics", "claims")], lines
+    assert all(": 2/2 in " in line and " rows/s" in line for line in lines), lines
+    assert main([*argv, "-q"]) == 0
+    assert capsys.readouterr().err == ""
+
+    def unwritable(target, obj):
+        raise PermissionError(13, "Permission denied", str(target))
+
+    monkeypatch.setattr(jaxenergy.results, "write_json", unwritable)
+    report = tmp_path / "report.json"
+    assert main([*argv, "-q", "--json", "--out", str(report)]) == 2
+    out, err = capsys.readouterr()
+    assert json.loads(out)["ok"] is True and not report.exists()
+    assert err.splitlines() == [f"jaxenergy: error: could not write {report}: Permission denied "
+                                "(the result is printed above)"]
+
+
 # ----------------------------------------------------------------------------- one-line errors
 
 

@@ -260,6 +260,23 @@ def _xml_without_tool():
     return to_mjcf(ur5()).replace('name="tool"', 'name="flange"')
 
 
+def test_progress_of_each_stage(c_results):
+    """verify_rows reports its stages in order, each counting the rows from 0 to all of them
+    (the C MuJoCo rollout row by row); these rows state no claims, so there is no claims stage."""
+    calls = []
+    again = vf.verify_rows(ROWS, backend="mujoco", progress=lambda *a: calls.append(a))
+    assert [r["energy_rollout_J"] for r in again] == [r["energy_rollout_J"] for r in c_results]
+    stages = list(dict.fromkeys(stage for stage, _, _ in calls))
+    assert stages == ["plan", "rollout", "inverse", "metrics"]
+    n = len(ROWS)
+    for stage in stages:
+        done = [d for s, d, t in calls if s == stage]
+        assert all(t == n for s, _, t in calls if s == stage) and done[0] == 0 and done[-1] == n, (stage, done)
+        assert done == sorted(done), (stage, done)
+    assert [d for s, d, _ in calls if s == "rollout"] == list(range(n + 1))
+    assert [d for s, d, _ in calls if s == "plan"] == [0, 2, 4]  # one plan per task
+
+
 def test_cli_verify(tmp_path, capsys, c_results):
     from jaxenergy.cli import main
 
