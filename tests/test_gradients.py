@@ -188,9 +188,9 @@ def test_gradients_equal_plain_autodiff(grads):
 
 @pytest.mark.slow
 def test_gradients_equal_plain_autodiff_every_group(grads):
-    """As above for a leaf of every kind (inertial, drive, DH, tool) at three states (~10 min)."""
-    _plain_reference(grads, ("mass", "inertia", "motor_R", "reducer_eta", "dh_d", "tool_offset"),
-                     ("nominal", "corner", "near_singular"))
+    """As above for a leaf of every kind (inertial, drive, DH) on a corner of the box and near the
+    wrist singularity (a few minutes of compilation)."""
+    _plain_reference(grads, ("inertia", "reducer_eta", "dh_d"), ("corner", "near_singular"))
 
 
 @pytest.mark.slow

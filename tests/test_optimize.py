@@ -52,7 +52,7 @@ def test_unified_orientation_equals_per_profile(rng, kind, task):
 
 
 def test_unified_orientation_unknown_family_is_nan():
-    fn = prof.unified_orientation(TC1, jnp.asarray(len(KINDS)), jnp.zeros(prof.padded_size(TC1)))
+    fn = prof.unified_orientation(TC1, jnp.asarray(len(prof.family_names())), jnp.zeros(prof.padded_size(TC1)))
     rpy = np.asarray(fn(jnp.asarray(0.2)))
     assert np.isnan(rpy[1]) and np.isnan(rpy[2]) and rpy[0] == 0.0
 
