@@ -28,12 +28,21 @@ ANGLES = ("roll", "pitch", "yaw")
 _DATA_FIELDS = ("start", "end", "duration", "ramp", "nominal", "lower", "upper", "dt", "ik_reference")
 
 
-def sample_count(duration: float, dt: float) -> int:
+def sample_count(duration, dt) -> int:
     """Samples of the grid over [0, duration] with step at most ``dt``, both ends included.
 
-    ``ceil(T / dt) + 1``; when dt divides T (to 1e-9 of a step) that is ``T / dt + 1``.
+    ``ceil(T / dt) + 1``; when dt divides T (to 1e-9 of a step) that is ``T / dt + 1``. Values
+    no grid can be made of (non-numbers, non-finite, dt <= 0, T < 0) give 0: the task is then
+    invalid, and :func:`jaxenergy.taskfile.validate_task` names the value.
     """
-    return int(math.ceil(duration / dt - 1e-9)) + 1
+    try:
+        duration, dt = float(duration), float(dt)
+    except (TypeError, ValueError):
+        return 0
+    if not (math.isfinite(duration) and math.isfinite(dt) and dt > 0 and duration >= 0):
+        return 0
+    ratio = duration / dt
+    return int(math.ceil(ratio - 1e-9)) + 1 if math.isfinite(ratio) else 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,7 +81,7 @@ class Task:
     samples: int = dataclasses.field(init=False)
 
     def __post_init__(self):
-        object.__setattr__(self, "samples", sample_count(float(self.duration), float(self.dt)))
+        object.__setattr__(self, "samples", sample_count(self.duration, self.dt))
 
     def replace(self, **changes) -> "Task":
         """A copy with some fields changed and the same sample count (shape): works on traced
