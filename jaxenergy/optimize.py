@@ -604,7 +604,8 @@ def _optimize_task(ev: Evaluator, problems, opt: OptimizerOptions, progress,
         feas = fig.feasible & np.isfinite(val)
         if not feas.any():
             raise NumericalError(f"task {task.name!r}, profile {p.kind!r}, objective {p.objective!r}: every "
-                                 "finalist is non-finite or unreachable (stage 3: final)")
+                                 "finalist is non-finite, unreachable or singular/non-physical (stage 3: final; "
+                                 "docs/model.md, \"Singular and non-physical motions\")")
         if limits.enforce and (feas & lim_ok).any():
             feas = feas & lim_ok  # never return a limit-violating finalist while a feasible one exists
         k = int(np.argmin(np.where(feas, val, np.inf)))
