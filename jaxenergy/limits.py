@@ -67,6 +67,7 @@ import numpy as np
 
 from jaxenergy.drive import reflected_inertia
 from jaxenergy.errors import JaxEnergyError, NumericalError
+from jaxenergy.grid import trapezoid_weights
 from jaxenergy.pipeline import MIN_MANIPULABILITY
 from jaxenergy.robot import Robot
 
@@ -228,12 +229,6 @@ class LimitOptions:
 # Traced per-candidate functions.
 
 
-def _trapezoid_weights(n: int, dtype):
-    """(n,) trapezoidal-rule weights in units of the step: 1/2 at both ends, 1 inside."""
-    w = jnp.ones(n, dtype=dtype)
-    return w.at[0].set(0.5).at[-1].set(0.5)
-
-
 def unwrapped_q(q):
     """Joint angles (N, n) made continuous along time (2 pi jumps removed, q[0] kept)."""
     return jnp.unwrap(q, axis=0)
@@ -275,7 +270,7 @@ def _weighted_mean(xp, x, w):
 
 def _ratios(robot: Robot, series):
     """:func:`_limit_ratios` of one candidate's Sample series on a uniform grid."""
-    w = _trapezoid_weights(series.qd.shape[0], series.qd.dtype)
+    w = trapezoid_weights(series.qd.shape[0], series.qd.dtype)
     return _limit_ratios(jnp, robot, series.q, series.qd, series.tau_m, w)
 
 
@@ -510,7 +505,7 @@ def limit_penalty(robot: Robot, series, scale=1.0, margin: float = 0.0):
       scale: penalty weight (units of the objective, e.g. J).
       margin: relative safety margin in [0, 1).
     """
-    w = _trapezoid_weights(series.qd.shape[0], series.qd.dtype)
+    w = trapezoid_weights(series.qd.shape[0], series.qd.dtype)
     return limit_penalty_weighted(robot, series.q, series.qd, series.tau_m, w, scale, margin, xp=jnp)
 
 
