@@ -64,6 +64,7 @@ import numpy as np
 
 from jaxenergy.drive import joint_torque_from_link
 from jaxenergy.errors import JaxEnergyError
+from jaxenergy.grid import time_grid
 from jaxenergy.profiles import n_params, orientation
 from jaxenergy.pipeline import sample
 from jaxenergy.robot import Robot
@@ -180,7 +181,7 @@ def stage_offset(task: Task, dtype) -> float:
 def _plan_one(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: int, dtype):
     """Planned quantities of one row (no simulation): see :func:`plan`."""
     rpy = _rpy_fn(task, kinds, kind_index, params)
-    t_plan = jnp.linspace(0.0, task.duration, task.samples, dtype=dtype)
+    t_plan = time_grid(task, dtype)
     branch = select_branch(robot, task, rpy, t_plan[0])
 
     def state(t):  # the pipeline's joint motion and link torques; MuJoCo's joint-side torque
