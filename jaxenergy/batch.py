@@ -19,7 +19,9 @@ whole per-sample pipeline into one elementwise loop and computes it once
 
 from __future__ import annotations
 
+import concurrent.futures
 import os
+import threading
 import time
 from typing import NamedTuple
 
@@ -178,20 +180,57 @@ def reduce_streams(st: Streams, w: np.ndarray) -> Partial:
 
 _COMPILED: dict = {}
 _COMPILE_SECONDS: dict = {}
+_PENDING: dict = {}   # full key -> Future of a compile started by precompile()
+_LOCK = threading.Lock()
+_POOL = None
 
 
-def executable(key, build, args):
-    """``jax.jit(build())`` compiled for ``args`` once per (key, argument structure and shapes)."""
+def _full_key(key, args):
     leaves, treedef = jax.tree_util.tree_flatten(args)
-    full = (key, treedef, tuple((np.shape(x), np.asarray(x).dtype.str) for x in leaves))
-    if full in _COMPILED:
-        return _COMPILED[full], 0.0
+    return (key, treedef, tuple((np.shape(x), np.asarray(x).dtype.str) for x in leaves))
+
+
+def _compile(full, build, args):
     t0 = time.perf_counter()
     exe = jax.jit(build()).lower(*args).compile()
     dt = time.perf_counter() - t0
-    _COMPILED[full] = exe
-    _COMPILE_SECONDS[full] = dt
-    return exe, dt
+    with _LOCK:
+        _COMPILED[full] = exe
+        _COMPILE_SECONDS[full] = dt
+    return exe
+
+
+def executable(key, build, args):
+    """``jax.jit(build())`` compiled for ``args`` once per (key, argument structure and shapes).
+
+    Returns the executable and the seconds this call waited for compilation (0 when it was
+    compiled before; the rest of a :func:`precompile` still running, when one was started).
+    """
+    full = _full_key(key, args)
+    with _LOCK:
+        exe, pending = _COMPILED.get(full), _PENDING.get(full)
+    if exe is not None:
+        return exe, 0.0
+    t0 = time.perf_counter()
+    exe = pending.result() if pending is not None else _compile(full, build, args)
+    return exe, time.perf_counter() - t0
+
+
+def precompile(key, build, args) -> None:
+    """Start compiling ``executable(key, build, args)`` in a background thread (no wait).
+
+    XLA compiles without the GIL, so the compile overlaps the work the caller does next (the
+    optimiser's screening, while the gradient kernel of its descent compiles); the first
+    :func:`executable` call of that key waits for what is left. A compile error surfaces there.
+    """
+    global _POOL
+    full = _full_key(key, args)
+    with _LOCK:
+        if full in _COMPILED or full in _PENDING:
+            return
+        if _POOL is None:
+            _POOL = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="jaxenergy-compile")
+        _PENDING[full] = _POOL.submit(_compile, full, build, args)
 
 
 def compile_stats() -> dict:
@@ -202,8 +241,12 @@ def compile_stats() -> dict:
 
 def clear_compiled() -> None:
     """Forget the compiled kernels of this process (the next call compiles again)."""
-    _COMPILED.clear()
-    _COMPILE_SECONDS.clear()
+    with _LOCK:
+        for f in _PENDING.values():
+            f.result()
+        _PENDING.clear()
+        _COMPILED.clear()
+        _COMPILE_SECONDS.clear()
 
 
 def enable_compilation_cache(path: str | None = None) -> str:
@@ -297,10 +340,21 @@ class Evaluator:
         """
         ts, ws = grid.uniform(float(self.task.duration), self.block)
         return self._chunked(
-            ("gradient", self.smooth, self.penalty), lambda: gradient_kernel(self.smooth, self.penalty),
-            padded.shape[0],
+            self._gradient_key, lambda: gradient_kernel(self.smooth, self.penalty), padded.shape[0],
             lambda take: (self.robot, self.kernel_task, take(family).astype(np.int32), take(padded), ts, ws,
                           take(weights)))
+
+    @property
+    def _gradient_key(self):
+        return ("gradient", self.smooth, self.penalty)
+
+    def prepare_gradient(self, n_params: int) -> None:
+        """Start compiling :meth:`value_and_grad`'s kernel for ``n_params`` padded parameters in
+        the background (:func:`precompile`); its first call waits for what is left."""
+        ts, ws = grid.uniform(float(self.task.duration), self.block)
+        precompile(self._gradient_key, lambda: gradient_kernel(self.smooth, self.penalty),
+                   (self.robot, self.kernel_task, np.zeros(self.chunk, np.int32), np.zeros((self.chunk, n_params)),
+                    ts, ws, np.zeros((self.chunk, 2))))
 
     def screen(self, family, padded) -> Partial:
         """Every padded candidate (n, P) of ``family`` (n,) on the screening grid."""

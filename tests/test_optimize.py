@@ -438,3 +438,37 @@ def test_a_new_family_joins_by_one_function():
         assert prof.family_names()[:5] == ("constant", "linear", "trapezoidal", "poly3", "poly5")
     finally:
         del prof.PROFILES["cosine"]
+
+
+def test_gradient_method_auto_resolves_by_parameter_count():
+    """The default picks the stencil for the paper's 4 padded parameters, autodiff from
+    AUTODIFF_MIN_PARAMS on; explicit choices are kept; anything else is refused by name."""
+    assert O.OptimizerOptions().gradient == "auto"
+    assert O.gradient_method(O.OptimizerOptions(), 4) == "fd"
+    assert O.gradient_method(O.OptimizerOptions(), O.AUTODIFF_MIN_PARAMS) == "autodiff"
+    assert O.gradient_method(O.OptimizerOptions(), O.AUTODIFF_MIN_PARAMS - 1) == "fd"
+    assert O.gradient_method(O.OptimizerOptions(gradient="autodiff"), 2) == "autodiff"
+    assert O.gradient_method(O.OptimizerOptions(gradient="fd"), 64) == "fd"
+    with pytest.raises(JaxEnergyError, match="'reverse'"):
+        O.OptimizerOptions(gradient="reverse")
+
+
+def test_precompile_runs_in_the_background_and_is_reused():
+    """batch.precompile starts the compile; executable() waits for it and returns that very
+    executable (one compile, counted once), whose result is the plain jit's."""
+    from jaxenergy import batch
+
+    key = ("test-precompile", float(np.pi))
+    x = np.linspace(0.0, 1.0, 7)
+
+    def build():
+        return lambda a: jnp.sin(a) * 2.0
+
+    before = batch.compile_stats()["count"]
+    batch.precompile(key, build, (x,))
+    batch.precompile(key, build, (x,))  # a second request is a no-op
+    exe, _ = batch.executable(key, build, (x,))
+    exe2, waited = batch.executable(key, build, (x,))
+    assert exe2 is exe and waited == 0.0
+    assert batch.compile_stats()["count"] == before + 1
+    np.testing.assert_allclose(np.asarray(exe(x)), 2.0 * np.sin(x), rtol=0, atol=1e-15)
