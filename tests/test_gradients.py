@@ -250,3 +250,58 @@ def test_exact_energy_gradient_is_finite_at_rest():
     kind, p = NOMINAL
     g = jax.jit(jax.grad(lambda q: energy(ROBOT, TASK, kind, q, je.EnergyOptions())))(jnp.asarray(p))
     assert np.all(np.isfinite(np.asarray(g))) and np.max(np.abs(np.asarray(g))) > 1.0
+
+
+def _central(f, x, h):
+    x = np.asarray(x, dtype=float)
+    return np.array([(float(f(jnp.asarray(x + h * e))) - float(f(jnp.asarray(x - h * e)))) / (2 * h)
+                     for e in np.eye(x.size)])
+
+
+def test_manipulability_objective_gradient_equals_central_differences():
+    """Eq. 10's objective (the integral of 1/m) w.r.t. the profile parameters and the wrist
+    offset d5 (which scales det J): reverse mode equals central differences to 1e-6."""
+    kind, p = CORNER
+    p = np.asarray(p) * 0.99 + 0.01 * np.asarray(NOMINAL[1])
+
+    def inv_m(q, d5=ROBOT.dh_d[4]):
+        r = dataclasses.replace(ROBOT, dh_d=jnp.asarray(ROBOT.dh_d).at[4].set(d5))
+        return evaluate(r, TASK, je.orientation(TASK, kind, q), SMOOTH).inverse_manipulability
+
+    g = jax.jit(jax.grad(inv_m, argnums=(0, 1)))
+    gq, gd5 = (np.asarray(x) for x in g(jnp.asarray(p), ROBOT.dh_d[4]))
+    f = jax.jit(inv_m)
+    fd_q = _central(f, p, 1e-6)
+    np.testing.assert_allclose(gq, fd_q, rtol=0, atol=1e-6 * np.max(np.abs(fd_q)))
+    d5 = float(ROBOT.dh_d[4])
+    fd_d5 = (float(f(jnp.asarray(p), d5 * (1 + 1e-6))) - float(f(jnp.asarray(p), d5 * (1 - 1e-6)))) / (2e-6 * d5)
+    np.testing.assert_allclose(float(gd5), fd_d5, rtol=1e-6)
+    assert abs(float(gd5)) > 1.0  # d5 enters det J (the wrist-centre term of the UR closed form)
+
+
+@pytest.mark.slow
+def test_limit_penalty_gradient_equals_central_differences():
+    """The smooth limit penalty (squared hinges of the speed, torque and RMS ratios) of the
+    nominal test-case-1 motion, which exceeds the UR5's pi rad/s on a joint (4.06 rad/s): its
+    gradient w.r.t. the profile parameters and the speed limits qd_max equals central
+    differences, and is non-zero (the penalty is active). Slow: 36 s on the loaded 2-core CPU."""
+    from jaxenergy.limits import limit_penalty
+    from jaxenergy.pipeline import series
+
+    kind, p = NOMINAL
+    p = np.asarray(p) + np.array([0.02, -0.03, 0.01, 0.02])
+
+    def pen(q, qd_max=ROBOT.qd_max):
+        r = dataclasses.replace(ROBOT, qd_max=qd_max)
+        _, _, s = series(r, TASK, je.orientation(TASK, kind, q), SMOOTH)
+        return limit_penalty(r, s, scale=1.0, margin=0.02)
+
+    g = jax.jit(jax.grad(pen, argnums=(0, 1)))
+    gq, gl = (np.asarray(x) for x in g(jnp.asarray(p), ROBOT.qd_max))
+    f = jax.jit(pen)
+    assert float(f(jnp.asarray(p))) > 0
+    fd_q = _central(f, p, 1e-6)
+    np.testing.assert_allclose(gq, fd_q, rtol=0, atol=1e-6 * np.max(np.abs(fd_q)))
+    fd_l = _central(lambda x: f(jnp.asarray(p), x), np.asarray(ROBOT.qd_max), 1e-6)
+    np.testing.assert_allclose(gl, fd_l, rtol=0, atol=1e-6 * np.max(np.abs(fd_l)))
+    assert np.max(np.abs(gq)) > 0 and np.min(gl) <= 0 and np.max(np.abs(gl)) > 0
