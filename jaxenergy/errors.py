@@ -23,3 +23,8 @@ class RobotError(JaxEnergyError):
 
 class OptionsError(JaxEnergyError):
     """A modelling or solver option outside its domain."""
+
+
+class IKConvergenceError(UnreachableError):
+    """The numerical IK (:mod:`jaxenergy.ik_numeric`) did not converge: the pose is out of
+    reach, or the continuation from the start configuration met a singularity."""

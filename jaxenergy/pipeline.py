@@ -30,7 +30,7 @@ import jax.numpy as jnp
 from jaxenergy.dynamics import rnea, rnea_cs
 from jaxenergy.electrical import EnergyOptions, MotorState, drawn_power, motor_state
 from jaxenergy.grid import time_grid, trapezoid
-from jaxenergy.kinematics import det_jacobian_ur_cs
+from jaxenergy.kinematics import det_jacobian_ur_cs, jacobian
 from jaxenergy.robot import Robot
 from jaxenergy.task import Task
 from jaxenergy.trajectory import OrientationFn, joint_state, select_branch
@@ -124,14 +124,20 @@ def sample(robot: Robot, task: Task, rpy_fn: OrientationFn, branch, t,
 
     The manipulability is the UR closed form (:func:`jaxenergy.kinematics.det_jacobian_ur_cs`):
     the pipeline rests on the UR inverse kinematics, so it assumes the UR geometry anyway.
+    With ``robot.ik == "numeric"`` (any 6-joint arm; ``branch`` is then the start
+    configuration) the IK is :mod:`jaxenergy.ik_numeric` and ``m = |det J|`` by LU.
     """
     js = joint_state(robot, task, rpy_fn, branch, t)
     tau_link = rnea_cs(robot, js.cs, js.qd, js.qdd)
     ms, drawn = power_from_link(robot, tau_link, js.qd, js.qdd, options)
     rpy = rpy_fn(t)
+    if robot.ik == "numeric":
+        m = jnp.abs(jnp.linalg.det(jacobian(robot, jnp.stack(js.q))))
+    else:
+        m = jnp.abs(det_jacobian_ur_cs(robot, js.cs))
     return Sample(rpy=(rpy[0], rpy[1], rpy[2]), q=js.q, qd=js.qd, qdd=js.qdd, tau_link=tau_link,
                   tau_m=ms.tau_m, current=ms.current, voltage=ms.voltage, power=ms.power, drawn=drawn,
-                  manipulability=jnp.abs(det_jacobian_ur_cs(robot, js.cs)), valid=js.valid)
+                  manipulability=m, valid=js.valid)
 
 
 def series(robot: Robot, task: Task, rpy_fn: OrientationFn, options: EnergyOptions = EnergyOptions(),

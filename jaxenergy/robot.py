@@ -30,6 +30,9 @@ _ARRAY_FIELDS = (
     "q_min", "q_max", "qd_max", "tau_peak", "tau_cont",
 )
 
+# Inverse kinematics a robot may name (Robot.ik): the UR closed form, or Newton along the path.
+IK_KINDS = ("ur", "numeric")
+
 
 @dataclasses.dataclass(frozen=True)
 class Robot:
@@ -56,6 +59,9 @@ class Robot:
       tau_peak: (n,) peak joint torque the drive delivers [Nm, joint side].
       tau_cont: (n,) continuous (rated) motor torque T_cs [Nm, motor side].
       name: static label.
+      ik: static, which inverse kinematics the pipeline uses: ``"ur"`` (the closed form of
+        :mod:`jaxenergy.ik`, UR geometry) or ``"numeric"`` (:mod:`jaxenergy.ik_numeric`,
+        any 6-joint arm).
     """
 
     dh_a: Array
@@ -83,6 +89,7 @@ class Robot:
     tau_peak: Array
     tau_cont: Array
     name: str = "robot"
+    ik: str = "ur"
 
     @property
     def n_joints(self) -> int:
@@ -98,7 +105,7 @@ class Robot:
         return dataclasses.replace(self, inertia=np.zeros_like(np.asarray(self.inertia)))
 
 
-jax.tree_util.register_dataclass(Robot, data_fields=list(_ARRAY_FIELDS), meta_fields=["name"])
+jax.tree_util.register_dataclass(Robot, data_fields=list(_ARRAY_FIELDS), meta_fields=["name", "ik"])
 
 
 def _cylinder_inertia(radial: float, axial: float, axis: int) -> np.ndarray:
@@ -193,6 +200,8 @@ def validate_robot(robot: Robot) -> None:
       RobotError: naming the offending field, its value and what was expected.
     """
     n = robot.n_joints
+    if robot.ik not in IK_KINDS:
+        raise RobotError(f"robot {robot.name!r}: ik = {robot.ik!r}, expected one of {IK_KINDS}")
     if n < 1:
         raise RobotError(f"robot {robot.name!r}: expected at least one joint, got {n}")
     expected = {name: (n,) for name in _ARRAY_FIELDS}

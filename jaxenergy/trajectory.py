@@ -24,6 +24,7 @@ import jax.numpy as jnp
 
 from jaxenergy import _algebra as A
 from jaxenergy import ik as ik_mod
+from jaxenergy import ik_numeric
 from jaxenergy.path import line_point, trapezoidal_law
 from jaxenergy.robot import Robot
 from jaxenergy.rotation import rpy_matrix_cs
@@ -81,9 +82,16 @@ def tool_pose(task: Task, rpy_fn: OrientationFn, t):
 
 
 def select_branch(robot: Robot, task: Task, rpy_fn: OrientationFn, t0=None):
-    """Sign triple (3,) of the valid IK branch nearest ``task.ik_reference`` at t0 (default 0)."""
+    """Sign triple (3,) of the valid IK branch nearest ``task.ik_reference`` at t0 (default 0).
+
+    With ``robot.ik == "numeric"``: the start configuration (n,) [rad] that the numerical IK
+    reaches from ``task.ik_reference`` (:func:`jaxenergy.ik_numeric.solve_start`); it fixes
+    the branch that every sample follows.
+    """
     t0 = jnp.zeros(()) if t0 is None else t0
     R, p = tool_pose(task, rpy_fn, t0)
+    if robot.ik == "numeric":
+        return ik_numeric.solve_start(robot, R, p, jnp.stack(_task_vec(task.ik_reference, R.dtype)))
     sol = ik_mod.ik(robot, R, p)
     q_ref = jnp.stack(_task_vec(task.ik_reference, sol.q.dtype))
     index = ik_mod.nearest_branch(sol.q, sol.valid, q_ref)
@@ -94,7 +102,11 @@ def joint_state(robot: Robot, task: Task, rpy_fn: OrientationFn, branch, t) -> J
     """The joint motion at time t on the IK branch ``branch`` (:func:`select_branch`).
 
     A caller that uses ``cs, qd, qdd`` but not ``q`` never evaluates an ``atan2`` (dead code).
+    With ``robot.ik == "numeric"``, ``branch`` is the start configuration and the state comes
+    from :func:`joint_state_numeric`.
     """
+    if robot.ik == "numeric":
+        return joint_state_numeric(robot, task, rpy_fn, branch, t)
     dtype = jnp.result_type(t)
     signs = jnp.asarray(branch).astype(dtype)
     R, p = tool_pose_jet(task, rpy_fn, t)
@@ -104,3 +116,30 @@ def joint_state(robot: Robot, task: Task, rpy_fn: OrientationFn, branch, t) -> J
     q = tuple(ik_mod.unwrap_near(qi, ref[i]) for i, qi in enumerate(q))
     # wrapping and unwrapping add constants 2 pi k: q' = theta', q'' = theta''
     return JointState(q, tuple(th.d for th in thetas), tuple(th.dd for th in thetas), cs, valid)
+
+
+def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, q0, t) -> JointState:
+    """:func:`joint_state` by the numerical IK (:mod:`jaxenergy.ik_numeric`), any 6-joint arm.
+
+    q by continuation from the start configuration ``q0`` (:func:`select_branch`) and Newton
+    polish, differentiable by the implicit function theorem; qd and qdd from the tool pose's
+    Taylor jet through ``J^-1``; each q within pi of ``task.ik_reference`` as in the closed form.
+    """
+    dtype = jnp.result_type(t)
+    Rj, pj = tool_pose_jet(task, rpy_fn, t)
+
+    def part(jets, k):
+        return jnp.stack([jnp.stack([getattr(x, k) for x in row]) for row in jets])
+
+    R, Rd, Rdd = part(Rj, "v"), part(Rj, "d"), part(Rj, "dd")
+    p, pd, pdd = (jnp.stack([getattr(x, k) for x in pj]) for k in ("v", "d", "dd"))
+    q0 = jnp.asarray(q0, dtype)
+    guess = ik_numeric.track(robot, lambda tau: tool_pose(task, rpy_fn, tau), q0, t)
+    q = ik_numeric.solve_pose(robot, R, p, guess)
+    valid = ik_numeric.converged(robot, q, R, p)
+    qd, qdd = ik_numeric.joint_rates(robot, q, R, Rd, Rdd, pd, pdd)
+    ref = _task_vec(task.ik_reference, dtype)
+    n = robot.n_joints
+    qs = tuple(ik_mod.unwrap_near(q[i], ref[i]) for i in range(n))
+    cs = tuple(A.cis(robot.dh_theta[i] + q[i]) for i in range(n))
+    return JointState(qs, tuple(qd[i] for i in range(n)), tuple(qdd[i] for i in range(n)), cs, valid)

@@ -28,7 +28,7 @@ from jaxenergy.robot import Robot, ur5
 def _key(robot: Robot):
     """Hashable snapshot of a robot's parameters (for caching built models)."""
     leaves = [np.asarray(getattr(robot, f.name)) for f in robot.__dataclass_fields__.values()
-              if f.name != "name"]
+              if f.name not in ("name", "ik")]
     return robot.name, tuple((x.shape, x.astype(np.float64).tobytes()) for x in leaves)
 
 

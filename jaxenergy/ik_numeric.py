@@ -1,0 +1,159 @@
+"""Numerical inverse kinematics of any 6-joint arm: Newton along the path, derivatives by the IFT.
+
+For arms without the UR closed form (:mod:`jaxenergy.ik`), selected by ``Robot.ik =
+"numeric"``. The pipeline (:mod:`jaxenergy.trajectory`) uses it in three steps:
+
+* **start configuration** (:func:`solve_start`): from the task's IK reference, damped Newton
+  iterations on the tool pose at t = 0. The solution found fixes the branch: every later
+  sample is reached by continuation from it, so the arm stays on the branch of its start.
+* **tracking** (:func:`track`): one sample at time t is reached from the start by
+  ``TRACK_STEPS`` steps along the path, ``tau_j = t j / TRACK_STEPS``, each warm-started from
+  the previous one (secant predictor ``2 q_j - q_{j-1}``, then ``TRACK_NEWTON`` Newton
+  corrections), in a ``lax.scan``. The per-sample form keeps the pipeline's one-sample
+  signature (``jax.vmap`` over the grid at the call site) at ``TRACK_STEPS`` times the cost
+  of a scan over the grid itself; the tracked value is a warm start only (no gradient
+  flows through it, ``lax.stop_gradient``).
+* **polish and derivatives** (:func:`solve_pose`): ``POLISH_NEWTON`` full Newton steps on
+  the pose residual from the tracked value; a ``jax.custom_jvp`` gives its derivatives by the
+  implicit function theorem: with ``e(q, x) = 0`` the residual and ``de/dq = J`` (the
+  geometric tool Jacobian) at the solution, ``dq = -J^-1 (de/dx) dx`` for any tangent of the
+  target pose or the robot's parameters. Joint rates (:func:`joint_rates`) follow from the
+  same relation along time: ``qd = J^-1 [p'; w]`` and
+  ``qdd = J^-1 ([p''; w'] - J' qd)``, with ``J' qd`` by a forward derivative of J along qd.
+
+Residual: ``e = [p(q) - p*; 1/2 sum_k r*_k x r_k(q)]`` (``r_k`` the columns of the flange
+orientation), zero exactly at the target pose and with ``de/dq = J`` there. Convergence:
+``|e| <= tol`` (:func:`residual_tol`, 1e-9 in float64) and a finite solution; otherwise the
+sample's ``valid`` flag is False, and :func:`jaxenergy.reach.check_reachable` raises
+:class:`IKConvergenceError` before an evaluation (docs/model.md).
+
+One sample per function; batch with ``jax.vmap`` at the call site.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from jaxenergy.errors import IKConvergenceError
+from jaxenergy.kinematics import fk, jacobian
+from jaxenergy.robot import Robot
+
+# Continuation steps from t = 0 to each sample, Newton corrections per step, final Newton steps.
+TRACK_STEPS = 16
+TRACK_NEWTON = 2
+POLISH_NEWTON = 3
+# Iterations and the largest joint step [rad] of the damped solve from the IK reference.
+START_ITERATIONS = 60
+START_MAX_STEP = 0.5
+
+
+def residual_tol(dtype) -> float:
+    """Largest residual norm [m, rad] that counts as converged."""
+    return 1e-9 if jnp.dtype(dtype) == jnp.float64 else 1e-4
+
+
+def pose_residual(robot: Robot, q, R_t, p_t):
+    """(6,) pose error of ``q`` against the target (R_t (3, 3), p_t (3,)); zero at the target.
+
+    Rows 0-2: tool point minus target [m]; rows 3-5: the small rotation from the target to
+    the flange orientation [rad] (``1/2 sum_k r*_k x r_k``), so ``de/dq = J`` at a solution.
+    """
+    R, p = fk(robot, q)
+    e_rot = 0.5 * jnp.sum(jnp.cross(R_t.T, R.T), axis=0)
+    return jnp.concatenate([p - p_t, e_rot])
+
+
+def _newton(robot: Robot, q, R_t, p_t, max_step=None):
+    e = pose_residual(robot, q, R_t, p_t)
+    dq = jnp.linalg.solve(jacobian(robot, q), e)
+    if max_step is not None:
+        norm = jnp.sqrt(jnp.sum(dq * dq))
+        dq = dq * jnp.minimum(1.0, max_step / jnp.maximum(norm, max_step * 1e-12))
+    q_new = q - dq
+    # a singular step (non-finite) keeps the last iterate; the residual then flags it
+    return jnp.where(jnp.all(jnp.isfinite(q_new)), q_new, q)
+
+
+@jax.custom_jvp
+def solve_pose(robot: Robot, R_t, p_t, q_guess):
+    """Joint angles (6,) [rad] reaching the pose (R_t, p_t) near ``q_guess`` (Newton steps).
+
+    Derivatives with respect to the pose and the robot's parameters by the implicit
+    function theorem (module docstring); none with respect to ``q_guess``.
+    """
+    return jax.lax.fori_loop(0, POLISH_NEWTON, lambda _, q: _newton(robot, q, R_t, p_t), q_guess)
+
+
+@solve_pose.defjvp
+def _solve_pose_jvp(primals, tangents):
+    robot, R_t, p_t, q_guess = primals
+    d_robot, dR, dp, _ = tangents
+    q = solve_pose(robot, R_t, p_t, q_guess)
+    _, de = jax.jvp(lambda r, R, p: pose_residual(r, q, R, p), (robot, R_t, p_t), (d_robot, dR, dp))
+    return q, -jnp.linalg.solve(jacobian(robot, q), de)
+
+
+def converged(robot: Robot, q, R_t, p_t):
+    """() bool: ``q`` reaches the pose within :func:`residual_tol` and is finite."""
+    e = pose_residual(robot, q, R_t, p_t)
+    return jnp.all(jnp.isfinite(q)) & (jnp.max(jnp.abs(e)) <= residual_tol(q.dtype))
+
+
+def solve_start(robot: Robot, R_t, p_t, q_ref):
+    """Start configuration (6,) [rad]: damped Newton from ``q_ref`` to the pose, then polish.
+
+    Steps are limited to ``START_MAX_STEP`` rad, so the solution is the one the reference
+    leads to (its branch). No derivative (a warm start; the pipeline solves every sample
+    again with :func:`solve_pose`).
+    """
+    R_t, p_t, q_ref = (jax.lax.stop_gradient(x) for x in (R_t, p_t, q_ref))
+    robot = jax.lax.stop_gradient(robot)
+    q = jax.lax.fori_loop(0, START_ITERATIONS, lambda _, q: _newton(robot, q, R_t, p_t, START_MAX_STEP), q_ref)
+    return solve_pose(robot, R_t, p_t, q)
+
+
+def track(robot: Robot, pose_fn, q0, t):
+    """Warm start (6,) at time ``t`` by continuation from ``q0`` at t = 0 (module docstring).
+
+    Args:
+      pose_fn: ``tau -> (R (3, 3), p (3,))`` the target pose along the path.
+      q0: (6,) start configuration (:func:`solve_start`).
+      t: () time [s].
+    """
+    robot, q0, t = (jax.lax.stop_gradient(x) for x in (robot, q0, t))
+
+    def step(carry, j):
+        q_prev, q = carry
+        R, p = pose_fn(t * (j + 1) / TRACK_STEPS)
+        q_new = jax.lax.fori_loop(0, TRACK_NEWTON, lambda _, x: _newton(robot, x, R, p, START_MAX_STEP),
+                                  2.0 * q - q_prev)  # secant predictor, then Newton
+        return (q, q_new), None
+
+    (_, q), _ = jax.lax.scan(step, (q0, q0), jnp.arange(TRACK_STEPS, dtype=t.dtype))
+    return jax.lax.stop_gradient(q)
+
+
+def _vee(S):
+    A = 0.5 * (S - S.T)
+    return jnp.stack([A[2, 1], A[0, 2], A[1, 0]])
+
+
+def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd):
+    """qd, qdd (6,) from the pose's time derivatives at a solution ``q`` (module docstring).
+
+    Args:
+      R, Rd, Rdd: (3, 3) tool orientation and its first and second time derivatives.
+      pd, pdd: (3,) tool point velocity [m/s] and acceleration [m/s^2].
+    """
+    J = jacobian(robot, q)
+    w = _vee(Rd @ R.T)
+    wd = _vee(Rdd @ R.T + Rd @ Rd.T)
+    qd = jnp.linalg.solve(J, jnp.concatenate([pd, w]))
+    _, Jd = jax.jvp(lambda x: jacobian(robot, x), (q,), (qd,))
+    qdd = jnp.linalg.solve(J, jnp.concatenate([pdd, wd]) - Jd @ qd)
+    return qd, qdd
+
+
+__all__ = ["IKConvergenceError", "converged", "joint_rates", "pose_residual", "residual_tol", "solve_pose",
+           "solve_start", "track"]
