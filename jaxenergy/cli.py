@@ -193,6 +193,14 @@ def prepare_task(spec: str, profile: str | None = None, params=None, robot=None)
     return task
 
 
+def robot_argument(name: str):
+    """The built-in robot ``--robot NAME`` names (:func:`jaxenergy.robots.get_robot`; RobotError
+    naming the known ones otherwise)."""
+    from jaxenergy.robots import get_robot
+
+    return get_robot(name)
+
+
 def print_json(obj) -> None:
     from jaxenergy.results import dumps_json
 
@@ -516,13 +524,14 @@ def cmd_evaluate(args) -> int:
     from jaxenergy.results import format_limits, limits_report_dict, outcome
 
     params = args.params  # a list of floats (floats_argument) or None
-    task = prepare_task(args.task, args.profile, params)
+    robot = robot_argument(args.robot)
+    task = prepare_task(args.task, args.profile, params, robot=robot)
     if params is None:
         params = nominal_params(task, args.profile)
     threshold = SINGULARITY_THRESHOLD if args.singularity_threshold is None else args.singularity_threshold
-    metrics, limits = evaluate_profile_with_limits(task, args.profile, params, threshold=threshold)
+    metrics, limits = evaluate_profile_with_limits(task, args.profile, params, robot=robot, threshold=threshold)
     out = metrics_dict(task, metrics)
-    out.update(profile=args.profile, params=list(params))
+    out.update(robot=robot.name, profile=args.profile, params=list(params))
     out["limits"] = limits_report_dict(limits)
     if not out["reachable"]:
         raise JaxEnergyError(f"task {task.name!r}: the path leaves the arm's workspace on the chosen IK branch")
@@ -534,7 +543,7 @@ def cmd_evaluate(args) -> int:
     if args.json:
         print_json(out)
     else:
-        print(f"task {task.name}  profile {args.profile}  params {list(params)}")
+        print(f"task {task.name}  robot {robot.name}  profile {args.profile}  params {list(params)}")
         if status == "infeasible":
             print("  energy                infeasible (a singular or non-physical motion)")
         else:
@@ -590,7 +599,8 @@ def cmd_optimize(args) -> int:
     from jaxenergy.results import format_limits
 
     t0 = time.perf_counter()
-    task = prepare_task(args.task, args.profile)
+    robot = robot_argument(args.robot)
+    task = prepare_task(args.task, args.profile, robot=robot)
     if args.profile == "none":
         raise JaxEnergyError("--profile none has no parameters to optimise: expected constant, linear, "
                              "trapezoidal, poly3 or poly5")
@@ -598,12 +608,12 @@ def cmd_optimize(args) -> int:
     limits = LimitOptions(enforce=args.enforce_limits)
     progress = progress_reporter(label=f"{task.name} {args.profile} {args.objective}")
     try:
-        result = optimize(task, args.profile, args.objective, opt=opt, progress=progress, limits=limits)
-        base = baseline(task, opt=opt)
+        result = optimize(task, args.profile, args.objective, robot=robot, opt=opt, progress=progress, limits=limits)
+        base = baseline(task, robot=robot, opt=opt)
     finally:
         if progress:
             progress.close()
-    out = optimize_dict(task, result, base)
+    out = {"robot": robot.name, **optimize_dict(task, result, base)}
     out["wall_s"] = time.perf_counter() - t0
     from jaxenergy.results import outcome
 
@@ -618,7 +628,7 @@ def cmd_optimize(args) -> int:
     if args.json:
         print_json(out)
     else:
-        print(f"task {task.name}  profile {args.profile}  objective {args.objective}")
+        print(f"task {task.name}  robot {robot.name}  profile {args.profile}  objective {args.objective}")
         print(f"  params                {[round(v, 6) for v in out['params']]} rad")
         if out["saving_percent"] is not None:
             print(f"  energy                {out['energy_J']:.4f} J  (nominal {out['baseline_energy_J']:.4f} J, "
@@ -737,20 +747,23 @@ def cmd_verify(args) -> int:
     from jaxenergy.batch import enable_compilation_cache
     from jaxenergy.mjcf import write_mjcf
     from jaxenergy.results import load_rows
-    from jaxenergy.robot import ur5
     from jaxenergy.verify import verify_rows
 
     if args.substeps < 1:
         raise JaxEnergyError(f"--substeps {args.substeps}: expected an integer >= 1")
     rows = load_rows(args.results)
+    names = sorted({str(r.extra.get("robot", "ur5")) for r in rows})
+    if len(names) > 1:
+        raise JaxEnergyError(f"results file {args.results!r}: rows of several robots {names}: expected one")
+    robot = robot_argument(names[0])
     if not args.no_cache:
         enable_compilation_cache()
     if args.mjcf:
-        write_mjcf(ur5(), args.mjcf)
+        write_mjcf(robot, args.mjcf)
     t = time.perf_counter()
     progress = progress_reporter(label=f"verify ({args.backend})")
     try:
-        results = verify_rows(rows, backend=args.backend, dtype=args.dtype, feedforward=args.feedforward,
+        results = verify_rows(rows, robot, backend=args.backend, dtype=args.dtype, feedforward=args.feedforward,
                               substeps=args.substeps, kp=args.kp, kd=args.kd, progress=progress)
     finally:
         if progress:
@@ -798,6 +811,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="profile parameters [rad], comma-separated: constant pitch,yaw; the other families "
                         "pitch0,pitch_f,yaw0,yaw_f (default: the nominal orientation)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--robot", default="ur5", metavar="NAME",
+                   help="built-in robot: ur5 (the paper's, default), ur3, ur10, ur3e, ur5e, ur10e, ur16e")
     p.add_argument("--singularity-threshold", type=float, default=None, metavar="M",
                    help="report samples with manipulability below M [m^3] (default 0.01)")
     p.set_defaults(func=cmd_evaluate, outputs=())
@@ -812,6 +827,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--out", default=None, metavar="FILE",
                    help="also write the JSON object to FILE (atomically; checked before the optimisation)")
+    p.add_argument("--robot", default="ur5", metavar="NAME",
+                   help="built-in robot: ur5 (the paper's, default), ur3, ur10, ur3e, ur5e, ur10e, ur16e")
     p.add_argument("--seed", type=seed_argument, default=0, help="seed of the quasi-random screening, >= 0 (default 0)")
     p.add_argument("--enforce-limits", action="store_true",
                    help="constrain the optimum to the joint position, speed and torque limits (default: report them)")

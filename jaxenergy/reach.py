@@ -25,6 +25,11 @@ A point beyond these distances is out of reach for every orientation; one inside
 unreachable for the given orientation (the wrist centre inside the ``|d4|`` cylinder around
 the base axis, or out of the elbow's annulus); the message says which.
 
+A robot with ``ik = "numeric"`` (any 6-joint arm, :mod:`jaxenergy.ik_numeric`) is checked
+by :func:`check_reachable_numeric` instead: the numerical IK itself, followed from the start
+configuration along the path (nominal orientation and each box orientation), must converge at
+every checked sample; otherwise :class:`jaxenergy.errors.IKConvergenceError`.
+
 The check is compiled here (like :mod:`jaxenergy.api`, an entry-point module): one small
 vmapped kernel of ``ik`` over (orientations x samples), run once per task.
 """
@@ -41,11 +46,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxenergy import ik as ik_mod
-from jaxenergy.errors import JaxEnergyError, UnreachableError
+from jaxenergy.errors import IKConvergenceError, JaxEnergyError, UnreachableError
 from jaxenergy.path import straight_line
 from jaxenergy.robot import Robot
 from jaxenergy.rotation import rpy_to_matrix
 from jaxenergy.task import ANGLES, Task
+from jaxenergy.trajectory import joint_state, select_branch
 
 
 class ReachReport(NamedTuple):
@@ -181,6 +187,8 @@ def check_reachable(robot: Robot, task: Task, rpy_fn=None, n_check: int | None =
       UnreachableError: one line naming the first unreachable time, the position, its
         distance from the shoulder and the arm's reach.
     """
+    if robot.ik == "numeric":
+        return check_reachable_numeric(robot, task, rpy_fn, n_check, box)
     ik_mod.validate_ur_geometry(robot)  # RobotError (a JaxEnergyError) naming the DH entry
     dtype = jnp.result_type(float)
     idx, t = _grid(task, n_check, dtype)
@@ -221,4 +229,55 @@ def check_reachable(robot: Robot, task: Task, rpy_fn=None, n_check: int | None =
                        max_distance=float(np.linalg.norm(p - S, axis=1).max()))
 
 
-__all__ = ["check_reachable", "arm_reach", "shoulder_point", "box_orientations", "ReachReport"]
+@jax.jit
+def _numeric_valid(robot: Robot, task: Task, rpys, t):
+    """(orientations, samples) convergence flags of the numerical IK, constant orientations ``rpys``."""
+    def one(rpy):
+        fn = lambda s: rpy  # noqa: E731  constant orientation
+        q0 = select_branch(robot, task, fn, t[0])
+        return jax.vmap(lambda ti: joint_state(robot, task, fn, q0, ti).valid)(t)
+
+    return jax.vmap(one)(rpys)
+
+
+def check_reachable_numeric(robot: Robot, task: Task, rpy_fn=None, n_check: int | None = None,
+                            box: bool = True) -> ReachReport:
+    """:func:`check_reachable` for ``robot.ik == "numeric"``: the numerical IK must converge.
+
+    Checks ``n_check`` samples (default: at most 101, evenly spread with both ends) of the
+    nominal orientation (or ``rpy_fn``) and, with ``box``, of each of the ``3^k`` box
+    orientations held along the path, each followed from its own start configuration.
+
+    Raises:
+      IKConvergenceError: naming the first time, the position and the orientation where it
+        did not converge.
+    """
+    if robot.n_joints != 6:
+        raise JaxEnergyError(f"robot {robot.name!r}: the numerical IK needs 6 joints, got {robot.n_joints}")
+    dtype = jnp.result_type(float)
+    idx, t = _grid(task, min(task.samples, 101) if n_check is None else n_check, dtype)
+    rpys, labels = [list(task.nominal)], ["nominal"]
+    if box and task.free:
+        more, more_labels = box_orientations(task)
+        rpys, labels = rpys + more, labels + more_labels
+    ok = np.asarray(_numeric_valid(robot, task, jnp.asarray(np.asarray(rpys, dtype=float), dtype=dtype), t))
+    t_np, p = np.asarray(t), np.asarray(_positions(task, t))
+    checks = [(m, ok[m], rpys[m], labels[m]) for m in range(len(rpys))]
+    if rpy_fn is not None:
+        q0 = select_branch(robot, task, rpy_fn, t[0])
+        ok_path = np.asarray(jax.jit(jax.vmap(lambda ti: joint_state(robot, task, rpy_fn, q0, ti).valid))(t))
+        checks.insert(0, (-1, ok_path, np.asarray(rpy_fn(t[0])), "profile"))
+    for m, flags, rpy, label in checks:
+        if not flags.all():
+            j = int(np.argmin(flags))
+            raise IKConvergenceError(
+                f"task {task.name!r}: the numerical IK of robot {robot.name!r} did not converge at t = "
+                f"{t_np[j]:.6g} s (sample {int(idx[j])} of {task.samples}), tool point {_fmt_vec(p[j])} m, "
+                f"[roll, pitch, yaw] = {_fmt_vec(rpy)} rad ({label}): the pose is out of reach, or the path "
+                "from the start configuration meets a singularity; move the path or the IK reference")
+    reach = float(np.sum(np.abs(np.asarray(robot.dh_a))) + np.sum(np.abs(np.asarray(robot.dh_d))[1:]))
+    return ReachReport(samples=len(idx), orientations=len(rpys), reach=reach, wrist_reach=reach,
+                       max_distance=float(np.linalg.norm(p - shoulder_point(robot), axis=1).max()))
+
+
+__all__ = ["check_reachable", "check_reachable_numeric", "arm_reach", "shoulder_point", "box_orientations", "ReachReport"]
