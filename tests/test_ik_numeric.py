@@ -1,0 +1,89 @@
+"""Numerical IK (jaxenergy.ik_numeric) against the closed form on UR arms: values, joint rates,
+implicit-function derivatives, energies and the convergence error."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxenergy.errors import IKConvergenceError, UnreachableError
+from jaxenergy.pipeline import sample
+from jaxenergy.profiles import nominal_params, orientation
+from jaxenergy.reach import check_reachable
+from jaxenergy.robot import ur5
+from jaxenergy.robots import get_robot
+from jaxenergy.taskfile import resolve_task
+from jaxenergy.trajectory import joint_state, select_branch
+
+# Joint angles: the issue's bound; measured ~1e-15 rad (Newton to machine precision).
+Q_TOL = 1e-10
+# qd [rad/s], qdd [rad/s^2]: the same relations J qd = v, J qdd = a - J' qd solved by LU in
+# place of the closed form's jets; measured ~5e-15 and ~5e-14.
+RATE_TOL = 1e-9
+# dq/dparams (IFT against forward-mode through the closed form); measured ~1e-14.
+GRAD_TOL = 1e-8
+# drawn power [W]: rounding of torques of O(10 Nm) times speeds of O(1 rad/s); measured ~6e-13.
+POWER_TOL = 1e-9
+
+TIMES = np.linspace(0.0, 0.75, 7)
+
+
+def _numeric(robot):
+    return dataclasses.replace(robot, ik="numeric")
+
+
+@jax.jit
+def _states(robot, task, params, t):
+    """Joint states and drawn power of a linear profile at times t, with dq/dparams."""
+    def one(p, ti):
+        fn = orientation(task, "linear", p)
+        s = sample(robot, task, fn, select_branch(robot, task, fn, jnp.zeros(())), ti)
+        return jnp.stack(s.q), jnp.stack(s.qd), jnp.stack(s.qdd), s.drawn, s.valid
+
+    def at(ti):
+        out = one(params, ti)
+        dq = jax.jacfwd(lambda p: one(p, ti)[0])(params)
+        return out, dq
+
+    return jax.vmap(at)(t)
+
+
+@pytest.mark.parametrize("name", ["ur5", "ur10e"])
+def test_numeric_equals_closed_form(name):
+    task = resolve_task("paper-tc1")
+    params = jnp.asarray(nominal_params(task, "linear")) + jnp.asarray([0.1, -0.15, 0.05, 0.2])
+    closed = dataclasses.replace(get_robot(name), name="")  # one compile for both arms
+    t = jnp.asarray(TIMES)
+    (q, qd, qdd, drawn, valid), dq = jax.device_get(_states(closed, task, params, t))
+    (qn, qdn, qddn, drawnn, validn), dqn = jax.device_get(_states(_numeric(closed), task, params, t))
+    assert valid.all() and validn.all()
+    np.testing.assert_allclose(qn, q, atol=Q_TOL, rtol=0)
+    np.testing.assert_allclose(qdn, qd, atol=RATE_TOL, rtol=0)
+    np.testing.assert_allclose(qddn, qdd, atol=RATE_TOL * 10, rtol=0)
+    np.testing.assert_allclose(dqn, dq, atol=GRAD_TOL, rtol=0)
+    np.testing.assert_allclose(drawnn, drawn, atol=POWER_TOL, rtol=0)
+
+
+def test_reverse_mode_through_the_numeric_ik():
+    """jax.grad of a scalar of q (reverse mode through the custom_jvp) equals the closed form's."""
+    task = resolve_task("paper-tc1")
+    p0 = jnp.asarray(nominal_params(task, "constant")) + jnp.asarray([0.1, -0.1])
+
+    def f(robot):
+        def g(p):
+            fn = orientation(task, "constant", p)
+            js = joint_state(robot, task, fn, select_branch(robot, task, fn, jnp.zeros(())), jnp.asarray(0.3))
+            return jnp.sum(jnp.stack(js.q) ** 2) + jnp.sum(jnp.stack(js.qd))
+        return jax.jit(jax.grad(g))(p0)
+
+    np.testing.assert_allclose(f(_numeric(ur5())), f(ur5()), atol=GRAD_TOL, rtol=0)
+
+
+def test_convergence_error():
+    """A path out of reach: a clear IKConvergenceError (an UnreachableError) naming the time."""
+    task = resolve_task("paper-tc2-as-printed")
+    with pytest.raises(IKConvergenceError, match="did not converge at t = "):
+        check_reachable(_numeric(ur5()), task, n_check=5, box=False)
+    assert issubclass(IKConvergenceError, UnreachableError)
