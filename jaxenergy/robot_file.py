@@ -1,0 +1,326 @@
+"""Any revolute serial arm from a model file (MJCF or URDF, through MuJoCo's own parser).
+
+:func:`load_robot` compiles the file with ``mujoco.MjModel`` (MuJoCo reads URDF as well as
+MJCF) and turns the chain of hinge joints into the same :class:`jaxenergy.robot.Robot` the
+rest of the library uses, so every stage (RNEA, drive, energy, the optimiser, the MuJoCo
+verification) applies unchanged. Drive data come from a small TOML file beside the model
+(:func:`load_drive`).
+
+From joint frames to DH. Standard DH is not a restriction for a chain of revolute joints:
+any two joint axes (lines in space) have a common normal, so ``a, d, alpha, theta`` describe
+every such chain (Hartenberg and Denavit 1955; Siciliano et al. 2010, Sec. 2.8.2). With the
+model at ``qpos = 0`` (MuJoCo's ``mj_kinematics``), each joint's world axis ``z_{i-1}`` and
+anchor give the lines; frame i is built on the axis of joint i+1:
+
+* frame 0 is the world frame: joint 1 must turn about the world ``+z`` axis through the
+  origin (a :class:`RobotError` otherwise; a base pose is not modelled);
+* intersecting or skew axes: ``x_i`` along the common normal ``z_{i-1} x z_i``, origin where
+  it meets ``z_i``; parallel axes: ``x_i`` along the perpendicular from ``o_{i-1}`` to
+  ``z_i`` (so ``d_i = 0``); coincident axes: ``x_i = x_{i-1}``. The sign of ``x_i`` makes
+  ``x_i . x_{i-1} >= 0`` (``a_i`` may then be negative), which reproduces the UR
+  convention (``theta_i = 0`` at the zero pose, ``a2, a3 < 0``);
+* the flange frame n is the tool site's frame (``tool_site``, default the site ``"tool"``,
+  else the last link's body frame); its z axis must be parallel to the last joint axis;
+  ``alpha_n = a_n = 0``, ``d_n`` the site's height along the axis, the rest ``tool_offset``;
+* ``dh_theta_i`` is the DH angle at ``qpos = 0``, so ``q`` here is MuJoCo's ``qpos``.
+
+Link i is joint i's body together with its joint-less descendants (welded children), its
+mass, COM and inertia about the COM combined (parallel-axis theorem) and expressed in DH
+frame i. Gravity is ``opt.gravity``. When the result has the UR geometry
+(:func:`jaxenergy.ik.validate_ur_geometry` to 1e-9) those entries are set to their exact
+values and the closed-form IK is used (``ik="ur"``); otherwise ``ik="numeric"``
+(:mod:`jaxenergy.ik_numeric`, 6 joints).
+
+NumPy, ``mujoco`` and ``tomllib`` only; nothing here is traced by JAX.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import tomllib
+
+import mujoco
+import numpy as np
+
+from jaxenergy.errors import RobotError
+from jaxenergy.ik import validate_ur_geometry
+from jaxenergy.robot import Robot, validate_robot
+
+# Axes closer than this (sine of the angle, or distance [m]) count as parallel / intersecting.
+_GEOM_TOL = 1e-9
+# Drive fields a drive TOML may give (a number for every joint or a list of n numbers).
+DRIVE_FIELDS = ("gear_ratio", "motor_kt", "motor_kb", "motor_R", "motor_Jm", "motor_Tc", "motor_fv",
+                "reducer_Tc", "reducer_Jr", "reducer_eta", "tau_peak", "tau_cont", "qd_max", "q_min", "q_max")
+_REQUIRED = ("gear_ratio", "motor_kt", "motor_kb", "motor_R", "reducer_eta", "tau_peak", "tau_cont", "qd_max")
+_DEFAULTS = {"motor_Tc": 0.0, "reducer_Tc": 0.0, "reducer_Jr": 0.0}
+
+
+def mj_model_of(source) -> mujoco.MjModel:
+    """``mujoco.MjModel`` of a path (``.xml`` MJCF or ``.urdf``) or an XML string."""
+    if isinstance(source, mujoco.MjModel):
+        return source
+    text = os.fspath(source) if isinstance(source, os.PathLike) else source
+    if not isinstance(text, str):
+        raise RobotError(f"model {source!r}: expected a file path, an XML string or a mujoco.MjModel")
+    try:
+        if text.lstrip().startswith("<"):
+            return mujoco.MjModel.from_xml_string(text)
+        return mujoco.MjModel.from_xml_path(text)
+    except ValueError as e:  # MuJoCo's parse and compile errors
+        raise RobotError(f"model {text[:80]!r}: MuJoCo could not load it: {str(e).splitlines()[0]}") from None
+
+
+def _chain(model: mujoco.MjModel):
+    """Hinge joints in chain order and, per body, the index of the link it belongs to (-1: base)."""
+    n = model.njnt
+    if n < 1:
+        raise RobotError(f"model {model.names[:40]!r}: no joints")
+    for j in range(n):
+        if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+            raise RobotError(f"joint {j} ({mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)}): "
+                             "expected a hinge (revolute) joint; only revolute serial arms are supported")
+    bodies = [int(model.jnt_bodyid[j]) for j in range(n)]
+    if len(set(bodies)) != n:
+        raise RobotError("a body with several joints: expected one hinge per link")
+    link_of = np.full(model.nbody, -1)
+    for b in range(1, model.nbody):
+        parent = int(model.body_parentid[b])
+        link_of[b] = bodies.index(b) if b in bodies else link_of[parent]
+    for j in range(1, n):
+        if link_of[model.body_parentid[bodies[j]]] != j - 1:
+            raise RobotError(f"joint {j + 1} does not follow joint {j} in the body tree: expected a serial chain "
+                             "(joints in model order, each on a descendant of the previous one)")
+    return bodies, link_of
+
+
+def _frame_from_lines(o_prev, x_prev, z_prev, anchor, z):
+    """Origin and axes (x, z) of DH frame i on the line (anchor, z), after frame i-1."""
+    n = np.cross(z_prev, z)
+    s = np.linalg.norm(n)
+    w = anchor - o_prev
+    if s < _GEOM_TOL:  # parallel: the perpendicular from o_{i-1} (d_i = 0)
+        perp = w - (w @ z) * z
+        dist = np.linalg.norm(perp)
+        o = o_prev + perp
+        x = perp / dist if dist > _GEOM_TOL else x_prev
+    else:
+        n = n / s
+        # closest point of line (anchor, z) to line (o_prev, z_prev)
+        # o_prev + t z_prev + a n = anchor + u z  ->  solve for (t, a, u)
+        t, a, u = np.linalg.solve(np.stack([z_prev, n, -z], axis=1), w)
+        o = anchor + u * z
+        x = n
+    if x @ x_prev < -_GEOM_TOL:  # keep x_i on the side of x_{i-1} (a perpendicular one stays z_{i-1} x z_i)
+        x = -x
+    return o, x, z
+
+
+def _dh_of(F_prev, F):
+    """(a, d, alpha, theta) of ``F_prev^-1 F = Rz(theta) Tz(d) Tx(a) Rx(alpha)``; checks conformity."""
+    (R0, o0), (R1, o1) = F_prev, F
+    R = R0.T @ R1
+    p = R0.T @ (o1 - o0)
+    theta = math.atan2(R[1, 0], R[0, 0])
+    alpha = math.atan2(R[2, 1], R[2, 2])
+    a = p[0] * math.cos(theta) + p[1] * math.sin(theta)
+    err = max(abs(R[2, 0]), abs(p[0] * math.sin(theta) - p[1] * math.cos(theta)))
+    if err > 1e-7:
+        raise RobotError(f"DH construction failed (residual {err:.2e}): the joint axes are not a serial chain")
+    return a, p[2], alpha, theta
+
+
+def _link_inertials(model, data, link_of, n):
+    """Per link: mass, COM (world) and inertia about the COM (world axes), welded bodies merged."""
+    mass = np.zeros(n)
+    first = np.zeros((n, 3))
+    second = np.zeros((n, 3, 3))
+    for b in range(1, model.nbody):
+        i = link_of[b]
+        if i < 0:
+            continue
+        m = float(model.body_mass[b])
+        c = data.xipos[b].copy()
+        Rb = data.ximat[b].reshape(3, 3)
+        I = Rb @ np.diag(model.body_inertia[b]) @ Rb.T
+        mass[i] += m
+        first[i] += m * c
+        # inertia about the world origin: I_c + m (|c|^2 1 - c c^T)
+        second[i] += I + m * ((c @ c) * np.eye(3) - np.outer(c, c))
+    if np.any(mass <= 0):
+        raise RobotError(f"link masses {mass.tolist()}: expected every link to have a mass > 0")
+    com = first / mass[:, None]
+    inertia = np.stack([second[i] - mass[i] * ((com[i] @ com[i]) * np.eye(3) - np.outer(com[i], com[i]))
+                        for i in range(n)])
+    return mass, com, inertia
+
+
+def _site_frame(model, data, tool_site, last_body):
+    if tool_site is None:
+        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tool")
+    else:
+        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, tool_site)
+        if sid < 0:
+            raise RobotError(f"tool_site {tool_site!r}: no such site in the model")
+    if sid >= 0:
+        return data.site_xmat[sid].reshape(3, 3).copy(), data.site_xpos[sid].copy()
+    return data.xmat[last_body].reshape(3, 3).copy(), data.xpos[last_body].copy()
+
+
+def kinematics_from_model(model: mujoco.MjModel, tool_site: str | None = None) -> dict:
+    """DH parameters, tool offset, link inertials (DH frames), gravity, armature and damping.
+
+    Returns:
+      dict of NumPy arrays: dh_a, dh_d, dh_alpha, dh_theta (n,), tool_offset (3,), mass (n,),
+      com (n, 3), inertia (n, 3, 3), gravity (3,), armature (n,), damping (n,), q_min, q_max
+      (n,) (the joint ranges where limited, else +/- 2 pi).
+    """
+    bodies, link_of = _chain(model)
+    n = len(bodies)
+    data = mujoco.MjData(model)
+    data.qpos[:] = 0.0
+    mujoco.mj_kinematics(model, data)
+    axes = [data.xaxis[j] / np.linalg.norm(data.xaxis[j]) for j in range(n)]
+    anchors = [data.xanchor[j].copy() for j in range(n)]
+    if np.linalg.norm(axes[0] - [0, 0, 1]) > 1e-9 or np.linalg.norm(anchors[0][:2]) > 1e-9:
+        raise RobotError(f"joint 1 turns about {axes[0].tolist()} through {anchors[0].tolist()}: expected the "
+                         "world +z axis through the origin (put the arm's base at the world origin)")
+    R_tool, p_tool = _site_frame(model, data, tool_site, bodies[-1])
+    if np.linalg.norm(np.cross(R_tool[:, 2], axes[-1])) > 1e-9 or R_tool[:, 2] @ axes[-1] < 0:
+        raise RobotError(f"tool frame z axis {R_tool[:, 2].tolist()} is not the last joint's axis "
+                         f"{axes[-1].tolist()}: expected the tool site's z along the last joint axis")
+    frames = [(np.eye(3), np.zeros(3))]
+    o, x, z = np.zeros(3), np.array([1.0, 0.0, 0.0]), axes[0]
+    for i in range(1, n):
+        o, x, z = _frame_from_lines(o, x, z, anchors[i], axes[i])
+        frames.append((np.stack([x, np.cross(z, x), z], axis=1), o))
+    # flange frame n: z along the last axis, x the tool site's, origin at the site's height on the axis
+    z_last, o_last = axes[-1], frames[-1][1]
+    o_n = o_last + ((p_tool - o_last) @ z_last) * z_last
+    frames.append((R_tool, o_n))
+    dh = np.array([_dh_of(frames[i], frames[i + 1]) for i in range(n)])
+    mass, com_w, inertia_w = _link_inertials(model, data, link_of, n)
+    com = np.stack([frames[i + 1][0].T @ (com_w[i] - frames[i + 1][1]) for i in range(n)])
+    inertia = np.stack([frames[i + 1][0].T @ inertia_w[i] @ frames[i + 1][0] for i in range(n)])
+    inertia = 0.5 * (inertia + np.swapaxes(inertia, 1, 2))
+    dofs = [int(model.jnt_dofadr[j]) for j in range(n)]
+    limited = np.asarray(model.jnt_limited[:n], bool)
+    rng = np.asarray(model.jnt_range[:n], float)
+    return dict(
+        dh_a=dh[:, 0], dh_d=dh[:, 1], dh_alpha=dh[:, 2], dh_theta=dh[:, 3],
+        tool_offset=R_tool.T @ (p_tool - o_n), mass=mass, com=com, inertia=inertia,
+        gravity=np.asarray(model.opt.gravity, float).copy(),
+        armature=np.asarray(model.dof_armature[dofs], float), damping=np.asarray(model.dof_damping[dofs], float),
+        q_min=np.where(limited, rng[:, 0], -2 * math.pi), q_max=np.where(limited, rng[:, 1], 2 * math.pi),
+    )
+
+
+def load_drive(path, n: int) -> dict:
+    """Drive data from a TOML file: ``[drive]`` keys of :data:`DRIVE_FIELDS`, each a number
+    (every joint) or a list of ``n`` numbers; SI units, motor side as :class:`Robot`.
+
+    ``motor_Jm`` and ``motor_fv`` may be left out: they are then taken from the model's joint
+    ``armature = (J_m + J_r) n^2`` and ``damping = f_v n^2`` (:mod:`jaxenergy.mjcf`'s mapping).
+    """
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as f:
+            doc = tomllib.load(f)
+    except OSError as e:
+        raise RobotError(f"drive file {path!r}: {e.strerror or e}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise RobotError(f"drive file {path!r}: not valid TOML ({e})") from None
+    table = doc.get("drive", doc)
+    out = {}
+    for key, value in table.items():
+        if key == "name":
+            continue
+        if key not in DRIVE_FIELDS:
+            raise RobotError(f"drive file {path!r}: unknown key {key!r}, expected one of {', '.join(DRIVE_FIELDS)}")
+        arr = np.asarray(value, dtype=float)
+        if arr.ndim == 0:
+            arr = np.full(n, float(arr))
+        if arr.shape != (n,):
+            raise RobotError(f"drive file {path!r}: {key} = {value!r}: expected a number or a list of {n} numbers")
+        out[key] = arr
+    missing = [k for k in _REQUIRED if k not in out]
+    if missing:
+        raise RobotError(f"drive file {path!r}: missing {', '.join(missing)}")
+    return out
+
+
+def drive_path(model_path) -> str:
+    """The drive file beside a model file: the same name with ``.toml`` (``arm.xml`` -> ``arm.toml``)."""
+    root, _ = os.path.splitext(os.fspath(model_path))
+    return root + ".toml"
+
+
+def load_robot(source, drive=None, *, tool_site: str | None = None, name: str | None = None) -> Robot:
+    """A :class:`Robot` from an MJCF/URDF file (or XML string, or ``MjModel``) and a drive TOML.
+
+    Args:
+      source: model file path (``.xml``, ``.urdf``), an XML string or a ``mujoco.MjModel``.
+      drive: drive TOML path (:func:`load_drive`), a dict of its fields, or None for the file
+        beside ``source`` (:func:`drive_path`).
+      tool_site: the site that is the tool frame (default ``"tool"``, else the last link's body).
+      name: the robot's name (default: the model's name).
+
+    Raises:
+      RobotError: a model that is not a revolute serial chain with joint 1 on the world z
+        axis and the tool z along the last joint, or drive data that fail validation.
+    """
+    model = mj_model_of(source)
+    kin = kinematics_from_model(model, tool_site)
+    n = len(kin["mass"])
+    if drive is None:
+        if not isinstance(source, (str, os.PathLike)) or os.fspath(source).lstrip().startswith("<"):
+            raise RobotError("drive: expected a drive TOML path or dict for a model given as XML text or MjModel")
+        drive = drive_path(source)
+    drv = dict(drive) if isinstance(drive, dict) else load_drive(drive, n)
+    drv = {k: np.broadcast_to(np.asarray(v, float), (n,)).copy() for k, v in drv.items()}
+    for k, v in _DEFAULTS.items():
+        drv.setdefault(k, np.full(n, v))
+    gear = drv["gear_ratio"]
+    if "motor_Jm" not in drv:
+        drv["motor_Jm"] = kin["armature"] / gear**2 - drv["reducer_Jr"]
+    if "motor_fv" not in drv:
+        drv["motor_fv"] = kin["damping"] / gear**2
+    drv.setdefault("q_min", kin["q_min"])
+    drv.setdefault("q_max", kin["q_max"])
+    model_name = bytes(model.names).split(b"\x00")[0].decode() if model.nnames else None
+    robot = Robot(
+        dh_a=kin["dh_a"], dh_d=kin["dh_d"], dh_alpha=kin["dh_alpha"], dh_theta=kin["dh_theta"],
+        mass=kin["mass"], com=kin["com"], inertia=kin["inertia"], gravity=kin["gravity"],
+        tool_offset=kin["tool_offset"], **{k: drv[k] for k in DRIVE_FIELDS},
+        name=name or model_name or "robot", ik="numeric")
+    robot = _snap_ur(robot)
+    validate_robot(robot)
+    if robot.ik == "numeric" and n != 6:
+        raise RobotError(f"robot {robot.name!r}: {n} joints; the numerical IK (a non-UR geometry) needs 6")
+    return robot
+
+
+def _snap_ur(robot: Robot) -> Robot:
+    """The UR geometry's exact zeros and right angles where the model has them to 1e-9; ``ik="ur"``."""
+    try:
+        validate_ur_geometry(robot, atol=1e-9)
+    except RobotError:
+        return robot
+    a, d = np.asarray(robot.dh_a).copy(), np.asarray(robot.dh_d).copy()
+    a[[0, 3, 4, 5]] = 0.0
+    d[[1, 2]] = 0.0
+    alpha = np.array([math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0])
+    return dataclasses.replace(robot, dh_a=a, dh_d=d, dh_alpha=alpha, ik="ur")
+
+
+def drive_toml(robot: Robot) -> str:
+    """The drive fields of ``robot`` as a drive TOML document (:func:`load_drive` reads it back)."""
+    lines = [f"# drive data of {robot.name} (jaxenergy.robot_file.load_drive)", "[drive]"]
+    for k in DRIVE_FIELDS:
+        lines.append(f"{k} = [{', '.join(repr(float(x)) for x in np.asarray(getattr(robot, k)))}]")
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["DRIVE_FIELDS", "drive_path", "drive_toml", "kinematics_from_model", "load_drive", "load_robot",
+           "mj_model_of"]
