@@ -1,0 +1,157 @@
+"""Arms from model files (jaxenergy.robot_file): the UR5 through its own MJCF gives the built-in
+UR5's parameters and energies; a non-UR arm's FK, Jacobian and dynamics against MuJoCo on the
+original file; URDF through MuJoCo's importer; errors."""
+
+import dataclasses
+import os
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from jaxenergy.api import evaluate_profile
+from jaxenergy.drive import joint_torque_from_link
+from jaxenergy.dynamics import rnea
+from jaxenergy.errors import RobotError
+from jaxenergy.kinematics import fk, jacobian
+from jaxenergy.mjcf import to_mjcf
+from jaxenergy.robot import ur5
+from jaxenergy.robot_file import DRIVE_FIELDS, drive_toml, load_drive, load_robot
+from jaxenergy.taskfile import resolve_task
+
+HERE = os.path.dirname(__file__)
+ARM6 = os.path.join(HERE, "models", "arm6.xml")
+# Parameters read back from MuJoCo's compiled model: fullinertia is diagonalised and
+# recombined, the DH frames rebuilt from world axes; measured <= 7e-16.
+PARAM_TOL = 1e-12
+# Energies [J] of the same task: the issue's bound; measured ~1e-13.
+ENERGY_TOL = 1e-9
+# Poses [m], Jacobians, torques [Nm] against MuJoCo on the original file; measured ~3e-14.
+KIN_TOL = 1e-12
+TORQUE_TOL = 1e-10
+
+
+def _ur5_drive():
+    r = ur5()
+    return {k: np.asarray(getattr(r, k)) for k in DRIVE_FIELDS}
+
+
+def test_ur5_from_its_mjcf_equals_the_built_in(tmp_path):
+    base = ur5()
+    path = tmp_path / "ur5.xml"
+    path.write_text(to_mjcf(base))
+    (tmp_path / "ur5.toml").write_text(drive_toml(base))
+    loaded = load_robot(path)  # drive file beside the model
+    assert loaded.ik == "ur" and loaded.name == "ur5"
+    for f in dataclasses.fields(base):
+        a, b = getattr(base, f.name), getattr(loaded, f.name)
+        if f.name in ("name", "ik"):
+            assert a == b
+        else:
+            np.testing.assert_allclose(np.asarray(b), np.asarray(a), atol=PARAM_TOL, rtol=0, err_msg=f.name)
+    # motor_Jm and motor_fv from the model's armature and damping when the TOML leaves them out
+    drive = {k: v for k, v in _ur5_drive().items() if k not in ("motor_Jm", "motor_fv")}
+    again = load_robot(to_mjcf(base), drive)
+    np.testing.assert_allclose(again.motor_Jm, base.motor_Jm, rtol=1e-12)
+    np.testing.assert_allclose(again.motor_fv, base.motor_fv, rtol=1e-12)
+    task = resolve_task("paper-tc1")
+    for kind, params in (("none", []), ("linear", [0.1, -0.2, 4.6, 4.9])):
+        e0 = float(evaluate_profile(task, kind, params, robot=base).energy)
+        e1 = float(evaluate_profile(task, kind, params, robot=loaded).energy)
+        assert abs(e1 - e0) <= ENERGY_TOL, (kind, e0, e1)
+
+
+@pytest.fixture(scope="module")
+def arm6():
+    return load_robot(ARM6), mujoco.MjModel.from_xml_path(ARM6)
+
+
+@jax.jit
+def _arm_kin(robot, Q, Qd, Qdd):
+    def one(q, qd, qdd):
+        tau = rnea(robot, q, qd, qdd)
+        return fk(robot, q), jacobian(robot, q), tau, joint_torque_from_link(robot, tau, qd, qdd)
+    return jax.vmap(one)(Q, Qd, Qdd)
+
+
+def test_arm6_against_mujoco(arm6):
+    """FK, Jacobian (mj_jacSite), rigid-body torques (mj_inverse without armature) and joint
+    torques with the drive's reflected inertia and viscous friction (mj_inverse on the file)."""
+    robot, model = arm6
+    assert robot.ik == "numeric" and robot.n_joints == 6
+    rng = np.random.default_rng(6)
+    Q, Qd, Qdd = rng.uniform(-3, 3, (16, 6)), rng.uniform(-2, 2, (16, 6)), rng.uniform(-8, 8, (16, 6))
+    (R, p), J, tau, tau_joint = jax.device_get(_arm_kin(robot, *map(jnp.asarray, (Q, Qd, Qdd))))
+    bare = mujoco.MjModel.from_xml_path(ARM6)
+    bare.dof_armature[:] = 0.0
+    bare.dof_damping[:] = 0.0
+    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tool")
+    for k in range(len(Q)):
+        for m, expect in ((bare, tau[k]), (model, tau_joint[k])):
+            d = mujoco.MjData(m)
+            d.qpos[:], d.qvel[:], d.qacc[:] = Q[k], Qd[k], Qdd[k]
+            mujoco.mj_inverse(m, d)
+            np.testing.assert_allclose(expect, d.qfrc_inverse, atol=TORQUE_TOL, rtol=0)
+        jp, jr = np.zeros((3, 6)), np.zeros((3, 6))
+        mujoco.mj_jacSite(model, d, jp, jr, sid)
+        np.testing.assert_allclose(p[k], d.site_xpos[sid], atol=KIN_TOL)
+        np.testing.assert_allclose(R[k], d.site_xmat[sid].reshape(3, 3), atol=KIN_TOL)
+        np.testing.assert_allclose(J[k], np.vstack([jp, jr]), atol=KIN_TOL)
+
+
+URDF = """<robot name="urdf6">
+  <link name="base"/>
+  {links}
+</robot>"""
+
+
+def _urdf():
+    axes = ["0 0 1", "0 1 0", "0 1 0", "1 0 0", "0 1 0", "0 0 1"]
+    origins = [("0 0 0.2", "0 0 0"), ("0.05 0 0.1", "0 0 0.3"), ("0 0 0.5", "0 0 0"),
+               ("0.1 0 0.05", "0.2 0 0"), ("0.3 0 0", "0 0 0"), ("0.05 0.02 0", "0 1.5707963267948966 0")]
+    parts, parent = [], "base"
+    for i, (axis, (xyz, rpy)) in enumerate(zip(axes, origins), start=1):
+        parts.append(
+            f'<link name="l{i}"><inertial><origin xyz="0.01 0.0 0.02" rpy="0 0 0"/><mass value="{2.0 / i}"/>'
+            f'<inertia ixx="0.01" ixy="0.001" ixz="0" iyy="0.012" iyz="0" izz="0.008"/></inertial></link>'
+            f'<joint name="j{i}" type="revolute"><parent link="{parent}"/><child link="l{i}"/>'
+            f'<origin xyz="{xyz}" rpy="{rpy}"/><axis xyz="{axis if i < 6 else "0 0 1"}"/>'
+            '<limit lower="-3" upper="3" effort="100" velocity="3"/></joint>')
+        parent = f"l{i}"
+    return URDF.format(links="\n  ".join(parts))
+
+
+def test_urdf_through_mujoco(tmp_path):
+    path = tmp_path / "urdf6.urdf"
+    path.write_text(_urdf())
+    drive = {k: v for k, v in _ur5_drive().items() if k not in ("q_min", "q_max")}  # limits from the URDF
+    robot = load_robot(path, drive)
+    model = mujoco.MjModel.from_xml_path(os.fspath(path))
+    assert robot.n_joints == 6 and robot.name == "urdf6"
+    np.testing.assert_allclose(robot.q_min, -3.0)  # the URDF limits
+    q = np.array([0.3, -0.5, 0.8, 0.2, -0.4, 1.1])
+    d = mujoco.MjData(model)
+    d.qpos[:] = q
+    mujoco.mj_kinematics(model, d)
+    R, p = fk(robot, jnp.asarray(q))
+    np.testing.assert_allclose(np.asarray(p), d.xpos[-1], atol=KIN_TOL)
+    np.testing.assert_allclose(np.asarray(R), d.xmat[-1].reshape(3, 3), atol=KIN_TOL)
+
+
+def test_errors(tmp_path):
+    bad = to_mjcf(ur5()).replace('<body name="link1">', '<body name="link1" pos="0.1 0 0">')
+    with pytest.raises(RobotError, match="world \\+z axis through the origin"):
+        load_robot(bad, _ur5_drive())
+    slide = to_mjcf(ur5()).replace('<joint name="joint3"', '<joint name="joint3" type="slide"')
+    with pytest.raises(RobotError, match="hinge"):
+        load_robot(slide, _ur5_drive())
+    (tmp_path / "d.toml").write_text("[drive]\ngear_ratio = 100\nmotor_kq = 1\n")
+    with pytest.raises(RobotError, match="unknown key 'motor_kq'"):
+        load_drive(tmp_path / "d.toml", 6)
+    (tmp_path / "d.toml").write_text("[drive]\ngear_ratio = [100, 100]\n")
+    with pytest.raises(RobotError, match="a list of 6 numbers"):
+        load_drive(tmp_path / "d.toml", 6)
+    with pytest.raises(RobotError, match="drive"):
+        load_robot(to_mjcf(ur5()))  # XML text: no file beside it
