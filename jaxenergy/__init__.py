@@ -31,13 +31,16 @@ def _import_api() -> dict:
     from jaxenergy.config import enable_x64, set_cpu_xla_flags
     from jaxenergy.drive import DriveOptions
     from jaxenergy.electrical import EnergyOptions
-    from jaxenergy.errors import JaxEnergyError, NumericalError, OptionsError, RobotError, TaskError, UnreachableError
+    from jaxenergy.errors import (IKConvergenceError, JaxEnergyError, NumericalError, OptionsError, RobotError,
+                                  TaskError, UnreachableError)
     from jaxenergy.evaluate import Metrics, candidate_energy, metrics_from_series
     from jaxenergy.limits import LimitOptions, limit_summary
     from jaxenergy.optimize import OptimizeResult, OptimizerOptions, baseline, evaluate_candidates, optimize_many
     from jaxenergy.pipeline import Sample, joint_trajectory_energy, power_from_link, sample, series
     from jaxenergy.profiles import orientation, param_bounds, nominal_params, register_profile
     from jaxenergy.robot import Robot, ur5
+    from jaxenergy.robot_file import load_robot
+    from jaxenergy.robots import ROBOTS, get_robot
     from jaxenergy.task import Task, stack_tasks
     from jaxenergy.taskfile import load_builtin, load_task, loads_task, paper_tc1, paper_tc2, validate_task
     from jaxenergy.verify import Tolerances, verify_results_file, verify_rows
@@ -46,12 +49,13 @@ def _import_api() -> dict:
 
 
 __all__ = [
-    "DriveOptions", "EnergyOptions", "JaxEnergyError", "LimitOptions", "Metrics", "NumericalError",
-    "OptimizeResult", "OptimizerOptions", "OptionsError", "Robot", "RobotError", "Sample", "Task", "TaskError",
+    "DriveOptions", "EnergyOptions", "IKConvergenceError", "JaxEnergyError", "LimitOptions", "Metrics", "NumericalError",
+    "OptimizeResult", "OptimizerOptions", "OptionsError", "ROBOTS", "Robot", "RobotError", "Sample", "Task", "TaskError",
     "Tolerances", "UnreachableError", "baseline", "candidate_energy", "enable_x64", "evaluate", "evaluate_batch",
     "evaluate_batch_with_limits", "evaluate_candidates", "evaluate_params", "evaluate_profile",
-    "evaluate_profile_with_limits", "evaluate_with_limits", "joint_trajectory_energy", "limit_summary",
-    "load_builtin", "load_task", "loads_task", "metrics_from_series", "nominal_params", "optimize", "optimize_many",
+    "evaluate_profile_with_limits", "evaluate_with_limits", "get_robot", "joint_trajectory_energy",
+    "limit_summary", "load_builtin", "load_robot", "load_task", "loads_task", "metrics_from_series",
+    "nominal_params", "optimize", "optimize_many",
     "orientation", "paper_tc1", "paper_tc2", "param_bounds", "power_from_link", "register_profile", "reproduce",
     "sample", "series", "set_cpu_xla_flags", "stack_tasks", "time_series", "ur5", "validate_task",
     "verify_results_file", "verify_rows",
