@@ -193,12 +193,16 @@ def prepare_task(spec: str, profile: str | None = None, params=None, robot=None)
     return task
 
 
-def robot_argument(name: str):
-    """The built-in robot ``--robot NAME`` names (:func:`jaxenergy.robots.get_robot`; RobotError
-    naming the known ones otherwise)."""
+def robot_argument(spec: str):
+    """The robot ``--robot SPEC`` names: a built-in name (:func:`jaxenergy.robots.get_robot`) or
+    an MJCF/URDF file with its drive TOML beside it (:func:`jaxenergy.robot_file.load_robot`);
+    RobotError naming the known ones otherwise."""
+    from jaxenergy.robot_file import load_robot
     from jaxenergy.robots import get_robot
 
-    return get_robot(name)
+    if spec.lower().endswith((".xml", ".urdf", ".mjcf")):
+        return load_robot(spec)
+    return get_robot(spec)
 
 
 def print_json(obj) -> None:
@@ -531,7 +535,7 @@ def cmd_evaluate(args) -> int:
     threshold = SINGULARITY_THRESHOLD if args.singularity_threshold is None else args.singularity_threshold
     metrics, limits = evaluate_profile_with_limits(task, args.profile, params, robot=robot, threshold=threshold)
     out = metrics_dict(task, metrics)
-    out.update(robot=robot.name, profile=args.profile, params=list(params))
+    out.update(robot=args.robot, profile=args.profile, params=list(params))
     out["limits"] = limits_report_dict(limits)
     if not out["reachable"]:
         raise JaxEnergyError(f"task {task.name!r}: the path leaves the arm's workspace on the chosen IK branch")
@@ -613,7 +617,7 @@ def cmd_optimize(args) -> int:
     finally:
         if progress:
             progress.close()
-    out = {"robot": robot.name, **optimize_dict(task, result, base)}
+    out = {"robot": args.robot, **optimize_dict(task, result, base)}
     out["wall_s"] = time.perf_counter() - t0
     from jaxenergy.results import outcome
 
@@ -812,7 +816,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "pitch0,pitch_f,yaw0,yaw_f (default: the nominal orientation)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--robot", default="ur5", metavar="NAME",
-                   help="built-in robot: ur5 (the paper's, default), ur3, ur10, ur3e, ur5e, ur10e, ur16e")
+                   help="built-in robot: ur5 (the paper's, default), ur3, ur10, ur3e, ur5e, ur10e, ur16e; or an "
+                        "MJCF/URDF file (.xml, .urdf) with its drive data in the .toml beside it")
     p.add_argument("--singularity-threshold", type=float, default=None, metavar="M",
                    help="report samples with manipulability below M [m^3] (default 0.01)")
     p.set_defaults(func=cmd_evaluate, outputs=())
@@ -828,7 +833,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, metavar="FILE",
                    help="also write the JSON object to FILE (atomically; checked before the optimisation)")
     p.add_argument("--robot", default="ur5", metavar="NAME",
-                   help="built-in robot: ur5 (the paper's, default), ur3, ur10, ur3e, ur5e, ur10e, ur16e")
+                   help="built-in robot: ur5 (the paper's, default), ur3, ur10, ur3e, ur5e, ur10e, ur16e; or an "
+                        "MJCF/URDF file (.xml, .urdf) with its drive data in the .toml beside it")
     p.add_argument("--seed", type=seed_argument, default=0, help="seed of the quasi-random screening, >= 0 (default 0)")
     p.add_argument("--enforce-limits", action="store_true",
                    help="constrain the optimum to the joint position, speed and torque limits (default: report them)")
