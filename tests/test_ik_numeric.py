@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from jaxenergy.errors import IKConvergenceError, UnreachableError
+from jaxenergy.optimize import OptimizerOptions, optimize
 from jaxenergy.pipeline import sample
 from jaxenergy.profiles import nominal_params, orientation
 from jaxenergy.reach import check_reachable
@@ -87,3 +88,15 @@ def test_convergence_error():
     with pytest.raises(IKConvergenceError, match="did not converge at t = "):
         check_reachable(_numeric(ur5()), task, n_check=5, box=False)
     assert issubclass(IKConvergenceError, UnreachableError)
+
+
+@pytest.mark.slow
+def test_same_optimum_constant_family():
+    """The optimiser on the UR5 with the numerical IK finds the closed form's optimum (constant
+    family, tc1 on a 5 ms grid): the same parameters and energy to rounding of the path."""
+    task = resolve_task("paper-tc1").with_samples(151)
+    opt = OptimizerOptions(candidates=64, candidates_4=64, n_starts=2, steps=20)
+    closed = optimize(task, "constant", "energy", robot=ur5(), opt=opt)
+    numeric = optimize(task, "constant", "energy", robot=_numeric(ur5()), opt=opt)
+    np.testing.assert_allclose(numeric.params, closed.params, atol=1e-8)
+    assert abs(numeric.energy - closed.energy) <= 1e-8 * closed.energy
