@@ -447,11 +447,17 @@ def _schedule(steps: int, learning_rate: float, final_learning_rate: float):
     return optax.exponential_decay(learning_rate, 1, rate, end_value=final_learning_rate * rate ** (0.25 * steps))
 
 
+def descent_transform(steps: int, learning_rate: float, final_learning_rate: float):
+    """The optax chain of stage 2 (Adam scaling, :func:`_schedule`'s decayed learning rate), for
+    callers that step their own batch of starts in the unit box (:mod:`jaxenergy.sweep`)."""
+    return optax.chain(optax.scale_by_adam(),
+                       optax.scale_by_learning_rate(_schedule(steps, learning_rate, final_learning_rate)))
+
+
 @functools.lru_cache(maxsize=None)
 def _descent_step(steps: int, learning_rate: float, final_learning_rate: float):
     """(optax chain, jitted projected step) for the stacked starts (M, P) in the unit box."""
-    schedule = _schedule(steps, learning_rate, final_learning_rate)
-    tx = optax.chain(optax.scale_by_adam(), optax.scale_by_learning_rate(schedule))
+    tx = descent_transform(steps, learning_rate, final_learning_rate)
 
     @jax.jit
     def update(state, u, g, active):
