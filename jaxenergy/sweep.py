@@ -24,7 +24,7 @@ A sweep is a list of tasks (:class:`jaxenergy.task.Task`, data) that differ in t
   2. *descent*: projected gradient descent in the unit box with the optimiser's optax chain
      (:func:`jaxenergy.optimize.descent_transform`, then ``optax.projections.projection_box``)
      on the smoothed energy (``options.smooth(opt.temperature, opt.sign_eps)``), gradients by
-     reverse-mode autodiff (``jax.value_and_grad`` of :func:`jaxenergy.evaluate.evaluate`),
+     reverse-mode autodiff (``jax.value_and_grad`` of :func:`jaxenergy.evaluate.candidate_energy`),
      ``opt.steps`` steps for every start (no early stop: lockstep), each start's best point
      kept; a start that meets an unreachable or non-finite point stops there;
   3. *final*: exact re-evaluation on each task's own grid of every start's best point, the best
@@ -74,6 +74,7 @@ from jaxenergy.optimize import OptimizerOptions, Problem, candidates, descent_tr
 from jaxenergy.pipeline import series
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.task import Task, stack_tasks
+from jaxenergy.trajectory import joint_state, select_branch
 
 AXIS = "tasks"
 
@@ -137,9 +138,10 @@ def _pad_rows(x: np.ndarray, size: int) -> np.ndarray:
 
 
 def _batch_size(n: int, chunk: int, mesh: Mesh) -> int:
-    """Tasks per compiled call: ``min(chunk, n)`` rounded up to a multiple of the mesh size."""
+    """Tasks per compiled call: ``chunk`` rounded up to a multiple of the mesh size, whatever ``n``
+    (a short last batch is padded: every call has one shape, so one compile serves a sweep)."""
     k = mesh.devices.size
-    return k * -(-min(chunk, n) // k)
+    return k * -(-chunk // k)
 
 
 def _task_chunk(tasks: list, lo: int, hi: int, size: int) -> Task:
@@ -276,8 +278,12 @@ def _descent_kernel(smooth: EnergyOptions, family: int, steps: int, learning_rat
     tx = descent_transform(steps, learning_rate, final_learning_rate)
 
     def objective(u, robot, task, lower, span):
-        m = evaluate(robot, task, prof.unified_orientation(task, family, lower + span * u), smooth)
-        return m.energy, m.valid & m.finite
+        # the energy alone (its cheapest gradient), and whether every sample is on the IK branch
+        rpy = prof.unified_orientation(task, family, lower + span * u)
+        t = grid.time_grid(task)
+        branch = select_branch(robot, task, rpy, t[0])
+        valid = jnp.all(jax.vmap(lambda ti: joint_state(robot, task, rpy, branch, ti).valid)(t))
+        return candidate_energy(robot, task, rpy, smooth), valid
 
     vg = jax.value_and_grad(objective, has_aux=True)
     per_task = jax.vmap(jax.vmap(vg, in_axes=(0, None, None, None, None)), in_axes=(0, None, 0, 0, 0))

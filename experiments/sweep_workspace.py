@@ -1,0 +1,240 @@
+"""Workspace sweep: the saving of one profile family over thousands of straight-line tasks.
+
+Every task is test case 1 moved and turned: a straight line of TC1's length (1 m) and timing
+(0.75 s, 0.15 s ramps), TC1's nominal tool orientation, pitch and yaw free within +/- 20 deg,
+from a random midpoint (uniform in a ball of radius ``MID_RADIUS`` around the shoulder) along a
+random direction (uniform on the sphere), IK branch nearest TC1's reference configuration.
+A line that leaves the arm's reach sphere (:func:`jaxenergy.reach.arm_reach`) is skipped
+before any computation; the others go through :func:`jaxenergy.sweep.optimize_tasks` (all
+three stages of the optimiser, batched over tasks and sharded over the local devices), which
+records unreachable and singular tasks with the reason.
+
+Writes to ``--out DIR``: ``sweep_workspace.csv`` (one row per task), ``saving_map.png`` (the
+saving over the workspace), ``summary.json`` (counts, saving statistics, the throughput line:
+tasks/s, device, load) and ``chunks/`` (finished chunks: a rerun skips them; delete the folder
+to start over). Usage::
+
+    python experiments/sweep_workspace.py --out DIR [--quick] [--tasks N] [--family F] [--seed S]
+        [--chunk C] [--batch B]
+
+Several GPUs of one host: nothing to add (every local device is used). Several hosts: README,
+"Sweeps on several GPUs or hosts".
+"""
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+from jaxenergy.config import enable_x64, set_cpu_xla_flags  # noqa: E402
+
+# ---- configuration -------------------------------------------------------------------------
+LENGTH = 1.0                  # [m] TC1's line length (jaxenergy/tasks/paper-tc1.toml)
+DURATION, RAMP = 0.75, 0.15   # [s] TC1's timing
+DT = 1e-3                     # [s] TC1's sampling step
+BOUND = math.pi / 9           # free-angle bound (+/- 20 deg, Section 4)
+MID_RADIUS = 0.6              # [m] midpoints uniform in this ball around the shoulder
+FAMILY = "poly5"              # the paper's best family on TC1
+TASKS, CHUNK, BATCH = 2000, 250, 50
+QUICK = dict(tasks=6, chunk=3, batch=3)  # --quick: two chunks of three tasks, reduced optimiser
+COLUMNS = ["index", "start_x", "start_y", "start_z", "dir_x", "dir_y", "dir_z", "nominal_J", "optimal_J",
+           "saving_percent", "feasible", "nominal_feasible", "peak_joint_speed", "min_manipulability", "winner",
+           "params", "status", "reason"]
+
+
+def quick_optimizer():
+    from jaxenergy.optimize import OptimizerOptions
+    return OptimizerOptions(candidates=16, candidates_4=16, n_starts=2, steps=2, screen_samples=16)
+
+
+def draw_lines(n: int, seed: int, robot):
+    """(n, 3) start points and (n, 3) unit directions, and which lines stay within reach."""
+    import numpy as np
+
+    from jaxenergy.reach import arm_reach, shoulder_point
+
+    rng = np.random.default_rng(seed)
+    S = shoulder_point(robot)
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    m = rng.normal(size=(n, 3))
+    m *= (MID_RADIUS * rng.random(n) ** (1.0 / 3.0) / np.linalg.norm(m, axis=1))[:, None]
+    start = S + m - 0.5 * LENGTH * d
+    reach, _ = arm_reach(robot)
+    s = np.linspace(0.0, LENGTH, 41)
+    dist = np.linalg.norm(start[:, None, :] + s[None, :, None] * d[:, None, :] - S, axis=2).max(axis=1)
+    return start, d, dist <= reach, dist, reach
+
+
+def make_task(start, direction):
+    from jaxenergy.taskfile import paper_tc1
+    from jaxenergy.task import Task, symmetric_bounds
+
+    tc1 = paper_tc1()
+    lower, upper = symmetric_bounds(tc1.nominal, tc1.free, BOUND)
+    end = tuple(float(a + LENGTH * b) for a, b in zip(start, direction))
+    return Task(start=tuple(float(x) for x in start), end=end, duration=DURATION, ramp=RAMP, nominal=tc1.nominal,
+                free=tc1.free, lower=lower, upper=upper, dt=DT, ik_reference=tc1.ik_reference, name="workspace")
+
+
+def run_chunk(indices, start, direction, ok, dist, reach, family, opt, batch):
+    """The rows of one chunk: the geometric pre-filter, then the batched optimisation."""
+    from jaxenergy.sweep import optimize_tasks
+
+    rows = {}
+    todo = [i for i in indices if ok[i]]
+    for i in indices:
+        if not ok[i]:
+            rows[i] = dict(status="unreachable", reason=f"the line reaches {dist[i]:.4f} m from the shoulder, "
+                                                         f"beyond the arm's reach of {reach:.4f} m")
+    if todo:
+        res = optimize_tasks([make_task(start[i], direction[i]) for i in todo], family, opt=opt, chunk=batch)
+        for j, i in enumerate(todo):
+            rows[i] = dict(nominal_J=res.nominal_energy[j], optimal_J=res.energy[j], saving_percent=res.saving_percent[j],
+                           feasible=bool(res.feasible[j]), nominal_feasible=bool(res.nominal_feasible[j]),
+                           peak_joint_speed=res.peak_joint_speed[j], min_manipulability=res.min_manipulability[j],
+                           winner=res.winner[j], params=";".join(f"{x:.10g}" for x in res.params[j]),
+                           status=res.status[j], reason=res.reason[j])
+    out = []
+    for i in indices:
+        r = dict.fromkeys(COLUMNS, "")
+        r.update(index=i, **{f"start_{a}": f"{start[i][k]:.6f}" for k, a in enumerate("xyz")},
+                 **{f"dir_{a}": f"{direction[i][k]:.6f}" for k, a in enumerate("xyz")})
+        for k, v in rows[i].items():
+            r[k] = f"{v:.10g}" if isinstance(v, float) else v
+        if r["status"] != "ok":
+            r["feasible"] = r["nominal_feasible"] = ""
+        out.append(r)
+    return out
+
+
+def saving_map(rows, path, family):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from jaxenergy.study import save_figure
+
+    ok = [r for r in rows if r["status"] == "ok" and r["saving_percent"] not in ("", "nan")]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6))
+    if ok:
+        mid = np.array([[float(r[f"start_{a}"]) + 0.5 * LENGTH * float(r[f"dir_{a}"]) for a in "xyz"] for r in ok])
+        sav = np.array([float(r["saving_percent"]) for r in ok])
+        feas = np.array([r["feasible"] == "True" for r in ok])
+        lo, hi = np.percentile(sav, [2, 98]) if len(sav) > 4 else (sav.min(), sav.max())
+        for ax, (i, j, lab) in zip(axes, ((0, 1, "x-y (top view)"), (0, 2, "x-z (front view)"))):
+            sc = ax.scatter(mid[:, i], mid[:, j], c=sav, s=9, cmap="viridis", vmin=lo, vmax=hi,
+                            marker="o", linewidths=0)
+            ax.scatter(mid[~feas, i], mid[~feas, j], s=14, facecolors="none", edgecolors="r", linewidths=0.3)
+            ax.set_xlabel("midpoint " + "xyz"[i] + " [m]")
+            ax.set_ylabel("midpoint " + "xyz"[j] + " [m]")
+            ax.set_title(lab)
+            ax.set_aspect("equal")
+        fig.colorbar(sc, ax=axes, label=f"saving of {family} [%]")
+    fig.suptitle(f"Workspace sweep: {len(ok)} of {len(rows)} tasks optimised ({family}); red ring: optimum "
+                 "beyond a speed/torque limit", fontsize=10)
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+def summarise(rows, family, tput, args):
+    import numpy as np
+
+    status = {}
+    for r in rows:
+        status[r["status"]] = status.get(r["status"], 0) + 1
+    ok = [r for r in rows if r["status"] == "ok"]
+    sav = np.array([float(r["saving_percent"]) for r in ok if r["saving_percent"] not in ("", "nan")])
+    stats = {}
+    if sav.size:
+        stats = {"mean": float(sav.mean()), "median": float(np.median(sav)), "min": float(sav.min()),
+                 "max": float(sav.max()), "p10": float(np.percentile(sav, 10)), "p90": float(np.percentile(sav, 90))}
+    return {"family": family, "tasks": len(rows), "status": status, "saving_percent": stats,
+            "optimum_feasible": sum(r["feasible"] == "True" for r in ok),
+            "nominal_feasible": sum(r["nominal_feasible"] == "True" for r in ok),
+            "config": {"length_m": LENGTH, "duration_s": DURATION, "ramp_s": RAMP, "dt_s": DT, "bound_rad": BOUND,
+                       "mid_radius_m": MID_RADIUS, "seed": args.seed, "quick": args.quick},
+            "throughput": tput, "command": "python experiments/sweep_workspace.py " + " ".join(sys.argv[1:])}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", required=True)
+    p.add_argument("--quick", action="store_true", help="six tasks, reduced optimiser (the test suite's run)")
+    p.add_argument("--tasks", type=int, default=None, help=f"tasks to draw (default {TASKS})")
+    p.add_argument("--family", default=FAMILY)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--chunk", type=int, default=None, help=f"tasks per chunk file (default {CHUNK})")
+    p.add_argument("--batch", type=int, default=None, help=f"tasks per compiled call (default {BATCH})")
+    args = p.parse_args(argv)
+
+    set_cpu_xla_flags()
+    enable_x64()
+    import numpy as np
+
+    from jaxenergy.optimize import OptimizerOptions, enable_compilation_cache
+    from jaxenergy.profiles import get_profile
+    from jaxenergy.results import write_json
+    from jaxenergy.robot import ur5
+    from jaxenergy.study import ChunkStore, progress_bar, write_csv
+    from jaxenergy.sweep import init_distributed, process_share, throughput
+
+    init_distributed()
+    enable_compilation_cache()
+    get_profile(args.family)
+    n = args.tasks or (QUICK["tasks"] if args.quick else TASKS)
+    chunk = args.chunk or (QUICK["chunk"] if args.quick else CHUNK)
+    batch = args.batch or (QUICK["batch"] if args.quick else BATCH)
+    if n < 1 or chunk < 1 or batch < 1:
+        p.error("--tasks, --chunk and --batch must be positive")
+    opt = quick_optimizer() if args.quick else OptimizerOptions()
+    start, direction, ok, dist, reach = draw_lines(n, args.seed, ur5())
+    store = ChunkStore(os.path.join(args.out, "chunks"), COLUMNS)
+    n_chunks = -(-n // chunk)
+    mine = process_share(n_chunks)
+    todo = [c for c in mine if not store.done(c, min(chunk, n - c * chunk))]
+    bar = progress_bar(sum(min(chunk, n - c * chunk) for c in todo), f"workspace sweep ({args.family})", "task")
+    t0, computed, first_s = time.perf_counter(), 0, None
+    for c in todo:
+        idx = list(range(c * chunk, min(n, (c + 1) * chunk)))
+        tc = time.perf_counter()
+        store.save(c, run_chunk(idx, start, direction, ok, dist, reach, args.family, opt, batch))
+        if first_s is None:
+            first_s = time.perf_counter() - tc
+        computed += len(idx)
+        bar.update(len(idx))
+    bar.close()
+    wall = time.perf_counter() - t0
+    tput = throughput(computed, wall)
+    tput["reachable_fraction_prefilter"] = float(ok.mean())
+    tput["first_chunk_s"] = first_s
+    if len(todo) > 1:  # the later chunks: the rate once every kernel is compiled
+        later = sum(min(chunk, n - c * chunk) for c in todo[1:])
+        tput["steady_tasks_per_s"] = later / (wall - first_s) if wall > first_s else math.nan
+    tput["chunks_skipped_resume"] = len(mine) - len(todo)
+    if len(mine) < n_chunks:  # several processes: process 0 merges once every chunk is on disk
+        from jax.experimental import multihost_utils
+        multihost_utils.sync_global_devices("sweep_workspace chunks done")
+        import jax
+        if jax.process_index() != 0:
+            return 0
+    old = os.path.join(args.out, "summary.json")
+    if computed == 0 and os.path.exists(old):  # nothing left to do: keep the figures of the run that did it
+        with open(old, encoding="utf-8") as f:
+            tput = dict(json.load(f).get("throughput", tput), chunks_skipped_resume=len(mine))
+    rows = store.rows(n_chunks)
+    write_csv(os.path.join(args.out, "sweep_workspace.csv"), rows, COLUMNS)
+    saving_map(rows, os.path.join(args.out, "saving_map.png"), args.family)
+    summary = summarise(rows, args.family, tput, args)
+    write_json(os.path.join(args.out, "summary.json"), summary)
+    print(json.dumps({k: summary[k] for k in ("tasks", "status", "saving_percent", "throughput")}, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
