@@ -40,15 +40,10 @@ BOUND = math.pi / 9           # free-angle bound (+/- 20 deg, Section 4)
 MID_RADIUS = 0.6              # [m] midpoints uniform in this ball around the shoulder
 FAMILY = "poly5"              # the paper's best family on TC1
 TASKS, CHUNK, BATCH = 2000, 250, 50
-QUICK = dict(tasks=6, chunk=3, batch=3)  # --quick: two chunks of three tasks, reduced optimiser
+QUICK = dict(tasks=6, chunk=3)  # --quick: two chunks of three tasks, reduced optimiser (jaxenergy.study)
 COLUMNS = ["index", "start_x", "start_y", "start_z", "dir_x", "dir_y", "dir_z", "nominal_J", "optimal_J",
            "saving_percent", "feasible", "nominal_feasible", "peak_joint_speed", "min_manipulability", "winner",
            "params", "status", "reason"]
-
-
-def quick_optimizer():
-    from jaxenergy.optimize import OptimizerOptions
-    return OptimizerOptions(candidates=16, candidates_4=16, n_starts=2, steps=2, screen_samples=16)
 
 
 def draw_lines(n: int, seed: int, robot):
@@ -181,7 +176,7 @@ def main(argv=None):
     from jaxenergy.profiles import get_profile
     from jaxenergy.results import write_json
     from jaxenergy.robot import ur5
-    from jaxenergy.study import ChunkStore, progress_bar, write_csv
+    from jaxenergy.study import QUICK_BATCH, ChunkStore, progress_bar, quick_optimizer, write_csv
     from jaxenergy.sweep import init_distributed, process_share, throughput
 
     init_distributed()
@@ -189,7 +184,7 @@ def main(argv=None):
     get_profile(args.family)
     n = args.tasks or (QUICK["tasks"] if args.quick else TASKS)
     chunk = args.chunk or (QUICK["chunk"] if args.quick else CHUNK)
-    batch = args.batch or (QUICK["batch"] if args.quick else BATCH)
+    batch = args.batch or (QUICK_BATCH if args.quick else BATCH)
     if n < 1 or chunk < 1 or batch < 1:
         p.error("--tasks, --chunk and --batch must be positive")
     opt = quick_optimizer() if args.quick else OptimizerOptions()

@@ -7,6 +7,9 @@
   an interruption), and :meth:`ChunkStore.rows` gathers them in order.
 * :func:`progress_bar`: a tqdm bar with rate and ETA on a terminal, silent otherwise.
 * :func:`save_figure`: a matplotlib figure written atomically as PNG.
+* :data:`RESULT_COLUMNS` and :func:`result_row`: one task of a
+  :class:`jaxenergy.sweep.SweepResult` as a CSV row; :func:`plot_saving`: saving and energies
+  against a swept quantity, one line per family.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import io
 import os
 import sys
 
+import numpy as np
 from tqdm import tqdm
 
 from jaxenergy.errors import JaxEnergyError
@@ -94,4 +98,79 @@ def save_figure(fig, path, dpi: int = 130) -> None:
     atomic_write(path, buf.getvalue(), mode="wb")
 
 
-__all__ = ["write_csv", "read_csv", "ChunkStore", "progress_bar", "save_figure"]
+def quick_optimizer():
+    """The reduced optimiser of every study's ``--quick`` mode (the test suite's runs): one set of
+    shapes, so that the quick runs of one test session share their compiled kernels."""
+    from jaxenergy.optimize import OptimizerOptions
+
+    return OptimizerOptions(candidates=16, candidates_4=16, n_starts=2, steps=2, screen_samples=16)
+
+
+QUICK_BATCH = 3   # tasks per compiled call in the quick modes (same reason)
+
+RESULT_COLUMNS = ["family", "nominal_J", "optimal_J", "saving_percent", "feasible", "nominal_feasible",
+                  "peak_joint_speed", "min_manipulability", "winner", "params", "status", "reason"]
+
+
+def _fmt(v) -> str:
+    if isinstance(v, (bool, np.bool_)):
+        return str(bool(v))
+    if isinstance(v, (float, np.floating)):
+        return f"{float(v):.10g}"
+    return str(v)
+
+
+def result_row(result, j: int) -> dict:
+    """Task ``j`` of a :class:`jaxenergy.sweep.SweepResult` as strings under :data:`RESULT_COLUMNS`
+    (``feasible`` columns empty for a skipped task; ``params`` joined by ``;``)."""
+    ok = result.status[j] == "ok"
+    row = {"family": result.kind, "nominal_J": _fmt(result.nominal_energy[j]), "optimal_J": _fmt(result.energy[j]),
+           "saving_percent": _fmt(result.saving_percent[j]),
+           "feasible": _fmt(result.feasible[j]) if ok else "", "nominal_feasible": _fmt(result.nominal_feasible[j]),
+           "peak_joint_speed": _fmt(result.peak_joint_speed[j]), "min_manipulability": _fmt(result.min_manipulability[j]),
+           "winner": str(result.winner[j]), "params": ";".join(f"{x:.10g}" for x in result.params[j]),
+           "status": str(result.status[j]), "reason": str(result.reason[j])}
+    return row
+
+
+def plot_saving(rows, x_key: str, xlabel: str, path, title: str, group_key: str = "task") -> None:
+    """Saving [%] (top) and energies [J] (bottom) against ``x_key``, one column per ``group_key`` value
+    and one line per family; a hollow marker: the optimum violates a speed/torque limit."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups = list(dict.fromkeys(r[group_key] for r in rows))
+    fig, axes = plt.subplots(2, len(groups), figsize=(5.5 * len(groups), 7), squeeze=False, sharex="col")
+    for c, g in enumerate(groups):
+        mine = [r for r in rows if r[group_key] == g]
+        for k, fam in enumerate(dict.fromkeys(r["family"] for r in mine)):
+            pts = sorted((float(r[x_key]), r) for r in mine if r["family"] == fam and r["status"] == "ok")
+            if not pts:
+                continue
+            x = np.array([p[0] for p in pts])
+            sav = np.array([float(p[1]["saving_percent"]) for p in pts])
+            opt = np.array([float(p[1]["optimal_J"]) for p in pts])
+            feas = np.array([p[1]["feasible"] == "True" for p in pts])
+            line, = axes[0, c].plot(x, sav, "-", label=fam)
+            axes[0, c].plot(x[feas], sav[feas], "o", color=line.get_color())
+            axes[0, c].plot(x[~feas], sav[~feas], "o", mfc="none", color=line.get_color())
+            axes[1, c].plot(x, opt, "-", color=line.get_color(), label=f"{fam} optimum")
+            if k == 0:
+                nom = np.array([float(p[1]["nominal_J"]) for p in pts])
+                axes[1, c].plot(x, nom, "k--", label="nominal")
+        axes[0, c].set_title(str(g), fontsize=10)
+        axes[0, c].set_ylabel("saving [%]")
+        axes[1, c].set_ylabel("energy [J]")
+        axes[1, c].set_xlabel(xlabel)
+        axes[0, c].grid(alpha=0.3)
+        axes[1, c].grid(alpha=0.3)
+        axes[0, c].legend(fontsize=7)
+        axes[1, c].legend(fontsize=7)
+    fig.suptitle(title + " (hollow: the optimum exceeds a speed or torque limit)", fontsize=10)
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+__all__ = ["quick_optimizer", "QUICK_BATCH", "write_csv", "read_csv", "ChunkStore", "progress_bar", "save_figure", "RESULT_COLUMNS", "result_row",
+           "plot_saving"]

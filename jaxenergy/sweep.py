@@ -260,24 +260,23 @@ class SweepResult(NamedTuple):
 
 
 @functools.lru_cache(maxsize=None)
-def _screen_kernel(options: EnergyOptions, family: int):
-    def one(robot, task, lower, span, u_nominal, U):
+def _screen_kernel(options: EnergyOptions):
+    def one(robot, task, lower, span, u_nominal, U, family):
         def cand(u):
             m = evaluate(robot, task, prof.unified_orientation(task, family, lower + span * u), options)
             return m.energy, m.valid & m.finite & jnp.isfinite(m.energy)
 
         return jax.vmap(cand)(jnp.concatenate([u_nominal[None], U]))
 
-    return jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0, 0, None)))
+    return jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0, 0, None, None)))
 
 
 @functools.lru_cache(maxsize=None)
-def _descent_kernel(smooth: EnergyOptions, family: int, steps: int, learning_rate: float,
-                    final_learning_rate: float):
+def _descent_kernel(smooth: EnergyOptions, steps: int, learning_rate: float, final_learning_rate: float):
     """(init, step): the projected optax step of every start (B, S, P) of every task."""
     tx = descent_transform(steps, learning_rate, final_learning_rate)
 
-    def objective(u, robot, task, lower, span):
+    def objective(u, robot, task, lower, span, family):
         # the energy alone (its cheapest gradient), and whether every sample is on the IK branch
         rpy = prof.unified_orientation(task, family, lower + span * u)
         t = grid.time_grid(task)
@@ -286,11 +285,11 @@ def _descent_kernel(smooth: EnergyOptions, family: int, steps: int, learning_rat
         return candidate_energy(robot, task, rpy, smooth), valid
 
     vg = jax.value_and_grad(objective, has_aux=True)
-    per_task = jax.vmap(jax.vmap(vg, in_axes=(0, None, None, None, None)), in_axes=(0, None, 0, 0, 0))
+    per_task = jax.vmap(jax.vmap(vg, in_axes=(0, None, None, None, None, None)), in_axes=(0, None, 0, 0, 0, None))
 
     @jax.jit
-    def step(state, u, best_u, best_J, active, robot, task, lower, span, mask):
-        (J, ok), g = per_task(u, robot, task, lower, span)
+    def step(state, u, best_u, best_J, active, robot, task, lower, span, mask, family):
+        (J, ok), g = per_task(u, robot, task, lower, span, family)
         ok = ok & jnp.isfinite(J) & jnp.all(jnp.isfinite(g), axis=-1)
         active = active & ok
         better = active & (J < best_J)
@@ -408,8 +407,9 @@ def optimize_tasks(tasks, kind: str, robot: Robot | None = None, options: Energy
         return [jax.tree_util.tree_map(lambda y: _shard(mesh, y), x) for x in xs]
 
     # Stages 1-2 on the coarse grid (every task: opt.screen_samples samples).
-    screen = _screen_kernel(options, family)
-    init, step = _descent_kernel(smooth, family, opt.steps, float(opt.learning_rate), float(opt.final_learning_rate))
+    screen = _screen_kernel(options)
+    init, step = _descent_kernel(smooth, opt.steps, float(opt.learning_rate), float(opt.final_learning_rate))
+    fam_r = _replicate(mesh, np.int32(family))  # traced: one compile serves every family
     X_fin = np.full((B, S + 2, lower.shape[1]), np.nan)   # finalists: S descent bests, screening best, nominal
     src_ok = np.zeros((B, S + 2), dtype=bool)
     any_valid = np.zeros(B, dtype=bool)
@@ -419,7 +419,7 @@ def optimize_tasks(tasks, kind: str, robot: Robot | None = None, options: Energy
         coarse = _task_chunk([t.with_samples(opt.screen_samples) for t in tasks[a:b]], 0, b - a, size)
         lo, sp, mk, un = (_pad_rows(x[a:b], size) for x in (lower, span, mask, u_nom))
         c_s, lo_s, sp_s, mk_s, un_s = sharded(coarse, lo, sp, mk, un)
-        E, ok = jax.device_get(screen(rob, c_s, lo_s, sp_s, un_s, Ur))
+        E, ok = jax.device_get(screen(rob, c_s, lo_s, sp_s, un_s, Ur, fam_r))
         E, ok = np.asarray(E)[:b - a], np.asarray(ok)[:b - a]
         stage_s["screening"] += time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -435,7 +435,7 @@ def optimize_tasks(tasks, kind: str, robot: Robot | None = None, options: Energy
         best_u, best_J = u_s, _shard(mesh, np.full((size, S), np.inf))
         active = _shard(mesh, np.repeat(_pad_rows(ok.any(axis=1), size)[:, None], S, axis=1))
         for k in range(opt.steps):
-            state, u_s, best_u, best_J, active = step(state, u_s, best_u, best_J, active, rob, c_s, lo_s, sp_s, mk_s)
+            state, u_s, best_u, best_J, active = step(state, u_s, best_u, best_J, active, rob, c_s, lo_s, sp_s, mk_s, fam_r)
         best_u, best_J = (np.asarray(x)[:b - a] for x in jax.device_get((best_u, best_J)))
         X_fin[a:b, :S] = lower[a:b, None] + span[a:b, None] * best_u
         src_ok[a:b, :S] = np.isfinite(best_J)

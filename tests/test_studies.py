@@ -51,3 +51,53 @@ def test_sensitivity_quick_autodiff_equals_central_differences(tmp_path):
     rows = read_csv(tmp_path / "sensitivity.csv")
     assert len(rows) == len(names)
     assert (tmp_path / "sensitivity.png").stat().st_size > 1000
+
+
+def _check_rows(rows, task_of):
+    """Every optimised row re-evaluated by the public API (its own task rebuilt): the same energies."""
+    import jaxenergy as je
+
+    ok = [r for r in rows if r["status"] == "ok"]
+    assert ok
+    for r in ok:
+        task = task_of(r)
+        params = [float(x) for x in r["params"].split(";")]
+        e_opt = float(je.evaluate_profile(task, r["family"], params).energy)
+        e_nom = float(je.evaluate_profile(task).energy)
+        np.testing.assert_allclose(float(r["optimal_J"]), e_opt, rtol=1e-9)  # 10 digits in the CSV
+        np.testing.assert_allclose(float(r["nominal_J"]), e_nom, rtol=1e-9)
+        assert float(r["saving_percent"]) == pytest.approx(100 * (1 - e_opt / e_nom), abs=1e-6)
+        assert e_opt <= e_nom * (1 + 1e-12)
+        assert r["feasible"] in ("True", "False") and r["nominal_feasible"] in ("True", "False")
+    return ok
+
+
+def test_sweep_duration_and_bounds_quick(tmp_path):
+    import jaxenergy as je
+
+    dur, bnd = _script("sweep_duration"), _script("sweep_bounds")
+    assert dur.main(["--out", str(tmp_path / "d"), "--quick"]) == 0
+    assert bnd.main(["--out", str(tmp_path / "b"), "--quick"]) == 0
+    d_rows = read_csv(tmp_path / "d" / "sweep_duration.csv")
+    b_rows = read_csv(tmp_path / "b" / "sweep_bounds.csv")
+    assert [float(r["duration_s"]) for r in d_rows] == list(dur.QUICK["durations"])
+    assert [float(r["bound_deg"]) for r in b_rows] == list(bnd.QUICK["bounds"])
+    assert [int(r["samples"]) for r in d_rows] == [601, 751]
+    tc1 = je.paper_tc1()
+    _check_rows(d_rows, lambda r: dur.scaled(tc1, float(r["duration_s"])))
+    _check_rows(b_rows, lambda r: bnd.bounded(tc1, float(r["bound_deg"])))
+    # T = 0.75 s and +/-20 deg are both test case 1 as the paper specifies it: the same rows
+    a = next(r for r in d_rows if float(r["duration_s"]) == 0.75)
+    b = next(r for r in b_rows if float(r["bound_deg"]) == 20)
+    for key in ("nominal_J", "optimal_J", "params", "feasible"):
+        assert a[key] == b[key], key
+    assert float(a["nominal_J"]) == pytest.approx(82.22, abs=0.01)
+    # the 0.6 s motion is faster than the paper's: beyond the pi rad/s speed limit like it
+    assert next(r for r in d_rows if float(r["duration_s"]) == 0.6)["nominal_feasible"] == "False"
+    # a wider box can only help (the narrower box's candidates lie inside it), up to the
+    # quick optimiser's reach: the +/-20 deg optimum is at most the +/-10 deg one
+    e10, e20 = (float(r["optimal_J"]) for r in b_rows)
+    assert e20 <= e10 + 1e-9
+    for sub, name in (("d", "sweep_duration.png"), ("b", "sweep_bounds.png")):
+        assert (tmp_path / sub / name).stat().st_size > 1000
+        assert json.loads((tmp_path / sub / "summary.json").read_text())["rows"] == 2

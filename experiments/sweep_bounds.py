@@ -1,0 +1,90 @@
+"""Bounds sweep: nominal and optimal energy, saving and feasibility of each profile family
+against the bound of the free angles, +/-5 to +/-45 degrees about the nominal orientation.
+
+Each test case is run with pitch and yaw free within ``+/- b`` for every b of ``BOUNDS_DEG``,
+everything else as the paper specifies. All bounds of a test case are optimised at once
+(:func:`jaxenergy.sweep.optimize_tasks`: the tasks differ only in their bound leaves, one
+compile serves them all). A bound whose box leaves the arm's reachable set shows as
+``unreachable`` or ``singular`` with the reason, or as an optimum beyond a limit.
+
+Writes ``DIR/sweep_bounds.csv``, ``DIR/sweep_bounds.png`` and ``DIR/summary.json``;
+finished (test case, family) parts are kept in ``DIR/chunks`` (a rerun skips them). Usage::
+
+    python experiments/sweep_bounds.py --out DIR [--quick]
+"""
+
+import argparse
+import math
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+from jaxenergy.config import enable_x64, set_cpu_xla_flags  # noqa: E402
+
+# ---- configuration -------------------------------------------------------------------------
+CASES = ("paper-tc1", "paper-tc2")
+BOUNDS_DEG = (5, 10, 15, 20, 25, 30, 35, 40, 45)
+FAMILIES = ("constant", "linear", "trapezoidal", "poly3", "poly5")
+QUICK = dict(cases=("paper-tc1",), bounds=(10, 20), families=("poly5",))
+BATCH = 9             # tasks per compiled call (all bounds of a test case in one)
+
+
+def bounded(task, bound_deg):
+    """The task with its free angles within +/- bound_deg of the nominal."""
+    from jaxenergy.task import symmetric_bounds
+
+    lower, upper = symmetric_bounds(task.nominal, task.free, math.radians(bound_deg))
+    return task.replace(lower=lower, upper=upper)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", required=True)
+    p.add_argument("--quick", action="store_true", help="test case 1, two bounds, poly5, reduced optimiser")
+    args = p.parse_args(argv)
+    set_cpu_xla_flags()
+    enable_x64()
+
+    from jaxenergy.optimize import OptimizerOptions, enable_compilation_cache
+    from jaxenergy.results import write_json
+    from jaxenergy.study import (QUICK_BATCH, RESULT_COLUMNS, ChunkStore, plot_saving, progress_bar, quick_optimizer,
+                                 result_row, write_csv)
+    from jaxenergy.sweep import optimize_tasks, throughput
+    from jaxenergy.taskfile import resolve_task
+
+    enable_compilation_cache()
+    cases = QUICK["cases"] if args.quick else CASES
+    bounds = QUICK["bounds"] if args.quick else BOUNDS_DEG
+    families = QUICK["families"] if args.quick else FAMILIES
+    opt, batch = (quick_optimizer(), QUICK_BATCH) if args.quick else (OptimizerOptions(), BATCH)
+    columns = ["task", "bound_deg"] + RESULT_COLUMNS
+    store = ChunkStore(os.path.join(args.out, "chunks"), columns)
+    parts = [(c, f) for c in cases for f in families]
+    t0 = time.perf_counter()
+    bar = progress_bar(len(parts) * len(bounds), "bounds sweep", "task")
+    computed = 0
+    for k, (case, fam) in enumerate(parts):
+        if not store.done(k, len(bounds)):
+            tasks = [bounded(resolve_task(case), b) for b in bounds]
+            res = optimize_tasks(tasks, fam, opt=opt, chunk=batch)
+            store.save(k, [dict(task=case, bound_deg=f"{b:g}", **result_row(res, j)) for j, b in enumerate(bounds)])
+            computed += len(tasks)
+        bar.update(len(bounds))
+    bar.close()
+    wall = time.perf_counter() - t0
+    rows = store.rows(len(parts))
+    write_csv(os.path.join(args.out, "sweep_bounds.csv"), rows, columns)
+    plot_saving(rows, "bound_deg", "bound of pitch and yaw [+/- deg]", os.path.join(args.out, "sweep_bounds.png"),
+                "Saving against the bound of the free angles")
+    write_json(os.path.join(args.out, "summary.json"),
+               {"cases": list(cases), "bounds_deg": list(bounds), "families": list(families), "rows": len(rows),
+                "throughput": throughput(computed, wall),
+                "command": "python experiments/sweep_bounds.py " + " ".join(sys.argv[1:] if argv is None else argv)})
+    print(f"{len(rows)} rows, {wall:.0f} s -> {args.out}/sweep_bounds.csv")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

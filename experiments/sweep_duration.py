@@ -1,0 +1,119 @@
+"""Duration sweep: nominal and optimal energy, saving and feasibility of each profile family
+against the task's duration (0.4 to 3 s), the speed law's ramps scaled with it.
+
+Each test case is run at every duration T of ``DURATIONS`` with ramp ``T * ramp0 / T0`` (the
+paper's ratio: TC1 0.15 / 0.75, TC2 0.312 / 1.25), the path, orientation, bounds and 1 ms step
+unchanged. Every family is optimised for every duration at once
+(:func:`jaxenergy.sweep.optimize_tasks`: stages 1-2 on each task's screening grid, the same
+size for every duration, so one compile serves them; stage 3 on each task's own grid, grouped
+by sample count). The full mode also times the two ways of batching the nominal energies of
+tasks of different lengths (:func:`jaxenergy.sweep.nominal_energies` ``group`` and ``pad``).
+
+Writes ``DIR/sweep_duration.csv``, ``DIR/sweep_duration.png`` and ``DIR/summary.json``;
+finished (test case, family) parts are kept in ``DIR/chunks`` (a rerun skips them). Usage::
+
+    python experiments/sweep_duration.py --out DIR [--quick]
+"""
+
+import argparse
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+from jaxenergy.config import enable_x64, set_cpu_xla_flags  # noqa: E402
+
+# ---- configuration -------------------------------------------------------------------------
+CASES = ("paper-tc1", "paper-tc2")
+DURATIONS = tuple(round(0.4 + 0.2 * k, 3) for k in range(14))   # 0.4, 0.6, ..., 3.0 s
+FAMILIES = ("constant", "linear", "trapezoidal", "poly3", "poly5")
+QUICK = dict(cases=("paper-tc1",), durations=(0.6, 0.75), families=("poly5",))
+BATCH = 14            # tasks per compiled call (all durations of a test case in one)
+
+
+def scaled(task, duration):
+    """The task in ``duration`` seconds, ramps scaled by the same factor, 1 ms step kept."""
+    from jaxenergy.task import Task
+
+    f = duration / float(task.duration)
+    return Task(start=task.start, end=task.end, duration=duration, ramp=float(task.ramp) * f, nominal=task.nominal,
+                free=task.free, lower=task.lower, upper=task.upper, dt=task.dt, ik_reference=task.ik_reference,
+                name=task.name)
+
+
+def time_nominal_modes(tasks):
+    """Seconds (compile included, and a second call: run only) of both batching modes, and their agreement."""
+    import numpy as np
+
+    from jaxenergy.sweep import nominal_energies
+
+    out, values = {}, {}
+    for mode in ("group", "pad"):
+        t0 = time.perf_counter()
+        values[mode] = nominal_energies(tasks, mode=mode, chunk=len(tasks))
+        first = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        nominal_energies(tasks, mode=mode, chunk=len(tasks))
+        out[mode] = {"first_call_s": first, "second_call_s": time.perf_counter() - t0,
+                     "compiles": len({t.samples for t in tasks}) if mode == "group" else 1}
+    out["max_relative_difference"] = float(np.max(np.abs(values["group"] - values["pad"]) / np.abs(values["group"])))
+    out["samples"] = [t.samples for t in tasks]
+    return out
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", required=True)
+    p.add_argument("--quick", action="store_true", help="test case 1, two durations, poly5, reduced optimiser")
+    args = p.parse_args(argv)
+    set_cpu_xla_flags()
+    enable_x64()
+
+    from jaxenergy.optimize import OptimizerOptions, enable_compilation_cache
+    from jaxenergy.results import write_json
+    from jaxenergy.study import (QUICK_BATCH, RESULT_COLUMNS, ChunkStore, plot_saving, progress_bar, quick_optimizer,
+                                 result_row, write_csv)
+    from jaxenergy.sweep import optimize_tasks, throughput
+    from jaxenergy.taskfile import resolve_task
+
+    enable_compilation_cache()
+    cases = QUICK["cases"] if args.quick else CASES
+    durations = QUICK["durations"] if args.quick else DURATIONS
+    families = QUICK["families"] if args.quick else FAMILIES
+    opt, batch = (quick_optimizer(), QUICK_BATCH) if args.quick else (OptimizerOptions(), BATCH)
+    columns = ["task", "duration_s", "ramp_s", "samples"] + RESULT_COLUMNS
+    store = ChunkStore(os.path.join(args.out, "chunks"), columns)
+    parts = [(c, f) for c in cases for f in families]
+    t0 = time.perf_counter()
+    bar = progress_bar(len(parts) * len(durations), "duration sweep", "task")
+    computed = 0
+    for k, (case, fam) in enumerate(parts):
+        if store.done(k, len(durations)):
+            bar.update(len(durations))
+            continue
+        tasks = [scaled(resolve_task(case), T) for T in durations]
+        res = optimize_tasks(tasks, fam, opt=opt, chunk=batch)
+        store.save(k, [dict(task=case, duration_s=f"{T:g}", ramp_s=f"{float(t.ramp):.6g}", samples=t.samples,
+                            **result_row(res, j)) for j, (T, t) in enumerate(zip(durations, tasks))])
+        computed += len(tasks)
+        bar.update(len(durations))
+    bar.close()
+    wall = time.perf_counter() - t0
+    rows = store.rows(len(parts))
+    write_csv(os.path.join(args.out, "sweep_duration.csv"), rows, columns)
+    plot_saving(rows, "duration_s", "duration T [s] (ramps scaled)", os.path.join(args.out, "sweep_duration.png"),
+                "Saving against the task's duration")
+    summary = {"cases": list(cases), "durations_s": list(durations), "families": list(families),
+               "rows": len(rows), "throughput": throughput(computed, wall),
+               "command": "python experiments/sweep_duration.py " + " ".join(sys.argv[1:] if argv is None else argv)}
+    if not args.quick:
+        summary["nominal_batching"] = {c: time_nominal_modes([scaled(resolve_task(c), T) for T in durations])
+                                       for c in cases}
+    write_json(os.path.join(args.out, "summary.json"), summary)
+    print(f"{len(rows)} rows, {wall:.0f} s -> {args.out}/sweep_duration.csv")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
