@@ -101,3 +101,29 @@ def test_sweep_duration_and_bounds_quick(tmp_path):
     for sub, name in (("d", "sweep_duration.png"), ("b", "sweep_bounds.png")):
         assert (tmp_path / sub / name).stat().st_size > 1000
         assert json.loads((tmp_path / sub / "summary.json").read_text())["rows"] == 2
+
+
+def test_calibrate_paper_quick(tmp_path):
+    mod = _script("calibrate_paper")
+    assert mod.main(["--out", str(tmp_path), "--quick"]) == 0
+    d = json.loads((tmp_path / "calibration.json").read_text())
+    rows = d["rows"]
+    assert [r["profile"] for r in rows] == ["none", "constant", "poly5"]
+    assert [r["published_J"] for r in rows] == [220.4, 214.5, 179.9]   # Table 5
+    assert rows[0]["ours_default_J"] == pytest.approx(82.22, abs=0.01)
+    pub = np.array([r["published_J"] for r in rows])
+    ours = np.array([r["ours_default_J"] for r in rows])
+    scale = d["readings"]["scale_all"]
+    # one common factor: the closed-form least squares of the relative residuals
+    s = np.sum(ours / pub) / np.sum((ours / pub) ** 2)
+    assert scale["factors"]["scale"] == pytest.approx(s, rel=1e-12)
+    bus = d["readings"]["bus"]
+    # a constant load P adds P T to every energy (T = 0.75 s): residuals equal to the fit's own
+    P = bus["factors"]["bus_W"]
+    np.testing.assert_allclose(bus["energies_J"], ours + 0.75 * P, rtol=1e-9)
+    res = np.array(bus["energies_J"]) / pub - 1
+    assert P > 0 and abs(np.sum(res / pub)) <= 1e-5 * np.sum(np.abs(res) / pub)  # the normal equation of P
+    for name, r in d["readings"].items():
+        assert r["rms_relative_residual"] >= 0 and len(r["relative_residuals"]) == 3
+    assert d["best_physical_reading"] in d["readings"]
+    assert (tmp_path / "calibration.csv").stat().st_size > 100
