@@ -123,16 +123,18 @@ def saving_map(rows, path, family):
         feas = np.array([r["feasible"] == "True" for r in ok])
         lo, hi = np.percentile(sav, [2, 98]) if len(sav) > 4 else (sav.min(), sav.max())
         for ax, (i, j, lab) in zip(axes, ((0, 1, "x-y (top view)"), (0, 2, "x-z (front view)"))):
-            sc = ax.scatter(mid[:, i], mid[:, j], c=sav, s=9, cmap="viridis", vmin=lo, vmax=hi,
+            sc = ax.scatter(mid[~feas, i], mid[~feas, j], c=sav[~feas], s=10, cmap="viridis", vmin=lo, vmax=hi,
                             marker="o", linewidths=0)
-            ax.scatter(mid[~feas, i], mid[~feas, j], s=14, facecolors="none", edgecolors="r", linewidths=0.3)
+            ax.scatter(mid[feas, i], mid[feas, j], c=sav[feas], s=22, cmap="viridis", vmin=lo, vmax=hi,
+                       marker="s", edgecolors="k", linewidths=0.6)
             ax.set_xlabel("midpoint " + "xyz"[i] + " [m]")
             ax.set_ylabel("midpoint " + "xyz"[j] + " [m]")
             ax.set_title(lab)
             ax.set_aspect("equal")
         fig.colorbar(sc, ax=axes, label=f"saving of {family} [%]")
-    fig.suptitle(f"Workspace sweep: {len(ok)} of {len(rows)} tasks optimised ({family}); red ring: optimum "
-                 "beyond a speed/torque limit", fontsize=10)
+    n_feas = int(sum(r["feasible"] == "True" for r in ok))
+    fig.suptitle(f"Workspace sweep ({family}): saving of the {len(ok)} of {len(rows)} tasks with a physical nominal "
+                 f"motion; squares: the {n_feas} optima within the speed/torque limits", fontsize=9)
     save_figure(fig, path)
     plt.close(fig)
 
@@ -149,7 +151,8 @@ def summarise(rows, family, tput, args):
     if sav.size:
         stats = {"mean": float(sav.mean()), "median": float(np.median(sav)), "min": float(sav.min()),
                  "max": float(sav.max()), "p10": float(np.percentile(sav, 10)), "p90": float(np.percentile(sav, 90))}
-    return {"family": family, "tasks": len(rows), "status": status, "saving_percent": stats,
+    return {"family": family, "tasks": len(rows), "status": status, "with_saving": int(sav.size),
+            "saving_percent": stats,
             "optimum_feasible": sum(r["feasible"] == "True" for r in ok),
             "nominal_feasible": sum(r["nominal_feasible"] == "True" for r in ok),
             "config": {"length_m": LENGTH, "duration_s": DURATION, "ramp_s": RAMP, "dt_s": DT, "bound_rad": BOUND,
