@@ -54,6 +54,8 @@ QUICK_READINGS = ("scale_all", "bus", "friction+bus")
 QUICK_CASES = ("paper-tc1",)
 QUICK_PROFILES = ("none", "constant", "poly5")   # --quick: three rows of Table 5
 ETA_MAX = 1.0   # efficiency at most 1
+FACTOR_RANGE = 20.0   # each factor within [1/20, 20] of Tables 1-4
+BUS_START_W = 50.0    # start of the bus load fit [W]
 
 
 def table_rows(cases, objectives=("energy", "manipulability"), profiles=None):
@@ -157,15 +159,16 @@ def main(argv=None):
     for name, spec in readings.items():
         if spec is None:   # least squares of one common factor s on relative residuals: closed form
             s = float(np.sum(base_E / published) / np.sum((base_E / published) ** 2))
-            E, factors, free, directional = s * base_E, {"scale": s}, ["scale"], False
+            E, factors, free, directional, at_bound = s * base_E, {"scale": s}, ["scale"], False, []
         else:
             free, directional = spec
             if directional not in models:
                 models[directional] = model(directional)
             vj = models[directional]
             cols = [FACTORS.index(f) for f in free]
-            lo = [-math.log(20.0) if f != "bus_W" else 0.0 for f in free]   # a load draws power: bus_W >= 0
-            hi = [math.log(20.0) if f not in ("bus_W", "eta") else (1e3 if f == "bus_W" else math.log(ETA_MAX / 0.75))
+            lo = [-math.log(FACTOR_RANGE) if f != "bus_W" else 0.0 for f in free]   # a load draws power: >= 0
+            hi = [math.log(FACTOR_RANGE) if f not in ("bus_W", "eta") else (1e3 if f == "bus_W"
+                                                                             else math.log(ETA_MAX / 0.75))
                   for f in free]
 
             def full(z, cols=cols):
@@ -173,9 +176,12 @@ def main(argv=None):
                 theta[cols] = z
                 return theta
 
+            # start inside the box (a start on a bound stalls the trust region reflective method)
+            z0 = np.array([BUS_START_W if f == "bus_W" else 0.0 for f in free])
             fit = least_squares(lambda z: vj(full(z))[0] / published - 1.0,
-                                np.zeros(len(free)), jac=lambda z: vj(full(z))[1][:, cols] / published[:, None],
+                                z0, jac=lambda z: vj(full(z))[1][:, cols] / published[:, None],
                                 bounds=(lo, hi), method="trf", x_scale="jac")
+            at_bound = [f for f, z, a, b in zip(free, fit.x, lo, hi) if min(z - a, b - z) <= 1e-6 * max(1.0, abs(z))]
             theta = full(fit.x)
             E = vj(theta)[0]
             factors = {f: (float(theta[FACTORS.index(f)]) if f == "bus_W" else float(np.exp(theta[FACTORS.index(f)])))
@@ -189,6 +195,7 @@ def main(argv=None):
                     pub0 = [x[3] for x in rows if x[0] == c and x[2] == "none"][0]
                     savings[f"{c}/{r[2]}"] = {"ours_at_fit": 100 * (1 - E[i] / e0), "published": 100 * (1 - r[3] / pub0)}
         report[name] = {"free": list(free), "directional_efficiency": bool(directional), "factors": factors,
+                        "at_bound": at_bound,
                         "rms_relative_residual": float(np.sqrt(np.mean(res ** 2))),
                         "max_abs_relative_residual": float(np.max(np.abs(res))),
                         "energies_J": E.tolist(), "relative_residuals": res.tolist(),
@@ -227,7 +234,8 @@ def main(argv=None):
                for i, (c, o, k, e) in enumerate(rows)], cols)
     for n, v in report.items():
         print(f"{n:24s} rms {100 * v['rms_relative_residual']:6.2f} %  max {100 * v['max_abs_relative_residual']:6.2f} %  "
-              + ", ".join(f"{f}={x:.4g}" for f, x in v["factors"].items()))
+              + ", ".join(f"{f}={x:.4g}" for f, x in v["factors"].items())
+              + (f"  (at the bound: {', '.join(v['at_bound'])})" if v["at_bound"] else ""))
     print(f"best physical reading: {best}; re-optimised savings: "
           + ", ".join(f"{k} {v['saving_percent']:.2f} % (paper {v['published']:.2f} %)" for k, v in out_sav.items()))
     return 0
