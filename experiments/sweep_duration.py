@@ -16,6 +16,7 @@ finished (test case, family) parts are kept in ``DIR/chunks`` (a rerun skips the
 """
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -107,6 +108,10 @@ def main(argv=None):
     summary = {"cases": list(cases), "durations_s": list(durations), "families": list(families),
                "rows": len(rows), "throughput": throughput(computed, wall),
                "command": "python experiments/sweep_duration.py " + " ".join(sys.argv[1:] if argv is None else argv)}
+    old = os.path.join(args.out, "summary.json")
+    if computed == 0 and os.path.exists(old):  # nothing left to do: keep the figures of the run that did it
+        with open(old, encoding="utf-8") as f:
+            summary["throughput"] = json.load(f).get("throughput", summary["throughput"])
     if not args.quick:
         summary["nominal_batching"] = {c: time_nominal_modes([scaled(resolve_task(c), T) for T in durations])
                                        for c in cases}

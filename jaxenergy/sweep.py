@@ -198,7 +198,7 @@ def nominal_energies(tasks, robot: Robot | None = None, options: EnergyOptions =
         fn = _nominal_grouped(options)
         for idx in by_n.values():
             group = [tasks[i] for i in idx]
-            size = _batch_size(len(group), chunk, mesh)
+            size = _batch_size(len(group), min(chunk, len(group)), mesh)  # (each count compiles anyway)
             for a in range(0, len(group), size):
                 b = min(a + size, len(group))
                 e = fn(rob, jax.tree_util.tree_map(lambda x: _shard(mesh, x), _task_chunk(group, a, b, size)))
