@@ -1,0 +1,129 @@
+"""The study scripts' --quick modes end to end (experiments/sensitivity.py, sweep_duration.py,
+sweep_bounds.py, calibrate_paper.py), with the values they report checked against references."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+
+import numpy as np
+import pytest
+
+from jaxenergy.study import read_csv
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _script(name):
+    spec = importlib.util.spec_from_file_location(name, os.path.join(ROOT, "experiments", f"{name}.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_sensitivity_quick_autodiff_equals_central_differences(tmp_path):
+    mod = _script("sensitivity")
+    assert mod.main(["--task", "paper-tc1", "--quick", "--out", str(tmp_path)]) == 0
+    d = json.loads((tmp_path / "sensitivity.json").read_text())
+    assert d["task"] == "paper-tc1" and d["energy_J"] == pytest.approx(82.22, abs=0.01)
+    names = set(d["elasticities"])
+    assert {"mass[2]", "motor_R[1]", "gear_ratio[3]", "inertia[3][1,1]"} <= names
+    assert names == set(d["elasticities_fd"]) == set(d["optimum"]["envelope"]) == set(d["optimum"]["envelope_fd"])
+    pairs = [(d["elasticities"], d["elasticities_fd"]), (d["optimum"]["envelope"], d["optimum"]["envelope_fd"])]
+    large = 0
+    for ad, fd in pairs:
+        for n in ad:
+            if abs(ad[n]) > 1e-12:
+                # float64 autodiff against central differences (relative step 1e-4 of p)
+                assert abs(ad[n] - fd[n]) <= 1e-5 * abs(ad[n]), (n, ad[n], fd[n])
+                large += abs(ad[n]) > 1e-2
+            else:  # a parameter the energy does not see (e.g. the flange's inertia about its axis at rest)
+                assert abs(fd[n]) <= 1e-12, (n, fd[n])
+    assert large >= 10
+    # the resistance enters the copper loss only: its elasticity is the copper-loss share, in (0, 1)
+    assert 0 < d["elasticities"]["motor_R[2]"] < 1
+    opt = d["optimum"]
+    assert opt["saving_percent"] == pytest.approx(100 * (1 - opt["energy_J"] / d["energy_J"]))
+    assert len(opt["reoptimised"]) == 2
+    for n, v in opt["reoptimised"].items():  # re-optimised and envelope agree to the step's order
+        assert abs(v - opt["envelope"][n]) <= 0.05 * abs(opt["envelope"][n]) + 1e-3, (n, v, opt["envelope"][n])
+    rows = read_csv(tmp_path / "sensitivity.csv")
+    assert len(rows) == len(names)
+    assert (tmp_path / "sensitivity.png").stat().st_size > 1000
+
+
+def _check_rows(rows, task_of):
+    """Every optimised row re-evaluated by the public API (its own task rebuilt): the same energies."""
+    import jaxenergy as je
+
+    ok = [r for r in rows if r["status"] == "ok"]
+    assert ok
+    for r in ok:
+        task = task_of(r)
+        params = [float(x) for x in r["params"].split(";")]
+        e_opt = float(je.evaluate_profile(task, r["family"], params).energy)
+        e_nom = float(je.evaluate_profile(task).energy)
+        np.testing.assert_allclose(float(r["optimal_J"]), e_opt, rtol=1e-9)  # 10 digits in the CSV
+        np.testing.assert_allclose(float(r["nominal_J"]), e_nom, rtol=1e-9)
+        assert float(r["saving_percent"]) == pytest.approx(100 * (1 - e_opt / e_nom), abs=1e-6)
+        assert e_opt <= e_nom * (1 + 1e-12)
+        assert r["feasible"] in ("True", "False") and r["nominal_feasible"] in ("True", "False")
+    return ok
+
+
+def test_sweep_duration_and_bounds_quick(tmp_path):
+    import jaxenergy as je
+
+    dur, bnd = _script("sweep_duration"), _script("sweep_bounds")
+    assert dur.main(["--out", str(tmp_path / "d"), "--quick"]) == 0
+    assert bnd.main(["--out", str(tmp_path / "b"), "--quick"]) == 0
+    d_rows = read_csv(tmp_path / "d" / "sweep_duration.csv")
+    b_rows = read_csv(tmp_path / "b" / "sweep_bounds.csv")
+    assert [float(r["duration_s"]) for r in d_rows] == list(dur.QUICK["durations"])
+    assert [float(r["bound_deg"]) for r in b_rows] == list(bnd.QUICK["bounds"])
+    assert [int(r["samples"]) for r in d_rows] == [601, 751]
+    tc1 = je.paper_tc1()
+    _check_rows(d_rows, lambda r: dur.scaled(tc1, float(r["duration_s"])))
+    _check_rows(b_rows, lambda r: bnd.bounded(tc1, float(r["bound_deg"])))
+    # T = 0.75 s and +/-20 deg are both test case 1 as the paper specifies it: the same rows
+    a = next(r for r in d_rows if float(r["duration_s"]) == 0.75)
+    b = next(r for r in b_rows if float(r["bound_deg"]) == 20)
+    for key in ("nominal_J", "optimal_J", "params", "feasible"):
+        assert a[key] == b[key], key
+    assert float(a["nominal_J"]) == pytest.approx(82.22, abs=0.01)
+    # the 0.6 s motion is faster than the paper's: beyond the pi rad/s speed limit like it
+    assert next(r for r in d_rows if float(r["duration_s"]) == 0.6)["nominal_feasible"] == "False"
+    # a wider box can only help (the narrower box's candidates lie inside it), up to the
+    # quick optimiser's reach: the +/-20 deg optimum is at most the +/-10 deg one
+    e10, e20 = (float(r["optimal_J"]) for r in b_rows)
+    assert e20 <= e10 + 1e-9
+    for sub, name in (("d", "sweep_duration.png"), ("b", "sweep_bounds.png")):
+        assert (tmp_path / sub / name).stat().st_size > 1000
+        assert json.loads((tmp_path / sub / "summary.json").read_text())["rows"] == 2
+
+
+def test_calibrate_paper_quick(tmp_path):
+    mod = _script("calibrate_paper")
+    assert mod.main(["--out", str(tmp_path), "--quick"]) == 0
+    d = json.loads((tmp_path / "calibration.json").read_text())
+    rows = d["rows"]
+    assert [r["profile"] for r in rows] == ["none", "constant", "poly5"]
+    assert [r["published_J"] for r in rows] == [220.4, 214.5, 179.9]   # Table 5
+    assert rows[0]["ours_default_J"] == pytest.approx(82.22, abs=0.01)
+    pub = np.array([r["published_J"] for r in rows])
+    ours = np.array([r["ours_default_J"] for r in rows])
+    scale = d["readings"]["scale_all"]
+    # one common factor: the closed-form least squares of the relative residuals
+    s = np.sum(ours / pub) / np.sum((ours / pub) ** 2)
+    assert scale["factors"]["scale"] == pytest.approx(s, rel=1e-12)
+    bus = d["readings"]["bus"]
+    # a constant load P adds P T to every energy (T = 0.75 s): residuals equal to the fit's own
+    P = bus["factors"]["bus_W"]
+    np.testing.assert_allclose(bus["energies_J"], ours + 0.75 * P, rtol=1e-9)
+    res = np.array(bus["energies_J"]) / pub - 1
+    assert P > 0 and abs(np.sum(res / pub)) <= 1e-5 * np.sum(np.abs(res) / pub)  # the normal equation of P
+    for name, r in d["readings"].items():
+        assert r["rms_relative_residual"] >= 0 and len(r["relative_residuals"]) == 3
+    assert d["best_physical_reading"] in d["readings"]
+    assert (tmp_path / "calibration.csv").stat().st_size > 100
