@@ -102,29 +102,32 @@ class Figures(NamedTuple):
 # Kernels (one work item; vmapped over a chunk and compiled by the Evaluator).
 
 
-def item_streams(robot: Robot, task: Task, family, params, t, exact: EnergyOptions, smooth: EnergyOptions) -> Streams:
-    """The pipeline of one candidate at a block of sample times ``t`` (b,) [s]."""
-    branch = select_branch(robot, task, prof.unified_orientation(task, family, params), jnp.zeros((), dtype=t.dtype))
+def item_streams(robot: Robot, task: Task, family, params, t, exact: EnergyOptions, smooth: EnergyOptions,
+                 group: str = prof.UNIFIED) -> Streams:
+    """The pipeline of one candidate at a block of sample times ``t`` (b,) [s] (``group``: static,
+    the profile group of ``family``, :mod:`jaxenergy.profiles`)."""
+    branch = select_branch(robot, task, prof.unified_orientation(task, family, params, group),
+                           jnp.zeros((), dtype=t.dtype))
 
     def one(args, ti):
         r, tk, p = args
-        s = sample(r, tk, prof.unified_orientation(tk, family, p), branch, ti, exact)
+        s = sample(r, tk, prof.unified_orientation(tk, family, p, group), branch, ti, exact)
         _, drawn_s = power_from_link(r, s.tau_link, s.qd, s.qdd, smooth)
         return Streams(s.drawn, drawn_s, s.manipulability, s.valid, s.rpy, s.q, s.qd, s.tau_m, s.power)
 
     return map_samples(one, (robot, task, params), t)
 
 
-def forward_kernel(exact: EnergyOptions, smooth: EnergyOptions):
+def forward_kernel(exact: EnergyOptions, smooth: EnergyOptions, group: str = prof.UNIFIED):
     """``run(robot, task, family (C,), params (C, P), t (C, b)) -> Streams`` of a chunk."""
 
     def run(robot, task, family, params, t):
-        return jax.vmap(lambda f, p, ti: item_streams(robot, task, f, p, ti, exact, smooth))(family, params, t)
+        return jax.vmap(lambda f, p, ti: item_streams(robot, task, f, p, ti, exact, smooth, group))(family, params, t)
 
     return run
 
 
-def gradient_kernel(smooth: EnergyOptions, penalty):
+def gradient_kernel(smooth: EnergyOptions, penalty, group: str = prof.UNIFIED):
     """``run(robot, task, family, params, t, w, weights) -> (value, grad, valid)`` of a chunk.
 
     The smoothed objective ``w_E E + w_m integral 1/m`` (+ the limit penalty when ``penalty``
@@ -133,7 +136,7 @@ def gradient_kernel(smooth: EnergyOptions, penalty):
     """
 
     def objective(robot, task, family, params, t, w, weights):
-        st = item_streams(robot, task, family, params, t, smooth, smooth)
+        st = item_streams(robot, task, family, params, t, smooth, smooth, group)
         value = (weights[0] * jnp.sum(w * st.drawn_smooth)
                  + weights[1] * jnp.sum(w / jnp.maximum(st.manipulability, MIN_MANIPULABILITY)))
         if penalty is not None:
@@ -233,11 +236,14 @@ class Evaluator:
       chunk: items per compiled call; block: samples per item (the screening grid's size).
       penalty: ``(scale, margin)`` of the limit penalty added to the partial figures
         (:func:`jaxenergy.limits.limit_penalty_weighted`), or None.
+      group: the profile group whose families (and padded parameters) the kernels take
+        (:mod:`jaxenergy.profiles`; default the paper's families).
     """
 
     def __init__(self, robot: Robot, task: Task, options: EnergyOptions, smooth: EnergyOptions,
-                 chunk: int, block: int, penalty: tuple | None = None):
+                 chunk: int, block: int, penalty: tuple | None = None, group: str = prof.UNIFIED):
         self.robot, self.task, self.options, self.smooth = robot, task, options, smooth
+        self.group = group
         # The kernels take their sample times explicitly and never read the task's own grid,
         # so they get the task on a 2-point grid: one compiled kernel serves every task with
         # the same free angles, whatever its sample count (test cases 1 and 2 share it).
@@ -272,7 +278,8 @@ class Evaluator:
 
     def streams(self, family, params, t) -> Streams:
         """Items: family (n,), padded params (n, P), times (n, block) -> stacked streams (NumPy)."""
-        st = self._chunked(("forward", self.options, self.smooth), lambda: forward_kernel(self.options, self.smooth),
+        st = self._chunked(("forward", self.options, self.smooth, self.group),
+                           lambda: forward_kernel(self.options, self.smooth, self.group),
                            params.shape[0],
                            lambda take: (self.robot, self.kernel_task, take(family).astype(np.int32), take(params), take(t)))
         return st.stacked()
@@ -297,7 +304,8 @@ class Evaluator:
         """
         ts, ws = grid.uniform(float(self.task.duration), self.block)
         return self._chunked(
-            ("gradient", self.smooth, self.penalty), lambda: gradient_kernel(self.smooth, self.penalty),
+            ("gradient", self.smooth, self.penalty, self.group),
+            lambda: gradient_kernel(self.smooth, self.penalty, self.group),
             padded.shape[0],
             lambda take: (self.robot, self.kernel_task, take(family).astype(np.int32), take(padded), ts, ws,
                           take(weights)))

@@ -229,6 +229,24 @@ class LimitOptions:
 # Traced per-candidate functions.
 
 
+def speed_caps(robot: Robot, nominal_peak) -> np.ndarray:
+    """Per-joint speed cap (n,) [rad/s]: ``max(qd_max, the nominal motion's peak |qd| on that
+    joint)`` (issue 14: a motion may go as fast as the rated limit or as the task itself does)."""
+    return np.maximum(np.asarray(robot.qd_max, dtype=float), np.asarray(nominal_peak, dtype=float))
+
+
+def with_speed_caps(robot: Robot, caps) -> Robot:
+    """The robot with its joint speed limits ``qd_max`` replaced by ``caps`` (n,) [rad/s].
+
+    Only the limits (report, penalty, physical ceilings) read ``qd_max``: the energy of a
+    motion is the same for both robots.
+    """
+    caps = np.asarray(caps, dtype=float).reshape(-1)
+    if caps.shape != (robot.n_joints,) or not np.all(np.isfinite(caps)) or not np.all(caps > 0):
+        raise JaxEnergyError(f"speed caps {caps.tolist()}: expected {robot.n_joints} positive finite numbers [rad/s]")
+    return dataclasses.replace(robot, qd_max=jnp.asarray(caps, dtype=jnp.asarray(robot.qd_max).dtype))
+
+
 def unwrapped_q(q):
     """Joint angles (N, n) made continuous along time (2 pi jumps removed, q[0] kept)."""
     return jnp.unwrap(q, axis=0)

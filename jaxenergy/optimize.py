@@ -210,11 +210,12 @@ class OptimizeResult(NamedTuple):
 
 
 def evaluator(robot: Robot, task: Task, options: EnergyOptions, opt: OptimizerOptions,
-              limits: lim.LimitOptions = lim.LimitOptions()) -> Evaluator:
-    """The :class:`jaxenergy.batch.Evaluator` the optimiser uses for ``task`` (its kernels and grids)."""
+              limits: lim.LimitOptions = lim.LimitOptions(), group: str = prof.UNIFIED) -> Evaluator:
+    """The :class:`jaxenergy.batch.Evaluator` the optimiser uses for ``task`` (its kernels and grids)
+    and the families of profile ``group`` (:mod:`jaxenergy.profiles`)."""
     penalty = (float(limits.scale), float(limits.margin)) if limits.enforce else None
     return Evaluator(robot, task, options, options.smooth(opt.temperature, opt.sign_eps), opt.chunk,
-                     opt.screen_samples, penalty)
+                     opt.screen_samples, penalty, group)
 
 
 def evaluate_candidates(task: Task, kind: str, params, robot: Robot | None = None,
@@ -235,7 +236,8 @@ def evaluate_candidates(task: Task, kind: str, params, robot: Robot | None = Non
                              "expected (B, n_params)")
     padded = np.stack([prof.pad_params(task, kind, check_profile_params(task, kind, p.tolist(), check_bounds=False))
                        for p in rows])
-    return evaluator(robot, task, options, opt).exact(np.full(len(padded), prof.family_index(kind)), padded)
+    return evaluator(robot, task, options, opt, group=prof.group_of(kind)).exact(
+        np.full(len(padded), prof.family_index(kind)), padded)
 
 
 def baseline(task: Task, robot: Robot | None = None, options: EnergyOptions = EnergyOptions(),
@@ -278,18 +280,31 @@ def halton(n: int, dim: int, seed: int = 0) -> np.ndarray:
     return out
 
 
-def candidates(task: Task, kind: str, n: int, seed: int = 0) -> np.ndarray:
-    """Stage-1 candidates (max(n, 1 + 2^P), P) in native parameters [rad].
+MAX_CORNER_DIM = 8
+"""Boxes of up to this many parameters screen their 2^P corners (the paper's families: P <= 4)."""
 
-    The nominal point, the 2^P corners of the box, then scrambled Halton points mapped into
-    the box.
+
+def candidates(task: Task, kind: str, n: int, seed: int = 0, x0=None) -> np.ndarray:
+    """Stage-1 candidates (max(n, len(special)), P) in native parameters [rad].
+
+    The special points (the nominal point, the warm starts ``x0`` (K, P) clipped into the box,
+    and for P <= :data:`MAX_CORNER_DIM` the 2^P corners of the box), then scrambled Halton
+    points mapped into the box (P <= 16; beyond, uniform points of
+    ``numpy.random.default_rng(seed)``: quasi-random screening is weak there anyway, which is
+    why free-form families are warm-started).
     """
     lower, upper = (np.asarray(b, dtype=float) for b in prof.param_bounds(task, kind))
     dim = lower.size
     nominal = np.clip(np.asarray(prof.nominal_params(task, kind), dtype=float), lower, upper)
-    corners = np.array([[(upper if (c >> i) & 1 else lower)[i] for i in range(dim)] for c in range(2 ** dim)])
-    special = np.vstack([nominal[None], corners])
-    u = halton(max(n - len(special), 1), dim, seed)
+    special = [nominal[None]]
+    if x0 is not None:
+        special.append(np.clip(np.asarray(x0, dtype=float).reshape(-1, dim), lower, upper))
+    if dim <= MAX_CORNER_DIM:
+        special.append(np.array([[(upper if (c >> i) & 1 else lower)[i] for i in range(dim)]
+                                 for c in range(2 ** dim)]))
+    special = np.vstack(special)
+    m = max(n - len(special), 1)
+    u = halton(m, dim, seed) if dim <= len(_PRIMES) else np.random.default_rng(seed).uniform(size=(m, dim))
     return np.vstack([special, lower + (upper - lower) * u])[:max(n, len(special))]
 
 
@@ -302,7 +317,7 @@ def _validate(task: Task, kind: str, objective: str) -> None:
         raise JaxEnergyError(f"objective {objective!r}: expected one of {', '.join(OBJECTIVES)}")
     if kind == "none":
         raise JaxEnergyError("profile 'none' has no parameters to optimise: expected one of "
-                             + ", ".join(prof.family_names()))
+                             + ", ".join(prof.profile_names()[1:]))
     prof.get_profile(kind)
     if not task.free:
         raise JaxEnergyError(f"task {task.name!r} has no free angle: nothing to optimise")
@@ -380,15 +395,18 @@ class Descent(NamedTuple):
     last_move: np.ndarray    # (M,) largest parameter change of the last step (unit box)
 
 
-def _screen(ev: Evaluator, probs, opt: OptimizerOptions, progress, limits: lim.LimitOptions) -> list:
-    """Stage 1: every candidate of every kind on the coarse grid (exact power model), shared per kind."""
+def _screen(ev: Evaluator, probs, opt: OptimizerOptions, progress, limits: lim.LimitOptions, x0=None) -> list:
+    """Stage 1: every candidate of every kind on the coarse grid (exact power model), shared per kind.
+
+    ``x0``: optional dict kind -> (K, n_params) warm starts screened with that kind's candidates."""
     task = ev.task
     t0, c0 = time.perf_counter(), ev.compile_s
     kinds = list(dict.fromkeys(p.kind for p in probs))
     padded = {}
     for k in kinds:
         n = opt.candidates if prof.get_profile(k).n_params == 1 else opt.candidates_4
-        padded[k] = np.stack([prof.pad_params(task, k, x) for x in candidates(task, k, n, opt.seed)])
+        padded[k] = np.stack([prof.pad_params(task, k, x)
+                              for x in candidates(task, k, n, opt.seed, None if x0 is None else x0.get(k))])
     fam = np.concatenate([np.full(len(padded[k]), prof.family_index(k)) for k in kinds])
     allp = np.concatenate([padded[k] for k in kinds])
     if progress:
@@ -565,12 +583,12 @@ def _finalists(p: Problem, s: Screening, d: Descent, rows) -> Finalists:
 
 
 def _optimize_task(ev: Evaluator, problems, opt: OptimizerOptions, progress,
-                   limits: lim.LimitOptions = lim.LimitOptions()) -> list:
-    """The three stages for the problems of one task (one evaluator)."""
+                   limits: lim.LimitOptions = lim.LimitOptions(), x0=None) -> list:
+    """The three stages for the problems of one task and profile group (one evaluator)."""
     task = ev.task
     t_start = time.perf_counter()
     probs = [Problem.of(*p) for p in problems]
-    screens = _screen(ev, probs, opt, progress, limits)
+    screens = _screen(ev, probs, opt, progress, limits, x0)
     d, owner, descent_wall, descent_compile = _descend(ev, probs, screens, opt, progress)
     rows_of = [np.flatnonzero(owner == i) for i in range(len(probs))]
     for p, rows in zip(probs, rows_of):
@@ -637,7 +655,8 @@ def _optimize_task(ev: Evaluator, problems, opt: OptimizerOptions, progress,
 
 def optimize(task: Task, kind: str, objective: str = "energy", robot: Robot | None = None,
              options: EnergyOptions = EnergyOptions(), opt: OptimizerOptions = OptimizerOptions(),
-             progress: Callable | None = None, limits: lim.LimitOptions = lim.LimitOptions()) -> OptimizeResult:
+             progress: Callable | None = None, limits: lim.LimitOptions = lim.LimitOptions(),
+             x0=None) -> OptimizeResult:
     """Optimise one profile family's parameters on a task (three stages; deterministic).
 
     Args:
@@ -656,20 +675,25 @@ def optimize(task: Task, kind: str, objective: str = "energy", robot: Robot | No
         penalty (screening grid), stage 3 returns the best finalist that satisfies every
         limit on the exact grid; if none does, the best one with ``feasible=False`` and
         ``infeasible_reason``.
+      x0: optional warm starts (K, n_params) [rad], screened with the stage-1 candidates
+        (e.g. a free-form family fitted to the best paper family's optimum,
+        :func:`jaxenergy.profiles.fit_params`).
 
     Returns:
       :class:`OptimizeResult` with the exact figures of the best feasible finalist.
     """
-    return optimize_many([(task, kind, objective)], robot, options, opt, progress, limits)[0]
+    return optimize_many([(task, kind, objective)], robot, options, opt, progress, limits,
+                         None if x0 is None else {(task, kind): x0})[0]
 
 
 def optimize_many(problems, robot: Robot | None = None, options: EnergyOptions = EnergyOptions(),
                   opt: OptimizerOptions = OptimizerOptions(), progress: Callable | None = None,
-                  limits: lim.LimitOptions = lim.LimitOptions()) -> list:
+                  limits: lim.LimitOptions = lim.LimitOptions(), x0: dict | None = None) -> list:
     """Optimise several (task, kind, objective) problems in lockstep (same results as one by one).
 
-    Problems of one task share every batch of work items; problems with the same (task, kind)
-    share the stage-1 evaluations; tasks of one shape share the compiled kernels.
+    Problems of one task and profile group share every batch of work items; problems with the
+    same (task, kind) share the stage-1 evaluations; tasks of one shape share the compiled
+    kernels. ``x0``: optional dict (task, kind) -> (K, n_params) warm starts (:func:`optimize`).
 
     Returns:
       list of :class:`OptimizeResult`, in the order of ``problems``.
@@ -680,10 +704,11 @@ def optimize_many(problems, robot: Robot | None = None, options: EnergyOptions =
     for task, kind, objective in problems:
         _validate(task, kind, objective)
     results = [None] * len(problems)
-    for task in dict.fromkeys(p[0] for p in problems):
-        idx = [i for i, p in enumerate(problems) if p[0] == task]
-        ev = evaluator(robot, task, options, opt, limits)
-        for i, r in zip(idx, _optimize_task(ev, [problems[i] for i in idx], opt, progress, limits)):
+    for task, group in dict.fromkeys((p[0], prof.group_of(p[1])) for p in problems):
+        idx = [i for i, p in enumerate(problems) if p[0] == task and prof.group_of(p[1]) == group]
+        ev = evaluator(robot, task, options, opt, limits, group)
+        starts = None if x0 is None else {k: v for (t, k), v in x0.items() if t == task}
+        for i, r in zip(idx, _optimize_task(ev, [problems[i] for i in idx], opt, progress, limits, starts)):
             results[i] = r
     if len(problems) == 1:
         results[0] = results[0]._replace(wall_s=time.perf_counter() - t_all)

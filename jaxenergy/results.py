@@ -400,6 +400,18 @@ def limits_report_dict(summary: LimitSummary) -> dict:
     return out
 
 
+def active_constraints(report: dict, level: float = 0.97) -> list[str]:
+    """The limits a motion runs at: ``"joint_speed[6]"`` etc. for every joint whose utilisation
+    ratio in the report (:func:`limits_report_dict`) is at least ``level`` (1-based joints;
+    an optimum under an exterior penalty with margin m sits near ratio 1 - m)."""
+    out = []
+    for key in (REPORT_KEYS[name] for name in CHECKS):
+        for j, r in enumerate(report[key]["per_joint_ratio"]):
+            if r is not None and r >= level:
+                out.append(f"{key}[{j + 1}]")
+    return out
+
+
 def _fmt(x, digits=3):
     return "nan" if x is None else f"{x:.{digits}f}"
 
@@ -476,4 +488,4 @@ def format_limits(report: dict) -> str:
 
 __all__ = ["atomic_write", "json_default", "dumps_json", "write_json", "CLAIMS", "REQUIRED_CLAIMS", "KINDS",
            "describe", "schema_problems", "Row", "parse_row", "load_rows",
-           "REPORT_KEYS", "limits_report_dict", "physical_text", "outcome", "violations_text", "format_limits"]
+           "REPORT_KEYS", "limits_report_dict", "active_constraints", "physical_text", "outcome", "violations_text", "format_limits"]
