@@ -6,7 +6,8 @@
 The exact positive part is used for reporting; ``temperature`` switches to the softplus
 ``T log(1 + exp(W / T))`` that is smooth for gradients and tends to the exact value as
 T -> 0 (error at most T log 2 per motor and instant). Regeneration (no positive part) and
-bus sharing (``max(sum_i W_i, 0)``) are options, off by default.
+bus sharing (``max(sum_i W_i, 0)``) are options, off by default; so is a return efficiency
+eta_r < 1 of the regenerated power in those two modes (docs/model.md, "Drive variants").
 """
 
 from __future__ import annotations
@@ -34,15 +35,27 @@ class EnergyOptions:
         sum_i W_i; ``"bus"``: max(sum_i W_i, 0).
       temperature: None for the exact positive part; a power [W] for the softplus.
       drive: drive-train options (smooth sign, directional efficiency).
+      return_efficiency: eta_r in [0, 1], the share of a motor's regenerated (negative)
+        power that reaches the supply (``"regeneration"``: sum_i max(W_i, 0) - eta_r
+        max(-W_i, 0)) or the other motors (``"bus"``: max(sum_i max(W_i, 0) - eta_r
+        max(-W_i, 0), 0)). 1 (default) is the lossless mode as written above; the paper's
+        ``"per_motor"`` mode returns nothing and takes only 1.
     """
 
     mode: PowerMode = "per_motor"
     temperature: float | None = None
     drive: DriveOptions = DriveOptions()
+    return_efficiency: float = 1.0
 
     def __post_init__(self):
         if self.mode not in ("per_motor", "regeneration", "bus"):
             raise OptionsError(f"energy mode {self.mode!r}: expected 'per_motor', 'regeneration' or 'bus'")
+        eta = self.return_efficiency
+        if isinstance(eta, bool) or not isinstance(eta, (int, float)) or not 0.0 <= eta <= 1.0:
+            raise OptionsError(f"return efficiency {eta!r}: expected a number in [0, 1]")
+        if self.mode == "per_motor" and eta != 1.0:
+            raise OptionsError(f"return efficiency {eta!r} with mode 'per_motor': the paper's mode returns no "
+                               "power; expected mode 'regeneration' or 'bus'")
         if self.temperature is not None and not self.temperature > 0:
             raise OptionsError(f"softplus temperature {self.temperature!r}: expected a positive number of watts")
 
@@ -102,6 +115,10 @@ def drawn_power(power, options: EnergyOptions = EnergyOptions()):
     w = list(power) if isinstance(power, (tuple, list)) else [power[..., i] for i in range(power.shape[-1])]
     if options.mode == "per_motor":
         return _sum([positive_part(x, options.temperature) for x in w])
+    if options.return_efficiency != 1.0:
+        # motoring power in full, regenerated power at eta_r (docs/model.md, "Drive variants")
+        eta = options.return_efficiency
+        w = [positive_part(x, options.temperature) - eta * positive_part(-x, options.temperature) for x in w]
     if options.mode == "regeneration":
         return _sum(w)
     return positive_part(_sum(w), options.temperature)
