@@ -1,0 +1,68 @@
+"""experiments/beyond.py --quick end to end (issue 14), and the CLI round trip of its rows."""
+
+import importlib.util
+import json
+import logging
+import os
+
+import numpy as np
+import pytest
+
+from jaxenergy import cli
+
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+FIELDS = {"test_case", "family", "profile", "params", "control_points", "drive_mode", "time_law", "energy_J",
+          "saving_percent", "per_joint_peak_speed_rad_s", "speed_cap_rad_s", "feasible", "verified"}
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("beyond")
+    spec = importlib.util.spec_from_file_location("beyond", os.path.join(ROOT, "experiments", "beyond.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    mod.main(["--quick", "--out", str(out)])
+    with open(out / "beyond.json") as f:
+        return out, json.load(f)
+
+
+def test_quick_rows_figures_and_the_issue_target(quick):
+    out, data = quick
+    rows = data["rows"]
+    assert [r["family"] for r in rows] == ["paper", "free-form", "free-form, no speed limit"]
+    for r in rows:
+        assert FIELDS <= set(r), sorted(FIELDS - set(r))
+        assert r["time_law"] == "fixed" and r["drive_mode"] == "per_motor" and r["test_case"] == "paper-tc1"
+        assert r["verified"] is True, r["verification"]
+        assert len(r["params"]) == (4 if r["family"] == "paper" else 2 * r["control_points"])  # pitch, yaw
+    paper, free = rows[0], rows[1]
+    # the paper's best (poly5) saves 18.38 % on TC1 (tests/test_reproduce.py guards the value)
+    assert paper["profile"] == "poly5" and paper["saving_percent"] == pytest.approx(18.38, abs=0.01)
+    # issue 14's target: a free-form profile saves >= 25 % with every joint within its cap
+    assert free["profile"] == "bspline4" and free["control_points"] == 4
+    assert free["saving_percent"] >= 25.0 and free["feasible"]
+    caps = np.asarray(free["speed_cap_rad_s"])
+    np.testing.assert_allclose(caps, np.maximum(np.pi, caps))
+    assert np.all(np.asarray(free["per_joint_peak_speed_rad_s"]) <= caps)
+    for name in ("beyond_savings.png", "beyond_profiles.png", "beyond_speeds.png"):
+        assert (out / name).stat().st_size > 1000
+
+
+def test_cli_evaluate_reproduces_a_row(quick, capsys, monkeypatch):
+    """`jaxenergy evaluate TEST_CASE --profile PROFILE --params=...` gives the row's energy."""
+    monkeypatch.delenv("TF_CPP_MIN_LOG_LEVEL", raising=False)
+    level = logging.getLogger("jax").level
+    _, data = quick
+    row = data["rows"][1]
+    try:
+        rc = cli.main(["evaluate", row["test_case"], "--profile", row["profile"],
+                       "--params=" + ",".join(repr(x) for x in row["params"]), "--json"])
+    finally:
+        logging.getLogger("jax").setLevel(level)
+        for h in list(logging.getLogger("jaxenergy").handlers):
+            logging.getLogger("jaxenergy").removeHandler(h)
+    out = json.loads(capsys.readouterr().out)
+    assert out["profile"] == row["profile"]
+    # the optimiser's exact kernel and the API's evaluation differ only in summation order
+    assert out["energy_J"] == pytest.approx(row["energy_J"], rel=1e-10)
+    assert rc in (0, 3)  # feasible against qd_max = pi, or limits reported (the cap is max(pi, nominal))
