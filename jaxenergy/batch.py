@@ -31,6 +31,7 @@ from jaxenergy import grid
 from jaxenergy import limits as lim
 from jaxenergy import profiles as prof
 from jaxenergy.electrical import EnergyOptions
+from jaxenergy.errors import JaxEnergyError
 from jaxenergy.pipeline import MIN_MANIPULABILITY, map_samples, power_from_link, sample
 from jaxenergy.robot import Robot
 from jaxenergy.task import Task
@@ -351,6 +352,9 @@ class Evaluator:
         (N, n) [rad/s] (``gear_ratio * qd``), ``tau_m`` (N, n) [Nm], ``power`` (N, n) [W],
         ``drawn`` (N,) [W], ``manipulability`` (N,).
         """
+        if prof.group_of(kind) != self.group:
+            raise JaxEnergyError(f"profile {kind!r} is in kernel group {prof.group_of(kind)!r}: this evaluator "
+                                 f"serves group {self.group!r}")
         padded = prof.pad_params(self.task, kind, params)[None]
         _, st = self.exact_series(np.array([prof.family_index(kind)]), padded)
         t, _ = grid.uniform(float(self.task.duration), self.task.samples)

@@ -511,6 +511,7 @@ def print_first_line(args, line: str) -> None:
 
 def cmd_evaluate(args) -> int:
     from jaxenergy.api import evaluate_profile_with_limits
+    from jaxenergy.electrical import EnergyOptions
     from jaxenergy.limits import SINGULARITY_THRESHOLD
     from jaxenergy.profiles import nominal_params
     from jaxenergy.results import format_limits, limits_report_dict, outcome
@@ -520,8 +521,11 @@ def cmd_evaluate(args) -> int:
     if params is None:
         params = nominal_params(task, args.profile)
     threshold = SINGULARITY_THRESHOLD if args.singularity_threshold is None else args.singularity_threshold
-    metrics, limits = evaluate_profile_with_limits(task, args.profile, params, threshold=threshold)
+    options = EnergyOptions(mode=args.energy_mode, return_efficiency=args.return_efficiency)
+    metrics, limits = evaluate_profile_with_limits(task, args.profile, params, options=options, threshold=threshold)
     out = metrics_dict(task, metrics)
+    if options != EnergyOptions():
+        out["energy_options"] = {"mode": options.mode, "return_efficiency": options.return_efficiency}
     out.update(profile=args.profile, params=list(params))
     out["limits"] = limits_report_dict(limits)
     if not out["reachable"]:
@@ -779,7 +783,8 @@ def cmd_verify(args) -> int:
 # The order of --params and of a result's params, for the help texts.
 PARAMS_ORDER = ("Parameters [rad] come per free angle of the task, in its order (the paper's tasks: pitch, "
                 "yaw): constant takes pitch,yaw; linear, trapezoidal, poly3 and poly5 take a start and an end "
-                "value each, pitch0,pitch_f,yaw0,yaw_f.")
+                "value each, pitch0,pitch_f,yaw0,yaw_f; the free-form bspline<M> (rest to rest) and bspline<M>f "
+                "(4 <= M <= 32) take M control points per angle, pitch[0..M-1],yaw[0..M-1].")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -793,20 +798,26 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("evaluate", parents=common, help="energy and figures of one motion",
                        epilog=PARAMS_ORDER + " " + EXIT_STATUS_HELP)
     p.add_argument("task", help="task file (TOML) or built-in name: paper-tc1, paper-tc2, paper-tc2-as-printed")
-    p.add_argument("--profile", default="none", help="orientation profile: none, constant, linear, trapezoidal, poly3, poly5")
+    p.add_argument("--profile", default="none", help="orientation profile: none, constant, linear, trapezoidal, poly3, poly5, "
+                        "bspline<M>, bspline<M>f (4 <= M <= 32)")
     p.add_argument("--params", default=None, type=floats_argument, metavar="V1,V2,...",
                    help="profile parameters [rad], comma-separated: constant pitch,yaw; the other families "
                         "pitch0,pitch_f,yaw0,yaw_f (default: the nominal orientation)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--singularity-threshold", type=float, default=None, metavar="M",
                    help="report samples with manipulability below M [m^3] (default 0.01)")
+    p.add_argument("--energy-mode", default="per_motor", choices=("per_motor", "regeneration", "bus"),
+                   help="drive model of the energy: per_motor (the paper, default), regeneration, bus")
+    p.add_argument("--return-efficiency", type=float, default=1.0, metavar="ETA",
+                   help="share of regenerated power returned in the regeneration and bus modes (default 1)")
     p.set_defaults(func=cmd_evaluate, outputs=())
 
     p = sub.add_parser("optimize", parents=common, help="optimise a profile's parameters (energy or manipulability)",
                        epilog=PARAMS_ORDER + " The result's params are in this order. " + EXIT_STATUS_HELP)
     p.add_argument("task", help="task file (TOML) or built-in name: paper-tc1, paper-tc2")
     p.add_argument("--profile", required=True, help="profile family: constant (pitch,yaw), linear, trapezoidal, "
-                                                    "poly3, poly5 (pitch0,pitch_f,yaw0,yaw_f)")
+                                                    "poly3, poly5 (pitch0,pitch_f,yaw0,yaw_f), bspline<M>, "
+                                                    "bspline<M>f (M control points per angle)")
     p.add_argument("--objective", default="energy", choices=("energy", "manipulability"),
                    help="energy (Eq. 8) or manipulability (Eq. 10: minimise the integral of 1/m)")
     p.add_argument("--json", action="store_true", help="print one JSON object")

@@ -36,6 +36,13 @@ and adds the partial sums, so the exact figures equal :func:`jaxenergy.evaluate.
 up to summation order. One compile per task shape serves every family, both objectives and
 all three stages: the paper's 20 optimisations compile twice (one kernel per sample count).
 
+Free-form families (``bspline<M>``, :mod:`jaxenergy.profiles`) are their own kernel groups:
+problems are batched per (task, group), each group with its own compiled kernels. Their 8-64
+parameters make quasi-random screening weak, so ``optimize(..., x0=...)`` takes warm starts
+(e.g. :func:`jaxenergy.profiles.fit_params` of the best paper family's optimum), screened
+with the nominal point and random points (boxes of more than :data:`MAX_CORNER_DIM`
+parameters skip the corners; beyond 16 dimensions the points are uniform random).
+
 State is declared: stage 1 returns a :class:`Screening` per problem, stage 2 steps a
 :class:`Descent` (NamedTuple of named (M, ...) arrays over all starts of all problems),
 stage 3 reduces the :class:`Finalists`.

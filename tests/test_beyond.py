@@ -48,15 +48,17 @@ def test_quick_rows_figures_and_the_issue_target(quick):
         assert (out / name).stat().st_size > 1000
 
 
-def test_cli_evaluate_reproduces_a_row(quick, capsys, monkeypatch):
-    """`jaxenergy evaluate TEST_CASE --profile PROFILE --params=...` gives the row's energy."""
+@pytest.mark.parametrize("drive", [[], ["--energy-mode", "regeneration", "--return-efficiency", "0"]])
+def test_cli_evaluate_reproduces_a_row(quick, capsys, monkeypatch, drive):
+    """`jaxenergy evaluate TEST_CASE --profile PROFILE --params=...` gives the row's energy; so does
+    the regeneration mode with a zero return efficiency (nothing returned: the paper's model)."""
     monkeypatch.delenv("TF_CPP_MIN_LOG_LEVEL", raising=False)
     level = logging.getLogger("jax").level
     _, data = quick
     row = data["rows"][1]
     try:
         rc = cli.main(["evaluate", row["test_case"], "--profile", row["profile"],
-                       "--params=" + ",".join(repr(x) for x in row["params"]), "--json"])
+                       "--params=" + ",".join(repr(x) for x in row["params"]), "--json"] + drive)
     finally:
         logging.getLogger("jax").setLevel(level)
         for h in list(logging.getLogger("jaxenergy").handlers):
