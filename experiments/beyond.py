@@ -128,7 +128,7 @@ def study(cfg, progress=print):
             fast = lim.with_speed_caps(robot, np.full(robot.n_joints, NO_SPEED_LIMIT))
             kind = free[-1].profile
             r = optimize(task, kind, robot=fast, options=options, opt=cfg["FREE_OPT"], limits=LIMITS,
-                         x0=np.asarray(free[-1].params)[None])
+                         x0=np.vstack([free[-1].params, prof.fit_params(task, kind, target)]))
             # reported against the speed caps (the evaluator's report of the capped robot)
             fig, series = evaluator(capped, task, options, cfg["FREE_OPT"], LIMITS, prof.group_of(kind)).exact_series(
                 np.array([prof.family_index(kind)]), prof.pad_params(task, kind, r.params)[None])
@@ -232,6 +232,26 @@ def figures(rows, out, cfg):
     return paths
 
 
+def markdown(rows, settings, timing) -> str:
+    """The table of beyond.json as markdown (beyond.md)."""
+    lines = [f"# Beyond the paper's five families (issue 14)", "",
+             f"Command: `{settings['command']}`; load average at the end {settings['load_average']}; "
+             f"total {timing['total_s']} s. Speed cap per joint: max(pi rad/s, the nominal motion's peak). "
+             "Saving against the nominal orientation under the same drive model. Every row re-simulated in "
+             f"MuJoCo ({settings['verification_backend']}, the `reproduce --verify` thresholds).", "",
+             "| test case | drive | family | profile | energy [J] | saving [%] | peak speed / cap, worst joint "
+             "| active constraints | feasible | verified |",
+             "|---|---|---|---|---:|---:|---|---|---|---|"]
+    for r in rows:
+        ratio = np.asarray(r["per_joint_peak_speed_rad_s"]) / np.asarray(r["speed_cap_rad_s"])
+        j = int(np.argmax(ratio))
+        lines.append(f"| {r['test_case']} | {r['drive_mode']} | {r['family']} | {r['profile']} | {r['energy_J']:.3f} "
+                     f"| {r['saving_percent']:.2f} | {ratio[j]:.3f} (joint {j + 1}) "
+                     f"| {', '.join(r['active_constraints']) or '-'} | {'yes' if r['feasible'] else '**no**'} "
+                     f"| {'yes' if r['verified'] else '**no**'} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="one case, one drive, M = 4, few steps (the test suite)")
@@ -263,6 +283,7 @@ def main(argv=None):
         del r["_options"]
     atomic_write(os.path.join(args.out, "beyond.json"),
                  dumps_json({"rows": rows, "settings": settings, "timing": timing, "figures": figs}))
+    atomic_write(os.path.join(args.out, "beyond.md"), markdown(rows, settings, timing))
     print(f"{len(rows)} rows, {timing['total_s']:.1f} s -> {os.path.join(args.out, 'beyond.json')}")
     return rows
 
