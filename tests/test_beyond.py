@@ -48,7 +48,8 @@ def test_quick_rows_figures_and_the_issue_target(quick):
         assert (out / name).stat().st_size > 1000
 
 
-@pytest.mark.parametrize("drive", [[], ["--energy-mode", "regeneration", "--return-efficiency", "0"]])
+@pytest.mark.parametrize("drive", [[], pytest.param(["--energy-mode", "regeneration", "--return-efficiency", "0"],
+                                                    marks=pytest.mark.slow)])
 def test_cli_evaluate_reproduces_a_row(quick, capsys, monkeypatch, drive):
     """`jaxenergy evaluate TEST_CASE --profile PROFILE --params=...` gives the row's energy; so does
     the regeneration mode with a zero return efficiency (nothing returned: the paper's model)."""
