@@ -92,7 +92,7 @@ def row(case, family, result, e0, caps, drive, options):
         "feasible": bool(rep["all_ok"]),
         "verified": None,
         # beyond the fields: what the optimiser ran into
-        "active_constraints": active_constraints(rep),
+        "active_constraints": list(result.active_constraints),
         "infeasible_reason": result.infeasible_reason,
         "_options": options,
     }
@@ -135,7 +135,7 @@ def study(cfg, progress=print):
             t_grid, _ = grid.uniform(float(task.duration), task.samples)
             summ = lim.take(lim.limit_summary_batch(capped, t_grid, series), 0)
             rep = limits_report_dict(summ)
-            r = r._replace(limits=rep, feasible=bool(rep["all_ok"]),
+            r = r._replace(limits=rep, feasible=bool(rep["all_ok"]), active_constraints=tuple(active_constraints(rep)),
                            infeasible_reason="" if rep["all_ok"] else "speed limit off in the optimisation")
             rows.append(row(case, "free-form, no speed limit", r, e0, caps, drive, options))
             timing[f"{case} {drive}"] = round(time.perf_counter() - t0, 2)

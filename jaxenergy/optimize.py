@@ -81,7 +81,7 @@ from jaxenergy import profiles as prof
 from jaxenergy.batch import Evaluator, Figures, Partial, compile_stats, clear_compiled, enable_compilation_cache
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError, NumericalError, UnreachableError
-from jaxenergy.results import limits_report_dict, violations_text
+from jaxenergy.results import active_constraints, limits_report_dict, violations_text
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.task import ANGLES, Task
 from jaxenergy.taskfile import check_profile_params
@@ -190,6 +190,8 @@ class OptimizeResult(NamedTuple):
       feasible: the returned motion satisfies every limit (``limits["all_ok"]``).
       infeasible_reason: "" when feasible; else which limits the returned motion violates
         (with ``LimitOptions(enforce=True)``: no finalist satisfied them).
+      active_constraints: the limits the returned motion runs at, e.g. ``"joint_speed[4]"``
+        (utilisation ratio >= 0.97: :func:`jaxenergy.results.active_constraints`).
     """
 
     task: str
@@ -214,6 +216,7 @@ class OptimizeResult(NamedTuple):
     limits: dict | None = None
     feasible: bool | None = None
     infeasible_reason: str = ""
+    active_constraints: tuple = ()
 
 
 def evaluator(robot: Robot, task: Task, options: EnergyOptions, opt: OptimizerOptions,
@@ -656,7 +659,7 @@ def _optimize_task(ev: Evaluator, problems, opt: OptimizerOptions, progress,
             winner_converged=bool(d.converged[f.start[k]]) if f.start[k] >= 0 else True,
             history=history, stages=stages, evaluations=int(sum(st.evaluations for st in stages.values())),
             wall_s=time.perf_counter() - t_start, limits=report, feasible=bool(report["all_ok"]),
-            infeasible_reason=reason))
+            infeasible_reason=reason, active_constraints=tuple(active_constraints(report))))
     return out
 
 

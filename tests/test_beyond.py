@@ -69,3 +69,51 @@ def test_cli_evaluate_reproduces_a_row(quick, capsys, monkeypatch, drive):
     # the optimiser's exact kernel and the API's evaluation differ only in summation order
     assert out["energy_J"] == pytest.approx(row["energy_J"], rel=1e-10)
     assert rc in (0, 3)  # feasible against qd_max = pi, or limits reported (the cap is max(pi, nominal))
+
+
+def test_optimize_many_groups_families_by_kernel(quick):
+    """Paper and free-form families in one call run per kernel group and equal separate runs."""
+    from jaxenergy import optimize as O
+    from jaxenergy import profiles as prof
+    from jaxenergy.taskfile import resolve_task
+
+    task = resolve_task("paper-tc1")
+    opt = O.OptimizerOptions(candidates_4=16, n_starts=2, steps=5, gradient="fd")
+    x0 = prof.fit_params(task, "bspline4", prof.orientation(task, "poly5", quick[1]["rows"][0]["params"]))[None]
+    both = O.optimize_many([(task, "poly5", "energy"), (task, "bspline4", "energy")], opt=opt,
+                           x0={(task, "bspline4"): x0})
+    alone = [O.optimize(task, "poly5", opt=opt), O.optimize(task, "bspline4", opt=opt, x0=x0)]
+    for a, b in zip(both, alone):
+        assert a.profile == b.profile
+        np.testing.assert_array_equal(a.params, b.params)
+        assert a.energy == b.energy
+    # the warm start is screened: the free-form optimum is no worse than the fit of poly5
+    fit = O.evaluate_candidates(task, "bspline4", x0[0]).energy[0]
+    assert both[1].energy <= fit + 1e-9
+
+
+@pytest.mark.slow
+def test_free_form_autodiff_gradient_equals_finite_differences(rng):
+    """The optimiser's autodiff kernel of a B-spline group against central differences (with penalty)."""
+    from jaxenergy import limits as lim
+    from jaxenergy import optimize as O
+    from jaxenergy import profiles as prof
+    from jaxenergy.electrical import EnergyOptions
+    from jaxenergy.robot import ur5
+    from jaxenergy.taskfile import resolve_task
+
+    task, kind = resolve_task("paper-tc1"), "bspline8"
+    opt = O.OptimizerOptions(gradient="autodiff")
+    ev = O.evaluator(ur5(), task, EnergyOptions(), opt, lim.LimitOptions(enforce=True), prof.group_of(kind))
+    lo, hi = (np.asarray(b) for b in prof.param_bounds(task, kind))
+    x = prof.pad_params(task, kind, rng.uniform(lo + 0.05, hi - 0.05))
+    fam, w = np.array([prof.family_index(kind)]), np.array([[1.0, 0.0]])
+    val, g, ok = ev.value_and_grad(fam, x[None], w)
+    assert ok[0]
+    h = 1e-6
+    for k in rng.choice(x.size, 4, replace=False):
+        e = np.zeros_like(x)
+        e[k] = h
+        vp, _, _ = ev.value_and_grad(fam, (x + e)[None], w)
+        vm, _, _ = ev.value_and_grad(fam, (x - e)[None], w)
+        assert g[0, k] == pytest.approx((vp[0] - vm[0]) / (2 * h), rel=1e-5, abs=1e-6)
