@@ -172,19 +172,27 @@ def figures(rows, out, cfg):
     # savings per family and drive, one panel per case
     fig, axes = plt.subplots(1, len(cfg["CASES"]), figsize=(6 * len(cfg["CASES"]), 4), squeeze=False)
     drives = list(cfg["DRIVES"])
+
+    def label(r):  # the paper's best family may differ between drives
+        return "paper's best" if r["family"] == "paper" else f"{r['family']}\n{r['profile']}"
+
     for ax, case in zip(axes[0], cfg["CASES"]):
         sel = [r for r in rows if r["test_case"] == case]
-        labels = list(dict.fromkeys(f"{r['family']}\n{r['profile']}" for r in sel))
+        labels = list(dict.fromkeys(label(r) for r in sel))
         width = 0.8 / len(drives)
         for j, d in enumerate(drives):
-            vals = [next((r["saving_percent"] for r in sel if r["drive_mode"] == d
-                          and f"{r['family']}\n{r['profile']}" == lab), np.nan) for lab in labels]
-            feas = [next((r["feasible"] for r in sel if r["drive_mode"] == d
-                          and f"{r['family']}\n{r['profile']}" == lab), True) for lab in labels]
+            vals = [next((r["saving_percent"] for r in sel if r["drive_mode"] == d and label(r) == lab), np.nan)
+                    for lab in labels]
+            feas = [next((r["feasible"] for r in sel if r["drive_mode"] == d and label(r) == lab), True)
+                    for lab in labels]
             bars = ax.bar(np.arange(len(labels)) + j * width, vals, width, label=d)
             for b, ok in zip(bars, feas):
                 if not ok:
                     b.set_hatch("//")
+            paper = next((r for r in sel if r["drive_mode"] == d and r["family"] == "paper"), None)
+            if paper is not None:  # which family was best
+                ax.text(j * width, paper["saving_percent"], paper["profile"], rotation=90, fontsize=6,
+                        ha="center", va="bottom")
         ax.set_xticks(np.arange(len(labels)) + 0.4 - width / 2, labels, fontsize=7)
         ax.set_ylabel("saving vs nominal [%]")
         ax.set_title(f"{case} (hatched: infeasible)")
