@@ -290,7 +290,7 @@ def halton(n: int, dim: int, seed: int = 0) -> np.ndarray:
     return out
 
 
-MAX_CORNER_DIM = 8
+MAX_CORNER_DIM = 4
 """Boxes of up to this many parameters screen their 2^P corners (the paper's families: P <= 4)."""
 
 
