@@ -19,7 +19,9 @@ whole per-sample pipeline into one elementwise loop and computes it once
 
 from __future__ import annotations
 
+import concurrent.futures
 import os
+import threading
 import time
 from typing import NamedTuple
 
@@ -31,6 +33,7 @@ from jaxenergy import grid
 from jaxenergy import limits as lim
 from jaxenergy import profiles as prof
 from jaxenergy.electrical import EnergyOptions
+from jaxenergy.errors import JaxEnergyError
 from jaxenergy.pipeline import MIN_MANIPULABILITY, map_samples, power_from_link, sample
 from jaxenergy.robot import Robot
 from jaxenergy.task import Task
@@ -102,29 +105,32 @@ class Figures(NamedTuple):
 # Kernels (one work item; vmapped over a chunk and compiled by the Evaluator).
 
 
-def item_streams(robot: Robot, task: Task, family, params, t, exact: EnergyOptions, smooth: EnergyOptions) -> Streams:
-    """The pipeline of one candidate at a block of sample times ``t`` (b,) [s]."""
-    branch = select_branch(robot, task, prof.unified_orientation(task, family, params), jnp.zeros((), dtype=t.dtype))
+def item_streams(robot: Robot, task: Task, family, params, t, exact: EnergyOptions, smooth: EnergyOptions,
+                 group: str = prof.UNIFIED) -> Streams:
+    """The pipeline of one candidate at a block of sample times ``t`` (b,) [s] (``group``: static,
+    the profile group of ``family``, :mod:`jaxenergy.profiles`)."""
+    branch = select_branch(robot, task, prof.unified_orientation(task, family, params, group),
+                           jnp.zeros((), dtype=t.dtype))
 
     def one(args, ti):
         r, tk, p = args
-        s = sample(r, tk, prof.unified_orientation(tk, family, p), branch, ti, exact)
+        s = sample(r, tk, prof.unified_orientation(tk, family, p, group), branch, ti, exact)
         _, drawn_s = power_from_link(r, s.tau_link, s.qd, s.qdd, smooth)
         return Streams(s.drawn, drawn_s, s.manipulability, s.valid, s.rpy, s.q, s.qd, s.tau_m, s.power)
 
     return map_samples(one, (robot, task, params), t)
 
 
-def forward_kernel(exact: EnergyOptions, smooth: EnergyOptions):
+def forward_kernel(exact: EnergyOptions, smooth: EnergyOptions, group: str = prof.UNIFIED):
     """``run(robot, task, family (C,), params (C, P), t (C, b)) -> Streams`` of a chunk."""
 
     def run(robot, task, family, params, t):
-        return jax.vmap(lambda f, p, ti: item_streams(robot, task, f, p, ti, exact, smooth))(family, params, t)
+        return jax.vmap(lambda f, p, ti: item_streams(robot, task, f, p, ti, exact, smooth, group))(family, params, t)
 
     return run
 
 
-def gradient_kernel(smooth: EnergyOptions, penalty):
+def gradient_kernel(smooth: EnergyOptions, penalty, group: str = prof.UNIFIED):
     """``run(robot, task, family, params, t, w, weights) -> (value, grad, valid)`` of a chunk.
 
     The smoothed objective ``w_E E + w_m integral 1/m`` (+ the limit penalty when ``penalty``
@@ -133,7 +139,7 @@ def gradient_kernel(smooth: EnergyOptions, penalty):
     """
 
     def objective(robot, task, family, params, t, w, weights):
-        st = item_streams(robot, task, family, params, t, smooth, smooth)
+        st = item_streams(robot, task, family, params, t, smooth, smooth, group)
         value = (weights[0] * jnp.sum(w * st.drawn_smooth)
                  + weights[1] * jnp.sum(w / jnp.maximum(st.manipulability, MIN_MANIPULABILITY)))
         if penalty is not None:
@@ -178,20 +184,57 @@ def reduce_streams(st: Streams, w: np.ndarray) -> Partial:
 
 _COMPILED: dict = {}
 _COMPILE_SECONDS: dict = {}
+_PENDING: dict = {}   # full key -> Future of a compile started by precompile()
+_LOCK = threading.Lock()
+_POOL = None
 
 
-def executable(key, build, args):
-    """``jax.jit(build())`` compiled for ``args`` once per (key, argument structure and shapes)."""
+def _full_key(key, args):
     leaves, treedef = jax.tree_util.tree_flatten(args)
-    full = (key, treedef, tuple((np.shape(x), np.asarray(x).dtype.str) for x in leaves))
-    if full in _COMPILED:
-        return _COMPILED[full], 0.0
+    return (key, treedef, tuple((np.shape(x), np.asarray(x).dtype.str) for x in leaves))
+
+
+def _compile(full, build, args):
     t0 = time.perf_counter()
     exe = jax.jit(build()).lower(*args).compile()
     dt = time.perf_counter() - t0
-    _COMPILED[full] = exe
-    _COMPILE_SECONDS[full] = dt
-    return exe, dt
+    with _LOCK:
+        _COMPILED[full] = exe
+        _COMPILE_SECONDS[full] = dt
+    return exe
+
+
+def executable(key, build, args):
+    """``jax.jit(build())`` compiled for ``args`` once per (key, argument structure and shapes).
+
+    Returns the executable and the seconds this call waited for compilation (0 when it was
+    compiled before; the rest of a :func:`precompile` still running, when one was started).
+    """
+    full = _full_key(key, args)
+    with _LOCK:
+        exe, pending = _COMPILED.get(full), _PENDING.get(full)
+    if exe is not None:
+        return exe, 0.0
+    t0 = time.perf_counter()
+    exe = pending.result() if pending is not None else _compile(full, build, args)
+    return exe, time.perf_counter() - t0
+
+
+def precompile(key, build, args) -> None:
+    """Start compiling ``executable(key, build, args)`` in a background thread (no wait).
+
+    XLA compiles without the GIL, so the compile overlaps the work the caller does next (the
+    optimiser's screening, while the gradient kernel of its descent compiles); the first
+    :func:`executable` call of that key waits for what is left. A compile error surfaces there.
+    """
+    global _POOL
+    full = _full_key(key, args)
+    with _LOCK:
+        if full in _COMPILED or full in _PENDING:
+            return
+        if _POOL is None:
+            _POOL = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="jaxenergy-compile")
+        _PENDING[full] = _POOL.submit(_compile, full, build, args)
 
 
 def compile_stats() -> dict:
@@ -202,8 +245,12 @@ def compile_stats() -> dict:
 
 def clear_compiled() -> None:
     """Forget the compiled kernels of this process (the next call compiles again)."""
-    _COMPILED.clear()
-    _COMPILE_SECONDS.clear()
+    with _LOCK:
+        for f in _PENDING.values():
+            f.result()
+        _PENDING.clear()
+        _COMPILED.clear()
+        _COMPILE_SECONDS.clear()
 
 
 def enable_compilation_cache(path: str | None = None) -> str:
@@ -233,11 +280,14 @@ class Evaluator:
       chunk: items per compiled call; block: samples per item (the screening grid's size).
       penalty: ``(scale, margin)`` of the limit penalty added to the partial figures
         (:func:`jaxenergy.limits.limit_penalty_weighted`), or None.
+      group: the profile group whose families (and padded parameters) the kernels take
+        (:mod:`jaxenergy.profiles`; default the paper's families).
     """
 
     def __init__(self, robot: Robot, task: Task, options: EnergyOptions, smooth: EnergyOptions,
-                 chunk: int, block: int, penalty: tuple | None = None):
+                 chunk: int, block: int, penalty: tuple | None = None, group: str = prof.UNIFIED):
         self.robot, self.task, self.options, self.smooth = robot, task, options, smooth
+        self.group = group
         # The kernels take their sample times explicitly and never read the task's own grid,
         # so they get the task on a 2-point grid: one compiled kernel serves every task with
         # the same free angles, whatever its sample count (test cases 1 and 2 share it).
@@ -272,7 +322,8 @@ class Evaluator:
 
     def streams(self, family, params, t) -> Streams:
         """Items: family (n,), padded params (n, P), times (n, block) -> stacked streams (NumPy)."""
-        st = self._chunked(("forward", self.options, self.smooth), lambda: forward_kernel(self.options, self.smooth),
+        st = self._chunked(("forward", self.options, self.smooth, self.group),
+                           lambda: forward_kernel(self.options, self.smooth, self.group),
                            params.shape[0],
                            lambda take: (self.robot, self.kernel_task, take(family).astype(np.int32), take(params), take(t)))
         return st.stacked()
@@ -297,10 +348,21 @@ class Evaluator:
         """
         ts, ws = grid.uniform(float(self.task.duration), self.block)
         return self._chunked(
-            ("gradient", self.smooth, self.penalty), lambda: gradient_kernel(self.smooth, self.penalty),
-            padded.shape[0],
+            self._gradient_key, lambda: gradient_kernel(self.smooth, self.penalty, self.group), padded.shape[0],
             lambda take: (self.robot, self.kernel_task, take(family).astype(np.int32), take(padded), ts, ws,
                           take(weights)))
+
+    @property
+    def _gradient_key(self):
+        return ("gradient", self.smooth, self.penalty, self.group)
+
+    def prepare_gradient(self, n_params: int) -> None:
+        """Start compiling :meth:`value_and_grad`'s kernel for ``n_params`` padded parameters in
+        the background (:func:`precompile`); its first call waits for what is left."""
+        ts, ws = grid.uniform(float(self.task.duration), self.block)
+        precompile(self._gradient_key, lambda: gradient_kernel(self.smooth, self.penalty, self.group),
+                   (self.robot, self.kernel_task, np.zeros(self.chunk, np.int32), np.zeros((self.chunk, n_params)),
+                    ts, ws, np.zeros((self.chunk, 2))))
 
     def screen(self, family, padded) -> Partial:
         """Every padded candidate (n, P) of ``family`` (n,) on the screening grid."""
@@ -343,6 +405,9 @@ class Evaluator:
         (N, n) [rad/s] (``gear_ratio * qd``), ``tau_m`` (N, n) [Nm], ``power`` (N, n) [W],
         ``drawn`` (N,) [W], ``manipulability`` (N,).
         """
+        if prof.group_of(kind) != self.group:
+            raise JaxEnergyError(f"profile {kind!r} is in kernel group {prof.group_of(kind)!r}: this evaluator "
+                                 f"serves group {self.group!r}")
         padded = prof.pad_params(self.task, kind, params)[None]
         _, st = self.exact_series(np.array([prof.family_index(kind)]), padded)
         t, _ = grid.uniform(float(self.task.duration), self.task.samples)

@@ -8,13 +8,13 @@ Stage 2 (descent) runs projected gradient descent from the best ``n_starts`` dis
 candidates: an optax chain (Adam scaling, exponentially decayed learning rate), then
 ``optax.apply_updates`` and ``optax.projections.projection_box`` onto the bounds after every
 step, in unit-box coordinates, on the *smoothed* objective (softplus power, tanh Coulomb
-sign) on the same screening grid. The gradient is taken by one-sided finite differences of
-the compiled forward kernel (``fd_step`` in unit-box coordinates, pointing into the box):
-on the 2-core CPU a reverse-mode gradient of the pipeline costs 45-190 s of XLA compilation
-while the finite-difference stencil costs no compile and ``P + 1`` forward evaluations
-(P <= 4 parameters). The smoothed objective is C-infinity, so the stencil is accurate to
-~1e-5 relative. ``OptimizerOptions(gradient="autodiff")`` takes ``jax.value_and_grad`` of
-the same objective instead (one more kernel; the choice for an accelerator). All starts
+sign) on the same screening grid. The gradient (``OptimizerOptions.gradient``, default
+``"auto"``): ``jax.value_and_grad`` of that objective through the batch gradient kernel
+(compiled in the background while stage 1 screens) for problems of at least
+:data:`AUTODIFF_MIN_PARAMS` padded parameters, else one-sided finite differences of the
+compiled forward kernel (``fd_step`` in unit-box coordinates, pointing into the box): on the
+2-core CPU one reverse pass costs as much as ~6 forward passes, the stencil ``P + 1``; the
+smoothed objective is C-infinity, so the stencil is accurate to ~1e-5 relative. All starts
 (and, with :func:`optimize_many`, all problems of a task) step in lockstep through the same
 batched kernel; a start stops when its best value changed by less than ``rtol`` over
 ``window`` steps and its last step moved less than ``xtol`` (its ``converged`` flag).
@@ -35,6 +35,13 @@ each item the screening grid; stage 3 splits the task's exact grid into blocks o
 and adds the partial sums, so the exact figures equal :func:`jaxenergy.evaluate.evaluate`'s
 up to summation order. One compile per task shape serves every family, both objectives and
 all three stages: the paper's 20 optimisations compile twice (one kernel per sample count).
+
+Free-form families (``bspline<M>``, :mod:`jaxenergy.profiles`) are their own kernel groups:
+problems are batched per (task, group), each group with its own compiled kernels. Their 8-64
+parameters make quasi-random screening weak, so ``optimize(..., x0=...)`` takes warm starts
+(e.g. :func:`jaxenergy.profiles.fit_params` of the best paper family's optimum), screened
+with the nominal point and random points (boxes of more than :data:`MAX_CORNER_DIM`
+parameters skip the corners; beyond 16 dimensions the points are uniform random).
 
 State is declared: stage 1 returns a :class:`Screening` per problem, stage 2 steps a
 :class:`Descent` (NamedTuple of named (M, ...) arrays over all starts of all problems),
@@ -74,7 +81,7 @@ from jaxenergy import profiles as prof
 from jaxenergy.batch import Evaluator, Figures, Partial, compile_stats, clear_compiled, enable_compilation_cache
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError, NumericalError, UnreachableError
-from jaxenergy.results import limits_report_dict, violations_text
+from jaxenergy.results import active_constraints, limits_report_dict, violations_text
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.task import ANGLES, Task
 from jaxenergy.taskfile import check_profile_params
@@ -97,10 +104,15 @@ class OptimizerOptions:
       temperature: softplus temperature of the smoothed per-motor power [W] (stage 2).
       sign_eps: ``tanh(qd / eps)`` Coulomb sign of the smoothed model [rad/s] (stage 2).
       fd_step: finite-difference step in unit-box coordinates (stage 2).
-      gradient: ``"fd"`` (default): one-sided finite differences of the compiled forward
-        kernel (no extra compile); ``"autodiff"``: ``jax.value_and_grad`` of the smoothed
-        objective (one more compiled kernel: 45-190 s of XLA compilation on the 2-core CPU,
-        worth it on an accelerator).
+      gradient: ``"auto"`` (default): ``"autodiff"`` for problems of at least
+        :data:`AUTODIFF_MIN_PARAMS` padded parameters, else ``"fd"``; ``"autodiff"``:
+        ``jax.value_and_grad`` of the smoothed objective (one more compiled kernel, compiled in
+        the background while stage 1 screens); ``"fd"``: one-sided finite differences of the
+        compiled forward kernel (``P + 1`` forward evaluations, no extra compile). Measured on
+        the 2-core CPU (BENCHMARKS.md): one reverse pass costs as much as ~6 forward passes,
+        so the stencil is cheaper for the paper's families (P = 4: ``reproduce`` takes 23 s
+        with it against 74 s with autodiff, the same optima to 7e-8) and autodiff for the
+        free-form families.
       screen_samples: samples of the screening grid (also the block size of stage 3).
       chunk: work items per forward call (bounds memory; fixes the compiled shape).
       seed: seed of the Halton scrambling.
@@ -118,7 +130,7 @@ class OptimizerOptions:
     temperature: float = 0.5
     sign_eps: float = 0.05
     fd_step: float = 1e-6
-    gradient: str = "fd"
+    gradient: str = "auto"
     screen_samples: int = 64
     chunk: int = 64
     seed: int = 0
@@ -137,8 +149,8 @@ class OptimizerOptions:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise JaxEnergyError(f"optimizer option {name} = {v!r}: expected a positive number")
-        if self.gradient not in ("fd", "autodiff"):
-            raise JaxEnergyError(f"optimizer option gradient = {self.gradient!r}: expected 'fd' or 'autodiff'")
+        if self.gradient not in ("auto", "fd", "autodiff"):
+            raise JaxEnergyError(f"optimizer option gradient = {self.gradient!r}: expected 'auto', 'fd' or 'autodiff'")
         if self.fd_step >= 0.01:
             raise JaxEnergyError(f"optimizer option fd_step = {self.fd_step}: expected a step below 0.01 (unit box)")
 
@@ -183,6 +195,8 @@ class OptimizeResult(NamedTuple):
       feasible: the returned motion satisfies every limit (``limits["all_ok"]``).
       infeasible_reason: "" when feasible; else which limits the returned motion violates
         (with ``LimitOptions(enforce=True)``: no finalist satisfied them).
+      active_constraints: the limits the returned motion runs at, e.g. ``"joint_speed[4]"``
+        (utilisation ratio >= 0.97: :func:`jaxenergy.results.active_constraints`).
     """
 
     task: str
@@ -207,14 +221,30 @@ class OptimizeResult(NamedTuple):
     limits: dict | None = None
     feasible: bool | None = None
     infeasible_reason: str = ""
+    active_constraints: tuple = ()
+
+
+# Padded parameter count from which stage 2 takes autodiff gradients by default: one reverse
+# pass of the batch gradient kernel costs ~6 forward passes on the 2-core CPU (64 items x 64
+# samples: 33.6 ms against 5.6 ms, quiet; BENCHMARKS.md), the stencil P + 1.
+AUTODIFF_MIN_PARAMS = 6
+
+
+def gradient_method(opt: OptimizerOptions, n_params: int) -> str:
+    """Stage 2's gradient for ``n_params`` padded parameters: ``opt.gradient``, with ``"auto"``
+    resolved by :data:`AUTODIFF_MIN_PARAMS`."""
+    if opt.gradient != "auto":
+        return opt.gradient
+    return "autodiff" if n_params >= AUTODIFF_MIN_PARAMS else "fd"
 
 
 def evaluator(robot: Robot, task: Task, options: EnergyOptions, opt: OptimizerOptions,
-              limits: lim.LimitOptions = lim.LimitOptions()) -> Evaluator:
-    """The :class:`jaxenergy.batch.Evaluator` the optimiser uses for ``task`` (its kernels and grids)."""
+              limits: lim.LimitOptions = lim.LimitOptions(), group: str = prof.UNIFIED) -> Evaluator:
+    """The :class:`jaxenergy.batch.Evaluator` the optimiser uses for ``task`` (its kernels and grids)
+    and the families of profile ``group`` (:mod:`jaxenergy.profiles`)."""
     penalty = (float(limits.scale), float(limits.margin)) if limits.enforce else None
     return Evaluator(robot, task, options, options.smooth(opt.temperature, opt.sign_eps), opt.chunk,
-                     opt.screen_samples, penalty)
+                     opt.screen_samples, penalty, group)
 
 
 def evaluate_candidates(task: Task, kind: str, params, robot: Robot | None = None,
@@ -235,7 +265,8 @@ def evaluate_candidates(task: Task, kind: str, params, robot: Robot | None = Non
                              "expected (B, n_params)")
     padded = np.stack([prof.pad_params(task, kind, check_profile_params(task, kind, p.tolist(), check_bounds=False))
                        for p in rows])
-    return evaluator(robot, task, options, opt).exact(np.full(len(padded), prof.family_index(kind)), padded)
+    return evaluator(robot, task, options, opt, group=prof.group_of(kind)).exact(
+        np.full(len(padded), prof.family_index(kind)), padded)
 
 
 def baseline(task: Task, robot: Robot | None = None, options: EnergyOptions = EnergyOptions(),
@@ -278,18 +309,31 @@ def halton(n: int, dim: int, seed: int = 0) -> np.ndarray:
     return out
 
 
-def candidates(task: Task, kind: str, n: int, seed: int = 0) -> np.ndarray:
-    """Stage-1 candidates (max(n, 1 + 2^P), P) in native parameters [rad].
+MAX_CORNER_DIM = 4
+"""Boxes of up to this many parameters screen their 2^P corners (the paper's families: P <= 4)."""
 
-    The nominal point, the 2^P corners of the box, then scrambled Halton points mapped into
-    the box.
+
+def candidates(task: Task, kind: str, n: int, seed: int = 0, x0=None) -> np.ndarray:
+    """Stage-1 candidates (max(n, len(special)), P) in native parameters [rad].
+
+    The special points (the nominal point, the warm starts ``x0`` (K, P) clipped into the box,
+    and for P <= :data:`MAX_CORNER_DIM` the 2^P corners of the box), then scrambled Halton
+    points mapped into the box (P <= 16; beyond, uniform points of
+    ``numpy.random.default_rng(seed)``: quasi-random screening is weak there anyway, which is
+    why free-form families are warm-started).
     """
     lower, upper = (np.asarray(b, dtype=float) for b in prof.param_bounds(task, kind))
     dim = lower.size
     nominal = np.clip(np.asarray(prof.nominal_params(task, kind), dtype=float), lower, upper)
-    corners = np.array([[(upper if (c >> i) & 1 else lower)[i] for i in range(dim)] for c in range(2 ** dim)])
-    special = np.vstack([nominal[None], corners])
-    u = halton(max(n - len(special), 1), dim, seed)
+    special = [nominal[None]]
+    if x0 is not None:
+        special.append(np.clip(np.asarray(x0, dtype=float).reshape(-1, dim), lower, upper))
+    if dim <= MAX_CORNER_DIM:
+        special.append(np.array([[(upper if (c >> i) & 1 else lower)[i] for i in range(dim)]
+                                 for c in range(2 ** dim)]))
+    special = np.vstack(special)
+    m = max(n - len(special), 1)
+    u = halton(m, dim, seed) if dim <= len(_PRIMES) else np.random.default_rng(seed).uniform(size=(m, dim))
     return np.vstack([special, lower + (upper - lower) * u])[:max(n, len(special))]
 
 
@@ -302,7 +346,7 @@ def _validate(task: Task, kind: str, objective: str) -> None:
         raise JaxEnergyError(f"objective {objective!r}: expected one of {', '.join(OBJECTIVES)}")
     if kind == "none":
         raise JaxEnergyError("profile 'none' has no parameters to optimise: expected one of "
-                             + ", ".join(prof.family_names()))
+                             + ", ".join(prof.profile_names()[1:]))
     prof.get_profile(kind)
     if not task.free:
         raise JaxEnergyError(f"task {task.name!r} has no free angle: nothing to optimise")
@@ -380,15 +424,18 @@ class Descent(NamedTuple):
     last_move: np.ndarray    # (M,) largest parameter change of the last step (unit box)
 
 
-def _screen(ev: Evaluator, probs, opt: OptimizerOptions, progress, limits: lim.LimitOptions) -> list:
-    """Stage 1: every candidate of every kind on the coarse grid (exact power model), shared per kind."""
+def _screen(ev: Evaluator, probs, opt: OptimizerOptions, progress, limits: lim.LimitOptions, x0=None) -> list:
+    """Stage 1: every candidate of every kind on the coarse grid (exact power model), shared per kind.
+
+    ``x0``: optional dict kind -> (K, n_params) warm starts screened with that kind's candidates."""
     task = ev.task
     t0, c0 = time.perf_counter(), ev.compile_s
     kinds = list(dict.fromkeys(p.kind for p in probs))
     padded = {}
     for k in kinds:
         n = opt.candidates if prof.get_profile(k).n_params == 1 else opt.candidates_4
-        padded[k] = np.stack([prof.pad_params(task, k, x) for x in candidates(task, k, n, opt.seed)])
+        padded[k] = np.stack([prof.pad_params(task, k, x)
+                              for x in candidates(task, k, n, opt.seed, None if x0 is None else x0.get(k))])
     fam = np.concatenate([np.full(len(padded[k]), prof.family_index(k)) for k in kinds])
     allp = np.concatenate([padded[k] for k in kinds])
     if progress:
@@ -447,11 +494,17 @@ def _schedule(steps: int, learning_rate: float, final_learning_rate: float):
     return optax.exponential_decay(learning_rate, 1, rate, end_value=final_learning_rate * rate ** (0.25 * steps))
 
 
+def descent_transform(steps: int, learning_rate: float, final_learning_rate: float):
+    """The optax chain of stage 2 (Adam scaling, :func:`_schedule`'s decayed learning rate), for
+    callers that step their own batch of starts in the unit box (:mod:`jaxenergy.sweep`)."""
+    return optax.chain(optax.scale_by_adam(),
+                       optax.scale_by_learning_rate(_schedule(steps, learning_rate, final_learning_rate)))
+
+
 @functools.lru_cache(maxsize=None)
 def _descent_step(steps: int, learning_rate: float, final_learning_rate: float):
     """(optax chain, jitted projected step) for the stacked starts (M, P) in the unit box."""
-    schedule = _schedule(steps, learning_rate, final_learning_rate)
-    tx = optax.chain(optax.scale_by_adam(), optax.scale_by_learning_rate(schedule))
+    tx = descent_transform(steps, learning_rate, final_learning_rate)
 
     @jax.jit
     def update(state, u, g, active):
@@ -469,7 +522,7 @@ def _values_and_gradients(ev: Evaluator, probs, owner, rows, d: Descent, dims, o
     M, P = d.u.shape
     J, G = np.full(len(rows), np.nan), np.zeros((len(rows), P))
     feasible, evals = np.zeros(len(rows), dtype=bool), np.zeros(len(rows), dtype=int)
-    if opt.gradient == "autodiff":
+    if gradient_method(opt, P) == "autodiff":
         X = np.stack([probs[owner[r]].to_x(d.u[r]) for r in rows])
         vals, gx, valid = ev.value_and_grad(np.array([probs[owner[r]].family for r in rows]), X,
                                             np.stack([probs[owner[r]].weights for r in rows]))
@@ -565,12 +618,15 @@ def _finalists(p: Problem, s: Screening, d: Descent, rows) -> Finalists:
 
 
 def _optimize_task(ev: Evaluator, problems, opt: OptimizerOptions, progress,
-                   limits: lim.LimitOptions = lim.LimitOptions()) -> list:
-    """The three stages for the problems of one task (one evaluator)."""
+                   limits: lim.LimitOptions = lim.LimitOptions(), x0=None) -> list:
+    """The three stages for the problems of one task and profile group (one evaluator)."""
     task = ev.task
     t_start = time.perf_counter()
     probs = [Problem.of(*p) for p in problems]
-    screens = _screen(ev, probs, opt, progress, limits)
+    n_padded = prof.padded_size(task, ev.group)
+    if gradient_method(opt, n_padded) == "autodiff":  # compile stage 2's kernel while stage 1 screens
+        ev.prepare_gradient(n_padded)
+    screens = _screen(ev, probs, opt, progress, limits, x0)
     d, owner, descent_wall, descent_compile = _descend(ev, probs, screens, opt, progress)
     rows_of = [np.flatnonzero(owner == i) for i in range(len(probs))]
     for p, rows in zip(probs, rows_of):
@@ -631,13 +687,14 @@ def _optimize_task(ev: Evaluator, problems, opt: OptimizerOptions, progress,
             winner_converged=bool(d.converged[f.start[k]]) if f.start[k] >= 0 else True,
             history=history, stages=stages, evaluations=int(sum(st.evaluations for st in stages.values())),
             wall_s=time.perf_counter() - t_start, limits=report, feasible=bool(report["all_ok"]),
-            infeasible_reason=reason))
+            infeasible_reason=reason, active_constraints=tuple(active_constraints(report))))
     return out
 
 
 def optimize(task: Task, kind: str, objective: str = "energy", robot: Robot | None = None,
              options: EnergyOptions = EnergyOptions(), opt: OptimizerOptions = OptimizerOptions(),
-             progress: Callable | None = None, limits: lim.LimitOptions = lim.LimitOptions()) -> OptimizeResult:
+             progress: Callable | None = None, limits: lim.LimitOptions = lim.LimitOptions(),
+             x0=None) -> OptimizeResult:
     """Optimise one profile family's parameters on a task (three stages; deterministic).
 
     Args:
@@ -656,20 +713,25 @@ def optimize(task: Task, kind: str, objective: str = "energy", robot: Robot | No
         penalty (screening grid), stage 3 returns the best finalist that satisfies every
         limit on the exact grid; if none does, the best one with ``feasible=False`` and
         ``infeasible_reason``.
+      x0: optional warm starts (K, n_params) [rad], screened with the stage-1 candidates
+        (e.g. a free-form family fitted to the best paper family's optimum,
+        :func:`jaxenergy.profiles.fit_params`).
 
     Returns:
       :class:`OptimizeResult` with the exact figures of the best feasible finalist.
     """
-    return optimize_many([(task, kind, objective)], robot, options, opt, progress, limits)[0]
+    return optimize_many([(task, kind, objective)], robot, options, opt, progress, limits,
+                         None if x0 is None else {(task, kind): x0})[0]
 
 
 def optimize_many(problems, robot: Robot | None = None, options: EnergyOptions = EnergyOptions(),
                   opt: OptimizerOptions = OptimizerOptions(), progress: Callable | None = None,
-                  limits: lim.LimitOptions = lim.LimitOptions()) -> list:
+                  limits: lim.LimitOptions = lim.LimitOptions(), x0: dict | None = None) -> list:
     """Optimise several (task, kind, objective) problems in lockstep (same results as one by one).
 
-    Problems of one task share every batch of work items; problems with the same (task, kind)
-    share the stage-1 evaluations; tasks of one shape share the compiled kernels.
+    Problems of one task and profile group share every batch of work items; problems with the
+    same (task, kind) share the stage-1 evaluations; tasks of one shape share the compiled
+    kernels. ``x0``: optional dict (task, kind) -> (K, n_params) warm starts (:func:`optimize`).
 
     Returns:
       list of :class:`OptimizeResult`, in the order of ``problems``.
@@ -680,10 +742,11 @@ def optimize_many(problems, robot: Robot | None = None, options: EnergyOptions =
     for task, kind, objective in problems:
         _validate(task, kind, objective)
     results = [None] * len(problems)
-    for task in dict.fromkeys(p[0] for p in problems):
-        idx = [i for i, p in enumerate(problems) if p[0] == task]
-        ev = evaluator(robot, task, options, opt, limits)
-        for i, r in zip(idx, _optimize_task(ev, [problems[i] for i in idx], opt, progress, limits)):
+    for task, group in dict.fromkeys((p[0], prof.group_of(p[1])) for p in problems):
+        idx = [i for i, p in enumerate(problems) if p[0] == task and prof.group_of(p[1]) == group]
+        ev = evaluator(robot, task, options, opt, limits, group)
+        starts = None if x0 is None else {k: v for (t, k), v in x0.items() if t == task}
+        for i, r in zip(idx, _optimize_task(ev, [problems[i] for i in idx], opt, progress, limits, starts)):
             results[i] = r
     if len(problems) == 1:
         results[0] = results[0]._replace(wall_s=time.perf_counter() - t_all)
@@ -692,4 +755,4 @@ def optimize_many(problems, robot: Robot | None = None, options: EnergyOptions =
 
 __all__ = ["OBJECTIVES", "OptimizerOptions", "OptimizeResult", "Stage", "Figures", "Evaluator", "evaluator",
            "optimize", "optimize_many", "evaluate_candidates", "baseline", "candidates", "halton",
-           "compile_stats", "clear_compiled", "enable_compilation_cache"]
+           "compile_stats", "clear_compiled", "enable_compilation_cache", "AUTODIFF_MIN_PARAMS", "gradient_method"]
