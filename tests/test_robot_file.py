@@ -26,7 +26,7 @@ ARM6 = os.path.join(HERE, "models", "arm6.xml")
 # Parameters read back from MuJoCo's compiled model: fullinertia is diagonalised and
 # recombined, the DH frames rebuilt from world axes; measured <= 7e-16.
 PARAM_TOL = 1e-12
-# Energies [J] of the same task: the bound; measured ~1e-13.
+# Energies [J] of the same task: the bound; measured 1.4e-14 (nominal and a linear profile).
 ENERGY_TOL = 1e-9
 # Poses [m], Jacobians, torques [Nm] against MuJoCo on the original file; measured ~3e-14.
 KIN_TOL = 1e-12
