@@ -552,7 +552,8 @@ def cmd_evaluate(args) -> int:
     if args.json:
         print_json(out)
     else:
-        print(f"task {task.name}  robot {robot.name}  profile {args.profile}  params {list(params)}")
+        arm = "" if args.robot == "ur5" else f"  robot {robot.name}"  # the paper's UR5: as before
+        print(f"task {task.name}{arm}  profile {args.profile}  params {list(params)}")
         if status == "infeasible":
             print("  energy                infeasible (a singular or non-physical motion)")
         else:
@@ -637,7 +638,8 @@ def cmd_optimize(args) -> int:
     if args.json:
         print_json(out)
     else:
-        print(f"task {task.name}  robot {robot.name}  profile {args.profile}  objective {args.objective}")
+        arm = "" if args.robot == "ur5" else f"  robot {robot.name}"  # the paper's UR5: as before
+        print(f"task {task.name}{arm}  profile {args.profile}  objective {args.objective}")
         print(f"  params                {[round(v, 6) for v in out['params']]} rad")
         if out["saving_percent"] is not None:
             print(f"  energy                {out['energy_J']:.4f} J  (nominal {out['baseline_energy_J']:.4f} J, "
