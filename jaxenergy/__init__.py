@@ -41,6 +41,7 @@ def _import_api() -> dict:
     from jaxenergy.robot import Robot, ur5
     from jaxenergy.robot_file import load_robot
     from jaxenergy.robots import ROBOTS, get_robot
+    from jaxenergy.sweep import device_mesh, init_distributed, nominal_energies, optimize_tasks
     from jaxenergy.task import Task, stack_tasks
     from jaxenergy.taskfile import load_builtin, load_task, loads_task, paper_tc1, paper_tc2, validate_task
     from jaxenergy.verify import Tolerances, verify_results_file, verify_rows
@@ -51,11 +52,11 @@ def _import_api() -> dict:
 __all__ = [
     "DriveOptions", "EnergyOptions", "IKConvergenceError", "JaxEnergyError", "LimitOptions", "Metrics", "NumericalError",
     "OptimizeResult", "OptimizerOptions", "OptionsError", "ROBOTS", "Robot", "RobotError", "Sample", "Task", "TaskError",
-    "Tolerances", "UnreachableError", "baseline", "candidate_energy", "enable_x64", "evaluate", "evaluate_batch",
+    "Tolerances", "UnreachableError", "baseline", "candidate_energy", "device_mesh", "enable_x64", "evaluate", "evaluate_batch",
     "evaluate_batch_with_limits", "evaluate_candidates", "evaluate_params", "evaluate_profile",
-    "evaluate_profile_with_limits", "evaluate_with_limits", "get_robot", "joint_trajectory_energy",
+    "evaluate_profile_with_limits", "evaluate_with_limits", "get_robot", "init_distributed", "joint_trajectory_energy",
     "limit_summary", "load_builtin", "load_robot", "load_task", "loads_task", "metrics_from_series",
-    "nominal_params", "optimize", "optimize_many",
+    "nominal_energies", "nominal_params", "optimize", "optimize_many", "optimize_tasks",
     "orientation", "paper_tc1", "paper_tc2", "param_bounds", "power_from_link", "register_profile", "reproduce",
     "sample", "series", "set_cpu_xla_flags", "stack_tasks", "time_series", "ur5", "validate_task",
     "verify_results_file", "verify_rows",
