@@ -8,13 +8,14 @@ Stage 2 (descent) runs projected gradient descent from the best ``n_starts`` dis
 candidates: an optax chain (Adam scaling, exponentially decayed learning rate), then
 ``optax.apply_updates`` and ``optax.projections.projection_box`` onto the bounds after every
 step, in unit-box coordinates, on the *smoothed* objective (softplus power, tanh Coulomb
-sign) on the same screening grid. The gradient (``OptimizerOptions.gradient``, default
-``"auto"``): ``jax.value_and_grad`` of that objective through the batch gradient kernel
-(compiled in the background while stage 1 screens) for problems of at least
-:data:`AUTODIFF_MIN_PARAMS` padded parameters, else one-sided finite differences of the
-compiled forward kernel (``fd_step`` in unit-box coordinates, pointing into the box): on the
-2-core CPU one reverse pass costs as much as ~6 forward passes, the stencil ``P + 1``; the
-smoothed objective is C-infinity, so the stencil is accurate to ~1e-5 relative. All starts
+sign) on the same screening grid. The gradient (``OptimizerOptions.gradient``): by default
+one-sided finite differences of the compiled forward kernel (``fd_step`` in unit-box
+coordinates, pointing into the box), ``P + 1`` forward evaluations; ``"autodiff"`` takes
+``jax.value_and_grad`` of the same objective through the batch gradient kernel, compiled in
+the background while stage 1 screens. Measured on the 2-core CPU (BENCHMARKS.md, issue 11):
+the stencil is the cheaper of the two for every family tried, the paper's (P = 4) and the
+free-form ``bspline4``-``bspline16`` (P = 8-32); the smoothed objective is C-infinity, so the
+stencil is accurate to ~1e-5 relative. All starts
 (and, with :func:`optimize_many`, all problems of a task) step in lockstep through the same
 batched kernel; a start stops when its best value changed by less than ``rtol`` over
 ``window`` steps and its last step moved less than ``xtol`` (its ``converged`` flag).
@@ -104,15 +105,13 @@ class OptimizerOptions:
       temperature: softplus temperature of the smoothed per-motor power [W] (stage 2).
       sign_eps: ``tanh(qd / eps)`` Coulomb sign of the smoothed model [rad/s] (stage 2).
       fd_step: finite-difference step in unit-box coordinates (stage 2).
-      gradient: ``"auto"`` (default): ``"autodiff"`` for problems of at least
-        :data:`AUTODIFF_MIN_PARAMS` padded parameters, else ``"fd"``; ``"autodiff"``:
-        ``jax.value_and_grad`` of the smoothed objective (one more compiled kernel, compiled in
-        the background while stage 1 screens); ``"fd"``: one-sided finite differences of the
-        compiled forward kernel (``P + 1`` forward evaluations, no extra compile). Measured on
-        the 2-core CPU (BENCHMARKS.md): one reverse pass costs as much as ~6 forward passes,
-        so the stencil is cheaper for the paper's families (P = 4: ``reproduce`` takes 23 s
-        with it against 74 s with autodiff, the same optima to 7e-8) and autodiff for the
-        free-form families.
+      gradient: ``"fd"`` (default): one-sided finite differences of the compiled forward
+        kernel (``P + 1`` forward evaluations, no extra compile); ``"autodiff"``:
+        ``jax.value_and_grad`` of the smoothed objective (one more compiled kernel, compiled
+        in the background while stage 1 screens). Measured on the 2-core CPU (BENCHMARKS.md):
+        ``reproduce`` takes 23 s with the stencil against 74 s with autodiff (the same optima
+        to 7e-8), and the free-form families' descent step costs 0.016-0.06 s against
+        0.14-0.19 s (bspline4-bspline16), so the stencil stays the default.
       screen_samples: samples of the screening grid (also the block size of stage 3).
       chunk: work items per forward call (bounds memory; fixes the compiled shape).
       seed: seed of the Halton scrambling.
@@ -130,7 +129,7 @@ class OptimizerOptions:
     temperature: float = 0.5
     sign_eps: float = 0.05
     fd_step: float = 1e-6
-    gradient: str = "auto"
+    gradient: str = "fd"
     screen_samples: int = 64
     chunk: int = 64
     seed: int = 0
@@ -149,8 +148,8 @@ class OptimizerOptions:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise JaxEnergyError(f"optimizer option {name} = {v!r}: expected a positive number")
-        if self.gradient not in ("auto", "fd", "autodiff"):
-            raise JaxEnergyError(f"optimizer option gradient = {self.gradient!r}: expected 'auto', 'fd' or 'autodiff'")
+        if self.gradient not in ("fd", "autodiff"):
+            raise JaxEnergyError(f"optimizer option gradient = {self.gradient!r}: expected 'fd' or 'autodiff'")
         if self.fd_step >= 0.01:
             raise JaxEnergyError(f"optimizer option fd_step = {self.fd_step}: expected a step below 0.01 (unit box)")
 
@@ -222,20 +221,6 @@ class OptimizeResult(NamedTuple):
     feasible: bool | None = None
     infeasible_reason: str = ""
     active_constraints: tuple = ()
-
-
-# Padded parameter count from which stage 2 takes autodiff gradients by default: one reverse
-# pass of the batch gradient kernel costs ~6 forward passes on the 2-core CPU (64 items x 64
-# samples: 33.6 ms against 5.6 ms, quiet; BENCHMARKS.md), the stencil P + 1.
-AUTODIFF_MIN_PARAMS = 6
-
-
-def gradient_method(opt: OptimizerOptions, n_params: int) -> str:
-    """Stage 2's gradient for ``n_params`` padded parameters: ``opt.gradient``, with ``"auto"``
-    resolved by :data:`AUTODIFF_MIN_PARAMS`."""
-    if opt.gradient != "auto":
-        return opt.gradient
-    return "autodiff" if n_params >= AUTODIFF_MIN_PARAMS else "fd"
 
 
 def evaluator(robot: Robot, task: Task, options: EnergyOptions, opt: OptimizerOptions,
@@ -522,7 +507,7 @@ def _values_and_gradients(ev: Evaluator, probs, owner, rows, d: Descent, dims, o
     M, P = d.u.shape
     J, G = np.full(len(rows), np.nan), np.zeros((len(rows), P))
     feasible, evals = np.zeros(len(rows), dtype=bool), np.zeros(len(rows), dtype=int)
-    if gradient_method(opt, P) == "autodiff":
+    if opt.gradient == "autodiff":
         X = np.stack([probs[owner[r]].to_x(d.u[r]) for r in rows])
         vals, gx, valid = ev.value_and_grad(np.array([probs[owner[r]].family for r in rows]), X,
                                             np.stack([probs[owner[r]].weights for r in rows]))
@@ -623,9 +608,8 @@ def _optimize_task(ev: Evaluator, problems, opt: OptimizerOptions, progress,
     task = ev.task
     t_start = time.perf_counter()
     probs = [Problem.of(*p) for p in problems]
-    n_padded = prof.padded_size(task, ev.group)
-    if gradient_method(opt, n_padded) == "autodiff":  # compile stage 2's kernel while stage 1 screens
-        ev.prepare_gradient(n_padded)
+    if opt.gradient == "autodiff":  # compile stage 2's kernel while stage 1 screens
+        ev.prepare_gradient(prof.padded_size(task, ev.group))
     screens = _screen(ev, probs, opt, progress, limits, x0)
     d, owner, descent_wall, descent_compile = _descend(ev, probs, screens, opt, progress)
     rows_of = [np.flatnonzero(owner == i) for i in range(len(probs))]
@@ -755,4 +739,4 @@ def optimize_many(problems, robot: Robot | None = None, options: EnergyOptions =
 
 __all__ = ["OBJECTIVES", "OptimizerOptions", "OptimizeResult", "Stage", "Figures", "Evaluator", "evaluator",
            "optimize", "optimize_many", "evaluate_candidates", "baseline", "candidates", "halton",
-           "compile_stats", "clear_compiled", "enable_compilation_cache", "AUTODIFF_MIN_PARAMS", "gradient_method"]
+           "compile_stats", "clear_compiled", "enable_compilation_cache"]

@@ -440,15 +440,10 @@ def test_a_new_family_joins_by_one_function():
         del prof.PROFILES["cosine"]
 
 
-def test_gradient_method_auto_resolves_by_parameter_count():
-    """The default picks the stencil for the paper's 4 padded parameters, autodiff from
-    AUTODIFF_MIN_PARAMS on; explicit choices are kept; anything else is refused by name."""
-    assert O.OptimizerOptions().gradient == "auto"
-    assert O.gradient_method(O.OptimizerOptions(), 4) == "fd"
-    assert O.gradient_method(O.OptimizerOptions(), O.AUTODIFF_MIN_PARAMS) == "autodiff"
-    assert O.gradient_method(O.OptimizerOptions(), O.AUTODIFF_MIN_PARAMS - 1) == "fd"
-    assert O.gradient_method(O.OptimizerOptions(gradient="autodiff"), 2) == "autodiff"
-    assert O.gradient_method(O.OptimizerOptions(gradient="fd"), 64) == "fd"
+def test_gradient_option_is_checked_by_name():
+    """The stencil is the default (measured cheaper on the CPU, BENCHMARKS.md); anything but
+    'fd' or 'autodiff' is refused with the value named."""
+    assert O.OptimizerOptions().gradient == "fd"
     with pytest.raises(JaxEnergyError, match="'reverse'"):
         O.OptimizerOptions(gradient="reverse")
 
