@@ -19,7 +19,7 @@ from jaxenergy.grid import time_grid, trapezoid, trapezoid_weights
 from jaxenergy.pipeline import MIN_MANIPULABILITY, Sample, map_samples, sample
 from jaxenergy.robot import Robot
 from jaxenergy.task import Task
-from jaxenergy.trajectory import OrientationFn, joint_state, select_branch
+from jaxenergy.trajectory import OrientationFn, ProgressFn, joint_state, select_branch
 
 
 class Metrics(NamedTuple):
@@ -143,7 +143,7 @@ def metrics_from_series(task: Task, branch, s: Sample) -> Metrics:
 
 
 def evaluate(robot: Robot, task: Task, rpy_fn: OrientationFn,
-             options: EnergyOptions = EnergyOptions(), dtype=None) -> Metrics:
+             options: EnergyOptions = EnergyOptions(), dtype=None, law_fn: ProgressFn | None = None) -> Metrics:
     """Energy and figures of merit of one candidate orientation profile.
 
     Args:
@@ -152,23 +152,28 @@ def evaluate(robot: Robot, task: Task, rpy_fn: OrientationFn,
       rpy_fn: orientation function ``t -> [roll, pitch, yaw]`` (see :mod:`jaxenergy.profiles`).
       options: energy model options (exact by default; ``options.smooth()`` for gradients).
       dtype: float dtype of the time grid (default: JAX's default float).
+      law_fn: progress function ``t -> s`` along the path (None: the task's trapezoidal
+        speed law; :mod:`jaxenergy.timelaw`).
     """
     # The pipeline's per-instant scalars, reduced in one fused pass over the samples.
     t = time_grid(task, dtype)
-    branch = select_branch(robot, task, rpy_fn, t[0])
-    streams = map_samples(lambda a, ti: _streams(sample(a[0], a[1], rpy_fn, branch, ti, options)), (robot, task), t)
-    q0 = jnp.stack(joint_state(robot, task, rpy_fn, branch, t[0]).q)
+    branch = select_branch(robot, task, rpy_fn, t[0], law_fn)
+    streams = map_samples(lambda a, ti: _streams(sample(a[0], a[1], rpy_fn, branch, ti, options, law_fn)),
+                          (robot, task), t)
+    q0 = jnp.stack(joint_state(robot, task, rpy_fn, branch, t[0], law_fn).q)
     return _metrics(task, branch, streams, q0)
 
 
 def candidate_energy(robot: Robot, task: Task, rpy_fn: OrientationFn,
-                     options: EnergyOptions = EnergyOptions(), dtype=None):
+                     options: EnergyOptions = EnergyOptions(), dtype=None, law_fn: ProgressFn | None = None):
     """The energy drawn by one candidate [J] (``evaluate(...).energy``), alone.
 
     The cheapest path to the objective and its gradient: one scalar per instant, summed by
     the trapezoidal rule (a plain ``sum``, so forward and reverse mode are both cheap).
+    ``law_fn``: as in :func:`evaluate`.
     """
     t = time_grid(task, dtype)
-    branch = select_branch(robot, task, rpy_fn, t[0])
-    drawn = map_samples(lambda a, ti: sample(a[0], a[1], rpy_fn, branch, ti, options).drawn, (robot, task), t)
+    branch = select_branch(robot, task, rpy_fn, t[0], law_fn)
+    drawn = map_samples(lambda a, ti: sample(a[0], a[1], rpy_fn, branch, ti, options, law_fn).drawn,
+                        (robot, task), t)
     return trapezoid(drawn, task.step)

@@ -33,7 +33,7 @@ from jaxenergy.grid import time_grid, trapezoid
 from jaxenergy.kinematics import det_jacobian_ur_cs, jacobian
 from jaxenergy.robot import Robot
 from jaxenergy.task import Task
-from jaxenergy.trajectory import OrientationFn, joint_state, select_branch
+from jaxenergy.trajectory import OrientationFn, ProgressFn, joint_state, select_branch
 
 # Below this manipulability 1/m is capped (keeps Eq. 10 finite at exact singularities).
 MIN_MANIPULABILITY = 1e-9
@@ -119,15 +119,17 @@ def motor_state_at(robot: Robot, q, qd, qdd, options: EnergyOptions = EnergyOpti
 
 
 def sample(robot: Robot, task: Task, rpy_fn: OrientationFn, branch, t,
-           options: EnergyOptions = EnergyOptions()) -> Sample:
+           options: EnergyOptions = EnergyOptions(), law_fn: ProgressFn | None = None) -> Sample:
     """The full pipeline at one time instant ``t`` [s] on the IK branch ``branch``.
 
     The manipulability is the UR closed form (:func:`jaxenergy.kinematics.det_jacobian_ur_cs`):
     the pipeline rests on the UR inverse kinematics, so it assumes the UR geometry anyway.
     With ``robot.ik == "numeric"`` (any 6-joint arm; ``branch`` is then the start
     configuration) the IK is :mod:`jaxenergy.ik_numeric` and ``m = |det J|`` by LU.
+    ``law_fn``: the speed law along the path (None: the task's trapezoid;
+    :mod:`jaxenergy.timelaw`).
     """
-    js = joint_state(robot, task, rpy_fn, branch, t)
+    js = joint_state(robot, task, rpy_fn, branch, t, law_fn)
     tau_link = rnea_cs(robot, js.cs, js.qd, js.qdd)
     ms, drawn = power_from_link(robot, tau_link, js.qd, js.qdd, options)
     rpy = rpy_fn(t)
@@ -141,17 +143,17 @@ def sample(robot: Robot, task: Task, rpy_fn: OrientationFn, branch, t,
 
 
 def series(robot: Robot, task: Task, rpy_fn: OrientationFn, options: EnergyOptions = EnergyOptions(),
-           dtype=None):
+           dtype=None, law_fn: ProgressFn | None = None):
     """Time grid (N,), IK branch (3,) and the stacked :class:`Sample` series (leading axis N).
 
     ``q`` is continuous along time: each sample's IK angle lies within pi of the task's
     reference configuration, and ``jnp.unwrap`` along time removes the 2 pi steps of a joint
     that travels further than that (a step between samples is ~1e-2 rad, far below pi).
-    ``q[0]`` is the start configuration near the reference.
+    ``q[0]`` is the start configuration near the reference. ``law_fn``: as in :func:`sample`.
     """
     t = time_grid(task, dtype)
-    branch = select_branch(robot, task, rpy_fn, t[0])
-    s = map_samples(lambda a, ti: sample(a[0], a[1], rpy_fn, branch, ti, options), (robot, task), t).stacked()
+    branch = select_branch(robot, task, rpy_fn, t[0], law_fn)
+    s = map_samples(lambda a, ti: sample(a[0], a[1], rpy_fn, branch, ti, options, law_fn), (robot, task), t).stacked()
     return t, branch, s._replace(q=jnp.unwrap(s.q, axis=0))
 
 

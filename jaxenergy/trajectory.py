@@ -31,6 +31,10 @@ from jaxenergy.rotation import rpy_matrix_cs
 from jaxenergy.task import Task
 
 OrientationFn = Callable[[jax.Array], jax.Array]
+ProgressFn = Callable[[jax.Array], jax.Array]
+"""A *progress function* ``law_fn(t) -> s``: the normalised arc length s in [0, 1] along the
+task's straight path at time t [s] (the speed law; :mod:`jaxenergy.timelaw`). Every function
+of this module takes ``law_fn=None``: the task's trapezoidal law (the paper's setting)."""
 
 
 class JointState(NamedTuple):
@@ -59,29 +63,33 @@ def _task_vec(x, dtype):
     return tuple(jnp.asarray(v, dtype) for v in x)
 
 
-def tool_pose_jet(task: Task, rpy_fn: OrientationFn, t):
+def tool_pose_jet(task: Task, rpy_fn: OrientationFn, t, law_fn: ProgressFn | None = None):
     """Tool orientation (row tuples) and position (3-tuple) as second-order Taylor jets in t.
 
     Every entry is an ``A.J2`` (value, d/dt, d2/dt2). The angles' and the speed law's
     derivatives come from nested ``jax.jvp`` of those cheap scalar functions; the
     orientation's cosines and sines from :func:`A.cis`, their derivatives by the chain rule.
-    Computed in the dtype of ``t``.
+    Computed in the dtype of ``t``. ``law_fn``: the progress function s(t) along the path
+    (None: the task's trapezoidal law, :func:`jaxenergy.path.trapezoidal_law`).
     """
     dtype = jnp.result_type(t)
     rpy, drpy, ddrpy = A.jet_of(lambda s: _angles(rpy_fn(s)), t)
     cs = [A.jet_cos_sin(*A.cis(rpy[i]), A.J2(rpy[i], drpy[i], ddrpy[i])) for i in range(3)]
-    s = A.J2(*A.jet_of(lambda u: trapezoidal_law(u, jnp.asarray(task.duration, dtype),
-                                                  jnp.asarray(task.ramp, dtype)), t))
+    if law_fn is None:
+        s = A.J2(*A.jet_of(lambda u: trapezoidal_law(u, jnp.asarray(task.duration, dtype),
+                                                      jnp.asarray(task.ramp, dtype)), t))
+    else:
+        s = A.J2(*A.jet_of(lambda u: jnp.asarray(law_fn(u), dtype), t))
     return rpy_matrix_cs(*cs), line_point(_task_vec(task.start, dtype), _task_vec(task.end, dtype), s)
 
 
-def tool_pose(task: Task, rpy_fn: OrientationFn, t):
+def tool_pose(task: Task, rpy_fn: OrientationFn, t, law_fn: ProgressFn | None = None):
     """Tool orientation (3, 3) and position (3,) [m] at time t: the values of :func:`tool_pose_jet`."""
-    R, p = tool_pose_jet(task, rpy_fn, t)
+    R, p = tool_pose_jet(task, rpy_fn, t, law_fn)
     return A.mat_to_array(tuple(tuple(x.v for x in row) for row in R)), jnp.stack([x.v for x in p])
 
 
-def select_branch(robot: Robot, task: Task, rpy_fn: OrientationFn, t0=None):
+def select_branch(robot: Robot, task: Task, rpy_fn: OrientationFn, t0=None, law_fn: ProgressFn | None = None):
     """Sign triple (3,) of the valid IK branch nearest ``task.ik_reference`` at t0 (default 0).
 
     With ``robot.ik == "numeric"``: the start configuration (n,) [rad] that the numerical IK
@@ -89,7 +97,7 @@ def select_branch(robot: Robot, task: Task, rpy_fn: OrientationFn, t0=None):
     the branch that every sample follows.
     """
     t0 = jnp.zeros(()) if t0 is None else t0
-    R, p = tool_pose(task, rpy_fn, t0)
+    R, p = tool_pose(task, rpy_fn, t0, law_fn)
     if robot.ik == "numeric":
         return ik_numeric.solve_start(robot, R, p, jnp.stack(_task_vec(task.ik_reference, R.dtype)))
     sol = ik_mod.ik(robot, R, p)
@@ -98,7 +106,8 @@ def select_branch(robot: Robot, task: Task, rpy_fn: OrientationFn, t0=None):
     return jnp.asarray(ik_mod.BRANCHES, dtype=sol.q.dtype)[index]
 
 
-def joint_state(robot: Robot, task: Task, rpy_fn: OrientationFn, branch, t) -> JointState:
+def joint_state(robot: Robot, task: Task, rpy_fn: OrientationFn, branch, t,
+                law_fn: ProgressFn | None = None) -> JointState:
     """The joint motion at time t on the IK branch ``branch`` (:func:`select_branch`).
 
     A caller that uses ``cs, qd, qdd`` but not ``q`` never evaluates an ``atan2`` (dead code).
@@ -106,10 +115,10 @@ def joint_state(robot: Robot, task: Task, rpy_fn: OrientationFn, branch, t) -> J
     from :func:`joint_state_numeric`.
     """
     if robot.ik == "numeric":
-        return joint_state_numeric(robot, task, rpy_fn, branch, t)
+        return joint_state_numeric(robot, task, rpy_fn, branch, t, law_fn)
     dtype = jnp.result_type(t)
     signs = jnp.asarray(branch).astype(dtype)
-    R, p = tool_pose_jet(task, rpy_fn, t)
+    R, p = tool_pose_jet(task, rpy_fn, t, law_fn)
     thetas, cs, valid = ik_mod.ik_solve_branch(robot, R, p, signs[0], signs[1], signs[2])
     q = ik_mod.joint_angles(robot, tuple(th.v for th in thetas))
     ref = _task_vec(task.ik_reference, dtype)
@@ -118,7 +127,8 @@ def joint_state(robot: Robot, task: Task, rpy_fn: OrientationFn, branch, t) -> J
     return JointState(q, tuple(th.d for th in thetas), tuple(th.dd for th in thetas), cs, valid)
 
 
-def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, q0, t) -> JointState:
+def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, q0, t,
+                        law_fn: ProgressFn | None = None) -> JointState:
     """:func:`joint_state` by the numerical IK (:mod:`jaxenergy.ik_numeric`), any 6-joint arm.
 
     q by continuation from the start configuration ``q0`` (:func:`select_branch`) and Newton
@@ -126,7 +136,7 @@ def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, q0, t) 
     Taylor jet through ``J^-1``; each q within pi of ``task.ik_reference`` as in the closed form.
     """
     dtype = jnp.result_type(t)
-    Rj, pj = tool_pose_jet(task, rpy_fn, t)
+    Rj, pj = tool_pose_jet(task, rpy_fn, t, law_fn)
 
     def part(jets, k):
         return jnp.stack([jnp.stack([getattr(x, k) for x in row]) for row in jets])
@@ -134,7 +144,7 @@ def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, q0, t) 
     R, Rd, Rdd = part(Rj, "v"), part(Rj, "d"), part(Rj, "dd")
     p, pd, pdd = (jnp.stack([getattr(x, k) for x in pj]) for k in ("v", "d", "dd"))
     q0 = jnp.asarray(q0, dtype)
-    guess = ik_numeric.track(robot, lambda tau: tool_pose(task, rpy_fn, tau), q0, t)
+    guess = ik_numeric.track(robot, lambda tau: tool_pose(task, rpy_fn, tau, law_fn), q0, t)
     q = ik_numeric.solve_pose(robot, R, p, guess)
     valid = ik_numeric.converged(robot, q, R, p)
     qd, qdd = ik_numeric.joint_rates(robot, q, R, Rd, Rdd, pd, pdd)
