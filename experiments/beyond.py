@@ -17,12 +17,26 @@ writes ``DIR/beyond.json`` (``{"rows": [...], "settings": ..., "timing": ...}``)
 optimum with the fields of issue 14, and figures ``DIR/beyond_savings.png``,
 ``DIR/beyond_profiles.png``, ``DIR/beyond_speeds.png``. A row of the paper's drive model is
 reproduced by ``jaxenergy evaluate TEST_CASE --profile PROFILE --params=P1,P2,...``.
-The time-law co-design of issue 14 is not implemented: every row has ``time_law = "fixed"``
-(the paper's trapezoid).
+Every row of ``beyond.json`` has ``time_law = "fixed"`` (the paper's trapezoid).
+
+    python experiments/beyond.py --time-law [--quick] [--warm FILE] --out DIR
+
+runs the time-law co-design instead (issue 14, an option reported apart from the paper's
+setting) and writes ``DIR/beyond_timelaw.json`` and ``DIR/beyond_timelaw.md``: for each test
+case under the default drive model (per_motor), the fixed-law free-form optimum of ``FILE``
+(default experiments/results/beyond.json, the largest M) re-evaluated (``time_law = "fixed"``),
+the same straight path in the same time with the speed law optimised alone at the nominal
+orientation, and jointly with the orientation (``time_law = "optimised"``): the progress s(t)
+a monotone rest-to-rest cubic B-spline (:mod:`jaxenergy.timelaw`) whose raw parameters
+``time_law_params`` the row carries; projected Adam on the smoothed energy + the limit
+penalty, autodiff gradients through :func:`jaxenergy.pipeline.series`. A time-law row is
+reproduced by ``jaxenergy.evaluate.evaluate(robot, task, profiles.orientation(task, profile,
+params), law_fn=timelaw.progress_fn(task.duration, time_law_params))`` (not by the CLI).
 """
 
 import argparse
 import dataclasses
+import json
 import os
 import sys
 import time
@@ -34,11 +48,17 @@ from jaxenergy.config import enable_x64, set_cpu_xla_flags  # noqa: E402
 set_cpu_xla_flags()
 enable_x64()
 
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+import optax  # noqa: E402
 
 from jaxenergy import grid  # noqa: E402
 from jaxenergy import limits as lim  # noqa: E402
 from jaxenergy import profiles as prof  # noqa: E402
+from jaxenergy import timelaw  # noqa: E402
+from jaxenergy.evaluate import evaluate  # noqa: E402
+from jaxenergy.pipeline import series as pipeline_series  # noqa: E402
 from jaxenergy.api import evaluate_profile_with_limits  # noqa: E402
 from jaxenergy.electrical import EnergyOptions  # noqa: E402
 from jaxenergy.optimize import OptimizerOptions, enable_compilation_cache, evaluator, optimize, optimize_many  # noqa: E402
@@ -159,6 +179,233 @@ def verify(rows, progress=print):
     return time.perf_counter() - t0
 
 
+# ----------------------------------------------------------------------------- time-law co-design
+
+TIME_LAW = dict(CASES=CASES, DRIVES=("per_motor",), CTRL=timelaw.DEFAULT_CTRL, STEPS=300,
+                LR_PARAMS=4e-3, LR_LAW=0.05, FINAL_LR=0.05, TEMPERATURE=0.5, SIGN_EPS=0.05)
+TIME_LAW_QUICK = dict(CASES=("paper-tc1",), CTRL=6, STEPS=4)
+WARM_FILE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results", "beyond.json")
+
+
+def law_of(task, w):
+    """The progress function of raw time-law parameters ``w`` (None: the task's trapezoid)."""
+    return None if w is None else timelaw.progress_fn(task.duration, jnp.asarray(w))
+
+
+def timelaw_objective(robot, task, kind, options):
+    """Smoothed energy + limit penalty of (orientation params, time-law params): the pipeline once."""
+    def obj(u):
+        p, w = u
+        _, _, s = pipeline_series(robot, task, prof.orientation(task, kind, p), options, law_fn=law_of(task, w))
+        return grid.trapezoid(s.drawn, task.step) + lim.limit_penalty(robot, s, LIMITS.scale, LIMITS.margin)
+    return obj
+
+
+def timelaw_report(robot, task, kind, p, w, options):
+    """Exact energy [J] (:func:`jaxenergy.evaluate.evaluate`) and the limits report of one motion."""
+    law = law_of(task, w)
+    rpy = prof.orientation(task, kind, jnp.asarray(p))
+    energy = float(jax.jit(lambda: evaluate(robot, task, rpy, options, law_fn=law).energy)())
+    t, _, s = jax.jit(lambda: pipeline_series(robot, task, rpy, options, law_fn=law))()
+    return energy, limits_report_dict(lim.limit_summary(robot, t, s, LIMITS.singularity_threshold))
+
+
+def codesign(robot, task, kind, p0, w0, options, cfg, free_params=True, progress=print):
+    """Projected Adam on (orientation, time law) from (p0, w0); the best penalised iterate.
+
+    ``free_params=False`` keeps the orientation at p0 (the time law alone)."""
+    smooth = options.smooth(cfg["TEMPERATURE"], cfg["SIGN_EPS"])
+    vg = jax.jit(jax.value_and_grad(timelaw_objective(robot, task, kind, smooth)))
+    lo, hi = (np.asarray(b) for b in prof.param_bounds(task, kind))
+    steps = cfg["STEPS"]
+
+    def sched(lr):
+        return optax.exponential_decay(lr, steps, cfg["FINAL_LR"])
+
+    tx = optax.multi_transform({"p": optax.adam(sched(cfg["LR_PARAMS"])), "w": optax.adam(sched(cfg["LR_LAW"]))},
+                               ("p", "w"))
+    u = (jnp.asarray(p0, float), jnp.asarray(w0, float))
+    state = tx.init(u)
+    best, history = (np.inf, u), []
+    for k in range(steps + 1):
+        f, g = vg(u)
+        f = float(f)
+        history.append(f)
+        if np.isfinite(f) and f < best[0]:
+            best = (f, u)
+        if k == steps:
+            break
+        if k % 50 == 0:
+            progress(f"    step {k}: {f:.4f} J (best {best[0]:.4f})")
+        if not free_params:
+            g = (jnp.zeros_like(g[0]), g[1])
+        upd, state = tx.update(g, state, u)
+        u = optax.apply_updates(u, upd)
+        u = (jnp.clip(u[0], lo, hi), jnp.clip(u[1], -timelaw.RAW_BOUND, timelaw.RAW_BOUND))
+    progress(f"  {task.name}: smoothed objective {history[0]:.3f} -> {best[0]:.3f} J in {steps} steps")
+    return np.asarray(best[1][0]), np.asarray(best[1][1]), history
+
+
+def timelaw_row(case, family, kind, p, w, e0, caps, drive, report, energy, fixed_energy=None):
+    r = {
+        "test_case": case, "family": family, "profile": kind, "params": [float(x) for x in p],
+        "control_points": prof.control_points(kind), "drive_mode": drive,
+        "time_law": "fixed" if w is None else "optimised",
+        "time_law_params": None if w is None else [float(x) for x in w],
+        "time_law_control_points": None if w is None else timelaw.n_ctrl_of(w),
+        "energy_J": energy, "saving_percent": 100.0 * (e0 - energy) / e0,
+        "per_joint_peak_speed_rad_s": report["joint_speed"]["per_joint_peak"],
+        "speed_cap_rad_s": [float(c) for c in caps],
+        "feasible": bool(report["all_ok"]), "verified": None,
+        "active_constraints": active_constraints(report),
+        "nominal_energy_J": e0,
+    }
+    if fixed_energy is not None:
+        r["saving_vs_fixed_law_percent"] = 100.0 * (fixed_energy - energy) / fixed_energy
+    return r
+
+
+def timelaw_study(cfg, warm_rows, progress=print):
+    robot = ur5()
+    rows, timing, histories = [], {}, {}
+    for drive in cfg["DRIVES"]:
+        options = DRIVES[drive]
+        for case in cfg["CASES"]:
+            t0 = time.perf_counter()
+            task = resolve_task(case)
+            e0, peak0 = nominal(task, options)
+            caps = lim.speed_caps(robot, peak0)
+            capped = lim.with_speed_caps(robot, caps)
+            warm = max((r for r in warm_rows if r["test_case"] == case and r["drive_mode"] == drive
+                        and r["family"] == "free-form" and r["feasible"] and r.get("time_law", "fixed") == "fixed"),
+                       key=lambda r: (r["control_points"], -r["energy_J"]))
+            kind = warm["profile"]
+            prof.register_bspline(prof.control_points(kind))
+            p_fixed = np.asarray(warm["params"])
+            e_fixed, rep = timelaw_report(capped, task, kind, p_fixed, None, options)
+            rows.append(timelaw_row(case, "free-form", kind, p_fixed, None, e0, caps, drive, rep, e_fixed))
+            w0 = timelaw.trapezoid_params(task, cfg["CTRL"])
+            # the speed law alone, at the nominal orientation (the law's own share)
+            p_nom = np.asarray(prof.nominal_params(task, kind))
+            _, w_only, hist = codesign(capped, task, kind, p_nom, w0, options, cfg, free_params=False,
+                                       progress=progress)
+            e, rep = timelaw_report(capped, task, kind, p_nom, w_only, options)
+            rows.append(timelaw_row(case, "nominal orientation, time law", kind, p_nom, w_only, e0, caps, drive,
+                                    rep, e))
+            histories[f"{case} {drive} time law only"] = hist
+            # jointly with the orientation, from the fixed-law optimum
+            p_opt, w_opt, hist = codesign(capped, task, kind, p_fixed, w0, options, cfg, progress=progress)
+            e, rep = timelaw_report(capped, task, kind, p_opt, w_opt, options)
+            rows.append(timelaw_row(case, "free-form + time law", kind, p_opt, w_opt, e0, caps, drive, rep, e,
+                                    fixed_energy=e_fixed))
+            histories[f"{case} {drive} co-design"] = hist
+            timing[f"{case} {drive}"] = round(time.perf_counter() - t0, 2)
+            progress(f"{case} {drive}: nominal {e0:.2f} J; " + "; ".join(
+                f"{x['family']} ({x['time_law']}) {x['saving_percent']:.2f} % "
+                f"{'ok' if x['feasible'] else 'INFEASIBLE'}" for x in rows
+                if x["test_case"] == case and x["drive_mode"] == drive))
+    return rows, timing, histories
+
+
+def timelaw_verify(rows, progress=print):
+    """Every time-law row re-simulated in MuJoCo along its own speed law (the default thresholds)."""
+    t0 = time.perf_counter()
+    for drive in dict.fromkeys(r["drive_mode"] for r in rows):
+        for law in ("fixed", "optimised"):
+            group = [r for r in rows if r["drive_mode"] == drive and r["time_law"] == law]
+            if not group:
+                continue
+            laws = None if law == "fixed" else [r["time_law_params"] for r in group]
+            reports = verify_rows([{"task": r["test_case"], "profile": r["profile"], "params": r["params"]}
+                                   for r in group], backend=BACKEND, options=DRIVES[drive], claims=False,
+                                  law_params=laws)
+            for r, rep in zip(group, reports):
+                r["verified"] = bool(rep["ok"])
+                r["verification"] = {k: rep[k] for k in SUMMARY_KEYS + ("failed",) if k in rep}
+    progress(f"verified {sum(r['verified'] for r in rows)}/{len(rows)} rows ({time.perf_counter() - t0:.1f} s)")
+    return time.perf_counter() - t0
+
+
+def timelaw_figure(rows, out):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cases = list(dict.fromkeys(r["test_case"] for r in rows))
+    fig, axes = plt.subplots(1, len(cases), figsize=(6 * len(cases), 3.5), squeeze=False)
+    for ax, case in zip(axes[0], cases):
+        task = resolve_task(case)
+        t = np.linspace(0.0, float(task.duration), 301)
+        trap = jax.vmap(jax.grad(timelaw.trapezoid_fn(task)))(jnp.asarray(t))
+        ax.plot(t, np.asarray(trap), "k--", label="trapezoid (paper)")
+        for r in rows:
+            if r["test_case"] == case and r["time_law"] == "optimised":
+                v = jax.vmap(jax.grad(timelaw.progress_fn(task.duration, jnp.asarray(r["time_law_params"]))))(
+                    jnp.asarray(t))
+                ax.plot(t, np.asarray(v), label=r["family"])
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("ds/dt [1/s]")
+        ax.set_title(f"{case}: path speed law")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = os.path.join(out, "beyond_timelaw.png")
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return [path]
+
+
+def timelaw_markdown(rows, settings, timing) -> str:
+    lines = ["## Time-law co-design (issue 14; apart from the paper's setting)", "",
+             f"Command: `{settings['command']}`; total {timing['total_s']} s. The same straight path in the same "
+             "total time; `fixed`: the paper's trapezoidal speed law; `optimised`: the progress s(t) a monotone "
+             f"rest-to-rest cubic B-spline with {settings['time_law_control_points']} control points "
+             "(jaxenergy/timelaw.py), optimised jointly with the orientation by projected Adam on the smoothed "
+             "energy + limit penalty (speed cap per joint max(pi rad/s, nominal peak)). Saving against the "
+             "nominal motion (nominal orientation, trapezoid). Every row re-simulated in MuJoCo along its own "
+             f"speed law ({settings['verification_backend']}, the `reproduce --verify` thresholds).", "",
+             "| test case | drive | family | profile | time law | energy [J] | saving [%] | vs fixed law [%] "
+             "| peak speed / cap, worst joint | active constraints | feasible | verified |",
+             "|---|---|---|---|---|---:|---:|---:|---|---|---|---|"]
+    for r in rows:
+        ratio = np.asarray(r["per_joint_peak_speed_rad_s"]) / np.asarray(r["speed_cap_rad_s"])
+        j = int(np.argmax(ratio))
+        vs = r.get("saving_vs_fixed_law_percent")
+        lines.append(f"| {r['test_case']} | {r['drive_mode']} | {r['family']} | {r['profile']} | {r['time_law']} "
+                     f"| {r['energy_J']:.3f} | {r['saving_percent']:.2f} | {'-' if vs is None else f'{vs:.2f}'} "
+                     f"| {ratio[j]:.3f} (joint {j + 1}) | {', '.join(r['active_constraints']) or '-'} "
+                     f"| {'yes' if r['feasible'] else '**no**'} | {'yes' if r['verified'] else '**no**'} |")
+    return "\n".join(lines) + "\n"
+
+
+def main_timelaw(args, argv):
+    cfg = dict(TIME_LAW)
+    if args.quick:
+        cfg.update(TIME_LAW_QUICK)
+    with open(args.warm) as f:
+        warm_rows = json.load(f)["rows"]
+    t0 = time.perf_counter()
+    rows, timing, histories = timelaw_study(cfg, warm_rows)
+    timing["verify_s"] = round(timelaw_verify(rows), 2)
+    figs = timelaw_figure(rows, args.out)
+    timing["total_s"] = round(time.perf_counter() - t0, 2)
+    settings = {"command": "python experiments/beyond.py " + " ".join(sys.argv[1:] if argv is None else argv),
+                "quick": args.quick, "warm_file": os.path.relpath(args.warm),
+                "cases": list(cfg["CASES"]), "drives": list(cfg["DRIVES"]),
+                "time_law_control_points": cfg["CTRL"], "steps": cfg["STEPS"],
+                "learning_rates": {"orientation_rad": cfg["LR_PARAMS"], "time_law_raw": cfg["LR_LAW"],
+                                   "final_factor": cfg["FINAL_LR"]},
+                "smoothing": {"temperature_W": cfg["TEMPERATURE"], "sign_eps_rad_s": cfg["SIGN_EPS"]},
+                "limits": dataclasses.asdict(LIMITS), "verification_backend": BACKEND,
+                "load_average": list(os.getloadavg())}
+    atomic_write(os.path.join(args.out, "beyond_timelaw.json"),
+                 dumps_json({"rows": rows, "settings": settings, "timing": timing, "figures": figs,
+                             "histories": histories}))
+    atomic_write(os.path.join(args.out, "beyond_timelaw.md"), timelaw_markdown(rows, settings, timing))
+    print(f"{len(rows)} time-law rows, {timing['total_s']:.1f} s -> {os.path.join(args.out, 'beyond_timelaw.json')}")
+    return rows
+
+
 # ----------------------------------------------------------------------------- figures
 
 
@@ -266,7 +513,14 @@ def main(argv=None):
     ap.add_argument("--out", required=True, help="output folder")
     ap.add_argument("--gradient", choices=("autodiff", "fd"), default=None,
                     help="stage-2 gradient of the free-form families (default: autodiff; fd with --quick)")
+    ap.add_argument("--time-law", action="store_true",
+                    help="only the time-law co-design rows (DIR/beyond_timelaw.json), warm-started from --warm")
+    ap.add_argument("--warm", default=WARM_FILE, help="beyond.json whose fixed-law optima warm-start --time-law")
     args = ap.parse_args(argv)
+    if args.time_law:
+        os.makedirs(args.out, exist_ok=True)
+        enable_compilation_cache()
+        return main_timelaw(args, argv)
     cfg = dict(CASES=CASES, PAPER_FAMILIES=PAPER_FAMILIES, CONTROL_POINTS=CONTROL_POINTS, DRIVES=DRIVES,
                PAPER_OPT=PAPER_OPT, FREE_OPT=FREE_OPT)
     if args.quick:

@@ -69,6 +69,7 @@ from jaxenergy.profiles import n_params, orientation
 from jaxenergy.pipeline import sample
 from jaxenergy.robot import Robot
 from jaxenergy.task import Task
+from jaxenergy.timelaw import progress_fn
 from jaxenergy.trajectory import select_branch, tool_pose
 
 FEEDFORWARD = ("exact", "linear", "zoh")
@@ -178,14 +179,15 @@ def stage_offset(task: Task, dtype) -> float:
     return 64.0 * float(jnp.finfo(dtype).eps) * task.duration
 
 
-def _plan_one(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: int, dtype):
+def _plan_one(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: int, dtype, law=None):
     """Planned quantities of one row (no simulation): see :func:`plan`."""
     rpy = _rpy_fn(task, kinds, kind_index, params)
+    law_fn = None if law is None else progress_fn(task.duration, law)
     t_plan = time_grid(task, dtype)
-    branch = select_branch(robot, task, rpy, t_plan[0])
+    branch = select_branch(robot, task, rpy, t_plan[0], law_fn)
 
     def state(t):  # the pipeline's joint motion and link torques; MuJoCo's joint-side torque
-        s = sample(robot, task, rpy, branch, t).stacked()
+        s = sample(robot, task, rpy, branch, t, law_fn=law_fn).stacked()
         return s.q, s.qd, s.qdd, joint_torque_from_link(robot, s.tau_link, s.qd, s.qdd), s.tau_link, s.valid
 
     # RK4 stage times of every simulation step: t0+, (t0 + t1) / 2, t1- (one-sided limits)
@@ -198,13 +200,14 @@ def _plan_one(robot: Robot, params, kind_index, task: Task, kinds: tuple, subste
     q, qd, qdd, tau, tau_link, valid = jax.vmap(state)(jnp.concatenate([t_plan, stages.reshape(-1)]))
     sq, sqd, stau = (x[N:].reshape(M, 3, -1) for x in (q, qd, tau))
     q, qd, qdd, tau, tau_link, valid = q[:N], qd[:N], qdd[:N], tau[:N], tau_link[:N], valid[:N]
-    R, p = jax.vmap(lambda t: tool_pose(task, rpy, t))(t_plan)
+    R, p = jax.vmap(lambda t: tool_pose(task, rpy, t, law_fn))(t_plan)
     return dict(q=q, qd=qd, qdd=qdd, tau=tau, tau_link=tau_link, valid=jnp.all(valid), R=R, p=p,
                 stage_q=sq, stage_qd=sqd, stage_tau=stau)
 
 
 @functools.partial(jax.jit, static_argnames=("kinds", "substeps", "dtype"))
-def plan(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: int, dtype=jnp.float64):
+def plan(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: int, dtype=jnp.float64,
+         law_params=None):
     """Planned trajectory of a batch of rows (R rows, N plan samples, M simulation steps).
 
     Args:
@@ -213,6 +216,8 @@ def plan(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: i
       kind_index: (R,) index into ``kinds`` of each row's profile kind.
       task: the task (traced; its shape is static).
       kinds, substeps, dtype: static.
+      law_params: None (the task's trapezoidal speed law) or (R, K) raw parameters of each
+        row's co-designed time law (:func:`jaxenergy.timelaw.progress_fn`).
 
     Returns:
       dict of arrays with a leading R axis: q, qd, qdd, tau, tau_link (N, n) (tau: joint-side
@@ -221,7 +226,10 @@ def plan(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: i
       the RK4 stages (t0+, t_mid, t1-) of every simulation step: stage_q, stage_qd,
       stage_tau (M, 3, n).
     """
-    return jax.vmap(lambda p, k: _plan_one(robot, p, k, task, kinds, substeps, dtype))(params, kind_index)
+    if law_params is None:
+        return jax.vmap(lambda p, k: _plan_one(robot, p, k, task, kinds, substeps, dtype))(params, kind_index)
+    return jax.vmap(lambda p, k, w: _plan_one(robot, p, k, task, kinds, substeps, dtype, w))(
+        params, kind_index, law_params)
 
 
 def stage_feedforward(planned, feedforward: str, substeps: int) -> np.ndarray:

@@ -345,7 +345,7 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
                 backend: str = "mjx", dtype: str = "float64", feedforward: str = "exact", substeps: int = 1,
                 kp: float = 0.0, kd: float = 0.0, tolerances: Tolerances | None = None,
                 options: EnergyOptions = EnergyOptions(), series: bool = False,
-                timings: dict | None = None, claims: bool = True, progress=None) -> list[dict]:
+                timings: dict | None = None, claims: bool = True, progress=None, law_params=None) -> list[dict]:
     """Verify planned motions by MuJoCo simulation and their claimed figures (module
     docstring); one dict per row.
 
@@ -375,6 +375,10 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
         ``"plan"``, ``"rollout"``, ``"inverse"``, ``"metrics"`` and ``"claims"`` in this
         order, each counting rows from ``(stage, 0, total)`` to ``(stage, total, total)``
         (the rollout row by row on ``"mujoco"``; the claims count the rows that state any).
+      law_params: None (every row on the task's trapezoidal speed law, the paper's setting) or
+        one raw parameter vector (K,) per row of a co-designed time law
+        (:func:`jaxenergy.timelaw.progress_fn`; issue 14); the claims, recomputed on the
+        trapezoid, are then not available (``claims=False``).
 
     Returns:
       list of dicts in the order of ``rows``: task, profile, params, the figures of
@@ -402,6 +406,15 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
     rows = [parse_row(r, i) for i, r in enumerate(rows)]
     if not rows:
         return []
+    if law_params is not None:
+        law_params = np.asarray(law_params, dtype=float)
+        if law_params.ndim != 2 or law_params.shape[0] != len(rows) or law_params.shape[1] < 2 \
+                or not np.all(np.isfinite(law_params)):
+            raise JaxEnergyError(f"time-law parameters of shape {law_params.shape}: expected finite ({len(rows)}, K) "
+                                 "with K >= 2, one vector per row")
+        if claims:
+            raise JaxEnergyError("claims=True with time-law parameters: expected claims=False (the claims are "
+                                 "recomputed on the trapezoidal speed law)")
     n = robot.n_joints
     kp_a, kd_a = (np.broadcast_to(np.asarray(x, float), (n,)).copy() for x in (kp, kd))
     if not (np.all(np.isfinite(kp_a)) and np.all(np.isfinite(kd_a)) and np.all(kp_a >= 0) and np.all(kd_a >= 0)):
@@ -409,7 +422,7 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
     # float32 runs with x64 off, so that MJX's own intermediates are float32 too
     with jax.enable_x64(dtype == "float64"):
         results = _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_a, tol, options, series,
-                          timings, progress or _no_progress)
+                          timings, progress or _no_progress, law_params)
     t0 = time.perf_counter()
     reports = (check_claims(rows, robot, options, progress) if claims
                else [{"claims_ok": True, "claims": {}} for _ in rows])
@@ -427,7 +440,7 @@ def _no_progress(stage: str, done: int, total: int) -> None:
 
 
 def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_a, tol, options, series, timings,
-            progress):
+            progress, law_params=None):
     """The body of :func:`verify_rows` (arguments validated)."""
     n = robot.n_joints
     jdt = jnp.float64 if dtype == "float64" else jnp.float32
@@ -456,8 +469,9 @@ def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_
         for j, i in enumerate(idx):
             params[j, :len(rows[i].params)] = rows[i].params
         kind_index = np.array([kinds.index(rows[i].profile) for i in idx])
+        laws = None if law_params is None else jnp.asarray(law_params[idx], dtype=jdt)
         planned = jax.device_get(plan(rob, jnp.asarray(params, dtype=jdt), jnp.asarray(kind_index), task, kinds,
-                                      substeps, jdt))
+                                      substeps, jdt, laws))
         plans[task] = planned
         seqs[task], recs[task] = stage_sequence(planned, stage_feedforward(planned, feedforward, substeps), substeps)
         progress("plan", sum(len(groups[t]) for t in plans), R)

@@ -1,0 +1,146 @@
+"""Time-law co-design (issue 14): the progress law, its threading through the pipeline, the
+default path unchanged, and the co-designed rows re-evaluated independently."""
+
+import json
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxenergy.config import enable_x64
+
+enable_x64()
+
+from jaxenergy import grid, timelaw  # noqa: E402
+from jaxenergy import profiles as prof  # noqa: E402
+from jaxenergy.errors import JaxEnergyError  # noqa: E402
+from jaxenergy.evaluate import candidate_energy, evaluate  # noqa: E402
+from jaxenergy.pipeline import series  # noqa: E402
+from jaxenergy.robot import ur5  # noqa: E402
+from jaxenergy.taskfile import resolve_task  # noqa: E402
+
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+RESULTS = os.path.join(ROOT, "experiments", "results", "beyond_timelaw.json")
+
+
+@pytest.fixture(scope="module")
+def task():
+    return resolve_task("paper-tc1")
+
+
+def _raw(k=9, seed=0):
+    return np.random.default_rng(seed).uniform(-3.0, 3.0, k)
+
+
+def test_law_monotone_rest_to_rest(task):
+    T = float(task.duration)
+    for raw in (_raw(), _raw(4, 1), timelaw.trapezoid_params(task)):
+        law = timelaw.progress_fn(T, jnp.asarray(raw))
+        t = jnp.linspace(0.0, T, 2001)
+        s = np.asarray(jax.vmap(law)(t))
+        v = np.asarray(jax.vmap(jax.grad(law))(t))
+        assert s[0] == 0.0 and s[-1] == 1.0
+        assert np.all(np.diff(s) >= -1e-15) and np.all(v >= -1e-12)
+        assert abs(v[0]) < 1e-12 and abs(v[-1]) < 1e-12  # rest to rest
+        assert np.all(v[1:-1] > 0.0)
+        # clamped outside [0, T]
+        assert float(law(jnp.asarray(-0.1))) == 0.0 and float(law(jnp.asarray(T + 0.1))) == 1.0
+
+
+def test_law_derivatives_match_central_differences(task):
+    T = float(task.duration)
+    law = timelaw.progress_fn(T, jnp.asarray(_raw()))
+    d1, d2 = jax.grad(law), jax.grad(jax.grad(law))
+    h = 1e-5
+    for t in np.linspace(0.03, T - 0.03, 13):
+        t = jnp.asarray(t)
+        assert abs(float(d1(t)) - float((law(t + h) - law(t - h)) / (2 * h))) < 1e-7
+        assert abs(float(d2(t)) - float((d1(t + h) - d1(t - h)) / (2 * h))) < 1e-5
+
+
+def test_law_rejects_bad_input(task):
+    with pytest.raises(JaxEnergyError, match="n_ctrl"):
+        timelaw.progress_fn(1.0, jnp.zeros(1))
+    with pytest.raises(JaxEnergyError, match="expected a vector"):
+        timelaw.progress_fn(1.0, jnp.zeros((2, 3)))
+    with pytest.raises(JaxEnergyError, match="n_ctrl"):
+        timelaw.trapezoid_params(task, 3)
+
+
+def test_warm_start_close_to_trapezoid(task):
+    t = jnp.linspace(0.0, float(task.duration), 301)
+    s = jax.vmap(timelaw.progress_fn(task.duration, jnp.asarray(timelaw.trapezoid_params(task))))(t)
+    s0 = jax.vmap(timelaw.trapezoid_fn(task))(t)
+    assert float(jnp.max(jnp.abs(s - s0))) < 0.03
+
+
+def test_default_path_unchanged(task):
+    """law_fn=None is the trapezoid: the same lowered program, and law_fn = the trapezoid gives
+    the same energy (to rounding)."""
+    robot = ur5()
+    kind = "poly5"
+    p = jnp.asarray(prof.nominal_params(task, kind)) + 0.05
+
+    def energy(law_fn):
+        return lambda x: candidate_energy(robot, task, prof.orientation(task, kind, x), law_fn=law_fn)
+
+    plain = jax.jit(lambda x: candidate_energy(robot, task, prof.orientation(task, kind, x)))
+    assert jax.jit(energy(None)).lower(p).as_text() == plain.lower(p).as_text()
+    e0, e1 = float(plain(p)), float(jax.jit(energy(timelaw.trapezoid_fn(task)))(p))
+    assert e0 == pytest.approx(e1, rel=1e-13)
+
+
+def test_codesigned_energy_reevaluated(task):
+    """An (orientation, time law) pair: evaluate's energy equals the trapezoid rule over
+    pipeline.series' drawn power, and differs from the fixed law's."""
+    robot = ur5()
+    kind = prof.register_bspline(4)
+    p = jnp.asarray(prof.nominal_params(task, kind)) + 0.02
+    law = timelaw.progress_fn(task.duration, jnp.asarray(_raw(9, 3) * 0.3))
+    rpy = prof.orientation(task, kind, p)
+    e = float(jax.jit(lambda: evaluate(robot, task, rpy, law_fn=law).energy)())
+    _, _, s = jax.jit(lambda: series(robot, task, rpy, law_fn=law))()
+    e_series = float(grid.trapezoid(s.drawn, task.step))
+    e_fixed = float(jax.jit(lambda: evaluate(robot, task, rpy).energy)())
+    assert e == pytest.approx(e_series, rel=1e-12)
+    assert abs(e - e_fixed) > 1e-3
+
+
+@pytest.mark.skipif(not os.path.exists(RESULTS), reason="no committed beyond_timelaw.json")
+def test_committed_rows_reproduce():
+    """Every committed time-law row: its energy re-evaluated independently (pipeline.series +
+    trapezoid rule, with its own speed law) equals the reported one; fields of issue 14."""
+    with open(RESULTS) as f:
+        rows = json.load(f)["rows"]
+    robot = ur5()
+    assert {r["time_law"] for r in rows} == {"fixed", "optimised"}
+    for r in rows:
+        assert r["drive_mode"] == "per_motor"
+        task = resolve_task(r["test_case"])
+        prof.register_bspline(prof.control_points(r["profile"]))
+        rpy = prof.orientation(task, r["profile"], jnp.asarray(r["params"]))
+        law = None if r["time_law"] == "fixed" else timelaw.progress_fn(task.duration, jnp.asarray(r["time_law_params"]))
+        _, _, s = jax.jit(lambda: series(robot, task, rpy, law_fn=law))()
+        e = float(grid.trapezoid(s.drawn, task.step))
+        assert e == pytest.approx(r["energy_J"], rel=1e-9)
+        assert r["verified"] is True
+        peak = np.max(np.abs(np.asarray(s.qd)), axis=0)
+        np.testing.assert_allclose(peak, r["per_joint_peak_speed_rad_s"], rtol=1e-9)
+        if r["feasible"]:
+            assert np.all(peak <= np.asarray(r["speed_cap_rad_s"]) * (1 + 1e-9))
+
+
+@pytest.mark.slow
+def test_quick_run(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("beyond", os.path.join(ROOT, "experiments", "beyond.py"))
+    beyond = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(beyond)
+    rows = beyond.main(["--time-law", "--quick", "--out", str(tmp_path)])
+    assert [r["time_law"] for r in rows] == ["fixed", "optimised", "optimised"]
+    assert all(r["verified"] for r in rows)
+    assert rows[2]["energy_J"] < rows[0]["energy_J"]
+    assert os.path.exists(tmp_path / "beyond_timelaw.json")
