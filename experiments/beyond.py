@@ -181,7 +181,7 @@ def verify(rows, progress=print):
 
 # ----------------------------------------------------------------------------- time-law co-design
 
-TIME_LAW = dict(CASES=CASES, DRIVES=("per_motor",), CTRL=timelaw.DEFAULT_CTRL, STEPS=300,
+TIME_LAW = dict(CASES=CASES, DRIVES=("per_motor",), CTRL=timelaw.DEFAULT_CTRL, STEPS=800,
                 LR_PARAMS=4e-3, LR_LAW=0.05, FINAL_LR=0.05, TEMPERATURE=0.5, SIGN_EPS=0.05)
 TIME_LAW_QUICK = dict(CASES=("paper-tc1",), CTRL=6, STEPS=4)
 WARM_FILE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results", "beyond.json")
@@ -192,12 +192,16 @@ def law_of(task, w):
     return None if w is None else timelaw.progress_fn(task.duration, jnp.asarray(w))
 
 
-def timelaw_objective(robot, task, kind, options):
-    """Smoothed energy + limit penalty of (orientation params, time-law params): the pipeline once."""
+def timelaw_objective(robot, task, kind, options, exact):
+    """Smoothed energy + limit penalty of (orientation params, time-law params): the pipeline once;
+    with, as aux, the exact model's feasibility (:func:`jaxenergy.limits.feasible` of the exact series)."""
     def obj(u):
         p, w = u
-        _, _, s = pipeline_series(robot, task, prof.orientation(task, kind, p), options, law_fn=law_of(task, w))
-        return grid.trapezoid(s.drawn, task.step) + lim.limit_penalty(robot, s, LIMITS.scale, LIMITS.margin)
+        rpy, law = prof.orientation(task, kind, p), law_of(task, w)
+        _, _, s = pipeline_series(robot, task, rpy, options, law_fn=law)
+        t, _, s_exact = pipeline_series(robot, task, rpy, exact, law_fn=law)
+        ok = lim.feasible(lim.limit_summary(robot, t, jax.lax.stop_gradient(s_exact), LIMITS.singularity_threshold))
+        return grid.trapezoid(s.drawn, task.step) + lim.limit_penalty(robot, s, LIMITS.scale, LIMITS.margin), ok
     return obj
 
 
@@ -211,11 +215,12 @@ def timelaw_report(robot, task, kind, p, w, options):
 
 
 def codesign(robot, task, kind, p0, w0, options, cfg, free_params=True, progress=print):
-    """Projected Adam on (orientation, time law) from (p0, w0); the best penalised iterate.
+    """Projected Adam on (orientation, time law) from (p0, w0); the best penalised iterate that
+    is feasible under the exact model (the best penalised one if none is).
 
     ``free_params=False`` keeps the orientation at p0 (the time law alone)."""
     smooth = options.smooth(cfg["TEMPERATURE"], cfg["SIGN_EPS"])
-    vg = jax.jit(jax.value_and_grad(timelaw_objective(robot, task, kind, smooth)))
+    vg = jax.jit(jax.value_and_grad(timelaw_objective(robot, task, kind, smooth, options), has_aux=True))
     lo, hi = (np.asarray(b) for b in prof.param_bounds(task, kind))
     steps = cfg["STEPS"]
 
@@ -226,12 +231,14 @@ def codesign(robot, task, kind, p0, w0, options, cfg, free_params=True, progress
                                ("p", "w"))
     u = (jnp.asarray(p0, float), jnp.asarray(w0, float))
     state = tx.init(u)
-    best, history = (np.inf, u), []
+    best, any_best, history = (np.inf, u), (np.inf, u), []
     for k in range(steps + 1):
-        f, g = vg(u)
+        (f, ok), g = vg(u)
         f = float(f)
         history.append(f)
-        if np.isfinite(f) and f < best[0]:
+        if np.isfinite(f) and f < any_best[0]:
+            any_best = (f, u)
+        if np.isfinite(f) and bool(ok) and f < best[0]:
             best = (f, u)
         if k == steps:
             break
@@ -242,6 +249,8 @@ def codesign(robot, task, kind, p0, w0, options, cfg, free_params=True, progress
         upd, state = tx.update(g, state, u)
         u = optax.apply_updates(u, upd)
         u = (jnp.clip(u[0], lo, hi), jnp.clip(u[1], -timelaw.RAW_BOUND, timelaw.RAW_BOUND))
+    if not np.isfinite(best[0]):
+        best = any_best
     progress(f"  {task.name}: smoothed objective {history[0]:.3f} -> {best[0]:.3f} J in {steps} steps")
     return np.asarray(best[1][0]), np.asarray(best[1][1]), history
 
