@@ -22,8 +22,9 @@ Every row of ``beyond.json`` has ``time_law = "fixed"`` (the paper's trapezoid).
     python experiments/beyond.py --time-law [--quick] [--warm FILE] --out DIR
 
 runs the time-law co-design instead (issue 14, an option reported apart from the paper's
-setting) and writes ``DIR/beyond_timelaw.json`` and ``DIR/beyond_timelaw.md``: for each test
-case under the default drive model (per_motor), the fixed-law free-form optimum of ``FILE``
+setting) and writes ``DIR/beyond_timelaw.json`` and ``DIR/beyond_timelaw.md`` (and sets its
+section of ``DIR/beyond.md`` if that exists): for each test case and drive variant
+(``--quick``: paper-tc1, per_motor, a few steps), the fixed-law free-form optimum of ``FILE``
 (default experiments/results/beyond.json, the largest M) re-evaluated (``time_law = "fixed"``),
 the same straight path in the same time with the speed law optimised alone at the nominal
 orientation, and jointly with the orientation (``time_law = "optimised"``): the progress s(t)
@@ -181,9 +182,9 @@ def verify(rows, progress=print):
 
 # ----------------------------------------------------------------------------- time-law co-design
 
-TIME_LAW = dict(CASES=CASES, DRIVES=("per_motor",), CTRL=timelaw.DEFAULT_CTRL, STEPS=800,
-                LR_PARAMS=4e-3, LR_LAW=0.05, FINAL_LR=0.05, TEMPERATURE=0.5, SIGN_EPS=0.05)
-TIME_LAW_QUICK = dict(CASES=("paper-tc1",), CTRL=6, STEPS=4)
+TIME_LAW = dict(CASES=CASES, DRIVES=tuple(DRIVES), CTRL=16, STEPS=1200,
+                LR_PARAMS=4e-3, LR_LAW=0.2, FINAL_LR=0.05, TEMPERATURE=0.5, SIGN_EPS=0.05)
+TIME_LAW_QUICK = dict(CASES=("paper-tc1",), DRIVES=("per_motor",), CTRL=6, STEPS=4)
 WARM_FILE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results", "beyond.json")
 
 
@@ -387,6 +388,16 @@ def timelaw_markdown(rows, settings, timing) -> str:
     return "\n".join(lines) + "\n"
 
 
+TIMELAW_HEADING = "## Time-law co-design"
+
+
+def with_timelaw_section(text: str, section: str) -> str:
+    """beyond.md's text with its time-law section (from its heading to the end) set to ``section``."""
+    at = text.find(TIMELAW_HEADING)
+    head = (text if at < 0 else text[:at]).rstrip("\n")
+    return head + "\n\n" + section
+
+
 def main_timelaw(args, argv):
     cfg = dict(TIME_LAW)
     if args.quick:
@@ -410,7 +421,13 @@ def main_timelaw(args, argv):
     atomic_write(os.path.join(args.out, "beyond_timelaw.json"),
                  dumps_json({"rows": rows, "settings": settings, "timing": timing, "figures": figs,
                              "histories": histories}))
-    atomic_write(os.path.join(args.out, "beyond_timelaw.md"), timelaw_markdown(rows, settings, timing))
+    md = timelaw_markdown(rows, settings, timing)
+    atomic_write(os.path.join(args.out, "beyond_timelaw.md"), md)
+    main_md = os.path.join(args.out, "beyond.md")
+    if os.path.exists(main_md):  # the section of beyond.md (replaced on a re-run)
+        with open(main_md) as f:
+            text = f.read()
+        atomic_write(main_md, with_timelaw_section(text, md))
     print(f"{len(rows)} time-law rows, {timing['total_s']:.1f} s -> {os.path.join(args.out, 'beyond_timelaw.json')}")
     return rows
 
@@ -554,7 +571,12 @@ def main(argv=None):
         del r["_options"]
     atomic_write(os.path.join(args.out, "beyond.json"),
                  dumps_json({"rows": rows, "settings": settings, "timing": timing, "figures": figs}))
-    atomic_write(os.path.join(args.out, "beyond.md"), markdown(rows, settings, timing))
+    md = markdown(rows, settings, timing)
+    timelaw_md = os.path.join(args.out, "beyond_timelaw.md")
+    if os.path.exists(timelaw_md):  # keep the time-law section of an earlier --time-law run
+        with open(timelaw_md) as f:
+            md = with_timelaw_section(md, f.read())
+    atomic_write(os.path.join(args.out, "beyond.md"), md)
     print(f"{len(rows)} rows, {timing['total_s']:.1f} s -> {os.path.join(args.out, 'beyond.json')}")
     return rows
 

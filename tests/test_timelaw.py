@@ -116,20 +116,29 @@ def test_committed_rows_reproduce():
         rows = json.load(f)["rows"]
     robot = ur5()
     assert {r["time_law"] for r in rows} == {"fixed", "optimised"}
+    assert "per_motor" in {r["drive_mode"] for r in rows}
+    kernels = {}  # one compiled series per (test case, profile, fixed / optimised law)
+
+    def kernel(task, kind, fixed):
+        def run(p, w):
+            law = None if fixed else timelaw.progress_fn(task.duration, w)
+            _, _, s = series(robot, task, prof.orientation(task, kind, p), law_fn=law)
+            return grid.trapezoid(s.drawn, task.step), jnp.max(jnp.abs(s.qd), axis=0)
+        return kernels.setdefault((task.name, kind, fixed), jax.jit(run))
+
     for r in rows:
-        assert r["drive_mode"] == "per_motor"
+        assert r["verified"] is True
+        if r["drive_mode"] != "per_motor":  # the other drives' options live in beyond.DRIVES
+            continue
         task = resolve_task(r["test_case"])
         prof.register_bspline(prof.control_points(r["profile"]))
-        rpy = prof.orientation(task, r["profile"], jnp.asarray(r["params"]))
-        law = None if r["time_law"] == "fixed" else timelaw.progress_fn(task.duration, jnp.asarray(r["time_law_params"]))
-        _, _, s = jax.jit(lambda: series(robot, task, rpy, law_fn=law))()
-        e = float(grid.trapezoid(s.drawn, task.step))
-        assert e == pytest.approx(r["energy_J"], rel=1e-9)
-        assert r["verified"] is True
-        peak = np.max(np.abs(np.asarray(s.qd)), axis=0)
-        np.testing.assert_allclose(peak, r["per_joint_peak_speed_rad_s"], rtol=1e-9)
+        fixed = r["time_law"] == "fixed"
+        w = jnp.zeros(2) if fixed else jnp.asarray(r["time_law_params"])
+        e, peak = kernel(task, r["profile"], fixed)(jnp.asarray(r["params"]), w)
+        assert float(e) == pytest.approx(r["energy_J"], rel=1e-9)
+        np.testing.assert_allclose(np.asarray(peak), r["per_joint_peak_speed_rad_s"], rtol=1e-9)
         if r["feasible"]:
-            assert np.all(peak <= np.asarray(r["speed_cap_rad_s"]) * (1 + 1e-9))
+            assert np.all(np.asarray(peak) <= np.asarray(r["speed_cap_rad_s"]) * (1 + 1e-9))
 
 
 @pytest.mark.slow
