@@ -153,3 +153,13 @@ def test_quick_run(tmp_path):
     assert all(r["verified"] for r in rows)
     assert rows[2]["energy_J"] < rows[0]["energy_J"]
     assert os.path.exists(tmp_path / "beyond_timelaw.json")
+
+
+def test_verify_rejects_bad_law_params():
+    from jaxenergy.verify import verify_rows
+
+    row = {"task": "paper-tc1", "profile": "none", "params": []}
+    with pytest.raises(JaxEnergyError, match="time-law parameters"):
+        verify_rows([row], law_params=[[0.0]], claims=False)
+    with pytest.raises(JaxEnergyError, match="claims=False"):
+        verify_rows([row], law_params=[[0.0, 0.0]])
