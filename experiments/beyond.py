@@ -353,7 +353,8 @@ def timelaw_figure(rows, out):
             if r["test_case"] == case and r["time_law"] == "optimised":
                 v = jax.vmap(jax.grad(timelaw.progress_fn(task.duration, jnp.asarray(r["time_law_params"]))))(
                     jnp.asarray(t))
-                ax.plot(t, np.asarray(v), label=r["family"])
+                ax.plot(t, np.asarray(v), label=f"{r['drive_mode']}: {r['family']}",
+                        ls="-" if r["family"].startswith("free") else ":")
         ax.set_xlabel("t [s]")
         ax.set_ylabel("ds/dt [1/s]")
         ax.set_title(f"{case}: path speed law")
