@@ -390,6 +390,13 @@ def timelaw_markdown(rows, settings, timing) -> str:
 
 
 TIMELAW_HEADING = "## Time-law co-design"
+HISTORY_EVERY = 10
+
+
+def thin_histories(histories: dict) -> dict:
+    """The smoothed objective of every HISTORY_EVERY-th step and the last (a small file)."""
+    return {k: {"every": HISTORY_EVERY, "values": [float(x) for x in h[::HISTORY_EVERY]], "last": float(h[-1])}
+            for k, h in histories.items()}
 
 
 def with_timelaw_section(text: str, section: str) -> str:
@@ -421,7 +428,7 @@ def main_timelaw(args, argv):
                 "load_average": list(os.getloadavg())}
     atomic_write(os.path.join(args.out, "beyond_timelaw.json"),
                  dumps_json({"rows": rows, "settings": settings, "timing": timing, "figures": figs,
-                             "histories": histories}))
+                             "histories": thin_histories(histories)}))
     md = timelaw_markdown(rows, settings, timing)
     atomic_write(os.path.join(args.out, "beyond_timelaw.md"), md)
     main_md = os.path.join(args.out, "beyond.md")
