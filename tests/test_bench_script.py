@@ -10,6 +10,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BENCH = os.path.join(ROOT, "scripts", "bench.py")
@@ -29,6 +30,7 @@ def _bench(*args):
     return proc, json.loads(proc.stdout)
 
 
+@pytest.mark.slow  # ~60-150 s (bench --quick includes the gradients); CI's slow suite runs it
 def test_bench_json_smallest_run():
     # --quick: small anchor batches, no gradient; K = 1, float64 and float32
     proc, out = _bench("--quick", "--ks", "1")
