@@ -149,6 +149,7 @@ def test_positive_part_gradients_finite_at_zero_power():
     assert np.isfinite(g)
 
 
+@pytest.mark.slow  # ~25-47 s; the pipeline's gradients against central differences stay in the default suite (test_gradients)
 def test_check_grads_energy_wrt_trajectory_and_params(rng):
     robot = ur5()
     t, q, qd, qdd = poly_trajectory(rng, n_samples=41)

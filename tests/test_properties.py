@@ -152,6 +152,7 @@ def trapezoidal_s(t):
                     np.where(t <= DURATION - RAMP, v * (t - 0.5 * RAMP), 1.0 - 0.5 * v / RAMP * (DURATION - t) ** 2))
 
 
+@pytest.mark.slow  # ~30 s: the harness's own check against the optimiser's kernel (the properties themselves stay default)
 def test_traced_line_equals_library_pipeline():
     """The traced line of these tests is the library's pipeline: same series on test case 1
     (nominal orientation) as the optimiser's compiled kernel (``Evaluator.exact_series``)."""
