@@ -67,6 +67,7 @@ def test_numeric_equals_closed_form(name):
     np.testing.assert_allclose(drawnn, drawn, atol=POWER_TOL, rtol=0)
 
 
+@pytest.mark.slow  # ~10 s; the default-suite budget (forward derivatives stay default)
 def test_reverse_mode_through_the_numeric_ik():
     """jax.grad of a scalar of q (reverse mode through the custom_jvp) equals the closed form's."""
     task = resolve_task("paper-tc1")

@@ -130,6 +130,7 @@ def test_exact_blocks_are_the_trapezoidal_rule():
 # --- compiled evaluation (one kernel for test case 1) -----------------------------------------
 
 
+@pytest.mark.slow  # ~25-35 s; the default-suite budget (the row cache re-evaluates every reproduced row)
 def test_exact_evaluation_equals_public_evaluate(rng):
     """Block sums of the optimiser's kernel == jaxenergy.api.evaluate_batch (independent path).
 

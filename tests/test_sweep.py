@@ -26,6 +26,7 @@ def _tasks():
             TC1.with_samples(601).replace(duration=0.6, ramp=0.12)]
 
 
+@pytest.mark.slow  # ~14 s; the default-suite budget (the sharded nominal-energy test stays default)
 def test_nominal_energies_grouped_and_padded_equal_one_by_one():
     tasks = _tasks()
     want = np.array([float(je.evaluate_profile(t).energy) for t in tasks])   # the API, one task each
