@@ -58,6 +58,7 @@ def test_bench_json_smallest_run():
     assert abs(out["check_tc1_nominal_energy_J"] - 82.2183533434481) < 1e-9
 
 
+@pytest.mark.slow  # ~12 s; the default-suite budget (tooling)
 def test_bench_check_fails_on_a_wrong_kernel():
     # the benchmarked kernel's energies, off by 1e-6 relative: float64's tolerance is 1e-9
     proc, out = _bench("--ks", "1", "--dtypes", "float64", "--no-anchors", "--no-grad", "--repeats", "2",

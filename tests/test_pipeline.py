@@ -108,6 +108,7 @@ def test_derivative_with_respect_to_the_duration_matches_central_difference():
     assert float(slope) == pytest.approx(fd, rel=1e-5)  # central difference error O(h^2)
 
 
+@pytest.mark.slow  # ~10 s; the default-suite budget
 def test_sample_stacked_is_the_array_view():
     rpy = orientation(TC1, "none", jnp.zeros(0))
     t, branch, s = jax.jit(lambda: series(ROBOT, TC1, rpy))()

@@ -71,6 +71,7 @@ def _planned(rows=ROWS):
     return out
 
 
+@pytest.mark.slow  # ~16 s; the default-suite budget (the C MuJoCo rollout check stays default)
 def test_inverse_check_mjx_float64():
     """mjx.inverse on every planned sample equals our joint-side torque to < 1e-8 Nm."""
     model = mj_model(ur5())
