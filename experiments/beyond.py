@@ -379,13 +379,10 @@ def timelaw_markdown(rows, settings, timing) -> str:
              "| peak speed / cap, worst joint | active constraints | feasible | verified |",
              "|---|---|---|---|---|---:|---:|---:|---|---|---|---|"]
     for r in rows:
-        ratio = np.asarray(r["per_joint_peak_speed_rad_s"]) / np.asarray(r["speed_cap_rad_s"])
-        j = int(np.argmax(ratio))
         vs = r.get("saving_vs_fixed_law_percent")
         lines.append(f"| {r['test_case']} | {r['drive_mode']} | {r['family']} | {r['profile']} | {r['time_law']} "
                      f"| {r['energy_J']:.3f} | {r['saving_percent']:.2f} | {'-' if vs is None else f'{vs:.2f}'} "
-                     f"| {ratio[j]:.3f} (joint {j + 1}) | {', '.join(r['active_constraints']) or '-'} "
-                     f"| {'yes' if r['feasible'] else '**no**'} | {'yes' if r['verified'] else '**no**'} |")
+                     + _limit_cells(r))
     return "\n".join(lines) + "\n"
 
 
@@ -521,6 +518,15 @@ def figures(rows, out, cfg):
     return paths
 
 
+def _limit_cells(r) -> str:
+    """The table cells a row ends with: worst joint's peak speed / cap, active constraints,
+    feasible, verified."""
+    ratio = np.asarray(r["per_joint_peak_speed_rad_s"]) / np.asarray(r["speed_cap_rad_s"])
+    j = int(np.argmax(ratio))
+    return (f"| {ratio[j]:.3f} (joint {j + 1}) | {', '.join(r['active_constraints']) or '-'} "
+            f"| {'yes' if r['feasible'] else '**no**'} | {'yes' if r['verified'] else '**no**'} |")
+
+
 def markdown(rows, settings, timing) -> str:
     """The table of beyond.json as markdown (beyond.md)."""
     lines = [f"# Beyond the paper's five families (issue 14)", "",
@@ -532,12 +538,8 @@ def markdown(rows, settings, timing) -> str:
              "| active constraints | feasible | verified |",
              "|---|---|---|---|---:|---:|---|---|---|---|"]
     for r in rows:
-        ratio = np.asarray(r["per_joint_peak_speed_rad_s"]) / np.asarray(r["speed_cap_rad_s"])
-        j = int(np.argmax(ratio))
         lines.append(f"| {r['test_case']} | {r['drive_mode']} | {r['family']} | {r['profile']} | {r['energy_J']:.3f} "
-                     f"| {r['saving_percent']:.2f} | {ratio[j]:.3f} (joint {j + 1}) "
-                     f"| {', '.join(r['active_constraints']) or '-'} | {'yes' if r['feasible'] else '**no**'} "
-                     f"| {'yes' if r['verified'] else '**no**'} |")
+                     f"| {r['saving_percent']:.2f} " + _limit_cells(r))
     return "\n".join(lines) + "\n"
 
 
