@@ -8,12 +8,20 @@ share their module's name and are called through it, so that no name here hides 
 
 The names are imported on first use (PEP 562 ``__getattr__``): ``import jaxenergy`` itself
 imports neither JAX nor MuJoCo, so that ``jaxenergy --help`` and argument errors answer at
-once; the first access of any public name imports the API. ``__version__`` is the installed
+once; the first access of any public name imports the API. The import adds the CPU XLA flag
+of :func:`set_cpu_xla_flags` to ``XLA_FLAGS`` while JAX has no backend (it halves the compile of
+the gradients; opt out with ``JAXENERGY_NO_CPU_FLAGS=1``). ``__version__`` is the installed
 package's version (its metadata).
 """
 
 import importlib
 from importlib import metadata as _metadata
+
+from jaxenergy import _xla_flags
+
+# XLA reads XLA_FLAGS when JAX creates its first backend: add the CPU flags the kernels are
+# tuned for now, unless a backend exists or JAXENERGY_NO_CPU_FLAGS is set (_xla_flags.py).
+_xla_flags.apply_default()
 
 try:
     __version__ = _metadata.version("jaxenergy")
