@@ -4,7 +4,9 @@ Extracts the first ```python block under "## Python" of README.md, runs it with 
 fresh process with an empty persistent compilation cache (``/usr/bin/time -v`` for the peak
 resident memory where it exists), and prints one JSON object: ``wall_s``, ``max_rss_gb``, the
 example's printed lines, and the load average. ``--with-cpu-flag`` first calls
-``jaxenergy.set_cpu_xla_flags()`` in the same process (what the CLI does). Targets (issue 11):
+``jaxenergy.set_cpu_xla_flags()`` in the same process (since ``import jaxenergy`` sets the flag
+itself, a no-op unless JAX created its backend first; ``JAXENERGY_NO_CPU_FLAGS=1`` in the
+environment runs the example without it, the output's ``cpu_flag_opt_out``). Targets (issue 11):
 < 20 s and < 2 GB on the CPU.
 
 ``--phases`` instead times the example's stages in this process (import, the nominal
@@ -12,7 +14,11 @@ evaluation, tracing and compiling the full-robot gradient, running it) and, besi
 compile of ``jax.grad`` of the same energy with respect to the 4 profile parameters and to the 6
 masses alone (empty compilation cache; the CPU flag only with ``--with-cpu-flag``).
 
-Usage: python scripts/time_readme_example.py [--with-cpu-flag] [--phases]
+``--compiler-options JSON`` (with ``--phases``) compiles the full-robot gradient alone with those
+XLA options (``lower(...).compile(compiler_options=...)``), e.g.
+``'{"xla_backend_optimization_level": 0}'``; ``rerun_s`` is its mean run time over 5 calls.
+
+Usage: python scripts/time_readme_example.py [--with-cpu-flag] [--phases [--compiler-options JSON]]
 """
 import argparse, json, os, re, shutil, subprocess, sys, tempfile, time
 
@@ -27,6 +33,7 @@ def example() -> str:
 
 PHASES = r"""
 import json, time, dataclasses
+OPTS = json.loads({opts!r})
 T0 = time.perf_counter()
 import jax, jax.numpy as jnp
 import jaxenergy as je
@@ -42,9 +49,14 @@ E = lambda r, p: je.evaluate.evaluate(r, task, je.orientation(task, "linear", p)
 for name, f, args in (("all_robot", jax.grad(E), (robot, params)),
                       ("profile_params", jax.grad(E, argnums=1), (robot, params)),
                       ("masses", jax.grad(lambda m, p: E(dataclasses.replace(robot, mass=m), p)), (robot.mass, params))):
-    t = time.perf_counter(); lo = jax.jit(f).lower(*args); t1 = time.perf_counter(); c = lo.compile()
+    t = time.perf_counter(); lo = jax.jit(f).lower(*args); t1 = time.perf_counter()
+    c = lo.compile(compiler_options=OPTS) if OPTS else lo.compile()
     t2 = time.perf_counter(); jax.block_until_ready(c(*args)); t3 = time.perf_counter()
-    out[name] = {{"trace_s": t1 - t, "compile_s": t2 - t1, "run_s": t3 - t2}}
+    for _ in range(5):
+        jax.block_until_ready(c(*args))
+    out[name] = {{"trace_s": t1 - t, "compile_s": t2 - t1, "run_s": t3 - t2, "rerun_s": (time.perf_counter() - t3) / 5}}
+    if {only_robot}:
+        break
 print("PHASES " + json.dumps(out))
 """
 
@@ -53,18 +65,22 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--with-cpu-flag", action="store_true")
     ap.add_argument("--phases", action="store_true")
+    ap.add_argument("--compiler-options", default=None,
+                    help="with --phases: a JSON dict of XLA options for the full-robot gradient's compile alone")
     a = ap.parse_args()
     if a.phases:
         with tempfile.TemporaryDirectory() as tmp:
             env = dict(os.environ, JAXENERGY_CACHE_DIR=os.path.join(tmp, "cache"), PYTHONPATH=ROOT)
             flag = "je.set_cpu_xla_flags()" if a.with_cpu_flag else ""
-            p = subprocess.run([sys.executable, "-c", PHASES.format(flag=flag)], env=env, capture_output=True,
+            code = PHASES.format(flag=flag, opts=a.compiler_options or "{}", only_robot=bool(a.compiler_options))
+            p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                                text=True, cwd=tmp)
         if p.returncode != 0:
             raise SystemExit(p.stderr[-4000:])
         line = [x for x in p.stdout.splitlines() if x.startswith("PHASES ")][-1]
         res = json.loads(line[len("PHASES "):])
-        res.update(with_cpu_flag=a.with_cpu_flag, load_average=os.getloadavg())
+        res.update(with_cpu_flag=a.with_cpu_flag, compiler_options=a.compiler_options, cpu_flag_opt_out=bool(os.environ.get("JAXENERGY_NO_CPU_FLAGS")),
+                   load_average=os.getloadavg())
         print(json.dumps(res, indent=1))
         return
     code = example()
@@ -83,7 +99,8 @@ def main():
         raise SystemExit(p.stderr[-4000:])
     rss = re.search(r"Maximum resident set size \(kbytes\): (\d+)", p.stderr)
     print(json.dumps({"wall_s": wall, "max_rss_gb": int(rss.group(1)) / 1e6 if rss else None,
-                      "with_cpu_flag": a.with_cpu_flag, "printed": p.stdout.strip().splitlines(),
+                      "with_cpu_flag": a.with_cpu_flag,
+                      "cpu_flag_opt_out": bool(os.environ.get("JAXENERGY_NO_CPU_FLAGS")), "printed": p.stdout.strip().splitlines(),
                       "load_average": os.getloadavg()}, indent=1))
 
 
