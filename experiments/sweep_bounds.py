@@ -17,7 +17,6 @@ import argparse
 import math
 import os
 import sys
-import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
@@ -49,10 +48,8 @@ def main(argv=None):
 
     from jaxenergy.optimize import OptimizerOptions, enable_compilation_cache
     from jaxenergy.results import write_json
-    from jaxenergy.study import (QUICK_BATCH, RESULT_COLUMNS, ChunkStore, plot_saving, progress_bar, quick_optimizer,
-                                 result_row, write_csv)
-    from jaxenergy.sweep import optimize_tasks, throughput
-    from jaxenergy.taskfile import resolve_task
+    from jaxenergy.study import QUICK_BATCH, RESULT_COLUMNS, plot_saving, quick_optimizer, sweep_variants, write_csv
+    from jaxenergy.sweep import throughput
 
     enable_compilation_cache()
     cases = QUICK["cases"] if args.quick else CASES
@@ -60,21 +57,8 @@ def main(argv=None):
     families = QUICK["families"] if args.quick else FAMILIES
     opt, batch = (quick_optimizer(), QUICK_BATCH) if args.quick else (OptimizerOptions(), BATCH)
     columns = ["task", "bound_deg"] + RESULT_COLUMNS
-    store = ChunkStore(os.path.join(args.out, "chunks"), columns)
-    parts = [(c, f) for c in cases for f in families]
-    t0 = time.perf_counter()
-    bar = progress_bar(len(parts) * len(bounds), "bounds sweep", "task")
-    computed = 0
-    for k, (case, fam) in enumerate(parts):
-        if not store.done(k, len(bounds)):
-            tasks = [bounded(resolve_task(case), b) for b in bounds]
-            res = optimize_tasks(tasks, fam, opt=opt, chunk=batch)
-            store.save(k, [dict(task=case, bound_deg=f"{b:g}", **result_row(res, j)) for j, b in enumerate(bounds)])
-            computed += len(tasks)
-        bar.update(len(bounds))
-    bar.close()
-    wall = time.perf_counter() - t0
-    rows = store.rows(len(parts))
+    rows, computed, wall = sweep_variants(args.out, columns, cases, families, bounds, bounded,
+                                          lambda b, t: {"bound_deg": f"{b:g}"}, opt, batch, "bounds sweep")
     write_csv(os.path.join(args.out, "sweep_bounds.csv"), rows, columns)
     plot_saving(rows, "bound_deg", "bound of pitch and yaw [+/- deg]", os.path.join(args.out, "sweep_bounds.png"),
                 "Saving against the bound of the free angles")

@@ -73,9 +73,8 @@ def main(argv=None):
 
     from jaxenergy.optimize import OptimizerOptions, enable_compilation_cache
     from jaxenergy.results import write_json
-    from jaxenergy.study import (QUICK_BATCH, RESULT_COLUMNS, ChunkStore, plot_saving, progress_bar, quick_optimizer,
-                                 result_row, write_csv)
-    from jaxenergy.sweep import optimize_tasks, throughput
+    from jaxenergy.study import QUICK_BATCH, RESULT_COLUMNS, plot_saving, quick_optimizer, sweep_variants, write_csv
+    from jaxenergy.sweep import throughput
     from jaxenergy.taskfile import resolve_task
 
     enable_compilation_cache()
@@ -84,24 +83,10 @@ def main(argv=None):
     families = QUICK["families"] if args.quick else FAMILIES
     opt, batch = (quick_optimizer(), QUICK_BATCH) if args.quick else (OptimizerOptions(), BATCH)
     columns = ["task", "duration_s", "ramp_s", "samples"] + RESULT_COLUMNS
-    store = ChunkStore(os.path.join(args.out, "chunks"), columns)
-    parts = [(c, f) for c in cases for f in families]
-    t0 = time.perf_counter()
-    bar = progress_bar(len(parts) * len(durations), "duration sweep", "task")
-    computed = 0
-    for k, (case, fam) in enumerate(parts):
-        if store.done(k, len(durations)):
-            bar.update(len(durations))
-            continue
-        tasks = [scaled(resolve_task(case), T) for T in durations]
-        res = optimize_tasks(tasks, fam, opt=opt, chunk=batch)
-        store.save(k, [dict(task=case, duration_s=f"{T:g}", ramp_s=f"{float(t.ramp):.6g}", samples=t.samples,
-                            **result_row(res, j)) for j, (T, t) in enumerate(zip(durations, tasks))])
-        computed += len(tasks)
-        bar.update(len(durations))
-    bar.close()
-    wall = time.perf_counter() - t0
-    rows = store.rows(len(parts))
+    rows, computed, wall = sweep_variants(
+        args.out, columns, cases, families, durations, scaled,
+        lambda T, t: {"duration_s": f"{T:g}", "ramp_s": f"{float(t.ramp):.6g}", "samples": t.samples},
+        opt, batch, "duration sweep")
     write_csv(os.path.join(args.out, "sweep_duration.csv"), rows, columns)
     plot_saving(rows, "duration_s", "duration T [s] (ramps scaled)", os.path.join(args.out, "sweep_duration.png"),
                 "Saving against the task's duration")

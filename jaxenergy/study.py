@@ -10,6 +10,7 @@
 * :data:`RESULT_COLUMNS` and :func:`result_row`: one task of a
   :class:`jaxenergy.sweep.SweepResult` as a CSV row; :func:`plot_saving`: saving and energies
   against a swept quantity, one line per family.
+* :func:`sweep_variants`: the chunked loop of the one-quantity sweeps (bounds, duration).
 """
 
 from __future__ import annotations
@@ -131,6 +132,41 @@ def result_row(result, j: int) -> dict:
            "winner": str(result.winner[j]), "params": ";".join(f"{x:.10g}" for x in result.params[j]),
            "status": str(result.status[j]), "reason": str(result.reason[j])}
     return row
+
+
+def sweep_variants(out_dir, columns: list, cases, families, values, make_task, describe, opt, batch: int,
+                   desc: str):
+    """Optimise every (test case, family) over task variants: the loop of the one-quantity sweeps.
+
+    Part ``k`` of ``[(case, family) for case in cases for family in families]`` is one
+    :class:`ChunkStore` chunk in ``out_dir/chunks``: the tasks ``make_task(task, v)`` for every
+    ``v`` of ``values`` (``task`` resolved from ``case`` by :func:`jaxenergy.taskfile.resolve_task`),
+    optimised at once by :func:`jaxenergy.sweep.optimize_tasks` (``opt``, ``batch`` tasks per
+    compiled call) and saved as rows ``{"task": case, **describe(v, variant), **result_row(...)}``
+    under ``columns``. A finished part is skipped. Returns (all rows in order, tasks computed in
+    this run, wall seconds).
+    """
+    import time
+
+    from jaxenergy.sweep import optimize_tasks
+    from jaxenergy.taskfile import resolve_task
+
+    store = ChunkStore(os.path.join(out_dir, "chunks"), columns)
+    parts = [(c, f) for c in cases for f in families]
+    values = list(values)
+    t0 = time.perf_counter()
+    bar = progress_bar(len(parts) * len(values), desc, "task")
+    computed = 0
+    for k, (case, family) in enumerate(parts):
+        if not store.done(k, len(values)):
+            tasks = [make_task(resolve_task(case), v) for v in values]
+            res = optimize_tasks(tasks, family, opt=opt, chunk=batch)
+            store.save(k, [dict(task=case, **describe(v, t), **result_row(res, j))
+                           for j, (v, t) in enumerate(zip(values, tasks))])
+            computed += len(tasks)
+        bar.update(len(values))
+    bar.close()
+    return store.rows(len(parts)), computed, time.perf_counter() - t0
 
 
 def plot_saving(rows, x_key: str, xlabel: str, path, title: str, group_key: str = "task") -> None:
