@@ -1,5 +1,9 @@
 """The study scripts' --quick modes end to end (experiments/sensitivity.py, sweep_duration.py,
-sweep_bounds.py, calibrate_paper.py), with the values they report checked against references."""
+sweep_bounds.py, calibrate_paper.py), with the values they report checked against references.
+
+The end-to-end runs take 1-3 minutes each on the 2-core CPU (290 s together, 2026-12-18): they are
+in the slow suite, which CI runs too (``.ci/run``). The default suite keeps a unit test of the
+sweeps' shared loop (:func:`jaxenergy.study.sweep_variants`: parts, rows, resume)."""
 
 from __future__ import annotations
 
@@ -15,6 +19,39 @@ from jaxenergy.study import read_csv
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+def test_sweep_variants_rows_and_resume(tmp_path, monkeypatch):
+    """The loop of the bounds and duration sweeps: one chunk per (case, family), rows in order,
+    each task's own describe() and result columns, and a rerun that computes nothing."""
+    from types import SimpleNamespace
+
+    import jaxenergy.sweep
+    from jaxenergy.study import RESULT_COLUMNS, sweep_variants
+
+    calls = []
+
+    def fake(tasks, family, opt, chunk):
+        calls.append((family, [float(t.duration) for t in tasks], chunk))
+        n = len(tasks)
+        f = np.arange(n, dtype=float)
+        return SimpleNamespace(kind=family, status=np.array(["ok"] * n), reason=np.array([""] * n),
+                               nominal_energy=10 + f, energy=9 + f, saving_percent=f, feasible=np.ones(n, bool),
+                               nominal_feasible=np.ones(n, bool), peak_joint_speed=f, min_manipulability=f,
+                               winner=np.array(["x"] * n), params=np.zeros((n, 2)))
+
+    monkeypatch.setattr(jaxenergy.sweep, "optimize_tasks", fake)
+    cols = ["task", "T"] + RESULT_COLUMNS
+    args = (tmp_path, cols, ("paper-tc1", "paper-tc2"), ("linear", "poly5"), (0.5, 1.0),
+            lambda t, T: t.replace(duration=T), lambda T, t: {"T": f"{float(t.duration):g}"}, None, 7, "test")
+    rows, computed, _ = sweep_variants(*args)
+    assert computed == 8 and len(calls) == 4
+    assert [c[0] for c in calls] == ["linear", "poly5", "linear", "poly5"] and all(c[2] == 7 for c in calls)
+    assert [(r["task"], r["family"], r["T"], r["nominal_J"]) for r in rows[:3]] == [
+        ("paper-tc1", "linear", "0.5", "10"), ("paper-tc1", "linear", "1", "11"), ("paper-tc1", "poly5", "0.5", "10")]
+    assert rows[-1]["task"] == "paper-tc2" and len(rows) == 8
+    rows2, computed2, _ = sweep_variants(*args)  # resumed: every chunk is on disk
+    assert computed2 == 0 and len(calls) == 4 and rows2 == rows
+
+
 def _script(name):
     spec = importlib.util.spec_from_file_location(name, os.path.join(ROOT, "experiments", f"{name}.py"))
     mod = importlib.util.module_from_spec(spec)
@@ -22,6 +59,7 @@ def _script(name):
     return mod
 
 
+@pytest.mark.slow
 def test_sensitivity_quick_autodiff_equals_central_differences(tmp_path):
     mod = _script("sensitivity")
     assert mod.main(["--task", "paper-tc1", "--quick", "--out", str(tmp_path)]) == 0
@@ -72,6 +110,7 @@ def _check_rows(rows, task_of):
     return ok
 
 
+@pytest.mark.slow
 def test_sweep_duration_and_bounds_quick(tmp_path):
     import jaxenergy as je
 
@@ -103,6 +142,7 @@ def test_sweep_duration_and_bounds_quick(tmp_path):
         assert json.loads((tmp_path / sub / "summary.json").read_text())["rows"] == 2
 
 
+@pytest.mark.slow
 def test_calibrate_paper_quick(tmp_path):
     mod = _script("calibrate_paper")
     assert mod.main(["--out", str(tmp_path), "--quick"]) == 0
