@@ -1,6 +1,6 @@
 """The CPU XLA flags jaxenergy's kernels are tuned for, without importing JAX.
 
-``import jaxenergy`` calls :func:`apply_default` (docs/performance.md, "The CPU flag"): XLA reads
+``import jaxenergy`` calls :func:`apply_default` (docs/performance.md, "The CPU flag, set by the import"): XLA reads
 ``XLA_FLAGS`` once, when JAX creates its first backend, so a library that waited for an entry
 point to set them left every user of the Python API with twice the compile times (the README's
 gradient example: 46.0 s as written against 27.6 s with the flag, BENCHMARKS.md 2026-12-18).
@@ -47,7 +47,15 @@ def cpu_xla_flags_supported(version: tuple[int, ...] | None = None) -> bool:
 
 
 def set_cpu_xla_flags() -> bool:
-    """Add :data:`CPU_XLA_FLAGS` to ``XLA_FLAGS`` (see :func:`jaxenergy.config.set_cpu_xla_flags`)."""
+    """Add the CPU XLA flags jaxenergy's kernels are tuned for to ``XLA_FLAGS``.
+
+    Must run before JAX initialises its backend (i.e. before the first computation).
+    ``import jaxenergy`` calls it when that still holds (:func:`apply_default`); entry points
+    call it again (a no-op then), so that a script importing JAX first still gets it. Flags the
+    user already set win. A jaxlib outside :data:`CPU_XLA_FLAGS_JAXLIB` gets none (XLA would
+    abort on an unknown flag); so does a process with ``JAXENERGY_NO_CPU_FLAGS`` set. Returns
+    whether flags were added or already present.
+    """
     current = os.environ.get("XLA_FLAGS", "")
     if os.environ.get(OPT_OUT) or not cpu_xla_flags_supported():
         return False
