@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxenergy import _algebra as A
-from jaxenergy.kinematics import dh_transform_cs
+from jaxenergy.dynamics import RneaValues, _identity, rnea_cs_values
 
 
 class LinkParams(NamedTuple):
@@ -64,74 +64,11 @@ def _zeros_mat(z):
     return ((z, z, z), (z, z, z), (z, z, z))
 
 
-def _link_constants(p: LinkParams, cs, zero):
-    """Per-link rotation R_{i-1,i}, origin offset r, COM r_c, inertia I, axis z_{i-1} in frame i."""
-    n = len(cs)
-    out = []
-    for i in range(n):
-        R, _ = dh_transform_cs(p.dh_a[i], p.dh_d[i], p.dh_alpha[i], cs[i][0], cs[i][1])
-        ca, sa = A.cis(p.dh_alpha[i])
-        r = (p.dh_a[i] + zero, p.dh_d[i] * sa + zero, p.dh_d[i] * ca + zero)
-        out.append((R, r, A.vec(p.com[i]), A.mat(p.inertia[i]), (zero, sa + zero, ca + zero), ca, sa))
-    return out
-
-
-class _Forward(NamedTuple):
-    consts: list
-    w: list       # angular velocity of link i (frame i)
-    wd: list      # angular acceleration
-    acc_c: list   # linear acceleration of COM i
-    w_prev: list  # w_{i-1} (frame i-1), with w_{-1} = 0
-    wd_prev: list
-    acc_prev: list
-    f: list       # force on link i from link i-1 (frame i)
-    mu: list      # moment
-    f_in: list    # R_{i+1} f_{i+1} (frame i)
-    tau: tuple
-
-
-def rnea_cs_forward(p: LinkParams, cs, qd, qdd, gravity: bool = True) -> _Forward:
-    """The RNEA recursion of :func:`jaxenergy.dynamics.rnea_cs` with every per-link value."""
-    n = len(cs)
-    zero = jnp.zeros_like(cs[0][0] * qd[0] * qdd[0] * p.mass[0])
-    consts = _link_constants(p, cs, zero)
-    z3 = (zero, zero, zero)
-    w, wd = z3, z3
-    acc = A.neg(A.vec(p.gravity)) if gravity else z3
-    acc = tuple(x + zero for x in acc)
-    fw = dict(w=[], wd=[], acc_c=[], w_prev=[], wd_prev=[], acc_prev=[])
-    for i in range(n):
-        R, r, rc, _, _, _, _ = consts[i]
-        fw["w_prev"].append(w)
-        fw["wd_prev"].append(wd)
-        fw["acc_prev"].append(acc)
-        w_new = A.matTvec(R, (w[0], w[1], w[2] + qd[i]))
-        wd_new = A.matTvec(R, (wd[0] + qd[i] * w[1], wd[1] - qd[i] * w[0], wd[2] + qdd[i]))
-        acc = A.add(A.add(A.matTvec(R, acc), A.cross(wd_new, r)), A.cross(w_new, A.cross(w_new, r)))
-        acc_c = A.add(A.add(acc, A.cross(wd_new, rc)), A.cross(w_new, A.cross(w_new, rc)))
-        w, wd = w_new, wd_new
-        fw["w"].append(w)
-        fw["wd"].append(wd)
-        fw["acc_c"].append(acc_c)
-    f_l, mu_l, fin_l = [None] * n, [None] * n, [None] * n
-    tau = [None] * n
-    f_next, mu_next = z3, z3
-    for i in reversed(range(n)):
-        if i == n - 1:
-            f_in, mu_in = z3, z3
-        else:
-            R_next = consts[i + 1][0]
-            f_in, mu_in = A.matvec(R_next, f_next), A.matvec(R_next, mu_next)
-        _, r, rc, I, ax, _, _ = consts[i]
-        wi, wdi = fw["w"][i], fw["wd"][i]
-        f = A.add(f_in, A.scale(p.mass[i], fw["acc_c"][i]))
-        mu = A.add(A.add(A.neg(A.cross(f, A.add(r, rc))), mu_in),
-                   A.add(A.cross(f_in, rc), A.add(A.matvec(I, wdi), A.cross(wi, A.matvec(I, wi)))))
-        f_l[i], mu_l[i], fin_l[i] = f, mu, f_in
-        tau[i] = A.dot(mu, ax)
-        f_next, mu_next = f, mu
-    return _Forward(consts, fw["w"], fw["wd"], fw["acc_c"], fw["w_prev"], fw["wd_prev"], fw["acc_prev"],
-                    f_l, mu_l, fin_l, tuple(tau))
+def rnea_cs_forward(p: LinkParams, cs, qd, qdd, gravity: bool = True) -> RneaValues:
+    """The RNEA recursion of :func:`jaxenergy.dynamics.rnea_cs` with every per-link value
+    (:func:`jaxenergy.dynamics.rnea_cs_values`, nothing marked for storage: the backward pass
+    recomputes it)."""
+    return rnea_cs_values(p, cs, qd, qdd, gravity=gravity, keep=_identity)
 
 
 def _cross_bar(a, b, y_bar):

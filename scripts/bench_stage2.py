@@ -4,7 +4,8 @@ Runs ``jaxenergy.reproduce.reproduce`` (all 20 optimisations plus the baselines,
 MuJoCo verification) once per gradient mode, each in a fresh process with an empty persistent
 compilation cache, and prints one JSON object: the wall time per mode (compilation included),
 and the largest relative difference of the 24 rows' energies and of each row's own objective
-between the modes (the optima must agree: the descent differs only in its gradient).
+between the modes (the optima must agree: the descent differs only in its gradient), and each
+mode's rows (``rows_by_mode``), so that runs of one mode each can be compared later.
 
 Usage: python scripts/bench_stage2.py [--modes fd,autodiff] [--out FILE]
 """
@@ -68,7 +69,8 @@ def main():
     out = {"modes": modes, "device": res[modes[0]]["device"],
            "wall_s": {m: res[m]["wall_s"] for m in modes},
            "process_wall_s": {m: res[m]["process_wall_s"] for m in modes},
-           "load_average": os.getloadavg()}
+           "load_average": os.getloadavg(),
+           "rows_by_mode": {m: res[m]["rows"] for m in modes}}
     if len(modes) > 1:
         base = {(r["case"], r["objective"], r["profile"]): r for r in res[modes[0]]["rows"]}
         de, do = 0.0, 0.0
