@@ -3,6 +3,11 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
+# Test processes (pytest-xdist): the suites are compile-bound and XLA compiles on one thread,
+# so two workers use both of CI's cores. The default suite goes one file per worker (module
+# fixtures built once); the slow suite test by test (one file holds a third of its time).
+TEST_WORKERS ?= $(shell $(PYTHON) -c 'import os; print(max(1, min(4, os.cpu_count() or 1)))')
+PYTEST := $(PY) -m pytest -q -n $(TEST_WORKERS)
 
 .PHONY: install test test-slow reproduce bench clean
 
@@ -21,10 +26,10 @@ $(VENV)/.dev: pyproject.toml
 install: $(VENV)/.dev
 
 test: $(VENV)/.dev
-	$(PY) -m pytest -q
+	$(PYTEST) --dist loadfile
 
 test-slow: $(VENV)/.dev
-	$(PY) -m pytest -q -m slow
+	$(PYTEST) --dist worksteal -m slow
 
 reproduce: $(VENV)/.runtime
 	$(VENV)/bin/jaxenergy reproduce --out results
