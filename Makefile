@@ -5,7 +5,8 @@ PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
 # Test processes (pytest-xdist): the suites are compile-bound and XLA compiles on one thread,
 # so two workers use both of CI's cores. The default suite goes one file per worker (module
-# fixtures built once); the slow suite test by test (one file holds a third of its time).
+# fixtures built once); the slow suite test by test (one file holds a third of its time), after
+# its `heavy` tests (plain AD of the whole robot, ~12 GB each) have run alone in one process.
 TEST_WORKERS ?= $(shell $(PYTHON) -c 'import os; print(max(1, min(4, os.cpu_count() or 1)))')
 PYTEST := $(PY) -m pytest -q -n $(TEST_WORKERS)
 
@@ -29,7 +30,8 @@ test: $(VENV)/.dev
 	$(PYTEST) --dist loadfile
 
 test-slow: $(VENV)/.dev
-	$(PYTEST) --dist worksteal -m slow
+	$(PY) -m pytest -q -m 'slow and heavy'
+	$(PYTEST) --dist worksteal -m 'slow and not heavy'
 
 reproduce: $(VENV)/.runtime
 	$(VENV)/bin/jaxenergy reproduce --out results

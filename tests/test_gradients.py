@@ -180,6 +180,7 @@ def _plain_reference(grads, leaves, states):
 
 
 @pytest.mark.slow
+@pytest.mark.heavy  # plain AD's compile peaks at ~12 GB: never beside another test (make test-slow)
 def test_gradients_equal_plain_autodiff(grads):
     """The library's derivative structure changes no value: equal to jax's plain AD to 1e-10
     (two leaves and the profile: plain AD of the full robot takes minutes to compile; slow)."""
@@ -187,6 +188,7 @@ def test_gradients_equal_plain_autodiff(grads):
 
 
 @pytest.mark.slow
+@pytest.mark.heavy
 def test_gradients_equal_plain_autodiff_every_group(grads):
     """As above for a leaf of every kind (inertial, drive, DH) on a corner of the box and near the
     wrist singularity (a few minutes of compilation)."""
