@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxenergy import _algebra as A
-from jaxenergy.dynamics import RneaValues, _identity, rnea_cs_values
+from jaxenergy.dynamics import RneaValues, rnea_cs_values
 
 
 class LinkParams(NamedTuple):
@@ -62,6 +62,10 @@ def _outer_add(m, a, b):
 
 def _zeros_mat(z):
     return ((z, z, z), (z, z, z), (z, z, z))
+
+
+def _identity(x):
+    return x
 
 
 def rnea_cs_forward(p: LinkParams, cs, qd, qdd, gravity: bool = True) -> RneaValues:

@@ -59,10 +59,6 @@ def rnea_cs(robot: Robot, cs, qd, qdd, *, gravity: bool = True):
     return rnea_cs_values(robot, cs, qd, qdd, gravity=gravity).tau
 
 
-def _identity(x):
-    return x
-
-
 class RneaValues(NamedTuple):
     """Every per-link value of one RNEA call (n-lists, link i in DH frame i), as
     :func:`rnea_cs_values` returns them; the hand-written adjoint (:mod:`jaxenergy.adjoint`)
