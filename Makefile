@@ -6,7 +6,7 @@ PIP := $(PY) -m pip
 # Test processes (pytest-xdist): the suites are compile-bound and XLA compiles on one thread,
 # so two workers use both of CI's cores. The default suite goes one file per worker (module
 # fixtures built once); the slow suite test by test (one file holds a third of its time), after
-# its `heavy` tests (plain AD of the whole robot: 4.3 GB and 9 GB or more, measured alone) have
+# its `heavy` tests (plain AD of the whole robot: 4.3 GB and 9.1 GB, measured alone) have
 # run alone in one process (BENCHMARKS.md, "2026-12-18 (evening)").
 TEST_WORKERS ?= $(shell $(PYTHON) -c 'import os; print(max(1, min(4, os.cpu_count() or 1)))')
 PYTEST := $(PY) -m pytest -q -n $(TEST_WORKERS)

@@ -180,7 +180,7 @@ def _plain_reference(grads, leaves, states):
 
 
 @pytest.mark.slow
-@pytest.mark.heavy  # plain AD's compile takes GBs (4.3 GB here, 9 GB or more below): run alone (make test-slow)
+@pytest.mark.heavy  # plain AD's compile takes GBs (4.3 GB here, 9.1 GB below): run alone (make test-slow)
 def test_gradients_equal_plain_autodiff(grads):
     """The library's derivative structure changes no value: equal to jax's plain AD to 1e-10
     (two leaves and the profile: plain AD of the full robot takes minutes to compile; slow)."""
