@@ -9,7 +9,7 @@ PIP := $(PY) -m pip
 # its `heavy` tests (plain AD of the whole robot: 4.3 GB and 9.1 GB, measured alone) have
 # run alone in one process (BENCHMARKS.md, "2026-12-18 (evening)").
 TEST_WORKERS ?= $(shell $(PYTHON) -c 'import os; print(max(1, min(4, os.cpu_count() or 1)))')
-PYTEST := $(PY) -m pytest -q -n $(TEST_WORKERS)
+PYTEST = $(PY) -m pytest -q -n $(TEST_WORKERS)
 
 .PHONY: install test test-slow reproduce bench clean
 
