@@ -31,7 +31,7 @@ orientation, and jointly with the orientation (``time_law = "optimised"``): the 
 a monotone rest-to-rest cubic B-spline (:mod:`jaxenergy.timelaw`) whose raw parameters
 ``time_law_params`` the row carries; projected Adam on the smoothed energy + the limit
 penalty, autodiff gradients through :func:`jaxenergy.pipeline.series`. A time-law row is
-reproduced by ``jaxenergy.evaluate.evaluate(robot, task, profiles.orientation(task, profile,
+reproduced by ``jaxenergy.metrics.evaluate(robot, task, profiles.orientation(task, profile,
 params), law_fn=timelaw.progress_fn(task.duration, time_law_params))`` (not by the CLI).
 """
 
@@ -58,11 +58,11 @@ from jaxenergy import grid  # noqa: E402
 from jaxenergy import limits as lim  # noqa: E402
 from jaxenergy import profiles as prof  # noqa: E402
 from jaxenergy import timelaw  # noqa: E402
-from jaxenergy.evaluate import evaluate  # noqa: E402
+from jaxenergy.metrics import evaluate  # noqa: E402
 from jaxenergy.pipeline import series as pipeline_series  # noqa: E402
 from jaxenergy.api import evaluate_profile_with_limits  # noqa: E402
 from jaxenergy.electrical import EnergyOptions  # noqa: E402
-from jaxenergy.optimize import OptimizerOptions, enable_compilation_cache, evaluator, optimize, optimize_many  # noqa: E402
+from jaxenergy.optimizer import OptimizerOptions, enable_compilation_cache, evaluator, optimize, optimize_many  # noqa: E402
 from jaxenergy.results import active_constraints, atomic_write, dumps_json, limits_report_dict  # noqa: E402
 from jaxenergy.robot import ur5  # noqa: E402
 from jaxenergy.taskfile import resolve_task  # noqa: E402
@@ -207,7 +207,7 @@ def timelaw_objective(robot, task, kind, options, exact):
 
 
 def timelaw_report(robot, task, kind, p, w, options):
-    """Exact energy [J] (:func:`jaxenergy.evaluate.evaluate`) and the limits report of one motion."""
+    """Exact energy [J] (:func:`jaxenergy.metrics.evaluate`) and the limits report of one motion."""
     law = law_of(task, w)
     rpy = prof.orientation(task, kind, jnp.asarray(p))
     energy = float(jax.jit(lambda: evaluate(robot, task, rpy, options, law_fn=law).energy)())

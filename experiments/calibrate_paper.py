@@ -4,7 +4,7 @@ both the absolute energies and the savings of the paper's Tables 5-8?
 Read literally, Tables 1-4 give 82.2 J (test case 1) and 90.0 J (test case 2) for the nominal
 motions; the paper prints 220.4 J and 222.7 J, and TC2 savings of 5-9 % where ours are ~1 %.
 This script fits a few factors of the model to every published energy (the 22 distinct values
-of Tables 5-8, as transcribed in :data:`jaxenergy.reproduce.PAPER` from the paper's tables) by
+of Tables 5-8, as transcribed in :data:`jaxenergy.paper.PAPER` from the paper's tables) by
 least squares, with the Jacobian by forward-mode autodiff (``jax.jacfwd``) through the whole
 pipeline, and ``scipy.optimize.least_squares`` (trust region reflective, bounds):
 
@@ -17,7 +17,7 @@ pipeline, and ``scipy.optimize.least_squares`` (trust region reflective, bounds)
   while back-driven: ``DriveOptions(directional_efficiency=True)``).
 
 Each *reading* frees a subset (``READINGS``). The motions are held at our optima of the
-default model (each table row's profile and objective, :func:`jaxenergy.optimize.optimize_many`);
+default model (each table row's profile and objective, :func:`jaxenergy.optimizer.optimize_many`);
 for the best reading the energy rows are then re-optimised under the fitted model, so that its
 savings are those its own optima give. The default model is not changed: the fits are a
 question put to the data, not a tuning.
@@ -60,7 +60,7 @@ BUS_START_W = 50.0    # start of the bus load fit [W]
 
 def table_rows(cases, objectives=("energy", "manipulability"), profiles=None):
     """[(case, objective, profile, published energy)] of Tables 5-8, the shared 'none' row once."""
-    from jaxenergy.reproduce import PAPER
+    from jaxenergy.paper import PAPER
 
     rows, seen = [], set()
     for (case, objective), table in PAPER.items():
@@ -93,8 +93,8 @@ def main(argv=None):
     from jaxenergy import profiles as prof
     from jaxenergy.drive import DriveOptions
     from jaxenergy.electrical import EnergyOptions
-    from jaxenergy.evaluate import candidate_energy
-    from jaxenergy.optimize import OptimizerOptions, enable_compilation_cache, optimize_many
+    from jaxenergy.metrics import candidate_energy
+    from jaxenergy.optimizer import OptimizerOptions, enable_compilation_cache, optimize_many
     from jaxenergy.results import write_json
     from jaxenergy.robot import ur5
     from jaxenergy.study import write_csv
@@ -222,7 +222,7 @@ def main(argv=None):
     result = {"rows": [{"task": c, "objective": o, "profile": k, "published_J": e,
                         "ours_default_J": float(base_E[i])} for i, (c, o, k, e) in enumerate(rows)],
               "readings": report, "best_physical_reading": best, "best_reoptimised": out_sav,
-              "source": "Boscariol & Richiedei 2020, Tables 5-8 (jaxenergy.reproduce.PAPER)",
+              "source": "Boscariol & Richiedei 2020, Tables 5-8 (jaxenergy.paper.PAPER)",
               "wall_s": time.perf_counter() - t_start,
               "command": "python experiments/calibrate_paper.py " + " ".join(sys.argv[1:] if argv is None else argv)}
     os.makedirs(args.out, exist_ok=True)

@@ -1,6 +1,6 @@
 """Reproduce Tables 5-8 and Figures 2-6 of Boscariol & Richiedei (2020) into results/.
 
-Configuration below; the study itself is :func:`jaxenergy.reproduce.reproduce` (the same as
+Configuration below; the study itself is :func:`jaxenergy.paper.reproduce` (the same as
 ``jaxenergy reproduce --out results``).
 """
 
@@ -16,14 +16,14 @@ enable_x64()
 
 from jaxenergy.cli import Progress  # noqa: E402
 from jaxenergy.electrical import EnergyOptions  # noqa: E402
-from jaxenergy.optimize import OptimizerOptions, enable_compilation_cache  # noqa: E402
-from jaxenergy.reproduce import OBJECTIVE_NAMES, PROFILE_ROWS, TEST_CASES, reproduce, row_count  # noqa: E402
+from jaxenergy.optimizer import OptimizerOptions, enable_compilation_cache  # noqa: E402
+from jaxenergy.paper import OBJECTIVE_NAMES, PROFILE_ROWS, TEST_CASES, reproduce, row_count  # noqa: E402
 
 OUT = "results"
 CASES = TEST_CASES                 # paper-tc1, paper-tc2
 OBJECTIVES = OBJECTIVE_NAMES       # energy (Eq. 8), manipulability (Eq. 10)
 PROFILES = PROFILE_ROWS            # constant, linear, trapezoidal, poly3, poly5
-OPTIMIZER = OptimizerOptions()     # defaults: see jaxenergy.optimize.OptimizerOptions
+OPTIMIZER = OptimizerOptions()     # defaults: see jaxenergy.optimizer.OptimizerOptions
 ENERGY = EnergyOptions()           # the paper's model: per-motor positive power, no regeneration
 
 if __name__ == "__main__":

@@ -7,12 +7,12 @@ the inertias (``PARAMETERS`` below; a zero entry has elasticity 0 and no relativ
 by field with 1-based joint indices (``mass[1]``, ``motor_R[1]``, ``com[2][1]``, ``inertia[3][1,1]``).
 
 The derivatives are of the smoothed energy model (``EnergyOptions().smooth(0.5, 0.05)``, the
-optimiser's stage-2 model, jaxenergy/optimize.py): the exact model's Coulomb sign jumps where a
+optimiser's stage-2 model, jaxenergy/optimizer.py): the exact model's Coulomb sign jumps where a
 joint stands still (test case 1's joint 6), so its energy is not differentiable in the DH
 lengths there and a central difference across the jump means nothing. The full mode also
 gives the exact model's autodiff elasticities (``elasticities_exact_ad``) beside them.
 
-At the optimum theta* of ``--profile`` (:func:`jaxenergy.optimize.optimize`, exact model):
+At the optimum theta* of ``--profile`` (:func:`jaxenergy.optimizer.optimize`, exact model):
 * envelope value: ``dE*/dp = dE/dp (p, theta*)``, the profile held at its optimum (the
   envelope theorem; it holds on the bounds too while the active set stays, since the bounds do
   not depend on p), by autodiff and central differences;
@@ -48,7 +48,7 @@ FD_STEP = 1e-4          # relative step of the central differences (truncation ~
 TOP = 10                # re-optimised for the ten largest envelope elasticities
 QUICK_TOP = 2
 REOPT_STEP = 1e-2       # relative step of the re-optimised differences
-TEMPERATURE, SIGN_EPS = 0.5, 0.05   # smoothing (jaxenergy.optimize.OptimizerOptions defaults)
+TEMPERATURE, SIGN_EPS = 0.5, 0.05   # smoothing (jaxenergy.optimizer.OptimizerOptions defaults)
 
 
 def names_and_values(robot, fields):
@@ -96,8 +96,8 @@ def main(argv=None):
 
     from jaxenergy import profiles as prof
     from jaxenergy.electrical import EnergyOptions
-    from jaxenergy.evaluate import candidate_energy
-    from jaxenergy.optimize import OptimizerOptions, enable_compilation_cache, optimize
+    from jaxenergy.metrics import candidate_energy
+    from jaxenergy.optimizer import OptimizerOptions, enable_compilation_cache, optimize
     from jaxenergy.results import write_json
     from jaxenergy.robot import ur5
     from jaxenergy.study import progress_bar, save_figure, write_csv

@@ -71,7 +71,7 @@ def main(argv=None):
     set_cpu_xla_flags()
     enable_x64()
 
-    from jaxenergy.optimize import OptimizerOptions, enable_compilation_cache
+    from jaxenergy.optimizer import OptimizerOptions, enable_compilation_cache
     from jaxenergy.results import write_json
     from jaxenergy.study import QUICK_BATCH, RESULT_COLUMNS, plot_saving, quick_optimizer, sweep_variants, write_csv
     from jaxenergy.sweep import throughput

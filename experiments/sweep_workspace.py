@@ -175,7 +175,7 @@ def main(argv=None):
     enable_x64()
     import numpy as np
 
-    from jaxenergy.optimize import OptimizerOptions, enable_compilation_cache
+    from jaxenergy.optimizer import OptimizerOptions, enable_compilation_cache
     from jaxenergy.profiles import get_profile
     from jaxenergy.results import write_json
     from jaxenergy.robot import ur5

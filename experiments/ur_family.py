@@ -9,7 +9,7 @@ For every built-in arm (jaxenergy.robots.ROBOTS) and two tasks:
   reference configuration unchanged (so Cartesian speeds scale with the reach).
 
 Each row: the nominal (baseline) energy, the energy optimum of each profile family in
-``FAMILIES`` (jaxenergy.optimize.optimize, default options, seed 0), the saving, the optimal
+``FAMILIES`` (jaxenergy.optimizer.optimize, default options, seed 0), the saving, the optimal
 parameters, the rated-limit status. A task out of an arm's reach is reported as such.
 Writes ``experiments/results/ur_family.json`` and ``.md`` (atomically).
 
@@ -34,7 +34,7 @@ enable_x64()
 import numpy as np  # noqa: E402
 
 from jaxenergy.errors import UnreachableError  # noqa: E402
-from jaxenergy.optimize import baseline, optimize  # noqa: E402
+from jaxenergy.optimizer import baseline, optimize  # noqa: E402
 from jaxenergy.reach import arm_reach, check_reachable, shoulder_point  # noqa: E402
 from jaxenergy.results import atomic_write, dumps_json  # noqa: E402
 from jaxenergy.robot import ur5  # noqa: E402

@@ -3,8 +3,8 @@
 The public API (each name is documented in docs/api.md with a runnable example). Switch on
 float64 first with :func:`enable_x64` (never a side effect of this import). Three entry points
 share their module's name and are called through it, so that no name here hides a module:
-``jaxenergy.evaluate.evaluate``, ``jaxenergy.optimize.optimize`` and
-``jaxenergy.reproduce.reproduce``.
+``jaxenergy.metrics.evaluate``, ``jaxenergy.optimizer.optimize`` and
+``jaxenergy.paper.reproduce``.
 
 The names are imported on first use (PEP 562 ``__getattr__``): ``import jaxenergy`` itself
 imports neither JAX nor MuJoCo, so that ``jaxenergy --help`` and argument errors answer at
@@ -28,8 +28,8 @@ try:
 except _metadata.PackageNotFoundError:  # a source tree that was never installed
     __version__ = "0+unknown"
 
-# Public names that are modules (imported as modules, see above).
-_MODULES = ("evaluate", "optimize", "reproduce")
+# Public names bound to modules (public name -> module), see above.
+_MODULES = {"evaluate": "metrics", "optimize": "optimizer", "reproduce": "paper"}
 
 
 def _import_api() -> dict:
@@ -41,9 +41,9 @@ def _import_api() -> dict:
     from jaxenergy.electrical import EnergyOptions
     from jaxenergy.errors import (IKConvergenceError, JaxEnergyError, NumericalError, OptionsError, RobotError,
                                   TaskError, UnreachableError)
-    from jaxenergy.evaluate import Metrics, candidate_energy, metrics_from_series
+    from jaxenergy.metrics import Metrics, candidate_energy, metrics_from_series
     from jaxenergy.limits import LimitOptions, limit_summary
-    from jaxenergy.optimize import OptimizeResult, OptimizerOptions, baseline, evaluate_candidates, optimize_many
+    from jaxenergy.optimizer import OptimizeResult, OptimizerOptions, baseline, evaluate_candidates, optimize_many
     from jaxenergy.pipeline import Sample, joint_trajectory_energy, power_from_link, sample, series
     from jaxenergy.profiles import orientation, param_bounds, nominal_params, register_profile
     from jaxenergy.robot import Robot, ur5
@@ -73,7 +73,7 @@ __all__ = [
 
 def __getattr__(name: str):
     if name in _MODULES:
-        return importlib.import_module(f"{__name__}.{name}")
+        return importlib.import_module(f"{__name__}.{_MODULES[name]}")
     if name in __all__:
         api = _import_api()
         globals().update(api)

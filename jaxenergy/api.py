@@ -4,7 +4,7 @@ This is where jaxenergy jit-compiles (the core modules never do). The task is a 
 argument (a pytree, :class:`jaxenergy.task.Task`): each function compiles once per profile
 kind, options, dtype and task *shape* (free angles, sample count), so tasks of one shape
 share a compilation. Every function takes one task; for a batch of tasks, vmap the core
-functions (:func:`jaxenergy.evaluate.evaluate`) over :func:`jaxenergy.task.stack_tasks`.
+functions (:func:`jaxenergy.metrics.evaluate`) over :func:`jaxenergy.task.stack_tasks`.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import numpy as np
 
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError
-from jaxenergy.evaluate import Metrics, evaluate, metrics_from_series
+from jaxenergy.metrics import Metrics, evaluate, metrics_from_series
 from jaxenergy.limits import SINGULARITY_THRESHOLD, limit_summary
 from jaxenergy.pipeline import series
 from jaxenergy.profiles import orientation
@@ -50,7 +50,7 @@ def _compiled(fn):
 
 @_compiled
 def evaluate_params(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()) -> Metrics:
-    """Compiled :func:`jaxenergy.evaluate.evaluate` of a profile's parameters (one candidate)."""
+    """Compiled :func:`jaxenergy.metrics.evaluate` of a profile's parameters (one candidate)."""
     return evaluate(robot, task, orientation(task, kind, params), options, dtype=_dtype(robot))
 
 

@@ -366,7 +366,7 @@ def progress_reporter(total_rows: int = 0, label: str = "") -> Progress | None:
 
 class Progress:
     """Progress of long work on stderr, drawn by tqdm: the reporter that
-    :func:`jaxenergy.reproduce.reproduce` calls and the optimiser's progress callback.
+    :func:`jaxenergy.paper.reproduce` calls and the optimiser's progress callback.
 
     On a terminal every stage of the optimiser (screening, descent, final) is a tqdm bar with
     its count, rate and ETA, under a bar of the study's rows when there are rows to count. On
@@ -435,7 +435,7 @@ class Progress:
         self._line(label)
 
     def __call__(self, stage: str, done: int, total: int) -> None:
-        """The optimiser's progress callback (:func:`jaxenergy.optimize.optimize_many`)."""
+        """The optimiser's progress callback (:func:`jaxenergy.optimizer.optimize_many`)."""
         key = (self.label, stage)
         if key != self._stage:
             if done >= total and key == self._ended:
@@ -605,7 +605,7 @@ def optimize_dict(task, result, base) -> dict:
 
 def cmd_optimize(args) -> int:
     from jaxenergy.limits import LimitOptions
-    from jaxenergy.optimize import OptimizerOptions, baseline, optimize
+    from jaxenergy.optimizer import OptimizerOptions, baseline, optimize
     from jaxenergy.results import format_limits
 
     t0 = time.perf_counter()
@@ -665,7 +665,7 @@ def cmd_optimize(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from jaxenergy.reproduce import reproduce, row_count
+    from jaxenergy.paper import reproduce, row_count
 
     progress = progress_reporter(row_count())
     try:

@@ -156,7 +156,7 @@ def draw_figures(series: dict) -> dict:
 
 
 def paper_figures(series: dict, out: str, fmt: str = "png") -> list:
-    """Write the figures of each test case in ``series`` (see :func:`jaxenergy.reproduce.reproduce`).
+    """Write the figures of each test case in ``series`` (see :func:`jaxenergy.paper.reproduce`).
 
     Args:
       series: case -> dict with ``nominal_*`` and ``optimal_*`` arrays of

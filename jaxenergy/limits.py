@@ -1,7 +1,7 @@
 """Feasibility of a motion: joint limits, drive torque limits, singularities, numerical status.
 
-Four limit checks on the sampled time series of one candidate (:class:`jaxenergy.evaluate.Sample`
-with leading time axis N, from :func:`jaxenergy.evaluate.samples` or :func:`jaxenergy.api.time_series`),
+Four limit checks on the sampled time series of one candidate (:class:`jaxenergy.metrics.Sample`
+with leading time axis N, from :func:`jaxenergy.metrics.samples` or :func:`jaxenergy.api.time_series`),
 each reduced to the joint that comes closest to (or goes furthest beyond) its limit:
 
 * ``position``: joint angle q [rad], unwrapped continuously along time (``jnp.unwrap``: the
@@ -193,7 +193,7 @@ class LimitSummary(NamedTuple):
 
 @dataclasses.dataclass(frozen=True)
 class LimitOptions:
-    """How an optimisation treats the limits (static; see :mod:`jaxenergy.optimize`).
+    """How an optimisation treats the limits (static; see :mod:`jaxenergy.optimizer`).
 
     Attributes:
       enforce: False (default, like the paper): report the limits of the optimum only.
@@ -331,7 +331,7 @@ def limit_summary(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD) -> L
     Args:
       robot: parameters (limits q_min, q_max, qd_max, tau_peak, tau_cont; n and eta).
       t: (N,) uniform sample times [s].
-      series: :class:`jaxenergy.evaluate.Sample` with leading axis N (needs q, qd, tau_m,
+      series: :class:`jaxenergy.metrics.Sample` with leading axis N (needs q, qd, tau_m,
         manipulability).
       threshold: manipulability threshold of the singularity report [m^3].
     """
@@ -585,7 +585,7 @@ def reason_codes(metrics, grad=None, summary: LimitSummary | None = None):
     Works on one candidate or a batch (leading axis K on every field), traced or not.
 
     Args:
-      metrics: :class:`jaxenergy.evaluate.Metrics` (``valid``, ``energy``, ``finite``).
+      metrics: :class:`jaxenergy.metrics.Metrics` (``valid``, ``energy``, ``finite``).
       grad: optional gradient of the candidate's objective, (..., P); any non-finite entry
         sets NONFINITE_GRADIENT.
       summary: optional :class:`LimitSummary`; each failed check sets its bit (the physical

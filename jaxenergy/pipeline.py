@@ -11,7 +11,7 @@
 :func:`sample` is that sequence at one instant; :func:`series` runs it over the task's grid
 (one candidate) for reports, limits and plots; :func:`power_from_link` is its electrical tail
 for consumers that already have link torques (a MuJoCo rollout, a joint trajectory given as
-data). The metrics (:mod:`jaxenergy.evaluate`), the optimiser's kernels (:mod:`jaxenergy.batch`),
+data). The metrics (:mod:`jaxenergy.metrics`), the optimiser's kernels (:mod:`jaxenergy.batch`),
 the limits report and the MuJoCo plan (:mod:`jaxenergy.simulate`) all call these.
 
 Quantities are n-tuples of scalars (structure of arrays): under ``jax.vmap`` the whole

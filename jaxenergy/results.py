@@ -18,7 +18,7 @@
   recomputes. A row written by ``optimize`` or ``reproduce`` (it names its ``objective``)
   states at least :data:`REQUIRED_CLAIMS`. :func:`schema_problems` checks a row (or any
   object) against a schema of keys and value kinds (the row cache of
-  :mod:`jaxenergy.reproduce` uses it).
+  :mod:`jaxenergy.paper` uses it).
 * The feasibility report of one motion as JSON (:func:`limits_report_dict`), as a one-line
   note (:func:`violations_text`, a row's ``limits_note``; :func:`physical_text` for a
   singular or non-physical motion), as an outcome (:func:`outcome`: feasible, a rated limit

@@ -102,7 +102,7 @@ def save_figure(fig, path, dpi: int = 130) -> None:
 def quick_optimizer():
     """The reduced optimiser of every study's ``--quick`` mode (the test suite's runs): one set of
     shapes, so that the quick runs of one test session share their compiled kernels."""
-    from jaxenergy.optimize import OptimizerOptions
+    from jaxenergy.optimizer import OptimizerOptions
 
     return OptimizerOptions(candidates=16, candidates_4=16, n_starts=2, steps=2, screen_samples=16)
 

@@ -5,7 +5,7 @@ A sweep is a list of tasks (:class:`jaxenergy.task.Task`, data) that differ in t
 
 * :func:`nominal_energies`: the exact energy of each task's nominal orientation, ``jax.vmap``
   over the stacked tasks (:func:`jaxenergy.task.stack_tasks`) of
-  :func:`jaxenergy.evaluate.candidate_energy`. Tasks of one sample count share one compile.
+  :func:`jaxenergy.metrics.candidate_energy`. Tasks of one sample count share one compile.
   Tasks of different durations (different sample counts at the same step) are either
   *grouped* by sample count (one compile per count, no wasted samples) or *padded* to the
   largest count (one compile; each task's grid is its own, the padding samples repeat its
@@ -13,18 +13,18 @@ A sweep is a list of tasks (:class:`jaxenergy.task.Task`, data) that differ in t
   kernel :func:`jaxenergy.batch.item_streams`, which takes the sample times explicitly).
   ``experiments/sweep_duration.py --json`` measures both; the figures are in BENCHMARKS.md.
 * :func:`optimize_tasks`: one profile family optimised for every task, the optimiser's
-  three stages (:mod:`jaxenergy.optimize`) batched over tasks in lockstep:
+  three stages (:mod:`jaxenergy.optimizer`) batched over tasks in lockstep:
 
-  1. *screening*: the optimiser's candidates (:func:`jaxenergy.optimize.candidates`: the
+  1. *screening*: the optimiser's candidates (:func:`jaxenergy.optimizer.candidates`: the
      nominal point, the corners of the box, scrambled Halton points; the same unit-box
      points for every task, mapped into each task's own box) evaluated with the exact model
      on each task's coarse screening grid (the task with ``opt.screen_samples`` samples,
      :meth:`Task.with_samples`: every duration has the same grid size, so one compile serves
      all); every task's best ``opt.n_starts`` candidates start stage 2;
   2. *descent*: projected gradient descent in the unit box with the optimiser's optax chain
-     (:func:`jaxenergy.optimize.descent_transform`, then ``optax.projections.projection_box``)
+     (:func:`jaxenergy.optimizer.descent_transform`, then ``optax.projections.projection_box``)
      on the smoothed energy (``options.smooth(opt.temperature, opt.sign_eps)``), gradients by
-     reverse-mode autodiff (``jax.value_and_grad`` of :func:`jaxenergy.evaluate.candidate_energy`),
+     reverse-mode autodiff (``jax.value_and_grad`` of :func:`jaxenergy.metrics.candidate_energy`),
      ``opt.steps`` steps for every start (no early stop: lockstep), each start's best point
      kept; a start that meets an unreachable or non-finite point stops there;
   3. *final*: exact re-evaluation on each task's own grid of every start's best point, the best
@@ -45,7 +45,7 @@ result (tests/test_sweep.py checks it on 4 host devices). Several hosts: :func:`
 process its own share of the tasks, run on its local devices (README, "Sweeps on several GPUs
 or hosts").
 
-This module compiles its kernels (like :mod:`jaxenergy.api` and :mod:`jaxenergy.optimize`,
+This module compiles its kernels (like :mod:`jaxenergy.api` and :mod:`jaxenergy.optimizer`,
 an entry point); the per-task functions are the library's own (pipeline, evaluate, limits).
 """
 
@@ -69,8 +69,8 @@ from jaxenergy import profiles as prof
 from jaxenergy.batch import item_streams
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError
-from jaxenergy.evaluate import candidate_energy, evaluate, metrics_from_series
-from jaxenergy.optimize import OptimizerOptions, Problem, candidates, descent_transform
+from jaxenergy.metrics import candidate_energy, evaluate, metrics_from_series
+from jaxenergy.optimizer import OptimizerOptions, Problem, candidates, descent_transform
 from jaxenergy.pipeline import series
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.task import Task, stack_tasks
@@ -177,7 +177,7 @@ def nominal_energies(tasks, robot: Robot | None = None, options: EnergyOptions =
 
     Args:
       tasks: tasks with the same free angles (any durations).
-      mode: ``"group"``: ``vmap`` of :func:`jaxenergy.evaluate.candidate_energy` over the tasks
+      mode: ``"group"``: ``vmap`` of :func:`jaxenergy.metrics.candidate_energy` over the tasks
         of each sample count (one compile per count); ``"pad"``: every task on its own grid
         padded to the largest count with zero weights (one compile).
       chunk: tasks per compiled call (bounds memory); mesh: devices (:func:`device_mesh`).
@@ -370,7 +370,7 @@ def optimize_tasks(tasks, kind: str, robot: Robot | None = None, options: Energy
       tasks: tasks with the same free angles (any durations, bounds, paths).
       kind: a registered profile family (not ``none``).
       options: the exact energy model (stage 2 uses its smoothed variant).
-      opt: optimiser settings (:class:`jaxenergy.optimize.OptimizerOptions`): ``candidates`` or
+      opt: optimiser settings (:class:`jaxenergy.optimizer.OptimizerOptions`): ``candidates`` or
         ``candidates_4`` (by the family's parameters per angle), ``n_starts``, ``steps``,
         ``learning_rate``, ``final_learning_rate``, ``temperature``, ``sign_eps``,
         ``screen_samples``, ``seed``; the gradient is always autodiff.

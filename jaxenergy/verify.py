@@ -40,9 +40,9 @@ Claims. A row may state figures of its motion (:data:`jaxenergy.results.CLAIMS`:
 ``objective`` (written by ``optimize --out`` or ``reproduce``) or states any of
 :data:`jaxenergy.results.REQUIRED_CLAIMS` must state all three of those. Every claim is
 recomputed (:func:`recompute_claims`) from the row's task and parameters with the library's
-exact pipeline (:func:`jaxenergy.optimize.evaluate_candidates`, the optimiser's own exact
+exact pipeline (:func:`jaxenergy.optimizer.evaluate_candidates`, the optimiser's own exact
 kernel, in float64 whatever ``dtype`` the simulation runs in), the saving against the task's
-nominal orientation (:func:`jaxenergy.optimize.baseline`): ``100 (E_nominal - E) /
+nominal orientation (:func:`jaxenergy.optimizer.baseline`): ``100 (E_nominal - E) /
 E_nominal``. A claim passes when ``|claim - recomputed| <= CLAIM_RTOL |recomputed| +
 CLAIM_ATOL[unit]``; a claim that is absent where required, null, not a number or not finite
 fails, and so does one whose recomputed value is not finite. The row's ``claims`` hold, per
@@ -53,7 +53,7 @@ conjunction, each failed claim is named in ``failed`` (``"claim energy_J"``) and
 Why :data:`CLAIM_RTOL` = 1e-6: the file's numbers are float64 from the same model and, for
 ``optimize``/``reproduce`` rows, the same compiled kernel, so an untampered claim agrees to
 round-off (measured: bit for bit on ``optimize`` and ``reproduce`` rows of both paper tasks,
-since the optimiser's stage 3 and :func:`~jaxenergy.optimize.evaluate_candidates` run the same
+since the optimiser's stage 3 and :func:`~jaxenergy.optimizer.evaluate_candidates` run the same
 executable; other optimiser block sizes change only the summation order, ~1e-15). 1e-6 leaves
 nine orders of magnitude for other platforms, BLAS builds and XLA versions, and is still 100x
 below the last digit the reports print (results.md: 0.01 J of ~80-110 J = 1e-4, an index
@@ -82,7 +82,7 @@ from jaxenergy.errors import JaxEnergyError
 from jaxenergy.grid import trapezoid
 from jaxenergy.mjcf import mj_model
 from jaxenergy.pipeline import power_from_link
-from jaxenergy.optimize import baseline, evaluate_candidates
+from jaxenergy.optimizer import baseline, evaluate_candidates
 from jaxenergy.results import CLAIMS, REQUIRED_CLAIMS, load_rows, parse_row
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.simulate import (BACKENDS, FEEDFORWARD, STAGE_CHUNK, breakpoints_on_grid, cast_floats, check_model,
@@ -187,7 +187,7 @@ def rollout_metrics(robot: Robot, armature, damping, planned: dict, sim: dict, r
         v_model = jnp.where(v_still, pl["qd"], sm["v"])
         e_roll = trapezoid(jax.vmap(drawn)(tau_link, v_model, sm["qacc"]), task.step)
         e_raw = trapezoid(jax.vmap(drawn)(tau_link, sm["v"], sm["qacc"]), task.step)
-        # planned energy (Eq. 6, as jaxenergy.evaluate): the pipeline's link torques of the plan
+        # planned energy (Eq. 6, as jaxenergy.metrics): the pipeline's link torques of the plan
         e_plan = trapezoid(jax.vmap(drawn)(pl["tau_link"], pl["qd"], pl["qdd"]), task.step)
         tau_pd = sm["tau_applied"] - pl["tau"]
         pd_share = jnp.sqrt(jnp.sum(tau_pd**2) / jnp.sum(sm["tau_applied"] ** 2))
@@ -220,8 +220,8 @@ def recompute_claims(task: Task, profile: str, params, robot: Robot | None = Non
 
     Returns:
       B dicts keyed like :data:`~jaxenergy.results.CLAIMS`, Python floats (NaN where the
-      motion is not finite): the exact figures (:func:`jaxenergy.optimize.evaluate_candidates`)
-      and the nominal's (:func:`jaxenergy.optimize.baseline`), saving and manipulability
+      motion is not finite): the exact figures (:func:`jaxenergy.optimizer.evaluate_candidates`)
+      and the nominal's (:func:`jaxenergy.optimizer.baseline`), saving and manipulability
       change in percent of the nominal.
     """
     robot = ur5() if robot is None else robot

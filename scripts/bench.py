@@ -2,12 +2,12 @@
 
 Times, for K candidates x N samples (K in 1, 64, 1024, 16384; N = 751 of test-case 1):
 
-* ``pipeline``: the full per-sample pipeline of :func:`jaxenergy.evaluate.evaluate`
+* ``pipeline``: the full per-sample pipeline of :func:`jaxenergy.metrics.evaluate`
   (profile -> tool pose -> IK -> qd, qdd -> RNEA -> drive -> power -> energy, plus the
   manipulability figures), float64 and float32, candidates in chunks (``lax.map``) so that
   any K runs in bounded memory;
 * ``grad``: ``jax.value_and_grad`` of the smoothed energy
-  (:func:`jaxenergy.evaluate.candidate_energy`) with respect to every candidate's profile
+  (:func:`jaxenergy.metrics.candidate_energy`) with respect to every candidate's profile
   parameters, reverse mode (what ``jax.grad`` gives a user) and forward mode (``jacfwd``);
 * anchors: Pinocchio (CPU only, float64, the model of ``scripts/pin_reference.py``):
   ``pin.rnea`` called per sample from a Python loop (what a Python user does today), its
@@ -178,7 +178,7 @@ def chunked(jax, f, x, chunk):
 
 
 def pipeline_fn(jax, jnp, task, kind, dtype, chunk):
-    from jaxenergy.evaluate import evaluate
+    from jaxenergy.metrics import evaluate
     from jaxenergy.profiles import orientation
 
     def run(robot, params):
@@ -189,7 +189,7 @@ def pipeline_fn(jax, jnp, task, kind, dtype, chunk):
 
 def grad_fn(jax, jnp, task, kind, dtype, chunk, mode):
     from jaxenergy.electrical import EnergyOptions
-    from jaxenergy.evaluate import candidate_energy
+    from jaxenergy.metrics import candidate_energy
     from jaxenergy.profiles import orientation
 
     smooth = EnergyOptions().smooth(temperature=0.5, sign_eps=0.05)
@@ -222,7 +222,7 @@ def robot_grad_anchor(jax, jnp, np, robot, task, kind, repeats, budget):
     """The README's example: reverse-mode gradient of the smoothed energy of one candidate with
     respect to every Robot leaf, compile apart, beside the forward pass of the same candidate."""
     from jaxenergy.electrical import EnergyOptions
-    from jaxenergy.evaluate import evaluate
+    from jaxenergy.metrics import evaluate
     from jaxenergy.profiles import nominal_params, orientation
 
     smooth = EnergyOptions().smooth(temperature=0.5)
@@ -320,7 +320,7 @@ def library_trajectories(jax, jnp, np, robot, task, kind, params):
     from jaxenergy.profiles import orientation
 
     try:
-        from jaxenergy.evaluate import samples
+        from jaxenergy.metrics import samples
     except ImportError:  # the package's restructure moves it (same signature)
         from jaxenergy.pipeline import series as samples
 
@@ -596,9 +596,9 @@ def rnea_anchor(jax, jnp, np, robot, b, dtype, repeats):
 def reproduce_anchor():
     """Wall time of ``jaxenergy reproduce`` (cold cache) via scripts/bench_reproduce.py."""
     try:
-        import jaxenergy.reproduce  # noqa: F401
+        import jaxenergy.paper  # noqa: F401
     except Exception as e:  # noqa: BLE001
-        return None, f"jaxenergy.reproduce not importable ({e})"
+        return None, f"jaxenergy.paper not importable ({e})"
     script = os.path.join(ROOT, "scripts", "bench_reproduce.py")
     if not os.path.exists(script):
         return None, "scripts/bench_reproduce.py missing"

@@ -33,7 +33,7 @@ import numpy as np  # noqa: E402
 from jaxenergy import limits as lim  # noqa: E402
 from jaxenergy import profiles as prof  # noqa: E402
 from jaxenergy.electrical import EnergyOptions  # noqa: E402
-from jaxenergy.optimize import OptimizerOptions, evaluator  # noqa: E402
+from jaxenergy.optimizer import OptimizerOptions, evaluator  # noqa: E402
 from jaxenergy.robot import ur5  # noqa: E402
 from jaxenergy.taskfile import resolve_task  # noqa: E402
 

@@ -8,7 +8,7 @@ import json, os, sys, time
 sys.path.insert(0, os.environ["ROOT"])
 from jaxenergy.config import enable_x64, set_cpu_xla_flags
 set_cpu_xla_flags(); enable_x64()
-from jaxenergy import optimize as O
+from jaxenergy import optimizer as O
 try:
     from jaxenergy.taskfile import paper_tc1, paper_tc2
 except ImportError:

@@ -1,6 +1,6 @@
 """Stage 2 of the optimiser by autodiff against finite differences: the paper's study end to end.
 
-Runs ``jaxenergy.reproduce.reproduce`` (all 20 optimisations plus the baselines, no figures, no
+Runs ``jaxenergy.paper.reproduce`` (all 20 optimisations plus the baselines, no figures, no
 MuJoCo verification) once per gradient mode, each in a fresh process with an empty persistent
 compilation cache, and prints one JSON object: the wall time per mode (compilation included),
 and the largest relative difference of the 24 rows' energies and of each row's own objective
@@ -29,8 +29,8 @@ sys.path.insert(0, {root!r})
 from jaxenergy.config import enable_x64, set_cpu_xla_flags
 set_cpu_xla_flags(); enable_x64()
 import jax
-from jaxenergy.optimize import OptimizerOptions
-from jaxenergy.reproduce import reproduce
+from jaxenergy.optimizer import OptimizerOptions
+from jaxenergy.paper import reproduce
 t0 = time.perf_counter()
 res = reproduce(out={out!r}, opt=OptimizerOptions(gradient={mode!r}), figures=False, verify=None)
 wall = time.perf_counter() - t0

@@ -8,7 +8,7 @@ For each test case and objective:
 * 4-parameter families: the best of an independent multi-start bounded quasi-Newton search,
   ``scipy.optimize.minimize(method="L-BFGS-B")`` from 20 seeded uniform random starts, on
   the exact objective with its JAX gradient (``jax.value_and_grad`` through
-  :func:`jaxenergy.evaluate.evaluate`); the optimiser must be within 0.05 J of it.
+  :func:`jaxenergy.metrics.evaluate`); the optimiser must be within 0.05 J of it.
 
 For the manipulability objective the same comparison is made on the integral of 1/m [s]
 (tolerances 0.01 s and 0.05 s); both figures are printed.
@@ -46,8 +46,8 @@ import scipy.optimize  # noqa: E402
 from jaxenergy import profiles as prof  # noqa: E402
 from jaxenergy.api import evaluate_batch  # noqa: E402
 from jaxenergy.electrical import EnergyOptions  # noqa: E402
-from jaxenergy.evaluate import evaluate  # noqa: E402
-from jaxenergy.optimize import optimize_many  # noqa: E402
+from jaxenergy.metrics import evaluate  # noqa: E402
+from jaxenergy.optimizer import optimize_many  # noqa: E402
 from jaxenergy.results import write_json  # noqa: E402
 from jaxenergy.robot import ur5  # noqa: E402
 from jaxenergy.taskfile import load_builtin  # noqa: E402

@@ -39,7 +39,7 @@ import jaxenergy.pipeline as PL
 from jaxenergy.adjoint import rnea_cs_adjoint
 from jaxenergy.dynamics import rnea_cs
 from jaxenergy.electrical import EnergyOptions
-from jaxenergy.evaluate import candidate_energy
+from jaxenergy.metrics import candidate_energy
 from jaxenergy.grid import time_grid, trapezoid_weights
 from jaxenergy.profiles import orientation
 from jaxenergy.results import atomic_write

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import bench
-import jaxenergy.evaluate as E
+import jaxenergy.metrics as E
 import jaxenergy.pipeline as P
 from jaxenergy.robot import ur5
 from jaxenergy.taskfile import paper_tc1

@@ -139,8 +139,8 @@ def find_cycles(graph: dict[str, set[str]]) -> list[tuple[list[str], list[str]]]
 
 
 def test_the_graph_is_read():
-    assert {"cli", "reproduce", "optimize", "robot"} <= set(GRAPH)
-    assert "optimize" in GRAPH["reproduce"][0] and "robot" in GRAPH["optimize"][0]
+    assert {"cli", "paper", "optimizer", "robot"} <= set(GRAPH)
+    assert "optimizer" in GRAPH["paper"][0] and "robot" in GRAPH["optimizer"][0]
 
 
 def test_no_import_cycles():
@@ -195,34 +195,32 @@ def test_package_names_do_not_shadow_modules():
     import jaxenergy
 
     modules = set(MODULES) - {"__init__", "__main__"}
-    assert {"evaluate", "optimize", "reproduce"} <= set(jaxenergy.__all__) & modules  # exported as modules
-    assert set(jaxenergy._MODULES) <= modules
+    assert {"evaluate", "optimize", "reproduce"} <= set(jaxenergy.__all__)  # bound to modules
+    assert set(jaxenergy._MODULES.values()) <= modules
     bad = shadowed_modules(jaxenergy, modules)
     assert not bad, "jaxenergy/__init__.py binds module names to other objects:\n" + "\n".join(bad)
-    from jaxenergy import evaluate, optimize, reproduce
-
-    assert all(isinstance(m, types.ModuleType) for m in (evaluate, optimize, reproduce))
+    assert all(isinstance(getattr(jaxenergy, m), types.ModuleType) for m in ("evaluate", "optimize", "reproduce"))
 
 
 def test_shadowing_is_detected():
-    """The check above fails on the function ``evaluate`` exported under the name ``evaluate``
-    (a package like jaxenergy's ``__init__``, lazy table and all)."""
+    """The check above fails on a function exported under a module's name (``metrics``: a
+    package like jaxenergy's ``__init__``, lazy table and all)."""
     import jaxenergy
-    from jaxenergy.evaluate import candidate_energy
+    from jaxenergy.metrics import candidate_energy
 
     def fake(table):
         pkg = types.ModuleType("jaxenergy")
-        pkg.__all__ = ["evaluate", "ur5"]
+        pkg.__all__ = ["metrics", "ur5"]
         pkg._import_api = lambda: table
-        pkg.evaluate = table.get("evaluate", jaxenergy.evaluate)
+        pkg.metrics = table.get("metrics", jaxenergy.metrics)
         pkg.ur5 = table["ur5"]
         return pkg
 
     assert shadowed_modules(fake({"ur5": jaxenergy.ur5}), MODULES) == []
-    bad = shadowed_modules(fake({"ur5": jaxenergy.ur5, "evaluate": candidate_energy}), MODULES)
-    assert len(bad) == 1 and bad[0].startswith("evaluate: jaxenergy.evaluate.candidate_energy"), bad
+    bad = shadowed_modules(fake({"ur5": jaxenergy.ur5, "metrics": candidate_energy}), MODULES)
+    assert len(bad) == 1 and bad[0].startswith("metrics: jaxenergy.metrics.candidate_energy"), bad
     # the module itself, but through the lazy table (whose loading would overwrite it)
-    assert shadowed_modules(fake({"ur5": jaxenergy.ur5, "evaluate": jaxenergy.evaluate}), MODULES)
+    assert shadowed_modules(fake({"ur5": jaxenergy.ur5, "metrics": jaxenergy.metrics}), MODULES)
 
 
 @pytest.mark.parametrize("source, cycles", [

@@ -73,7 +73,7 @@ def test_cli_evaluate_reproduces_a_row(quick, capsys, monkeypatch, drive):
 
 def test_optimize_many_groups_families_by_kernel(quick):
     """Paper and free-form families in one call run per kernel group and equal separate runs."""
-    from jaxenergy import optimize as O
+    from jaxenergy import optimizer as O
     from jaxenergy import profiles as prof
     from jaxenergy.taskfile import resolve_task
 
@@ -96,7 +96,7 @@ def test_optimize_many_groups_families_by_kernel(quick):
 def test_free_form_autodiff_gradient_equals_finite_differences(rng):
     """The optimiser's autodiff kernel of a B-spline group against central differences (with penalty)."""
     from jaxenergy import limits as lim
-    from jaxenergy import optimize as O
+    from jaxenergy import optimizer as O
     from jaxenergy import profiles as prof
     from jaxenergy.electrical import EnergyOptions
     from jaxenergy.robot import ur5

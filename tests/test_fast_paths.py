@@ -20,7 +20,7 @@ from jaxenergy import _algebra as A
 from jaxenergy import ik, kinematics, profiles
 from jaxenergy.dynamics import rnea, rnea_cs
 from jaxenergy.electrical import EnergyOptions
-from jaxenergy.evaluate import candidate_energy, evaluate, metrics_from_series
+from jaxenergy.metrics import candidate_energy, evaluate, metrics_from_series
 from jaxenergy.pipeline import series
 from jaxenergy.robot import ur5
 from jaxenergy.taskfile import paper_tc1
@@ -235,7 +235,7 @@ def _check_jacobians(a, b):
 
 def test_fused_reduction_derivatives_equal_plain_reductions(rng):
     """The custom JVP of the one-pass reduction equals JAX's rules for sum / min / max."""
-    from jaxenergy.evaluate import _reduce_streams
+    from jaxenergy.metrics import _reduce_streams
     from jaxenergy.grid import trapezoid_weights
 
     n = 37

@@ -411,7 +411,7 @@ def test_figures_in_each_format(tmp_path, umask, fmt, magic):
 def test_reproduce_format_option(tmp_path, monkeypatch):
     """``reproduce --format`` offers the figures' formats (named in the CLI, which must not
     import the figures module to parse) and passes the choice on; png by default."""
-    import jaxenergy.reproduce as R
+    import jaxenergy.paper as R
     from jaxenergy.figures import FORMATS
 
     assert cli.FIGURE_FORMATS == FORMATS

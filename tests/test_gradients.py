@@ -24,7 +24,7 @@ import pytest
 import jaxenergy as je
 from jaxenergy import _algebra as A
 from jaxenergy import profiles as prof
-from jaxenergy.evaluate import evaluate
+from jaxenergy.metrics import evaluate
 from jaxenergy.grid import time_grid, trapezoid
 from jaxenergy.pipeline import sample
 from jaxenergy.trajectory import select_branch

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from jaxenergy.errors import IKConvergenceError, UnreachableError
-from jaxenergy.optimize import OptimizerOptions, optimize
+from jaxenergy.optimizer import OptimizerOptions, optimize
 from jaxenergy.pipeline import sample
 from jaxenergy.profiles import nominal_params, orientation
 from jaxenergy.reach import check_reachable

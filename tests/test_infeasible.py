@@ -35,8 +35,8 @@ from hypothesis import strategies as st
 from jaxenergy import cli
 from jaxenergy import ik as ik_mod
 from jaxenergy import limits as L
-from jaxenergy import optimize as O
-from jaxenergy import reproduce as Rp
+from jaxenergy import optimizer as O
+from jaxenergy import paper as Rp
 from jaxenergy import results as R
 from jaxenergy.errors import NumericalError
 from jaxenergy.api import evaluate_profile_with_limits

@@ -16,7 +16,7 @@ from jaxenergy import results
 from jaxenergy.api import evaluate_batch_with_limits, time_series
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import NumericalError
-from jaxenergy.evaluate import Metrics
+from jaxenergy.metrics import Metrics
 from jaxenergy.ik import wrap_to_pi
 from jaxenergy.pipeline import Sample
 from jaxenergy.robot import ur5
@@ -50,7 +50,7 @@ def tc1():
     optimiser tests), the CLI test below checks the ``api.evaluate_with_limits`` path
     against it.
     """
-    from jaxenergy import optimize as O
+    from jaxenergy import optimizer as O
     from jaxenergy import profiles as prof
 
     task = paper_tc1()
@@ -376,7 +376,7 @@ def test_batch_nan_candidate_is_flagged_not_fatal():
 
 @pytest.fixture(scope="module")
 def tc1_constant_default():
-    from jaxenergy import optimize as O
+    from jaxenergy import optimizer as O
 
     return O.optimize(paper_tc1(), "constant", "energy")
 
@@ -401,7 +401,7 @@ def test_optimizer_reports_limits_of_the_optimum(tc1_constant_default):
 
 def test_optimizer_counts_nonfinite_candidates_by_reason():
     """Candidates whose power is NaN (pitch > 0.1 rad, poisoned) are excluded and counted."""
-    from jaxenergy import optimize as O
+    from jaxenergy import optimizer as O
 
     class Poisoned(O.Evaluator):
         def streams(self, family, params, t):
@@ -419,7 +419,7 @@ def test_optimizer_counts_nonfinite_candidates_by_reason():
 
 
 def test_optimizer_enforce_without_feasible_candidate_says_so(tc1_constant_default):
-    from jaxenergy import optimize as O
+    from jaxenergy import optimizer as O
 
     r = O.optimize(paper_tc1(), "constant", "energy", limits=L.LimitOptions(enforce=True))
     assert r.feasible is False
@@ -444,7 +444,7 @@ def test_optimizer_enforce_returns_a_feasible_optimum():
     a few orientations are within every limit; enforcing returns one of those."""
     import dataclasses
 
-    from jaxenergy import optimize as O
+    from jaxenergy import optimizer as O
     from jaxenergy import profiles as prof
 
     T = 0.95

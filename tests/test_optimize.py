@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from jaxenergy import grid
-from jaxenergy import optimize as O
+from jaxenergy import optimizer as O
 from jaxenergy import profiles as prof
 from jaxenergy.errors import JaxEnergyError, NumericalError
 from jaxenergy.task import Task

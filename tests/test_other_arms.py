@@ -8,7 +8,7 @@ import mujoco
 import pytest
 
 from jaxenergy.cli import optimize_dict
-from jaxenergy.optimize import OptimizerOptions, baseline, optimize
+from jaxenergy.optimizer import OptimizerOptions, baseline, optimize
 from jaxenergy.reach import check_reachable
 from jaxenergy.robot_file import load_robot
 from jaxenergy.robots import get_robot

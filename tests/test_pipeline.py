@@ -11,7 +11,7 @@ import pytest
 
 from jaxenergy import api
 from jaxenergy.electrical import EnergyOptions
-from jaxenergy.evaluate import candidate_energy, evaluate
+from jaxenergy.metrics import candidate_energy, evaluate
 from jaxenergy.pipeline import sample, series
 from jaxenergy.profiles import orientation
 from jaxenergy.robot import ur5

@@ -28,7 +28,7 @@ from hypothesis import strategies as st
 from jaxenergy import ik as ik_mod
 from jaxenergy.dynamics import rnea
 from jaxenergy.electrical import EnergyOptions, current, drawn_power, voltage
-from jaxenergy.evaluate import metrics_from_series
+from jaxenergy.metrics import metrics_from_series
 from jaxenergy.grid import trapezoid
 from jaxenergy.pipeline import Sample, motor_state_at
 from jaxenergy.kinematics import fk, manipulability
@@ -63,7 +63,7 @@ def _rpy_fn(roll, params):
 
 
 def _line_sample(robot, start, end, rpy_fn, branch, q_ref, t, options):
-    """:func:`jaxenergy.evaluate.sample` on the straight line start -> end (traced points)."""
+    """:func:`jaxenergy.metrics.sample` on the straight line start -> end (traced points)."""
 
     def pose(s):
         p = start + trapezoidal_law(s, DURATION, RAMP) * (end - start)
@@ -156,7 +156,7 @@ def trapezoidal_s(t):
 def test_traced_line_equals_library_pipeline():
     """The traced line of these tests is the library's pipeline: same series on test case 1
     (nominal orientation) as the optimiser's compiled kernel (``Evaluator.exact_series``)."""
-    from jaxenergy import optimize as O
+    from jaxenergy import optimizer as O
 
     task = GRID_TASK
     opt = O.OptimizerOptions()

@@ -11,9 +11,9 @@ import os
 import numpy as np
 import pytest
 
-from jaxenergy import reproduce as R
+from jaxenergy import paper as R
 from jaxenergy.cli import Progress
-from jaxenergy.optimize import OptimizerOptions
+from jaxenergy.optimizer import OptimizerOptions
 from jaxenergy.results import atomic_write, parse_row
 
 SUBSET = dict(cases=("paper-tc1",), objectives=("energy",), profiles=("constant", "trapezoidal"))
@@ -94,7 +94,7 @@ def test_results_json(study):
             assert key in r, key
         assert r["test_case"] == "paper-tc1" and r["table"] == 5
     base, const, trap = rows
-    from jaxenergy.optimize import baseline
+    from jaxenergy.optimizer import baseline
     from jaxenergy.taskfile import paper_tc1
 
     assert base["energy_J"] == pytest.approx(float(baseline(paper_tc1()).energy[0]), rel=1e-13)
@@ -191,7 +191,7 @@ def test_rerun_resumes_from_the_row_cache(study, monkeypatch):
     victim = next(c for c in cached if "-energy-constant-" in c)
     os.remove(rows_dir / victim)
     calls = []
-    from jaxenergy import optimize as O
+    from jaxenergy import optimizer as O
 
     def counting(problems, *a, **k):
         calls.append([(p[1], p[2]) for p in problems])
@@ -262,13 +262,13 @@ def test_code_fingerprint_changes_with_every_module_that_shapes_a_row(tmp_path, 
     src = os.path.dirname(jaxenergy.__file__)
     fake = tmp_path / "pkg"
     shutil.copytree(src, fake, ignore=shutil.ignore_patterns("__pycache__", "tasks"))
-    monkeypatch.setattr(R, "__file__", str(fake / "reproduce.py"))
+    monkeypatch.setattr(R, "__file__", str(fake / "paper.py"))
     a = R.code_fingerprint()
     for name in ("figures.py", "cli.py", "__main__.py"):  # presentation only
         (fake / name).write_text("# presentation only\n")
         assert R.code_fingerprint() == a, name
     # the model, the study itself, the verification of its rows and the files written
-    for name in ("drive.py", "reproduce.py", "simulate.py", "verify.py", "mjcf.py", "results.py"):
+    for name in ("drive.py", "paper.py", "simulate.py", "verify.py", "mjcf.py", "results.py"):
         with open(fake / name, "a") as f:
             f.write("\n# a change that shapes a row\n")
         b = R.code_fingerprint()

@@ -49,7 +49,7 @@ _SHARDED = textwrap.dedent("""
     import jax
     import jaxenergy as je
     from jaxenergy import sweep
-    from jaxenergy.optimize import OptimizerOptions
+    from jaxenergy.optimizer import OptimizerOptions
     assert jax.device_count() == 4, jax.devices()
     tc1 = je.paper_tc1()
     tasks = [tc1.replace(start=(-0.5 + d, 0.5, 0.3 + d / 2), end=(0.5 + d, 0.5, 0.3 + d / 2))

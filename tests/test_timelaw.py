@@ -16,7 +16,7 @@ enable_x64()
 from jaxenergy import grid, timelaw  # noqa: E402
 from jaxenergy import profiles as prof  # noqa: E402
 from jaxenergy.errors import JaxEnergyError  # noqa: E402
-from jaxenergy.evaluate import candidate_energy, evaluate  # noqa: E402
+from jaxenergy.metrics import candidate_energy, evaluate  # noqa: E402
 from jaxenergy.pipeline import series  # noqa: E402
 from jaxenergy.robot import ur5  # noqa: E402
 from jaxenergy.taskfile import resolve_task  # noqa: E402

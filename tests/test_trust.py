@@ -19,11 +19,11 @@ import os
 
 import pytest
 
-from jaxenergy import reproduce as R
+from jaxenergy import paper as R
 from jaxenergy import verify as vf
 from jaxenergy.cli import format_claims, main, optimize_dict
 from jaxenergy.errors import JaxEnergyError
-from jaxenergy.optimize import OptimizerOptions, baseline, optimize
+from jaxenergy.optimizer import OptimizerOptions, baseline, optimize
 from jaxenergy.results import CLAIMS, REQUIRED_CLAIMS, load_rows, schema_problems
 from jaxenergy.taskfile import paper_tc1
 
@@ -299,7 +299,7 @@ def test_a_tampered_cache_entry_is_recomputed(study, caplog, how):
     true = result["rows"][1]
     text, reason = _tamper(good, how)
     (path.write_bytes if isinstance(text, bytes) else path.write_text)(text)
-    with caplog.at_level(logging.WARNING, logger="jaxenergy.reproduce"):
+    with caplog.at_level(logging.WARNING, logger="jaxenergy.paper"):
         again = R.reproduce(str(out), **SUBSET)
     # recomputed, said so (log and results.json), never trusted
     (rec,) = again["row_cache"]["recomputed"]

@@ -32,7 +32,7 @@ hash that the file is what this code wrote (a hand-edited hash or a copied entry
 the re-evaluation that the numbers that reach results.md are this model's numbers for the
 row's parameters, whatever the file says. Any other entry (truncated, not JSON, ``{}``,
 tampered, stale, for another row) is recomputed, logged (``logging``, logger
-``jaxenergy.reproduce``) and named in the progress and in results.json's ``row_cache``;
+``jaxenergy.paper``) and named in the progress and in results.json's ``row_cache``;
 never a ``KeyError``. The baseline ("no optimisation") row is evaluated on every run (it is
 the same batch that checks the cached rows).
 
@@ -56,7 +56,7 @@ import numpy as np
 from jaxenergy import profiles as prof
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.figures import FORMATS, paper_figures
-from jaxenergy.optimize import OptimizerOptions, compile_stats, evaluator, optimize_many
+from jaxenergy.optimizer import OptimizerOptions, compile_stats, evaluator, optimize_many
 from jaxenergy.errors import JaxEnergyError
 from jaxenergy.results import (CLAIMS, atomic_write, describe, dumps_json, parse_row, physical_text, schema_problems,
                                write_json)
@@ -353,7 +353,7 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
         the default; ``"svg"`` or ``"pdf"``: vector), checked before any work.
       progress: None, or a reporter of the study's progress for :func:`row_count` rows, with
         ``stage(label)`` (a new stage begins), ``progress(stage, done, total)`` (the
-        optimiser's callback, :func:`jaxenergy.optimize.optimize_many`), ``row_done(n, text)``
+        optimiser's callback, :func:`jaxenergy.optimizer.optimize_many`), ``row_done(n, text)``
         (n more rows finished) and ``finish(text)`` (the run ended); e.g.
         :class:`jaxenergy.cli.Progress`.
       verify: re-simulate every row with :func:`jaxenergy.verify.verify_rows` on this

@@ -33,7 +33,7 @@ candidate) with the *exact* model on the task's own time grid and returns the be
 Compile once: every evaluation goes through the compiled, chunked kernels of
 :mod:`jaxenergy.batch` (work items of ``screen_samples`` sample times). Stages 1 and 2 give
 each item the screening grid; stage 3 splits the task's exact grid into blocks of that size
-and adds the partial sums, so the exact figures equal :func:`jaxenergy.evaluate.evaluate`'s
+and adds the partial sums, so the exact figures equal :func:`jaxenergy.metrics.evaluate`'s
 up to summation order. One compile per task shape serves every family, both objectives and
 all three stages: the paper's 20 optimisations compile twice (one kernel per sample count).
 
