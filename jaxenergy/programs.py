@@ -1,0 +1,200 @@
+"""Lowered programs kept on disk (``jax.export``, StableHLO), so a later process skips tracing.
+
+:func:`load_or_export` returns a callable for ``fn`` at the shapes of ``args``: from the cache
+folder when an entry for the same key exists and checks out, else traced, exported, written
+atomically and kept. Entries that fail their checksum or do not deserialize are rebuilt, never
+trusted. The key and the file layout are in docs/performance.md ("Program cache").
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import pickle
+import tempfile
+from typing import Callable
+
+import jax
+import numpy as np
+from jax import export
+
+log = logging.getLogger(__name__)
+
+MAGIC = b"jaxenergy-program\n"
+SCHEMA = "1"
+_PACKAGE = os.path.dirname(os.path.abspath(__file__))
+_FINGERPRINT: str | None = None
+
+
+def package_fingerprint() -> str:
+    """Hash of every module of the installed package (a change of any may change a program)."""
+    global _FINGERPRINT
+    if _FINGERPRINT is None:
+        h = hashlib.sha256()
+        for name in sorted(os.listdir(_PACKAGE)):
+            if name.endswith(".py"):
+                with open(os.path.join(_PACKAGE, name), "rb") as f:
+                    h.update(name.encode() + b"\0" + f.read())
+        _FINGERPRINT = h.hexdigest()[:16]
+    return _FINGERPRINT
+
+
+def program_key(name: str, args, static=()) -> str:
+    """Everything that shapes a program: its name and static settings, the arguments' tree,
+    shapes and dtypes, the package, JAX and jaxlib, the backend and the float width."""
+    leaves, tree = jax.tree_util.tree_flatten(args)
+    import jaxlib
+
+    parts = [SCHEMA, name, repr(static), str(tree),
+             repr([(tuple(np.shape(x)), np.asarray(x).dtype.str if not hasattr(x, "dtype") else np.dtype(x.dtype).str)
+                   for x in leaves]),
+             package_fingerprint(), jax.__version__, jaxlib.__version__, jax.default_backend(),
+             str(jax.device_count()), str(bool(jax.config.jax_enable_x64))]
+    return hashlib.sha256("\0".join(parts).encode()).hexdigest()[:32]
+
+
+def _read(path: str):
+    """(exported, out_tree) of a cache entry, or None when absent, truncated or corrupt."""
+    try:
+        with open(path, "rb") as f:
+            data = f.read()
+    except OSError:
+        return None
+    if not data.startswith(MAGIC) or len(data) < len(MAGIC) + 32:
+        return None
+    digest, body = data[len(MAGIC):len(MAGIC) + 32], data[len(MAGIC) + 32:]
+    if hashlib.sha256(body).digest() != digest:
+        return None
+    try:
+        n = int.from_bytes(body[:8], "little")
+        out_tree = pickle.loads(body[8:8 + n])
+        return export.deserialize(bytearray(body[8 + n:])), out_tree
+    except Exception as e:  # noqa: BLE001 - a bad entry of any kind is rebuilt
+        log.debug("program cache entry %s unreadable (%s): rebuilt", path, e)
+        return None
+
+
+def _write(path: str, exp, out_tree) -> None:
+    tree = pickle.dumps(out_tree)
+    body = len(tree).to_bytes(8, "little") + tree + bytes(exp.serialize())
+    folder = os.path.dirname(path)
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".prog")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(MAGIC + hashlib.sha256(body).digest() + body)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def load_or_export(name: str, fn: Callable, args, cache_dir: str | None, static=()) -> tuple[Callable, bool]:
+    """A jitted callable computing ``fn(*args)`` for arguments shaped like ``args``.
+
+    Args:
+      name, static: identify the program (``static``: hashable settings closed over by ``fn``).
+      fn: a traceable function of the pytree ``args``; it returns a pytree.
+      cache_dir: the folder of the entries (None: no disk, plain ``jax.jit``).
+
+    Returns:
+      ``(call, loaded)``: ``call(*args)`` returns what ``fn`` returns; ``loaded`` says the program
+      came from disk (no tracing of ``fn``).
+    """
+    leaves, in_tree = jax.tree_util.tree_flatten(args)
+    if cache_dir is None:
+        return jax.jit(fn), False
+    path = os.path.join(cache_dir, program_key(name, args, static) + ".prog")
+    entry = _read(path)
+    loaded = entry is not None
+    if entry is None:
+        out_tree = []
+
+        def flat(*xs):
+            out = fn(*jax.tree_util.tree_unflatten(in_tree, xs))
+            out_leaves, tree = jax.tree_util.tree_flatten(out)
+            out_tree.append(tree)
+            return out_leaves
+
+        specs = [jax.ShapeDtypeStruct(np.shape(x), x.dtype if hasattr(x, "dtype") else np.asarray(x).dtype)
+                 for x in leaves]
+        exp = export.export(jax.jit(flat))(*specs)
+        entry = exp, out_tree[0]
+        try:
+            _write(path, *entry)
+        except OSError as e:
+            log.warning("program cache %s not written (%s)", path, e)
+    exp, out_tree = entry
+    call_flat = jax.jit(exp.call)
+
+    def call(*a):
+        xs = jax.tree_util.tree_leaves(a)
+        return jax.tree_util.tree_unflatten(out_tree, call_flat(*xs))
+
+    return call, loaded
+
+
+# ---------------------------------------------------------------------------------------
+# Counting what a command compiles (jax.monitoring events).
+
+_EVENTS = {"/jax/core/compile/backend_compile_duration": "compile",
+           "/jax/core/compile/jaxpr_trace_duration": "trace",
+           "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower"}
+_COUNTERS: list = []
+_LISTENING = False
+
+
+class CompileCounter:
+    """Programs compiled, and seconds of tracing, lowering and XLA compilation, while active.
+
+    ``with CompileCounter() as c: ...`` then ``c.programs``, ``c.seconds`` (dict). Counts every
+    XLA compilation of the process in that span (persistent-cache hits included: they still
+    pass through the backend's compile step, at the cost of a load), from ``jax.monitoring``.
+    """
+
+    def __init__(self):
+        self.programs = 0
+        self.cache_hits = 0
+        self.seconds = {"trace": 0.0, "lower": 0.0, "compile": 0.0}
+
+    def __enter__(self):
+        _listen()
+        _COUNTERS.append(self)
+        return self
+
+    def __exit__(self, *exc):
+        _COUNTERS.remove(self)
+        return False
+
+    def as_dict(self) -> dict:
+        return {"programs": self.programs, "cache_hits": self.cache_hits,
+                **{f"{k}_s": round(v, 3) for k, v in self.seconds.items()}}
+
+
+def _on_duration(name: str, seconds: float, **_):
+    kind = _EVENTS.get(name)
+    if kind is None:
+        return
+    for c in _COUNTERS:
+        c.seconds[kind] += seconds
+        if kind == "compile":
+            c.programs += 1
+
+
+def _on_event(name: str, **_):
+    if name == "/jax/compilation_cache/cache_hits":
+        for c in _COUNTERS:
+            c.cache_hits += 1
+
+
+def _listen() -> None:
+    global _LISTENING
+    if not _LISTENING:
+        jax.monitoring.register_event_duration_secs_listener(_on_duration)
+        jax.monitoring.register_event_listener(_on_event)
+        _LISTENING = True
+
+
+__all__ = ["load_or_export", "program_key", "package_fingerprint", "CompileCounter"]

@@ -1,0 +1,88 @@
+"""The program cache (jaxenergy.programs): exported programs reload bit for bit, bad entries
+are rebuilt, keys separate shapes; the compile counter counts XLA compilations."""
+
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxenergy import programs
+
+
+def _fn(args):
+    x, (w, n) = args
+    return {"y": jnp.sin(x) * w, "s": (jnp.sum(x * n), x.shape[0])}
+
+
+def _fn2(x, w):
+    return jnp.sin(x) * w + jnp.cos(x) ** 2
+
+
+def test_exported_program_reloads_equal(tmp_path):
+    x, w = np.linspace(0, 1, 7), np.float64(0.3)
+    call, loaded = programs.load_or_export("f", _fn2, (x, w), str(tmp_path))
+    assert not loaded
+    [entry] = os.listdir(tmp_path)
+    assert entry.endswith(".prog")
+    again, loaded = programs.load_or_export("f", _fn2, (x, w), str(tmp_path))
+    assert loaded
+    ref = np.sin(x) * w + np.cos(x) ** 2
+    np.testing.assert_array_equal(np.asarray(again(x, w)), np.asarray(call(x, w)))
+    np.testing.assert_allclose(np.asarray(again(x, w)), ref, rtol=1e-15, atol=1e-15)
+    # other shape, other name, other static settings: other entries
+    programs.load_or_export("f", _fn2, (np.zeros(8), w), str(tmp_path))
+    programs.load_or_export("g", _fn2, (x, w), str(tmp_path))
+    programs.load_or_export("f", _fn2, (x, w), str(tmp_path), static=("smooth", 0.5))
+    assert len(os.listdir(tmp_path)) == 4
+
+
+def test_output_pytree_is_restored(tmp_path):
+    args = ((np.arange(3.0), (np.float64(2.0), np.float64(1.5))),)
+    programs.load_or_export("tree", _fn, args, str(tmp_path))
+    call, loaded = programs.load_or_export("tree", _fn, args, str(tmp_path))
+    out = call(*args)
+    assert loaded and set(out) == {"y", "s"}
+    np.testing.assert_array_equal(np.asarray(out["y"]), np.sin(np.arange(3.0)) * 2.0)
+    assert float(out["s"][0]) == 4.5 and int(out["s"][1]) == 3
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip", "garbage", "empty"])
+def test_corrupt_entry_is_rebuilt(tmp_path, damage):
+    x, w = np.linspace(0, 1, 5), np.float64(0.7)
+    programs.load_or_export("f", _fn2, (x, w), str(tmp_path))
+    [name] = os.listdir(tmp_path)
+    path = tmp_path / name
+    data = path.read_bytes()
+    if damage == "truncate":
+        data = data[: len(data) // 2]
+    elif damage == "flip":
+        data = data[:-10] + bytes([data[-10] ^ 0xFF]) + data[-9:]
+    elif damage == "garbage":
+        data = b"not a program"
+    else:
+        data = b""
+    path.write_bytes(data)
+    call, loaded = programs.load_or_export("f", _fn2, (x, w), str(tmp_path))
+    assert not loaded  # rebuilt, never trusted
+    np.testing.assert_allclose(np.asarray(call(x, w)), np.sin(x) * w + np.cos(x) ** 2, rtol=1e-15)
+    assert programs.load_or_export("f", _fn2, (x, w), str(tmp_path))[1]  # and written again
+
+
+def test_no_cache_dir_is_plain_jit():
+    call, loaded = programs.load_or_export("f", _fn2, (np.ones(3), np.float64(1.0)), None)
+    assert not loaded and float(call(np.ones(3), np.float64(1.0))[0]) == pytest.approx(np.sin(1) + np.cos(1) ** 2)
+
+
+def test_compile_counter_counts_compilations():
+    f = jax.jit(lambda x: x * 3.0 + 1.0)
+    with programs.CompileCounter() as c:
+        f(np.ones(11))
+        f(np.ones(11))        # cached in memory: no compile
+        f(np.ones(12))        # another shape: one more
+    assert c.programs == 2
+    assert c.seconds["compile"] > 0 and c.seconds["trace"] > 0
+    with programs.CompileCounter() as d:
+        f(np.ones(11))
+    assert d.programs == 0
