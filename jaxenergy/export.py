@@ -27,7 +27,7 @@ from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError
 from jaxenergy.limits import SINGULARITY_THRESHOLD, limit_summary
 from jaxenergy.mjcf import mj_model
-from jaxenergy.pipeline import map_samples, power_from_link, sample, series
+from jaxenergy.pipeline import map_samples, power_from_link, sample
 from jaxenergy.profiles import orientation
 from jaxenergy.results import describe, dumps_json, limits_report_dict, outcome, parse_row
 from jaxenergy.robot import Robot
@@ -197,20 +197,22 @@ def samples_at(robot: Robot, params, task: Task, kind: str, t, law=None, options
     return s._replace(q=jnp.unwrap(s.q, axis=0))
 
 
-@functools.partial(jax.jit, static_argnames=("kind", "options"))
-def _row_limits(robot: Robot, params, task: Task, kind: str, law=None, options: EnergyOptions = EnergyOptions()):
-    t, _, s = series(robot, task, orientation(task, kind, params), options, dtype=jnp.result_type(robot.mass),
-                     law_fn=_law_fn(task, law))
-    return limit_summary(robot, t, s, SINGULARITY_THRESHOLD)
+def plan_series(motion: Motion, t=None):
+    """``(t, Sample)`` of the motion at the times ``t`` (default the row's own grid), numpy."""
+    t = np.linspace(0.0, float(motion.task.duration), motion.task.samples) if t is None else np.asarray(t, float)
+    law = None if motion.law is None else jnp.asarray(motion.law)
+    s = samples_at(motion.robot, jnp.asarray(motion.params, dtype=float), motion.task, motion.profile,
+                   jnp.asarray(t), law)
+    return t, jax.tree_util.tree_map(np.asarray, jax.device_get(s))
 
 
 def feasibility(motion: Motion) -> tuple[str, str, dict]:
     """``(status, line, report)`` of the row's motion on its own grid: the limits report of
-    ``jaxenergy evaluate`` (:func:`jaxenergy.results.limits_report_dict`) and its outcome
-    (``"feasible"``, ``"limits"`` or ``"infeasible"``, :func:`jaxenergy.results.outcome`)."""
-    law = None if motion.law is None else jnp.asarray(motion.law)
-    summary = _row_limits(motion.robot, jnp.asarray(motion.params, dtype=float), motion.task, motion.profile, law)
-    report = limits_report_dict(jax.device_get(summary))
+    ``jaxenergy evaluate`` (:func:`jaxenergy.limits.limit_summary`,
+    :func:`jaxenergy.results.limits_report_dict`) and its outcome (``"feasible"``,
+    ``"limits"`` or ``"infeasible"``, :func:`jaxenergy.results.outcome`)."""
+    t, s = plan_series(motion)
+    report = limits_report_dict(jax.device_get(limit_summary(motion.robot, jnp.asarray(t), s, SINGULARITY_THRESHOLD)))
     status, line = outcome(report)
     return status, line, report
 
@@ -253,10 +255,7 @@ def joint_names(robot: Robot) -> tuple:
 def control_trajectory(motion: Motion, rate=None, note: str = "") -> ControlTrajectory:
     """The motion's joint trajectory at ``rate`` [Hz] (default the robot's controller rate)."""
     rate = control_rate(motion.robot, rate)
-    t = tick_times(float(motion.task.duration), rate)
-    law = None if motion.law is None else jnp.asarray(motion.law)
-    s = jax.device_get(samples_at(motion.robot, jnp.asarray(motion.params, dtype=float), motion.task, motion.profile,
-                                  jnp.asarray(t), law))
+    t, s = plan_series(motion, tick_times(float(motion.task.duration), rate))
     out = ControlTrajectory(t, np.asarray(s.q), np.asarray(s.qd), np.asarray(s.qdd), np.asarray(s.drawn), rate,
                             joint_names(motion.robot), note)
     if not (np.all(np.isfinite(out.q)) and np.all(np.isfinite(out.qd)) and np.all(np.isfinite(out.qdd))
@@ -543,6 +542,6 @@ def verify_csv(path, robot: Robot, task: Task | None = None, model=None, kp=0.0,
 
 
 __all__ = ["FORMATS", "CONTROL_RATE_HZ", "UR_JOINT_NAMES", "SERVOJ_LOOKAHEAD_S", "SERVOJ_GAIN", "Motion",
-           "read_motion", "control_rate", "tick_times", "samples_at", "feasibility", "ControlTrajectory",
+           "read_motion", "control_rate", "tick_times", "samples_at", "plan_series", "feasibility", "ControlTrajectory",
            "joint_names", "control_trajectory", "tick_limits", "csv_text", "urscript_text", "ros2_message",
            "ros2_text", "ros2_format", "check_servoj", "export_text", "read_csv", "hermite5", "verify_csv"]
