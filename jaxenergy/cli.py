@@ -1,4 +1,4 @@
-"""Command-line interface: ``jaxenergy evaluate|optimize|reproduce|verify``.
+"""Command-line interface: ``jaxenergy evaluate|optimize|reproduce|verify|export|animate``.
 
 All argument parsing and all printing of the package are here; the modules below compute
 and write files. Every user error is printed as one line naming the value and what was
@@ -798,6 +798,142 @@ def cmd_verify(args) -> int:
 
 
 # ---------------------------------------------------------------------------------------
+# export, animate, verify FILE.csv
+
+
+def add_export_arguments(p) -> None:
+    """Arguments of ``jaxenergy export`` (added to an argparse sub-parser)."""
+    p.add_argument("results", help="results file (JSON) of optimize --out, reproduce or a study: a row names its "
+                                   "task, robot, profile and params")
+    p.add_argument("--row", type=int, default=None, metavar="N", help="the row to export (needed when the file "
+                                                                      "has several)")
+    p.add_argument("--format", required=True, choices=("csv", "urscript", "ros2"),
+                   help="csv (t,q1..q6,qd1..qd6,qdd1..qdd6), urscript (movej to the start, servoj per tick) or "
+                        "ros2 (trajectory_msgs/JointTrajectory, YAML or JSON by the --out extension)")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help="control rate [Hz] (default the robot's controller: UR CB3 125 Hz, e-Series 500 Hz)")
+    p.add_argument("--out", required=True, metavar="FILE", help="the file to write (atomically)")
+    p.add_argument("--force", action="store_true", help="export a motion beyond the limits or singular anyway "
+                                                        "(the file says so; the exit status still tells)")
+    p.add_argument("--lookahead", type=float, default=0.1, metavar="S",
+                   help="urscript: servoj lookahead_time [s], 0.03-0.2 (default 0.1)")
+    p.add_argument("--gain", type=float, default=300.0, help="urscript: servoj gain, 100-2000 (default 300)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def cmd_export(args) -> int:
+    """``jaxenergy export RESULT.json``: the row's joint trajectory at the control rate. A row
+    beyond a rated limit (3) or singular (4) is written only with ``--force``."""
+    from jaxenergy import export as X
+    from jaxenergy.results import atomic_write
+
+    if args.format == "ros2":
+        X.ros2_format(args.out)
+    if args.format == "urscript":
+        X.check_servoj(args.lookahead, args.gain)
+    motion = X.read_motion(args.results, args.row)
+    rate = X.control_rate(motion.robot, args.rate)
+    X.tick_times(float(motion.task.duration), rate)  # the tick count, checked before any work
+    status, line, _ = X.feasibility(motion)
+    traj = X.control_trajectory(motion, rate)
+    if status == "feasible":
+        ticks = X.tick_limits(traj, motion.robot)
+        if ticks:
+            status, line = "limits", ticks
+    status, line, rc = outcome_status(status, line)
+    out = {"results": os.fspath(args.results), "robot": motion.robot_name, "format": args.format,
+           "row": 0 if args.row is None else args.row, "out": os.fspath(args.out), "rate_hz": rate, "ticks": int(traj.t.size), "duration_s": float(traj.t[-1]),
+           "energy_ticks_J": traj.energy_J, "energy_row_J": motion.energy_J, "status": status,
+           "feasible": status == "feasible", "reason": line, "written": False}
+    if rc != EXIT_OK and not args.force:
+        print_first_line(args, f"{line}; not exported (--force writes it anyway, saying so in the file)")
+        if args.json:
+            print_json(out)
+        return rc
+    import dataclasses
+
+    traj = dataclasses.replace(traj, note=line)
+    atomic_write(args.out, X.export_text(traj, args.format, args.out, motion.source, args.lookahead, args.gain))
+    out["written"] = True
+    print_first_line(args, f"{line}; exported with --force" if line else "")
+    if args.json:
+        print_json(out)
+    else:
+        row = "" if motion.energy_J is None else f" (the row: {motion.energy_J:.4f} J)"
+        print(f"wrote {args.out}: {args.format}, {out['ticks']} ticks at {rate:g} Hz over {out['duration_s']:g} s, "
+              f"energy at the ticks {traj.energy_J:.4f} J{row}")
+    return rc
+
+
+def add_animate_arguments(p) -> None:
+    """Arguments of ``jaxenergy animate``."""
+    p.add_argument("results", help="results file (JSON): a row names its task, robot, profile and params")
+    p.add_argument("--row", type=int, default=None, metavar="N", help="the row (needed when the file has several)")
+    p.add_argument("--out", required=True, metavar="FILE", help="motion.gif (Pillow) or motion.mp4 (needs ffmpeg)")
+    p.add_argument("--fps", type=float, default=None, help="frames per second of the file (default 25)")
+    p.add_argument("--frames", type=int, default=None, metavar="N",
+                   help="number of frames (default duration x fps + 1: real time)")
+    p.add_argument("--size", default="800x600", metavar="WxH", help="frame size in pixels (default 800x600)")
+    p.add_argument("--renderer", choices=("auto", "matplotlib", "mujoco"), default="auto",
+                   help="MuJoCo's offscreen renderer where an OpenGL context exists, else matplotlib (auto, default)")
+
+
+def cmd_animate(args) -> int:
+    """``jaxenergy animate RESULT.json --out motion.gif``."""
+    from jaxenergy import animate as A
+    from jaxenergy.export import read_motion
+
+    A.check_output(args.out)
+    size = A.check_size(args.size)
+    motion = read_motion(args.results, args.row)
+    A.frame_count(float(motion.task.duration), args.fps, args.frames)
+    res = A.animate(motion, args.out, args.fps, args.frames, size, args.renderer)
+    print(f"wrote {args.out}: {res['frames']} frames at {res['fps']:g} fps, {size[0]}x{size[1]} ({res['renderer']}); "
+          f"energy {res['energy_J']:.4f} J, nominal {res['energy_nominal_J']:.4f} J")
+    return EXIT_OK
+
+
+def add_verify_csv_arguments(p) -> None:
+    """The options of ``jaxenergy verify FILE.csv`` (an exported joint trajectory)."""
+    p.add_argument("--robot", default=None, metavar="NAME",
+                   help="FILE.csv: the arm that runs the trajectory (built-in name or MJCF/URDF file)")
+    p.add_argument("--task", default=None, metavar="T",
+                   help="FILE.csv: also compare the simulated tool point with this task's path")
+
+
+def cmd_verify_csv(args) -> int:
+    """``jaxenergy verify FILE.csv --robot NAME [--task T]``: the exported trajectory replayed in
+    C MuJoCo, its energy reported (:func:`jaxenergy.export.verify_csv`)."""
+    from jaxenergy.export import verify_csv
+    from jaxenergy.taskfile import resolve_task
+
+    if args.robot is None:
+        raise JaxEnergyError(f"verify {args.results}: a CSV trajectory needs --robot NAME")
+    robot = robot_argument(args.robot)
+    task = None if args.task is None else resolve_task(args.task)
+    res = verify_csv(args.results, robot, task, kp=args.kp, kd=args.kd)
+    if args.out:
+        save_json(args, args.out, res)
+    if args.json:
+        print_json(res)
+    else:
+        path = "" if task is None else f", tool path error {res['max_path_error_mm']:.3g} mm"
+        print(f"verify {args.results}: {res['samples']} samples over {res['duration_s']:g} s on {robot.name} (C MuJoCo)"
+              f"\n  energy (simulated)    {res['energy_J']:.4f} J\n  energy (file ticks)   {res['energy_file_J']:.4f} J"
+              f"\n  tracking error        {res['max_tracking_error_rad']:.3g} rad{path}")
+    return EXIT_OK
+
+
+def cmd_verify_any(args) -> int:
+    """``jaxenergy verify``: a CSV trajectory (:func:`cmd_verify_csv`) or a results file (:func:`cmd_verify`)."""
+    if os.fspath(args.results).lower().endswith(".csv"):
+        return cmd_verify_csv(args)
+    if args.robot is not None or args.task is not None:
+        raise JaxEnergyError("--robot and --task apply to a CSV trajectory: a results file names its own")
+    return cmd_verify(args)
+
+
+# ---------------------------------------------------------------------------------------
 # The parser and the entry point.
 
 # The order of --params and of a result's params, for the help texts.
@@ -872,7 +1008,18 @@ def build_parser() -> argparse.ArgumentParser:
                        help="re-simulate planned motions with MuJoCo/MJX (torques, tracking, energy) and "
                             "recompute the figures each row claims (energy, saving, manipulability)")
     add_verify_arguments(p)
-    p.set_defaults(func=cmd_verify, outputs=(("out", "file"), ("mjcf", "file")))
+    add_verify_csv_arguments(p)
+    p.set_defaults(func=cmd_verify_any, outputs=(("out", "file"), ("mjcf", "file")))
+
+    p = sub.add_parser("export", parents=common, help="a row's joint trajectory at the control rate: csv, urscript, "
+                                                      "ros2", epilog=EXIT_STATUS_HELP)
+    add_export_arguments(p)
+    p.set_defaults(func=cmd_export, outputs=(("out", "file"),))
+
+    p = sub.add_parser("animate", parents=common, help="the arm following a row's motion beside the nominal one, "
+                                                       "with the drawn power (gif, mp4)")
+    add_animate_arguments(p)
+    p.set_defaults(func=cmd_animate, outputs=(("out", "file"),))
     return parser
 
 
