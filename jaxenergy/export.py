@@ -316,7 +316,7 @@ def urscript_text(traj: ControlTrajectory, source: str = "", lookahead: float = 
               f"  movej({_ur_list(traj.q[0])}, a={APPROACH_ACCEL:g}, v={APPROACH_SPEED:g})",
               f"  sleep({SETTLE_S:g})"]
     for k in range(1, traj.t.size):
-        lines.append(f"  servoj({_ur_list(traj.q[k])}, 0, 0, {round(traj.t[k] - traj.t[k - 1], 9)!r}, {lookahead:g}, "
+        lines.append(f"  servoj({_ur_list(traj.q[k])}, 0, 0, {round(float(traj.t[k] - traj.t[k - 1]), 9)!r}, {lookahead:g}, "
                      f"{gain:g})")
     lines += [f"  stopj({STOP_ACCEL:g})", "end"]
     return "\n".join(lines) + "\n"
