@@ -254,7 +254,7 @@ def test_trajectory_is_the_plan_and_replays_in_mujoco(tmp_path):
     for b in (TC1.ramp, TC1.duration - TC1.ramp):
         smooth &= np.abs(traj.t[1:-1] - b) > 1.5 * h
     # central differences: O(h^2 q''') ~ 1e-5 rad/s, 1e-3 rad/s^2 on this motion
-    np.testing.assert_allclose(fd_v, traj.qd[1:-1], atol=2e-4)
+    np.testing.assert_allclose(fd_v[smooth], traj.qd[1:-1][smooth], atol=2e-4)
     np.testing.assert_allclose(fd_a[smooth], traj.qdd[1:-1][smooth], atol=2e-2)
     path = tmp_path / "m.csv"
     path.write_text(X.csv_text(traj))

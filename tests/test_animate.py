@@ -1,0 +1,93 @@
+"""jaxenergy animate: the arm following a row's motion beside the nominal one, the drawn power
+under them; frame count and size of the GIF on CPU without OpenGL (matplotlib, Agg), the
+drawn chain against FK, and bad input (one line, exit 2, nothing written)."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from jaxenergy import animate as A
+from jaxenergy import cli
+from jaxenergy.kinematics import fk
+from jaxenergy.robot import ur5
+from jaxenergy.taskfile import paper_tc1
+
+TC1 = paper_tc1()
+
+
+def _row(tmp_path):
+    path = tmp_path / "row.json"
+    path.write_text(json.dumps({"task": "paper-tc1", "profile": "linear", "params": [0.1, -0.1, 4.6, 4.9]}))
+    return str(path)
+
+
+def _main(capsys, argv):
+    rc = cli.main(argv)
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_skeleton_is_the_dh_chain(rng):
+    robot = ur5()
+    q = rng.uniform(-np.pi, np.pi, 6)
+    pts = A.skeleton(robot, q)
+    assert pts.shape == (14, 3)
+    np.testing.assert_allclose(pts[0], 0.0)
+    np.testing.assert_allclose(pts[1], [0.0, 0.0, float(robot.dh_d[0])], atol=1e-15)  # d_1 along the base z
+    np.testing.assert_allclose(pts[-1], np.asarray(fk(robot, q)[1]), atol=1e-14)       # the tool point
+    # each link drawn as its DH lengths: |d_i| along z_{i-1}, then |a_i| (alpha turns, no length)
+    seg = np.linalg.norm(np.diff(pts[:-1], axis=0), axis=1)
+    np.testing.assert_allclose(seg[0::2], np.abs(robot.dh_d), atol=1e-14)
+    np.testing.assert_allclose(seg[1::2], np.abs(robot.dh_a), atol=1e-14)
+
+
+@pytest.mark.parametrize("argv, part", [
+    (["--out", "OUT.png"], "expected a .gif or .mp4 file"),
+    (["--out", "OUT.gif", "--size", "big"], "--size 'big': expected WIDTHxHEIGHT"),
+    (["--out", "OUT.gif", "--size", "33x33"], "even widths and heights"),
+    (["--out", "OUT.gif", "--frames", "1"], "--frames 1: expected an integer in [2, 2000]"),
+    (["--out", "OUT.gif", "--fps", "0"], "--fps 0.0"),
+    (["--out", "OUT.gif", "--row", "2"], "--row 2"),
+    (["--out", "FOLDER"], "is a folder"),
+])
+def test_animate_bad_input(tmp_path, capsys, argv, part):
+    (tmp_path / "FOLDER").mkdir()
+    argv = [a.replace("OUT", str(tmp_path / "OUT")).replace("FOLDER", str(tmp_path / "FOLDER")) for a in argv]
+    results = _row(tmp_path)
+    before = sorted(os.listdir(tmp_path))
+    rc, _, err = _main(capsys, ["animate", results] + argv)
+    assert rc == 2 and len(err.splitlines()) == 1 and part in err, err
+    assert sorted(os.listdir(tmp_path)) == before
+
+
+def test_mp4_without_ffmpeg_is_a_clear_error(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(A.shutil, "which", lambda name: None)
+    rc, _, err = _main(capsys, ["animate", _row(tmp_path), "--out", str(tmp_path / "m.mp4")])
+    assert rc == 2 and "mp4 needs ffmpeg, which is not installed" in err
+    assert not (tmp_path / "m.mp4").exists()
+
+
+def test_gif_frames_and_size_without_gl(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    out = tmp_path / "m.gif"
+    rc, stdout, err = _main(capsys, ["animate", _row(tmp_path), "--out", str(out), "--frames", "4", "--fps", "5",
+                                     "--size", "320x240", "--renderer", "matplotlib"])
+    assert rc == 0, err
+    assert stdout.startswith(f"wrote {out}: 4 frames at 5 fps, 320x240 (matplotlib)")
+    with Image.open(out) as im:
+        assert im.format == "GIF" and im.size == (320, 240) and im.n_frames == 4
+        im.seek(0)
+        first = np.asarray(im.convert("RGB"))
+        im.seek(3)
+        last = np.asarray(im.convert("RGB"))
+    assert first.std() > 10 and np.any(first != last)           # drawn, and the arm moved
+    # the scene: the motion and the nominal one, energies as evaluate reports them
+    from jaxenergy.export import read_motion
+
+    sc = A.scene(read_motion(_row(tmp_path)), 4)
+    np.testing.assert_array_equal(sc.frames, [0, 250, 500, 750])
+    assert sc.energy_nominal_J == pytest.approx(82.2184, abs=1e-4)   # README: tc1 nominal 82.22 J
+    assert sc.energy_J == pytest.approx(86.2996, abs=1e-4)           # evaluate paper-tc1 --profile linear
