@@ -323,3 +323,29 @@ def test_round_trip_of_an_optimum_at_500_hz(tmp_path, capsys):
     assert rep["samples"] == 376
     assert rep["energy_J"] == pytest.approx(result.energy, rel=1e-3)
     assert rep["max_tracking_error_rad"] < 1e-3
+
+
+def test_help_and_argument_errors_import_no_jax():
+    import subprocess
+    import sys
+
+    code = ("import json, sys; from jaxenergy import cli; rc = [cli.main(a) for a in json.loads(sys.argv[1])]; "
+            "print(json.dumps([rc, 'jax' in sys.modules]))")
+    argvs = [["export", "--help"], ["animate", "--help"], ["export", "r.json", "--format", "xml", "--out", "m"],
+             ["animate", "r.json"]]
+    proc = subprocess.run([sys.executable, "-c", code, json.dumps(argvs)], capture_output=True, text=True, timeout=120)
+    rc, jax_imported = json.loads(proc.stdout.splitlines()[-1])
+    assert rc == [0, 0, 2, 2] and not jax_imported, proc.stderr
+
+
+def test_study_and_time_law_rows_are_read(tmp_path):
+    """A study's row names its built-in task as test_case; a co-designed time law travels."""
+    root = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "experiments", "results")
+    rows = json.load(open(os.path.join(root, "beyond.json")))["rows"]
+    motion = X.read_motion(os.path.join(root, "beyond.json"), 0)
+    assert motion.task == TC1 and motion.profile == rows[0]["profile"] and list(motion.params) == rows[0]["params"]
+    assert motion.law is None and motion.robot.name == "ur5" and motion.energy_J == rows[0]["energy_J"]
+    laws = json.load(open(os.path.join(root, "beyond_timelaw.json")))["rows"]
+    k = next(i for i, r in enumerate(laws) if r.get("time_law_params"))
+    motion = X.read_motion(os.path.join(root, "beyond_timelaw.json"), k)
+    assert motion.law == tuple(laws[k]["time_law_params"])

@@ -270,9 +270,11 @@ def _subcommands():
 
 
 @pytest.mark.parametrize("command, required", [("evaluate", ["t"]), ("optimize", ["t", "--profile", "linear"]),
-                                               ("reproduce", []), ("verify", ["r.json"])])
+                                               ("reproduce", []), ("verify", ["r.json"]),
+                                               ("export", ["r.json", "--format", "csv", "--out", "m.csv"]),
+                                               ("animate", ["r.json", "--out", "m.gif"])])
 def test_every_command_takes_quiet_verbose_and_no_cache(command, required):
-    assert set(_subcommands()) == {"evaluate", "optimize", "reproduce", "verify"}
+    assert set(_subcommands()) == {"evaluate", "optimize", "reproduce", "verify", "export", "animate"}
     parser = cli.build_parser()
     for flag, attr in (("-q", "quiet"), ("--quiet", "quiet"), ("-v", "verbose"), ("--verbose", "verbose"),
                        ("--no-cache", "no_cache")):
