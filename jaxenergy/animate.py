@@ -177,11 +177,15 @@ def _figure(sc: Scene, size, images: bool):
     return plt, fig, axes, cursor
 
 
+def _extent(sc: Scene):
+    """Centre (3,) and half width [m] of a cube holding both drawn chains at every frame."""
+    pts = np.concatenate([sc.skeleton.reshape(-1, 3), sc.skeleton_nominal.reshape(-1, 3)])
+    return 0.5 * (pts.min(axis=0) + pts.max(axis=0)), 0.5 * float(np.max(pts.max(axis=0) - pts.min(axis=0))) + 0.05
+
+
 def _draw_matplotlib(sc: Scene, size):
     plt, fig, axes, cursor = _figure(sc, size, images=False)
-    pts = np.concatenate([sc.skeleton.reshape(-1, 3), sc.skeleton_nominal.reshape(-1, 3)])
-    centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
-    half = 0.5 * float(np.max(pts.max(axis=0) - pts.min(axis=0))) + 0.05
+    centre, half = _extent(sc)
     lines, tips = [], []
     for ax, sk, color in zip(axes, (sc.skeleton, sc.skeleton_nominal), ("tab:blue", "tab:gray")):
         for i, c in enumerate("xyz"):
@@ -212,11 +216,15 @@ def _draw_mujoco(sc: Scene, size, renderer, model):
     plt, fig, axes, cursor = _figure(sc, size, images=True)
     data = mujoco.MjData(model)
     w, h = renderer.width, renderer.height
+    centre, half = _extent(sc)
+    cam = mujoco.MjvCamera()  # a free camera on the workspace of both motions
+    cam.lookat[:] = centre
+    cam.distance, cam.azimuth, cam.elevation = 3.0 * half, 135.0, -20.0
 
     def image(q):
         data.qpos[:] = q
         mujoco.mj_forward(model, data)
-        renderer.update_scene(data)
+        renderer.update_scene(data, camera=cam)
         return renderer.render()
 
     shown = []

@@ -91,3 +91,23 @@ def test_gif_frames_and_size_without_gl(tmp_path, capsys, monkeypatch):
     np.testing.assert_array_equal(sc.frames, [0, 250, 500, 750])
     assert sc.energy_nominal_J == pytest.approx(82.2184, abs=1e-4)   # README: tc1 nominal 82.22 J
     assert sc.energy_J == pytest.approx(86.2996, abs=1e-4)           # evaluate paper-tc1 --profile linear
+
+
+@pytest.mark.slow
+def test_mujoco_renderer_where_egl_exists(tmp_path):
+    """With an OpenGL context (EGL, headless) the arms are MuJoCo's rendering of the MJCF."""
+    import subprocess
+    import sys
+
+    probe = ("import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco/>'); mujoco.Renderer(m, 64, 64)")
+    env = dict(os.environ, MUJOCO_GL="egl")
+    if subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, timeout=120).returncode != 0:
+        pytest.skip("no EGL context on this machine")
+    out = tmp_path / "m.gif"
+    proc = subprocess.run([sys.executable, "-m", "jaxenergy", "animate", _row(tmp_path), "--out", str(out),
+                           "--frames", "3", "--size", "320x240", "--renderer", "mujoco"], env=env,
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr
+    assert "3 frames at 25 fps, 320x240 (mujoco)" in proc.stdout
+    with Image.open(out) as im:
+        assert im.size == (320, 240) and im.n_frames == 3
