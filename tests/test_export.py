@@ -229,6 +229,9 @@ def test_export_refuses_an_infeasible_row_unless_forced(tmp_path, capsys):
     rc, stdout, err = _main(capsys, ["export", results, "--format", "csv", "--rate", "1000", "--out", str(out)])
     assert rc == 3 and stdout.startswith("LIMITS VIOLATED: joint speed over its limit")
     assert "not exported" in stdout and not out.exists()
+    script = tmp_path / "m.script"
+    rc, stdout, _ = _main(capsys, ["export", results, "--format", "urscript", "--rate", "1000", "--out", str(script)])
+    assert rc == 3 and "not exported" in stdout and not script.exists()
     rc, stdout, _ = _main(capsys, ["export", results, "--format", "csv", "--rate", "1000", "--out", str(out),
                                    "--force"])
     assert rc == 3 and "exported with --force" in stdout
