@@ -178,7 +178,8 @@ def tick_times(duration: float, rate: float) -> np.ndarray:
         t = np.append(t, duration)
     t[-1] = duration
     if t.size > MAX_SAMPLES:
-        raise JaxEnergyError(f"--rate {rate:g}: {t.size} control ticks over {duration} s: expected at most {MAX_SAMPLES}")
+        raise JaxEnergyError(f"--rate {rate:g}: {t.size} control ticks over {duration} s: expected at most "
+                             f"{MAX_SAMPLES}")
     return t
 
 
@@ -316,8 +317,8 @@ def urscript_text(traj: ControlTrajectory, source: str = "", lookahead: float = 
               f"  movej({_ur_list(traj.q[0])}, a={APPROACH_ACCEL:g}, v={APPROACH_SPEED:g})",
               f"  sleep({SETTLE_S:g})"]
     for k in range(1, traj.t.size):
-        lines.append(f"  servoj({_ur_list(traj.q[k])}, 0, 0, {round(float(traj.t[k] - traj.t[k - 1]), 9)!r}, {lookahead:g}, "
-                     f"{gain:g})")
+        period = round(float(traj.t[k] - traj.t[k - 1]), 9)  # to 1 ns: 0.006, not 0.006000000000000005
+        lines.append(f"  servoj({_ur_list(traj.q[k])}, 0, 0, {period!r}, {lookahead:g}, {gain:g})")
     lines += [f"  stopj({STOP_ACCEL:g})", "end"]
     return "\n".join(lines) + "\n"
 
