@@ -117,6 +117,10 @@ def test_ticks_and_controller_rates():
     assert X.control_rate(get_robot("ur5")) == 125.0         # CB3
     assert X.control_rate(get_robot("ur10e")) == 500.0       # e-Series
     assert X.control_rate(get_robot("ur5"), 250) == 250.0
+    import dataclasses
+
+    with pytest.raises(X.JaxEnergyError, match="robot 'arm6' has no known controller rate: expected --rate HZ"):
+        X.control_rate(dataclasses.replace(get_robot("ur5"), name="arm6"))
     for bad in (0.0, -1.0, float("nan"), float("inf"), 1e6):
         with pytest.raises(X.JaxEnergyError, match="--rate"):
             X.control_rate(get_robot("ur5"), bad)
@@ -352,3 +356,15 @@ def test_study_and_time_law_rows_are_read(tmp_path):
     k = next(i for i, r in enumerate(laws) if r.get("time_law_params"))
     motion = X.read_motion(os.path.join(root, "beyond_timelaw.json"), k)
     assert motion.law == tuple(laws[k]["time_law_params"])
+
+
+@pytest.mark.slow
+def test_a_time_law_row_exports_its_own_speed_law():
+    """A co-designed time law (beyond_timelaw.json) travels with the row: at 1 kHz, the row's
+    own grid, the ticks' energy is the row's."""
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "experiments", "results",
+                        "beyond_timelaw.json")
+    rows = json.load(open(path))["rows"]
+    k = next(i for i, r in enumerate(rows) if r.get("time_law_params"))
+    traj = X.control_trajectory(X.read_motion(path, k), 1000.0)
+    assert traj.energy_J == pytest.approx(rows[k]["energy_J"], rel=1e-9)
