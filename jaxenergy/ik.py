@@ -171,6 +171,8 @@ def _flange_frame(robot: Robot, R_0e, p_0e):
     """
     R = A.mat(R_0e)
     p = A.vec(p_0e)
+    if robot.tool_rotation is not None:  # flange orientation R_06 = R_0e R_6e^T
+        R = A.matmul(R, A.transpose(A.mat(robot.tool_rotation)))
     # o6 = p - R @ tool_offset
     o6 = A.sub(p, A.matvec(R, A.vec(robot.tool_offset)))
     return A.column(R, 0), A.column(R, 1), A.column(R, 2), o6

@@ -69,10 +69,14 @@ def fk(robot: Robot, q):
       q: (n,) joint angles [rad].
 
     Returns:
-      R_0e: (3, 3) tool orientation (= flange frame n); p_0e: (3,) tool point [m].
+      R_0e: (3, 3) TCP orientation (flange frame n turned by ``robot.tool_rotation``, if set);
+      p_0e: (3,) tool point [m].
     """
     R, p = link_frames(robot, q)[-1]
-    return A.mat_to_array(R), A.to_array(_tool(robot, R, p))
+    p_e = _tool(robot, R, p)
+    if robot.tool_rotation is not None:  # T_0e = T_0n T_n,tcp
+        R = A.matmul(R, A.mat(robot.tool_rotation))
+    return A.mat_to_array(R), A.to_array(p_e)
 
 
 def jacobian(robot: Robot, q):

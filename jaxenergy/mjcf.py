@@ -171,6 +171,8 @@ def to_mjcf(robot: Robot, *, armature: bool = True, damping: bool = True,
     damp = drive_damping(robot) if damping else np.zeros(n)
     tool_R, tool_p, tool_quat = placements[-1]
     tool_pos = tool_p + tool_R @ np.asarray(robot.tool_offset, float)
+    if robot.tool_rotation is not None:  # site "tool": the TCP frame, C_n T_n,tcp
+        tool_quat = _mat_to_quat(tool_R @ np.asarray(robot.tool_rotation, float))
 
     lines = [
         f'<mujoco model={quoteattr(robot.name)}>',

@@ -142,6 +142,8 @@ def _diagnose(robot: Robot, rpy, p, reach, wrist_reach) -> str:
     p = np.asarray(p, dtype=float)
     d = np.asarray(robot.dh_d, dtype=float)
     a = np.abs(np.asarray(robot.dh_a, dtype=float))
+    if robot.tool_rotation is not None:  # the flange's orientation from the TCP's
+        R = R @ np.asarray(robot.tool_rotation, dtype=float).T
     o6 = p - R @ np.asarray(robot.tool_offset, dtype=float)
     o5 = o6 - d[5] * R[:, 2]
     dist, wdist = float(np.linalg.norm(p - S)), float(np.linalg.norm(o5 - S))

@@ -62,6 +62,9 @@ class Robot:
       ik: static, which inverse kinematics the pipeline uses: ``"ur"`` (the closed form of
         :mod:`jaxenergy.ik`, UR geometry) or ``"numeric"`` (:mod:`jaxenergy.ik_numeric`,
         any 6-joint arm).
+      tool_rotation: (3, 3) orientation of the TCP in the flange frame n, ``R_flange_tcp``, or
+        None (the default): the TCP axes are the flange's, and FK and IK run the program
+        without a tool rotation (:func:`jaxenergy.tool.with_tool` sets it).
     """
 
     dh_a: Array
@@ -90,6 +93,7 @@ class Robot:
     tau_cont: Array
     name: str = "robot"
     ik: str = "ur"
+    tool_rotation: Array = None
 
     @property
     def n_joints(self) -> int:
@@ -105,7 +109,7 @@ class Robot:
         return dataclasses.replace(self, inertia=np.zeros_like(np.asarray(self.inertia)))
 
 
-jax.tree_util.register_dataclass(Robot, data_fields=list(_ARRAY_FIELDS), meta_fields=["name", "ik"])
+jax.tree_util.register_dataclass(Robot, data_fields=[*_ARRAY_FIELDS, "tool_rotation"], meta_fields=["name", "ik"])
 
 
 def _cylinder_inertia(radial: float, axial: float, axis: int) -> np.ndarray:
@@ -229,6 +233,11 @@ def validate_robot(robot: Robot) -> None:
         raise RobotError(
             f"robot {robot.name!r}: q_min = {np.asarray(robot.q_min).tolist()} not below "
             f"q_max = {np.asarray(robot.q_max).tolist()}")
+    if robot.tool_rotation is not None:
+        R = np.asarray(robot.tool_rotation)
+        if R.shape != (3, 3) or not np.all(np.isfinite(R)) or not np.allclose(R.T @ R, np.eye(3), atol=1e-9) \
+                or np.linalg.det(R) < 0:
+            raise RobotError(f"robot {robot.name!r}: tool_rotation = {R.tolist()}, expected a (3, 3) rotation matrix")
     inertia = np.asarray(robot.inertia)
     if not np.allclose(inertia, np.swapaxes(inertia, -1, -2)):
         raise RobotError(f"robot {robot.name!r}: inertia tensors are not symmetric")
