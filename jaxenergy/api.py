@@ -19,7 +19,7 @@ import numpy as np
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError
 from jaxenergy.metrics import Metrics, evaluate, metrics_from_series
-from jaxenergy.limits import SINGULARITY_THRESHOLD, limit_summary
+from jaxenergy.limits import SINGULARITY_THRESHOLD, limit_summary, singularity_threshold
 from jaxenergy.pipeline import series
 from jaxenergy.profiles import orientation
 from jaxenergy.robot import Robot, ur5
@@ -105,9 +105,11 @@ def evaluate_batch_with_limits(robot: Robot, params, task: Task, kind: str, opti
 
 
 def evaluate_profile_with_limits(task: Task, kind: str = "none", params=(), robot: Robot | None = None,
-                                 options: EnergyOptions = EnergyOptions(), threshold: float = SINGULARITY_THRESHOLD):
-    """:func:`evaluate_profile` plus the feasibility report: ``(Metrics, LimitSummary)``."""
+                                 options: EnergyOptions = EnergyOptions(), threshold: float | None = None):
+    """:func:`evaluate_profile` plus the feasibility report: ``(Metrics, LimitSummary)``;
+    ``threshold`` None: the arm's own (:func:`jaxenergy.limits.singularity_threshold`)."""
     robot = ur5() if robot is None else robot
+    threshold = singularity_threshold(robot) if threshold is None else threshold
     arr = check_params(task, kind, params)
     if not (np.isfinite(threshold) and threshold >= 0):
         raise JaxEnergyError(f"singularity threshold {threshold!r}: expected a non-negative manipulability [m^3]")

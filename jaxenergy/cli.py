@@ -205,6 +205,16 @@ def robot_argument(spec: str):
     return get_robot(spec)
 
 
+def tool_robot(robot, args):
+    """The robot carrying the run's tool: ``--tool FILE``, else the task file's ``[tool]`` table
+    (:func:`jaxenergy.taskfile.resolve_tool`, :func:`jaxenergy.tool.with_tool`); and the tool."""
+    from jaxenergy.taskfile import resolve_tool
+    from jaxenergy.tool import with_tool
+
+    tool = resolve_tool(args.task, getattr(args, "tool", None))
+    return with_tool(robot, tool), tool
+
+
 def print_json(obj) -> None:
     from jaxenergy.results import dumps_json
 
@@ -524,16 +534,17 @@ def print_first_line(args, line: str) -> None:
 def cmd_evaluate(args) -> int:
     from jaxenergy.api import evaluate_profile_with_limits
     from jaxenergy.electrical import EnergyOptions
-    from jaxenergy.limits import SINGULARITY_THRESHOLD
+    from jaxenergy.limits import add_payload_check, singularity_threshold
     from jaxenergy.profiles import nominal_params
     from jaxenergy.results import format_limits, limits_report_dict, outcome
+    from jaxenergy.tool import is_zero, tool_to_dict
 
     params = args.params  # a list of floats (floats_argument) or None
-    robot = robot_argument(args.robot)
+    robot, tool = tool_robot(robot_argument(args.robot), args)
     task = prepare_task(args.task, args.profile, params, robot=robot)
     if params is None:
         params = nominal_params(task, args.profile)
-    threshold = SINGULARITY_THRESHOLD if args.singularity_threshold is None else args.singularity_threshold
+    threshold = singularity_threshold(robot) if args.singularity_threshold is None else args.singularity_threshold
     options = EnergyOptions(mode=args.energy_mode, return_efficiency=args.return_efficiency)
     metrics, limits = evaluate_profile_with_limits(task, args.profile, params, robot=robot, options=options,
                                                    threshold=threshold)
@@ -541,7 +552,9 @@ def cmd_evaluate(args) -> int:
     if options != EnergyOptions():
         out["energy_options"] = {"mode": options.mode, "return_efficiency": options.return_efficiency}
     out.update(robot=args.robot, profile=args.profile, params=list(params))
-    out["limits"] = limits_report_dict(limits)
+    out["limits"] = add_payload_check(limits_report_dict(limits), robot, tool.payload)
+    if not is_zero(tool):
+        out["tool"] = tool_to_dict(tool)
     if not out["reachable"]:
         raise JaxEnergyError(f"task {task.name!r}: the path leaves the arm's workspace on the chosen IK branch")
     status, line, rc = outcome_status(*outcome(out["limits"]), out["energy_J"])
@@ -604,12 +617,13 @@ def optimize_dict(task, result, base) -> dict:
 
 
 def cmd_optimize(args) -> int:
-    from jaxenergy.limits import LimitOptions
+    from jaxenergy.limits import LimitOptions, add_payload_check
     from jaxenergy.optimizer import OptimizerOptions, baseline, optimize
+    from jaxenergy.tool import is_zero, tool_to_dict
     from jaxenergy.results import format_limits
 
     t0 = time.perf_counter()
-    robot = robot_argument(args.robot)
+    robot, tool = tool_robot(robot_argument(args.robot), args)
     task = prepare_task(args.task, args.profile, robot=robot)
     if args.profile == "none":
         raise JaxEnergyError("--profile none has no parameters to optimise: expected constant, linear, "
@@ -624,6 +638,9 @@ def cmd_optimize(args) -> int:
         if progress:
             progress.close()
     out = {"robot": args.robot, **optimize_dict(task, result, base)}
+    add_payload_check(out["limits"], robot, tool.payload)
+    if not is_zero(tool):
+        out["tool"] = tool_to_dict(tool)
     out["wall_s"] = time.perf_counter() - t0
     from jaxenergy.results import outcome
 
@@ -827,8 +844,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", default="ur5", metavar="NAME",
                    help="built-in robot: ur5 (the paper's, default), ur3, ur10, ur3e, ur5e, ur10e, ur16e; or an "
                         "MJCF/URDF file (.xml, .urdf) with its drive data in the .toml beside it")
+    p.add_argument("--tool", default=None, metavar="FILE",
+                   help="TOML file with a [tool] table (tcp, payload, payload_com, payload_inertia); replaces the "
+                        "task file's [tool] (default: the task's, else the bare flange)")
     p.add_argument("--singularity-threshold", type=float, default=None, metavar="M",
-                   help="report samples with manipulability below M [m^3] (default 0.01)")
+                   help="report samples with manipulability below M [m^3] (default: 0.01 on the UR5, the same "
+                        "fraction of the arm's largest manipulability on other UR arms)")
     p.add_argument("--energy-mode", default="per_motor", choices=("per_motor", "regeneration", "bus"),
                    help="drive model of the energy: per_motor (the paper, default), regeneration, bus")
     p.add_argument("--return-efficiency", type=float, default=1.0, metavar="ETA",
@@ -849,6 +870,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", default="ur5", metavar="NAME",
                    help="built-in robot: ur5 (the paper's, default), ur3, ur10, ur3e, ur5e, ur10e, ur16e; or an "
                         "MJCF/URDF file (.xml, .urdf) with its drive data in the .toml beside it")
+    p.add_argument("--tool", default=None, metavar="FILE",
+                   help="TOML file with a [tool] table (tcp, payload, payload_com, payload_inertia); replaces the "
+                        "task file's [tool] (default: the task's, else the bare flange)")
     p.add_argument("--seed", type=seed_argument, default=0, help="seed of the quasi-random screening, >= 0 (default 0)")
     p.add_argument("--enforce-limits", action="store_true",
                    help="constrain the optimum to the joint position, speed and torque limits (default: report them)")

@@ -58,6 +58,7 @@ report of a :class:`LimitSummary` as JSON and as text is :mod:`jaxenergy.results
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import NamedTuple
 
@@ -68,14 +69,18 @@ import numpy as np
 from jaxenergy.drive import reflected_inertia
 from jaxenergy.errors import JaxEnergyError, NumericalError
 from jaxenergy.grid import trapezoid_weights
+from jaxenergy.ik import validate_ur_geometry
 from jaxenergy.pipeline import MIN_MANIPULABILITY
-from jaxenergy.robot import Robot
+from jaxenergy.robot import Robot, ur5
+from jaxenergy.robots import RATED_PAYLOAD
 
 # Manipulability m = |det J| [m^3] below which a sample counts as near-singular. UR5 figures
 # (measured): max over 20,000 random q 0.119 (median 0.014); paper tasks 0.035-0.078;
 # at the test-case-1 posture m = 0.0092 with the wrist 0.1 rad (5.7 deg) from its singularity
 # (theta5 = 0) and m = 0.0075 with the elbow 0.1 rad from stretched (theta3 = 0).
 SINGULARITY_THRESHOLD = 0.01
+# Other arms: the same fraction of their largest manipulability (singularity_threshold): the
+# UR5's largest m = |det J| is 0.1199 m^3 (max_manipulability_ur), so 0.01 is 8.3 % of it.
 
 # Singular / non-physical motion (docs/model.md, "Singular and non-physical motions").
 # A sampled joint speed beyond PHYSICAL_FACTOR x qd_max (UR5 datasheet: pi rad/s), or a torque
@@ -205,19 +210,22 @@ class LimitOptions:
         the weight is large (1e4 J: ~1e-3 of a ratio for slopes of ~10 J per unit ratio).
       margin: relative margin of the penalty in [0, 1) (pushes the optimum inside the limits,
         since stage 2 sees only the coarse screening grid).
-      singularity_threshold: manipulability threshold of the report [m^3].
+      singularity_threshold: manipulability threshold of the report [m^3]; None (default):
+        the arm's own, :func:`singularity_threshold`.
     """
 
     enforce: bool = False
     scale: float = 1e4
     margin: float = 0.02
-    singularity_threshold: float = SINGULARITY_THRESHOLD
+    singularity_threshold: float | None = None
 
     def __post_init__(self):
         if not isinstance(self.enforce, bool):
             raise JaxEnergyError(f"limit option enforce = {self.enforce!r}: expected True or False")
         for name in ("scale", "singularity_threshold"):
             v = getattr(self, name)
+            if v is None and name == "singularity_threshold":
+                continue  # the arm's own (singularity_threshold(robot))
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 raise JaxEnergyError(f"limit option {name} = {v!r}: expected a non-negative number")
         m = self.margin
@@ -333,9 +341,11 @@ def limit_summary(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD) -> L
       t: (N,) uniform sample times [s].
       series: :class:`jaxenergy.metrics.Sample` with leading axis N (needs q, qd, tau_m,
         manipulability).
-      threshold: manipulability threshold of the singularity report [m^3].
+      threshold: manipulability threshold of the singularity report [m^3] (None: the arm's
+        own, :func:`singularity_threshold`).
     """
     t = jnp.asarray(t)
+    threshold = singularity_threshold(robot) if threshold is None else threshold
     q, (r_pos, r_speed, r_torque), tau_joint, rms, r_rms = _ratios(robot, series)
     shape = r_pos.shape
     mid = jnp.asarray(0.5 * (robot.q_max + robot.q_min))[None, :]
@@ -351,7 +361,7 @@ def limit_summary(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD) -> L
                         duration=t[-1] - t[0], physical=physical_summary(robot, t, series))
 
 
-def limit_summary_batch(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD) -> LimitSummary:
+def limit_summary_batch(robot: Robot, t, series, threshold=None) -> LimitSummary:
     """:func:`limit_summary` of a batch of candidates (leading axis K), NumPy arrays out.
 
     Eager ``vmap`` (no compilation): for the few finalists of an optimisation.
@@ -360,9 +370,67 @@ def limit_summary_batch(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD
       t: (N,) sample times [s]; series: any object with fields ``q, qd, tau_m``
         (K, N, n) and ``manipulability`` (K, N) (a Sample series or the optimiser's streams).
     """
+    threshold = singularity_threshold(robot) if threshold is None else threshold
     batched = _LimitSeries(*(jnp.asarray(getattr(series, name)) for name in _LimitSeries._fields))
     out = jax.vmap(limit_summary, in_axes=(None, None, 0, None))(robot, jnp.asarray(t), batched, threshold)
     return jax.tree_util.tree_map(np.asarray, out)
+
+
+def max_manipulability_ur(robot: Robot, samples: int = 200_001) -> float:
+    """Largest manipulability ``|det J|`` [m^3] of a UR-geometry arm over all configurations.
+
+    From the closed form of :func:`jaxenergy.kinematics.det_jacobian_ur`: theta4 makes the
+    last term +/- d5 and theta2 turns ``a2 c2 + a3 c23`` to its modulus, so
+    ``max m = |a2 a3| max_theta3 |sin theta3| (sqrt(a2^2 + a3^2 + 2 a2 a3 cos theta3) + |d5|)``,
+    a maximum over one angle taken on a grid of ``samples`` points in [0, pi] (a smooth
+    maximum: relative error ~ (pi / samples)^2 / 2, 1e-10). NumPy, concrete robot.
+    """
+    a2, a3, d5 = float(robot.dh_a[1]), float(robot.dh_a[2]), abs(float(robot.dh_d[4]))
+    th3 = np.linspace(0.0, math.pi, samples)
+    f = np.abs(np.sin(th3)) * (np.sqrt(np.maximum(a2 * a2 + a3 * a3 + 2 * a2 * a3 * np.cos(th3), 0.0)) + d5)
+    return abs(a2 * a3) * float(np.max(f))
+
+
+def singularity_threshold(robot: Robot) -> float:
+    """The near-singularity warning threshold of an arm [m^3]: the UR5's
+    :data:`SINGULARITY_THRESHOLD` as the same fraction of the arm's largest manipulability
+    (:func:`max_manipulability_ur`), so that an ordinary motion of a small arm (UR3e) is not
+    flagged. Exactly :data:`SINGULARITY_THRESHOLD` for the UR5; that value for an arm without
+    the UR geometry or with traced DH parameters (no closed form to scale by).
+    """
+    leaves = (robot.dh_a, robot.dh_d, robot.dh_alpha)
+    if any(isinstance(x, jax.core.Tracer) for x in leaves) or robot.n_joints != 6:
+        return SINGULARITY_THRESHOLD
+    try:
+        validate_ur_geometry(robot)
+    except JaxEnergyError:
+        return SINGULARITY_THRESHOLD
+    return SINGULARITY_THRESHOLD * (max_manipulability_ur(robot) / _ur5_max_manipulability())
+
+
+@functools.lru_cache(maxsize=1)
+def _ur5_max_manipulability() -> float:
+    return max_manipulability_ur(ur5())
+
+
+def payload_check(robot: Robot, payload) -> dict | None:
+    """The payload against the arm's rated payload (:data:`jaxenergy.robots.RATED_PAYLOAD`, by
+    name): ``{"ok", "payload_kg", "rated_kg"}``, None for an arm without a rating on record."""
+    rated = RATED_PAYLOAD.get(robot.name)
+    if rated is None:
+        return None
+    m = float(np.asarray(payload))
+    return {"ok": m <= rated, "payload_kg": m, "rated_kg": float(rated)}
+
+
+def add_payload_check(report: dict, robot: Robot, payload) -> dict:
+    """A :func:`jaxenergy.results.limits_report_dict` report with the payload check added under
+    ``"payload"`` (when the arm has a rating) and ``all_ok`` False above it (a rated limit)."""
+    check = payload_check(robot, payload)
+    if check is not None and float(np.asarray(payload)) > 0:
+        report["payload"] = check
+        report["all_ok"] = bool(report["all_ok"] and check["ok"])
+    return report
 
 
 class _LimitSeries(NamedTuple):

@@ -458,12 +458,19 @@ def violations_text(report: dict) -> str:
         joints = ", ".join(f"joint {j}: {_fmt(d['per_joint_peak'][j - 1])}" for j in d["violating_joints"])
         when = "" if d["time_s"] is None else f", worst at t = {_fmt(d['time_s'])} s"
         parts.append(f"{_LABELS[name]} over its limit ({joints} {d['unit']}; limit {_fmt(d['limit'])}{when})")
+    p = report.get("payload")
+    if p is not None and not p["ok"]:
+        parts.append(f"payload {_fmt(p['payload_kg'])} kg over the rated payload ({_fmt(p['rated_kg'])} kg)")
     return "; ".join(parts)
 
 
 def format_limits(report: dict) -> str:
     """Screen text of :func:`limits_report_dict` output (one line per check)."""
     lines = [f"limits ({'all ok' if report['all_ok'] else 'VIOLATED'})"]
+    p = report.get("payload")
+    if p is not None:
+        lines.append(f"  {'ok  ' if p['ok'] else 'OVER'} payload            {_fmt(p['payload_kg'])} kg "
+                     f"(rated {_fmt(p['rated_kg'])} kg)")
     if not report["physical"]["ok"]:
         lines.append(f"  INFEASIBLE {physical_text(report)}")
     for name in CHECKS:

@@ -17,10 +17,13 @@ section "The UR family"):
   description gives the UR10e's tensors for the UR10 as well). UR3, UR3e, UR5e: the
   description's cylinder approximations (radial, axial), cylinder axis along DH axis
   y1, x2, x3, y4, y5, z6 (as for the built-in UR5, :func:`jaxenergy.robot.ur5`).
-* Drive (motors, reducers, peak torques): not published per model. Scaled from the paper's
-  UR5 (Tables 3-4) by the rule of :func:`scaled_drive`, with the factors of
-  :data:`DRIVE_SCALE`; speed limits from the UR datasheets. Assumptions, written in
-  docs/model.md.
+* Drive (motors, reducers): not published per model. Scaled from the paper's UR5
+  (Tables 3-4) by the rule of :func:`scaled_drive`, with the factors of :data:`DRIVE_SCALE`;
+  speed limits from the UR datasheets. Assumptions, written in docs/model.md.
+* Torque ratings: the peak joint torque per joint from Universal Robots' published joint
+  limits (:data:`PEAK_TORQUE`); the continuous motor torque from it by the UR5's ratio per
+  joint group (:func:`rated_torques`); the rated payload from the datasheets
+  (:data:`RATED_PAYLOAD`).
 
 The UR5 is :func:`jaxenergy.robot.ur5` (the paper's Tables 1-4), unchanged.
 """
@@ -157,6 +160,39 @@ DRIVE_SCALE = {
 }
 DRIVE_SCALE_POSES = ((0.0, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, -_PI / 2, 0.0, 0.0))
 
+# Peak joint torque [Nm] per joint: Universal Robots' published joint limits, "max_effort" of
+# Universal_Robots_ROS2_Description config/<model>/joint_limits.yaml (ur3 at commit 352a35c1,
+# ur16e at 8ecc89ef, the others at 8ef39b34), whose sources are the UR user manuals and UR's
+# support article "Max. joint torques" (universal-robots.com/articles/ur-articles/max-joint-torques,
+# 2020-06-09). The UR5's are the paper's Section 3 (150 / 28 Nm), the same numbers.
+PEAK_TORQUE = {
+    "ur5": (150.0, 150.0, 150.0, 28.0, 28.0, 28.0),
+    "ur3": (56.0, 56.0, 28.0, 12.0, 12.0, 12.0),
+    "ur10": (330.0, 330.0, 150.0, 56.0, 56.0, 56.0),
+    "ur3e": (56.0, 56.0, 28.0, 12.0, 12.0, 12.0),
+    "ur5e": (150.0, 150.0, 150.0, 28.0, 28.0, 28.0),
+    "ur10e": (330.0, 330.0, 150.0, 56.0, 56.0, 56.0),
+    "ur16e": (330.0, 330.0, 150.0, 54.0, 54.0, 54.0),
+}
+
+# Rated payload [kg]: UR datasheets / user manuals ("Maximum Payload"); the UR10e's 12.5 kg is
+# its current rating (user manual SW 10.6, "UR10e 10 kg / 12.5 kg": arms since 2021 carry 12.5).
+RATED_PAYLOAD = {"ur5": 5.0, "ur3": 3.0, "ur10": 10.0, "ur3e": 3.0, "ur5e": 5.0, "ur10e": 12.5, "ur16e": 16.0}
+
+
+def rated_torques(name: str, base: Robot) -> dict:
+    """``tau_peak`` (UR's published peak joint torques, :data:`PEAK_TORQUE`) and ``tau_cont``
+    of a UR arm.
+
+    UR publishes no continuous rating. ``tau_cont`` (motor side, T_cs) keeps the UR5's ratio
+    of continuous motor torque to peak joint torque in each joint group (Table 3 over Section
+    3: 2.87 / 150 for joints 1-3, 1.41 / 28 for joints 4-6): an assumption (docs/model.md).
+    """
+    peak = np.asarray(PEAK_TORQUE[name], dtype=float)
+    base_peak, base_cont = np.asarray(base.tau_peak, float), np.asarray(base.tau_cont, float)
+    return {"tau_peak": peak, "tau_cont": base_cont * (peak / base_peak)}
+
+
 # Fields scaled with the motor/reducer size by a factor s (rule of scaled_drive).
 _SCALED_FIELDS = ("motor_kt", "motor_kb", "motor_R", "motor_Jm", "motor_Tc", "motor_fv",
                   "reducer_Tc", "reducer_Jr", "tau_peak", "tau_cont")
@@ -199,7 +235,7 @@ def ur_arm(name: str, *, point_masses: bool = False, dtype=np.float64) -> Robot:
         dh_alpha=f([_PI / 2, 0.0, 0.0, _PI / 2, -_PI / 2, 0.0]), dh_theta=f([0.0] * 6),
         mass=f(data["mass"]), com=f(data["com"]), inertia=f(data["inertia"]),
         qd_max=f(data["qd_max"]),
-        **{k: f(v) for k, v in drive.items()},
+        **{k: f(v) for k, v in {**drive, **rated_torques(name, base)}.items()},
         name=name,
     )
     robot = robot.astype(dtype)
@@ -220,4 +256,5 @@ def get_robot(name: str, **kw) -> Robot:
     return ur_arm(name.lower(), **kw)
 
 
-__all__ = ["DRIVE_SCALE", "ROBOTS", "get_robot", "scaled_drive", "ur_arm"]
+__all__ = ["DRIVE_SCALE", "PEAK_TORQUE", "RATED_PAYLOAD", "ROBOTS", "get_robot", "rated_torques", "scaled_drive",
+           "ur_arm"]

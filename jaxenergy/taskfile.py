@@ -24,6 +24,12 @@ Format (SI units, radians; ``#`` starts a comment)::
     [ik]                            # optional
     reference = [-0.864, -0.937, 1.031, -0.094, 2.277, -3.141592653589793]  # [rad], default 0
 
+    [tool]                          # optional (or --tool FILE); UR's set_tcp / set_payload
+    tcp = [0.0, 0.0, 0.12, 0.0, 0.0, 0.0]         # [x, y, z] [m], [rx, ry, rz] rotation vector [rad], flange frame
+    payload = 2.0                                 # [kg], default 0
+    payload_com = [0.0, 0.0, 0.06]                # centre of mass, flange frame [m], default 0
+    payload_inertia = [0.01, 0.01, 0.004, 0.0, 0.0, 0.0]  # [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] about the COM [kg m^2]
+
 Every rule is checked here, in Python; a violation raises :class:`TaskError` with one line
 that names the file, the key, the offending value and what was expected, e.g.
 ``task file foo.toml: [path] duration = -1.0: expected a positive number of seconds``.
@@ -44,9 +50,10 @@ import os
 import tomllib
 from importlib import resources
 
-from jaxenergy.errors import TaskError
+from jaxenergy.errors import RobotError, TaskError
 from jaxenergy.profiles import get_profile, is_profile, profile_names
 from jaxenergy.task import ANGLES, Task, symmetric_bounds
+from jaxenergy.tool import NO_TOOL, Tool, validate_tool
 
 MAX_DURATION = 1.0e4
 """Longest accepted task duration [s]."""
@@ -67,7 +74,7 @@ SECTIONS = {
 REQUIRED_SECTIONS = ("path", "orientation")
 TOP_KEYS = ("name",)
 
-_EXPECTED_TOP = "expected the key name and the tables [path], [orientation], [sampling], [ik]"
+_EXPECTED_TOP = "expected the key name and the tables [path], [orientation], [sampling], [ik], [tool]"
 
 
 # ---------------------------------------------------------------------------------------
@@ -395,7 +402,7 @@ def loads_task(text: str, source: str = "<string>", default_name: str | None = N
         msg = " ".join(str(e).split())
         raise TaskError(f"task file {source}: invalid TOML: {msg}") from None
     for key, v in doc.items():
-        if key not in SECTIONS and key not in TOP_KEYS:
+        if key not in SECTIONS and key not in TOP_KEYS and key != TOOL_SECTION:
             kind = "table" if isinstance(v, dict) else "key"
             label = f"[{_fmt_key(key)}]" if isinstance(v, dict) else _fmt_key(key)
             where.fail(label, v, f"unknown {kind}, {_EXPECTED_TOP}", has_value=not isinstance(v, dict))
@@ -438,6 +445,7 @@ def loads_task(text: str, source: str = "<string>", default_name: str | None = N
     task = Task(start=start, end=end, duration=duration, ramp=ramp, nominal=nominal, free=free,
                 lower=lower, upper=upper, dt=dt, ik_reference=reference, name=name)
     _check_values(where, task)
+    tool_table(where.prefix, doc)  # validated with the task; read by load_tool
     return task
 
 
@@ -620,6 +628,97 @@ def paper_tc1() -> Task:
 def paper_tc2() -> Task:
     """Test case 2 of the paper (Section 4.2, y = 0.3 m): the built-in file ``paper-tc2.toml``."""
     return load_builtin("paper-tc2")
+
+
+# ---------------------------------------------------------------------------------------
+# The [tool] table (a task file's, or a tool file's: --tool FILE).
+
+TOOL_SECTION = "tool"
+TOOL_KEYS = {"tcp": 6, "payload": 0, "payload_com": 3, "payload_inertia": 6}
+_TOOL_WHAT = {"tcp": "[x, y, z, rx, ry, rz] ([m], rotation vector [rad])", "payload": "a mass [kg] >= 0",
+              "payload_com": "[x, y, z] [m]", "payload_inertia": "[Ixx, Iyy, Izz, Ixy, Ixz, Iyz] [kg m^2]"}
+
+
+def tool_table(prefix: str, doc: dict):
+    """The :class:`jaxenergy.tool.Tool` of a parsed TOML document's ``[tool]`` table, None if absent.
+
+    Raises:
+      TaskError: one line ``<prefix>: [tool] <key> = <value>: expected ...`` (unknown key, a
+        wrong type or length, a non-finite number, a negative mass, a non-PSD inertia).
+    """
+    if TOOL_SECTION not in doc:
+        return None
+    where = _Where(prefix, file=True)
+    table = doc[TOOL_SECTION]
+    if not isinstance(table, dict):
+        where.fail(TOOL_SECTION, table, f"expected a table [tool] with keys {', '.join(TOOL_KEYS)}")
+    values = {}
+    for key, v in table.items():
+        if key not in TOOL_KEYS:
+            where.fail(f"[tool] {_fmt_key(key)}", v, f"unknown key, expected one of {', '.join(TOOL_KEYS)}")
+        n, label = TOOL_KEYS[key], f"[tool] {key}"
+        if n == 0:
+            values[key] = _to_float(where, label, v, _TOOL_WHAT[key])
+            continue
+        if not isinstance(v, list) or len(v) != n:
+            where.fail(label, v, f"expected a list of {n} numbers {_TOOL_WHAT[key]}")
+        values[key] = tuple(_to_float(where, f"{label}[{i}]", x, "a number") for i, x in enumerate(v))
+    tool = Tool(**values)
+    try:
+        validate_tool(tool, where=f"{prefix}: [tool]")
+    except RobotError as e:
+        raise TaskError(str(e)) from None
+    return tool
+
+
+def loads_tool(text: str, source: str = "<string>"):
+    """The tool of a TOML text: its ``[tool]`` table (a task file or a tool file), None if absent.
+
+    A tool file may hold the ``[tool]`` table alone, or its keys at the top level.
+    """
+    prefix = f"tool file {source}"
+    try:
+        doc = tomllib.loads(text)
+    except (RecursionError, ValueError) as e:
+        raise TaskError(f"{prefix}: invalid TOML: {' '.join(str(e).split())}") from None
+    if TOOL_SECTION not in doc and doc and all(k in TOOL_KEYS for k in doc):
+        doc = {TOOL_SECTION: doc}
+    return tool_table(prefix, doc)
+
+
+def load_tool(path):
+    """The tool of a TOML file (:func:`loads_tool`); a file without one is an error.
+
+    Raises:
+      TaskError: unreadable, not UTF-8, invalid TOML, no tool or any rule violated (one line).
+    """
+    source = os.fspath(path)
+    try:
+        with open(source, "rb") as f:
+            text = f.read().decode("utf-8")
+    except OSError as e:
+        raise TaskError(f"tool file {source}: cannot be read: {e.strerror or e}") from None
+    except UnicodeDecodeError as e:
+        raise TaskError(f"tool file {source}: byte {e.start} is not UTF-8: expected a UTF-8 TOML file") from None
+    tool = loads_tool(text, source)
+    if tool is None:
+        raise TaskError(f"tool file {source}: no [tool] table, expected [tool] with keys {', '.join(TOOL_KEYS)}")
+    return tool
+
+
+def resolve_tool(task_spec: str, tool_file=None):
+    """The tool of a run: ``--tool FILE`` when given, else the task file's ``[tool]`` table,
+    else the bare flange (:data:`jaxenergy.tool.NO_TOOL`)."""
+    if tool_file is not None:
+        return load_tool(tool_file)
+    if task_spec in builtin_task_names():
+        ref = resources.files("jaxenergy").joinpath("tasks", f"{task_spec}.toml")
+        tool = loads_tool(ref.read_text(encoding="utf-8"), f"{task_spec}.toml (built-in)")
+    else:
+        load_task(task_spec)  # the task file's own errors first, with its name
+        with open(os.fspath(task_spec), "rb") as f:
+            tool = loads_tool(f.read().decode("utf-8"), os.fspath(task_spec))
+    return NO_TOOL if tool is None else tool
 
 
 __all__ = ["load_task", "loads_task", "task_to_toml", "validate_task", "check_profile_params", "check_profile_name",
