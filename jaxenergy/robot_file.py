@@ -40,6 +40,7 @@ import dataclasses
 import math
 import os
 import tomllib
+import xml.etree.ElementTree as ET
 
 import mujoco
 import numpy as np
@@ -156,7 +157,78 @@ def _link_inertials(model, data, link_of, n):
     return mass, com, inertia
 
 
-def _site_frame(model, data, tool_site, last_body):
+# Names of a chain's fixed end frame taken as the TCP, in order of preference (ROS-Industrial:
+# "tool0" is the tool flange's frame, "flange" the mounting face; REP 199).
+TCP_FRAMES = ("tool0", "flange")
+
+
+def _rpy_matrix(rpy) -> np.ndarray:
+    """URDF ``rpy``: ``Rz(yaw) Ry(pitch) Rx(roll)`` (fixed axes x, y, z)."""
+    (cr, sr), (cp, sp), (cy, sy) = ((math.cos(a), math.sin(a)) for a in rpy)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def _pick_end(children: dict, start):
+    """The fixed end frame below ``start`` in a tree ``children[node] -> [(child, payload)]``:
+    the first of :data:`TCP_FRAMES` found, else the leaf of an unbranched fixed chain; the
+    path as a list of payloads, or None."""
+    paths, stack = {}, [(start, [])]
+    while stack:
+        node, path = stack.pop()
+        paths[node] = path
+        stack.extend((c, path + [x]) for c, x in children.get(node, ()))
+    for name in TCP_FRAMES:
+        if name in paths and paths[name]:
+            return paths[name]
+    leaves = [n for n in paths if n != start and not children.get(n)]
+    return paths[leaves[0]] if len(leaves) == 1 else None
+
+
+def urdf_fixed_end(text: str):
+    """The fixed frame a URDF chain ends in (``tool0``, ``flange``; the leaf of an unbranched
+    chain of fixed joints after the last moving joint), as (R (3, 3), p (3,)) in the last
+    moving link's frame; None if there is none. (MuJoCo fuses fixed links into their parent.)"""
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError:
+        return None
+    if root.tag != "robot":
+        return None
+    fixed, last = {}, None
+    for j in root.iter("joint"):
+        parent, child = j.find("parent"), j.find("child")
+        if parent is None or child is None:
+            continue
+        if j.get("type") == "fixed":
+            o = j.find("origin")
+            xyz = [float(v) for v in (o.get("xyz", "0 0 0") if o is not None else "0 0 0").split()]
+            rpy = [float(v) for v in (o.get("rpy", "0 0 0") if o is not None else "0 0 0").split()]
+            fixed.setdefault(parent.get("link"), []).append((child.get("link"), (xyz, rpy)))
+        elif j.get("type") in ("revolute", "continuous"):
+            last = child.get("link")
+    path = None if last is None else _pick_end(fixed, last)
+    if not path:
+        return None
+    R, p = np.eye(3), np.zeros(3)
+    for xyz, rpy in path:
+        p, R = p + R @ np.asarray(xyz, float), R @ _rpy_matrix(rpy)
+    return R, p
+
+
+def _mjcf_fixed_end(model, last_body):
+    """Body id of the jointless end frame below ``last_body`` (as :func:`urdf_fixed_end`), or None."""
+    name = lambda b: mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b) or f"#{b}"  # noqa: E731
+    tree = {}
+    for b in range(1, model.nbody):
+        if model.body_jntnum[b] == 0:
+            tree.setdefault(name(int(model.body_parentid[b])), []).append((name(b), b))
+    path = _pick_end(tree, name(last_body))
+    return path[-1] if path else None
+
+
+def _site_frame(model, data, tool_site, last_body, fixed_end=None):
     if tool_site is None:
         sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tool")
     else:
@@ -165,14 +237,42 @@ def _site_frame(model, data, tool_site, last_body):
             raise RobotError(f"tool_site {tool_site!r}: no such site in the model")
     if sid >= 0:
         return data.site_xmat[sid].reshape(3, 3).copy(), data.site_xpos[sid].copy()
-    return data.xmat[last_body].reshape(3, 3).copy(), data.xpos[last_body].copy()
+    R_b, p_b = data.xmat[last_body].reshape(3, 3).copy(), data.xpos[last_body].copy()
+    if fixed_end is not None:  # a URDF's fixed end frame, in the last link's frame
+        R_e, p_e = fixed_end
+        return R_b @ R_e, p_b + R_b @ p_e
+    end = _mjcf_fixed_end(model, last_body)
+    if end is not None:
+        return data.xmat[end].reshape(3, 3).copy(), data.xpos[end].copy()
+    return R_b, p_b
 
 
-def kinematics_from_model(model: mujoco.MjModel, tool_site: str | None = None) -> dict:
+def _flange_and_tcp(R_tool, axis):
+    """The flange frame's axes (z along the last joint axis, x nearest the TCP's) and the TCP's
+    rotation in it (None when the TCP's z is the axis already)."""
+    if np.linalg.norm(np.cross(R_tool[:, 2], axis)) <= 1e-9 and R_tool[:, 2] @ axis > 0:
+        return R_tool, None
+    for v in (R_tool[:, 0], R_tool[:, 1], R_tool[:, 2]):
+        x = v - (v @ axis) * axis
+        if np.linalg.norm(x) > 1e-6:
+            break
+    x = x / np.linalg.norm(x)
+    R_n = np.stack([x, np.cross(axis, x), axis], axis=1)
+    return R_n, R_n.T @ R_tool
+
+
+def kinematics_from_model(model: mujoco.MjModel, tool_site: str | None = None, fixed_end=None) -> dict:
     """DH parameters, tool offset, link inertials (DH frames), gravity, armature and damping.
 
+    The TCP: the site ``tool_site`` (default ``"tool"``), else the chain's fixed end frame
+    (``fixed_end``, a URDF's (:func:`urdf_fixed_end`), or a jointless end body of an MJCF:
+    ``tool0``, ``flange``, the leaf of an unbranched chain), else the last link's body frame.
+    A TCP whose z is not the last joint axis gives ``tool_rotation`` (its axes in the flange
+    frame, whose z is the axis); else ``tool_rotation`` is None.
+
     Returns:
-      dict of NumPy arrays: dh_a, dh_d, dh_alpha, dh_theta (n,), tool_offset (3,), mass (n,),
+      dict of NumPy arrays: dh_a, dh_d, dh_alpha, dh_theta (n,), tool_offset (3,), tool_rotation
+      (3, 3) or None, mass (n,),
       com (n, 3), inertia (n, 3, 3), gravity (3,), armature (n,), damping (n,), q_min, q_max
       (n,) (the joint ranges where limited, else +/- 2 pi).
     """
@@ -186,10 +286,8 @@ def kinematics_from_model(model: mujoco.MjModel, tool_site: str | None = None) -
     if np.linalg.norm(axes[0] - [0, 0, 1]) > 1e-9 or np.linalg.norm(anchors[0][:2]) > 1e-9:
         raise RobotError(f"joint 1 turns about {axes[0].tolist()} through {anchors[0].tolist()}: expected the "
                          "world +z axis through the origin (put the arm's base at the world origin)")
-    R_tool, p_tool = _site_frame(model, data, tool_site, bodies[-1])
-    if np.linalg.norm(np.cross(R_tool[:, 2], axes[-1])) > 1e-9 or R_tool[:, 2] @ axes[-1] < 0:
-        raise RobotError(f"tool frame z axis {R_tool[:, 2].tolist()} is not the last joint's axis "
-                         f"{axes[-1].tolist()}: expected the tool site's z along the last joint axis")
+    R_tool, p_tool = _site_frame(model, data, tool_site, bodies[-1], fixed_end)
+    R_tool, tool_rotation = _flange_and_tcp(R_tool, axes[-1])
     frames = [(np.eye(3), np.zeros(3))]
     o, x, z = np.zeros(3), np.array([1.0, 0.0, 0.0]), axes[0]
     for i in range(1, n):
@@ -209,7 +307,7 @@ def kinematics_from_model(model: mujoco.MjModel, tool_site: str | None = None) -
     rng = np.asarray(model.jnt_range[:n], float)
     return dict(
         dh_a=dh[:, 0], dh_d=dh[:, 1], dh_alpha=dh[:, 2], dh_theta=dh[:, 3],
-        tool_offset=R_tool.T @ (p_tool - o_n), mass=mass, com=com, inertia=inertia,
+        tool_offset=R_tool.T @ (p_tool - o_n), tool_rotation=tool_rotation, mass=mass, com=com, inertia=inertia,
         gravity=np.asarray(model.opt.gravity, float).copy(),
         armature=np.asarray(model.dof_armature[dofs], float), damping=np.asarray(model.dof_damping[dofs], float),
         q_min=np.where(limited, rng[:, 0], -2 * math.pi), q_max=np.where(limited, rng[:, 1], 2 * math.pi),
@@ -271,7 +369,7 @@ def load_robot(source, drive=None, *, tool_site: str | None = None, name: str | 
         axis and the tool z along the last joint, or drive data that fail validation.
     """
     model = mj_model_of(source)
-    kin = kinematics_from_model(model, tool_site)
+    kin = kinematics_from_model(model, tool_site, _urdf_end_of(source))
     n = len(kin["mass"])
     if drive is None:
         if not isinstance(source, (str, os.PathLike)) or os.fspath(source).lstrip().startswith("<"):
@@ -293,12 +391,28 @@ def load_robot(source, drive=None, *, tool_site: str | None = None, name: str | 
         dh_a=kin["dh_a"], dh_d=kin["dh_d"], dh_alpha=kin["dh_alpha"], dh_theta=kin["dh_theta"],
         mass=kin["mass"], com=kin["com"], inertia=kin["inertia"], gravity=kin["gravity"],
         tool_offset=kin["tool_offset"], **{k: drv[k] for k in DRIVE_FIELDS},
-        name=name or model_name or "robot", ik="numeric")
+        name=name or model_name or "robot", ik="numeric", tool_rotation=kin["tool_rotation"])
     robot = _snap_ur(robot)
     validate_robot(robot)
     if robot.ik == "numeric" and n != 6:
         raise RobotError(f"robot {robot.name!r}: {n} joints; the numerical IK (a non-UR geometry) needs 6")
     return robot
+
+
+def _urdf_end_of(source):
+    """:func:`urdf_fixed_end` of a URDF path or text (None for MJCF, an MjModel or no end frame)."""
+    if isinstance(source, (str, os.PathLike)):
+        text = os.fspath(source)
+        if not text.lstrip().startswith("<"):
+            if not text.lower().endswith(".urdf"):
+                return None
+            try:
+                with open(text, encoding="utf-8") as f:
+                    text = f.read()
+            except (OSError, UnicodeDecodeError):
+                return None
+        return urdf_fixed_end(text)
+    return None
 
 
 def _snap_ur(robot: Robot) -> Robot:
