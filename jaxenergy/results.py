@@ -460,7 +460,7 @@ def violations_text(report: dict) -> str:
         parts.append(f"{_LABELS[name]} over its limit ({joints} {d['unit']}; limit {_fmt(d['limit'])}{when})")
     p = report.get("payload")
     if p is not None and not p["ok"]:
-        parts.append(f"payload {_fmt(p['payload_kg'])} kg over the rated payload ({_fmt(p['rated_kg'])} kg)")
+        parts.append(f"payload {p['payload_kg']:g} kg over the rated payload ({p['rated_kg']:g} kg)")
     return "; ".join(parts)
 
 
@@ -469,8 +469,8 @@ def format_limits(report: dict) -> str:
     lines = [f"limits ({'all ok' if report['all_ok'] else 'VIOLATED'})"]
     p = report.get("payload")
     if p is not None:
-        lines.append(f"  {'ok  ' if p['ok'] else 'OVER'} payload            {_fmt(p['payload_kg'])} kg "
-                     f"(rated {_fmt(p['rated_kg'])} kg)")
+        lines.append(f"  {'ok  ' if p['ok'] else 'OVER'} payload            {p['payload_kg']:g} kg "
+                     f"(rated {p['rated_kg']:g} kg)")
     if not report["physical"]["ok"]:
         lines.append(f"  INFEASIBLE {physical_text(report)}")
     for name in CHECKS:

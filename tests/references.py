@@ -28,7 +28,7 @@ from jaxenergy.robot import Robot, ur5
 def _key(robot: Robot):
     """Hashable snapshot of a robot's parameters (for caching built models)."""
     leaves = [np.asarray(getattr(robot, f.name)) for f in robot.__dataclass_fields__.values()
-              if f.name not in ("name", "ik")]
+              if f.name not in ("name", "ik") and getattr(robot, f.name) is not None]
     return robot.name, tuple((x.shape, x.astype(np.float64).tobytes()) for x in leaves)
 
 
@@ -72,7 +72,8 @@ def _pin_build(robot: Robot):
         model.addFrame(pin.Frame(f"frame{i + 1}", jid, jframe, C, pin.FrameType.OP_FRAME))
         parent = jid
     C = _dh_fixed(robot, robot.n_joints - 1)
-    tool = C * pin.SE3(np.eye(3), np.asarray(robot.tool_offset, float))
+    R_tcp = np.eye(3) if robot.tool_rotation is None else np.asarray(robot.tool_rotation, float)
+    tool = C * pin.SE3(R_tcp, np.asarray(robot.tool_offset, float))
     model.addFrame(pin.Frame("tool", parent, model.getFrameId(f"joint{robot.n_joints}"), tool,
                              pin.FrameType.OP_FRAME))
     model.gravity = pin.Motion(np.asarray(robot.gravity, float), np.zeros(3))
