@@ -93,6 +93,43 @@ def test_payload_dynamics_match_pinocchio(name):
     assert np.max(np.abs(tau - tau_bare)) > 1.0
 
 
+def test_payload_energy_along_a_task_matches_pinocchio():
+    """Test case 2 (dt 10 ms) with the spray gun: jaxenergy's joint motion reaches the TCP path
+    (FK by hand), its link torques and its energy equal the independent chain: joint rates from
+    the speed law through Pinocchio's TCP Jacobian, link torques from Pinocchio with the payload
+    as a body of its own, Eqs. 1-6 in NumPy (tests/references.py)."""
+    from jaxenergy.api import evaluate_profile, time_series
+    from jaxenergy.electrical import EnergyOptions
+    from jaxenergy.rotation import rpy_to_matrix
+    from jaxenergy.taskfile import load_task
+    from references import paper_energy, paper_grid, path_joint_rates
+
+    task = load_task(TC2).with_samples(126)
+    bare = ur5()
+    robot = with_tool(bare, TOOL)
+    t, _, s = jax.device_get(time_series(robot, jnp.zeros(0), task, "none"))
+    q = np.asarray(s.q)
+    assert np.all(s.valid)
+    R_nom = np.asarray(rpy_to_matrix(jnp.asarray(task.nominal)))
+    for k in range(0, len(t), 25):
+        R, p = _fk_by_hand(robot, q[k], TOOL)
+        np.testing.assert_allclose(R, R_nom, rtol=0, atol=1e-9)
+        assert abs(p[0] - 0.5) < 1e-9 and abs(p[1] - 0.3) < 1e-9
+    t_ref = paper_grid(task)
+    np.testing.assert_allclose(t, t_ref, rtol=0, atol=1e-12)
+    qd, qdd = path_joint_rates(robot, task, t_ref, q)
+    np.testing.assert_allclose(s.qd, qd, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(s.qdd, qdd, rtol=0, atol=1e-6)
+    model = _pin_with_payload(bare, TOOL)
+    data = model.createData()
+    tau_ref = np.stack([pin.rnea(model, data, q[k], qd[k], qdd[k]).copy() for k in range(len(t))])
+    np.testing.assert_allclose(s.tau_link, tau_ref, rtol=0, atol=1e-6)
+    energy = float(evaluate_profile(task, "none", robot=robot).energy)
+    ref = paper_energy(bare, t_ref, q, qd, qdd, EnergyOptions(), tau_link=tau_ref)
+    assert energy == pytest.approx(ref, rel=1e-9)
+    assert energy > float(evaluate_profile(task, "none", robot=with_tool(bare, Tool(tcp=TOOL.tcp))).energy) + 1.0
+
+
 def test_lumped_link_is_the_sum():
     """Mass, first moment and inertia of the lumped link against a direct sum (the payload's
     parallel-axis terms about the combined COM)."""
