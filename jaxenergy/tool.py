@@ -33,7 +33,7 @@ MAX_LENGTH = 10.0
 PSD_TOL = 1e-12
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)
 class Tool:
     """The TCP and payload of a tool on the flange (SI units; every field a pytree leaf).
 

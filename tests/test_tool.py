@@ -254,6 +254,7 @@ def test_zero_tool_is_the_bare_robot_bit_for_bit(name):
         assert jax.tree_util.tree_structure(bare) == jax.tree_util.tree_structure(same)
 
 
+@pytest.mark.slow  # one evaluate compile (~30 s); the robot's leaves are equal bit for bit above
 def test_zero_tool_table_gives_the_same_evaluate_output(tmp_path):
     text = open(TC2).read().replace("dt = 0.001", "dt = 0.01")
     plain, zero = tmp_path / "plain.toml", tmp_path / "zero.toml"
@@ -266,7 +267,7 @@ def test_zero_tool_table_gives_the_same_evaluate_output(tmp_path):
             assert main(["evaluate", os.fspath(path), "--json", "--no-cache"]) == 0
         outs.append(buf.getvalue())
     assert outs[0] == outs[1]
-    assert resolve_tool(os.fspath(plain)) == Tool() or is_zero(resolve_tool(os.fspath(plain)))
+    assert is_zero(resolve_tool(os.fspath(plain))) and is_zero(resolve_tool(os.fspath(zero)))
 
 
 # ---------------------------------------------------------------------------------------
