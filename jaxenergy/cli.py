@@ -784,6 +784,14 @@ def cmd_verify(args) -> int:
     if len(names) > 1:
         raise JaxEnergyError(f"results file {args.results!r}: rows of several robots {names}: expected one")
     robot = robot_argument(names[0])
+    tools = {repr(r.extra.get("tool")) for r in rows}
+    if len(tools) > 1:
+        raise JaxEnergyError(f"results file {args.results!r}: rows with several tools: expected one")
+    if rows and rows[0].extra.get("tool"):  # the row's [tool]: the robot that planned it
+        from jaxenergy.taskfile import tool_table
+        from jaxenergy.tool import with_tool
+
+        robot = with_tool(robot, tool_table(f"results file {args.results}", {"tool": rows[0].extra["tool"]}))
     if not args.no_cache:
         enable_compilation_cache()
     if args.mjcf:

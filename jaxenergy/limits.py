@@ -427,7 +427,7 @@ def add_payload_check(report: dict, robot: Robot, payload) -> dict:
     """A :func:`jaxenergy.results.limits_report_dict` report with the payload check added under
     ``"payload"`` (when the arm has a rating) and ``all_ok`` False above it (a rated limit)."""
     check = payload_check(robot, payload)
-    if check is not None and float(np.asarray(payload)) > 0:
+    if report is not None and check is not None and float(np.asarray(payload)) > 0:
         report["payload"] = check
         report["all_ok"] = bool(report["all_ok"] and check["ok"])
     return report
