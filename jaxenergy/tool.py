@@ -193,21 +193,6 @@ def with_tool(robot: Robot, tool: Tool) -> Robot:
     return dataclasses.replace(robot, tool_offset=offset, tool_rotation=rotation)
 
 
-def rated_payload_check(robot: Robot, tool: Tool, rated) -> str | None:
-    """A one-line warning when the tool's payload exceeds the arm's rated payload, else None.
-
-    Args:
-      rated: the arm's rated payload [kg] (:data:`jaxenergy.robots.RATED_PAYLOAD`), or None
-        when the arm has none on record.
-    """
-    if rated is None:
-        return None
-    m = float(np.asarray(tool.payload))
-    if m > rated:
-        return f"payload {m:g} kg above the rated payload of {robot.name} ({rated:g} kg)"
-    return None
-
-
 def tool_to_dict(tool: Tool) -> dict:
     """JSON-ready dict of the tool (the keys of the ``[tool]`` table)."""
     return {name: (float(np.asarray(getattr(tool, name))) if name == "payload"
@@ -219,6 +204,6 @@ def is_zero(tool: Tool) -> bool:
     return all(_concrete_zero(getattr(tool, name)) for name in _FIELDS)
 
 
-__all__ = ["NO_TOOL", "Tool", "inertia_matrix", "is_zero", "lump_payload", "rated_payload_check",
+__all__ = ["NO_TOOL", "Tool", "inertia_matrix", "is_zero", "lump_payload",
            "rotvec_to_matrix", "tcp_transform", "tool_to_dict", "validate_tool", "with_tool"]
 

@@ -130,6 +130,28 @@ def test_payload_energy_along_a_task_matches_pinocchio():
     assert energy > float(evaluate_profile(task, "none", robot=with_tool(bare, Tool(tcp=TOOL.tcp))).energy) + 1.0
 
 
+def test_gradient_reaches_the_tool():
+    """d tau / d (payload, tcp) by reverse mode against central differences (the tool is a pytree)."""
+    q, qd, qdd = (x[0] for x in _states(9, 1))
+
+    def f(tool):
+        return jnp.sum(rnea(with_tool(ur5(), tool), q, qd, qdd) ** 2) + jnp.sum(fk(with_tool(ur5(), tool), q)[0])
+
+    g = jax.jit(jax.grad(f))(TOOL)
+    for name, i in (("payload", None), ("payload_com", 2), ("payload_inertia", 1), ("tcp", 4)):
+        h = 1e-6
+        x = np.array(getattr(TOOL, name), dtype=float)
+        xp, xm = x.copy(), x.copy()
+        if i is None:
+            xp, xm = x + h, x - h
+        else:
+            xp[i] += h
+            xm[i] -= h
+        fd = (f(dataclasses.replace(TOOL, **{name: xp})) - f(dataclasses.replace(TOOL, **{name: xm}))) / (2 * h)
+        gi = np.asarray(getattr(g, name)) if i is None else np.asarray(getattr(g, name))[i]
+        assert np.isfinite(gi) and gi == pytest.approx(float(fd), rel=1e-6, abs=1e-6), name
+
+
 def test_lumped_link_is_the_sum():
     """Mass, first moment and inertia of the lumped link against a direct sum (the payload's
     parallel-axis terms about the combined COM)."""
