@@ -47,7 +47,7 @@ def test_ur5_from_its_mjcf_equals_the_built_in(tmp_path):
     assert loaded.ik == "ur" and loaded.name == "ur5"
     for f in dataclasses.fields(base):
         a, b = getattr(base, f.name), getattr(loaded, f.name)
-        if f.name in ("name", "ik"):
+        if f.name in ("name", "ik") or a is None:
             assert a == b
         else:
             np.testing.assert_allclose(np.asarray(b), np.asarray(a), atol=PARAM_TOL, rtol=0, err_msg=f.name)
