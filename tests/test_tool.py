@@ -98,7 +98,7 @@ def test_payload_energy_along_a_task_matches_pinocchio():
     (FK by hand), its link torques and its energy equal the independent chain: joint rates from
     the speed law through Pinocchio's TCP Jacobian, link torques from Pinocchio with the payload
     as a body of its own, Eqs. 1-6 in NumPy (tests/references.py)."""
-    from jaxenergy.api import evaluate_profile, time_series
+    from jaxenergy.api import time_series
     from jaxenergy.electrical import EnergyOptions
     from jaxenergy.rotation import rpy_to_matrix
     from jaxenergy.taskfile import load_task
@@ -124,10 +124,14 @@ def test_payload_energy_along_a_task_matches_pinocchio():
     data = model.createData()
     tau_ref = np.stack([pin.rnea(model, data, q[k], qd[k], qdd[k]).copy() for k in range(len(t))])
     np.testing.assert_allclose(s.tau_link, tau_ref, rtol=0, atol=1e-6)
-    energy = float(evaluate_profile(task, "none", robot=robot).energy)
+    energy = float(np.trapezoid(s.drawn, t))  # Eq. 6 of the pipeline's drawn power (metrics.trapezoid)
     ref = paper_energy(bare, t_ref, q, qd, qdd, EnergyOptions(), tau_link=tau_ref)
     assert energy == pytest.approx(ref, rel=1e-9)
-    assert energy > float(evaluate_profile(task, "none", robot=with_tool(bare, Tool(tcp=TOOL.tcp))).energy) + 1.0
+    # the payload matters: the same motion without it (Pinocchio's bare arm) costs > 1 J less
+    model0 = pin_model(bare)
+    data0 = model0.createData()
+    tau0 = np.stack([pin.rnea(model0, data0, q[k], qd[k], qdd[k]).copy() for k in range(len(t))])
+    assert ref > paper_energy(bare, t_ref, q, qd, qdd, EnergyOptions(), tau_link=tau0) + 1.0
 
 
 def test_gradient_reaches_the_tool():
