@@ -35,7 +35,6 @@ reproduced by ``jaxenergy.metrics.evaluate(robot, task, profiles.orientation(tas
 params), law_fn=timelaw.progress_fn(task.duration, time_law_params))`` (not by the CLI).
 """
 
-import argparse
 import dataclasses
 import json
 import os
@@ -61,8 +60,10 @@ from jaxenergy import timelaw  # noqa: E402
 from jaxenergy.metrics import evaluate  # noqa: E402
 from jaxenergy.pipeline import series as pipeline_series  # noqa: E402
 from jaxenergy.api import evaluate_profile_with_limits  # noqa: E402
+from jaxenergy import study as runner  # noqa: E402
 from jaxenergy.electrical import EnergyOptions  # noqa: E402
-from jaxenergy.optimizer import OptimizerOptions, enable_compilation_cache, evaluator, optimize, optimize_many  # noqa: E402
+from jaxenergy.errors import JaxEnergyError  # noqa: E402
+from jaxenergy.optimizer import OptimizerOptions, evaluator, optimize, optimize_many  # noqa: E402
 from jaxenergy.results import active_constraints, atomic_write, dumps_json, limits_report_dict  # noqa: E402
 from jaxenergy.robot import ur5  # noqa: E402
 from jaxenergy.taskfile import resolve_task  # noqa: E402
@@ -543,8 +544,8 @@ def markdown(rows, settings, timing) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def parser():
+    ap = runner.StudyParser(prog="beyond.py", description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="one case, one drive, M = 4, few steps (the test suite)")
     ap.add_argument("--out", required=True, help="output folder")
     ap.add_argument("--gradient", choices=("autodiff", "fd"), default=None,
@@ -552,10 +553,21 @@ def main(argv=None):
     ap.add_argument("--time-law", action="store_true",
                     help="only the time-law co-design rows (DIR/beyond_timelaw.json), warm-started from --warm")
     ap.add_argument("--warm", default=WARM_FILE, help="beyond.json whose fixed-law optima warm-start --time-law")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def check(args):
+    if args.time_law and not os.path.isfile(args.warm):
+        raise JaxEnergyError(f"--warm {args.warm}: no such file (expected a beyond.json written by this script)")
+
+
+def main(argv=None):
+    return runner.run(parser(), argv, lambda args: work(args, argv), check)
+
+
+def work(args, argv):
     if args.time_law:
         os.makedirs(args.out, exist_ok=True)
-        enable_compilation_cache()
         return main_timelaw(args, argv)
     cfg = dict(CASES=CASES, PAPER_FAMILIES=PAPER_FAMILIES, CONTROL_POINTS=CONTROL_POINTS, DRIVES=DRIVES,
                PAPER_OPT=PAPER_OPT, FREE_OPT=FREE_OPT)
@@ -564,7 +576,6 @@ def main(argv=None):
     if args.gradient:
         cfg["FREE_OPT"] = dataclasses.replace(cfg["FREE_OPT"], gradient=args.gradient)
     os.makedirs(args.out, exist_ok=True)
-    enable_compilation_cache()
     t0 = time.perf_counter()
     rows, timing = study(cfg)
     timing["verify_s"] = round(verify(rows), 2)
@@ -592,4 +603,5 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    status = main()
+    sys.exit(status if isinstance(status, int) else 0)

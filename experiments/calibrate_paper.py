@@ -28,7 +28,6 @@ the fit) and ``DIR/calibration.csv`` (rows). Usage::
     python experiments/calibrate_paper.py --out DIR [--quick]
 """
 
-import argparse
 import math
 import os
 import sys
@@ -36,7 +35,7 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from jaxenergy.config import enable_x64, set_cpu_xla_flags  # noqa: E402
+from jaxenergy import study  # noqa: E402
 
 # ---- configuration -------------------------------------------------------------------------
 FACTORS = ("friction", "kt", "kb", "R", "eta", "bus_W")     # theta: log-factors, then bus_W [W]
@@ -76,13 +75,18 @@ def table_rows(cases, objectives=("energy", "manipulability"), profiles=None):
     return rows
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def parser():
+    p = study.StudyParser(prog="calibrate_paper.py", description=__doc__.splitlines()[0])
     p.add_argument("--out", required=True)
     p.add_argument("--quick", action="store_true", help="test case 1, three readings, reduced optimiser")
-    args = p.parse_args(argv)
-    set_cpu_xla_flags()
-    enable_x64()
+    return p
+
+
+def main(argv=None):
+    return study.run(parser(), argv, lambda args: work(args, argv))
+
+
+def work(args, argv):
     import dataclasses
 
     import jax
@@ -94,13 +98,12 @@ def main(argv=None):
     from jaxenergy.drive import DriveOptions
     from jaxenergy.electrical import EnergyOptions
     from jaxenergy.metrics import candidate_energy
-    from jaxenergy.optimizer import OptimizerOptions, enable_compilation_cache, optimize_many
+    from jaxenergy.optimizer import OptimizerOptions, optimize_many
     from jaxenergy.results import write_json
     from jaxenergy.robot import ur5
     from jaxenergy.study import write_csv
     from jaxenergy.taskfile import resolve_task
 
-    enable_compilation_cache()
     t_start = time.perf_counter()
     cases = QUICK_CASES if args.quick else ("paper-tc1", "paper-tc2")
     readings = {k: READINGS[k] for k in (QUICK_READINGS if args.quick else READINGS)}
@@ -224,7 +227,7 @@ def main(argv=None):
               "readings": report, "best_physical_reading": best, "best_reoptimised": out_sav,
               "source": "Boscariol & Richiedei 2020, Tables 5-8 (jaxenergy.paper.PAPER)",
               "wall_s": time.perf_counter() - t_start,
-              "command": "python experiments/calibrate_paper.py " + " ".join(sys.argv[1:] if argv is None else argv)}
+              "command": study.command_line("calibrate_paper.py", argv)}
     os.makedirs(args.out, exist_ok=True)
     write_json(os.path.join(args.out, "calibration.json"), result)
     cols = ["task", "objective", "profile", "published_J", "ours_default_J"] + [f"{k}_J" for k in report]

@@ -28,7 +28,6 @@ bar chart). Usage::
     python experiments/sensitivity.py --task paper-tc1 [--profile poly5] [--quick] --out DIR
 """
 
-import argparse
 import dataclasses
 import os
 import sys
@@ -36,7 +35,7 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from jaxenergy.config import enable_x64, set_cpu_xla_flags  # noqa: E402
+from jaxenergy import study  # noqa: E402
 
 # ---- configuration -------------------------------------------------------------------------
 PARAMETERS = ("dh_a", "dh_d", "dh_alpha",                       # Table 1
@@ -80,16 +79,25 @@ def perturbed(robot, field, idx, factor):
     return dataclasses.replace(robot, **{field: x})
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def parser():
+    p = study.StudyParser(prog="sensitivity.py", description=__doc__.splitlines()[0])
     p.add_argument("--task", required=True, help="a built-in task name or a TOML file")
     p.add_argument("--profile", default="poly5", help="family of the optimum (default poly5)")
     p.add_argument("--quick", action="store_true", help="a subset of the parameters, two re-optimisations")
     p.add_argument("--out", required=True)
-    args = p.parse_args(argv)
+    return p
 
-    set_cpu_xla_flags()
-    enable_x64()
+
+def check(args):
+    args.task_obj = study.check_task(args.task)
+    study.check_family(args.profile)
+
+
+def main(argv=None):
+    return study.run(parser(), argv, lambda args: work(args, argv), check)
+
+
+def work(args, argv):
     import jax
     import jax.numpy as jnp
     import numpy as np
@@ -97,17 +105,14 @@ def main(argv=None):
     from jaxenergy import profiles as prof
     from jaxenergy.electrical import EnergyOptions
     from jaxenergy.metrics import candidate_energy
-    from jaxenergy.optimizer import OptimizerOptions, enable_compilation_cache, optimize
+    from jaxenergy.optimizer import OptimizerOptions, optimize
     from jaxenergy.results import write_json
     from jaxenergy.robot import ur5
-    from jaxenergy.study import progress_bar, save_figure, write_csv
-    from jaxenergy.taskfile import resolve_task
+    from jaxenergy.study import progress_bar, write_csv
 
-    enable_compilation_cache()
     t_start = time.perf_counter()
-    task = resolve_task(args.task)
+    task = args.task_obj
     kind = args.profile
-    prof.get_profile(kind)
     robot = ur5()
     exact = EnergyOptions()
     smooth = exact.smooth(TEMPERATURE, SIGN_EPS)
@@ -178,7 +183,7 @@ def main(argv=None):
            zip(t["elasticities"].values(), t["elasticities_fd"].values()) if abs(a) > 1e-6]
     result["ad_vs_fd_max_relative"] = max(rel) if rel else 0.0
     result["wall_s"] = time.perf_counter() - t_start
-    result["command"] = "python experiments/sensitivity.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    result["command"] = study.command_line("sensitivity.py", argv)
     os.makedirs(args.out, exist_ok=True)
     write_json(os.path.join(args.out, "sensitivity.json"), result)
     cols = ["parameter", "value", "elasticity_nominal", "elasticity_nominal_fd", "elasticity_optimum_envelope",

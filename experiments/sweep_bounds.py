@@ -13,14 +13,13 @@ finished (test case, family) parts are kept in ``DIR/chunks`` (a rerun skips the
     python experiments/sweep_bounds.py --out DIR [--quick]
 """
 
-import argparse
 import math
 import os
 import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from jaxenergy.config import enable_x64, set_cpu_xla_flags  # noqa: E402
+from jaxenergy import study  # noqa: E402
 
 # ---- configuration -------------------------------------------------------------------------
 CASES = ("paper-tc1", "paper-tc2")
@@ -38,36 +37,40 @@ def bounded(task, bound_deg):
     return task.replace(lower=lower, upper=upper)
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def parser():
+    p = study.StudyParser(prog="sweep_bounds.py", description=__doc__.splitlines()[0])
     p.add_argument("--out", required=True)
     p.add_argument("--quick", action="store_true", help="test case 1, two bounds, poly5, reduced optimiser")
-    args = p.parse_args(argv)
-    set_cpu_xla_flags()
-    enable_x64()
+    return p
 
-    from jaxenergy.optimizer import OptimizerOptions, enable_compilation_cache
+
+def work(args, argv):
+    from jaxenergy.optimizer import OptimizerOptions
     from jaxenergy.results import write_json
-    from jaxenergy.study import QUICK_BATCH, RESULT_COLUMNS, plot_saving, quick_optimizer, sweep_variants, write_csv
     from jaxenergy.sweep import throughput
 
-    enable_compilation_cache()
     cases = QUICK["cases"] if args.quick else CASES
     bounds = QUICK["bounds"] if args.quick else BOUNDS_DEG
     families = QUICK["families"] if args.quick else FAMILIES
-    opt, batch = (quick_optimizer(), QUICK_BATCH) if args.quick else (OptimizerOptions(), BATCH)
-    columns = ["task", "bound_deg"] + RESULT_COLUMNS
-    rows, computed, wall = sweep_variants(args.out, columns, cases, families, bounds, bounded,
-                                          lambda b, t: {"bound_deg": f"{b:g}"}, opt, batch, "bounds sweep")
-    write_csv(os.path.join(args.out, "sweep_bounds.csv"), rows, columns)
-    plot_saving(rows, "bound_deg", "bound of pitch and yaw [+/- deg]", os.path.join(args.out, "sweep_bounds.png"),
-                "Saving against the bound of the free angles")
+    opt, batch = (study.quick_optimizer(), study.QUICK_BATCH) if args.quick else (OptimizerOptions(), BATCH)
+    columns = ["task", "bound_deg"] + study.RESULT_COLUMNS
+    key = study.config_key("sweep_bounds", {"cases": cases, "bounds_deg": bounds, "families": families,
+                                            "optimizer": opt.to_dict(), "batch": batch, "columns": columns})
+    rows, computed, wall = study.sweep_variants(args.out, columns, cases, families, bounds, bounded,
+                                                lambda b, t: {"bound_deg": f"{b:g}"}, opt, batch, "bounds sweep", key)
+    study.write_csv(os.path.join(args.out, "sweep_bounds.csv"), rows, columns)
+    study.plot_saving(rows, "bound_deg", "bound of pitch and yaw [+/- deg]", os.path.join(args.out, "sweep_bounds.png"),
+                      "Saving against the bound of the free angles")
     write_json(os.path.join(args.out, "summary.json"),
                {"cases": list(cases), "bounds_deg": list(bounds), "families": list(families), "rows": len(rows),
-                "throughput": throughput(computed, wall),
-                "command": "python experiments/sweep_bounds.py " + " ".join(sys.argv[1:] if argv is None else argv)})
+                "config_key": key, "throughput": study.kept_throughput(args.out, key, computed, throughput(computed, wall)),
+                "command": study.command_line("sweep_bounds.py", argv)})
     print(f"{len(rows)} rows, {wall:.0f} s -> {args.out}/sweep_bounds.csv")
     return 0
+
+
+def main(argv=None):
+    return study.run(parser(), argv, lambda args: work(args, argv))
 
 
 if __name__ == "__main__":

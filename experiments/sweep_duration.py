@@ -15,15 +15,13 @@ finished (test case, family) parts are kept in ``DIR/chunks`` (a rerun skips the
     python experiments/sweep_duration.py --out DIR [--quick]
 """
 
-import argparse
-import json
 import os
 import sys
 import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from jaxenergy.config import enable_x64, set_cpu_xla_flags  # noqa: E402
+from jaxenergy import study  # noqa: E402
 
 # ---- configuration -------------------------------------------------------------------------
 CASES = ("paper-tc1", "paper-tc2")
@@ -63,46 +61,47 @@ def time_nominal_modes(tasks):
     return out
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def parser():
+    p = study.StudyParser(prog="sweep_duration.py", description=__doc__.splitlines()[0])
     p.add_argument("--out", required=True)
     p.add_argument("--quick", action="store_true", help="test case 1, two durations, poly5, reduced optimiser")
-    args = p.parse_args(argv)
-    set_cpu_xla_flags()
-    enable_x64()
+    return p
 
-    from jaxenergy.optimizer import OptimizerOptions, enable_compilation_cache
+
+def work(args, argv):
+    from jaxenergy.optimizer import OptimizerOptions
     from jaxenergy.results import write_json
-    from jaxenergy.study import QUICK_BATCH, RESULT_COLUMNS, plot_saving, quick_optimizer, sweep_variants, write_csv
     from jaxenergy.sweep import throughput
     from jaxenergy.taskfile import resolve_task
 
-    enable_compilation_cache()
     cases = QUICK["cases"] if args.quick else CASES
     durations = QUICK["durations"] if args.quick else DURATIONS
     families = QUICK["families"] if args.quick else FAMILIES
-    opt, batch = (quick_optimizer(), QUICK_BATCH) if args.quick else (OptimizerOptions(), BATCH)
-    columns = ["task", "duration_s", "ramp_s", "samples"] + RESULT_COLUMNS
-    rows, computed, wall = sweep_variants(
+    opt, batch = (study.quick_optimizer(), study.QUICK_BATCH) if args.quick else (OptimizerOptions(), BATCH)
+    columns = ["task", "duration_s", "ramp_s", "samples"] + study.RESULT_COLUMNS
+    key = study.config_key("sweep_duration", {"cases": cases, "durations_s": durations, "families": families,
+                                              "optimizer": opt.to_dict(), "batch": batch, "columns": columns})
+    rows, computed, wall = study.sweep_variants(
         args.out, columns, cases, families, durations, scaled,
         lambda T, t: {"duration_s": f"{T:g}", "ramp_s": f"{float(t.ramp):.6g}", "samples": t.samples},
-        opt, batch, "duration sweep")
-    write_csv(os.path.join(args.out, "sweep_duration.csv"), rows, columns)
-    plot_saving(rows, "duration_s", "duration T [s] (ramps scaled)", os.path.join(args.out, "sweep_duration.png"),
-                "Saving against the task's duration")
+        opt, batch, "duration sweep", key)
+    study.write_csv(os.path.join(args.out, "sweep_duration.csv"), rows, columns)
+    study.plot_saving(rows, "duration_s", "duration T [s] (ramps scaled)", os.path.join(args.out, "sweep_duration.png"),
+                      "Saving against the task's duration")
     summary = {"cases": list(cases), "durations_s": list(durations), "families": list(families),
-               "rows": len(rows), "throughput": throughput(computed, wall),
-               "command": "python experiments/sweep_duration.py " + " ".join(sys.argv[1:] if argv is None else argv)}
-    old = os.path.join(args.out, "summary.json")
-    if computed == 0 and os.path.exists(old):  # nothing left to do: keep the figures of the run that did it
-        with open(old, encoding="utf-8") as f:
-            summary["throughput"] = json.load(f).get("throughput", summary["throughput"])
+               "rows": len(rows), "config_key": key,
+               "throughput": study.kept_throughput(args.out, key, computed, throughput(computed, wall)),
+               "command": study.command_line("sweep_duration.py", argv)}
     if not args.quick:
         summary["nominal_batching"] = {c: time_nominal_modes([scaled(resolve_task(c), T) for T in durations])
                                        for c in cases}
     write_json(os.path.join(args.out, "summary.json"), summary)
     print(f"{len(rows)} rows, {wall:.0f} s -> {args.out}/sweep_duration.csv")
     return 0
+
+
+def main(argv=None):
+    return study.run(parser(), argv, lambda args: work(args, argv))
 
 
 if __name__ == "__main__":

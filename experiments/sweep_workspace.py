@@ -21,7 +21,6 @@ Several GPUs of one host: nothing to add (every local device is used). Several h
 "Sweeps on several GPUs or hosts".
 """
 
-import argparse
 import json
 import math
 import os
@@ -30,7 +29,7 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from jaxenergy.config import enable_x64, set_cpu_xla_flags  # noqa: E402
+from jaxenergy import study  # noqa: E402
 
 # ---- configuration -------------------------------------------------------------------------
 LENGTH = 1.0                  # [m] TC1's line length (jaxenergy/tasks/paper-tc1.toml)
@@ -139,7 +138,7 @@ def saving_map(rows, path, family):
     plt.close(fig)
 
 
-def summarise(rows, family, tput, args):
+def summarise(rows, family, tput, args, key, argv):
     import numpy as np
 
     status = {}
@@ -157,46 +156,48 @@ def summarise(rows, family, tput, args):
             "nominal_feasible": sum(r["nominal_feasible"] == "True" for r in ok),
             "config": {"length_m": LENGTH, "duration_s": DURATION, "ramp_s": RAMP, "dt_s": DT, "bound_rad": BOUND,
                        "mid_radius_m": MID_RADIUS, "seed": args.seed, "quick": args.quick},
-            "throughput": tput, "command": "python experiments/sweep_workspace.py " + " ".join(sys.argv[1:])}
+            "config_key": key, "throughput": tput, "command": study.command_line("sweep_workspace.py", argv)}
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def parser():
+    p = study.StudyParser(prog="sweep_workspace.py", description=__doc__.splitlines()[0])
     p.add_argument("--out", required=True)
     p.add_argument("--quick", action="store_true", help="six tasks, reduced optimiser (the test suite's run)")
-    p.add_argument("--tasks", type=int, default=None, help=f"tasks to draw (default {TASKS})")
+    p.add_argument("--tasks", type=study.positive_int, default=None, help=f"tasks to draw (default {TASKS})")
     p.add_argument("--family", default=FAMILY)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--chunk", type=int, default=None, help=f"tasks per chunk file (default {CHUNK})")
-    p.add_argument("--batch", type=int, default=None, help=f"tasks per compiled call (default {BATCH})")
-    args = p.parse_args(argv)
+    p.add_argument("--chunk", type=study.positive_int, default=None, help=f"tasks per chunk file (default {CHUNK})")
+    p.add_argument("--batch", type=study.positive_int, default=None, help=f"tasks per compiled call (default {BATCH})")
+    return p
 
-    set_cpu_xla_flags()
-    enable_x64()
-    import numpy as np
 
-    from jaxenergy.optimizer import OptimizerOptions, enable_compilation_cache
-    from jaxenergy.profiles import get_profile
-    from jaxenergy.results import write_json
+def check(args):
+    study.check_family(args.family)
+
+
+def work(args, argv):
+    from jaxenergy.optimizer import OptimizerOptions
     from jaxenergy.robot import ur5
-    from jaxenergy.study import QUICK_BATCH, ChunkStore, progress_bar, quick_optimizer, write_csv
+    from jaxenergy.results import write_json
     from jaxenergy.sweep import init_distributed, process_share, throughput
 
     init_distributed()
-    enable_compilation_cache()
-    get_profile(args.family)
-    n = args.tasks or (QUICK["tasks"] if args.quick else TASKS)
-    chunk = args.chunk or (QUICK["chunk"] if args.quick else CHUNK)
-    batch = args.batch or (QUICK_BATCH if args.quick else BATCH)
-    if n < 1 or chunk < 1 or batch < 1:
-        p.error("--tasks, --chunk and --batch must be positive")
-    opt = quick_optimizer() if args.quick else OptimizerOptions()
+    n = args.tasks if args.tasks is not None else (QUICK["tasks"] if args.quick else TASKS)
+    chunk = args.chunk if args.chunk is not None else (QUICK["chunk"] if args.quick else CHUNK)
+    batch = args.batch if args.batch is not None else (study.QUICK_BATCH if args.quick else BATCH)
+    opt = study.quick_optimizer() if args.quick else OptimizerOptions()
+    key = study.config_key("sweep_workspace", {
+        "tasks": n, "chunk": chunk, "batch": batch, "family": args.family, "seed": args.seed,
+        "optimizer": opt.to_dict(), "columns": COLUMNS,
+        "task_set": {"length_m": LENGTH, "duration_s": DURATION, "ramp_s": RAMP, "dt_s": DT, "bound_rad": BOUND,
+                     "mid_radius_m": MID_RADIUS}})
     start, direction, ok, dist, reach = draw_lines(n, args.seed, ur5())
-    store = ChunkStore(os.path.join(args.out, "chunks"), COLUMNS)
+    store = study.ChunkStore(os.path.join(args.out, "chunks"), COLUMNS, key)
     n_chunks = -(-n // chunk)
+    sizes = [min(chunk, n - c * chunk) for c in range(n_chunks)]
     mine = process_share(n_chunks)
-    todo = [c for c in mine if not store.done(c, min(chunk, n - c * chunk))]
-    bar = progress_bar(sum(min(chunk, n - c * chunk) for c in todo), f"workspace sweep ({args.family})", "task")
+    todo = [c for c in mine if not store.done(c, sizes[c])]
+    bar = study.progress_bar(sum(sizes[c] for c in todo), f"workspace sweep ({args.family})", "task")
     t0, computed, first_s = time.perf_counter(), 0, None
     for c in todo:
         idx = list(range(c * chunk, min(n, (c + 1) * chunk)))
@@ -212,7 +213,7 @@ def main(argv=None):
     tput["reachable_fraction_prefilter"] = float(ok.mean())
     tput["first_chunk_s"] = first_s
     if len(todo) > 1:  # the later chunks: the rate once every kernel is compiled
-        later = sum(min(chunk, n - c * chunk) for c in todo[1:])
+        later = sum(sizes[c] for c in todo[1:])
         tput["steady_tasks_per_s"] = later / (wall - first_s) if wall > first_s else math.nan
     tput["chunks_skipped_resume"] = len(mine) - len(todo)
     if len(mine) < n_chunks:  # several processes: process 0 merges once every chunk is on disk
@@ -221,17 +222,20 @@ def main(argv=None):
         import jax
         if jax.process_index() != 0:
             return 0
-    old = os.path.join(args.out, "summary.json")
-    if computed == 0 and os.path.exists(old):  # nothing left to do: keep the figures of the run that did it
-        with open(old, encoding="utf-8") as f:
-            tput = dict(json.load(f).get("throughput", tput), chunks_skipped_resume=len(mine))
-    rows = store.rows(n_chunks)
-    write_csv(os.path.join(args.out, "sweep_workspace.csv"), rows, COLUMNS)
+    tput = study.kept_throughput(args.out, key, computed, tput)
+    if computed == 0:
+        tput = dict(tput, chunks_skipped_resume=len(mine))
+    rows = store.rows(sizes)
+    study.write_csv(os.path.join(args.out, "sweep_workspace.csv"), rows, COLUMNS)
     saving_map(rows, os.path.join(args.out, "saving_map.png"), args.family)
-    summary = summarise(rows, args.family, tput, args)
+    summary = summarise(rows, args.family, tput, args, key, argv)
     write_json(os.path.join(args.out, "summary.json"), summary)
     print(json.dumps({k: summary[k] for k in ("tasks", "status", "saving_percent", "throughput")}, default=str))
     return 0
+
+
+def main(argv=None):
+    return study.run(parser(), argv, lambda args: work(args, argv), check)
 
 
 if __name__ == "__main__":

@@ -13,12 +13,12 @@ Each row: the nominal (baseline) energy, the energy optimum of each profile fami
 parameters, the rated-limit status. A task out of an arm's reach is reported as such.
 Writes ``experiments/results/ur_family.json`` and ``.md`` (atomically).
 
-Usage: ``python experiments/ur_family.py [--robots ur5,ur10e] [--families constant]``
+Usage: ``python experiments/ur_family.py [--robots ur5,ur10e] [--families constant] [--quick] [--out STEM]``
+(``--quick``: ``QUICK`` below, the reduced optimiser of every study's quick mode).
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import os
 import sys
@@ -26,28 +26,22 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from jaxenergy.config import enable_x64, set_cpu_xla_flags  # noqa: E402
-
-set_cpu_xla_flags()
-enable_x64()
-
-import numpy as np  # noqa: E402
-
-from jaxenergy.errors import UnreachableError  # noqa: E402
-from jaxenergy.optimizer import baseline, optimize  # noqa: E402
-from jaxenergy.reach import arm_reach, check_reachable, shoulder_point  # noqa: E402
-from jaxenergy.results import atomic_write, dumps_json  # noqa: E402
-from jaxenergy.robot import ur5  # noqa: E402
-from jaxenergy.robots import ROBOTS, get_robot  # noqa: E402
-from jaxenergy.taskfile import resolve_task  # noqa: E402
+from jaxenergy import study  # noqa: E402
 
 # ---- configuration
 FAMILIES = ("constant", "poly5")
+QUICK = dict(robots=("ur3",), families=("constant",))
 OUT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results", "ur_family")
 
 
 def scaled_tc1(robot):
     """Test case 1 with its path scaled to ``robot``'s reach about the shoulder (module docstring)."""
+    import numpy as np
+
+    from jaxenergy.reach import arm_reach, shoulder_point
+    from jaxenergy.robot import ur5
+    from jaxenergy.taskfile import resolve_task
+
     task = resolve_task("paper-tc1")
     base = ur5()
     s = arm_reach(robot)[0] / arm_reach(base)[0]
@@ -59,7 +53,14 @@ def scaled_tc1(robot):
     return dataclasses.replace(task, name=f"paper-tc1-scaled-{robot.name}", start=move(task.start), end=move(task.end)), s
 
 
-def run(robots, families):
+def run(robots, families, opt=None):
+    from jaxenergy.errors import UnreachableError
+    from jaxenergy.optimizer import OptimizerOptions, baseline, optimize
+    from jaxenergy.reach import check_reachable
+    from jaxenergy.robots import get_robot
+    from jaxenergy.taskfile import resolve_task
+
+    opt = OptimizerOptions() if opt is None else opt
     rows = []
     for name in robots:
         robot = get_robot(name)
@@ -78,7 +79,7 @@ def run(robots, families):
             row["baseline_manipulability_index"] = float(base.manipulability_index[0])
             for fam in families:
                 t0 = time.perf_counter()
-                r = optimize(task, fam, "energy", robot=unnamed)
+                r = optimize(task, fam, "energy", robot=unnamed, opt=opt)
                 row[fam] = {"energy_J": r.energy, "saving_percent": 100.0 * (1.0 - r.energy / row["baseline_energy_J"]),
                             "params": [float(x) for x in r.params], "feasible": r.feasible,
                             "limits_ok": bool(r.limits.get("all_ok", False)),
@@ -107,23 +108,49 @@ def markdown(rows, families) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--robots", default=",".join(ROBOTS))
-    ap.add_argument("--families", default=",".join(FAMILIES))
-    ap.add_argument("--out", default=OUT, help="output path without extension")
-    args = ap.parse_args()
-    families = tuple(args.families.split(","))
+def parser():
+    from jaxenergy.robots import ROBOTS
+
+    p = study.StudyParser(prog="ur_family.py", description=__doc__.splitlines()[0])
+    p.add_argument("--robots", default=None, help=f"comma-separated built-in robots (default {','.join(ROBOTS)})")
+    p.add_argument("--families", default=None, help=f"comma-separated profile families (default {','.join(FAMILIES)})")
+    p.add_argument("--quick", action="store_true", help="one arm (ur3), constant, reduced optimiser")
+    p.add_argument("--out", dest="out_stem", default=OUT, help="output path without extension")
+    return p
+
+
+def check(args):
+    from jaxenergy.cli import check_output_path
+    from jaxenergy.robots import ROBOTS
+
+    robots = args.robots or ",".join(QUICK["robots"] if args.quick else ROBOTS)
+    families = args.families or ",".join(QUICK["families"] if args.quick else FAMILIES)
+    args.robot_names = study.check_robots(robots)
+    args.family_names = tuple(study.check_family(f.strip()) for f in families.split(","))
+    for ext in (".json", ".md"):
+        check_output_path(args.out_stem + ext)
+
+
+def work(args, argv):
+    from jaxenergy.optimizer import OptimizerOptions
+    from jaxenergy.results import atomic_write, dumps_json
+
+    families = args.family_names
+    opt = study.quick_optimizer() if args.quick else OptimizerOptions()
     t0 = time.perf_counter()
-    rows = run(args.robots.split(","), families)
-    os.makedirs(os.path.dirname(args.out), exist_ok=True)
+    rows = run(args.robot_names, families, opt)
     load = os.getloadavg()
-    note = (f"\nCommand: `python experiments/ur_family.py --robots {args.robots} --families {args.families}`; "
+    note = (f"\nCommand: `{study.command_line('ur_family.py', argv).strip()}`; "
             f"{time.perf_counter() - t0:.0f} s on {os.cpu_count()} CPU cores, load average {load[0]:.1f}.\n")
-    atomic_write(args.out + ".json", dumps_json({"rows": rows, "families": families, "load_average": load}))
-    atomic_write(args.out + ".md", markdown(rows, families) + note)
+    atomic_write(args.out_stem + ".json", dumps_json({"rows": rows, "families": families, "quick": args.quick,
+                                                      "optimizer": opt.to_dict(), "load_average": load}))
+    atomic_write(args.out_stem + ".md", markdown(rows, families) + note)
     print(markdown(rows, families) + note)
     return 0
+
+
+def main(argv=None) -> int:
+    return study.run(parser(), argv, lambda args: work(args, argv), check)
 
 
 if __name__ == "__main__":

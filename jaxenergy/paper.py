@@ -195,7 +195,7 @@ def cache_entry(key: str, row: dict) -> dict:
             "sha256": content_hash(row), "row": row}
 
 
-def _read_json(path: str):
+def read_json_file(path: str):
     """(content, "") of a JSON file; (None, "") when absent; (None, reason) when unreadable."""
     try:
         with open(path, "rb") as f:
@@ -224,7 +224,7 @@ def load_cached_row(path: str, key: str, case: str, objective: str, profile: str
       ``(row, "")`` for a valid entry, ``(None, "")`` when there is none, ``(None, reason)``
       for an entry that must be recomputed (reason: one phrase).
     """
-    entry, reason = _read_json(path)
+    entry, reason = read_json_file(path)
     if entry is None:
         return None, reason
     problems = schema_problems(entry, _ENTRY_SCHEMA)
@@ -697,5 +697,5 @@ def markdown(result) -> str:
 
 __all__ = ["verify_study_rows", "PAPER", "PAPER_INCONSISTENCIES", "TEST_CASES", "OBJECTIVE_NAMES", "PROFILE_ROWS",
            "reproduce", "row_count", "markdown", "assess", "row_key", "code_fingerprint", "paper_numbers",
-           "CACHE_SCHEMA", "ROW_SCHEMA", "content_hash", "cache_entry", "load_cached_row", "cached_row_figures_problem",
+           "CACHE_SCHEMA", "ROW_SCHEMA", "content_hash", "cache_entry", "read_json_file", "load_cached_row", "cached_row_figures_problem",
            "params_header"]

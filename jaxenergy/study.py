@@ -1,30 +1,141 @@
-"""Files and progress of the long studies (``experiments/sweep_*.py``, ``experiments/sensitivity.py``).
+"""The runner, files and progress of the studies (``experiments/*.py``).
 
-* CSV tables written atomically (:func:`write_csv`, through :func:`jaxenergy.results.atomic_write`)
-  and read back (:func:`read_csv`).
-* :class:`ChunkStore`: a study split into numbered chunks, one CSV file each, written when the
-  chunk is finished; a rerun finds the finished chunks on disk and skips them (resume after
-  an interruption), and :meth:`ChunkStore.rows` gathers them in order.
-* :func:`progress_bar`: a tqdm bar with rate and ETA on a terminal, silent otherwise.
-* :func:`save_figure`: a matplotlib figure written atomically as PNG.
-* :data:`RESULT_COLUMNS` and :func:`result_row`: one task of a
-  :class:`jaxenergy.sweep.SweepResult` as a CSV row; :func:`plot_saving`: saving and energies
-  against a swept quantity, one line per family.
-* :func:`sweep_variants`: the chunked loop of the one-quantity sweeps (bounds, duration).
+* :func:`run`: every study's ``main``: arguments parsed and validated before any work (a bad
+  value is one line, exit 2), the numerical setup, then the study; Ctrl-C is exit 130.
+* :func:`config_key`: the hash of a study's whole configuration and of the code;
+  :class:`ChunkStore`: a study split into numbered chunk files, each stamped with that key and
+  validated like the reproduce row cache before a rerun trusts it (resume after an interruption;
+  a rerun with another configuration recomputes).
+* CSV tables (:func:`write_csv`, :func:`read_csv`), :func:`progress_bar`, :func:`save_figure`,
+  :func:`result_row` and :func:`plot_saving` of the sweeps, :func:`sweep_variants` (their loop).
 """
 
 from __future__ import annotations
 
+import argparse
 import csv
+import hashlib
 import io
+import json
+import logging
 import os
 import sys
 
 import numpy as np
 from tqdm import tqdm
 
+from jaxenergy import __version__
+from jaxenergy.cli import check_output_path
 from jaxenergy.errors import JaxEnergyError
-from jaxenergy.results import atomic_write
+from jaxenergy.paper import code_fingerprint, read_json_file
+from jaxenergy.results import atomic_write, dumps_json, schema_problems
+
+log = logging.getLogger(__name__)
+
+EXIT_USAGE, EXIT_INTERRUPTED = 2, 130
+
+
+class StudyParser(argparse.ArgumentParser):
+    """argparse with one-line errors (``<script>: error: ...``) and exit status 2."""
+
+    def error(self, message):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: an integer >= 1 (``0`` is an error, never a default)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive integer")
+    return value
+
+
+def check_family(name: str) -> str:
+    """A registered profile family (raises the one-line error naming every family)."""
+    from jaxenergy.profiles import get_profile
+
+    get_profile(name)
+    return name
+
+
+def check_task(spec: str):
+    """The task a user names (built-in or TOML file), validated."""
+    from jaxenergy.taskfile import resolve_task
+
+    return resolve_task(spec)
+
+
+def check_robots(text: str) -> tuple:
+    """``ur5,ur10e`` -> ``("ur5", "ur10e")``, every name a built-in robot."""
+    from jaxenergy.robots import ROBOTS
+
+    names = tuple(x.strip() for x in text.split(","))
+    for name in names:
+        if name.lower() not in ROBOTS:
+            raise JaxEnergyError(f"robot {name!r} in --robots {text!r}: expected built-in robots "
+                                 f"({', '.join(ROBOTS)}), comma-separated")
+    return tuple(n.lower() for n in names)
+
+
+def run(parser: argparse.ArgumentParser, argv, work, check=None):
+    """The ``main`` of a study script.
+
+    Parses ``argv`` (argparse errors and ``--help`` return their status), switches on the
+    numerical setup (the CPU XLA flags, float64, the compilation cache), runs ``check(args)``
+    (raises :class:`~jaxenergy.errors.JaxEnergyError` for a bad value) and checks that
+    ``args.out`` can be written as a folder, all before any work; then returns ``work(args)``.
+
+    Returns:
+      what ``work`` returns (0 when it returns None); 2 for a bad argument (one line on
+      stderr); 130 on Ctrl-C (one line, no traceback; the finished chunks stay on disk).
+    """
+    from jaxenergy.config import enable_x64, set_cpu_xla_flags
+
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:
+        return e.code if isinstance(e.code, int) else EXIT_USAGE
+    set_cpu_xla_flags()
+    enable_x64()
+    try:
+        if check is not None:
+            check(args)
+        if getattr(args, "out", None) is not None:
+            check_output_path(args.out, folder=True)
+    except JaxEnergyError as e:
+        print(f"{parser.prog}: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    from jaxenergy.optimizer import enable_compilation_cache
+
+    enable_compilation_cache()
+    try:
+        result = work(args)
+    except KeyboardInterrupt:
+        where = f"; the finished chunks stay in {args.out} (rerun the same command to resume)" \
+            if getattr(args, "out", None) else ""
+        print(f"{parser.prog}: interrupted{where}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except JaxEnergyError as e:
+        print(f"{parser.prog}: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    return 0 if result is None else result
+
+
+def command_line(script: str, argv) -> str:
+    """The command that ran a study (for its summary)."""
+    return f"python experiments/{script} " + " ".join(sys.argv[1:] if argv is None else argv)
+
+
+def config_key(study: str, config: dict) -> str:
+    """Hash of a study's whole configuration (tasks, families, seed, options, chunking), the
+    package version and the code (:func:`jaxenergy.paper.code_fingerprint`): the key of its
+    chunks. ``config`` is anything :func:`jaxenergy.results.dumps_json` writes."""
+    blob = json.dumps({"study": study, "config": json.loads(dumps_json(config)), "version": __version__,
+                       "code": code_fingerprint()}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
 
 def write_csv(path, rows: list, columns: list) -> None:
@@ -43,46 +154,106 @@ def read_csv(path) -> list:
         return list(csv.DictReader(f))
 
 
+# Layout of a chunk file (bump when it changes: older files are recomputed).
+CHUNK_SCHEMA = 1
+_CHUNK_ENTRY = {"chunk_schema": "int", "key": "str", "index": "int", "sha256": "str"}
+
+
+def _rows_hash(columns: list, rows: list) -> str:
+    canonical = json.dumps({"columns": columns, "rows": rows}, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canonical.encode()).hexdigest()
+
+
 class ChunkStore:
-    """Numbered chunks of a study's rows, one CSV each in ``folder`` (``chunk_00000.csv`` ...).
+    """Numbered chunks of a study's rows, one JSON file each in ``folder`` (``chunk_00000.json`` ...).
+
+    A chunk file is ``{"chunk_schema", "key", "index", "columns", "sha256", "rows"}``: the rows
+    (lists of strings under ``columns``), the configuration key they were computed under
+    (:func:`config_key`) and the SHA-256 of their canonical JSON. A rerun uses a chunk only if it
+    is UTF-8 JSON of that layout, its key is this run's, its index and columns are the ones
+    looked up, it has the expected number of rows of strings and its hash matches them; any other
+    file (another configuration, truncated, edited, another chunk's) is logged (logger
+    ``jaxenergy.study``) and recomputed, and :attr:`rejected` names it.
 
     Args:
       folder: where the chunk files live (created).
-      columns: the CSV header every chunk has.
+      columns: the columns of every row.
+      key: the configuration key (:func:`config_key`).
     """
 
-    def __init__(self, folder, columns: list):
+    def __init__(self, folder, columns: list, key: str):
         self.folder = str(folder)
         self.columns = list(columns)
+        self.key = key
+        self.rejected: list = []
         os.makedirs(self.folder, exist_ok=True)
 
     def path(self, index: int) -> str:
-        return os.path.join(self.folder, f"chunk_{index:05d}.csv")
+        return os.path.join(self.folder, f"chunk_{index:05d}.json")
+
+    def problem(self, index: int, rows: int) -> str:
+        """"" if chunk ``index`` is on disk, valid, with ``rows`` rows; else why not ("absent")."""
+        entry, reason = read_json_file(self.path(index))
+        if entry is None:
+            return reason or "absent"
+        problems = schema_problems(entry, _CHUNK_ENTRY)
+        if problems:
+            return "not a chunk file: " + "; ".join(problems[:3])
+        if entry["chunk_schema"] != CHUNK_SCHEMA:
+            return f"chunk layout {entry['chunk_schema']} (expected {CHUNK_SCHEMA})"
+        if entry["key"] != self.key:
+            return f"key {entry['key']!r}: written under another configuration or code (this run's is {self.key!r})"
+        if entry["index"] != index:
+            return f"index {entry['index']}: expected {index} (another chunk's file)"
+        if entry.get("columns") != self.columns:
+            return "columns differ from this study's"
+        got = entry.get("rows")
+        if not (isinstance(got, list) and all(isinstance(r, list) and len(r) == len(self.columns)
+                                               and all(isinstance(v, str) for v in r) for r in got)):
+            return f"rows: expected lists of {len(self.columns)} strings"
+        if len(got) != rows:
+            return f"{len(got)} rows: expected {rows}"
+        if _rows_hash(self.columns, got) != entry["sha256"]:
+            return "content hash mismatch (the rows were edited after they were written)"
+        return ""
 
     def done(self, index: int, rows: int) -> bool:
-        """Chunk ``index`` is on disk, with this header and ``rows`` rows (else it is redone)."""
-        p = self.path(index)
-        if not os.path.exists(p):
-            return False
-        try:
-            with open(p, newline="", encoding="utf-8") as f:
-                reader = csv.DictReader(f)
-                return reader.fieldnames == self.columns and sum(1 for _ in reader) == rows
-        except (OSError, csv.Error, UnicodeDecodeError):
-            return False
+        """Chunk ``index`` is on disk and valid with ``rows`` rows (else it is redone; the
+        reason of a rejected file is logged)."""
+        reason = self.problem(index, rows)
+        if reason and reason != "absent":
+            log.warning("chunk %s: %s; recomputing it", self.path(index), reason)
+            self.rejected.append({"file": os.path.basename(self.path(index)), "reason": reason})
+        return not reason
 
     def save(self, index: int, rows: list) -> None:
-        write_csv(self.path(index), rows, self.columns)
+        """Rows (dicts keyed by :attr:`columns`, values written as strings) as chunk ``index``."""
+        table = [[str(r[c]) for c in self.columns] for r in rows]
+        atomic_write(self.path(index), dumps_json({"chunk_schema": CHUNK_SCHEMA, "key": self.key, "index": index,
+                                                   "columns": self.columns, "sha256": _rows_hash(self.columns, table),
+                                                   "rows": table}))
 
-    def rows(self, count: int) -> list:
-        """The rows of chunks 0 .. count-1, in order; every one must be finished."""
+    def rows(self, sizes: list) -> list:
+        """The rows (dicts) of chunks 0 .. len(sizes)-1 in order, chunk k with ``sizes[k]`` rows;
+        every one must be valid."""
         out = []
-        for i in range(count):
-            if not os.path.exists(self.path(i)):
-                raise JaxEnergyError(f"chunk {i} of {count} missing in {self.folder}: expected every chunk done "
-                                     "(rerun the study to finish it)")
-            out += read_csv(self.path(i))
+        for i, n in enumerate(sizes):
+            reason = self.problem(i, n)
+            if reason:
+                raise JaxEnergyError(f"chunk {i} of {len(sizes)} in {self.folder}: {reason}: expected every chunk "
+                                     "done (rerun the study to finish it)")
+            entry, _ = read_json_file(self.path(i))
+            out += [dict(zip(self.columns, r)) for r in entry["rows"]]
         return out
+
+
+def kept_throughput(out_dir, key: str, computed: int, tput: dict) -> dict:
+    """The throughput line of a summary: this run's, or, when it computed nothing, that of the
+    run that did the work if ``out_dir/summary.json`` was written under the same ``key``."""
+    old, _ = read_json_file(os.path.join(out_dir, "summary.json"))
+    if computed == 0 and isinstance(old, dict) and old.get("config_key") == key and "throughput" in old:
+        return old["throughput"]
+    return tput
 
 
 def progress_bar(total: int, desc: str, unit: str, stream=None):
@@ -135,7 +306,7 @@ def result_row(result, j: int) -> dict:
 
 
 def sweep_variants(out_dir, columns: list, cases, families, values, make_task, describe, opt, batch: int,
-                   desc: str):
+                   desc: str, key: str):
     """Optimise every (test case, family) over task variants: the loop of the one-quantity sweeps.
 
     Part ``k`` of ``[(case, family) for case in cases for family in families]`` is one
@@ -143,7 +314,7 @@ def sweep_variants(out_dir, columns: list, cases, families, values, make_task, d
     ``v`` of ``values`` (``task`` resolved from ``case`` by :func:`jaxenergy.taskfile.resolve_task`),
     optimised at once by :func:`jaxenergy.sweep.optimize_tasks` (``opt``, ``batch`` tasks per
     compiled call) and saved as rows ``{"task": case, **describe(v, variant), **result_row(...)}``
-    under ``columns``. A finished part is skipped. Returns (all rows in order, tasks computed in
+    under ``columns``. A finished part (a valid chunk of configuration ``key``) is skipped. Returns (all rows in order, tasks computed in
     this run, wall seconds).
     """
     import time
@@ -151,7 +322,7 @@ def sweep_variants(out_dir, columns: list, cases, families, values, make_task, d
     from jaxenergy.sweep import optimize_tasks
     from jaxenergy.taskfile import resolve_task
 
-    store = ChunkStore(os.path.join(out_dir, "chunks"), columns)
+    store = ChunkStore(os.path.join(out_dir, "chunks"), columns, key)
     parts = [(c, f) for c in cases for f in families]
     values = list(values)
     t0 = time.perf_counter()
@@ -166,7 +337,7 @@ def sweep_variants(out_dir, columns: list, cases, families, values, make_task, d
             computed += len(tasks)
         bar.update(len(values))
     bar.close()
-    return store.rows(len(parts)), computed, time.perf_counter() - t0
+    return store.rows([len(values)] * len(parts)), computed, time.perf_counter() - t0
 
 
 def plot_saving(rows, x_key: str, xlabel: str, path, title: str, group_key: str = "task") -> None:
@@ -208,5 +379,6 @@ def plot_saving(rows, x_key: str, xlabel: str, path, title: str, group_key: str 
     plt.close(fig)
 
 
-__all__ = ["quick_optimizer", "QUICK_BATCH", "write_csv", "read_csv", "ChunkStore", "progress_bar", "save_figure", "RESULT_COLUMNS", "result_row",
+__all__ = ["run", "StudyParser", "positive_int", "check_family", "check_task", "check_robots", "command_line",
+           "config_key", "kept_throughput", "CHUNK_SCHEMA", "quick_optimizer", "QUICK_BATCH", "write_csv", "read_csv", "ChunkStore", "progress_bar", "save_figure", "RESULT_COLUMNS", "result_row",
            "plot_saving"]

@@ -41,7 +41,7 @@ def test_sweep_variants_rows_and_resume(tmp_path, monkeypatch):
     monkeypatch.setattr(jaxenergy.sweep, "optimize_tasks", fake)
     cols = ["task", "T"] + RESULT_COLUMNS
     args = (tmp_path, cols, ("paper-tc1", "paper-tc2"), ("linear", "poly5"), (0.5, 1.0),
-            lambda t, T: t.replace(duration=T), lambda T, t: {"T": f"{float(t.duration):g}"}, None, 7, "test")
+            lambda t, T: t.replace(duration=T), lambda T, t: {"T": f"{float(t.duration):g}"}, None, 7, "test", "key-1")
     rows, computed, _ = sweep_variants(*args)
     assert computed == 8 and len(calls) == 4
     assert [c[0] for c in calls] == ["linear", "poly5", "linear", "poly5"] and all(c[2] == 7 for c in calls)
@@ -50,6 +50,8 @@ def test_sweep_variants_rows_and_resume(tmp_path, monkeypatch):
     assert rows[-1]["task"] == "paper-tc2" and len(rows) == 8
     rows2, computed2, _ = sweep_variants(*args)  # resumed: every chunk is on disk
     assert computed2 == 0 and len(calls) == 4 and rows2 == rows
+    rows3, computed3, _ = sweep_variants(*args[:-1], "key-2")  # another configuration: every chunk recomputed
+    assert computed3 == 8 and len(calls) == 8 and rows3 == rows
 
 
 def _script(name):
