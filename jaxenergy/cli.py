@@ -20,8 +20,9 @@ Imports: at module level only the standard library, tqdm and :mod:`jaxenergy.err
 library (JAX, MuJoCo) is imported inside the function that uses it, after the arguments are
 parsed, so that ``--help``, ``--version`` and argument errors answer without importing JAX
 (about 0.1 s instead of 2 s; tests/test_files_and_cli.py checks ``sys.modules``). Keep new
-library imports inside functions. (``verify --help`` lists the backends of
-:mod:`jaxenergy.simulate` and imports it: :class:`LibraryChoices`.)
+library imports inside functions; a library constant a parser offers as choices is named here
+(:data:`VERIFY_BACKENDS`, :data:`FEEDFORWARD_MODES`, :data:`FIGURE_FORMATS`; a test checks
+that each equals the library's).
 
 Every command (the options of :func:`common_options`):
 
@@ -41,8 +42,6 @@ Every command (the options of :func:`common_options`):
 from __future__ import annotations
 
 import argparse
-import collections.abc
-import importlib
 import logging
 import os
 import re
@@ -79,6 +78,9 @@ NUMBER_OPTIONS = ("--params", "--singularity-threshold", "--seed", "--substeps",
 # File formats of reproduce --format: jaxenergy.figures.FORMATS, named here because that module
 # imports JAX and an argument error answers without it (tests/test_files_and_cli.py checks they agree).
 FIGURE_FORMATS = ("png", "svg", "pdf")
+# Backends and feedforward modes of verify: jaxenergy.simulate.BACKENDS and FEEDFORWARD (the same reason).
+VERIFY_BACKENDS = ("mjx", "mujoco")
+FEEDFORWARD_MODES = ("exact", "linear", "zoh")
 # A value that starts like a negative number: -1, -0.349, -.5, -1e-3, -0.349,0.349,...
 _NEGATIVE_VALUE = re.compile(r"-\.?\d")
 
@@ -145,27 +147,6 @@ def seed_argument(text: str) -> int:
     if value < 0:
         raise argparse.ArgumentTypeError(f"{value}: expected an integer >= 0")
     return value
-
-
-class LibraryChoices(collections.abc.Sequence):
-    """argparse ``choices`` that are a library constant, imported when argparse first reads
-    them (to check a value, or for the sub-command's help), not when the parser is built:
-    ``LibraryChoices("jaxenergy.simulate", "BACKENDS")``."""
-
-    def __init__(self, module: str, name: str):
-        self.module, self.name = module, name
-
-    def _values(self) -> tuple:
-        return tuple(getattr(importlib.import_module(self.module), self.name))
-
-    def __getitem__(self, i):
-        return self._values()[i]
-
-    def __len__(self) -> int:
-        return len(self._values())
-
-    def __repr__(self) -> str:
-        return repr(self._values())
 
 
 def prepare_task(spec: str, profile: str | None = None, params=None, robot=None):
@@ -702,12 +683,11 @@ def add_verify_arguments(p) -> None:
     p.add_argument("results", help="results file (JSON) of optimize --out or reproduce: {'rows': [...]}, a list "
                                    "of rows or one row; a row has task_spec (or task), profile, params")
     p.add_argument("--json", action="store_true", help="print one JSON object {'rows': [...], 'ok': ...}")
-    # a metavar: argparse would otherwise read the choices (and import JAX) when the parser is built
-    p.add_argument("--backend", choices=LibraryChoices("jaxenergy.simulate", "BACKENDS"), default="mjx",
+    p.add_argument("--backend", choices=VERIFY_BACKENDS, default="mjx",
                    metavar="NAME",
                    help="mjx (batched JAX, default) or mujoco (C MuJoCo, float64, Python loop)")
     p.add_argument("--dtype", choices=("float64", "float32"), default="float64", help="MJX precision")
-    p.add_argument("--feedforward", choices=LibraryChoices("jaxenergy.simulate", "FEEDFORWARD"), default="exact",
+    p.add_argument("--feedforward", choices=FEEDFORWARD_MODES, default="exact",
                    metavar="MODE",
                    help="torque between plan samples: exact (at the RK4 stage times, default), linear or zoh")
     p.add_argument("--substeps", type=int, default=1, help="simulation steps per plan step (default 1)")

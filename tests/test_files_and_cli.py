@@ -236,11 +236,12 @@ def test_a_file_that_fails_after_the_work_leaves_the_result_printed(tmp_path, ca
 
 def test_help_version_and_argument_errors_import_no_jax():
     argvs = [["--help"], ["evaluate", "--help"], ["optimize", "--help"], ["reproduce", "--help"], ["--version"],
+             ["verify", "--help"],
              ["bogus"], ["optimize", "paper-tc1"], ["optimize", "paper-tc1", "--profile", "linear", "--seed", "x"],
              ["evaluate", "paper-tc1", "--params", "0.1,fast"], ["verify"], ["evaluate", "paper-tc1", "-q", "-v"],
-             ["reproduce", "--format", "eps"]]
+             ["reproduce", "--format", "eps"], ["verify", "x.json", "--backend", "gpu"]]
     results, err = _run(argvs)
-    assert [r["rc"] for r in results] == [0, 0, 0, 0, 0, 2, 2, 2, 2, 2, 2, 2]
+    assert [r["rc"] for r in results] == [0, 0, 0, 0, 0, 0, 2, 2, 2, 2, 2, 2, 2, 2]
     assert not any(r["jax"] for r in results), results
     assert "Traceback" not in err
 
@@ -415,6 +416,9 @@ def test_reproduce_format_option(tmp_path, monkeypatch):
     from jaxenergy.figures import FORMATS
 
     assert cli.FIGURE_FORMATS == FORMATS
+    from jaxenergy.simulate import BACKENDS, FEEDFORWARD
+
+    assert cli.VERIFY_BACKENDS == BACKENDS and cli.FEEDFORWARD_MODES == FEEDFORWARD
     text = _subcommands()["reproduce"].format_help()
     assert "--format {png,svg,pdf}" in text
     seen = []

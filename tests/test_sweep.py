@@ -134,9 +134,9 @@ def test_sweep_workspace_quick_rows_reevaluate_and_resume(tmp_path, capsys):
         assert float(r["saving_percent"]) == pytest.approx(100 * (1 - e_opt / e_nom), abs=1e-3)
         assert e_opt <= e_nom * (1 + 1e-9)  # the nominal is a finalist: never worse
     # resume: a rerun finds both chunks on disk and recomputes nothing
-    before = (out / "chunks" / "chunk_00000.csv").stat().st_mtime_ns
+    before = (out / "chunks" / "chunk_00000.json").stat().st_mtime_ns
     assert mod.main(["--out", str(out), "--quick"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["throughput"]["chunks_skipped_resume"] == 2  # (the throughput kept from the first run)
-    assert (out / "chunks" / "chunk_00000.csv").stat().st_mtime_ns == before
+    assert (out / "chunks" / "chunk_00000.json").stat().st_mtime_ns == before
     assert read_csv(out / "sweep_workspace.csv") == rows
