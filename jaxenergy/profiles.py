@@ -233,6 +233,13 @@ def profile_names() -> tuple:
     return ("none", *PROFILES)
 
 
+def expected_profiles() -> str:
+    """Every name a profile argument accepts, as an error message lists them: the registered
+    families and the B-spline families registered on first use."""
+    return (f"one of {', '.join(profile_names())} (or bspline<M>, bspline<M>f with {BSPLINE_MIN} <= M <= "
+            f"{BSPLINE_MAX})")
+
+
 def n_params(task: Task, kind: str) -> int:
     """Length of the parameter vector of profile ``kind`` on ``task``."""
     if kind == "none":
@@ -248,8 +255,7 @@ def get_profile(kind: str) -> Profile:
         if m and BSPLINE_MIN <= int(m.group(1)) <= BSPLINE_MAX:
             register_bspline(int(m.group(1)), rest=not m.group(2))
     if kind not in PROFILES:
-        raise JaxEnergyError(f"unknown profile {kind!r}: expected one of {', '.join(profile_names())} "
-                             f"(or bspline<M>, bspline<M>f with {BSPLINE_MIN} <= M <= {BSPLINE_MAX})")
+        raise JaxEnergyError(f"unknown profile {kind!r}: expected {expected_profiles()}")
     return PROFILES[kind]
 
 

@@ -45,7 +45,7 @@ import tomllib
 from importlib import resources
 
 from jaxenergy.errors import TaskError
-from jaxenergy.profiles import get_profile, is_profile, profile_names
+from jaxenergy.profiles import expected_profiles, get_profile, is_profile
 from jaxenergy.task import ANGLES, Task, symmetric_bounds
 
 MAX_DURATION = 1.0e4
@@ -484,7 +484,7 @@ def param_names(task: Task, kind: str) -> list:
 def check_profile_name(kind) -> str:
     """The profile name if it exists (``none`` or a registered family), else :class:`TaskError`."""
     if not isinstance(kind, str) or (kind != "none" and not is_profile(kind)):
-        raise TaskError(f"profile {_fmt(kind)}: unknown, expected one of {', '.join(profile_names())}")
+        raise TaskError(f"profile {_fmt(kind)}: unknown, expected {expected_profiles()}")
     return kind
 
 

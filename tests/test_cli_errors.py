@@ -171,3 +171,15 @@ def test_subprocess_unreachable_as_printed():
     lines = proc.stderr.splitlines()
     assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
     assert "at t = 0 s" in lines[0] and "[0.5, 3, -0.4] m" in lines[0] and "reach" in lines[0]
+
+
+@pytest.mark.parametrize("command", ["evaluate", "optimize"])
+def test_unknown_profile_lists_every_family(capsys, command):
+    """The message names every registered family and the B-spline families registered on first
+    use (bspline<M>, bspline<M>f), whichever command reads the profile."""
+    from jaxenergy.profiles import BSPLINE_MAX, BSPLINE_MIN, profile_names
+
+    rc, _, err = _run_main(capsys, [command, "paper-tc1", "--profile", "poly9", "--no-cache"])
+    _assert_one_line_error(rc, err, ['"poly9"', f"bspline<M>, bspline<M>f with {BSPLINE_MIN} <= M <= {BSPLINE_MAX}"])
+    listed = err.split("expected one of ")[1].split(" (or")[0].split(", ")
+    assert listed == list(profile_names())
