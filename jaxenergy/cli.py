@@ -181,9 +181,64 @@ def robot_argument(spec: str):
     from jaxenergy.robot_file import load_robot
     from jaxenergy.robots import get_robot
 
-    if spec.lower().endswith((".xml", ".urdf", ".mjcf")):
+    if is_robot_file(spec):
         return load_robot(spec)
     return get_robot(spec)
+
+
+def is_robot_file(spec: str) -> bool:
+    """``--robot SPEC`` names a model file (MJCF or URDF), not a built-in robot."""
+    return spec.lower().endswith((".xml", ".urdf", ".mjcf"))
+
+
+def robot_file_hash(model_path) -> str:
+    """SHA-256 of a robot file's content: the model file and the drive TOML beside it."""
+    import hashlib
+
+    from jaxenergy.robot_file import drive_path
+
+    h = hashlib.sha256()
+    for path in (model_path, drive_path(model_path)):
+        with open(path, "rb") as f:
+            data = f.read()
+        h.update(len(data).to_bytes(8, "little") + data)
+    return h.hexdigest()
+
+
+def robot_record(spec: str, results_path=None) -> dict:
+    """How a results row names its robot: a built-in name as given; a model file by its path
+    relative to the folder of ``results_path`` (absolute without one), so that ``verify`` finds
+    it from any folder, and ``robot_sha256`` (:func:`robot_file_hash`)."""
+    if not is_robot_file(spec):
+        return {"robot": spec}
+    model = os.path.abspath(spec)
+    path = model if results_path is None else os.path.relpath(model, os.path.dirname(os.path.abspath(results_path)))
+    return {"robot": path, "robot_sha256": robot_file_hash(model)}
+
+
+def robot_of_record(name: str, sha256, results_path):
+    """The robot a results row names (:func:`robot_record`): a built-in name, or a model file
+    found relative to the results file's folder (else, for files written before paths were
+    stored that way, relative to the current folder) whose content hash, where recorded, is
+    the one the row was computed with.
+
+    Raises:
+      JaxEnergyError: the file is not found, or its content changed (one line)."""
+    if not is_robot_file(name):
+        return robot_argument(name)
+    here = os.path.join(os.path.dirname(os.path.abspath(results_path)), name)
+    found = next((p for p in (here, name) if os.path.isfile(p)), None)
+    if found is None:
+        raise JaxEnergyError(f"robot file {name!r} of results file {os.fspath(results_path)!r}: not found (looked "
+                             f"for {here} and {os.path.abspath(name)}): expected the model file the rows name, "
+                             "relative to the results file")
+    if sha256 is not None:
+        got = robot_file_hash(found)
+        if got != sha256:
+            raise JaxEnergyError(f"robot file {found}: content hash {got[:16]}... differs from the one the results "
+                                 f"file records ({str(sha256)[:16]}...): the model or its drive TOML changed since "
+                                 "the rows were computed")
+    return robot_argument(found)
 
 
 def print_json(obj) -> None:
@@ -521,7 +576,7 @@ def cmd_evaluate(args) -> int:
     out = metrics_dict(task, metrics)
     if options != EnergyOptions():
         out["energy_options"] = {"mode": options.mode, "return_efficiency": options.return_efficiency}
-    out.update(robot=args.robot, profile=args.profile, params=list(params))
+    out.update(**robot_record(args.robot), profile=args.profile, params=list(params))
     out["limits"] = limits_report_dict(limits)
     if not out["reachable"]:
         raise JaxEnergyError(f"task {task.name!r}: the path leaves the arm's workspace on the chosen IK branch")
@@ -548,18 +603,20 @@ def cmd_evaluate(args) -> int:
     return rc
 
 
-def optimize_dict(task, result, base) -> dict:
+def optimize_dict(task, result, base, base_status: str | None = None) -> dict:
     """JSON-ready outcome of ``jaxenergy optimize`` (a results row ``jaxenergy verify`` reads).
 
     A saving is computed only between two physical motions: ``energy_J`` is None for a
     singular or non-physical optimum, ``baseline_energy_J`` for such a nominal motion
-    (``baseline_feasible`` False), and ``saving_percent`` None if either is.
+    (``baseline_feasible`` False), and ``saving_percent`` None if either is. ``base_status``:
+    the nominal motion's outcome as ``evaluate`` finds it (:func:`nominal_status`); the nominal
+    is feasible only if both it and the optimiser's figures ``base`` say so.
     """
     import math
 
     physical = bool(result.limits["physical"]["ok"]) and math.isfinite(result.energy)
     e0 = float(base.energy[0])
-    base_physical = bool(base.feasible[0])
+    base_physical = bool(base.feasible[0]) and base_status != "infeasible"
     return {
         "task": task.name, "task_spec": task.to_dict(), "profile": result.profile, "objective": result.objective,
         "params": [float(x) for x in result.params],
@@ -584,6 +641,18 @@ def optimize_dict(task, result, base) -> dict:
     }
 
 
+def nominal_status(task, robot) -> str:
+    """The outcome of the task's nominal motion as ``jaxenergy evaluate`` reports it
+    (``"feasible"``, ``"limits"`` or ``"infeasible"``; :func:`outcome_status`)."""
+    from jaxenergy.api import evaluate_profile_with_limits
+    from jaxenergy.results import limits_report_dict, outcome
+
+    metrics, limits = evaluate_profile_with_limits(task, "none", robot=robot)
+    if not bool(metrics.valid):
+        return "infeasible"
+    return outcome_status(*outcome(limits_report_dict(limits)), float(metrics.energy))[0]
+
+
 def cmd_optimize(args) -> int:
     from jaxenergy.limits import LimitOptions
     from jaxenergy.optimizer import OptimizerOptions, baseline, optimize
@@ -604,7 +673,7 @@ def cmd_optimize(args) -> int:
     finally:
         if progress:
             progress.close()
-    out = {"robot": args.robot, **optimize_dict(task, result, base)}
+    out = {**robot_record(args.robot, args.out), **optimize_dict(task, result, base, nominal_status(task, robot))}
     out["wall_s"] = time.perf_counter() - t0
     from jaxenergy.results import outcome
 
@@ -713,20 +782,28 @@ def format_table(results: list[dict]) -> str:
 
 
 def format_claims(results: list[dict]) -> str:
-    """The claimed figures' check: one summary line, then one line per failed claim (row,
-    claim, the value in the file and the recomputed one)."""
+    """The claimed figures' and stated outcomes' check: one summary line each, then one line per
+    failed claim or statement (row, name, the value in the file and the recomputed one)."""
     from jaxenergy.verify import CLAIM_RTOL
 
-    from_rows = [r.get("claims", {}) for r in results]
-    stated = sum(len(c) for c in from_rows)
-    bad = [(i, k, c) for i, claims in enumerate(from_rows) for k, c in claims.items() if not c["ok"]]
-    with_claims = sum(bool(c) for c in from_rows)
-    head = (f"claims: {stated - len(bad)} of {stated} figures stated by {with_claims} of {len(results)} rows agree "
-            f"with the recomputed ones (relative tolerance {CLAIM_RTOL:g})")
-    lines = [head + ("" if not bad else f"; {len(bad)} DISAGREE:")]
-    for i, k, c in bad:
-        r = results[i]
-        lines.append(f"  row {i} ({r['task']} {r.get('objective', '-')} {r['profile']}) {k}: {c['reason']}")
+    lines = []
+    for what, key, head in (("claims", "claims", "figures stated"), ("statements", "statements", "statements")):
+        from_rows = [r.get(key, {}) for r in results]
+        stated = sum(len(c) for c in from_rows)
+        bad = [(i, k, c) for i, claims in enumerate(from_rows) for k, c in claims.items() if not c["ok"]]
+        with_claims = sum(bool(c) for c in from_rows)
+        if what == "claims":
+            text = (f"claims: {stated - len(bad)} of {stated} {head} by {with_claims} of {len(results)} rows agree "
+                    f"with the recomputed ones (relative tolerance {CLAIM_RTOL:g})")
+        elif not stated:
+            continue
+        else:
+            text = (f"statements: {stated - len(bad)} of {stated} (outcome, bounds, time grid) of {with_claims} rows "
+                    "agree with the recomputed ones")
+        lines.append(text + ("" if not bad else f"; {len(bad)} DISAGREE:"))
+        for i, k, c in bad:
+            r = results[i]
+            lines.append(f"  row {i} ({r['task']} {r.get('objective', '-')} {r['profile']}) {k}: {c['reason']}")
     return "\n".join(lines)
 
 
@@ -743,10 +820,11 @@ def cmd_verify(args) -> int:
     if args.substeps < 1:
         raise JaxEnergyError(f"--substeps {args.substeps}: expected an integer >= 1")
     rows = load_rows(args.results)
-    names = sorted({str(r.extra.get("robot", "ur5")) for r in rows})
+    names = sorted({(str(r.extra.get("robot", "ur5")), r.extra.get("robot_sha256")) for r in rows}, key=str)
     if len(names) > 1:
-        raise JaxEnergyError(f"results file {args.results!r}: rows of several robots {names}: expected one")
-    robot = robot_argument(names[0])
+        raise JaxEnergyError(f"results file {args.results!r}: rows of several robots {[n for n, _ in names]}: "
+                             "expected one")
+    robot = robot_of_record(*names[0], args.results)
     if not args.no_cache:
         enable_compilation_cache()
     if args.mjcf:

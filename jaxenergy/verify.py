@@ -50,6 +50,18 @@ claim, the value in the file, the recomputed value and ``ok``; ``claims_ok`` is 
 conjunction, each failed claim is named in ``failed`` (``"claim energy_J"``) and the row's
 ``ok`` includes them.
 
+An infeasible motion (singular, non-physical, not finite) has no energy: where the recomputed
+motion (or, for a saving or a baseline energy, its nominal) is infeasible the claim must be
+null, as ``optimize`` and ``reproduce`` write it, and a number there fails.
+
+Statements. A row's stated outcome (:data:`STATEMENTS`: ``status``, ``feasible``,
+``physical``, ``within_limits``, ``baseline_feasible``) must equal the outcome recomputed as
+the optimiser's stage 3 finds it (its exact kernel, limit summary and report); every row's
+parameters must lie within its own task's bounds (``bounds``) and its task's ``samples`` be the
+count of its ``dt`` over its duration, a stated ``samples``/``duration_s`` the task's
+(``grid``). They are reported under ``statements`` and named ``"statement <name>"`` in
+``failed``; ``claims_ok`` includes them.
+
 Why :data:`CLAIM_RTOL` = 1e-6: the file's numbers are float64 from the same model and, for
 ``optimize``/``reproduce`` rows, the same compiled kernel, so an untampered claim agrees to
 round-off (measured: bit for bit on ``optimize`` and ``reproduce`` rows of both paper tasks,
@@ -77,13 +89,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxenergy import grid
+from jaxenergy import limits as lim
+from jaxenergy import profiles as prof
 from jaxenergy.electrical import EnergyOptions
-from jaxenergy.errors import JaxEnergyError
+from jaxenergy.errors import JaxEnergyError, TaskError
 from jaxenergy.grid import trapezoid
 from jaxenergy.mjcf import mj_model
 from jaxenergy.pipeline import power_from_link
-from jaxenergy.optimizer import baseline, evaluate_candidates
-from jaxenergy.results import CLAIMS, REQUIRED_CLAIMS, load_rows, parse_row
+from jaxenergy.optimizer import OptimizerOptions, evaluator
+from jaxenergy.results import CLAIMS, REQUIRED_CLAIMS, describe, limits_report_dict, load_rows, outcome, parse_row
+from jaxenergy.task import sample_count
+from jaxenergy.taskfile import check_profile_params
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.simulate import (BACKENDS, FEEDFORWARD, STAGE_CHUNK, breakpoints_on_grid, cast_floats, check_model,
                                 make_data, mjx_inverse_batch, mjx_model, mjx_rollout, mujoco_inverse_batch,
@@ -208,9 +225,33 @@ def rollout_metrics(robot: Robot, armature, damping, planned: dict, sim: dict, r
 # ----------------------------------------------------------------------------- claims
 
 
+def _exact_outcomes(task: Task, profile: str, params, robot: Robot, options: EnergyOptions):
+    """Exact figures (B,) of candidates on the task's grid and the outcome of each motion
+    (``"feasible"``, ``"limits"`` or ``"infeasible"``), as the optimiser's stage 3 finds them
+    (the same kernel, limit summary and report; a non-finite energy is infeasible)."""
+    kind = "constant" if profile == "none" else profile
+    rows = [prof.nominal_params(task, "constant")] * len(params) if profile == "none" else params
+    padded = np.stack([prof.pad_params(task, kind, check_profile_params(task, kind, list(p), check_bounds=False))
+                       for p in rows])
+    ev = evaluator(robot, task, options, OptimizerOptions(), group=prof.group_of(kind))
+    fig, series = ev.exact_series(np.full(len(padded), prof.family_index(kind)), padded)
+    t_grid, _ = grid.uniform(float(task.duration), task.samples)
+    with np.errstate(invalid="ignore"):
+        summary = lim.limit_summary_batch(robot, t_grid, series, lim.SINGULARITY_THRESHOLD)
+    reports = [limits_report_dict(lim.take(summary, k)) for k in range(len(padded))]
+    status = []
+    for k, report in enumerate(reports):
+        st = outcome(report)[0]
+        if not (bool(fig.feasible[k]) and math.isfinite(float(fig.energy[k]))):
+            st = "infeasible"
+        status.append(st)
+    return fig, status, reports
+
+
 def recompute_claims(task: Task, profile: str, params, robot: Robot | None = None,
                      options: EnergyOptions = EnergyOptions()) -> list[dict]:
-    """Every figure of :data:`jaxenergy.results.CLAIMS` of candidates on one task, recomputed.
+    """Every figure of :data:`jaxenergy.results.CLAIMS` of candidates on one task, recomputed,
+    and the outcome of each motion.
 
     Args:
       task: the task (validated).
@@ -219,36 +260,83 @@ def recompute_claims(task: Task, profile: str, params, robot: Robot | None = Non
       robot, options: the model (default UR5, exact energy).
 
     Returns:
-      B dicts keyed like :data:`~jaxenergy.results.CLAIMS`, Python floats (NaN where the
-      motion is not finite): the exact figures (:func:`jaxenergy.optimizer.evaluate_candidates`)
-      and the nominal's (:func:`jaxenergy.optimizer.baseline`), saving and manipulability
-      change in percent of the nominal.
+      B dicts keyed like :data:`~jaxenergy.results.CLAIMS`, Python floats, plus ``status``
+      (``"feasible"``, ``"limits"``, ``"infeasible"``), ``all_ok`` (every rated limit held)
+      and ``baseline_status``: the exact figures (the optimiser's exact kernel) and the
+      nominal's, saving and manipulability change in percent of the nominal. An energy that is
+      no energy (an infeasible motion: singular, non-physical, not finite) is None, and so is
+      a saving against or of one (as ``optimize`` and ``reproduce`` write them).
     """
     robot = ur5() if robot is None else robot
     params = [list(p) for p in params]
     if not params:
         return []
-    nominal = baseline(task, robot, options)
+    nominal, (nominal_status,), _ = _exact_outcomes(task, "none", [[]], robot, options)
     e0, m0 = float(nominal.energy[0]), float(nominal.manipulability_index[0])
-    fig = evaluate_candidates(task, profile, params if profile != "none" else None, robot, options)
-    if profile == "none":
-        fig = type(fig)(*(np.repeat(np.asarray(f), len(params), axis=0) for f in fig))
+    fig, status, reports = _exact_outcomes(task, profile, params, robot, options)
     out = []
     for k in range(len(params)):
         e, m = float(fig.energy[k]), float(fig.manipulability_index[k])
+        physical, base_physical = status[k] != "infeasible", nominal_status != "infeasible"
         out.append({
-            "energy_J": e,
-            "saving_percent": 100.0 * (e0 - e) / e0,
+            "energy_J": e if physical else None,
+            "saving_percent": 100.0 * (e0 - e) / e0 if physical and base_physical else None,
             "manipulability_index": m,
             "manipulability_change_percent": 100.0 * (m - m0) / m0,
             "inverse_manipulability_s": float(fig.inverse_manipulability[k]),
             "min_manipulability": float(fig.min_manipulability[k]),
             "peak_joint_speed_rad_s": float(fig.peak_joint_speed[k]),
             "peak_motor_torque_Nm": float(fig.peak_motor_torque[k]),
-            "baseline_energy_J": e0,
+            "baseline_energy_J": e0 if base_physical else None,
             "baseline_manipulability_index": m0,
+            "status": status[k], "all_ok": bool(reports[k]["all_ok"]), "baseline_status": nominal_status,
         })
     return out
+
+
+# What a row states of its motion besides its figures (module docstring, "Statements"): key ->
+# the recomputed value it must equal, from recompute_claims' dict.
+STATEMENTS = {
+    "status": lambda r: r["status"],
+    "feasible": lambda r: r["status"] == "feasible",
+    "physical": lambda r: r["status"] != "infeasible",
+    "within_limits": lambda r: r["all_ok"],
+    "baseline_feasible": lambda r: r["baseline_status"] != "infeasible",
+}
+
+
+def compare_statement(name: str, stated, recomputed) -> dict:
+    """A stated outcome (``feasible``, ``status``, ...) against the recomputed one, as
+    :func:`compare_claim` reports."""
+    reason = "" if stated == recomputed and type(stated) is type(recomputed) else (
+        f"{describe(stated)} in the file, recomputed {describe(recomputed)}")
+    return {"file": stated, "recomputed": recomputed, "ok": not reason, "reason": reason}
+
+
+def grid_problem(row) -> str:
+    """"" if the row's time grid is its task's (``samples`` the count of ``dt`` over the
+    duration; a stated ``samples``/``duration_s`` those of the task), else why not."""
+    task, extra = row.task, row.extra
+    n = sample_count(task.duration, task.dt)
+    if task.samples != n:
+        return (f"task samples = {task.samples} with duration {task.duration!r} s and dt {task.dt!r} s: expected "
+                f"{n} samples (ceil(duration / dt) + 1)")
+    for key, value in (("samples", task.samples), ("duration_s", task.duration)):
+        if key in extra and (isinstance(extra[key], bool) or extra[key] != value):
+            return f"{key} = {describe(extra[key])} in the file: the task's is {value!r}"
+    return ""
+
+
+def bounds_problem(row) -> str:
+    """"" if every parameter lies within the bounds of its angle (the row's own task), else the
+    first one that does not."""
+    if row.profile == "none":
+        return ""
+    try:
+        check_profile_params(row.task, row.profile, list(row.params), check_bounds=True)
+    except TaskError as e:
+        return str(e)
+    return ""
 
 
 def stated_claims(extra: dict) -> dict:
@@ -278,10 +366,16 @@ def compare_claim(name: str, claimed, recomputed: float) -> dict:
     one phrase (absent, not a number, not finite, or the difference against the tolerance).
     """
     unit = CLAIMS[name]
-    tol = CLAIM_RTOL * abs(recomputed) + CLAIM_ATOL[unit] if math.isfinite(recomputed) else float("nan")
+    known = recomputed is not None
+    tol = CLAIM_RTOL * abs(recomputed) + CLAIM_ATOL[unit] if known and math.isfinite(recomputed) else float("nan")
     file_value = None if claimed is ABSENT else claimed
     if claimed is ABSENT:
         reason = "absent (a row of optimize or reproduce states energy_J, saving_percent and manipulability_index)"
+    elif claimed is None and not known:
+        reason = ""   # an infeasible motion's energy (or a saving against one): not reported, as written
+    elif not known:
+        reason = (f"{describe(claimed)} in the file: the recomputed motion (or its nominal) is infeasible, a "
+                  "singular or non-physical motion with no energy (expected null)")
     elif claimed is None:
         reason = "null in the file"
     elif isinstance(claimed, bool) or not isinstance(claimed, (int, float)):
@@ -309,15 +403,19 @@ def check_claims(rows: Sequence[Any], robot: Robot | None = None,
         claims (``total``) before the first and after each (task, profile) group.
 
     Returns:
-      per row ``{"claims_ok": bool, "claims": {name: compare_claim(...)}}`` (``claims`` is
-      empty and ``claims_ok`` True for a row that states none; nothing is evaluated for it).
+      per row ``{"claims_ok": bool, "claims": {name: compare_claim(...)}, "statements":
+      {name: compare_statement(...)}}``: the figures it states, and its stated outcomes
+      (:data:`STATEMENTS`), parameter bounds (``bounds``) and time grid (``grid``).
+      ``claims_ok`` is their conjunction. ``claims`` is empty for a row that states none, and
+      nothing is evaluated for a row that states neither figures nor outcomes.
     """
     robot = ur5() if robot is None else robot
     rows = [parse_row(r, i) for i, r in enumerate(rows)]
     stated = [stated_claims(r.extra) for r in rows]
+    outcomes = [{k: r.extra[k] for k in STATEMENTS if k in r.extra} for r in rows]
     groups: dict = {}
-    for i, (r, c) in enumerate(zip(rows, stated)):
-        if c:
+    for i, (r, c, o) in enumerate(zip(rows, stated, outcomes)):
+        if c or o:
             groups.setdefault((r.task, r.profile), []).append(i)
     recomputed: dict[int, dict] = {}
     total = sum(len(idx) for idx in groups.values())
@@ -332,9 +430,13 @@ def check_claims(rows: Sequence[Any], robot: Robot | None = None,
             if progress is not None:
                 progress("claims", len(recomputed), total)
     out = []
-    for i, c in enumerate(stated):
+    for i, (r, c, o) in enumerate(zip(rows, stated, outcomes)):
         claims = {k: compare_claim(k, v, recomputed[i][k]) for k, v in c.items()}
-        out.append({"claims_ok": all(x["ok"] for x in claims.values()), "claims": claims})
+        statements = {k: compare_statement(k, v, STATEMENTS[k](recomputed[i])) for k, v in o.items()}
+        for name, problem in (("bounds", bounds_problem(r)), ("grid", grid_problem(r))):
+            statements[name] = {"file": None, "recomputed": None, "ok": not problem, "reason": problem}
+        out.append({"claims_ok": all(x["ok"] for x in [*claims.values(), *statements.values()]), "claims": claims,
+                    "statements": statements})
     return out
 
 
@@ -425,12 +527,14 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
                           timings, progress or _no_progress, law_params)
     t0 = time.perf_counter()
     reports = (check_claims(rows, robot, options, progress) if claims
-               else [{"claims_ok": True, "claims": {}} for _ in rows])
+               else [{"claims_ok": True, "claims": {}, "statements": {}} for _ in rows])
     if timings is not None:
         timings["claims_s"] = timings.get("claims_s", 0.0) + time.perf_counter() - t0
     for res, rep in zip(results, reports):
         bad = [f"claim {k}" for k, c in rep["claims"].items() if not c["ok"]]
-        res.update(claims_ok=rep["claims_ok"], claims=rep["claims"], failed=res["failed"] + bad)
+        bad += [f"statement {k}" for k, c in rep["statements"].items() if not c["ok"]]
+        res.update(claims_ok=rep["claims_ok"], claims=rep["claims"], statements=rep["statements"],
+                   failed=res["failed"] + bad)
         res["ok"] = not res["failed"]
     return results
 

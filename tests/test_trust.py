@@ -102,8 +102,10 @@ def test_tolerance_is_one_millionth():
 
 def test_which_rows_must_state_claims(row):
     plan = {k: row[k] for k in ("task_spec", "profile", "params")}
-    # a motion to simulate states nothing: nothing is recomputed, nothing fails
-    assert vf.check_claims([plan]) == [{"claims_ok": True, "claims": {}}]
+    # a motion to simulate states nothing: nothing is recomputed, nothing fails (its bounds and
+    # grid are checked, in Python)
+    (rep,) = vf.check_claims([plan])
+    assert rep["claims_ok"] and rep["claims"] == {} and sorted(rep["statements"]) == ["bounds", "grid"]
     # a row that names its objective (optimize, reproduce) states the three required claims
     (rep,) = vf.check_claims([dict(plan, objective="energy")])
     assert not rep["claims_ok"] and sorted(rep["claims"]) == sorted(REQUIRED_CLAIMS)
@@ -142,6 +144,7 @@ def test_cli_verify_fails_a_tampered_file(tmp_path, capsys, row):
     assert bad["claims"]["energy_J"]["recomputed"] == pytest.approx(row["energy_J"], rel=1e-12)
     assert bad["energy_planned_J"] == pytest.approx(row["energy_J"], rel=1e-9)
     n = len(set(CLAIMS) & set(row))
+    assert good["statements"]["feasible"]["ok"] and good["statements"]["bounds"]["ok"]
     text = format_claims(report["rows"])
     assert text.splitlines()[0].startswith(f"claims: {2 * n - 1} of {2 * n} figures stated by 2 of 2 rows agree")
     assert "row 1 (paper-tc1 energy constant) energy_J: 1000000000 J in the file, recomputed" in text
@@ -184,6 +187,184 @@ def test_cli_verify_shows_progress_and_prints_the_report_if_out_fails(tmp_path, 
     assert json.loads(out)["ok"] is True and not report.exists()
     assert err.splitlines() == [f"jaxenergy: error: could not write {report}: Permission denied "
                                 "(the result is printed above)"]
+
+
+# ----------------------------------------------------------------------------- statements
+
+
+def _as_written(row):
+    """The row as ``jaxenergy optimize --out`` writes it: with its outcome (status, feasible)."""
+    from jaxenergy.results import outcome
+
+    status = outcome(row["limits"])[0]
+    return dict(row, status=status, feasible=status == "feasible")
+
+
+def test_an_untampered_row_states_its_outcome_bounds_and_grid(row):
+    written = _as_written(row)
+    assert written["status"] == "limits" and written["feasible"] is False  # TC1's optimum is too fast (ratings)
+    (rep,) = vf.check_claims([written])
+    assert rep["claims_ok"]
+    assert sorted(rep["statements"]) == ["baseline_feasible", "bounds", "feasible", "grid", "status"]
+    assert rep["statements"]["status"] == {"file": "limits", "recomputed": "limits", "ok": True, "reason": ""}
+
+
+@pytest.mark.parametrize("edit, failed, reason", [
+    (dict(feasible=True), "feasible", "true in the file, recomputed false"),
+    (dict(status="feasible"), "status", '"feasible" in the file, recomputed "limits"'),
+    (dict(status="infeasible", feasible=False), "status", '"infeasible" in the file, recomputed "limits"'),
+    (dict(baseline_feasible=False), "baseline_feasible", "false in the file, recomputed true"),
+    (dict(feasible=1), "feasible", "1 in the file, recomputed false"),
+])
+def test_a_flipped_outcome_fails(row, edit, failed, reason):
+    (rep,) = vf.check_claims([_edit(_as_written(row), **edit)])
+    assert not rep["claims_ok"]
+    bad = {k: c for k, c in rep["statements"].items() if not c["ok"]}
+    assert list(bad) == [failed] and bad[failed]["reason"] == reason
+    assert all(c["ok"] for c in rep["claims"].values())  # the figures are the file's
+
+
+def test_params_outside_their_own_bounds_fail(row):
+    params = list(row["params"])
+    params[0] = TC1.upper[1] + 0.05            # pitch beyond its bound
+    (rep,) = vf.check_claims([_edit(row, params=params)])
+    assert not rep["statements"]["bounds"]["ok"]
+    assert "params[0] (pitch)" in rep["statements"]["bounds"]["reason"]
+    assert "expected within the bounds of pitch" in rep["statements"]["bounds"]["reason"]
+
+
+@pytest.mark.parametrize("edit, reason", [
+    (dict(dt=0.002), "task samples = 751 with duration 0.75 s and dt 0.002 s: expected 376 samples"),
+    (dict(dt=0.0005), "expected 1501 samples"),
+])
+def test_a_time_step_that_disagrees_with_the_samples_fails(row, edit, reason):
+    (rep,) = vf.check_claims([_edit(row, task_spec=dict(row["task_spec"], **edit))])
+    assert not rep["claims_ok"] and reason in rep["statements"]["grid"]["reason"]
+    assert all(c["ok"] for c in rep["claims"].values())  # the figures are of the 751-sample grid
+
+
+def test_a_stated_grid_must_be_the_tasks(row):
+    (rep,) = vf.check_claims([_edit(row, samples=752)])
+    assert rep["statements"]["grid"]["reason"] == "samples = 752 in the file: the task's is 751"
+    (rep,) = vf.check_claims([_edit(row, samples=751, duration_s=0.75)])
+    assert rep["statements"]["grid"]["ok"]
+
+
+@pytest.fixture(scope="module")
+def singular_nominal():
+    """A physical optimum on a task whose nominal motion is singular (the wrist line of
+    tests/test_infeasible.py, the yaw 0.15 rad off the singular axis), and the row
+    ``jaxenergy optimize`` writes for it: ``saving_percent`` and ``baseline_energy_J`` null."""
+    import numpy as np
+
+    from test_infeasible import singular_task
+
+    from jaxenergy.api import evaluate_profile_with_limits
+    from jaxenergy.cli import nominal_status
+    from jaxenergy.optimizer import OptimizeResult, evaluate_candidates
+    from jaxenergy.results import limits_report_dict
+    from jaxenergy.robot import ur5
+    from jaxenergy.taskfile import loads_task
+
+    task = loads_task(singular_task("wrist", free=("pitch", "yaw"), bound=0.15)[0])
+    params = [task.nominal[1] + 0.15, task.nominal[2] + 0.15]
+    fig = evaluate_candidates(task, "constant", [params], opt=QUICK)
+    report = limits_report_dict(evaluate_profile_with_limits(task, "constant", params)[1])
+    r = OptimizeResult(task=task.name, profile="constant", objective="energy", params=np.asarray(params),
+                       energy=float(fig.energy[0]), manipulability_index=float(fig.manipulability_index[0]),
+                       inverse_manipulability=float(fig.inverse_manipulability[0]),
+                       min_manipulability=float(fig.min_manipulability[0]),
+                       peak_joint_speed=float(fig.peak_joint_speed[0]), peak_motor_torque=float(fig.peak_motor_torque[0]),
+                       objective_value=float(fig.energy[0]), winner="descent", converged=np.ones(1, bool),
+                       ok=np.ones(1, bool), winner_converged=True, history={}, stages={}, evaluations=1, wall_s=0.0,
+                       limits=report, feasible=report["all_ok"], infeasible_reason="")
+    base = baseline(task, opt=QUICK)
+    return task, r, base, nominal_status(task, ur5())
+
+
+def test_an_untouched_row_with_a_singular_nominal_passes(singular_nominal):
+    task, r, base, status = singular_nominal
+    assert status == "infeasible" and not base.feasible[0]
+    row = _as_written(json.loads(json.dumps(optimize_dict(task, r, base, status))))
+    assert row["saving_percent"] is None and row["baseline_energy_J"] is None and row["baseline_feasible"] is False
+    assert row["energy_J"] is not None
+    (rep,) = vf.check_claims([row])
+    assert rep["claims_ok"], {k: c["reason"] for k, c in {**rep["claims"], **rep["statements"]}.items() if not c["ok"]}
+    assert rep["claims"]["saving_percent"] == {"file": None, "recomputed": None, "ok": True, "reason": ""}
+    # a saving or a baseline energy stated against the singular nominal fails
+    for key in ("saving_percent", "baseline_energy_J"):
+        (rep,) = vf.check_claims([_edit(row, **{key: 5.0})])
+        assert not rep["claims"][key]["ok"] and "expected null" in rep["claims"][key]["reason"]
+    (rep,) = vf.check_claims([_edit(row, baseline_feasible=True)])
+    assert not rep["statements"]["baseline_feasible"]["ok"]
+
+
+def test_optimize_never_calls_a_nominal_feasible_that_evaluate_calls_infeasible(singular_nominal, tmp_path, capsys,
+                                                                                 monkeypatch):
+    """Even where the optimiser's figures of the nominal said feasible, ``optimize`` reports the
+    nominal as ``evaluate`` does (infeasible: exit 4 there), and no saving."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    import jaxenergy.optimizer as O
+    from jaxenergy.taskfile import task_to_toml
+
+    task, r, base, _ = singular_nominal
+    path = tmp_path / "wrist.toml"
+    path.write_text(task_to_toml(task))
+    assert main(["evaluate", str(path), "--json", "--no-cache", "-q"]) == 4
+    assert json.loads(capsys.readouterr().out)["status"] == "infeasible"
+    believed = SimpleNamespace(energy=np.array([8.3]), feasible=np.array([True]),
+                               manipulability_index=base.manipulability_index)
+    monkeypatch.setattr(O, "optimize", lambda *a, **k: r)
+    monkeypatch.setattr(O, "baseline", lambda *a, **k: believed)
+    main(["optimize", str(path), "--profile", "constant", "--json", "--no-cache", "-q"])
+    d = json.loads(capsys.readouterr().out)
+    assert d["baseline_feasible"] is False and d["baseline_energy_J"] is None and d["saving_percent"] is None
+
+
+def test_a_robot_file_is_stored_relative_to_the_results_file_with_its_hash(tmp_path, monkeypatch, capsys):
+    import shutil
+
+    import jaxenergy.verify
+    from jaxenergy import cli
+
+    models = os.path.join(os.path.dirname(os.path.abspath(__file__)), "models")
+    arm = tmp_path / "arms" / "arm6.xml"
+    os.makedirs(arm.parent)
+    for name in ("arm6.xml", "arm6.toml"):
+        shutil.copy(os.path.join(models, name), arm.parent / name)
+    results = tmp_path / "runs" / "today" / "r.json"
+    rec = cli.robot_record(str(arm), str(results))
+    assert rec["robot"] == os.path.join("..", "..", "arms", "arm6.xml") and len(rec["robot_sha256"]) == 64
+    assert cli.robot_record("ur10e", str(results)) == {"robot": "ur10e"}
+    assert cli.robot_record(str(arm))["robot"] == str(arm)  # no results file: absolute
+    os.makedirs(results.parent)
+    results.write_text(json.dumps({"rows": [{"task": "paper-tc1", "profile": "none", "params": [], **rec}]}))
+    seen = []
+
+    class Loaded(Exception):
+        pass
+
+    def stub(rows, robot, **kw):
+        seen.append(robot)
+        raise Loaded
+
+    monkeypatch.setattr(jaxenergy.verify, "verify_rows", stub)
+    monkeypatch.chdir(tmp_path / "arms")   # another folder than the one it was written from
+    with pytest.raises(Loaded):           # the robot was found and loaded: the simulation is not the point
+        main(["verify", str(results), "--no-cache", "-q"])
+    assert seen and seen[0].n_joints == 6
+    # the model or its drive changed since: one line, exit 2
+    with open(arm.parent / "arm6.toml", "a") as f:
+        f.write("\n# edited\n")
+    assert main(["verify", str(results), "--no-cache", "-q"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "content hash" in err[0] and "changed since the rows were computed" in err[0]
+    os.remove(arm)
+    assert main(["verify", str(results), "--no-cache", "-q"]) == 2
+    assert "not found" in capsys.readouterr().err
 
 
 # ----------------------------------------------------------------------------- one-line errors
