@@ -35,6 +35,7 @@ from jaxenergy import profiles as prof
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError
 from jaxenergy.pipeline import MIN_MANIPULABILITY, map_samples, power_from_link, sample
+from jaxenergy.record import Figures, figures
 from jaxenergy.robot import Robot
 from jaxenergy.task import Task
 from jaxenergy.trajectory import select_branch
@@ -78,27 +79,6 @@ class Partial(NamedTuple):
     finite: np.ndarray
     penalty: np.ndarray        # limit penalty (zeros without a penalty)
     within_limits: np.ndarray  # every limit ratio <= 1 on the block (True without a penalty)
-
-
-class Figures(NamedTuple):
-    """Exact figures of a batch of candidates on the task's grid, NumPy arrays (B,)."""
-
-    energy: np.ndarray
-    inverse_manipulability: np.ndarray
-    manipulability_index: np.ndarray
-    min_manipulability: np.ndarray
-    peak_joint_speed: np.ndarray
-    peak_motor_torque: np.ndarray
-    valid: np.ndarray
-    finite: np.ndarray
-    physical: np.ndarray   # a physical motion, not singular (jaxenergy.limits.physical_ok)
-
-    @property
-    def feasible(self) -> np.ndarray:
-        """Reachable on the chosen branch, every figure finite, and a physical motion (not singular:
-        :func:`jaxenergy.limits.physical_ok`)."""
-        return (self.valid & self.finite & np.isfinite(self.energy) & np.isfinite(self.inverse_manipulability)
-                & self.physical)
 
 
 # ---------------------------------------------------------------------------------------
@@ -370,11 +350,12 @@ class Evaluator:
         n = padded.shape[0]
         return self.run(family, padded, np.broadcast_to(ts, (n, self.block)), np.broadcast_to(ws, (n, self.block)))
 
-    def exact(self, family, padded) -> Figures:
-        """Exact figures of padded candidates (n, P) on the task's grid (every block of every one)."""
-        return self.exact_series(family, padded)[0]
+    def exact(self, family, padded, limits: float | None = None) -> Figures:
+        """Exact figures of padded candidates (n, P) on the task's grid (every block of every one);
+        ``limits``: the singularity threshold of a limit report to include (None: no report)."""
+        return self.exact_series(family, padded, limits)[0]
 
-    def exact_series(self, family, padded):
+    def exact_series(self, family, padded, limits: float | None = None):
         """:meth:`exact` and the candidates' stacked streams on the task's grid, (n, N, ...) each."""
         tb, wb = grid.blocks(self.task, self.block)
         nb = tb.shape[0]
@@ -387,16 +368,25 @@ class Evaluator:
         def red(x, f):
             return f(x.reshape(n, nb), axis=1)
 
-        figures = Figures(
-            energy=red(part.energy, np.sum), inverse_manipulability=red(part.inverse_manipulability, np.sum),
+        summary = None
+        if limits is not None:
+            t_grid, _ = grid.uniform(float(self.task.duration), N)
+            with np.errstate(invalid="ignore"):
+                summary = lim.limit_summary_batch(self.robot, t_grid, series, limits)
+        w = grid.trapezoid_weights(N, series.tau_m.dtype, xp=np)
+        with np.errstate(invalid="ignore", over="ignore"):
+            rms = np.sqrt(np.sum(w[None, :, None] * series.tau_m**2, axis=1) / np.sum(w))
+        record = figures(
+            energy=red(part.energy, np.sum), energy_smooth=red(part.energy_smooth, np.sum),
+            inverse_manipulability=red(part.inverse_manipulability, np.sum),
             manipulability_index=red(part.manipulability_index, np.sum),
             min_manipulability=red(part.min_manipulability, np.min),
             peak_joint_speed=red(part.peak_joint_speed, np.max),
-            peak_motor_torque=red(part.peak_motor_torque, np.max),
+            peak_motor_torque=red(part.peak_motor_torque, np.max), rms_motor_torque=rms,
             valid=red(part.valid, np.all), finite=red(part.finite, np.all),
             physical=lim.physical_ok(self.robot, float(self.task.step), series.q, series.qd, series.tau_m,
-                                     series.manipulability))
-        return figures, series
+                                     series.manipulability), limits=summary, xp=np)
+        return record, series
 
     def series(self, kind: str, params) -> dict:
         """Time series of one candidate on the task's exact grid (for plots), NumPy arrays.

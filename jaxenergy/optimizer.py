@@ -79,9 +79,10 @@ import optax
 from jaxenergy import grid
 from jaxenergy import limits as lim
 from jaxenergy import profiles as prof
-from jaxenergy.batch import Evaluator, Figures, Partial, compile_stats, clear_compiled, enable_compilation_cache
+from jaxenergy.batch import Evaluator, Partial, compile_stats, clear_compiled, enable_compilation_cache
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError, NumericalError, UnreachableError
+from jaxenergy.record import Figures
 from jaxenergy.results import active_constraints, limits_report_dict, violations_text
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.task import ANGLES, Task
@@ -196,6 +197,9 @@ class OptimizeResult(NamedTuple):
         (with ``LimitOptions(enforce=True)``: no finalist satisfied them).
       active_constraints: the limits the returned motion runs at, e.g. ``"joint_speed[4]"``
         (utilisation ratio >= 0.97: :func:`jaxenergy.results.active_constraints`).
+      figures: the record of the returned motion (:class:`jaxenergy.record.Figures`, NumPy
+        scalars, with its limit summary): the one source of the figures above
+        (:func:`jaxenergy.results.figures_to_json` maps it to a row's JSON keys).
     """
 
     task: str
@@ -221,6 +225,7 @@ class OptimizeResult(NamedTuple):
     feasible: bool | None = None
     infeasible_reason: str = ""
     active_constraints: tuple = ()
+    figures: Figures | None = None
 
 
 def evaluator(robot: Robot, task: Task, options: EnergyOptions, opt: OptimizerOptions,
@@ -623,12 +628,9 @@ def _optimize_task(ev: Evaluator, problems, opt: OptimizerOptions, progress,
     if progress:
         progress("final", 0, 1)
     fins = [_finalists(p, s, d, rows) for p, s, rows in zip(probs, screens, rows_of)]
-    fig_all, series_all = ev.exact_series(np.concatenate([np.full(len(f.x), p.family) for p, f in zip(probs, fins)]),
-                                          np.vstack([f.x for f in fins]))
-    t_grid, _ = grid.uniform(float(task.duration), task.samples)
-    with np.errstate(invalid="ignore"):
-        summ_all = lim.limit_summary_batch(ev.robot, t_grid, series_all, limits.singularity_threshold)
-    lim_ok_all = np.asarray(lim.feasible(summ_all))
+    fig_all = ev.exact(np.concatenate([np.full(len(f.x), p.family) for p, f in zip(probs, fins)]),
+                       np.vstack([f.x for f in fins]), limits.singularity_threshold)
+    lim_ok_all = np.asarray(lim.feasible(fig_all.limits))
     final_wall = time.perf_counter() - t0
     if progress:
         progress("final", 1, 1)
@@ -636,12 +638,12 @@ def _optimize_task(ev: Evaluator, problems, opt: OptimizerOptions, progress,
     out, offset = [], 0
     for p, s, f, rows in zip(probs, screens, fins, rows_of):
         n = len(f.x)
-        fig = Figures(*(x[offset:offset + n] for x in fig_all))
+        fig = fig_all.take(slice(offset, offset + n))
         lim_ok = lim_ok_all[offset:offset + n]
-        summ = lim.take(summ_all, slice(offset, offset + n))
+        summ = fig.limits
         offset += n
         val = p.weights[0] * fig.energy + p.weights[1] * fig.inverse_manipulability
-        feas = fig.feasible & np.isfinite(val)
+        feas = fig.admissible & np.isfinite(val)
         if not feas.any():
             raise NumericalError(f"task {task.name!r}, profile {p.kind!r}, objective {p.objective!r}: every "
                                  "finalist is non-finite, unreachable or singular/non-physical (stage 3: final; "
@@ -655,7 +657,7 @@ def _optimize_task(ev: Evaluator, problems, opt: OptimizerOptions, progress,
             reason = ("no finalist satisfies the limits; the best violates: " if limits.enforce
                       else "limits not enforced; the optimum violates: ") + violations_text(report)
         history = dict(s.history, descent=d.history[:, rows], finalists=val, finalists_within_limits=lim_ok,
-                       finalist_reasons=np.asarray(lim.reason_codes(fig, None, summ)))  # jaxenergy.limits bitmask
+                       finalist_reasons=fig.reason)  # jaxenergy.limits bitmask
         stages = {"screening": s.stage,
                   "descent": Stage(int(d.evaluations[rows].sum()), int((~d.ok[rows]).sum()),
                                    float(np.min(d.best_J[rows])), descent_wall, descent_compile),
@@ -671,7 +673,7 @@ def _optimize_task(ev: Evaluator, problems, opt: OptimizerOptions, progress,
             winner_converged=bool(d.converged[f.start[k]]) if f.start[k] >= 0 else True,
             history=history, stages=stages, evaluations=int(sum(st.evaluations for st in stages.values())),
             wall_s=time.perf_counter() - t_start, limits=report, feasible=bool(report["all_ok"]),
-            infeasible_reason=reason, active_constraints=tuple(active_constraints(report))))
+            infeasible_reason=reason, active_constraints=tuple(active_constraints(report)), figures=fig.take(k)))
     return out
 
 

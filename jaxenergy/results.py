@@ -23,7 +23,10 @@
   note (:func:`violations_text`, a row's ``limits_note``; :func:`physical_text` for a
   singular or non-physical motion), as an outcome (:func:`outcome`: feasible, a rated limit
   violated, or infeasible) and as screen text (:func:`format_limits`) of the checks of
-  :mod:`jaxenergy.limits`.
+  :mod:`jaxenergy.limits`; :func:`limits_from_report` reads a report back.
+* The record of a motion (:class:`jaxenergy.record.Figures`) as a row's JSON keys and back:
+  :func:`figures_to_json`, :func:`figures_from_json` (rows of files written before the
+  record load too). A results file states its :data:`SCHEMA_VERSION` (:func:`results_document`).
 """
 
 from __future__ import annotations
@@ -37,8 +40,10 @@ import stat
 import numpy as np
 
 from jaxenergy.errors import JaxEnergyError, TaskError
+from jaxenergy import limits as lim
 from jaxenergy.limits import (CHECKS, MANIPULABILITY_FLOOR, PHYSICAL_CAUSES, PHYSICAL_FACTOR, PHYSICAL_UNITS, Check,
-                              LimitSummary, PhysicalSummary)
+                              LimitSummary, PhysicalSummary, SingularitySummary)
+from jaxenergy.record import Figures, figures
 from jaxenergy.task import Task
 from jaxenergy.taskfile import (MAX_SAMPLES, check_profile_name, check_profile_params, param_names, resolve_task,
                                 validate_task)
@@ -304,6 +309,10 @@ def load_rows(path) -> list[Row]:
     except (ValueError, RecursionError) as e:  # e.g. nesting too deep, integers too long
         raise JaxEnergyError(f"results file {path!r}: not a JSON results file ({type(e).__name__}: "
                              f"{str(e)[:80]})") from None
+    if isinstance(data, dict):
+        problem = schema_version_problem(data)
+        if problem:
+            raise JaxEnergyError(f"results file {path!r}: {problem}")
     if isinstance(data, dict) and "rows" in data:
         data = data["rows"]
     elif isinstance(data, dict):
@@ -486,6 +495,172 @@ def format_limits(report: dict) -> str:
     return "\n".join(lines)
 
 
+# ---------------------------------------------------------------------------------------
+# The record of a motion (jaxenergy.record.Figures) as JSON, and results files.
+
+SCHEMA_VERSION = 2
+"""Version of the results files written now (``"schema_version"``): 2 adds the record's keys
+(:func:`figures_to_json`); a file without the key is version 1 and loads the same way."""
+
+
+def schema_version_problem(data: dict) -> str:
+    """"" when a results file's ``schema_version`` (absent: 1) is one this package reads, else
+    a phrase naming the value and what was expected."""
+    v = data.get("schema_version", 1)
+    if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= SCHEMA_VERSION:
+        return (f"schema_version = {describe(v)}: expected an integer from 1 to {SCHEMA_VERSION} "
+                "(a newer jaxenergy wrote this file?)")
+    return ""
+
+
+def results_document(rows: list, **extra) -> dict:
+    """The JSON object of a results file: ``{"schema_version": SCHEMA_VERSION, "rows": rows, **extra}``."""
+    return {"schema_version": SCHEMA_VERSION, "rows": list(rows), **extra}
+
+
+# JSON key of each scalar figure (unit in the name where the files had it) and the keys
+# files written before the record used for it (study CSV rows: optimal_J, peak_joint_speed).
+FIGURE_KEYS = {
+    "energy": ("energy_J", "optimal_J"),
+    "energy_smooth": ("energy_smooth_J",),
+    "manipulability_index": ("manipulability_index",),
+    "inverse_manipulability": ("inverse_manipulability_s",),
+    "min_manipulability": ("min_manipulability",),
+    "peak_joint_speed": ("peak_joint_speed_rad_s", "peak_joint_speed"),
+    "peak_motor_torque": ("peak_motor_torque_Nm",),
+}
+_FLAG_KEYS = {"valid": "reachable", "finite": "finite", "physical": "physical"}
+
+
+def figures_to_json(fig: Figures, duration=None) -> dict:
+    """JSON-ready keys of one motion's record (scalar leaves; ``fig.take(k)`` of a batch).
+
+    Keys: :data:`FIGURE_KEYS`' first names (``energy_J``, ``energy_smooth_J``,
+    ``manipulability_index``, ``inverse_manipulability_s``, ``min_manipulability``,
+    ``peak_joint_speed_rad_s``, ``peak_motor_torque_Nm``; None for a non-finite value, and
+    ``energy_J`` None unless the motion is admissible: a singular or non-physical motion has
+    no energy), ``rms_motor_torque_Nm`` (per joint), ``reachable``, ``finite``,
+    ``physical``, ``feasible``, ``reason_code`` (the :mod:`jaxenergy.limits` bitmask),
+    ``reasons`` (its text), ``limits`` (:func:`limits_report_dict`, None without a summary)
+    and, when ``duration`` [s] is given, ``duration_s``.
+    """
+    f = fig.numpy()
+    out = {FIGURE_KEYS[name][0]: _num(getattr(f, name)) for name in FIGURE_KEYS}
+    if not bool(f.admissible):
+        out["energy_J"] = None
+    out["rms_motor_torque_Nm"] = [_num(v) for v in np.asarray(f.rms_motor_torque, dtype=float).reshape(-1)]
+    out.update({key: bool(getattr(f, name)) for name, key in _FLAG_KEYS.items()})
+    out["feasible"] = bool(f.feasible)
+    out["reason_code"] = int(f.reason)
+    out["reasons"] = lim.describe_reasons(int(f.reason))
+    out["limits"] = None if f.limits is None else limits_report_dict(f.limits)
+    if duration is not None:
+        out["duration_s"] = float(duration)
+    return out
+
+
+def _figure_value(obj: dict, keys, default=math.nan) -> float:
+    for key in keys:
+        if key in obj:
+            v = obj[key]
+            if v is None or v == "":
+                return math.nan
+            try:
+                return float(v)
+            except (TypeError, ValueError):
+                raise JaxEnergyError(f"results row: {key} = {describe(v)}: expected a number or null") from None
+    return default
+
+
+def _flag(v, key: str):
+    if isinstance(v, str) and v in ("True", "False", "true", "false"):  # a study's CSV row
+        return v.lower() == "true"
+    if not isinstance(v, bool):
+        raise JaxEnergyError(f"results row: {key} = {describe(v)}: expected true or false")
+    return v
+
+
+def _val(x):
+    return math.nan if x is None else float(x)
+
+
+def limits_from_report(report: dict, duration=math.nan) -> LimitSummary:
+    """The :class:`jaxenergy.limits.LimitSummary` of a :func:`limits_report_dict` report (NumPy
+    leaves; null values are NaN, the RMS check's time is ``duration``).
+
+    Raises:
+      JaxEnergyError: one line naming the key that is missing or malformed.
+    """
+    try:
+        checks = {}
+        for name in CHECKS:
+            d = report[REPORT_KEYS[name]]
+            time = duration if name == "torque_rms" else _val(d["time_s"])
+            checks[name] = Check(peak=np.float64(_val(d["peak"])), limit=np.float64(_val(d["limit"])),
+                                 joint=np.int32(int(d["worst_joint"]) - 1), time=np.float64(time),
+                                 ok=np.bool_(d["ok"]), ratio=np.float64(_val(d["ratio"])),
+                                 per_joint=np.array([_val(v) for v in d["per_joint_peak"]]),
+                                 per_joint_ratio=np.array([_val(v) for v in d["per_joint_ratio"]]))
+        s = report["singularity"]
+        sing = SingularitySummary(min=np.float64(_val(s["min_manipulability"])), time=np.float64(_val(s["time_s"])),
+                                  threshold=np.float64(_val(s["threshold"])), below=np.bool_(s["below_threshold"]),
+                                  first_time=np.float64(_val(s["first_time_below_s"])), ok=np.bool_(s["ok"]))
+        p = report["physical"]
+        phys = PhysicalSummary(ok=np.bool_(p["ok"]), cause=np.int32(PHYSICAL_CAUSES.index(p["cause"])),
+                               joint=np.int32(-1 if p["joint"] is None else int(p["joint"]) - 1),
+                               time=np.float64(_val(p["time_s"])), value=np.float64(_val(p["value"])),
+                               limit=np.float64(_val(p["limit"])), ratio=np.float64(_val(p["ratio"])))
+    except (KeyError, TypeError, ValueError) as e:
+        raise JaxEnergyError(f"limits report: {type(e).__name__} {e}: expected the keys of "
+                             "jaxenergy.results.limits_report_dict") from None
+    return LimitSummary(position=checks["position"], speed=checks["speed"], torque_peak=checks["torque_peak"],
+                        torque_rms=checks["torque_rms"], singularity=sing, duration=np.float64(duration),
+                        physical=phys)
+
+
+def figures_from_json(obj: dict) -> Figures:
+    """The :class:`jaxenergy.record.Figures` (NumPy scalars) of a row's JSON keys.
+
+    Reads what :func:`figures_to_json` writes and the rows of files written before it
+    (``jaxenergy optimize --out``, ``reproduce``'s results.json, the studies' rows: a missing
+    figure is NaN; ``reachable`` and ``finite`` missing are True, as every row those files
+    hold is a motion the optimiser returned; ``physical`` missing is the limits report's or,
+    without one, a finite ``energy_J``). ``reason`` is the row's ``reason_code``, else derived
+    from the figures and the limits report; ``feasible`` is ``reason == 0``.
+
+    Raises:
+      JaxEnergyError: one line naming the key and what was expected.
+    """
+    if not isinstance(obj, dict):
+        raise JaxEnergyError(f"results row: {describe(obj)}: expected an object")
+    vals = {name: _figure_value(obj, keys) for name, keys in FIGURE_KEYS.items()}
+    duration = _figure_value(obj, ("duration_s",))
+    report = obj.get("limits")
+    summary = None
+    if report is not None:
+        if not isinstance(report, dict):
+            raise JaxEnergyError(f"results row: limits = {describe(report)}: expected an object or null")
+        summary = limits_from_report(report, duration)
+    flags = {name: _flag(obj[key], key) for name, key in _FLAG_KEYS.items() if key in obj}
+    flags.setdefault("valid", True)
+    flags.setdefault("finite", True)
+    if "physical" not in flags:
+        flags["physical"] = bool(summary.physical.ok) if summary is not None else math.isfinite(vals["energy"])
+    rms = obj.get("rms_motor_torque_Nm")
+    rms = None if rms is None else np.array([_val(v) for v in rms])
+    with np.errstate(invalid="ignore"):
+        fig = figures(**{k: np.float64(v) for k, v in vals.items()}, rms_motor_torque=rms,
+                      **{k: np.bool_(v) for k, v in flags.items()}, limits=summary, xp=np)
+    if "reason_code" in obj:  # the writer's own bitmask (a non-physical motion's energy_J is null)
+        code = obj["reason_code"]
+        if isinstance(code, bool) or not isinstance(code, int) or code < 0:
+            raise JaxEnergyError(f"results row: reason_code = {describe(code)}: expected a non-negative integer")
+        fig = fig.replace(reason=np.int32(code), feasible=np.bool_(code == 0))
+    return fig
+
+
 __all__ = ["atomic_write", "json_default", "dumps_json", "write_json", "CLAIMS", "REQUIRED_CLAIMS", "KINDS",
            "describe", "schema_problems", "Row", "parse_row", "load_rows",
-           "REPORT_KEYS", "limits_report_dict", "active_constraints", "physical_text", "outcome", "violations_text", "format_limits"]
+           "REPORT_KEYS", "limits_report_dict", "active_constraints", "physical_text", "outcome", "violations_text", "format_limits",
+           "SCHEMA_VERSION", "schema_version_problem", "results_document", "FIGURE_KEYS", "figures_to_json",
+           "figures_from_json", "limits_from_report"]
