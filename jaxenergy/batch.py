@@ -35,9 +35,9 @@ from jaxenergy import profiles as prof
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError
 from jaxenergy.pipeline import MIN_MANIPULABILITY, map_samples, power_from_link, sample
-from jaxenergy.record import Figures, figures
+from jaxenergy.record import Figures, concatenate, figures
 from jaxenergy.robot import Robot
-from jaxenergy.task import Task
+from jaxenergy.task import Task, stack_tasks
 from jaxenergy.trajectory import select_branch
 
 
@@ -102,10 +102,12 @@ def item_streams(robot: Robot, task: Task, family, params, t, exact: EnergyOptio
 
 
 def forward_kernel(exact: EnergyOptions, smooth: EnergyOptions, group: str = prof.UNIFIED):
-    """``run(robot, task, family (C,), params (C, P), t (C, b)) -> Streams`` of a chunk."""
+    """``run(robot, task (C,), family (C,), params (C, P), t (C, b)) -> Streams`` of a chunk (each
+    item its own task: stacked Task leaves)."""
 
     def run(robot, task, family, params, t):
-        return jax.vmap(lambda f, p, ti: item_streams(robot, task, f, p, ti, exact, smooth, group))(family, params, t)
+        return jax.vmap(lambda tk, f, p, ti: item_streams(robot, tk, f, p, ti, exact, smooth, group))(
+            task, family, params, t)
 
     return run
 
@@ -114,8 +116,8 @@ def gradient_kernel(smooth: EnergyOptions, penalty, group: str = prof.UNIFIED):
     """``run(robot, task, family, params, t, w, weights) -> (value, grad, valid)`` of a chunk.
 
     The smoothed objective ``w_E E + w_m integral 1/m`` (+ the limit penalty when ``penalty``
-    is ``(scale, margin)``) of each item on one grid ``t`` (b,) with weights ``w`` (b,),
-    and its gradient with respect to the padded parameters (``jax.value_and_grad``).
+    is ``(scale, margin)``) of each item (its own task) on its grid ``t`` (C, b) with weights
+    ``w`` (C, b), and its gradient with respect to the padded parameters (``jax.value_and_grad``).
     """
 
     def objective(robot, task, family, params, t, w, weights):
@@ -128,11 +130,27 @@ def gradient_kernel(smooth: EnergyOptions, penalty, group: str = prof.UNIFIED):
         return value, jnp.all(st.valid | (w <= 0))
 
     def run(robot, task, family, params, t, w, weights):
-        vg = jax.value_and_grad(lambda p, f, wt: objective(robot, task, f, p, t, w, wt), has_aux=True)
-        (value, valid), g = jax.vmap(vg)(params, family, weights)
+        vg = jax.value_and_grad(lambda p, tk, f, ti, wi, wt: objective(robot, tk, f, p, ti, wi, wt), has_aux=True)
+        (value, valid), g = jax.vmap(vg)(params, task, family, t, w, weights)
         return value, g, valid
 
     return run
+
+
+def limits_kernel(threshold: float):
+    """``run(robot, t (N,), q, qd, tau_m (C, N, n), m (C, N)) -> LimitSummary`` of a chunk."""
+
+    def run(robot, t, q, qd, tau_m, m):
+        return jax.vmap(lambda *x: lim.limit_summary(robot, t, _LimitSeries(*x), threshold))(q, qd, tau_m, m)
+
+    return run
+
+
+class _LimitSeries(NamedTuple):
+    q: jax.Array
+    qd: jax.Array
+    tau_m: jax.Array
+    manipulability: jax.Array
 
 
 def reduce_streams(st: Streams, w: np.ndarray) -> Partial:
@@ -252,39 +270,78 @@ def enable_compilation_cache(path: str | None = None) -> str:
 
 
 class Evaluator:
-    """Batched, chunked, compiled evaluation of work items of one task.
+    """Batched, chunked, compiled evaluation of work items: (task, family, padded parameters).
 
     Args:
-      robot, task: what is evaluated (both traced arguments of the kernels).
+      robot: the robot (a traced argument of the kernels, replicated on every device).
+      tasks: one :class:`~jaxenergy.task.Task` or a sequence of tasks with the same free
+        angles (any durations, bounds, paths); an item names its task by ``task_index``
+        (default 0: the first).
       options: the exact energy model; ``smooth`` its smoothed variant (optimiser stage 2).
       chunk: items per compiled call; block: samples per item (the screening grid's size).
       penalty: ``(scale, margin)`` of the limit penalty added to the partial figures
         (:func:`jaxenergy.limits.limit_penalty_weighted`), or None.
       group: the profile group whose families (and padded parameters) the kernels take
         (:mod:`jaxenergy.profiles`; default the paper's families).
+      mesh: a 1-D :class:`jax.sharding.Mesh`: every chunk is split over its devices along
+        the items (``chunk`` rounded up to a multiple of its size); None: one device.
     """
 
-    def __init__(self, robot: Robot, task: Task, options: EnergyOptions, smooth: EnergyOptions,
-                 chunk: int, block: int, penalty: tuple | None = None, group: str = prof.UNIFIED):
-        self.robot, self.task, self.options, self.smooth = robot, task, options, smooth
-        self.group = group
-        # The kernels take their sample times explicitly and never read the task's own grid,
-        # so they get the task on a 2-point grid: one compiled kernel serves every task with
-        # the same free angles, whatever its sample count (test cases 1 and 2 share it).
-        self.kernel_task = task.with_samples(2)
-        self.chunk, self.block, self.penalty = chunk, block, penalty
+    def __init__(self, robot: Robot, tasks, options: EnergyOptions, smooth: EnergyOptions,
+                 chunk: int, block: int, penalty: tuple | None = None, group: str = prof.UNIFIED, mesh=None):
+        self.tasks = [tasks] if isinstance(tasks, Task) else list(tasks)
+        if not self.tasks:
+            raise JaxEnergyError("Evaluator: expected at least one task")
+        if len({t.free for t in self.tasks}) > 1:
+            raise JaxEnergyError(f"Evaluator: tasks with different free angles {sorted({t.free for t in self.tasks})}: "
+                                 "expected one set")
+        self.robot, self.options, self.smooth = robot, options, smooth
+        self.group, self.mesh = group, mesh
+        self.index = {}
+        for i, t in enumerate(self.tasks):
+            self.index.setdefault(t, i)
+        # The kernels take their sample times explicitly and never read a task's own grid, so
+        # they get every task on a 2-point grid: one compiled kernel serves every task with the
+        # same free angles, whatever its sample count (test cases 1 and 2 share it).
+        self.kernel_tasks = stack_tasks([t.with_samples(2) for t in self.tasks])
+        devices = 1 if mesh is None else int(mesh.devices.size)
+        self.chunk, self.block, self.penalty = devices * -(-chunk // devices), block, penalty
+        grids = [grid.uniform(float(t.duration), block) for t in self.tasks]
+        self.screen_t = np.stack([g[0] for g in grids])   # (T, block) screening grid of each task [s]
+        self.screen_w = np.stack([g[1] for g in grids])
         self.compile_s = 0.0   # compilation spent by this evaluator's calls [s]
         self.items = 0         # work items evaluated
 
-    def _chunked(self, key, build, n: int, args_of):
+    @property
+    def task(self) -> Task:
+        """The first task (the task of a one-task evaluator)."""
+        return self.tasks[0]
+
+    def task_of(self, task_index=None, n: int = 1) -> np.ndarray:
+        """Task indices (n,) of items: ``task_index`` (an int or (n,) ints) or 0."""
+        idx = np.zeros(n, dtype=np.int64) if task_index is None else np.asarray(task_index, dtype=np.int64)
+        return np.broadcast_to(idx, (n,)) if idx.ndim == 0 else idx
+
+    def _put(self, args, replicated: int):
+        """Shard the per-item arguments over the mesh (the first ``replicated`` ones replicated)."""
+        if self.mesh is None:
+            return args
+        from jax.sharding import NamedSharding, PartitionSpec
+        axis = self.mesh.axis_names[0]
+        rep, split = NamedSharding(self.mesh, PartitionSpec()), NamedSharding(self.mesh, PartitionSpec(axis))
+        return tuple(jax.device_put(a, rep if i < replicated else split) for i, a in enumerate(args))
+
+    def _chunked(self, key, build, n: int, args_of, replicated: int = 1):
         """Run the compiled kernel ``build()`` over ``n`` items in chunks of ``self.chunk``.
 
         ``args_of(take)`` gives the kernel's arguments, applying ``take`` to each per-item
         array (leading axis n): ``take`` slices one chunk, padding the last one by repeating
-        its first item, so that every call has one shape (one compile). Returns the outputs
-        (a pytree), each leaf concatenated over the items (NumPy).
+        its first item, so that every call has one shape (one compile). The first
+        ``replicated`` arguments are the same for every item. Returns the outputs (a pytree),
+        each leaf concatenated over the items (NumPy).
         """
         out = []
+        key = key + (None if self.mesh is None else tuple(d.id for d in self.mesh.devices.flat),)
         for a in range(0, n, self.chunk):
             b = min(a + self.chunk, n)
             pad = self.chunk - (b - a)
@@ -293,24 +350,32 @@ class Evaluator:
                 x = np.asarray(x[a:b])
                 return np.concatenate([x, np.repeat(x[:1], pad, axis=0)]) if pad else x
 
-            args = args_of(take)
+            args = self._put(args_of(take), replicated)
             exe, dt = executable(key, build, args)
             self.compile_s += dt
             out.append(jax.tree_util.tree_map(lambda x: np.asarray(x)[:b - a], jax.device_get(exe(*args))))
         self.items += n
         return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *out)
 
-    def streams(self, family, params, t) -> Streams:
-        """Items: family (n,), padded params (n, P), times (n, block) -> stacked streams (NumPy)."""
+    def _tasks(self, take, idx):
+        """The stacked kernel tasks of a chunk of items (their task indices ``idx``)."""
+        sel = take(idx)
+        return jax.tree_util.tree_map(lambda x: np.asarray(x)[sel], self.kernel_tasks)
+
+    def streams(self, family, params, t, task_index=None) -> Streams:
+        """Items: family (n,), padded params (n, P), times (n, block), task indices (n,) ->
+        stacked streams (NumPy)."""
+        n = params.shape[0]
+        idx = self.task_of(task_index, n)
         st = self._chunked(("forward", self.options, self.smooth, self.group),
-                           lambda: forward_kernel(self.options, self.smooth, self.group),
-                           params.shape[0],
-                           lambda take: (self.robot, self.kernel_task, take(family).astype(np.int32), take(params), take(t)))
+                           lambda: forward_kernel(self.options, self.smooth, self.group), n,
+                           lambda take: (self.robot, self._tasks(take, idx), take(family).astype(np.int32),
+                                         take(params), take(t)))
         return st.stacked()
 
-    def run(self, family, params, t, w) -> Partial:
+    def run(self, family, params, t, w, task_index=None) -> Partial:
         """Partial figures of items (times and weights (n, block))."""
-        st = self.streams(family, params, t)
+        st = self.streams(family, params, t, task_index)
         part = reduce_streams(st, np.asarray(w))
         if self.penalty is not None:  # smooth limit penalty of each item's block (one block: screening grid)
             scale, margin = self.penalty
@@ -320,17 +385,18 @@ class Evaluator:
             part = part._replace(penalty=pen, within_limits=inside)
         return part
 
-    def value_and_grad(self, family, padded, weights):
+    def value_and_grad(self, family, padded, weights, task_index=None):
         """Smoothed objective, its gradient w.r.t. the padded parameters and validity (autodiff).
 
-        Items (n,) of family, padded parameters (n, P) and objective weights (n, 2) on the
-        screening grid; chunked like :meth:`streams` (one more compiled kernel).
+        Items (n,) of family, padded parameters (n, P), objective weights (n, 2) and task
+        indices on their task's screening grid; chunked like :meth:`streams` (one more kernel).
         """
-        ts, ws = grid.uniform(float(self.task.duration), self.block)
+        n = padded.shape[0]
+        idx = self.task_of(task_index, n)
         return self._chunked(
-            self._gradient_key, lambda: gradient_kernel(self.smooth, self.penalty, self.group), padded.shape[0],
-            lambda take: (self.robot, self.kernel_task, take(family).astype(np.int32), take(padded), ts, ws,
-                          take(weights)))
+            self._gradient_key, lambda: gradient_kernel(self.smooth, self.penalty, self.group), n,
+            lambda take: (self.robot, self._tasks(take, idx), take(family).astype(np.int32), take(padded),
+                          take(self.screen_t[idx]), take(self.screen_w[idx]), take(weights)))
 
     @property
     def _gradient_key(self):
@@ -339,30 +405,52 @@ class Evaluator:
     def prepare_gradient(self, n_params: int) -> None:
         """Start compiling :meth:`value_and_grad`'s kernel for ``n_params`` padded parameters in
         the background (:func:`precompile`); its first call waits for what is left."""
-        ts, ws = grid.uniform(float(self.task.duration), self.block)
-        precompile(self._gradient_key, lambda: gradient_kernel(self.smooth, self.penalty, self.group),
-                   (self.robot, self.kernel_task, np.zeros(self.chunk, np.int32), np.zeros((self.chunk, n_params)),
-                    ts, ws, np.zeros((self.chunk, 2))))
+        c = self.chunk
+        idx = np.zeros(c, dtype=np.int64)
+        precompile(self._gradient_key + (None if self.mesh is None else tuple(d.id for d in self.mesh.devices.flat),),
+                   lambda: gradient_kernel(self.smooth, self.penalty, self.group),
+                   self._put((self.robot, self._tasks(lambda x: x, idx), np.zeros(c, np.int32),
+                              np.zeros((c, n_params)), self.screen_t[idx], self.screen_w[idx], np.zeros((c, 2))), 1))
 
-    def screen(self, family, padded) -> Partial:
-        """Every padded candidate (n, P) of ``family`` (n,) on the screening grid."""
-        ts, ws = grid.uniform(float(self.task.duration), self.block)
-        n = padded.shape[0]
-        return self.run(family, padded, np.broadcast_to(ts, (n, self.block)), np.broadcast_to(ws, (n, self.block)))
+    def screen(self, family, padded, task_index=None) -> Partial:
+        """Every padded candidate (n, P) of ``family`` (n,) on its task's screening grid."""
+        idx = self.task_of(task_index, padded.shape[0])
+        return self.run(family, padded, self.screen_t[idx], self.screen_w[idx], idx)
 
-    def exact(self, family, padded, limits: float | None = None) -> Figures:
-        """Exact figures of padded candidates (n, P) on the task's grid (every block of every one);
+    def exact(self, family, padded, limits: float | None = None, task_index=None) -> Figures:
+        """Exact figures of padded candidates (n, P) on their task's grid (every block of every one);
         ``limits``: the singularity threshold of a limit report to include (None: no report)."""
-        return self.exact_series(family, padded, limits)[0]
+        n = padded.shape[0]
+        idx = self.task_of(task_index, n)
+        family = np.broadcast_to(np.asarray(family), (n,))
+        blocks = [grid.blocks(t, self.block) for t in self.tasks]
+        nb = np.array([blocks[i][0].shape[0] for i in idx])
+        st = self.streams(np.repeat(family, nb), np.repeat(padded, nb, axis=0),
+                          np.concatenate([blocks[i][0] for i in idx]), np.repeat(idx, nb))
+        part = reduce_streams(st, np.concatenate([blocks[i][1] for i in idx]))
+        stop = np.cumsum(nb)
+        records, order = [], []
+        for i in dict.fromkeys(idx.tolist()):  # candidates of one task: one grid, one series shape
+            sel = np.flatnonzero(idx == i)
+            rows = np.concatenate([np.arange(stop[k] - nb[k], stop[k]) for k in sel])
+            records.append(self._figures(self.tasks[i], len(sel), jax.tree_util.tree_map(lambda x: x[rows], st),
+                                         Partial(*(x[rows] for x in part)), limits)[0])
+            order.append(sel)
+        return concatenate(records).take(np.argsort(np.concatenate(order), kind="stable"))
 
     def exact_series(self, family, padded, limits: float | None = None):
-        """:meth:`exact` and the candidates' stacked streams on the task's grid, (n, N, ...) each."""
+        """:meth:`exact` of candidates of the first task and their stacked streams on its grid,
+        (n, N, ...) each."""
         tb, wb = grid.blocks(self.task, self.block)
         nb = tb.shape[0]
         n = padded.shape[0]
         st = self.streams(np.repeat(family, nb), np.repeat(padded, nb, axis=0), np.tile(tb, (n, 1)))
-        part = reduce_streams(st, np.tile(wb, (n, 1)))
-        N = self.task.samples
+        return self._figures(self.task, n, st, reduce_streams(st, np.tile(wb, (n, 1))), limits)
+
+    def _figures(self, task: Task, n: int, st: Streams, part: Partial, limits):
+        """The record of ``n`` candidates of ``task`` from their blocks' streams and partial figures."""
+        N = task.samples
+        nb = -(-N // self.block)
         series = Streams(*(np.asarray(x).reshape((n, nb * self.block) + np.shape(x)[2:])[:, :N] for x in st))
 
         def red(x, f):
@@ -370,9 +458,11 @@ class Evaluator:
 
         summary = None
         if limits is not None:
-            t_grid, _ = grid.uniform(float(self.task.duration), N)
+            t_grid, _ = grid.uniform(float(task.duration), N)
             with np.errstate(invalid="ignore"):
-                summary = lim.limit_summary_batch(self.robot, t_grid, series, limits)
+                summary = self._chunked(("limits", float(limits)), lambda: limits_kernel(float(limits)), n,
+                                        lambda take: (self.robot, t_grid, take(series.q), take(series.qd),
+                                                      take(series.tau_m), take(series.manipulability)), replicated=2)
         w = grid.trapezoid_weights(N, series.tau_m.dtype, xp=np)
         with np.errstate(invalid="ignore", over="ignore"):
             rms = np.sqrt(np.sum(w[None, :, None] * series.tau_m**2, axis=1) / np.sum(w))
@@ -384,7 +474,7 @@ class Evaluator:
             peak_joint_speed=red(part.peak_joint_speed, np.max),
             peak_motor_torque=red(part.peak_motor_torque, np.max), rms_motor_torque=rms,
             valid=red(part.valid, np.all), finite=red(part.finite, np.all),
-            physical=lim.physical_ok(self.robot, float(self.task.step), series.q, series.qd, series.tau_m,
+            physical=lim.physical_ok(self.robot, float(task.step), series.q, series.qd, series.tau_m,
                                      series.manipulability), limits=summary, xp=np)
         return record, series
 

@@ -88,6 +88,9 @@ from jaxenergy.robot import Robot, ur5
 from jaxenergy.task import ANGLES, Task
 from jaxenergy.taskfile import check_profile_params
 
+# Status of a problem (OptimizeResult.status).
+OK, UNREACHABLE, SINGULAR = "ok", "unreachable", "singular"
+
 # Objective weights (w_energy, w_inverse_manipulability): Eq. 8 and Eq. 10.
 OBJECTIVES = {"energy": (1.0, 0.0), "manipulability": (0.0, 1.0)}
 
@@ -130,7 +133,7 @@ class OptimizerOptions:
     temperature: float = 0.5
     sign_eps: float = 0.05
     fd_step: float = 1e-6
-    gradient: str = "fd"
+    gradient: str = "auto"
     screen_samples: int = 64
     chunk: int = 64
     seed: int = 0
@@ -149,8 +152,9 @@ class OptimizerOptions:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise JaxEnergyError(f"optimizer option {name} = {v!r}: expected a positive number")
-        if self.gradient not in ("fd", "autodiff"):
-            raise JaxEnergyError(f"optimizer option gradient = {self.gradient!r}: expected 'fd' or 'autodiff'")
+        if self.gradient not in ("auto", "fd", "autodiff"):
+            raise JaxEnergyError(f"optimizer option gradient = {self.gradient!r}: expected 'auto', 'fd' or "
+                                 "'autodiff'")
         if self.fd_step >= 0.01:
             raise JaxEnergyError(f"optimizer option fd_step = {self.fd_step}: expected a step below 0.01 (unit box)")
 
@@ -197,6 +201,9 @@ class OptimizeResult(NamedTuple):
         (with ``LimitOptions(enforce=True)``: no finalist satisfied them).
       active_constraints: the limits the returned motion runs at, e.g. ``"joint_speed[4]"``
         (utilisation ratio >= 0.97: :func:`jaxenergy.results.active_constraints`).
+      nominal: the record of the task's nominal orientation (a finalist of every problem).
+      status: ``"ok"``; with ``optimize_many(..., on_failure="status")`` also ``"unreachable"``
+        or ``"singular"`` (NaN figures, the reason in ``infeasible_reason``).
       figures: the record of the returned motion (:class:`jaxenergy.record.Figures`, NumPy
         scalars, with its limit summary): the one source of the figures above
         (:func:`jaxenergy.results.figures_to_json` maps it to a row's JSON keys).
@@ -226,15 +233,35 @@ class OptimizeResult(NamedTuple):
     infeasible_reason: str = ""
     active_constraints: tuple = ()
     figures: Figures | None = None
+    nominal: Figures | None = None
+    status: str = "ok"
 
 
-def evaluator(robot: Robot, task: Task, options: EnergyOptions, opt: OptimizerOptions,
-              limits: lim.LimitOptions = lim.LimitOptions(), group: str = prof.UNIFIED) -> Evaluator:
-    """The :class:`jaxenergy.batch.Evaluator` the optimiser uses for ``task`` (its kernels and grids)
-    and the families of profile ``group`` (:mod:`jaxenergy.profiles`)."""
+def evaluator(robot: Robot, task, options: EnergyOptions, opt: OptimizerOptions,
+              limits: lim.LimitOptions = lim.LimitOptions(), group: str = prof.UNIFIED, mesh=None) -> Evaluator:
+    """The :class:`jaxenergy.batch.Evaluator` the optimiser uses for ``task`` (a task or a list of
+    tasks with the same free angles: its kernels and grids) and the families of profile ``group``
+    (:mod:`jaxenergy.profiles`), on the devices of ``mesh`` (None: one)."""
     penalty = (float(limits.scale), float(limits.margin)) if limits.enforce else None
     return Evaluator(robot, task, options, options.smooth(opt.temperature, opt.sign_eps), opt.chunk,
-                     opt.screen_samples, penalty, group)
+                     opt.screen_samples, penalty, group, mesh)
+
+
+FD_MAX_PARAMS = 32
+"""Padded parameter count up to which stage 2 takes finite differences (``gradient="auto"``)."""
+
+
+def _gradient(opt: OptimizerOptions, ev: Evaluator) -> str:
+    """Stage 2's gradient of a profile group: the one rule (``OptimizerOptions.gradient``).
+
+    ``"auto"``: one-sided finite differences of the forward kernel where they cost less than
+    reverse mode, i.e. up to :data:`FD_MAX_PARAMS` padded parameters (measured on the 2-core
+    CPU, BENCHMARKS.md "Optimiser": the stencil is the cheaper for the paper's families, P = 4,
+    and for bspline4-bspline16, P = 8-32), ``jax.value_and_grad`` beyond.
+    """
+    if opt.gradient != "auto":
+        return opt.gradient
+    return "fd" if prof.padded_size(ev.task, ev.group) <= FD_MAX_PARAMS else "autodiff"
 
 
 def evaluate_candidates(task: Task, kind: str, params, robot: Robot | None = None,
@@ -371,13 +398,17 @@ class Problem:
     lower: np.ndarray
     span: np.ndarray
 
+    ti: int = 0                 # the task's index in the evaluator (jaxenergy.batch.Evaluator.tasks)
+    nominal: np.ndarray | None = None   # (P,) padded parameters of the nominal orientation
+
     @classmethod
-    def of(cls, task: Task, kind: str, objective: str) -> "Problem":
+    def of(cls, task: Task, kind: str, objective: str, ti: int = 0) -> "Problem":
         lo, hi = (np.asarray(b, dtype=float) for b in prof.param_bounds(task, kind))
         mask = prof.param_mask(task, kind)
         lower = prof.pad_params(task, kind, lo)
+        nominal = prof.pad_params(task, kind, np.clip(np.asarray(prof.nominal_params(task, kind), dtype=float), lo, hi))
         return cls(task, kind, objective, np.array(OBJECTIVES[objective]), prof.family_index(kind), lo, hi, mask,
-                   lower, np.where(mask > 0, prof.pad_params(task, kind, hi) - lower, 1.0))
+                   lower, np.where(mask > 0, prof.pad_params(task, kind, hi) - lower, 1.0), ti, nominal)
 
     def to_x(self, u):
         """Padded parameters of unit-box coordinates ``u``."""
@@ -415,44 +446,53 @@ class Descent(NamedTuple):
 
 
 def _screen(ev: Evaluator, probs, opt: OptimizerOptions, progress, limits: lim.LimitOptions, x0=None) -> list:
-    """Stage 1: every candidate of every kind on the coarse grid (exact power model), shared per kind.
+    """Stage 1: every candidate of every (task, kind) on its task's coarse grid (exact power model),
+    shared by the problems of that (task, kind).
 
-    ``x0``: optional dict kind -> (K, n_params) warm starts screened with that kind's candidates."""
-    task = ev.task
+    ``x0``: optional dict (task, kind) -> (K, n_params) warm starts screened with that kind's
+    candidates. Returns a :class:`Screening` per problem, or a :class:`Failure` for a problem
+    none of whose candidates is reachable and finite.
+    """
     t0, c0 = time.perf_counter(), ev.compile_s
-    kinds = list(dict.fromkeys(p.kind for p in probs))
+    keys = list(dict.fromkeys((p.ti, p.kind) for p in probs))
     padded = {}
-    for k in kinds:
+    for ti, k in keys:
+        task = ev.tasks[ti]
         n = opt.candidates if prof.get_profile(k).n_params == 1 else opt.candidates_4
-        padded[k] = np.stack([prof.pad_params(task, k, x)
-                              for x in candidates(task, k, n, opt.seed, None if x0 is None else x0.get(k))])
-    fam = np.concatenate([np.full(len(padded[k]), prof.family_index(k)) for k in kinds])
-    allp = np.concatenate([padded[k] for k in kinds])
+        padded[ti, k] = np.stack([prof.pad_params(task, k, x) for x in candidates(
+            task, k, n, opt.seed, None if x0 is None else x0.get((task, k)))])
+    fam = np.concatenate([np.full(len(padded[key]), prof.family_index(key[1])) for key in keys])
+    tix = np.concatenate([np.full(len(padded[key]), key[0]) for key in keys])
+    allp = np.concatenate([padded[key] for key in keys])
     if progress:
         progress("screening", 0, len(allp))
-    parts, step = [], 16 * opt.chunk  # a few chunks at a time, for the progress display
+    parts, step = [], 16 * ev.chunk  # a few chunks at a time: bounded memory, and the progress display
     for a in range(0, len(allp), step):
-        parts.append(ev.screen(fam[a:a + step], allp[a:a + step]))
+        parts.append(ev.screen(fam[a:a + step], allp[a:a + step], tix[a:a + step]))
         if progress:
             progress("screening", min(a + step, len(allp)), len(allp))
     part = Partial(*(np.concatenate(xs) for xs in zip(*parts)))
-    by_kind, offset = {}, 0
-    for k in kinds:
-        by_kind[k] = Partial(*(x[offset:offset + len(padded[k])] for x in part))
-        offset += len(padded[k])
+    by_key, offset = {}, 0
+    for key in keys:
+        by_key[key] = Partial(*(x[offset:offset + len(padded[key])] for x in part))
+        offset += len(padded[key])
     wall, compile_s = time.perf_counter() - t0, ev.compile_s - c0
 
     out = []
     for p in probs:
-        pk, cand = by_kind[p.kind], padded[p.kind]
+        pk, cand = by_key[p.ti, p.kind], padded[p.ti, p.kind]
         val = p.obj(pk)
         feas = pk.valid & pk.finite & np.isfinite(val)
         if not feas.any():
             if not pk.valid.any():
-                raise UnreachableError(f"task {task.name!r}, profile {p.kind!r}: no screening candidate keeps "
-                                       "the path inside the arm's workspace on the IK branch (stage 1: screening)")
-            raise NumericalError(f"task {task.name!r}, profile {p.kind!r}: every screening candidate is "
-                                 "non-finite (stage 1: screening)")
+                out.append(Failure(UNREACHABLE, UnreachableError(
+                    f"task {p.task.name!r}, profile {p.kind!r}: no screening candidate keeps the path inside the "
+                    "arm's workspace on the IK branch (stage 1: screening)")))
+            else:
+                out.append(Failure(SINGULAR, NumericalError(
+                    f"task {p.task.name!r}, profile {p.kind!r}: every screening candidate is non-finite "
+                    "(stage 1: screening)")))
+            continue
         val = np.where(feas, val, np.inf)
         order = np.argsort(val, kind="stable")
         starts = []
@@ -512,10 +552,11 @@ def _values_and_gradients(ev: Evaluator, probs, owner, rows, d: Descent, dims, o
     M, P = d.u.shape
     J, G = np.full(len(rows), np.nan), np.zeros((len(rows), P))
     feasible, evals = np.zeros(len(rows), dtype=bool), np.zeros(len(rows), dtype=int)
-    if opt.gradient == "autodiff":
+    if _gradient(opt, ev) == "autodiff":
         X = np.stack([probs[owner[r]].to_x(d.u[r]) for r in rows])
         vals, gx, valid = ev.value_and_grad(np.array([probs[owner[r]].family for r in rows]), X,
-                                            np.stack([probs[owner[r]].weights for r in rows]))
+                                            np.stack([probs[owner[r]].weights for r in rows]),
+                                            np.array([probs[owner[r]].ti for r in rows]))
         for i, r in enumerate(rows):
             g = gx[i] * probs[owner[r]].span  # chain rule to unit-box coordinates
             evals[i] = 1
@@ -532,7 +573,8 @@ def _values_and_gradients(ev: Evaluator, probs, owner, rows, d: Descent, dims, o
         fams += [probs[owner[r]].family] * (1 + len(dims[r]))
         stops.append(len(pts))
     owners = np.repeat(rows, [1 + len(dims[r]) for r in rows])
-    part = ev.screen(np.array(fams), np.stack([probs[owner[r]].to_x(u) for r, u in zip(owners, pts)]))
+    part = ev.screen(np.array(fams), np.stack([probs[owner[r]].to_x(u) for r, u in zip(owners, pts)]),
+                     np.array([probs[owner[r]].ti for r in owners]))
     start = 0
     for i, (r, stop) in enumerate(zip(rows, stops)):
         vals = probs[owner[r]].obj(Partial(*(x[start:stop] for x in part)), smooth=True)
@@ -553,7 +595,10 @@ def _descend(ev: Evaluator, probs, screens, opt: OptimizerOptions, progress):
     stage's wall and compile seconds.
     """
     t0, c0 = time.perf_counter(), ev.compile_s
-    U = np.concatenate([s.u0 for s in screens])                       # (M, P)
+    if not screens:
+        U = np.zeros((0, prof.padded_size(ev.task, ev.group)))
+    else:
+        U = np.concatenate([s.u0 for s in screens])                   # (M, P)
     M, P = U.shape
     owner = np.repeat(np.arange(len(probs)), opt.n_starts)
     masks = np.stack([probs[o].mask for o in owner])
@@ -596,62 +641,103 @@ class Finalists(NamedTuple):
     """Stage-3 candidates of one problem: padded parameters and where each came from."""
 
     x: np.ndarray       # (F, P) padded parameters
-    source: list        # "descent" or "screening" per finalist
-    start: list         # index of the descent start (-1 for screening finalists)
+    source: list        # "descent", "screening" or "nominal" per finalist
+    start: list         # index of the descent start (-1 for the others)
 
 
 def _finalists(p: Problem, s: Screening, d: Descent, rows) -> Finalists:
+    """Each live start's best point, the best screening candidate (and the best within the limits,
+    when enforced), and the nominal orientation: the optimum is never worse than the nominal."""
     live = [r for r in rows if np.isfinite(d.best_J[r])]
     extra = [] if s.best_within_limits is None else [s.best_within_limits[None]]
-    x = np.vstack([p.to_x(d.best_u[r]) for r in live] + [s.best[None]] + extra)
-    return Finalists(x, ["descent"] * len(live) + ["screening"] * (1 + len(extra)), live + [-1] * (1 + len(extra)))
+    x = np.vstack([p.to_x(d.best_u[r]) for r in live] + [s.best[None]] + extra + [p.nominal[None]])
+    return Finalists(x, ["descent"] * len(live) + ["screening"] * (1 + len(extra)) + ["nominal"],
+                     live + [-1] * (2 + len(extra)))
 
 
-def _optimize_task(ev: Evaluator, problems, opt: OptimizerOptions, progress,
-                   limits: lim.LimitOptions = lim.LimitOptions(), x0=None) -> list:
-    """The three stages for the problems of one task and profile group (one evaluator)."""
-    task = ev.task
+class Failure(NamedTuple):
+    """A problem the optimiser could not solve: its status and the error naming the stage."""
+
+    status: str
+    error: Exception
+
+
+def _failed(p: Problem, f: Failure, nominal: Figures | None = None) -> OptimizeResult:
+    nan = math.nan
+    return OptimizeResult(
+        task=p.task.name, profile=p.kind, objective=p.objective, params=np.full(len(p.lower_n), nan), energy=nan,
+        manipulability_index=nan, inverse_manipulability=nan, min_manipulability=nan, peak_joint_speed=nan,
+        peak_motor_torque=nan, objective_value=nan, winner="", converged=np.zeros(0, dtype=bool),
+        ok=np.zeros(0, dtype=bool), winner_converged=False, history={}, stages={}, evaluations=0, wall_s=0.0,
+        feasible=False, infeasible_reason=str(f.error), status=f.status, nominal=nominal)
+
+
+def _optimize_group(ev: Evaluator, problems, opt: OptimizerOptions, progress,
+                    limits: lim.LimitOptions = lim.LimitOptions(), x0=None, on_failure: str = "raise") -> list:
+    """The three stages for problems of the evaluator's tasks and profile group, in lockstep."""
     t_start = time.perf_counter()
-    probs = [Problem.of(*p) for p in problems]
-    if opt.gradient == "autodiff":  # compile stage 2's kernel while stage 1 screens
-        ev.prepare_gradient(prof.padded_size(task, ev.group))
+    probs = [Problem.of(*p, ti=ev.index[p[0]]) for p in problems]
+    if _gradient(opt, ev) == "autodiff":  # compile stage 2's kernel while stage 1 screens
+        ev.prepare_gradient(prof.padded_size(ev.task, ev.group))
     screens = _screen(ev, probs, opt, progress, limits, x0)
-    d, owner, descent_wall, descent_compile = _descend(ev, probs, screens, opt, progress)
-    rows_of = [np.flatnonzero(owner == i) for i in range(len(probs))]
-    for p, rows in zip(probs, rows_of):
-        if not np.isfinite(d.best_J[rows]).any():
-            raise NumericalError(f"task {task.name!r}, profile {p.kind!r}, objective {p.objective!r}: every "
-                                 "descent start met a non-finite or unreachable point (stage 2: descent)")
+    failures = {i: s for i, s in enumerate(screens) if isinstance(s, Failure)}
+    alive = [i for i in range(len(probs)) if i not in failures]
+    if failures and on_failure == "raise":
+        raise next(iter(failures.values())).error
+    d, owner, descent_wall, descent_compile = _descend(ev, [probs[i] for i in alive],
+                                                       [screens[i] for i in alive], opt, progress)
+    rows_of = {i: np.flatnonzero(owner == j) for j, i in enumerate(alive)}
+    for i in alive:
+        if not np.isfinite(d.best_J[rows_of[i]]).any():
+            p = probs[i]
+            failures[i] = Failure(SINGULAR, NumericalError(
+                f"task {p.task.name!r}, profile {p.kind!r}, objective {p.objective!r}: every descent start met a "
+                "non-finite or unreachable point (stage 2: descent)"))
+            if on_failure == "raise":
+                raise failures[i].error
+    alive = [i for i in alive if i not in failures]
 
-    # Stage 3: exact re-evaluation of the finalists on the task's grid, with their limit reports.
+    # Stage 3: exact re-evaluation of the finalists on each task's grid, with their limit reports.
     t0, c0 = time.perf_counter(), ev.compile_s
     if progress:
         progress("final", 0, 1)
-    fins = [_finalists(p, s, d, rows) for p, s, rows in zip(probs, screens, rows_of)]
-    fig_all = ev.exact(np.concatenate([np.full(len(f.x), p.family) for p, f in zip(probs, fins)]),
-                       np.vstack([f.x for f in fins]), limits.singularity_threshold)
+    fins = {i: _finalists(probs[i], screens[i], d, rows_of[i]) for i in alive}
+    # a failed problem still gets its nominal's figures (a sweep's nominal column)
+    xs = [fins[i].x if i in fins else probs[i].nominal[None] for i in range(len(probs))]
+    fig_all = ev.exact(np.concatenate([np.full(len(x), p.family) for p, x in zip(probs, xs)]), np.vstack(xs),
+                       limits.singularity_threshold,
+                       np.concatenate([np.full(len(x), p.ti) for p, x in zip(probs, xs)]))
     lim_ok_all = np.asarray(lim.feasible(fig_all.limits))
     final_wall = time.perf_counter() - t0
     if progress:
         progress("final", 1, 1)
 
     out, offset = [], 0
-    for p, s, f, rows in zip(probs, screens, fins, rows_of):
-        n = len(f.x)
+    for i, p in enumerate(probs):
+        n = len(xs[i])
         fig = fig_all.take(slice(offset, offset + n))
         lim_ok = lim_ok_all[offset:offset + n]
-        summ = fig.limits
         offset += n
+        nominal = fig.take(n - 1)
+        if i in failures:
+            out.append(_failed(p, failures[i], nominal))
+            continue
+        s, f, rows = screens[i], fins[i], rows_of[i]
         val = p.weights[0] * fig.energy + p.weights[1] * fig.inverse_manipulability
         feas = fig.admissible & np.isfinite(val)
         if not feas.any():
-            raise NumericalError(f"task {task.name!r}, profile {p.kind!r}, objective {p.objective!r}: every "
-                                 "finalist is non-finite, unreachable or singular/non-physical (stage 3: final; "
-                                 "docs/model.md, \"Singular and non-physical motions\")")
+            failure = Failure(SINGULAR, NumericalError(
+                f"task {p.task.name!r}, profile {p.kind!r}, objective {p.objective!r}: every finalist is "
+                "non-finite, unreachable or singular/non-physical (stage 3: final; docs/model.md, \"Singular and "
+                "non-physical motions\")"))
+            if on_failure == "raise":
+                raise failure.error
+            out.append(_failed(p, failure, nominal))
+            continue
         if limits.enforce and (feas & lim_ok).any():
             feas = feas & lim_ok  # never return a limit-violating finalist while a feasible one exists
         k = int(np.argmin(np.where(feas, val, np.inf)))
-        report = limits_report_dict(lim.take(summ, k))
+        report = limits_report_dict(lim.take(fig.limits, k))
         reason = ""
         if not report["all_ok"]:
             reason = ("no finalist satisfies the limits; the best violates: " if limits.enforce
@@ -662,19 +748,24 @@ def _optimize_task(ev: Evaluator, problems, opt: OptimizerOptions, progress,
                   "descent": Stage(int(d.evaluations[rows].sum()), int((~d.ok[rows]).sum()),
                                    float(np.min(d.best_J[rows])), descent_wall, descent_compile),
                   "final": Stage(n, int((~feas).sum()), float(val[k]), final_wall, ev.compile_s - c0)}
+        best = fig.take(k)
         out.append(OptimizeResult(
-            task=task.name, profile=p.kind, objective=p.objective,
-            params=np.clip(prof.unpad_params(task, p.kind, f.x[k]), p.lower_n, p.upper_n),
-            energy=float(fig.energy[k]), manipulability_index=float(fig.manipulability_index[k]),
-            inverse_manipulability=float(fig.inverse_manipulability[k]),
-            min_manipulability=float(fig.min_manipulability[k]), peak_joint_speed=float(fig.peak_joint_speed[k]),
-            peak_motor_torque=float(fig.peak_motor_torque[k]), objective_value=float(val[k]),
+            task=p.task.name, profile=p.kind, objective=p.objective,
+            params=np.clip(prof.unpad_params(p.task, p.kind, f.x[k]), p.lower_n, p.upper_n),
+            energy=float(best.energy), manipulability_index=float(best.manipulability_index),
+            inverse_manipulability=float(best.inverse_manipulability),
+            min_manipulability=float(best.min_manipulability), peak_joint_speed=float(best.peak_joint_speed),
+            peak_motor_torque=float(best.peak_motor_torque), objective_value=float(val[k]),
             winner=f.source[k], converged=d.converged[rows], ok=d.ok[rows],
             winner_converged=bool(d.converged[f.start[k]]) if f.start[k] >= 0 else True,
             history=history, stages=stages, evaluations=int(sum(st.evaluations for st in stages.values())),
             wall_s=time.perf_counter() - t_start, limits=report, feasible=bool(report["all_ok"]),
-            infeasible_reason=reason, active_constraints=tuple(active_constraints(report)), figures=fig.take(k)))
+            infeasible_reason=reason, active_constraints=tuple(active_constraints(report)), figures=best,
+            nominal=nominal))
     return out
+
+
+_optimize_task = _optimize_group   # the name tests/test_limits.py calls
 
 
 def optimize(task: Task, kind: str, objective: str = "energy", robot: Robot | None = None,
@@ -682,6 +773,8 @@ def optimize(task: Task, kind: str, objective: str = "energy", robot: Robot | No
              progress: Callable | None = None, limits: lim.LimitOptions = lim.LimitOptions(),
              x0=None) -> OptimizeResult:
     """Optimise one profile family's parameters on a task (three stages; deterministic).
+
+    The case of one problem of :func:`optimize_many` (the same code path as the sweeps).
 
     Args:
       task: the task (free angles and their bounds, path).
@@ -712,27 +805,41 @@ def optimize(task: Task, kind: str, objective: str = "energy", robot: Robot | No
 
 def optimize_many(problems, robot: Robot | None = None, options: EnergyOptions = EnergyOptions(),
                   opt: OptimizerOptions = OptimizerOptions(), progress: Callable | None = None,
-                  limits: lim.LimitOptions = lim.LimitOptions(), x0: dict | None = None) -> list:
-    """Optimise several (task, kind, objective) problems in lockstep (same results as one by one).
+                  limits: lim.LimitOptions = lim.LimitOptions(), x0: dict | None = None, mesh=None,
+                  on_failure: str = "raise") -> list:
+    """Optimise (task, kind, objective) problems of many tasks in lockstep (same results as one by one).
 
-    Problems of one task and profile group share every batch of work items; problems with the
-    same (task, kind) share the stage-1 evaluations; tasks of one shape share the compiled
-    kernels. ``x0``: optional dict (task, kind) -> (K, n_params) warm starts (:func:`optimize`).
+    Problems of one profile group and one set of free angles are work items of one
+    :class:`jaxenergy.batch.Evaluator` (each item carrying its task): their candidates, starts
+    and finalists share every batch; problems with the same (task, kind) share the stage-1
+    evaluations; one compiled kernel serves them all.
+
+    Args:
+      problems: (task, kind, objective) triples.
+      x0: optional dict (task, kind) -> (K, n_params) warm starts (:func:`optimize`).
+      mesh: optional 1-D :class:`jax.sharding.Mesh`: every chunk of work items is split over
+        its devices (:func:`jaxenergy.sweep.device_mesh`).
+      on_failure: ``"raise"``: a problem without a reachable, finite candidate (or finalist)
+        raises :class:`~jaxenergy.errors.UnreachableError` / :class:`NumericalError` naming the
+        stage; ``"status"``: its result carries ``status`` (``"unreachable"``, ``"singular"``),
+        NaN figures and the message in ``infeasible_reason`` (a sweep's skipped task).
 
     Returns:
       list of :class:`OptimizeResult`, in the order of ``problems``.
     """
     t_all = time.perf_counter()
+    if on_failure not in ("raise", "status"):
+        raise JaxEnergyError(f"on_failure = {on_failure!r}: expected 'raise' or 'status'")
     robot = ur5() if robot is None else robot
     problems = [tuple(p) for p in problems]
     for task, kind, objective in problems:
         _validate(task, kind, objective)
     results = [None] * len(problems)
-    for task, group in dict.fromkeys((p[0], prof.group_of(p[1])) for p in problems):
-        idx = [i for i, p in enumerate(problems) if p[0] == task and prof.group_of(p[1]) == group]
-        ev = evaluator(robot, task, options, opt, limits, group)
-        starts = None if x0 is None else {k: v for (t, k), v in x0.items() if t == task}
-        for i, r in zip(idx, _optimize_task(ev, [problems[i] for i in idx], opt, progress, limits, starts)):
+    for group, free in dict.fromkeys((prof.group_of(p[1]), p[0].free) for p in problems):
+        idx = [i for i, p in enumerate(problems) if prof.group_of(p[1]) == group and p[0].free == free]
+        tasks = list(dict.fromkeys(problems[i][0] for i in idx))
+        ev = evaluator(robot, tasks, options, opt, limits, group, mesh)
+        for i, r in zip(idx, _optimize_group(ev, [problems[i] for i in idx], opt, progress, limits, x0, on_failure)):
             results[i] = r
     if len(problems) == 1:
         results[0] = results[0]._replace(wall_s=time.perf_counter() - t_all)

@@ -57,6 +57,7 @@ from jaxenergy import profiles as prof
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.figures import FORMATS, paper_figures
 from jaxenergy.optimizer import OptimizerOptions, compile_stats, evaluator, optimize_many
+from jaxenergy.record import SCALARS
 from jaxenergy.errors import JaxEnergyError
 from jaxenergy.results import (CLAIMS, atomic_write, describe, dumps_json, parse_row, physical_text, schema_problems,
                                write_json)
@@ -329,7 +330,7 @@ def _row_dict(case, objective, profile, params, fig, base, opt_result=None):
 
 
 def _figures_of(fig, k=0) -> dict:
-    return {f: float(np.asarray(getattr(fig, f))[k]) for f in fig._fields}
+    return {f: float(np.asarray(getattr(fig, f))[k]) for f in SCALARS}
 
 
 def row_count(cases=TEST_CASES, objectives=OBJECTIVE_NAMES, profiles=PROFILE_ROWS) -> int:

@@ -83,6 +83,11 @@ class Figures:
         return dataclasses.replace(self, **changes)
 
 
+SCALARS = ("energy", "energy_smooth", "manipulability_index", "inverse_manipulability", "min_manipulability",
+           "peak_joint_speed", "peak_motor_torque", "valid", "finite", "physical", "reason", "feasible")
+"""The fields of :class:`Figures` with one value per motion (no joint axis, not the limits)."""
+
+
 def reason_of(valid, energy, finite, physical, summary: lim.LimitSummary | None = None, xp=jnp):
     """The reason bitmask (int32, any leading shape) of figures: :func:`jaxenergy.limits.reason_codes`
     plus ``NONPHYSICAL`` where ``physical`` is False (also without a limit summary)."""
@@ -126,4 +131,4 @@ def concatenate(records) -> Figures:
     return jax.tree_util.tree_map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *records)
 
 
-__all__ = ["Figures", "figures", "reason_of", "concatenate"]
+__all__ = ["Figures", "SCALARS", "figures", "reason_of", "concatenate"]

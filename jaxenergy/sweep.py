@@ -1,56 +1,19 @@
-"""Sweeps: many tasks through the one pipeline, batched over tasks, sharded over devices.
+"""Sweeps: many tasks through the one engine, batched over tasks, sharded over devices.
 
-A sweep is a list of tasks (:class:`jaxenergy.task.Task`, data) that differ in their leaves
-(start, end, duration, bounds, ...) and share the free angles. Two entry points:
-
-* :func:`nominal_energies`: the exact energy of each task's nominal orientation, ``jax.vmap``
-  over the stacked tasks (:func:`jaxenergy.task.stack_tasks`) of
-  :func:`jaxenergy.metrics.candidate_energy`. Tasks of one sample count share one compile.
-  Tasks of different durations (different sample counts at the same step) are either
-  *grouped* by sample count (one compile per count, no wasted samples) or *padded* to the
-  largest count (one compile; each task's grid is its own, the padding samples repeat its
-  final time with quadrature weight 0, :func:`jaxenergy.grid.blocks`, through the optimiser's
-  kernel :func:`jaxenergy.batch.item_streams`, which takes the sample times explicitly).
-  ``experiments/sweep_duration.py --json`` measures both; the figures are in BENCHMARKS.md.
-* :func:`optimize_tasks`: one profile family optimised for every task, the optimiser's
-  three stages (:mod:`jaxenergy.optimizer`) batched over tasks in lockstep:
-
-  1. *screening*: the optimiser's candidates (:func:`jaxenergy.optimizer.candidates`: the
-     nominal point, the corners of the box, scrambled Halton points; the same unit-box
-     points for every task, mapped into each task's own box) evaluated with the exact model
-     on each task's coarse screening grid (the task with ``opt.screen_samples`` samples,
-     :meth:`Task.with_samples`: every duration has the same grid size, so one compile serves
-     all); every task's best ``opt.n_starts`` candidates start stage 2;
-  2. *descent*: projected gradient descent in the unit box with the optimiser's optax chain
-     (:func:`jaxenergy.optimizer.descent_transform`, then ``optax.projections.projection_box``)
-     on the smoothed energy (``options.smooth(opt.temperature, opt.sign_eps)``), gradients by
-     reverse-mode autodiff (``jax.value_and_grad`` of :func:`jaxenergy.metrics.candidate_energy`),
-     ``opt.steps`` steps for every start (no early stop: lockstep), each start's best point
-     kept; a start that meets an unreachable or non-finite point stops there;
-  3. *final*: exact re-evaluation on each task's own grid of every start's best point, the best
-     screening candidate and the nominal orientation, with the feasibility report
-     (:func:`jaxenergy.limits.limit_summary`: joint speed and torque limits, singular or
-     non-physical motion); tasks are grouped by sample count here. The optimum is the
-     finalist of least exact energy among those reachable, finite and physical.
-
-  A task none of whose screening candidates is reachable on its IK branch, or whose every
-  finalist is singular or non-physical, is skipped: its row carries ``status`` and the reason.
-
-Sharding: every batch of tasks is split across devices along its leading axis with
-``jax.sharding.NamedSharding`` on a 1-D :class:`jax.sharding.Mesh` (axis ``"tasks"``, default
-all local devices, :func:`device_mesh`); the robot and the candidate set are replicated. Each
-task's computation is independent of the others', so the sharded result equals the one-device
-result (tests/test_sweep.py checks it on 4 host devices). Several hosts: :func:`init_distributed`
-(``jax.distributed.initialize``, driven by the environment) and :func:`process_share` give each
-process its own share of the tasks, run on its local devices (README, "Sweeps on several GPUs
-or hosts").
-
-This module compiles its kernels (like :mod:`jaxenergy.api` and :mod:`jaxenergy.optimizer`,
-an entry point); the per-task functions are the library's own (pipeline, evaluate, limits).
+* :func:`optimize_tasks`: one profile family optimised for every task, the problems of
+  :func:`jaxenergy.optimizer.optimize_many` in lockstep (a row equals ``optimize``'s), as the
+  per-task columns of a :class:`SweepResult`; a task without a reachable candidate or a
+  physical finalist is skipped with its ``status`` and reason.
+* :func:`nominal_energies`: the exact energy of each task's nominal orientation, ``vmap``
+  over stacked tasks, grouped by sample count or padded to the largest (docs/performance.md).
+* Devices and hosts: :func:`device_mesh` (a 1-D mesh, axis ``"tasks"``: every batch of work
+  items is split over it with ``jax.sharding.NamedSharding``), :func:`init_distributed` and
+  :func:`process_share` (each process its share of the chunks).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import os
@@ -60,7 +23,6 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from jaxenergy import grid
@@ -69,17 +31,12 @@ from jaxenergy import profiles as prof
 from jaxenergy.batch import item_streams
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError
-from jaxenergy.metrics import candidate_energy, evaluate, metrics_from_series
-from jaxenergy.optimizer import OptimizerOptions, Problem, candidates, descent_transform
-from jaxenergy.pipeline import series
+from jaxenergy.metrics import candidate_energy
+from jaxenergy.optimizer import OK, SINGULAR, UNREACHABLE, OptimizerOptions, optimize_many
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.task import Task, stack_tasks
-from jaxenergy.trajectory import joint_state, select_branch
 
 AXIS = "tasks"
-
-# Status of a task in a sweep (column ``status``).
-OK, UNREACHABLE, SINGULAR = "ok", "unreachable", "singular"
 
 
 # ---------------------------------------------------------------------------------------
@@ -222,7 +179,7 @@ def nominal_energies(tasks, robot: Robot | None = None, options: EnergyOptions =
 
 
 # ---------------------------------------------------------------------------------------
-# Batched optimisation of one family across tasks.
+# Optimisation of one family across tasks: the optimiser's own lockstep (jaxenergy.optimizer).
 
 
 class SweepResult(NamedTuple):
@@ -242,6 +199,7 @@ class SweepResult(NamedTuple):
       status: ``"ok"``, ``"unreachable"`` or ``"singular"``; reason: why (``""`` when ok), and for an
         ok task that violates limits, which.
       stage_s: wall seconds of each stage (``screening``, ``descent``, ``final``), compile included.
+      results: the per-task :class:`jaxenergy.optimizer.OptimizeResult` (each with its record).
     """
 
     kind: str
@@ -257,127 +215,25 @@ class SweepResult(NamedTuple):
     status: np.ndarray
     reason: np.ndarray
     stage_s: dict
-
-
-@functools.lru_cache(maxsize=None)
-def _screen_kernel(options: EnergyOptions):
-    def one(robot, task, lower, span, u_nominal, U, family):
-        def cand(u):
-            m = evaluate(robot, task, prof.unified_orientation(task, family, lower + span * u), options)
-            return m.energy, m.valid & m.finite & jnp.isfinite(m.energy)
-
-        return jax.vmap(cand)(jnp.concatenate([u_nominal[None], U]))
-
-    return jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0, 0, None, None)))
-
-
-@functools.lru_cache(maxsize=None)
-def _descent_kernel(smooth: EnergyOptions, steps: int, learning_rate: float, final_learning_rate: float):
-    """(init, step): the projected optax step of every start (B, S, P) of every task."""
-    tx = descent_transform(steps, learning_rate, final_learning_rate)
-
-    def objective(u, robot, task, lower, span, family):
-        # the energy alone (its cheapest gradient), and whether every sample is on the IK branch
-        rpy = prof.unified_orientation(task, family, lower + span * u)
-        t = grid.time_grid(task)
-        branch = select_branch(robot, task, rpy, t[0])
-        valid = jnp.all(jax.vmap(lambda ti: joint_state(robot, task, rpy, branch, ti).valid)(t))
-        return candidate_energy(robot, task, rpy, smooth), valid
-
-    vg = jax.value_and_grad(objective, has_aux=True)
-    per_task = jax.vmap(jax.vmap(vg, in_axes=(0, None, None, None, None, None)), in_axes=(0, None, 0, 0, 0, None))
-
-    @jax.jit
-    def step(state, u, best_u, best_J, active, robot, task, lower, span, mask, family):
-        (J, ok), g = per_task(u, robot, task, lower, span, family)
-        ok = ok & jnp.isfinite(J) & jnp.all(jnp.isfinite(g), axis=-1)
-        active = active & ok
-        better = active & (J < best_J)
-        best_J = jnp.where(better, J, best_J)
-        best_u = jnp.where(better[..., None], u, best_u)
-        G = jnp.where(active[..., None], g * mask[:, None, :], 0.0)
-        updates, state = tx.update(G, state, u)
-        u_new = optax.projections.projection_box(optax.apply_updates(u, updates), 0.0, 1.0)
-        return state, jnp.where(active[..., None], u_new, u), best_u, best_J, active
-
-    return jax.jit(tx.init), step
-
-
-@functools.lru_cache(maxsize=None)
-def _final_kernel(options: EnergyOptions, threshold: float):
-    def one(robot, task, families, X):
-        def cand(family, x):
-            t, branch, s = series(robot, task, prof.unified_orientation(task, family, x), options)
-            return metrics_from_series(task, branch, s), lim.limit_summary(robot, t, s, threshold)
-
-        return jax.vmap(cand)(families, X)
-
-    return jax.jit(jax.vmap(one, in_axes=(None, 0, 0, 0)))
-
-
-def _problems(tasks, kind: str):
-    """Padded unit-box geometry of every task: lower, span, mask (B, P) and the nominal's u (B, P)."""
-    probs = [Problem.of(t, kind, "energy") for t in tasks]
-    lower = np.stack([p.lower for p in probs])
-    span = np.stack([p.span for p in probs])
-    mask = np.stack([p.mask for p in probs])
-    u_nom = np.stack([np.clip((prof.pad_params(t, kind, prof.nominal_params(t, kind)) - p.lower) / p.span, 0, 1)
-                      * p.mask for t, p in zip(tasks, probs)])
-    return probs, lower, span, mask, u_nom
-
-
-def _unit_candidates(task: Task, kind: str, n: int, seed: int) -> np.ndarray:
-    """The optimiser's stage-1 candidates after the nominal (corners, Halton) in the padded unit box:
-    the same for every task (a task's box maps them: ``x = lower + span u``)."""
-    p = Problem.of(task, kind, "energy")
-    native = candidates(task, kind, n, seed)[1:]
-    return np.stack([np.clip((prof.pad_params(task, kind, x) - p.lower) / p.span, 0.0, 1.0) * p.mask
-                     for x in native])
-
-
-class _Rows(NamedTuple):
-    """Task ``row`` of a chunk's batched LimitSummary (tasks, finalists), read lazily."""
-
-    summary: object
-    row: int
-
-    def finalist(self, k: int):
-        return jax.tree_util.tree_map(lambda x: x[self.row, k], self.summary)
-
-
-def _physical_reason(summary: _Rows, k: int) -> str:
-    ph = summary.finalist(k).physical
-    joint = int(np.asarray(ph.joint))
-    cause = int(np.asarray(ph.cause))
-    name = lim.PHYSICAL_CAUSES[cause] if 0 <= cause < len(lim.PHYSICAL_CAUSES) else "non-finite"
-    where = f"joint {joint + 1}, " if joint >= 0 else ""
-    return f"singular or non-physical motion ({name}, {where}t = {float(ph.time):.4g} s)"
-
-
-def _limit_text(summary: _Rows, k: int) -> str:
-    s = summary.finalist(k)
-    bad = [name for name in lim.CHECKS if not bool(getattr(s, name).ok)]
-    return "violates " + ", ".join(f"{name} (joint {int(getattr(s, name).joint) + 1}, "
-                                   f"{float(getattr(s, name).ratio):.3g} x limit)" for name in bad) if bad else ""
+    results: list = None
 
 
 def optimize_tasks(tasks, kind: str, robot: Robot | None = None, options: EnergyOptions = EnergyOptions(),
                    opt: OptimizerOptions = OptimizerOptions(), chunk: int = 64, mesh: Mesh | None = None,
                    threshold: float = lim.SINGULARITY_THRESHOLD, progress: Callable | None = None) -> SweepResult:
-    """Optimise profile family ``kind`` for every task, batched over tasks (module docstring).
+    """Optimise profile family ``kind`` (energy) for every task: :func:`jaxenergy.optimizer.optimize_many`
+    of the problems ``(task, kind, "energy")`` in lockstep, as rows (a row equals ``optimize``'s).
 
     Args:
       tasks: tasks with the same free angles (any durations, bounds, paths).
       kind: a registered profile family (not ``none``).
       options: the exact energy model (stage 2 uses its smoothed variant).
-      opt: optimiser settings (:class:`jaxenergy.optimizer.OptimizerOptions`): ``candidates`` or
-        ``candidates_4`` (by the family's parameters per angle), ``n_starts``, ``steps``,
-        ``learning_rate``, ``final_learning_rate``, ``temperature``, ``sign_eps``,
-        ``screen_samples``, ``seed``; the gradient is always autodiff.
-      chunk: tasks per compiled call (rounded up to a multiple of the devices; bounds memory).
+      opt: optimiser settings (:class:`jaxenergy.optimizer.OptimizerOptions`).
+      chunk: tasks per compiled call: the work items of one call are ``chunk * opt.n_starts``
+        (at least ``opt.chunk``; rounded up to a multiple of the devices; bounds memory).
       mesh: the devices (:func:`device_mesh`; default all local devices).
       threshold: manipulability threshold of the singularity report [m^3].
-      progress: optional ``progress(stage, done, total)`` callback (tasks done per stage).
+      progress: optional ``progress(stage, done, total)`` callback.
     """
     tasks = list(tasks)
     if not tasks:
@@ -390,148 +246,40 @@ def optimize_tasks(tasks, kind: str, robot: Robot | None = None, options: Energy
         raise JaxEnergyError(f"optimize_tasks: tasks with different free angles {sorted(free)}: expected one set")
     if not tasks[0].free:
         raise JaxEnergyError("optimize_tasks: the tasks have no free angle: nothing to optimise")
-    robot = ur5() if robot is None else robot
+    if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+        raise JaxEnergyError(f"optimize_tasks: chunk = {chunk!r}: expected a positive integer")
     mesh = device_mesh() if mesh is None else mesh
-    family = prof.family_index(kind)
-    smooth = options.smooth(opt.temperature, opt.sign_eps)
+    run = dataclasses.replace(opt, chunk=max(opt.chunk, chunk * opt.n_starts))
+    res = optimize_many([(t, kind, "energy") for t in tasks], robot, options, run, progress,
+                        lim.LimitOptions(singularity_threshold=float(threshold)),
+                        mesh=None if mesh.devices.size == 1 else mesh, on_failure="status")
     B = len(tasks)
-    n_cand = opt.candidates if prof.get_profile(kind).n_params == 1 else opt.candidates_4
-    U = _unit_candidates(tasks[0], kind, n_cand, opt.seed)                   # (C - 1, P)
-    probs, lower, span, mask, u_nom = _problems(tasks, kind)
-    S = opt.n_starts
-    rob, Ur = _replicate(mesh, robot), _replicate(mesh, U)
-    size = _batch_size(B, chunk, mesh)
-    stage_s = {"screening": 0.0, "descent": 0.0, "final": 0.0}
-
-    def sharded(*xs):
-        return [jax.tree_util.tree_map(lambda y: _shard(mesh, y), x) for x in xs]
-
-    # Stages 1-2 on the coarse grid (every task: opt.screen_samples samples).
-    screen = _screen_kernel(options)
-    init, step = _descent_kernel(smooth, opt.steps, float(opt.learning_rate), float(opt.final_learning_rate))
-    fam_r = _replicate(mesh, np.int32(family))  # traced: one compile serves every family
-    X_fin = np.full((B, S + 2, lower.shape[1]), np.nan)   # finalists: S descent bests, screening best, nominal
-    src_ok = np.zeros((B, S + 2), dtype=bool)
-    any_valid = np.zeros(B, dtype=bool)
-    for a in range(0, B, size):
-        b = min(a + size, B)
-        t0 = time.perf_counter()
-        coarse = _task_chunk([t.with_samples(opt.screen_samples) for t in tasks[a:b]], 0, b - a, size)
-        lo, sp, mk, un = (_pad_rows(x[a:b], size) for x in (lower, span, mask, u_nom))
-        c_s, lo_s, sp_s, mk_s, un_s = sharded(coarse, lo, sp, mk, un)
-        E, ok = jax.device_get(screen(rob, c_s, lo_s, sp_s, un_s, Ur, fam_r))
-        E, ok = np.asarray(E)[:b - a], np.asarray(ok)[:b - a]
-        stage_s["screening"] += time.perf_counter() - t0
-        t0 = time.perf_counter()
-        allU = np.concatenate([np.broadcast_to(un[:b - a, None], (b - a, 1, U.shape[1])),
-                               np.broadcast_to(U[None], (b - a,) + U.shape)], axis=1)
-        val = np.where(ok, E, np.inf)
-        order = np.argsort(val, axis=1, kind="stable")[:, :S]               # (b - a, S) best candidates
-        any_valid[a:b] = ok.any(axis=1)
-        u0 = np.take_along_axis(allU, order[..., None], axis=1)
-        u0 = _pad_rows(u0, size)
-        u_s, = sharded(u0)
-        state = init(u_s)
-        best_u, best_J = u_s, _shard(mesh, np.full((size, S), np.inf))
-        active = _shard(mesh, np.repeat(_pad_rows(ok.any(axis=1), size)[:, None], S, axis=1))
-        for k in range(opt.steps):
-            state, u_s, best_u, best_J, active = step(state, u_s, best_u, best_J, active, rob, c_s, lo_s, sp_s, mk_s, fam_r)
-        best_u, best_J = (np.asarray(x)[:b - a] for x in jax.device_get((best_u, best_J)))
-        X_fin[a:b, :S] = lower[a:b, None] + span[a:b, None] * best_u
-        src_ok[a:b, :S] = np.isfinite(best_J)
-        X_fin[a:b, S] = lower[a:b] + span[a:b] * allU[np.arange(b - a), order[:, 0]]
-        src_ok[a:b, S] = ok.any(axis=1)
-        X_fin[a:b, S + 1] = lower[a:b] + span[a:b] * u_nom[a:b]
-        src_ok[a:b, S + 1] = True
-        stage_s["descent"] += time.perf_counter() - t0
-        if progress:
-            progress("optimise", b, B)
-    X_fin = np.where(np.isfinite(X_fin), X_fin, lower[:, None, :])  # stopped-at-start rows: any point in the box
-
-    # Stage 3: exact figures and limit reports on each task's own grid, grouped by sample count.
-    t0 = time.perf_counter()
-    final = _final_kernel(options, float(threshold))
-    fam = np.full((B, S + 2), family, dtype=np.int32)
-    fam[:, S + 1] = prof.family_index("constant")
-    X_fin[:, S + 1] = np.stack([prof.pad_params(t, "constant", prof.nominal_params(t, "constant")) for t in tasks])
-    energy = np.full((B, S + 2), np.nan)
-    feasible_fin = np.zeros((B, S + 2), dtype=bool)
-    within = np.zeros((B, S + 2), dtype=bool)
-    speed = np.full((B, S + 2), np.nan)
-    m_min = np.full((B, S + 2), np.nan)
-    summaries: dict = {}
-    by_n: dict = {}
-    for i, t in enumerate(tasks):
-        by_n.setdefault(t.samples, []).append(i)
-    done = 0
-    for idx in by_n.values():
-        idx = np.asarray(idx)
-        fsize = _batch_size(len(idx), chunk, mesh)
-        for a in range(0, len(idx), fsize):
-            sel = idx[a:a + fsize]
-            tk = _task_chunk([tasks[i] for i in sel], 0, len(sel), fsize)
-            args = sharded(tk, _pad_rows(fam[sel], fsize), _pad_rows(X_fin[sel], fsize))
-            met, summ = jax.device_get(final(rob, *args))
-            met = jax.tree_util.tree_map(lambda x: np.asarray(x)[:len(sel)], met)
-            summ = jax.tree_util.tree_map(lambda x: np.asarray(x)[:len(sel)], summ)
-            energy[sel] = met.energy
-            phys = np.asarray(summ.physical.ok)
-            feasible_fin[sel] = met.valid & met.finite & np.isfinite(met.energy) & phys
-            within[sel] = np.asarray(lim.feasible(summ))
-            speed[sel], m_min[sel] = met.peak_joint_speed, met.min_manipulability
-            for j, i in enumerate(sel):
-                summaries[int(i)] = (summ, j)
-            done += len(sel)
-            if progress:
-                progress("final", done, B)
-    stage_s["final"] += time.perf_counter() - t0
-
-    n_native = prof.n_params(tasks[0], kind)
-    out_E, out_nom = np.full(B, np.nan), np.full(B, np.nan)
-    out_p = np.full((B, n_native), np.nan)
-    winner = np.full(B, "", dtype=object)
-    feas, nom_feas = np.zeros(B, dtype=bool), np.zeros(B, dtype=bool)
-    out_speed, out_m = np.full(B, np.nan), np.full(B, np.nan)
-    status, reason = np.full(B, OK, dtype=object), np.full(B, "", dtype=object)
-    names = ["descent"] * S + ["screening", "nominal"]
-    for i, t in enumerate(tasks):
-        chunk_summ, j = summaries[i]
-        summ = _Rows(chunk_summ, j)
-        nominal_ok = feasible_fin[i, S + 1]
-        out_nom[i] = energy[i, S + 1] if nominal_ok else np.nan
-        nom_feas[i] = bool(within[i, S + 1])
-        if not any_valid[i]:
-            status[i] = UNREACHABLE
-            reason[i] = (f"no screening candidate of {kind} keeps the path on the IK branch of the reference "
-                         "configuration (stage 1)")
-            continue
-        cand = feasible_fin[i] & src_ok[i]
-        if not cand.any():
-            status[i] = SINGULAR
-            k = int(np.argmin(np.where(src_ok[i], energy[i], np.inf)))
-            reason[i] = "every finalist is singular or non-physical; best: " + _physical_reason(summ, k)
-            continue
-        k = int(np.argmin(np.where(cand, energy[i], np.inf)))
-        out_E[i] = energy[i, k]
-        winner[i] = names[k]
-        x = X_fin[i, k] if k < S + 1 else prof.pad_params(t, kind, prof.nominal_params(t, kind))
-        out_p[i] = np.clip(prof.unpad_params(t, kind, x), probs[i].lower_n, probs[i].upper_n)
-        feas[i] = bool(within[i, k])
-        out_speed[i], out_m[i] = speed[i, k], m_min[i, k]
-        if not feas[i]:
-            reason[i] = "optimum " + _limit_text(summ, k)
-        if not nominal_ok:
-            reason[i] = ("nominal orientation not a physical motion on the branch; " + reason[i]).rstrip("; ")
+    nominal_ok = np.array([bool(r.nominal.admissible) for r in res])
+    nominal = np.array([float(r.nominal.energy) for r in res])
+    energy = np.array([r.energy for r in res])
+    reason = []
+    for r, ok in zip(res, nominal_ok):
+        text = r.infeasible_reason
+        if r.status == OK and not ok:
+            text = ("nominal orientation not a physical motion on the branch; " + text).rstrip("; ")
+        reason.append(text)
     with np.errstate(invalid="ignore", divide="ignore"):
-        saving = 100.0 * (1.0 - out_E / out_nom)
-    return SweepResult(kind, out_nom, out_E, out_p, saving, winner.astype(str), feas, nom_feas, out_speed, out_m,
-                       status.astype(str), reason.astype(str), stage_s)
+        saving = 100.0 * (1.0 - energy / np.where(nominal_ok, nominal, np.nan))
+    first = next((r for r in res if r.stages), None)
+    stage_s = {k: (first.stages[k].wall_s if first else 0.0) for k in ("screening", "descent", "final")}
+    return SweepResult(kind, np.where(nominal_ok, nominal, np.nan), energy, np.stack([r.params for r in res]),
+                       saving, np.array([r.winner for r in res]).astype(str),
+                       np.array([bool(r.feasible) for r in res]), np.array([bool(r.nominal.feasible) for r in res]),
+                       np.array([r.peak_joint_speed for r in res]), np.array([r.min_manipulability for r in res]),
+                       np.array([r.status for r in res]).astype(str), np.array(reason).astype(str), stage_s,
+                       res if B else [])
 
 
 def take_rows(result: SweepResult, index) -> SweepResult:
     """Tasks ``index`` of a :class:`SweepResult` (a slice, indices or mask)."""
-    return result._replace(**{f: getattr(result, f)[index] for f in result._fields
-                              if isinstance(getattr(result, f), np.ndarray)})
+    picked = None if result.results is None else [result.results[i] for i in np.arange(len(result.energy))[index]]
+    return result._replace(results=picked, **{f: getattr(result, f)[index] for f in result._fields
+                                              if isinstance(getattr(result, f), np.ndarray)})
 
 
 def throughput(tasks: int, seconds: float) -> dict:

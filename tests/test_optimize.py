@@ -210,7 +210,9 @@ def test_result_structure(constant_tc1):
     opt = O.OptimizerOptions()
     assert set(r.stages) == {"screening", "descent", "final"}
     assert r.stages["screening"].evaluations == opt.candidates
-    assert r.stages["final"].evaluations == opt.n_starts + 1
+    # finalists: each start's best, the best screening candidate and the nominal orientation
+    assert r.stages["final"].evaluations == opt.n_starts + 2
+    assert float(r.nominal.energy) >= r.energy and r.figures.energy == r.energy
     assert r.converged.shape == (opt.n_starts,) and r.converged.dtype == bool
     assert r.history["descent"].shape[1] == opt.n_starts
     assert np.all(np.diff(r.history["screening"]) <= 0)  # best-so-far
@@ -240,8 +242,8 @@ def test_lockstep_equals_one_by_one(constant_tc1):
 class _Poisoned(O.Evaluator):
     """An evaluator whose power is NaN for candidates with pitch > 0.1 rad (infeasible)."""
 
-    def streams(self, family, params, t):
-        st = super().streams(family, params, t)
+    def streams(self, family, params, t, task_index=None):
+        st = super().streams(family, params, t, task_index)
         bad = np.asarray(params)[:, 0] > 0.1
         drawn = np.where(bad[:, None], np.nan, st.drawn)
         return st._replace(drawn=drawn, drawn_smooth=np.where(bad[:, None], np.nan, st.drawn_smooth))
@@ -252,15 +254,15 @@ def test_nan_candidates_are_excluded_and_counted():
     ev = _Poisoned(O.ur5(), TC1, O.EnergyOptions(), O.EnergyOptions().smooth(opt.temperature, opt.sign_eps),
                    opt.chunk, opt.screen_samples)
     # the manipulability optimum of test case 1 has pitch ~ +0.19 rad: inside the poisoned region
-    (r,) = O._optimize_task(ev, [(TC1, "constant", "manipulability")], opt, None)
+    (r,) = O._optimize_group(ev, [(TC1, "constant", "manipulability")], opt, None)
     assert r.params[0] <= 0.1 + 1e-12
     assert r.stages["screening"].infeasible > 0
     assert np.isfinite(r.energy) and np.isfinite(r.inverse_manipulability)
 
 
 class _AllNaN(O.Evaluator):
-    def streams(self, family, params, t):
-        st = super().streams(family, params, t)
+    def streams(self, family, params, t, task_index=None):
+        st = super().streams(family, params, t, task_index)
         return st._replace(drawn=st.drawn * np.nan)
 
 
@@ -269,7 +271,7 @@ def test_all_nan_is_an_error_naming_the_stage():
     ev = _AllNaN(O.ur5(), TC1, O.EnergyOptions(), O.EnergyOptions().smooth(opt.temperature, opt.sign_eps),
                  opt.chunk, opt.screen_samples)
     with pytest.raises(NumericalError, match="stage 1: screening"):
-        O._optimize_task(ev, [(TC1, "constant", "energy")], opt, None)
+        O._optimize_group(ev, [(TC1, "constant", "energy")], opt, None)
 
 
 # --- bad input ----------------------------------------------------------------------------------

@@ -140,3 +140,23 @@ def test_sweep_workspace_quick_rows_reevaluate_and_resume(tmp_path, capsys):
     assert summary["throughput"]["chunks_skipped_resume"] == 2  # (the throughput kept from the first run)
     assert (out / "chunks" / "chunk_00000.csv").stat().st_mtime_ns == before
     assert read_csv(out / "sweep_workspace.csv") == rows
+
+
+def test_a_sweep_row_equals_an_optimize_row():
+    """The same task and family through the sweep (many tasks in lockstep) and through
+    ``optimize`` (one task): one code path, the same row. Test case 1 and a shifted copy of it,
+    with a test case 2 task of another duration in the same batch."""
+    from jaxenergy.optimizer import OptimizerOptions, optimize
+
+    opt = OptimizerOptions(candidates=64, n_starts=2, steps=12)
+    tasks = [TC1, TC1.replace(start=(-0.48, 0.5, 0.31), end=(0.52, 0.5, 0.31)), je.paper_tc2()]
+    rows = sweep.optimize_tasks(tasks, "constant", opt=opt, chunk=2)
+    for j, task in enumerate(tasks):
+        one = optimize(task, "constant", opt=opt)
+        np.testing.assert_allclose(rows.params[j], one.params, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(rows.energy[j], one.energy, rtol=1e-12)
+        np.testing.assert_allclose(rows.nominal_energy[j], float(one.nominal.energy), rtol=1e-12)
+        assert rows.winner[j] == one.winner and rows.feasible[j] == one.feasible and rows.status[j] == "ok"
+        assert rows.results[j].figures.energy == rows.energy[j]
+    # the test case 1 optimum saves energy against its nominal orientation (82.22 J, docs/model.md)
+    assert abs(rows.nominal_energy[0] - 82.22) < 0.01 and rows.saving_percent[0] > 5
