@@ -1,66 +1,14 @@
-"""Three-stage global optimiser of a profile's parameters (energy or manipulability).
+"""The one optimiser of a profile's parameters (energy or manipulability), three stages.
 
-Stage 1 (screening) evaluates a large quasi-random batch inside the bounds (a scrambled
-Halton sequence, plus the nominal point and the corners of the box) on a coarse *screening*
-grid of the task's time axis, with the exact power model.
-
-Stage 2 (descent) runs projected gradient descent from the best ``n_starts`` distinct
-candidates: an optax chain (Adam scaling, exponentially decayed learning rate), then
-``optax.apply_updates`` and ``optax.projections.projection_box`` onto the bounds after every
-step, in unit-box coordinates, on the *smoothed* objective (softplus power, tanh Coulomb
-sign) on the same screening grid. The gradient (``OptimizerOptions.gradient``): by default
-one-sided finite differences of the compiled forward kernel (``fd_step`` in unit-box
-coordinates, pointing into the box), ``P + 1`` forward evaluations; ``"autodiff"`` takes
-``jax.value_and_grad`` of the same objective through the batch gradient kernel, compiled in
-the background while stage 1 screens. Measured on the 2-core CPU (BENCHMARKS.md, issue 11):
-the stencil is the cheaper of the two for every family tried, the paper's (P = 4) and the
-free-form ``bspline4``-``bspline16`` (P = 8-32); the smoothed objective is C-infinity, so the
-stencil is accurate to ~1e-5 relative. All starts
-(and, with :func:`optimize_many`, all problems of a task) step in lockstep through the same
-batched kernel; a start stops when its best value changed by less than ``rtol`` over
-``window`` steps and its last step moved less than ``xtol`` (its ``converged`` flag).
-
-Smoothing (stage 2 only): softplus temperature 0.5 W per motor (bias at most T log 2 =
-0.35 W per motor and instant where the power is near zero, ~0.1 J over a task; the gradient
-is what matters) and Coulomb sign ``tanh(qd / 0.05 rad/s)``: with |qdd| ~ 10 rad/s^2 the
-transition lasts ~5 ms, comparable to the screening grid's 12-20 ms, so the coarse-grid sum
-stays smooth in the parameters; a sharper sign (1e-3 rad/s, 0.1 ms) would make it a
-near-step each time a zero crossing passes a sample. Stage 3 reports the exact model.
-
-Stage 3 (final) re-evaluates the finalists (each start's best point and the best screening
-candidate) with the *exact* model on the task's own time grid and returns the best feasible.
-
-Compile once: every evaluation goes through the compiled, chunked kernels of
-:mod:`jaxenergy.batch` (work items of ``screen_samples`` sample times). Stages 1 and 2 give
-each item the screening grid; stage 3 splits the task's exact grid into blocks of that size
-and adds the partial sums, so the exact figures equal :func:`jaxenergy.metrics.evaluate`'s
-up to summation order. One compile per task shape serves every family, both objectives and
-all three stages: the paper's 20 optimisations compile twice (one kernel per sample count).
-
-Free-form families (``bspline<M>``, :mod:`jaxenergy.profiles`) are their own kernel groups:
-problems are batched per (task, group), each group with its own compiled kernels. Their 8-64
-parameters make quasi-random screening weak, so ``optimize(..., x0=...)`` takes warm starts
-(e.g. :func:`jaxenergy.profiles.fit_params` of the best paper family's optimum), screened
-with the nominal point and random points (boxes of more than :data:`MAX_CORNER_DIM`
-parameters skip the corners; beyond 16 dimensions the points are uniform random).
-
-State is declared: stage 1 returns a :class:`Screening` per problem, stage 2 steps a
-:class:`Descent` (NamedTuple of named (M, ...) arrays over all starts of all problems),
-stage 3 reduces the :class:`Finalists`.
-
-Limits (:mod:`jaxenergy.limits`): the result carries the feasibility report of the returned
-motion on the exact grid (joint position, speed, peak and RMS torque, singularity). By default
-they are only reported, like the paper. With ``LimitOptions(enforce=True)`` stages 1-2 add the
-smooth limit penalty (:func:`jaxenergy.limits.limit_penalty_weighted` on the screening grid,
-with a relative margin) to the objective, the best zero-penalty screening candidate joins the
-finalists, and stage 3 excludes every finalist that violates a limit on the exact grid; if
-none satisfies them, the best finalist is returned with ``feasible=False`` and the reason.
-
-No NaN escapes: a candidate whose IK branch is lost or whose energy, torques or
-manipulability are non-finite is infeasible: excluded from every argmin and counted; a
-descent start whose stencil meets an infeasible point stops there (flag ``ok`` False); a
-stage without any feasible candidate raises :class:`~jaxenergy.errors.NumericalError` (or
-:class:`~jaxenergy.errors.UnreachableError`) naming the stage.
+Stage 1 screens quasi-random candidates (with the nominal point and the box corners) on a
+coarse grid with the exact model; stage 2 runs projected Adam (optax) from the best distinct
+ones on the smoothed model; stage 3 re-evaluates the finalists (the descent's bests, the best
+screening candidate, the nominal) exactly on each task's grid with their limit reports and
+returns the best feasible as an :class:`OptimizeResult` carrying its
+:class:`jaxenergy.record.Figures`. :func:`optimize_many` runs problems of many tasks in
+lockstep on one :class:`jaxenergy.batch.Evaluator`; :func:`optimize` is its one-problem case.
+State is declared (:class:`Screening`, :class:`Descent`, :class:`Finalists`); the rules and
+their reasons are in docs/model.md, "Optimiser".
 """
 
 from __future__ import annotations
@@ -295,35 +243,18 @@ def baseline(task: Task, robot: Robot | None = None, options: EnergyOptions = En
 # ---------------------------------------------------------------------------------------
 # Quasi-random candidates.
 
-_PRIMES = (2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53)
+MAX_HALTON_DIM = 16
+"""Boxes of up to this many parameters screen Halton points; beyond, uniform random points."""
 
 
 def halton(n: int, dim: int, seed: int = 0) -> np.ndarray:
-    """(n, dim) scrambled Halton points in [0, 1) (fixed seed, deterministic).
+    """(n, dim) scrambled Halton points in [0, 1) (fixed seed, deterministic):
+    ``scipy.stats.qmc.Halton(d=dim, scramble=True, seed=seed)``, its first ``n`` points."""
+    from scipy.stats import qmc
 
-    Dimension d uses the d-th prime base; every digit position of every dimension has its
-    own random permutation of the nonzero digits (0 stays fixed), drawn from
-    ``numpy.random.default_rng(seed)``: random-permutation scrambling, which keeps the low
-    discrepancy and removes the correlation of the plain sequence. Point i is index i + 1.
-    """
-    if dim > len(_PRIMES):
-        raise JaxEnergyError(f"halton dim = {dim}: expected at most {len(_PRIMES)}")
-    rng = np.random.default_rng(seed)
-    idx = np.arange(1, n + 1)
-    out = np.zeros((n, dim))
-    for d in range(dim):
-        base = _PRIMES[d]
-        digits = max(1, int(math.ceil(math.log(n + 1, base))) + 1)
-        perms = [np.concatenate([[0], 1 + rng.permutation(base - 1)]) for _ in range(digits)]
-        k = idx.copy()
-        f = 1.0 / base
-        x = np.zeros(n)
-        for j in range(digits):
-            x += f * perms[j][k % base]
-            k //= base
-            f /= base
-        out[:, d] = x
-    return out
+    if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or not 1 <= dim <= MAX_HALTON_DIM:
+        raise JaxEnergyError(f"halton dim = {dim!r}: expected an integer from 1 to {MAX_HALTON_DIM}")
+    return qmc.Halton(d=int(dim), scramble=True, seed=seed).random(n)
 
 
 MAX_CORNER_DIM = 4
@@ -350,7 +281,7 @@ def candidates(task: Task, kind: str, n: int, seed: int = 0, x0=None) -> np.ndar
                                  for c in range(2 ** dim)]))
     special = np.vstack(special)
     m = max(n - len(special), 1)
-    u = halton(m, dim, seed) if dim <= len(_PRIMES) else np.random.default_rng(seed).uniform(size=(m, dim))
+    u = halton(m, dim, seed) if dim <= MAX_HALTON_DIM else np.random.default_rng(seed).uniform(size=(m, dim))
     return np.vstack([special, lower + (upper - lower) * u])[:max(n, len(special))]
 
 
