@@ -514,25 +514,31 @@ class Progress:
 # evaluate, optimize
 
 
-def metrics_dict(task, metrics) -> dict:
-    """JSON-ready figures of one evaluated motion."""
+def metrics_dict(task, metrics, limits=None) -> dict:
+    """JSON-ready figures of one evaluated motion (:class:`jaxenergy.metrics.Metrics` and its
+    limit summary): the figures under the record's keys (:func:`jaxenergy.results.figures_to_json`)
+    and the motion's grid, start configuration and IK branch."""
     import numpy as np
 
+    from jaxenergy.record import figures
+    from jaxenergy.results import figures_to_json
+
     m = {k: np.asarray(v) for k, v in metrics._asdict().items()}
+    physical = True if limits is None else bool(np.asarray(limits.physical.ok))
+    with np.errstate(invalid="ignore"):
+        rec = figures(**{k: m[k] for k in ("energy", "manipulability_index", "inverse_manipulability",
+                                           "min_manipulability", "peak_joint_speed", "peak_motor_torque", "valid",
+                                           "finite")}, physical=np.bool_(physical), xp=np)
+    fig = figures_to_json(rec)
     return {
         "task": task.name,
         "energy_J": float(m["energy"]),
-        "manipulability_index": float(m["manipulability_index"]),
-        "inverse_manipulability_s": float(m["inverse_manipulability"]),
-        "min_manipulability": float(m["min_manipulability"]),
+        **{k: fig[k] for k in ("manipulability_index", "inverse_manipulability_s", "min_manipulability")},
         "duration_s": task.duration,
         "samples": task.samples,
         "q0": m["q0"].tolist(),
         "ik_branch": m["branch"].astype(int).tolist(),
-        "peak_joint_speed_rad_s": float(m["peak_joint_speed"]),
-        "peak_motor_torque_Nm": float(m["peak_motor_torque"]),
-        "reachable": bool(m["valid"]),
-        "finite": bool(m["finite"]),
+        **{k: fig[k] for k in ("peak_joint_speed_rad_s", "peak_motor_torque_Nm", "reachable", "finite")},
     }
 
 
@@ -548,6 +554,11 @@ def outcome_status(status: str, line: str, energy=0.0) -> tuple[str, str, int]:
     if status == "limits":
         return status, f"LIMITS VIOLATED: {line}", EXIT_LIMITS
     return status, "", EXIT_OK
+
+
+def _num_text(x, spec: str) -> str:
+    """A figure for the screen: ``nan`` for a figure that is not finite (null in the JSON)."""
+    return "nan" if x is None else format(x, spec)
 
 
 def print_first_line(args, line: str) -> None:
@@ -573,7 +584,7 @@ def cmd_evaluate(args) -> int:
     options = EnergyOptions(mode=args.energy_mode, return_efficiency=args.return_efficiency)
     metrics, limits = evaluate_profile_with_limits(task, args.profile, params, robot=robot, options=options,
                                                    threshold=threshold)
-    out = metrics_dict(task, metrics)
+    out = metrics_dict(task, metrics, limits)
     if options != EnergyOptions():
         out["energy_options"] = {"mode": options.mode, "return_efficiency": options.return_efficiency}
     out.update(**robot_record(args.robot), profile=args.profile, params=list(params))
@@ -594,10 +605,10 @@ def cmd_evaluate(args) -> int:
             print("  energy                infeasible (a singular or non-physical motion)")
         else:
             print(f"  energy                {out['energy_J']:.4f} J")
-        print(f"  manipulability index  {out['manipulability_index']:.5f}")
+        print(f"  manipulability index  {_num_text(out['manipulability_index'], '.5f')}")
         print(f"  duration              {out['duration_s']} s, {out['samples']} samples")
-        print(f"  peak joint speed      {out['peak_joint_speed_rad_s']:.3f} rad/s")
-        print(f"  peak motor torque     {out['peak_motor_torque_Nm']:.3f} Nm")
+        print(f"  peak joint speed      {_num_text(out['peak_joint_speed_rad_s'], '.3f')} rad/s")
+        print(f"  peak motor torque     {_num_text(out['peak_motor_torque_Nm'], '.3f')} Nm")
         print(f"  q0                    {[round(v, 4) for v in out['q0']]}")
         print(format_limits(out["limits"]))
     return rc
@@ -606,14 +617,19 @@ def cmd_evaluate(args) -> int:
 def optimize_dict(task, result, base, base_status: str | None = None) -> dict:
     """JSON-ready outcome of ``jaxenergy optimize`` (a results row ``jaxenergy verify`` reads).
 
-    A saving is computed only between two physical motions: ``energy_J`` is None for a
-    singular or non-physical optimum, ``baseline_energy_J`` for such a nominal motion
-    (``baseline_feasible`` False), and ``saving_percent`` None if either is. ``base_status``:
-    the nominal motion's outcome as ``evaluate`` finds it (:func:`nominal_status`); the nominal
-    is feasible only if both it and the optimiser's figures ``base`` say so.
+    The figures are the optimum's record (:func:`jaxenergy.results.figures_to_json` of
+    ``result.figures``). A saving is computed only between two physical motions: ``energy_J``
+    is None for a singular or non-physical optimum, ``baseline_energy_J`` for such a nominal
+    motion (``baseline_feasible`` False), and ``saving_percent`` None if either is.
+    ``base_status``: the nominal motion's outcome as ``evaluate`` finds it
+    (:func:`nominal_status`); the nominal is feasible only if both it and the optimiser's
+    figures ``base`` say so.
     """
     import math
 
+    from jaxenergy.results import figures_to_json
+
+    fig = figures_to_json(_record_of(result))
     physical = bool(result.limits["physical"]["ok"]) and math.isfinite(result.energy)
     e0 = float(base.energy[0])
     base_physical = bool(base.feasible[0]) and base_status != "infeasible"
@@ -624,12 +640,10 @@ def optimize_dict(task, result, base, base_status: str | None = None) -> dict:
         "baseline_energy_J": e0 if base_physical else None,
         "baseline_feasible": base_physical,
         "saving_percent": 100.0 * (e0 - result.energy) / e0 if physical and base_physical else None,
-        "manipulability_index": result.manipulability_index,
+        "manipulability_index": fig["manipulability_index"],
         "baseline_manipulability_index": float(base.manipulability_index[0]),
-        "inverse_manipulability_s": result.inverse_manipulability,
-        "min_manipulability": result.min_manipulability,
-        "peak_joint_speed_rad_s": result.peak_joint_speed,
-        "peak_motor_torque_Nm": result.peak_motor_torque,
+        **{k: fig[k] for k in ("inverse_manipulability_s", "min_manipulability", "peak_joint_speed_rad_s",
+                               "peak_motor_torque_Nm")},
         "evaluations": result.evaluations,
         "converged": bool(result.winner_converged),
         "winner": result.winner,
@@ -639,6 +653,22 @@ def optimize_dict(task, result, base, base_status: str | None = None) -> dict:
         "feasible": result.feasible,
         "infeasible_reason": result.infeasible_reason,
     }
+
+
+def _record_of(result):
+    """The record of an optimum (``result.figures``; built from its fields for a result made
+    without one)."""
+    import numpy as np
+
+    from jaxenergy.record import figures
+
+    if result.figures is not None:
+        return result.figures
+    return figures(energy=result.energy, manipulability_index=result.manipulability_index,
+                   inverse_manipulability=result.inverse_manipulability, min_manipulability=result.min_manipulability,
+                   peak_joint_speed=result.peak_joint_speed, peak_motor_torque=result.peak_motor_torque,
+                   valid=np.bool_(True), finite=np.bool_(True), physical=np.bool_(result.limits["physical"]["ok"]),
+                   xp=np)
 
 
 def nominal_status(task, robot) -> str:
@@ -699,9 +729,9 @@ def cmd_optimize(args) -> int:
             nominal = ("infeasible: a singular or non-physical motion (jaxenergy evaluate names where)"
                        if out["baseline_energy_J"] is None else f"{out['baseline_energy_J']:.4f} J")
             print(f"  energy                {energy}  (nominal {nominal}, saving infeasible)")
-        print(f"  manipulability index  {out['manipulability_index']:.5f}  (nominal "
+        print(f"  manipulability index  {_num_text(out['manipulability_index'], '.5f')}  (nominal "
               f"{out['baseline_manipulability_index']:.5f})")
-        print(f"  integral of 1/m       {out['inverse_manipulability_s']:.4f} s")
+        print(f"  integral of 1/m       {_num_text(out['inverse_manipulability_s'], '.4f')} s")
         print(f"  evaluations           {out['evaluations']}  (converged: {out['converged']}, winner: {out['winner']})")
         print(f"  wall time             {out['wall_s']:.2f} s")
         print(format_limits(out["limits"]))

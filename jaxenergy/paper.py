@@ -59,8 +59,8 @@ from jaxenergy.figures import FORMATS, paper_figures
 from jaxenergy.optimizer import OptimizerOptions, compile_stats, evaluator, optimize_many
 from jaxenergy.record import SCALARS
 from jaxenergy.errors import JaxEnergyError
-from jaxenergy.results import (CLAIMS, atomic_write, describe, dumps_json, parse_row, physical_text, schema_problems,
-                               write_json)
+from jaxenergy.results import (CLAIMS, SCHEMA_VERSION, atomic_write, describe, dumps_json, figures_to_json, parse_row,
+                               physical_text, schema_problems, write_json)
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.taskfile import check_profile_params, load_builtin, param_names
 from jaxenergy.verify import SUMMARY_KEYS, compare_claim, verify_rows
@@ -282,21 +282,26 @@ def cached_row_figures_problem(row: dict, recomputed: dict) -> str:
 _NOMINAL_INFEASIBLE = "a singular or non-physical motion (`jaxenergy evaluate` names the time, joint and value)"
 
 
-def _physical(fig, opt_result=None) -> tuple[bool, str]:
-    """(physical, note) of a row's motion: the optimiser's report, else the batch figures' flag."""
+def _physical(rec, opt_result=None) -> tuple[bool, str]:
+    """(physical, note) of a row's motion (its record, :class:`jaxenergy.record.Figures`): the
+    optimiser's report, else the record's own (reachable, finite, not singular)."""
     if opt_result is not None and opt_result.limits is not None:
         ok = bool(opt_result.limits["physical"]["ok"])
         note = physical_text(opt_result.limits)
     else:
-        ok, note = bool(fig.get("physical", True)), ""
-    ok = ok and math.isfinite(float(fig["energy"]))
+        ok, note = bool(rec.admissible), ""
+    ok = ok and math.isfinite(float(rec.energy))
     return ok, "" if ok else (note or _NOMINAL_INFEASIBLE)
 
 
-def _row_dict(case, objective, profile, params, fig, base, opt_result=None):
-    e = float(fig["energy"])
-    m = float(fig["manipulability_index"])
-    physical, note = _physical(fig, opt_result)
+def _row_dict(case, objective, profile, params, rec, base, opt_result=None):
+    """A row of the study: the record ``rec`` of its motion and ``base`` of the nominal (scalar
+    :class:`jaxenergy.record.Figures`), its figures under the keys of
+    :func:`jaxenergy.results.figures_to_json`."""
+    fig = figures_to_json(rec)
+    e, e0 = float(rec.energy), float(base.energy)
+    m, m0 = float(rec.manipulability_index), float(base.manipulability_index)
+    physical, note = _physical(rec, opt_result)
     base_physical, _ = _physical(base)
     row = {
         "test_case": case, "task": case, "task_spec": load_builtin(case).to_dict(),
@@ -304,15 +309,13 @@ def _row_dict(case, objective, profile, params, fig, base, opt_result=None):
         "table": TABLE_NUMBER[(case, objective)],
         "params": [float(x) for x in params],
         "energy_J": e if physical else None,
-        "saving_percent": 100.0 * (base["energy"] - e) / base["energy"] if physical and base_physical else None,
+        "saving_percent": 100.0 * (e0 - e) / e0 if physical and base_physical else None,
         "physical": physical,
         "physical_note": note,
         "manipulability_index": m,
-        "manipulability_change_percent": 100.0 * (m - base["manipulability_index"]) / base["manipulability_index"],
-        "inverse_manipulability_s": float(fig["inverse_manipulability"]),
-        "min_manipulability": float(fig["min_manipulability"]),
-        "peak_joint_speed_rad_s": float(fig["peak_joint_speed"]),
-        "peak_motor_torque_Nm": float(fig["peak_motor_torque"]),
+        "manipulability_change_percent": 100.0 * (m - m0) / m0,
+        **{k: fig[k] for k in ("inverse_manipulability_s", "min_manipulability", "peak_joint_speed_rad_s",
+                               "peak_motor_torque_Nm")},
         "paper": paper_numbers(case, objective, profile),
     }
     if opt_result is not None:
@@ -327,10 +330,6 @@ def _row_dict(case, objective, profile, params, fig, base, opt_result=None):
         row["within_limits"] = r.feasible
         row["limits_note"] = r.infeasible_reason
     return row
-
-
-def _figures_of(fig, k=0) -> dict:
-    return {f: float(np.asarray(getattr(fig, f))[k]) for f in SCALARS}
 
 
 def row_count(cases=TEST_CASES, objectives=OBJECTIVE_NAMES, profiles=PROFILE_ROWS) -> int:
@@ -396,13 +395,14 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
         family = [prof.family_index("constant")] + [prof.family_index(p) for _, p in cached]
         padded = [prof.pad_params(task, "constant", prof.nominal_params(task, "constant"))]
         padded += [prof.pad_params(task, p, row["params"]) for (_, p), row in cached.items()]
-        fig = ev.exact(np.array(family), np.stack(padded))
-        base = _figures_of(fig, 0)
+        fig = ev.exact(np.array(family), np.stack(padded)).numpy()
+        base = fig.take(0)
         if bar:
-            bar.row_done(1, f"{case} baseline: " + (f"{base['energy']:.3f} J" if _physical(base)[0] else "infeasible"))
+            bar.row_done(1, f"{case} baseline: " + (f"{float(base.energy):.3f} J" if _physical(base)[0]
+                                                   else "infeasible"))
         done = {}
         for k, ((objective, profile), row) in enumerate(cached.items(), start=1):
-            expected = _row_dict(case, objective, profile, row["params"], _figures_of(fig, k), base)
+            expected = _row_dict(case, objective, profile, row["params"], fig.take(k), base)
             problem = cached_row_figures_problem(row, expected)
             if problem:
                 rejected.append((paths[(objective, profile)], problem))
@@ -422,12 +422,8 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
             results = optimize_many([(task, p, o) for o, p, _ in todo], robot, options, opt,
                                     progress=bar)
             for (objective, profile, path), r in zip(todo, results):
-                fig = {"energy": r.energy, "manipulability_index": r.manipulability_index,
-                       "inverse_manipulability": r.inverse_manipulability,
-                       "min_manipulability": r.min_manipulability, "peak_joint_speed": r.peak_joint_speed,
-                       "peak_motor_torque": r.peak_motor_torque}
                 entry = cache_entry(keys[(objective, profile)],
-                                    _row_dict(case, objective, profile, r.params, fig, base, r))
+                                    _row_dict(case, objective, profile, r.params, r.figures, base, r))
                 write_json(path, entry)
                 done[(objective, profile)] = entry["row"]
             if bar:
@@ -464,6 +460,7 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
         timing["verify_s"] = time.perf_counter() - t0
     findings = assess(rows)
     result = {
+        "schema_version": SCHEMA_VERSION,
         "study": "Boscariol & Richiedei (2020), Tables 5-8, reproduced with jaxenergy",
         "code_version": CODE_VERSION,
         "code_fingerprint": code_fingerprint(),

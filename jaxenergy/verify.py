@@ -89,7 +89,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxenergy import grid
 from jaxenergy import limits as lim
 from jaxenergy import profiles as prof
 from jaxenergy.electrical import EnergyOptions
@@ -98,7 +97,8 @@ from jaxenergy.grid import trapezoid
 from jaxenergy.mjcf import mj_model
 from jaxenergy.pipeline import power_from_link
 from jaxenergy.optimizer import OptimizerOptions, evaluator
-from jaxenergy.results import CLAIMS, REQUIRED_CLAIMS, describe, limits_report_dict, load_rows, outcome, parse_row
+from jaxenergy.results import (CLAIMS, REQUIRED_CLAIMS, describe, figures_to_json, limits_report_dict, load_rows,
+                               outcome, parse_row)
 from jaxenergy.task import sample_count
 from jaxenergy.taskfile import check_profile_params
 from jaxenergy.robot import Robot, ur5
@@ -225,27 +225,27 @@ def rollout_metrics(robot: Robot, armature, damping, planned: dict, sim: dict, r
 # ----------------------------------------------------------------------------- claims
 
 
-def _exact_outcomes(task: Task, profile: str, params, robot: Robot, options: EnergyOptions):
-    """Exact figures (B,) of candidates on the task's grid and the outcome of each motion
-    (``"feasible"``, ``"limits"`` or ``"infeasible"``), as the optimiser's stage 3 finds them
-    (the same kernel, limit summary and report; a non-finite energy is infeasible)."""
+def _exact_records(task: Task, profile: str, params, robot: Robot, options: EnergyOptions):
+    """The records (:class:`jaxenergy.record.Figures`, one per candidate) of candidates on the
+    task's grid with their limit summaries, and the outcome of each motion (``"feasible"``,
+    ``"limits"`` or ``"infeasible"``), as the optimiser's stage 3 finds them (the same kernel,
+    limit summary and report; a motion that is not admissible or whose energy is not finite is
+    infeasible)."""
     kind = "constant" if profile == "none" else profile
     rows = [prof.nominal_params(task, "constant")] * len(params) if profile == "none" else params
     padded = np.stack([prof.pad_params(task, kind, check_profile_params(task, kind, list(p), check_bounds=False))
                        for p in rows])
     ev = evaluator(robot, task, options, OptimizerOptions(), group=prof.group_of(kind))
-    fig, series = ev.exact_series(np.full(len(padded), prof.family_index(kind)), padded)
-    t_grid, _ = grid.uniform(float(task.duration), task.samples)
-    with np.errstate(invalid="ignore"):
-        summary = lim.limit_summary_batch(robot, t_grid, series, lim.SINGULARITY_THRESHOLD)
-    reports = [limits_report_dict(lim.take(summary, k)) for k in range(len(padded))]
-    status = []
-    for k, report in enumerate(reports):
-        st = outcome(report)[0]
-        if not (bool(fig.feasible[k]) and math.isfinite(float(fig.energy[k]))):
+    fig = ev.exact(np.full(len(padded), prof.family_index(kind)), padded, lim.SINGULARITY_THRESHOLD)
+    records, status = [], []
+    for k in range(len(padded)):
+        rec = fig.take(k)
+        st = outcome(limits_report_dict(rec.limits))[0]
+        if not (bool(rec.admissible) and math.isfinite(float(rec.energy))):
             st = "infeasible"
+        records.append(rec)
         status.append(st)
-    return fig, status, reports
+    return records, status
 
 
 def recompute_claims(task: Task, profile: str, params, robot: Robot | None = None,
@@ -260,36 +260,36 @@ def recompute_claims(task: Task, profile: str, params, robot: Robot | None = Non
       robot, options: the model (default UR5, exact energy).
 
     Returns:
-      B dicts keyed like :data:`~jaxenergy.results.CLAIMS`, Python floats, plus ``status``
-      (``"feasible"``, ``"limits"``, ``"infeasible"``), ``all_ok`` (every rated limit held)
-      and ``baseline_status``: the exact figures (the optimiser's exact kernel) and the
-      nominal's, saving and manipulability change in percent of the nominal. An energy that is
-      no energy (an infeasible motion: singular, non-physical, not finite) is None, and so is
-      a saving against or of one (as ``optimize`` and ``reproduce`` write them).
+      B dicts keyed like :data:`~jaxenergy.results.CLAIMS` (the record's JSON keys,
+      :func:`jaxenergy.results.figures_to_json`), plus ``status`` (``"feasible"``,
+      ``"limits"``, ``"infeasible"``), ``all_ok`` (every rated limit held) and
+      ``baseline_status``: the exact figures (the optimiser's exact kernel) and the nominal's,
+      saving and manipulability change in percent of the nominal. An energy that is no energy
+      (an infeasible motion: singular, non-physical, not finite) is None, and so is a saving
+      against or of one (as ``optimize`` and ``reproduce`` write them).
     """
     robot = ur5() if robot is None else robot
     params = [list(p) for p in params]
     if not params:
         return []
-    nominal, (nominal_status,), _ = _exact_outcomes(task, "none", [[]], robot, options)
-    e0, m0 = float(nominal.energy[0]), float(nominal.manipulability_index[0])
-    fig, status, reports = _exact_outcomes(task, profile, params, robot, options)
+    (nominal,), (nominal_status,) = _exact_records(task, "none", [[]], robot, options)
+    records, status = _exact_records(task, profile, params, robot, options)
+    e0, m0 = float(nominal.energy), float(nominal.manipulability_index)
+    base_physical = nominal_status != "infeasible"
     out = []
-    for k in range(len(params)):
-        e, m = float(fig.energy[k]), float(fig.manipulability_index[k])
-        physical, base_physical = status[k] != "infeasible", nominal_status != "infeasible"
+    for rec, st in zip(records, status):
+        figs = figures_to_json(rec)
+        e, m = float(rec.energy), float(rec.manipulability_index)
+        physical = st != "infeasible"
         out.append({
+            **{k: figs[k] for k in CLAIMS if k in figs},
             "energy_J": e if physical else None,
             "saving_percent": 100.0 * (e0 - e) / e0 if physical and base_physical else None,
             "manipulability_index": m,
             "manipulability_change_percent": 100.0 * (m - m0) / m0,
-            "inverse_manipulability_s": float(fig.inverse_manipulability[k]),
-            "min_manipulability": float(fig.min_manipulability[k]),
-            "peak_joint_speed_rad_s": float(fig.peak_joint_speed[k]),
-            "peak_motor_torque_Nm": float(fig.peak_motor_torque[k]),
             "baseline_energy_J": e0 if base_physical else None,
             "baseline_manipulability_index": m0,
-            "status": status[k], "all_ok": bool(reports[k]["all_ok"]), "baseline_status": nominal_status,
+            "status": st, "all_ok": bool(limits_report_dict(rec.limits)["all_ok"]), "baseline_status": nominal_status,
         })
     return out
 
@@ -374,8 +374,8 @@ def compare_claim(name: str, claimed, recomputed: float) -> dict:
     elif claimed is None and not known:
         reason = ""   # an infeasible motion's energy (or a saving against one): not reported, as written
     elif not known:
-        reason = (f"{describe(claimed)} in the file: the recomputed motion (or its nominal) is infeasible, a "
-                  "singular or non-physical motion with no energy (expected null)")
+        reason = (f"{describe(claimed)} in the file, recomputed none (the motion, or for a saving its nominal, is "
+                  "infeasible: singular or non-physical, no energy; or the figure is not finite): expected null")
     elif claimed is None:
         reason = "null in the file"
     elif isinstance(claimed, bool) or not isinstance(claimed, (int, float)):

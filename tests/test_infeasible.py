@@ -247,8 +247,11 @@ def test_optimizer_never_returns_a_singular_motion(monkeypatch, capsys):
 
 
 def _row_figures(energy, physical):
-    return {"energy": energy, "manipulability_index": 0.05, "inverse_manipulability": 30.0,
-            "min_manipulability": 1e-3, "peak_joint_speed": 1.0, "peak_motor_torque": 1.0, "physical": physical}
+    from jaxenergy.record import figures
+
+    return figures(energy=energy, manipulability_index=0.05, inverse_manipulability=30.0, min_manipulability=1e-3,
+                   peak_joint_speed=1.0, peak_motor_torque=1.0, valid=True, finite=True, physical=bool(physical),
+                   xp=np)
 
 
 def test_reproduce_rows_and_markdown_never_show_a_saving_of_an_infeasible_motion(tmp_path, monkeypatch, capsys):
