@@ -7,7 +7,12 @@ everything else as the paper specifies. All bounds of a test case are optimised 
 compile serves them all). A bound whose box leaves the arm's reachable set shows as
 ``unreachable`` or ``singular`` with the reason, or as an optimum beyond a limit.
 
-Writes ``DIR/sweep_bounds.csv``, ``DIR/sweep_bounds.png`` and ``DIR/summary.json``;
+Every point is optimised twice: with the rated limits enforced (the headline: what the arm can
+run) and unconstrained (the paper's problem), each optimum marked when it lies on a corner of
+the angle box (:func:`jaxenergy.study.headline`).
+
+Writes ``DIR/sweep_bounds.csv``, ``DIR/sweep_bounds.png``, ``DIR/results.md`` (the headline)
+and ``DIR/summary.json``;
 finished (test case, family) parts are kept in ``DIR/chunks`` (a rerun skips them). Usage::
 
     python experiments/sweep_bounds.py --out DIR [--quick]
@@ -46,7 +51,7 @@ def parser():
 
 def work(args, argv):
     from jaxenergy.optimizer import OptimizerOptions
-    from jaxenergy.results import write_json
+    from jaxenergy.results import atomic_write, write_json
     from jaxenergy.sweep import throughput
 
     cases = QUICK["cases"] if args.quick else CASES
@@ -61,8 +66,12 @@ def work(args, argv):
     study.write_csv(os.path.join(args.out, "sweep_bounds.csv"), rows, columns)
     study.plot_saving(rows, "bound_deg", "bound of pitch and yaw [+/- deg]", os.path.join(args.out, "sweep_bounds.png"),
                       "Saving against the bound of the free angles")
+    head = study.headline(rows)
+    atomic_write(os.path.join(args.out, "results.md"),
+                 study.headline_markdown("Bounds sweep: saving against the bound of the free angles", head))
     write_json(os.path.join(args.out, "summary.json"),
                {"cases": list(cases), "bounds_deg": list(bounds), "families": list(families), "rows": len(rows),
+                "headline": head,
                 "config_key": key, "throughput": study.kept_throughput(args.out, key, computed, throughput(computed, wall)),
                 "command": study.command_line("sweep_bounds.py", argv)})
     print(f"{len(rows)} rows, {wall:.0f} s -> {args.out}/sweep_bounds.csv")

@@ -9,7 +9,12 @@ size for every duration, so one compile serves them; stage 3 on each task's own 
 by sample count). The full mode also times the two ways of batching the nominal energies of
 tasks of different lengths (:func:`jaxenergy.sweep.nominal_energies` ``group`` and ``pad``).
 
-Writes ``DIR/sweep_duration.csv``, ``DIR/sweep_duration.png`` and ``DIR/summary.json``;
+Every point is optimised twice: with the rated limits enforced (the headline: what the arm can
+run) and unconstrained (the paper's problem), each optimum marked when it lies on a corner of
+the angle box (:func:`jaxenergy.study.headline`).
+
+Writes ``DIR/sweep_duration.csv``, ``DIR/sweep_duration.png``, ``DIR/results.md`` (the
+headline) and ``DIR/summary.json``;
 finished (test case, family) parts are kept in ``DIR/chunks`` (a rerun skips them). Usage::
 
     python experiments/sweep_duration.py --out DIR [--quick]
@@ -70,7 +75,7 @@ def parser():
 
 def work(args, argv):
     from jaxenergy.optimizer import OptimizerOptions
-    from jaxenergy.results import write_json
+    from jaxenergy.results import atomic_write, write_json
     from jaxenergy.sweep import throughput
     from jaxenergy.taskfile import resolve_task
 
@@ -88,8 +93,11 @@ def work(args, argv):
     study.write_csv(os.path.join(args.out, "sweep_duration.csv"), rows, columns)
     study.plot_saving(rows, "duration_s", "duration T [s] (ramps scaled)", os.path.join(args.out, "sweep_duration.png"),
                       "Saving against the task's duration")
+    head = study.headline(rows)
+    atomic_write(os.path.join(args.out, "results.md"),
+                 study.headline_markdown("Duration sweep: saving against the task's duration", head))
     summary = {"cases": list(cases), "durations_s": list(durations), "families": list(families),
-               "rows": len(rows), "config_key": key,
+               "rows": len(rows), "headline": head, "config_key": key,
                "throughput": study.kept_throughput(args.out, key, computed, throughput(computed, wall)),
                "command": study.command_line("sweep_duration.py", argv)}
     if not args.quick:

@@ -9,8 +9,12 @@ before any computation; the others go through :func:`jaxenergy.sweep.optimize_ta
 three stages of the optimiser, batched over tasks and sharded over the local devices), which
 records unreachable and singular tasks with the reason.
 
+Every task is optimised twice: with the rated limits enforced (the headline: what the arm can
+run; :func:`jaxenergy.study.enforced_optima`) and unconstrained (the paper's problem), each
+optimum marked when it lies on a corner of the angle box.
+
 Writes to ``--out DIR``: ``sweep_workspace.csv`` (one row per task), ``saving_map.png`` (the
-saving over the workspace), ``summary.json`` (counts, saving statistics, the throughput line:
+saving with the limits enforced over the workspace), ``results.md`` (the headline), ``summary.json`` (counts, saving statistics, the throughput line:
 tasks/s, device, load) and ``chunks/`` (finished chunks: a rerun skips them; delete the folder
 to start over). Usage::
 
@@ -42,7 +46,8 @@ TASKS, CHUNK, BATCH = 2000, 250, 50
 QUICK = dict(tasks=6, chunk=3)  # --quick: two chunks of three tasks, reduced optimiser (jaxenergy.study)
 COLUMNS = ["index", "start_x", "start_y", "start_z", "dir_x", "dir_y", "dir_z", "nominal_J", "optimal_J",
            "saving_percent", "feasible", "nominal_feasible", "peak_joint_speed", "min_manipulability", "winner",
-           "params", "status", "reason"]
+           "params", "status", "reason", "enforced_J", "enforced_saving_percent", "enforced_feasible",
+           "enforced_status", "enforced_params", "corner", "enforced_corner"]
 
 
 def draw_lines(n: int, seed: int, robot):
@@ -76,7 +81,8 @@ def make_task(start, direction):
 
 
 def run_chunk(indices, start, direction, ok, dist, reach, family, opt, batch):
-    """The rows of one chunk: the geometric pre-filter, then the batched optimisation."""
+    """The rows of one chunk: the geometric pre-filter, then the batched optimisation,
+    unconstrained and with the rated limits enforced (:func:`jaxenergy.study.result_row`)."""
     from jaxenergy.sweep import optimize_tasks
 
     rows = {}
@@ -86,20 +92,17 @@ def run_chunk(indices, start, direction, ok, dist, reach, family, opt, batch):
             rows[i] = dict(status="unreachable", reason=f"the line reaches {dist[i]:.4f} m from the shoulder, "
                                                          f"beyond the arm's reach of {reach:.4f} m")
     if todo:
-        res = optimize_tasks([make_task(start[i], direction[i]) for i in todo], family, opt=opt, chunk=batch)
+        tasks = [make_task(start[i], direction[i]) for i in todo]
+        res = optimize_tasks(tasks, family, opt=opt, chunk=batch)
+        enforced = study.enforced_optima(tasks, family, opt, batch)
         for j, i in enumerate(todo):
-            rows[i] = dict(nominal_J=res.nominal_energy[j], optimal_J=res.energy[j], saving_percent=res.saving_percent[j],
-                           feasible=bool(res.feasible[j]), nominal_feasible=bool(res.nominal_feasible[j]),
-                           peak_joint_speed=res.peak_joint_speed[j], min_manipulability=res.min_manipulability[j],
-                           winner=res.winner[j], params=";".join(f"{x:.10g}" for x in res.params[j]),
-                           status=res.status[j], reason=res.reason[j])
+            rows[i] = {k: v for k, v in study.result_row(res, j, enforced[j], tasks[j]).items() if k in COLUMNS}
     out = []
     for i in indices:
         r = dict.fromkeys(COLUMNS, "")
         r.update(index=i, **{f"start_{a}": f"{start[i][k]:.6f}" for k, a in enumerate("xyz")},
                  **{f"dir_{a}": f"{direction[i][k]:.6f}" for k, a in enumerate("xyz")})
-        for k, v in rows[i].items():
-            r[k] = f"{v:.10g}" if isinstance(v, float) else v
+        r.update(rows[i])
         if r["status"] != "ok":
             r["feasible"] = r["nominal_feasible"] = ""
         out.append(r)
@@ -114,12 +117,12 @@ def saving_map(rows, path, family):
 
     from jaxenergy.study import save_figure
 
-    ok = [r for r in rows if r["status"] == "ok" and r["saving_percent"] not in ("", "nan")]
+    ok = [r for r in rows if r["status"] == "ok" and r["enforced_saving_percent"] not in ("", "nan")]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.6))
     if ok:
         mid = np.array([[float(r[f"start_{a}"]) + 0.5 * LENGTH * float(r[f"dir_{a}"]) for a in "xyz"] for r in ok])
-        sav = np.array([float(r["saving_percent"]) for r in ok])
-        feas = np.array([r["feasible"] == "True" for r in ok])
+        sav = np.array([float(r["enforced_saving_percent"]) for r in ok])
+        feas = np.array([r["enforced_status"] == "feasible" for r in ok])
         lo, hi = np.percentile(sav, [2, 98]) if len(sav) > 4 else (sav.min(), sav.max())
         for ax, (i, j, lab) in zip(axes, ((0, 1, "x-y (top view)"), (0, 2, "x-z (front view)"))):
             sc = ax.scatter(mid[~feas, i], mid[~feas, j], c=sav[~feas], s=10, cmap="viridis", vmin=lo, vmax=hi,
@@ -130,10 +133,10 @@ def saving_map(rows, path, family):
             ax.set_ylabel("midpoint " + "xyz"[j] + " [m]")
             ax.set_title(lab)
             ax.set_aspect("equal")
-        fig.colorbar(sc, ax=axes, label=f"saving of {family} [%]")
-    n_feas = int(sum(r["feasible"] == "True" for r in ok))
-    fig.suptitle(f"Workspace sweep ({family}): saving of the {len(ok)} of {len(rows)} tasks with a physical nominal "
-                 f"motion; squares: the {n_feas} optima within the speed/torque limits", fontsize=9)
+        fig.colorbar(sc, ax=axes, label=f"saving of {family}, limits enforced [%]")
+    n_feas = int(sum(r["enforced_status"] == "feasible" for r in ok))
+    fig.suptitle(f"Workspace sweep ({family}): saving with the rated limits enforced, {len(ok)} of {len(rows)} tasks "
+                 f"with a physical nominal motion; squares: the {n_feas} optima within the limits", fontsize=9)
     save_figure(fig, path)
     plt.close(fig)
 
@@ -151,6 +154,7 @@ def summarise(rows, family, tput, args, key, argv):
         stats = {"mean": float(sav.mean()), "median": float(np.median(sav)), "min": float(sav.min()),
                  "max": float(sav.max()), "p10": float(np.percentile(sav, 10)), "p90": float(np.percentile(sav, 90))}
     return {"family": family, "tasks": len(rows), "status": status, "with_saving": int(sav.size),
+            "headline": study.headline([dict(r, family=family) for r in rows])[family] if ok else {},
             "saving_percent": stats,
             "optimum_feasible": sum(r["feasible"] == "True" for r in ok),
             "nominal_feasible": sum(r["nominal_feasible"] == "True" for r in ok),
@@ -178,7 +182,7 @@ def check(args):
 def work(args, argv):
     from jaxenergy.optimizer import OptimizerOptions
     from jaxenergy.robot import ur5
-    from jaxenergy.results import write_json
+    from jaxenergy.results import atomic_write, write_json
     from jaxenergy.sweep import init_distributed, process_share, throughput
 
     init_distributed()
@@ -230,6 +234,9 @@ def work(args, argv):
     saving_map(rows, os.path.join(args.out, "saving_map.png"), args.family)
     summary = summarise(rows, args.family, tput, args, key, argv)
     write_json(os.path.join(args.out, "summary.json"), summary)
+    if summary["headline"]:
+        atomic_write(os.path.join(args.out, "results.md"), study.headline_markdown(
+            "Workspace sweep: the saving over straight-line tasks", {args.family: summary["headline"]}))
     print(json.dumps({k: summary[k] for k in ("tasks", "status", "saving_percent", "throughput")}, default=str))
     return 0
 

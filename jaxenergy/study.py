@@ -280,29 +280,145 @@ def quick_optimizer():
 
 QUICK_BATCH = 3   # tasks per compiled call in the quick modes (same reason)
 
+# The columns of a sweep's row: the unconstrained optimum (the paper's problem) and, beside it,
+# the headline: the optimum with the rated limits enforced (LimitOptions(enforce=True)), its
+# status per point ("feasible", "limits": no finalist within the limits, or why the task has
+# none), and whether each optimum lies on a corner of the box of the free angles.
 RESULT_COLUMNS = ["family", "nominal_J", "optimal_J", "saving_percent", "feasible", "nominal_feasible",
-                  "peak_joint_speed", "min_manipulability", "winner", "params", "status", "reason"]
+                  "peak_joint_speed", "min_manipulability", "winner", "params", "status", "reason",
+                  "enforced_J", "enforced_saving_percent", "enforced_feasible", "enforced_status", "enforced_params",
+                  "corner", "enforced_corner"]
 
 
 def _fmt(v) -> str:
     if isinstance(v, (bool, np.bool_)):
         return str(bool(v))
+    if v is None:
+        return "nan"
     if isinstance(v, (float, np.floating)):
         return f"{float(v):.10g}"
     return str(v)
 
 
-def result_row(result, j: int) -> dict:
+# A parameter within this share of its angle's range from a bound lies on the bound.
+CORNER_RTOL = 1e-6
+
+
+def on_corner(task, family: str, params) -> bool:
+    """Every parameter of the profile at a bound of its angle (a corner of the box of the free
+    angles, within :data:`CORNER_RTOL` of the range): the bounds, not the energy, stopped it."""
+    from jaxenergy.profiles import get_profile
+
+    x = np.asarray(params, dtype=float).reshape(-1)
+    k = get_profile(family).n_params
+    lo = np.repeat([task.lower[i] for i in task.free_index], k)
+    up = np.repeat([task.upper[i] for i in task.free_index], k)
+    if x.size == 0 or x.size != lo.size or not np.all(np.isfinite(x)):
+        return False
+    tol = CORNER_RTOL * (up - lo)
+    return bool(np.all((np.abs(x - lo) <= tol) | (np.abs(x - up) <= tol)))
+
+
+def enforced_optima(tasks, family: str, opt, batch: int) -> list:
+    """The energy optimum of ``family`` on every task with the rated limits enforced
+    (:func:`jaxenergy.optimizer.optimize_many`, ``LimitOptions(enforce=True)``, in lockstep,
+    ``batch`` tasks' starts per compiled call; a task without an optimum gets its status)."""
+    import dataclasses
+
+    from jaxenergy.limits import LimitOptions
+    from jaxenergy.optimizer import optimize_many
+
+    run = dataclasses.replace(opt, chunk=max(opt.chunk, batch * opt.n_starts))
+    return optimize_many([(t, family, "energy") for t in tasks], opt=run, limits=LimitOptions(enforce=True),
+                         on_failure="status")
+
+
+def result_row(result, j: int, enforced=None, task=None) -> dict:
     """Task ``j`` of a :class:`jaxenergy.sweep.SweepResult` as strings under :data:`RESULT_COLUMNS`
-    (``feasible`` columns empty for a skipped task; ``params`` joined by ``;``)."""
+    (``feasible`` columns empty for a skipped task; ``params`` joined by ``;``): the figures of
+    its record (:func:`jaxenergy.results.figures_to_json`), and with ``enforced`` (its
+    :func:`enforced_optima` result) and ``task`` the headline columns."""
+    from jaxenergy.results import figures_to_json
+
     ok = result.status[j] == "ok"
-    row = {"family": result.kind, "nominal_J": _fmt(result.nominal_energy[j]), "optimal_J": _fmt(result.energy[j]),
+    r = result.results[j] if result.results else None
+    fig = figures_to_json(r.figures) if r is not None and r.figures is not None else {
+        "energy_J": result.energy[j], "peak_joint_speed_rad_s": result.peak_joint_speed[j],
+        "min_manipulability": result.min_manipulability[j]}
+    energy = result.energy[j] if ok else fig["energy_J"]
+    row = {"family": result.kind, "nominal_J": _fmt(result.nominal_energy[j]), "optimal_J": _fmt(energy),
            "saving_percent": _fmt(result.saving_percent[j]),
            "feasible": _fmt(result.feasible[j]) if ok else "", "nominal_feasible": _fmt(result.nominal_feasible[j]),
-           "peak_joint_speed": _fmt(result.peak_joint_speed[j]), "min_manipulability": _fmt(result.min_manipulability[j]),
+           "peak_joint_speed": _fmt(fig["peak_joint_speed_rad_s"]), "min_manipulability": _fmt(fig["min_manipulability"]),
            "winner": str(result.winner[j]), "params": ";".join(f"{x:.10g}" for x in result.params[j]),
            "status": str(result.status[j]), "reason": str(result.reason[j])}
+    row.update(dict.fromkeys(RESULT_COLUMNS[12:], ""))
+    if task is not None and ok:
+        row["corner"] = _fmt(on_corner(task, result.kind, result.params[j]))
+    if enforced is not None:
+        e = enforced
+        good = e.status == "ok"
+        nominal = float(result.nominal_energy[j])
+        row["enforced_status"] = ("feasible" if e.feasible else "limits") if good else str(e.status)
+        if good:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                row.update(enforced_J=_fmt(e.energy), enforced_saving_percent=_fmt(100.0 * (1.0 - e.energy / nominal)),
+                           enforced_feasible=_fmt(bool(e.feasible)),
+                           enforced_params=";".join(f"{x:.10g}" for x in e.params))
+            if task is not None:
+                row["enforced_corner"] = _fmt(on_corner(task, result.kind, e.params))
     return row
+
+
+def headline(rows) -> dict:
+    """Per family: the points, the optima within the rated limits, the saving of the optimum
+    with the limits enforced over its feasible points (the headline) and of the unconstrained
+    optimum over every optimised point (beside it), and the optima on a corner of the angle box."""
+    out = {}
+    for fam in dict.fromkeys(r["family"] for r in rows if r.get("family")):
+        mine = [r for r in rows if r.get("family") == fam and r["status"] == "ok"]
+
+        def stats(values):
+            v = np.array([float(x) for x in values if x not in ("", "nan")])
+            return {} if not v.size else {"mean": float(v.mean()), "median": float(np.median(v)),
+                                          "min": float(v.min()), "max": float(v.max()), "points": int(v.size)}
+
+        feasible = [r for r in mine if r.get("enforced_status") == "feasible"]
+        out[fam] = {"points": len(mine),
+                    "enforced_feasible": len(feasible),
+                    "enforced_infeasible": sum(r.get("enforced_status") not in ("feasible", "") for r in mine),
+                    "unconstrained_feasible": sum(r["feasible"] == "True" for r in mine),
+                    "saving_percent_enforced_feasible": stats(r["enforced_saving_percent"] for r in feasible),
+                    "saving_percent_unconstrained": stats(r["saving_percent"] for r in mine),
+                    "corner_unconstrained": sum(r.get("corner") == "True" for r in mine),
+                    "corner_enforced": sum(r.get("enforced_corner") == "True" for r in mine)}
+    return out
+
+
+def headline_markdown(title: str, head: dict) -> str:
+    """results.md of a sweep: the headline per family (module docstring of each study)."""
+    lines = [f"# {title}", "",
+             "Headline: the saving of the optimum with the rated limits enforced (joint position, speed, peak and "
+             "RMS torque: `LimitOptions(enforce=True)`), over the points where it is feasible; beside it the "
+             "unconstrained optimum (the paper's problem), over every optimised point. Per point: the CSV's "
+             "`enforced_status` (feasible, limits: no finalist within the limits) and `corner`.", "",
+             "| family | points | enforced: feasible | enforced saving [%] mean (min, max) | unconstrained: within "
+             "limits | unconstrained saving [%] mean (min, max) | unconstrained optima on a corner |",
+             "|---|---|---|---|---|---|---|"]
+
+    def cell(st):
+        return "-" if not st else f"{st['mean']:.2f} ({st['min']:.2f}, {st['max']:.2f})"
+
+    for fam, h in head.items():
+        lines.append(f"| {fam} | {h['points']} | {h['enforced_feasible']} of {h['points']} | "
+                     f"{cell(h['saving_percent_enforced_feasible'])} | {h['unconstrained_feasible']} of {h['points']} | "
+                     f"{cell(h['saving_percent_unconstrained'])} | {h['corner_unconstrained']} of {h['points']} |")
+    notes = [f"{fam}: {h['corner_unconstrained']} of {h['points']} unconstrained optima lie on a corner of the angle "
+             "box: there the saving is capped by the bounds, not by the energy" for fam, h in head.items()
+             if h["corner_unconstrained"]]
+    if notes:
+        lines += [""] + [f"- {n}." for n in notes]
+    return "\n".join(lines) + "\n"
 
 
 def sweep_variants(out_dir, columns: list, cases, families, values, make_task, describe, opt, batch: int,
@@ -313,7 +429,7 @@ def sweep_variants(out_dir, columns: list, cases, families, values, make_task, d
     :class:`ChunkStore` chunk in ``out_dir/chunks``: the tasks ``make_task(task, v)`` for every
     ``v`` of ``values`` (``task`` resolved from ``case`` by :func:`jaxenergy.taskfile.resolve_task`),
     optimised at once by :func:`jaxenergy.sweep.optimize_tasks` (``opt``, ``batch`` tasks per
-    compiled call) and saved as rows ``{"task": case, **describe(v, variant), **result_row(...)}``
+    compiled call) and with the limits enforced (:func:`enforced_optima`), and saved as rows ``{"task": case, **describe(v, variant), **result_row(...)}``
     under ``columns``. A finished part (a valid chunk of configuration ``key``) is skipped. Returns (all rows in order, tasks computed in
     this run, wall seconds).
     """
@@ -332,7 +448,8 @@ def sweep_variants(out_dir, columns: list, cases, families, values, make_task, d
         if not store.done(k, len(values)):
             tasks = [make_task(resolve_task(case), v) for v in values]
             res = optimize_tasks(tasks, family, opt=opt, chunk=batch)
-            store.save(k, [dict(task=case, **describe(v, t), **result_row(res, j))
+            enforced = enforced_optima(tasks, family, opt, batch)
+            store.save(k, [dict(task=case, **describe(v, t), **result_row(res, j, enforced[j], t))
                            for j, (v, t) in enumerate(zip(values, tasks))])
             computed += len(tasks)
         bar.update(len(values))
@@ -340,9 +457,14 @@ def sweep_variants(out_dir, columns: list, cases, families, values, make_task, d
     return store.rows([len(values)] * len(parts)), computed, time.perf_counter() - t0
 
 
+def _floats(pts, key):
+    return np.array([float(p[1][key]) if p[1].get(key, "") not in ("",) else np.nan for p in pts])
+
+
 def plot_saving(rows, x_key: str, xlabel: str, path, title: str, group_key: str = "task") -> None:
     """Saving [%] (top) and energies [J] (bottom) against ``x_key``, one column per ``group_key`` value
-    and one line per family; a hollow marker: the optimum violates a speed/torque limit."""
+    and one colour per family: the optimum with the rated limits enforced (solid; a filled marker:
+    within the limits, hollow: no finalist within them) and the unconstrained one (dashed)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -356,16 +478,18 @@ def plot_saving(rows, x_key: str, xlabel: str, path, title: str, group_key: str 
             if not pts:
                 continue
             x = np.array([p[0] for p in pts])
-            sav = np.array([float(p[1]["saving_percent"]) for p in pts])
-            opt = np.array([float(p[1]["optimal_J"]) for p in pts])
-            feas = np.array([p[1]["feasible"] == "True" for p in pts])
-            line, = axes[0, c].plot(x, sav, "-", label=fam)
-            axes[0, c].plot(x[feas], sav[feas], "o", color=line.get_color())
-            axes[0, c].plot(x[~feas], sav[~feas], "o", mfc="none", color=line.get_color())
-            axes[1, c].plot(x, opt, "-", color=line.get_color(), label=f"{fam} optimum")
+            sav, opt = _floats(pts, "saving_percent"), _floats(pts, "optimal_J")
+            sav_e, opt_e = _floats(pts, "enforced_saving_percent"), _floats(pts, "enforced_J")
+            feas = np.array([p[1].get("enforced_status") == "feasible" for p in pts])
+            line, = axes[0, c].plot(x, sav_e, "-", label=f"{fam}, limits enforced")
+            col = line.get_color()
+            axes[0, c].plot(x[feas], sav_e[feas], "o", color=col)
+            axes[0, c].plot(x[~feas], sav_e[~feas], "o", mfc="none", color=col)
+            axes[0, c].plot(x, sav, "--", color=col, lw=0.9, label=f"{fam}, unconstrained")
+            axes[1, c].plot(x, opt_e, "-", color=col, label=f"{fam} optimum, limits enforced")
+            axes[1, c].plot(x, opt, "--", color=col, lw=0.9, label=f"{fam} optimum, unconstrained")
             if k == 0:
-                nom = np.array([float(p[1]["nominal_J"]) for p in pts])
-                axes[1, c].plot(x, nom, "k--", label="nominal")
+                axes[1, c].plot(x, _floats(pts, "nominal_J"), "k:", label="nominal")
         axes[0, c].set_title(str(g), fontsize=10)
         axes[0, c].set_ylabel("saving [%]")
         axes[1, c].set_ylabel("energy [J]")
@@ -374,11 +498,12 @@ def plot_saving(rows, x_key: str, xlabel: str, path, title: str, group_key: str 
         axes[1, c].grid(alpha=0.3)
         axes[0, c].legend(fontsize=7)
         axes[1, c].legend(fontsize=7)
-    fig.suptitle(title + " (hollow: the optimum exceeds a speed or torque limit)", fontsize=10)
+    fig.suptitle(title + " (solid: limits enforced, hollow marker: no optimum within the limits; dashed: "
+                 "unconstrained)", fontsize=9)
     save_figure(fig, path)
     plt.close(fig)
 
 
-__all__ = ["run", "StudyParser", "positive_int", "check_family", "check_task", "check_robots", "command_line",
+__all__ = ["on_corner", "enforced_optima", "headline", "headline_markdown", "CORNER_RTOL", "run", "StudyParser", "positive_int", "check_family", "check_task", "check_robots", "command_line",
            "config_key", "kept_throughput", "CHUNK_SCHEMA", "quick_optimizer", "QUICK_BATCH", "write_csv", "read_csv", "ChunkStore", "progress_bar", "save_figure", "RESULT_COLUMNS", "result_row",
            "plot_saving"]

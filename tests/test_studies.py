@@ -24,6 +24,7 @@ def test_sweep_variants_rows_and_resume(tmp_path, monkeypatch):
     each task's own describe() and result columns, and a rerun that computes nothing."""
     from types import SimpleNamespace
 
+    import jaxenergy.study
     import jaxenergy.sweep
     from jaxenergy.study import RESULT_COLUMNS, sweep_variants
 
@@ -36,9 +37,15 @@ def test_sweep_variants_rows_and_resume(tmp_path, monkeypatch):
         return SimpleNamespace(kind=family, status=np.array(["ok"] * n), reason=np.array([""] * n),
                                nominal_energy=10 + f, energy=9 + f, saving_percent=f, feasible=np.ones(n, bool),
                                nominal_feasible=np.ones(n, bool), peak_joint_speed=f, min_manipulability=f,
-                               winner=np.array(["x"] * n), params=np.zeros((n, 2)))
+                               winner=np.array(["x"] * n), params=np.zeros((n, 4)), results=None)
+
+    def enforced(tasks, family, opt, batch):  # the headline's optima: limits enforced
+        assert batch == 7
+        return [SimpleNamespace(status="ok", feasible=k % 2 == 0, energy=9.5, params=np.full(4, 0.1))
+                for k in range(len(tasks))]
 
     monkeypatch.setattr(jaxenergy.sweep, "optimize_tasks", fake)
+    monkeypatch.setattr(jaxenergy.study, "enforced_optima", enforced)
     cols = ["task", "T"] + RESULT_COLUMNS
     args = (tmp_path, cols, ("paper-tc1", "paper-tc2"), ("linear", "poly5"), (0.5, 1.0),
             lambda t, T: t.replace(duration=T), lambda T, t: {"T": f"{float(t.duration):g}"}, None, 7, "test", "key-1")
@@ -48,6 +55,13 @@ def test_sweep_variants_rows_and_resume(tmp_path, monkeypatch):
     assert [(r["task"], r["family"], r["T"], r["nominal_J"]) for r in rows[:3]] == [
         ("paper-tc1", "linear", "0.5", "10"), ("paper-tc1", "linear", "1", "11"), ("paper-tc1", "poly5", "0.5", "10")]
     assert rows[-1]["task"] == "paper-tc2" and len(rows) == 8
+    # the headline beside the unconstrained optimum: enforced energy, its saving against the same
+    # nominal, feasible or not per point; neither optimum on a corner of the box (params 0, 0.1)
+    assert [(r["enforced_J"], r["enforced_status"], r["enforced_feasible"]) for r in rows[:2]] == [
+        ("9.5", "feasible", "True"), ("9.5", "limits", "False")]
+    assert float(rows[0]["enforced_saving_percent"]) == pytest.approx(100 * (1 - 9.5 / 10))
+    assert float(rows[1]["enforced_saving_percent"]) == pytest.approx(100 * (1 - 9.5 / 11))
+    assert {r["corner"] for r in rows} == {"False"} and {r["enforced_corner"] for r in rows} == {"False"}
     rows2, computed2, _ = sweep_variants(*args)  # resumed: every chunk is on disk
     assert computed2 == 0 and len(calls) == 4 and rows2 == rows
     rows3, computed3, _ = sweep_variants(*args[:-1], "key-2")  # another configuration: every chunk recomputed

@@ -123,10 +123,12 @@ def test_ctrl_c_is_exit_130_without_traceback(scripts, tmp_path, capsys, monkeyp
 @pytest.fixture
 def fake_sweep(monkeypatch):
     """optimize_tasks replaced: each task's nominal energy encodes the family and the task's start."""
+    import jaxenergy.study
     import jaxenergy.sweep
 
     calls = []
     code = {"poly5": 1000.0, "constant": 2000.0}
+    size = {"poly5": 4, "constant": 2}
 
     def fake(tasks, family, opt, chunk):
         calls.append((family, len(tasks)))
@@ -136,9 +138,15 @@ def fake_sweep(monkeypatch):
                                nominal_energy=nominal, energy=nominal - 1, saving_percent=np.ones(n),
                                feasible=np.ones(n, bool), nominal_feasible=np.ones(n, bool),
                                peak_joint_speed=np.ones(n), min_manipulability=np.ones(n),
-                               winner=np.array(["x"] * n), params=np.zeros((n, 2)))
+                               winner=np.array(["x"] * n), params=np.zeros((n, size[family])), results=None)
+
+    def fake_enforced(tasks, family, opt, batch):
+        calls.append((family + " enforced", len(tasks)))
+        return [SimpleNamespace(status="ok", feasible=True, energy=code[family] + 0.5, params=np.zeros(size[family]))
+                for _ in tasks]
 
     monkeypatch.setattr(jaxenergy.sweep, "optimize_tasks", fake)
+    monkeypatch.setattr(jaxenergy.study, "enforced_optima", fake_enforced)
     monkeypatch.setattr(jaxenergy.sweep, "throughput", lambda n, s: {"tasks": n, "seconds": s})
     return calls
 
@@ -167,7 +175,7 @@ def test_rerun_resumes_only_its_own_configuration(scripts, tmp_path, fake_sweep,
     assert len(fake_sweep) == first and rows2 == rows and summary2["config_key"] == summary["config_key"]
     # another family into the same folder: recomputed, never the old rows under the new name
     rows3, summary3 = _workspace(mod, out, "--family", "constant")
-    assert len(fake_sweep) > first and all(c[0] == "constant" for c in fake_sweep[first:])
+    assert len(fake_sweep) > first and all(c[0].startswith("constant") for c in fake_sweep[first:])
     assert _families_of(rows3) == {2} and summary3["family"] == "constant"
     assert summary3["config_key"] != summary["config_key"]
     # another seed: other lines, recomputed
@@ -208,8 +216,8 @@ def test_damaged_chunk_is_recomputed(scripts, tmp_path, fake_sweep, monkeypatch,
         rows2, _ = _workspace(mod, out)
     assert rows2 == rows
     assert any("chunk_00000.json" in r.getMessage() and "recomputing" in r.getMessage() for r in caplog.records)
-    # only chunk 0 recomputed (chunk 1 was valid), unless its tasks are all beyond reach
-    assert len(fake_sweep) - n <= 1
+    # only chunk 0 recomputed (chunk 1 was valid): one unconstrained and one enforced call at most
+    assert len(fake_sweep) - n <= 2
 
 
 COL_NOMINAL = 7   # index of nominal_J in experiments/sweep_workspace.py COLUMNS
@@ -228,3 +236,38 @@ def test_chunk_store_key_columns_and_sizes(tmp_path):
     assert a.problem(1, 2) == "absent"
     with pytest.raises(JaxEnergyError, match="chunk 1 of 2 .*absent"):
         a.rows([2, 2])
+
+
+# ---------------------------------------------------------------- the headline: limits enforced
+
+
+def test_on_corner_of_the_angle_box():
+    from jaxenergy.study import on_corner
+    from jaxenergy.taskfile import paper_tc1
+
+    tc1 = paper_tc1()
+    (p_lo, y_lo), (p_up, y_up) = ([b[i] for i in tc1.free_index] for b in (tc1.lower, tc1.upper))
+    assert on_corner(tc1, "constant", [p_up, y_lo]) and on_corner(tc1, "poly5", [p_lo, p_up, y_up, y_up])
+    assert not on_corner(tc1, "constant", [p_up, 0.5 * (y_lo + y_up)])     # on an edge, not a corner
+    assert not on_corner(tc1, "constant", [p_up - 1e-3, y_lo])
+    assert on_corner(tc1, "constant", [p_up - 1e-9, y_lo])                 # within CORNER_RTOL of the range
+    assert not on_corner(tc1, "constant", [float("nan"), y_lo])
+
+
+def test_headline_counts_and_markdown():
+    from jaxenergy.study import headline, headline_markdown
+
+    rows = [dict(family="poly5", status="ok", feasible="False", saving_percent="30", enforced_status="feasible",
+                 enforced_saving_percent="10", corner="True", enforced_corner="False"),
+            dict(family="poly5", status="ok", feasible="False", saving_percent="20", enforced_status="limits",
+                 enforced_saving_percent="15", corner="True", enforced_corner="False"),
+            dict(family="poly5", status="unreachable", feasible="", saving_percent="", enforced_status="unreachable",
+                 enforced_saving_percent="", corner="", enforced_corner="")]
+    h = headline(rows)["poly5"]
+    assert h["points"] == 2 and h["enforced_feasible"] == 1 and h["enforced_infeasible"] == 1
+    assert h["unconstrained_feasible"] == 0 and h["corner_unconstrained"] == 2
+    assert h["saving_percent_enforced_feasible"]["mean"] == 10.0           # over the feasible points only
+    assert h["saving_percent_unconstrained"]["mean"] == 25.0
+    md = headline_markdown("Sweep", {"poly5": h})
+    assert "| poly5 | 2 | 1 of 2 | 10.00 (10.00, 10.00) | 0 of 2 | 25.00 (20.00, 30.00) | 2 of 2 |" in md
+    assert "poly5: 2 of 2 unconstrained optima lie on a corner of the angle box" in md
