@@ -8,9 +8,11 @@ For every built-in arm (jaxenergy.robots.ROBOTS) and two tasks:
   reach of :func:`jaxenergy.reach.arm_reach`; duration, ramps, orientation, bounds and the IK
   reference configuration unchanged (so Cartesian speeds scale with the reach).
 
-Each row: the nominal (baseline) energy, the energy optimum of each profile family in
-``FAMILIES`` (jaxenergy.optimizer.optimize, default options, seed 0), the saving, the optimal
-parameters, the rated-limit status. A task out of an arm's reach is reported as such.
+Each row: the nominal (baseline) energy and, for each profile family in ``FAMILIES``
+(jaxenergy.optimizer.optimize, default options, seed 0), the energy optimum with the rated
+limits enforced (the headline: what the arm can run, within the limits or not) and the
+unconstrained one beside it, its saving, parameters and whether it lies on a corner of the
+angle box. A task out of an arm's reach is reported as such.
 Writes ``experiments/results/ur_family.json`` and ``.md`` (atomically).
 
 Usage: ``python experiments/ur_family.py [--robots ur5,ur10e] [--families constant] [--quick] [--out STEM]``
@@ -55,6 +57,7 @@ def scaled_tc1(robot):
 
 def run(robots, families, opt=None):
     from jaxenergy.errors import UnreachableError
+    from jaxenergy.limits import LimitOptions
     from jaxenergy.optimizer import OptimizerOptions, baseline, optimize
     from jaxenergy.reach import check_reachable
     from jaxenergy.robots import get_robot
@@ -83,29 +86,50 @@ def run(robots, families, opt=None):
                 row[fam] = {"energy_J": r.energy, "saving_percent": 100.0 * (1.0 - r.energy / row["baseline_energy_J"]),
                             "params": [float(x) for x in r.params], "feasible": r.feasible,
                             "limits_ok": bool(r.limits.get("all_ok", False)),
-                            "manipulability_index": r.manipulability_index, "wall_s": time.perf_counter() - t0}
-                print(f"{name} {label} {fam}: {row['baseline_energy_J']:.2f} -> {r.energy:.2f} J "
-                      f"({row[fam]['saving_percent']:.1f} %)", flush=True)
+                            "manipulability_index": r.manipulability_index,
+                            "corner": study.on_corner(task, fam, r.params)}
+                # the headline: the optimum with the rated limits enforced
+                e = optimize(task, fam, "energy", robot=unnamed, opt=opt, limits=LimitOptions(enforce=True))
+                row[fam]["enforced"] = {"energy_J": e.energy,
+                                        "saving_percent": 100.0 * (1.0 - e.energy / row["baseline_energy_J"]),
+                                        "params": [float(x) for x in e.params], "feasible": e.feasible,
+                                        "reason": e.infeasible_reason, "corner": study.on_corner(task, fam, e.params)}
+                row[fam]["wall_s"] = time.perf_counter() - t0
+                print(f"{name} {label} {fam}: {row['baseline_energy_J']:.2f} -> {e.energy:.2f} J limits enforced "
+                      f"({row[fam]['enforced']['saving_percent']:.1f} %, "
+                      f"{'feasible' if e.feasible else 'no optimum within the limits'}); unconstrained "
+                      f"{r.energy:.2f} J ({row[fam]['saving_percent']:.1f} %)", flush=True)
             rows.append(row)
     return rows
 
 
 def markdown(rows, families) -> str:
+    """The table: per family the optimum with the rated limits enforced (the headline: energy,
+    saving, within the limits or not) and the unconstrained one beside it (``*``: on a corner of
+    the angle box)."""
+    cols = 5
     head = "| robot | task | scale | nominal E [J] | " + " | ".join(
-        f"{f} E [J] | {f} saving | {f} params [rad]" for f in families) + " |"
-    lines = [head, "|" + "---|" * (4 + 3 * len(families))]
+        f"{f} enforced E [J] | {f} enforced saving | {f} within limits | {f} unconstrained saving | {f} params [rad]"
+        for f in families) + " |"
+    lines = [head, "|" + "---|" * (4 + cols * len(families))]
+    corners = 0
     for r in rows:
         if "unreachable" in r:
             lines.append(f"| {r['robot']} | {r['task']} | {r['scale']:.3f} | out of reach | "
-                         + " | ".join("-" for _ in range(3 * len(families))) + " |")
+                         + " | ".join("-" for _ in range(cols * len(families))) + " |")
             continue
         cells = [f"{r['robot']}", r["task"], f"{r['scale']:.3f}", f"{r['baseline_energy_J']:.2f}"]
         for f in families:
             x = r[f]
-            cells += [f"{x['energy_J']:.2f}", f"{x['saving_percent']:.1f} %",
+            e = x["enforced"]
+            corners += bool(x["corner"])
+            cells += [f"{e['energy_J']:.2f}", f"{e['saving_percent']:.1f} %", "yes" if e["feasible"] else "NO",
+                      f"{x['saving_percent']:.1f} %" + (" *" if x["corner"] else ""),
                       "[" + ", ".join(f"{v:.3f}" for v in x["params"]) + "]"]
         lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
+    note = (f"\n`*`: {corners} unconstrained optima lie on a corner of the angle box (the saving is capped by the "
+            "bounds, not by the energy).\n" if corners else "")
+    return "\n".join(lines) + "\n" + note
 
 
 def parser():
