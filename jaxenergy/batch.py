@@ -429,11 +429,15 @@ class Evaluator:
                           np.concatenate([blocks[i][0] for i in idx]), np.repeat(idx, nb))
         part = reduce_streams(st, np.concatenate([blocks[i][1] for i in idx]))
         stop = np.cumsum(nb)
+        grids: dict = {}
+        grid_of = np.array([grids.setdefault((self.tasks[i].samples, float(self.tasks[i].duration)), len(grids))
+                            for i in idx])
         records, order = [], []
-        for i in dict.fromkeys(idx.tolist()):  # candidates of one task: one grid, one series shape
-            sel = np.flatnonzero(idx == i)
+        for g in dict.fromkeys(grid_of.tolist()):  # candidates on one time grid: one series shape
+            sel = np.flatnonzero(grid_of == g)
             rows = np.concatenate([np.arange(stop[k] - nb[k], stop[k]) for k in sel])
-            records.append(self._figures(self.tasks[i], len(sel), jax.tree_util.tree_map(lambda x: x[rows], st),
+            records.append(self._figures(self.tasks[idx[sel[0]]], len(sel),
+                                         jax.tree_util.tree_map(lambda x: x[rows], st),
                                          Partial(*(x[rows] for x in part)), limits)[0])
             order.append(sel)
         return concatenate(records).take(np.argsort(np.concatenate(order), kind="stable"))

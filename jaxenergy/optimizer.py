@@ -30,7 +30,7 @@ from jaxenergy import profiles as prof
 from jaxenergy.batch import Evaluator, Partial, compile_stats, clear_compiled, enable_compilation_cache
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError, NumericalError, UnreachableError
-from jaxenergy.record import Figures
+from jaxenergy.record import Figures, concatenate
 from jaxenergy.results import active_constraints, limits_report_dict, violations_text
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.task import ANGLES, Task
@@ -250,11 +250,16 @@ MAX_HALTON_DIM = 16
 def halton(n: int, dim: int, seed: int = 0) -> np.ndarray:
     """(n, dim) scrambled Halton points in [0, 1) (fixed seed, deterministic):
     ``scipy.stats.qmc.Halton(d=dim, scramble=True, seed=seed)``, its first ``n`` points."""
-    from scipy.stats import qmc
-
     if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or not 1 <= dim <= MAX_HALTON_DIM:
         raise JaxEnergyError(f"halton dim = {dim!r}: expected an integer from 1 to {MAX_HALTON_DIM}")
-    return qmc.Halton(d=int(dim), scramble=True, seed=seed).random(n)
+    return _halton(int(n), int(dim), int(seed)).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _halton(n: int, dim: int, seed: int) -> np.ndarray:
+    from scipy.stats import qmc
+
+    return qmc.Halton(d=dim, scramble=True, seed=seed).random(n)   # (the same points for every task)
 
 
 MAX_CORNER_DIM = 4
@@ -635,9 +640,15 @@ def _optimize_group(ev: Evaluator, problems, opt: OptimizerOptions, progress,
     fins = {i: _finalists(probs[i], screens[i], d, rows_of[i]) for i in alive}
     # a failed problem still gets its nominal's figures (a sweep's nominal column)
     xs = [fins[i].x if i in fins else probs[i].nominal[None] for i in range(len(probs))]
-    fig_all = ev.exact(np.concatenate([np.full(len(x), p.family) for p, x in zip(probs, xs)]), np.vstack(xs),
-                       limits.singularity_threshold,
-                       np.concatenate([np.full(len(x), p.ti) for p, x in zip(probs, xs)]))
+    # in slices of problems: a bounded number of work items (memory) per call of the engine
+    blocks = max(-(-t.samples // ev.block) for t in ev.tasks)
+    per = max(1, (16 * ev.chunk) // (blocks * max(len(x) for x in xs)))
+    fam = np.concatenate([np.full(len(x), p.family) for p, x in zip(probs, xs)])
+    tix = np.concatenate([np.full(len(x), p.ti) for p, x in zip(probs, xs)])
+    X = np.vstack(xs)
+    cut = np.concatenate([[0], np.cumsum([len(x) for x in xs])])[::per].tolist() + [len(X)]
+    fig_all = concatenate([ev.exact(fam[a:b], X[a:b], limits.singularity_threshold, tix[a:b])
+                           for a, b in zip(cut[:-1], cut[1:]) if b > a])
     lim_ok_all = np.asarray(lim.feasible(fig_all.limits))
     final_wall = time.perf_counter() - t0
     if progress:
