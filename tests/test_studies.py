@@ -110,6 +110,7 @@ def test_sensitivity_quick_autodiff_equals_central_differences(tmp_path):
 def _check_rows(rows, task_of):
     """Every optimised row re-evaluated by the public API (its own task rebuilt): the same energies."""
     import jaxenergy as je
+    from jaxenergy import limits as lim
 
     ok = [r for r in rows if r["status"] == "ok"]
     assert ok
@@ -123,6 +124,14 @@ def _check_rows(rows, task_of):
         assert float(r["saving_percent"]) == pytest.approx(100 * (1 - e_opt / e_nom), abs=1e-6)
         assert e_opt <= e_nom * (1 + 1e-12)
         assert r["feasible"] in ("True", "False") and r["nominal_feasible"] in ("True", "False")
+        # the headline: the optimum with the limits enforced, its energy, saving and feasibility
+        assert r["enforced_status"] in ("feasible", "limits")
+        enforced = [float(x) for x in r["enforced_params"].split(";")]
+        metrics, summary = je.evaluate_profile_with_limits(task, r["family"], enforced)
+        np.testing.assert_allclose(float(r["enforced_J"]), float(metrics.energy), rtol=1e-9)
+        assert float(r["enforced_saving_percent"]) == pytest.approx(100 * (1 - float(metrics.energy) / e_nom), abs=1e-6)
+        assert r["enforced_feasible"] == str(bool(lim.feasible(summary))) == str(r["enforced_status"] == "feasible")
+        assert r["corner"] in ("True", "False") and r["enforced_corner"] in ("True", "False")
     return ok
 
 
@@ -155,7 +164,9 @@ def test_sweep_duration_and_bounds_quick(tmp_path):
     assert e20 <= e10 + 1e-9
     for sub, name in (("d", "sweep_duration.png"), ("b", "sweep_bounds.png")):
         assert (tmp_path / sub / name).stat().st_size > 1000
-        assert json.loads((tmp_path / sub / "summary.json").read_text())["rows"] == 2
+        summary = json.loads((tmp_path / sub / "summary.json").read_text())
+        assert summary["rows"] == 2 and summary["headline"]["poly5"]["points"] == 2
+        assert "| poly5 | 2 |" in (tmp_path / sub / "results.md").read_text()
 
 
 @pytest.mark.slow
@@ -183,3 +194,29 @@ def test_calibrate_paper_quick(tmp_path):
         assert r["rms_relative_residual"] >= 0 and len(r["relative_residuals"]) == 3
     assert d["best_physical_reading"] in d["readings"]
     assert (tmp_path / "calibration.csv").stat().st_size > 100
+
+
+@pytest.mark.slow
+def test_ur_family_quick(tmp_path):
+    """--quick: one arm (UR3), constant angles, the reduced optimiser. Test case 1 as printed is
+    out of the UR3's reach; scaled to its reach, both optima (limits enforced, the headline, and
+    unconstrained) re-evaluate to their energies, and each saving is against the nominal."""
+    import jaxenergy as je
+    from jaxenergy.robots import get_robot
+
+    mod = _script("ur_family")
+    assert mod.main(["--quick", "--out", str(tmp_path / "ur")]) == 0
+    d = json.loads((tmp_path / "ur.json").read_text())
+    assert d["quick"] is True and [(r["robot"], r["task"]) for r in d["rows"]] == [("ur3", "tc1"), ("ur3", "tc1-scaled")]
+    assert "unreachable" in d["rows"][0]
+    row = d["rows"][1]
+    robot = get_robot("ur3")
+    task, _ = mod.scaled_tc1(robot)
+    e0 = float(je.evaluate_profile(task, robot=robot).energy)
+    np.testing.assert_allclose(row["baseline_energy_J"], e0, rtol=1e-9)
+    for fig in (row["constant"], row["constant"]["enforced"]):
+        e = float(je.evaluate_profile(task, "constant", fig["params"], robot=robot).energy)
+        np.testing.assert_allclose(fig["energy_J"], e, rtol=1e-9)
+        assert fig["saving_percent"] == pytest.approx(100 * (1 - e / e0), abs=1e-9)
+    md = (tmp_path / "ur.md").read_text()
+    assert "constant enforced E [J]" in md and "constant unconstrained saving" in md
