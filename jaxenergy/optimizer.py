@@ -48,7 +48,8 @@ class OptimizerOptions:
     """Settings of the three stages (all deterministic; see the module docstring).
 
     Attributes:
-      candidates: stage-1 batch of 1-parameter-per-angle families (constant).
+      candidates: stage-1 batch of 1-parameter-per-angle families (constant; the count:
+        docs/model.md, "Optimiser").
       candidates_4: stage-1 batch of families with 2 parameters per angle.
       n_starts: K, stage-2 starts (best distinct stage-1 candidates).
       steps: maximum stage-2 steps.
@@ -72,7 +73,7 @@ class OptimizerOptions:
         projected step moved no parameter by more than ``xtol`` (unit box).
     """
 
-    candidates: int = 512
+    candidates: int = 3072
     candidates_4: int = 1024
     n_starts: int = 4
     steps: int = 60

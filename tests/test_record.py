@@ -103,6 +103,16 @@ def test_optimize_result_carries_its_record_and_old_optimize_files_load():
     assert figures_to_json(old)["limits"] == row["limits"]   # the report survives the round trip exactly
 
 
+def test_old_row_beyond_a_limit_loads_with_its_reason():
+    """test case 1's linear optimum (tests/data, written by `optimize --out` before the record) runs
+    beyond the UR5's joint speed limit: the row reads back infeasible with the speed bit alone."""
+    row = json.load(open(os.path.join(HERE, "data", "optimize_tc1_linear.json")))
+    fig = figures_from_json(row)
+    assert row["feasible"] is False and not bool(fig.feasible)
+    assert int(fig.reason) == lim.SPEED_LIMIT and bool(fig.admissible)
+    assert float(fig.limits.speed.ratio) == row["limits"]["joint_speed"]["ratio"] > 1
+
+
 def test_committed_study_rows_load():
     for name in ("beyond.json", "beyond_timelaw.json"):
         data = json.load(open(os.path.join(ROOT, "experiments", "results", name)))

@@ -160,3 +160,52 @@ def test_a_sweep_row_equals_an_optimize_row():
         assert rows.results[j].figures.energy == rows.energy[j]
     # the test case 1 optimum saves energy against its nominal orientation (82.22 J, docs/model.md)
     assert abs(rows.nominal_energy[0] - 82.22) < 0.01 and rows.saving_percent[0] > 5
+
+
+def _committed(name):
+    from jaxenergy.study import read_csv
+
+    return read_csv(os.path.join(ROOT, "experiments", "results", name, f"{name}.csv"))
+
+
+def _replay(rows, make):
+    """Re-run committed sweep rows (their tasks, the default optimiser) through the one optimiser:
+    the same optimum, energy and nominal energy (the CSV holds 10 significant digits)."""
+    from jaxenergy.optimizer import optimize
+
+    for r in rows:
+        task = make(r)
+        one = optimize(task, r["family"])
+        assert r["status"] == one.status == "ok", r
+        np.testing.assert_allclose(one.energy, float(r["optimal_J"]), rtol=1e-9)
+        np.testing.assert_allclose(float(one.nominal.energy), float(r["nominal_J"]), rtol=1e-9)
+        np.testing.assert_allclose(one.params, [float(x) for x in r["params"].split(";")], rtol=1e-9, atol=1e-9)
+        assert one.winner == r["winner"] and str(one.feasible) == r["feasible"]
+
+
+def _bounds_task(r):
+    bounds = _script("sweep_bounds")
+    from jaxenergy.taskfile import resolve_task
+
+    return bounds.bounded(resolve_task(r["task"]), float(r["bound_deg"]))
+
+
+def test_committed_bounds_sweep_row_replays():
+    """A row of experiments/results/sweep_bounds (test case 1, +/-20 deg, constant), re-run."""
+    rows = [r for r in _committed("sweep_bounds") if (r["task"], r["bound_deg"], r["family"])
+            == ("paper-tc1", "20", "constant")]
+    assert len(rows) == 1
+    _replay(rows, _bounds_task)
+
+
+@pytest.mark.slow  # one optimisation each (~1 min): a sample of every committed sweep
+def test_committed_sweep_rows_replay():
+    bounds = [r for r in _committed("sweep_bounds") if r["status"] == "ok"]
+    _replay([bounds[i] for i in (5, 27, 58, 80)], _bounds_task)
+    ws = _script("sweep_workspace")
+    rows = _committed("sweep_workspace")
+    from jaxenergy.robot import ur5
+
+    start, direction, _, _, _ = ws.draw_lines(len(rows), 0, ur5())  # the committed run: seed 0
+    ok = [r for r in rows if r["status"] == "ok"]
+    _replay(ok[:3], lambda r: ws.make_task(start[int(r["index"])], direction[int(r["index"])]))
