@@ -15,7 +15,8 @@ the angle box (:func:`jaxenergy.study.headline`).
 
 Writes ``DIR/sweep_duration.csv``, ``DIR/sweep_duration.png``, ``DIR/results.md`` (the
 headline) and ``DIR/summary.json``;
-finished (test case, family) parts are kept in ``DIR/chunks`` (a rerun skips them). Usage::
+finished (test case, family) parts are kept in ``DIR/chunks``, keyed by the configuration (a rerun
+of the same configuration skips them, another one recomputes them). Usage::
 
     python experiments/sweep_duration.py --out DIR [--quick]
 """

@@ -14,9 +14,10 @@ run; :func:`jaxenergy.study.enforced_optima`) and unconstrained (the paper's pro
 optimum marked when it lies on a corner of the angle box.
 
 Writes to ``--out DIR``: ``sweep_workspace.csv`` (one row per task), ``saving_map.png`` (the
-saving with the limits enforced over the workspace), ``results.md`` (the headline), ``summary.json`` (counts, saving statistics, the throughput line:
-tasks/s, device, load) and ``chunks/`` (finished chunks: a rerun skips them; delete the folder
-to start over). Usage::
+saving with the limits enforced over the workspace), ``results.md`` (the headline),
+``summary.json`` (counts, saving statistics, the throughput line: tasks/s, device, load) and
+``chunks/`` (finished chunks keyed by the configuration: a rerun of the same configuration
+skips them, another one recomputes them). Usage::
 
     python experiments/sweep_workspace.py --out DIR [--quick] [--tasks N] [--family F] [--seed S]
         [--chunk C] [--batch B]
