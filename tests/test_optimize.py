@@ -444,9 +444,15 @@ def test_a_new_family_joins_by_one_function():
 
 
 def test_gradient_option_is_checked_by_name():
-    """The stencil is the default (measured cheaper on the CPU, BENCHMARKS.md); anything but
-    'fd' or 'autodiff' is refused with the value named."""
-    assert O.OptimizerOptions().gradient == "fd"
+    """The default is the one rule ('auto': the stencil up to FD_MAX_PARAMS padded parameters,
+    measured cheaper on the CPU, reverse mode beyond); anything but 'auto', 'fd' or 'autodiff'
+    is refused with the value named."""
+    assert O.OptimizerOptions().gradient == "auto"
+    ev = O.evaluator(O.ur5(), TC1, O.EnergyOptions(), O.OptimizerOptions())
+    assert O._gradient(O.OptimizerOptions(), ev) == "fd"          # the paper's families: P = 4
+    big = O.evaluator(O.ur5(), TC1, O.EnergyOptions(), O.OptimizerOptions(), group=prof.group_of("bspline32"))
+    assert O._gradient(O.OptimizerOptions(), big) == "autodiff"   # bspline32: P = 64
+    assert O._gradient(O.OptimizerOptions(gradient="fd"), big) == "fd"
     with pytest.raises(JaxEnergyError, match="'reverse'"):
         O.OptimizerOptions(gradient="reverse")
 
