@@ -579,10 +579,11 @@ REASONS = {
 }
 
 
-def reason_codes(metrics, grad=None, summary: LimitSummary | None = None):
+def reason_codes(metrics, grad=None, summary: LimitSummary | None = None, xp=jnp):
     """Bitmask (int32) of the reasons a candidate is infeasible; 0 = feasible.
 
-    Works on one candidate or a batch (leading axis K on every field), traced or not.
+    Works on one candidate or a batch (leading axis K on every field), traced or not
+    (``xp=numpy``: NumPy in and out, no compilation).
 
     Args:
       metrics: :class:`jaxenergy.metrics.Metrics` (``valid``, ``energy``, ``finite``).
@@ -591,21 +592,21 @@ def reason_codes(metrics, grad=None, summary: LimitSummary | None = None):
       summary: optional :class:`LimitSummary`; each failed check sets its bit (the physical
         check: NONPHYSICAL).
     """
-    valid = jnp.asarray(metrics.valid)
-    energy = jnp.asarray(metrics.energy)
-    code = jnp.where(valid, 0, UNREACHABLE)
-    code = code | jnp.where(jnp.isfinite(energy), 0, NONFINITE_ENERGY)
-    code = code | jnp.where(jnp.asarray(metrics.finite) | ~jnp.isfinite(energy), 0, NONFINITE_SERIES)
+    valid = xp.asarray(metrics.valid)
+    energy = xp.asarray(metrics.energy)
+    code = xp.where(valid, 0, UNREACHABLE)
+    code = code | xp.where(xp.isfinite(energy), 0, NONFINITE_ENERGY)
+    code = code | xp.where(xp.asarray(metrics.finite) | ~xp.isfinite(energy), 0, NONFINITE_SERIES)
     if grad is not None:
-        grad = jnp.asarray(grad)
-        ok = jnp.all(jnp.isfinite(grad).reshape(*energy.shape, -1), axis=-1)
-        code = code | jnp.where(ok, 0, NONFINITE_GRADIENT)
+        grad = xp.asarray(grad)
+        ok = xp.all(xp.isfinite(grad).reshape(*energy.shape, -1), axis=-1)
+        code = code | xp.where(ok, 0, NONFINITE_GRADIENT)
     if summary is not None:
         for check, bit in ((summary.position, POSITION_LIMIT), (summary.speed, SPEED_LIMIT),
                            (summary.torque_peak, TORQUE_PEAK_LIMIT), (summary.torque_rms, TORQUE_RMS_LIMIT)):
-            code = code | jnp.where(check.ok, 0, bit)
-        code = code | jnp.where(summary.physical.ok, 0, NONPHYSICAL)
-    return code.astype(jnp.int32)
+            code = code | xp.where(check.ok, 0, bit)
+        code = code | xp.where(summary.physical.ok, 0, NONPHYSICAL)
+    return code.astype(xp.int32)
 
 
 def describe_reasons(code) -> list[str]:

@@ -450,7 +450,7 @@ def _screen(ev: Evaluator, probs, opt: OptimizerOptions, progress, limits: lim.L
             u0=np.clip((cand[starts] - p.lower) / p.span, 0.0, 1.0) * p.mask, best=cand[order[0]],
             best_within_limits=within,
             history={"screening": np.minimum.accumulate(val),
-                     "screening_reasons": lim.reason_counts(lim.reason_codes(pk))},  # why candidates were excluded
+                     "screening_reasons": lim.reason_counts(lim.reason_codes(pk, xp=np))},  # why candidates were excluded
             stage=Stage(len(val), int((~feas).sum()), float(val[order[0]]), wall, compile_s)))
     return out
 

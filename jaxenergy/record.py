@@ -91,9 +91,8 @@ SCALARS = ("energy", "energy_smooth", "manipulability_index", "inverse_manipulab
 def reason_of(valid, energy, finite, physical, summary: lim.LimitSummary | None = None, xp=jnp):
     """The reason bitmask (int32, any leading shape) of figures: :func:`jaxenergy.limits.reason_codes`
     plus ``NONPHYSICAL`` where ``physical`` is False (also without a limit summary)."""
-    code = lim.reason_codes(_Basic(valid, energy, finite), None, summary)
-    code = code | jnp.where(jnp.asarray(physical), 0, lim.NONPHYSICAL).astype(jnp.int32)
-    return np.asarray(code) if xp is np else code
+    code = lim.reason_codes(_Basic(valid, energy, finite), None, summary, xp=xp)
+    return code | xp.where(xp.asarray(physical), 0, lim.NONPHYSICAL).astype(xp.int32)
 
 
 class _Basic:
