@@ -9,10 +9,15 @@ before any computation; the others go through :func:`jaxenergy.sweep.optimize_ta
 three stages of the optimiser, batched over tasks and sharded over the local devices), which
 records unreachable and singular tasks with the reason.
 
+Every task is optimised twice: with the rated limits enforced (the headline: what the arm can
+run; :func:`jaxenergy.study.enforced_optima`) and unconstrained (the paper's problem), each
+optimum marked when it lies on a corner of the angle box.
+
 Writes to ``--out DIR``: ``sweep_workspace.csv`` (one row per task), ``saving_map.png`` (the
-saving over the workspace), ``summary.json`` (counts, saving statistics, the throughput line:
-tasks/s, device, load) and ``chunks/`` (finished chunks: a rerun skips them; delete the folder
-to start over). Usage::
+saving with the limits enforced over the workspace), ``results.md`` (the headline),
+``summary.json`` (counts, saving statistics, the throughput line: tasks/s, device, load) and
+``chunks/`` (finished chunks keyed by the configuration: a rerun of the same configuration
+skips them, another one recomputes them). Usage::
 
     python experiments/sweep_workspace.py --out DIR [--quick] [--tasks N] [--family F] [--seed S]
         [--chunk C] [--batch B]
@@ -21,7 +26,6 @@ Several GPUs of one host: nothing to add (every local device is used). Several h
 "Sweeps on several GPUs or hosts".
 """
 
-import argparse
 import json
 import math
 import os
@@ -30,7 +34,7 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from jaxenergy.config import enable_x64, set_cpu_xla_flags  # noqa: E402
+from jaxenergy import study  # noqa: E402
 
 # ---- configuration -------------------------------------------------------------------------
 LENGTH = 1.0                  # [m] TC1's line length (jaxenergy/tasks/paper-tc1.toml)
@@ -43,7 +47,8 @@ TASKS, CHUNK, BATCH = 2000, 250, 50
 QUICK = dict(tasks=6, chunk=3)  # --quick: two chunks of three tasks, reduced optimiser (jaxenergy.study)
 COLUMNS = ["index", "start_x", "start_y", "start_z", "dir_x", "dir_y", "dir_z", "nominal_J", "optimal_J",
            "saving_percent", "feasible", "nominal_feasible", "peak_joint_speed", "min_manipulability", "winner",
-           "params", "status", "reason"]
+           "params", "status", "reason", "enforced_J", "enforced_saving_percent", "enforced_feasible",
+           "enforced_status", "enforced_params", "corner", "enforced_corner"]
 
 
 def draw_lines(n: int, seed: int, robot):
@@ -77,7 +82,8 @@ def make_task(start, direction):
 
 
 def run_chunk(indices, start, direction, ok, dist, reach, family, opt, batch):
-    """The rows of one chunk: the geometric pre-filter, then the batched optimisation."""
+    """The rows of one chunk: the geometric pre-filter, then the batched optimisation,
+    unconstrained and with the rated limits enforced (:func:`jaxenergy.study.result_row`)."""
     from jaxenergy.sweep import optimize_tasks
 
     rows = {}
@@ -87,20 +93,17 @@ def run_chunk(indices, start, direction, ok, dist, reach, family, opt, batch):
             rows[i] = dict(status="unreachable", reason=f"the line reaches {dist[i]:.4f} m from the shoulder, "
                                                          f"beyond the arm's reach of {reach:.4f} m")
     if todo:
-        res = optimize_tasks([make_task(start[i], direction[i]) for i in todo], family, opt=opt, chunk=batch)
+        tasks = [make_task(start[i], direction[i]) for i in todo]
+        res = optimize_tasks(tasks, family, opt=opt, chunk=batch)
+        enforced = study.enforced_optima(tasks, family, opt, batch)
         for j, i in enumerate(todo):
-            rows[i] = dict(nominal_J=res.nominal_energy[j], optimal_J=res.energy[j], saving_percent=res.saving_percent[j],
-                           feasible=bool(res.feasible[j]), nominal_feasible=bool(res.nominal_feasible[j]),
-                           peak_joint_speed=res.peak_joint_speed[j], min_manipulability=res.min_manipulability[j],
-                           winner=res.winner[j], params=";".join(f"{x:.10g}" for x in res.params[j]),
-                           status=res.status[j], reason=res.reason[j])
+            rows[i] = {k: v for k, v in study.result_row(res, j, enforced[j], tasks[j]).items() if k in COLUMNS}
     out = []
     for i in indices:
         r = dict.fromkeys(COLUMNS, "")
         r.update(index=i, **{f"start_{a}": f"{start[i][k]:.6f}" for k, a in enumerate("xyz")},
                  **{f"dir_{a}": f"{direction[i][k]:.6f}" for k, a in enumerate("xyz")})
-        for k, v in rows[i].items():
-            r[k] = f"{v:.10g}" if isinstance(v, float) else v
+        r.update(rows[i])
         if r["status"] != "ok":
             r["feasible"] = r["nominal_feasible"] = ""
         out.append(r)
@@ -115,12 +118,12 @@ def saving_map(rows, path, family):
 
     from jaxenergy.study import save_figure
 
-    ok = [r for r in rows if r["status"] == "ok" and r["saving_percent"] not in ("", "nan")]
+    ok = [r for r in rows if r["status"] == "ok" and r["enforced_saving_percent"] not in ("", "nan")]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.6))
     if ok:
         mid = np.array([[float(r[f"start_{a}"]) + 0.5 * LENGTH * float(r[f"dir_{a}"]) for a in "xyz"] for r in ok])
-        sav = np.array([float(r["saving_percent"]) for r in ok])
-        feas = np.array([r["feasible"] == "True" for r in ok])
+        sav = np.array([float(r["enforced_saving_percent"]) for r in ok])
+        feas = np.array([r["enforced_status"] == "feasible" for r in ok])
         lo, hi = np.percentile(sav, [2, 98]) if len(sav) > 4 else (sav.min(), sav.max())
         for ax, (i, j, lab) in zip(axes, ((0, 1, "x-y (top view)"), (0, 2, "x-z (front view)"))):
             sc = ax.scatter(mid[~feas, i], mid[~feas, j], c=sav[~feas], s=10, cmap="viridis", vmin=lo, vmax=hi,
@@ -131,15 +134,15 @@ def saving_map(rows, path, family):
             ax.set_ylabel("midpoint " + "xyz"[j] + " [m]")
             ax.set_title(lab)
             ax.set_aspect("equal")
-        fig.colorbar(sc, ax=axes, label=f"saving of {family} [%]")
-    n_feas = int(sum(r["feasible"] == "True" for r in ok))
-    fig.suptitle(f"Workspace sweep ({family}): saving of the {len(ok)} of {len(rows)} tasks with a physical nominal "
-                 f"motion; squares: the {n_feas} optima within the speed/torque limits", fontsize=9)
+        fig.colorbar(sc, ax=axes, label=f"saving of {family}, limits enforced [%]")
+    n_feas = int(sum(r["enforced_status"] == "feasible" for r in ok))
+    fig.suptitle(f"Workspace sweep ({family}): saving with the rated limits enforced, {len(ok)} of {len(rows)} tasks "
+                 f"with a physical nominal motion; squares: the {n_feas} optima within the limits", fontsize=9)
     save_figure(fig, path)
     plt.close(fig)
 
 
-def summarise(rows, family, tput, args):
+def summarise(rows, family, tput, args, key, argv):
     import numpy as np
 
     status = {}
@@ -152,51 +155,54 @@ def summarise(rows, family, tput, args):
         stats = {"mean": float(sav.mean()), "median": float(np.median(sav)), "min": float(sav.min()),
                  "max": float(sav.max()), "p10": float(np.percentile(sav, 10)), "p90": float(np.percentile(sav, 90))}
     return {"family": family, "tasks": len(rows), "status": status, "with_saving": int(sav.size),
+            "headline": study.headline([dict(r, family=family) for r in rows])[family] if ok else {},
             "saving_percent": stats,
             "optimum_feasible": sum(r["feasible"] == "True" for r in ok),
             "nominal_feasible": sum(r["nominal_feasible"] == "True" for r in ok),
             "config": {"length_m": LENGTH, "duration_s": DURATION, "ramp_s": RAMP, "dt_s": DT, "bound_rad": BOUND,
                        "mid_radius_m": MID_RADIUS, "seed": args.seed, "quick": args.quick},
-            "throughput": tput, "command": "python experiments/sweep_workspace.py " + " ".join(sys.argv[1:])}
+            "config_key": key, "throughput": tput, "command": study.command_line("sweep_workspace.py", argv)}
 
 
-def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def parser():
+    p = study.StudyParser(prog="sweep_workspace.py", description=__doc__.splitlines()[0])
     p.add_argument("--out", required=True)
     p.add_argument("--quick", action="store_true", help="six tasks, reduced optimiser (the test suite's run)")
-    p.add_argument("--tasks", type=int, default=None, help=f"tasks to draw (default {TASKS})")
+    p.add_argument("--tasks", type=study.positive_int, default=None, help=f"tasks to draw (default {TASKS})")
     p.add_argument("--family", default=FAMILY)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--chunk", type=int, default=None, help=f"tasks per chunk file (default {CHUNK})")
-    p.add_argument("--batch", type=int, default=None, help=f"tasks per compiled call (default {BATCH})")
-    args = p.parse_args(argv)
+    p.add_argument("--chunk", type=study.positive_int, default=None, help=f"tasks per chunk file (default {CHUNK})")
+    p.add_argument("--batch", type=study.positive_int, default=None, help=f"tasks per compiled call (default {BATCH})")
+    return p
 
-    set_cpu_xla_flags()
-    enable_x64()
-    import numpy as np
 
-    from jaxenergy.optimizer import OptimizerOptions, enable_compilation_cache
-    from jaxenergy.profiles import get_profile
-    from jaxenergy.results import write_json
+def check(args):
+    study.check_family(args.family)
+
+
+def work(args, argv):
+    from jaxenergy.optimizer import OptimizerOptions
     from jaxenergy.robot import ur5
-    from jaxenergy.study import QUICK_BATCH, ChunkStore, progress_bar, quick_optimizer, write_csv
+    from jaxenergy.results import atomic_write, write_json
     from jaxenergy.sweep import init_distributed, process_share, throughput
 
     init_distributed()
-    enable_compilation_cache()
-    get_profile(args.family)
-    n = args.tasks or (QUICK["tasks"] if args.quick else TASKS)
-    chunk = args.chunk or (QUICK["chunk"] if args.quick else CHUNK)
-    batch = args.batch or (QUICK_BATCH if args.quick else BATCH)
-    if n < 1 or chunk < 1 or batch < 1:
-        p.error("--tasks, --chunk and --batch must be positive")
-    opt = quick_optimizer() if args.quick else OptimizerOptions()
+    n = args.tasks if args.tasks is not None else (QUICK["tasks"] if args.quick else TASKS)
+    chunk = args.chunk if args.chunk is not None else (QUICK["chunk"] if args.quick else CHUNK)
+    batch = args.batch if args.batch is not None else (study.QUICK_BATCH if args.quick else BATCH)
+    opt = study.quick_optimizer() if args.quick else OptimizerOptions()
+    key = study.config_key("sweep_workspace", {
+        "tasks": n, "chunk": chunk, "batch": batch, "family": args.family, "seed": args.seed,
+        "optimizer": opt.to_dict(), "columns": COLUMNS,
+        "task_set": {"length_m": LENGTH, "duration_s": DURATION, "ramp_s": RAMP, "dt_s": DT, "bound_rad": BOUND,
+                     "mid_radius_m": MID_RADIUS}})
     start, direction, ok, dist, reach = draw_lines(n, args.seed, ur5())
-    store = ChunkStore(os.path.join(args.out, "chunks"), COLUMNS)
+    store = study.ChunkStore(os.path.join(args.out, "chunks"), COLUMNS, key)
     n_chunks = -(-n // chunk)
+    sizes = [min(chunk, n - c * chunk) for c in range(n_chunks)]
     mine = process_share(n_chunks)
-    todo = [c for c in mine if not store.done(c, min(chunk, n - c * chunk))]
-    bar = progress_bar(sum(min(chunk, n - c * chunk) for c in todo), f"workspace sweep ({args.family})", "task")
+    todo = [c for c in mine if not store.done(c, sizes[c])]
+    bar = study.progress_bar(sum(sizes[c] for c in todo), f"workspace sweep ({args.family})", "task")
     t0, computed, first_s = time.perf_counter(), 0, None
     for c in todo:
         idx = list(range(c * chunk, min(n, (c + 1) * chunk)))
@@ -212,7 +218,7 @@ def main(argv=None):
     tput["reachable_fraction_prefilter"] = float(ok.mean())
     tput["first_chunk_s"] = first_s
     if len(todo) > 1:  # the later chunks: the rate once every kernel is compiled
-        later = sum(min(chunk, n - c * chunk) for c in todo[1:])
+        later = sum(sizes[c] for c in todo[1:])
         tput["steady_tasks_per_s"] = later / (wall - first_s) if wall > first_s else math.nan
     tput["chunks_skipped_resume"] = len(mine) - len(todo)
     if len(mine) < n_chunks:  # several processes: process 0 merges once every chunk is on disk
@@ -221,17 +227,23 @@ def main(argv=None):
         import jax
         if jax.process_index() != 0:
             return 0
-    old = os.path.join(args.out, "summary.json")
-    if computed == 0 and os.path.exists(old):  # nothing left to do: keep the figures of the run that did it
-        with open(old, encoding="utf-8") as f:
-            tput = dict(json.load(f).get("throughput", tput), chunks_skipped_resume=len(mine))
-    rows = store.rows(n_chunks)
-    write_csv(os.path.join(args.out, "sweep_workspace.csv"), rows, COLUMNS)
+    tput = study.kept_throughput(args.out, key, computed, tput)
+    if computed == 0:
+        tput = dict(tput, chunks_skipped_resume=len(mine))
+    rows = store.rows(sizes)
+    study.write_csv(os.path.join(args.out, "sweep_workspace.csv"), rows, COLUMNS)
     saving_map(rows, os.path.join(args.out, "saving_map.png"), args.family)
-    summary = summarise(rows, args.family, tput, args)
+    summary = summarise(rows, args.family, tput, args, key, argv)
     write_json(os.path.join(args.out, "summary.json"), summary)
+    if summary["headline"]:
+        atomic_write(os.path.join(args.out, "results.md"), study.headline_markdown(
+            "Workspace sweep: the saving over straight-line tasks", {args.family: summary["headline"]}))
     print(json.dumps({k: summary[k] for k in ("tasks", "status", "saving_percent", "throughput")}, default=str))
     return 0
+
+
+def main(argv=None):
+    return study.run(parser(), argv, lambda args: work(args, argv), check)
 
 
 if __name__ == "__main__":

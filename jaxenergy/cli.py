@@ -20,8 +20,9 @@ Imports: at module level only the standard library, tqdm and :mod:`jaxenergy.err
 library (JAX, MuJoCo) is imported inside the function that uses it, after the arguments are
 parsed, so that ``--help``, ``--version`` and argument errors answer without importing JAX
 (about 0.1 s instead of 2 s; tests/test_files_and_cli.py checks ``sys.modules``). Keep new
-library imports inside functions. (``verify --help`` lists the backends of
-:mod:`jaxenergy.simulate` and imports it: :class:`LibraryChoices`.)
+library imports inside functions; a library constant a parser offers as choices is named here
+(:data:`VERIFY_BACKENDS`, :data:`FEEDFORWARD_MODES`, :data:`FIGURE_FORMATS`; a test checks
+that each equals the library's).
 
 Every command (the options of :func:`common_options`):
 
@@ -41,8 +42,6 @@ Every command (the options of :func:`common_options`):
 from __future__ import annotations
 
 import argparse
-import collections.abc
-import importlib
 import logging
 import os
 import re
@@ -79,6 +78,9 @@ NUMBER_OPTIONS = ("--params", "--singularity-threshold", "--seed", "--substeps",
 # File formats of reproduce --format: jaxenergy.figures.FORMATS, named here because that module
 # imports JAX and an argument error answers without it (tests/test_files_and_cli.py checks they agree).
 FIGURE_FORMATS = ("png", "svg", "pdf")
+# Backends and feedforward modes of verify: jaxenergy.simulate.BACKENDS and FEEDFORWARD (the same reason).
+VERIFY_BACKENDS = ("mjx", "mujoco")
+FEEDFORWARD_MODES = ("exact", "linear", "zoh")
 # A value that starts like a negative number: -1, -0.349, -.5, -1e-3, -0.349,0.349,...
 _NEGATIVE_VALUE = re.compile(r"-\.?\d")
 
@@ -147,27 +149,6 @@ def seed_argument(text: str) -> int:
     return value
 
 
-class LibraryChoices(collections.abc.Sequence):
-    """argparse ``choices`` that are a library constant, imported when argparse first reads
-    them (to check a value, or for the sub-command's help), not when the parser is built:
-    ``LibraryChoices("jaxenergy.simulate", "BACKENDS")``."""
-
-    def __init__(self, module: str, name: str):
-        self.module, self.name = module, name
-
-    def _values(self) -> tuple:
-        return tuple(getattr(importlib.import_module(self.module), self.name))
-
-    def __getitem__(self, i):
-        return self._values()[i]
-
-    def __len__(self) -> int:
-        return len(self._values())
-
-    def __repr__(self) -> str:
-        return repr(self._values())
-
-
 def prepare_task(spec: str, profile: str | None = None, params=None, robot=None):
     """Resolve and check a task before any evaluation or optimisation; returns the Task.
 
@@ -200,7 +181,7 @@ def robot_argument(spec: str):
     from jaxenergy.robot_file import load_robot
     from jaxenergy.robots import get_robot
 
-    if spec.lower().endswith((".xml", ".urdf", ".mjcf")):
+    if is_robot_file(spec):
         return load_robot(spec)
     return get_robot(spec)
 
@@ -213,6 +194,59 @@ def tool_robot(robot, args):
 
     tool = resolve_tool(args.task, getattr(args, "tool", None))
     return with_tool(robot, tool), tool
+def is_robot_file(spec: str) -> bool:
+    """``--robot SPEC`` names a model file (MJCF or URDF), not a built-in robot."""
+    return spec.lower().endswith((".xml", ".urdf", ".mjcf"))
+
+
+def robot_file_hash(model_path) -> str:
+    """SHA-256 of a robot file's content: the model file and the drive TOML beside it."""
+    import hashlib
+
+    from jaxenergy.robot_file import drive_path
+
+    h = hashlib.sha256()
+    for path in (model_path, drive_path(model_path)):
+        with open(path, "rb") as f:
+            data = f.read()
+        h.update(len(data).to_bytes(8, "little") + data)
+    return h.hexdigest()
+
+
+def robot_record(spec: str, results_path=None) -> dict:
+    """How a results row names its robot: a built-in name as given; a model file by its path
+    relative to the folder of ``results_path`` (absolute without one), so that ``verify`` finds
+    it from any folder, and ``robot_sha256`` (:func:`robot_file_hash`)."""
+    if not is_robot_file(spec):
+        return {"robot": spec}
+    model = os.path.abspath(spec)
+    path = model if results_path is None else os.path.relpath(model, os.path.dirname(os.path.abspath(results_path)))
+    return {"robot": path, "robot_sha256": robot_file_hash(model)}
+
+
+def robot_of_record(name: str, sha256, results_path):
+    """The robot a results row names (:func:`robot_record`): a built-in name, or a model file
+    found relative to the results file's folder (else, for files written before paths were
+    stored that way, relative to the current folder) whose content hash, where recorded, is
+    the one the row was computed with.
+
+    Raises:
+      JaxEnergyError: the file is not found, or its content changed (one line)."""
+    if not is_robot_file(name):
+        return robot_argument(name)
+    here = os.path.join(os.path.dirname(os.path.abspath(results_path)), name)
+    found = next((p for p in (here, name) if os.path.isfile(p)), None)
+    if found is None:
+        raise JaxEnergyError(f"robot file {name!r} of results file {os.fspath(results_path)!r}: not found (looked "
+                             f"for {here} and {os.path.abspath(name)}): expected the model file the rows name, "
+                             "relative to the results file")
+    if sha256 is not None:
+        got = robot_file_hash(found)
+        if got != sha256:
+            raise JaxEnergyError(f"robot file {found}: content hash {got[:16]}... differs from the one the results "
+                                 f"file records ({str(sha256)[:16]}...): the model or its drive TOML changed since "
+                                 "the rows were computed")
+    return robot_argument(found)
 
 
 def print_json(obj) -> None:
@@ -488,25 +522,31 @@ class Progress:
 # evaluate, optimize
 
 
-def metrics_dict(task, metrics) -> dict:
-    """JSON-ready figures of one evaluated motion."""
+def metrics_dict(task, metrics, limits=None) -> dict:
+    """JSON-ready figures of one evaluated motion (:class:`jaxenergy.metrics.Metrics` and its
+    limit summary): the figures under the record's keys (:func:`jaxenergy.results.figures_to_json`)
+    and the motion's grid, start configuration and IK branch."""
     import numpy as np
 
+    from jaxenergy.record import figures
+    from jaxenergy.results import figures_to_json
+
     m = {k: np.asarray(v) for k, v in metrics._asdict().items()}
+    physical = True if limits is None else bool(np.asarray(limits.physical.ok))
+    with np.errstate(invalid="ignore"):
+        rec = figures(**{k: m[k] for k in ("energy", "manipulability_index", "inverse_manipulability",
+                                           "min_manipulability", "peak_joint_speed", "peak_motor_torque", "valid",
+                                           "finite")}, physical=np.bool_(physical), xp=np)
+    fig = figures_to_json(rec)
     return {
         "task": task.name,
         "energy_J": float(m["energy"]),
-        "manipulability_index": float(m["manipulability_index"]),
-        "inverse_manipulability_s": float(m["inverse_manipulability"]),
-        "min_manipulability": float(m["min_manipulability"]),
+        **{k: fig[k] for k in ("manipulability_index", "inverse_manipulability_s", "min_manipulability")},
         "duration_s": task.duration,
         "samples": task.samples,
         "q0": m["q0"].tolist(),
         "ik_branch": m["branch"].astype(int).tolist(),
-        "peak_joint_speed_rad_s": float(m["peak_joint_speed"]),
-        "peak_motor_torque_Nm": float(m["peak_motor_torque"]),
-        "reachable": bool(m["valid"]),
-        "finite": bool(m["finite"]),
+        **{k: fig[k] for k in ("peak_joint_speed_rad_s", "peak_motor_torque_Nm", "reachable", "finite")},
     }
 
 
@@ -522,6 +562,11 @@ def outcome_status(status: str, line: str, energy=0.0) -> tuple[str, str, int]:
     if status == "limits":
         return status, f"LIMITS VIOLATED: {line}", EXIT_LIMITS
     return status, "", EXIT_OK
+
+
+def _num_text(x, spec: str) -> str:
+    """A figure for the screen: ``nan`` for a figure that is not finite (null in the JSON)."""
+    return "nan" if x is None else format(x, spec)
 
 
 def print_first_line(args, line: str) -> None:
@@ -548,10 +593,10 @@ def cmd_evaluate(args) -> int:
     options = EnergyOptions(mode=args.energy_mode, return_efficiency=args.return_efficiency)
     metrics, limits = evaluate_profile_with_limits(task, args.profile, params, robot=robot, options=options,
                                                    threshold=threshold)
-    out = metrics_dict(task, metrics)
+    out = metrics_dict(task, metrics, limits)
     if options != EnergyOptions():
         out["energy_options"] = {"mode": options.mode, "return_efficiency": options.return_efficiency}
-    out.update(robot=args.robot, profile=args.profile, params=list(params))
+    out.update(**robot_record(args.robot), profile=args.profile, params=list(params))
     out["limits"] = add_payload_check(limits_report_dict(limits), robot, tool.payload)
     if not is_zero(tool):
         out["tool"] = tool_to_dict(tool)
@@ -571,27 +616,34 @@ def cmd_evaluate(args) -> int:
             print("  energy                infeasible (a singular or non-physical motion)")
         else:
             print(f"  energy                {out['energy_J']:.4f} J")
-        print(f"  manipulability index  {out['manipulability_index']:.5f}")
+        print(f"  manipulability index  {_num_text(out['manipulability_index'], '.5f')}")
         print(f"  duration              {out['duration_s']} s, {out['samples']} samples")
-        print(f"  peak joint speed      {out['peak_joint_speed_rad_s']:.3f} rad/s")
-        print(f"  peak motor torque     {out['peak_motor_torque_Nm']:.3f} Nm")
+        print(f"  peak joint speed      {_num_text(out['peak_joint_speed_rad_s'], '.3f')} rad/s")
+        print(f"  peak motor torque     {_num_text(out['peak_motor_torque_Nm'], '.3f')} Nm")
         print(f"  q0                    {[round(v, 4) for v in out['q0']]}")
         print(format_limits(out["limits"]))
     return rc
 
 
-def optimize_dict(task, result, base) -> dict:
+def optimize_dict(task, result, base, base_status: str | None = None) -> dict:
     """JSON-ready outcome of ``jaxenergy optimize`` (a results row ``jaxenergy verify`` reads).
 
-    A saving is computed only between two physical motions: ``energy_J`` is None for a
-    singular or non-physical optimum, ``baseline_energy_J`` for such a nominal motion
-    (``baseline_feasible`` False), and ``saving_percent`` None if either is.
+    The figures are the optimum's record (:func:`jaxenergy.results.figures_to_json` of
+    ``result.figures``). A saving is computed only between two physical motions: ``energy_J``
+    is None for a singular or non-physical optimum, ``baseline_energy_J`` for such a nominal
+    motion (``baseline_feasible`` False), and ``saving_percent`` None if either is.
+    ``base_status``: the nominal motion's outcome as ``evaluate`` finds it
+    (:func:`nominal_status`); the nominal is feasible only if both it and the optimiser's
+    figures ``base`` say so.
     """
     import math
 
+    from jaxenergy.results import figures_to_json
+
+    fig = figures_to_json(_record_of(result))
     physical = bool(result.limits["physical"]["ok"]) and math.isfinite(result.energy)
     e0 = float(base.energy[0])
-    base_physical = bool(base.feasible[0])
+    base_physical = bool(base.feasible[0]) and base_status != "infeasible"
     return {
         "task": task.name, "task_spec": task.to_dict(), "profile": result.profile, "objective": result.objective,
         "params": [float(x) for x in result.params],
@@ -599,12 +651,10 @@ def optimize_dict(task, result, base) -> dict:
         "baseline_energy_J": e0 if base_physical else None,
         "baseline_feasible": base_physical,
         "saving_percent": 100.0 * (e0 - result.energy) / e0 if physical and base_physical else None,
-        "manipulability_index": result.manipulability_index,
+        "manipulability_index": fig["manipulability_index"],
         "baseline_manipulability_index": float(base.manipulability_index[0]),
-        "inverse_manipulability_s": result.inverse_manipulability,
-        "min_manipulability": result.min_manipulability,
-        "peak_joint_speed_rad_s": result.peak_joint_speed,
-        "peak_motor_torque_Nm": result.peak_motor_torque,
+        **{k: fig[k] for k in ("inverse_manipulability_s", "min_manipulability", "peak_joint_speed_rad_s",
+                               "peak_motor_torque_Nm")},
         "evaluations": result.evaluations,
         "converged": bool(result.winner_converged),
         "winner": result.winner,
@@ -614,6 +664,34 @@ def optimize_dict(task, result, base) -> dict:
         "feasible": result.feasible,
         "infeasible_reason": result.infeasible_reason,
     }
+
+
+def _record_of(result):
+    """The record of an optimum (``result.figures``; built from its fields for a result made
+    without one)."""
+    import numpy as np
+
+    from jaxenergy.record import figures
+
+    if result.figures is not None:
+        return result.figures
+    return figures(energy=result.energy, manipulability_index=result.manipulability_index,
+                   inverse_manipulability=result.inverse_manipulability, min_manipulability=result.min_manipulability,
+                   peak_joint_speed=result.peak_joint_speed, peak_motor_torque=result.peak_motor_torque,
+                   valid=np.bool_(True), finite=np.bool_(True), physical=np.bool_(result.limits["physical"]["ok"]),
+                   xp=np)
+
+
+def nominal_status(task, robot) -> str:
+    """The outcome of the task's nominal motion as ``jaxenergy evaluate`` reports it
+    (``"feasible"``, ``"limits"`` or ``"infeasible"``; :func:`outcome_status`)."""
+    from jaxenergy.api import evaluate_profile_with_limits
+    from jaxenergy.results import limits_report_dict, outcome
+
+    metrics, limits = evaluate_profile_with_limits(task, "none", robot=robot)
+    if not bool(metrics.valid):
+        return "infeasible"
+    return outcome_status(*outcome(limits_report_dict(limits)), float(metrics.energy))[0]
 
 
 def cmd_optimize(args) -> int:
@@ -637,7 +715,7 @@ def cmd_optimize(args) -> int:
     finally:
         if progress:
             progress.close()
-    out = {"robot": args.robot, **optimize_dict(task, result, base)}
+    out = {**robot_record(args.robot, args.out), **optimize_dict(task, result, base, nominal_status(task, robot))}
     add_payload_check(out["limits"], robot, tool.payload)
     if not is_zero(tool):
         out["tool"] = tool_to_dict(tool)
@@ -666,9 +744,9 @@ def cmd_optimize(args) -> int:
             nominal = ("infeasible: a singular or non-physical motion (jaxenergy evaluate names where)"
                        if out["baseline_energy_J"] is None else f"{out['baseline_energy_J']:.4f} J")
             print(f"  energy                {energy}  (nominal {nominal}, saving infeasible)")
-        print(f"  manipulability index  {out['manipulability_index']:.5f}  (nominal "
+        print(f"  manipulability index  {_num_text(out['manipulability_index'], '.5f')}  (nominal "
               f"{out['baseline_manipulability_index']:.5f})")
-        print(f"  integral of 1/m       {out['inverse_manipulability_s']:.4f} s")
+        print(f"  integral of 1/m       {_num_text(out['inverse_manipulability_s'], '.4f')} s")
         print(f"  evaluations           {out['evaluations']}  (converged: {out['converged']}, winner: {out['winner']})")
         print(f"  wall time             {out['wall_s']:.2f} s")
         print(format_limits(out["limits"]))
@@ -719,12 +797,11 @@ def add_verify_arguments(p) -> None:
     p.add_argument("results", help="results file (JSON) of optimize --out or reproduce: {'rows': [...]}, a list "
                                    "of rows or one row; a row has task_spec (or task), profile, params")
     p.add_argument("--json", action="store_true", help="print one JSON object {'rows': [...], 'ok': ...}")
-    # a metavar: argparse would otherwise read the choices (and import JAX) when the parser is built
-    p.add_argument("--backend", choices=LibraryChoices("jaxenergy.simulate", "BACKENDS"), default="mjx",
+    p.add_argument("--backend", choices=VERIFY_BACKENDS, default="mjx",
                    metavar="NAME",
                    help="mjx (batched JAX, default) or mujoco (C MuJoCo, float64, Python loop)")
     p.add_argument("--dtype", choices=("float64", "float32"), default="float64", help="MJX precision")
-    p.add_argument("--feedforward", choices=LibraryChoices("jaxenergy.simulate", "FEEDFORWARD"), default="exact",
+    p.add_argument("--feedforward", choices=FEEDFORWARD_MODES, default="exact",
                    metavar="MODE",
                    help="torque between plan samples: exact (at the RK4 stage times, default), linear or zoh")
     p.add_argument("--substeps", type=int, default=1, help="simulation steps per plan step (default 1)")
@@ -750,20 +827,28 @@ def format_table(results: list[dict]) -> str:
 
 
 def format_claims(results: list[dict]) -> str:
-    """The claimed figures' check: one summary line, then one line per failed claim (row,
-    claim, the value in the file and the recomputed one)."""
+    """The claimed figures' and stated outcomes' check: one summary line each, then one line per
+    failed claim or statement (row, name, the value in the file and the recomputed one)."""
     from jaxenergy.verify import CLAIM_RTOL
 
-    from_rows = [r.get("claims", {}) for r in results]
-    stated = sum(len(c) for c in from_rows)
-    bad = [(i, k, c) for i, claims in enumerate(from_rows) for k, c in claims.items() if not c["ok"]]
-    with_claims = sum(bool(c) for c in from_rows)
-    head = (f"claims: {stated - len(bad)} of {stated} figures stated by {with_claims} of {len(results)} rows agree "
-            f"with the recomputed ones (relative tolerance {CLAIM_RTOL:g})")
-    lines = [head + ("" if not bad else f"; {len(bad)} DISAGREE:")]
-    for i, k, c in bad:
-        r = results[i]
-        lines.append(f"  row {i} ({r['task']} {r.get('objective', '-')} {r['profile']}) {k}: {c['reason']}")
+    lines = []
+    for what, key, head in (("claims", "claims", "figures stated"), ("statements", "statements", "statements")):
+        from_rows = [r.get(key, {}) for r in results]
+        stated = sum(len(c) for c in from_rows)
+        bad = [(i, k, c) for i, claims in enumerate(from_rows) for k, c in claims.items() if not c["ok"]]
+        with_claims = sum(bool(c) for c in from_rows)
+        if what == "claims":
+            text = (f"claims: {stated - len(bad)} of {stated} {head} by {with_claims} of {len(results)} rows agree "
+                    f"with the recomputed ones (relative tolerance {CLAIM_RTOL:g})")
+        elif not stated:
+            continue
+        else:
+            text = (f"statements: {stated - len(bad)} of {stated} (outcome, bounds, time grid) of {with_claims} rows "
+                    "agree with the recomputed ones")
+        lines.append(text + ("" if not bad else f"; {len(bad)} DISAGREE:"))
+        for i, k, c in bad:
+            r = results[i]
+            lines.append(f"  row {i} ({r['task']} {r.get('objective', '-')} {r['profile']}) {k}: {c['reason']}")
     return "\n".join(lines)
 
 
@@ -780,10 +865,11 @@ def cmd_verify(args) -> int:
     if args.substeps < 1:
         raise JaxEnergyError(f"--substeps {args.substeps}: expected an integer >= 1")
     rows = load_rows(args.results)
-    names = sorted({str(r.extra.get("robot", "ur5")) for r in rows})
+    names = sorted({(str(r.extra.get("robot", "ur5")), r.extra.get("robot_sha256")) for r in rows}, key=str)
     if len(names) > 1:
-        raise JaxEnergyError(f"results file {args.results!r}: rows of several robots {names}: expected one")
-    robot = robot_argument(names[0])
+        raise JaxEnergyError(f"results file {args.results!r}: rows of several robots {[n for n, _ in names]}: "
+                             "expected one")
+    robot = robot_of_record(*names[0], args.results)
     tools = {repr(r.extra.get("tool")) for r in rows}
     if len(tools) > 1:
         raise JaxEnergyError(f"results file {args.results!r}: rows with several tools: expected one")
