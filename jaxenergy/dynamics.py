@@ -11,8 +11,6 @@ under ``jax.vmap`` the whole recursion is elementwise.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import jax
 import jax.numpy as jnp
 
@@ -54,60 +52,30 @@ def rnea_cs(robot: Robot, cs, qd, qdd, *, gravity: bool = True):
     """:func:`rnea_tuple` from ``cs[i] = (cos, sin)`` of the DH angle ``dh_theta_i + q_i``.
 
     The joint angles enter the recursion only through these pairs; the pipeline gets them
-    from the inverse kinematics without any trigonometric call (docs/performance.md).
+    from the inverse kinematics without any trigonometric call (docs/performance.md). The
+    recursion's inputs, per-link values and torques pass through :func:`jaxenergy._algebra.keep`
+    (the identity in value): derivative passes store them once instead of recomputing them.
     """
-    return rnea_cs_values(robot, cs, qd, qdd, gravity=gravity).tau
-
-
-class RneaValues(NamedTuple):
-    """Every per-link value of one RNEA call (n-lists, link i in DH frame i), as
-    :func:`rnea_cs_values` returns them; the hand-written adjoint (:mod:`jaxenergy.adjoint`)
-    reads them in its reverse sweep."""
-
-    consts: list  # (R_{i-1,i}, r_{i-1,i}^i, r_Ci, I_i, z_{i-1}^i, cos alpha_i, sin alpha_i)
-    w: list       # angular velocity of link i
-    wd: list      # angular acceleration
-    acc_c: list   # linear acceleration of COM i
-    w_prev: list  # w_{i-1} (frame i-1), with w_{-1} = 0
-    wd_prev: list
-    acc_prev: list
-    f: list       # force on link i from link i-1
-    mu: list      # moment
-    f_in: list    # R_{i+1} f_{i+1} (frame i)
-    tau: tuple    # the n link torques [Nm]
-
-
-def rnea_cs_values(p, cs, qd, qdd, *, gravity: bool = True, keep=A.keep) -> RneaValues:
-    """The recursion of :func:`rnea_cs` with every per-link value (one implementation for both).
-
-    ``p``: a :class:`~jaxenergy.robot.Robot` or anything with its ``dh_a, dh_d, dh_alpha, mass,
-    com, inertia, gravity`` leaves (:class:`jaxenergy.adjoint.LinkParams`). ``keep``: what marks
-    the values stored once in derivative passes (:func:`jaxenergy._algebra.keep`, the identity
-    in value); the adjoint, which recomputes the recursion, passes the plain identity.
-    """
+    keep = A.keep
     n = len(cs)
-    # stored once in derivative passes: inputs, per-link recursion values and torques
     cs, qd, qdd = keep(tuple(cs)), keep(tuple(qd)), keep(tuple(qdd))
-    zero = jnp.zeros_like(cs[0][0] * qd[0] * qdd[0] * p.mass[0])
+    zero = jnp.zeros_like(cs[0][0] * qd[0] * qdd[0] * robot.mass[0])
     # Link-fixed data in frame i: rotation R_{i-1,i}, r_{i-1,i}^i = (a, d sin(alpha), d cos(alpha)).
     consts = []
     for i in range(n):
-        R, _ = dh_transform_cs(p.dh_a[i], p.dh_d[i], p.dh_alpha[i], cs[i][0], cs[i][1])
-        ca, sa = A.cis(p.dh_alpha[i])  # computed once per call, not per fused sample
-        r = keep((p.dh_a[i] + zero, p.dh_d[i] * sa + zero, p.dh_d[i] * ca + zero))
+        R, _ = dh_transform_cs(robot.dh_a[i], robot.dh_d[i], robot.dh_alpha[i], cs[i][0], cs[i][1])
+        ca, sa = A.cis(robot.dh_alpha[i])  # computed once per call, not per fused sample
+        r = keep((robot.dh_a[i] + zero, robot.dh_d[i] * sa + zero, robot.dh_d[i] * ca + zero))
         axis = keep((zero, sa + zero, ca + zero))  # z_{i-1} in frame i = R_i^T z0
-        consts.append((keep(R), r, A.vec(p.com[i]), A.mat(p.inertia[i]), axis, ca, sa))
+        consts.append((keep(R), r, A.vec(robot.com[i]), A.mat(robot.inertia[i]), axis))
 
     # Forward recursion: angular velocity/acceleration, linear acceleration of origin and COM.
     z3 = (zero, zero, zero)
     w, wd = z3, z3
-    acc = A.neg(A.vec(p.gravity)) if gravity else z3  # a_0 = -g
-    fw = dict(w=[], wd=[], acc_c=[], w_prev=[], wd_prev=[], acc_prev=[])
+    acc = A.neg(A.vec(robot.gravity)) if gravity else z3  # a_0 = -g
+    ws, wds, acc_c = [], [], []
     for i in range(n):
         R, r, rc = consts[i][:3]
-        fw["w_prev"].append(w)
-        fw["wd_prev"].append(wd)
-        fw["acc_prev"].append(acc)
         # w_i = R_i^T (w_{i-1} + qd_i z0)                                 (7.107)
         w_new = A.matTvec(R, (w[0], w[1], w[2] + qd[i]))
         # wd_i = R_i^T (wd_{i-1} + qdd_i z0 + qd_i w_{i-1} x z0)           (7.108)
@@ -115,13 +83,13 @@ def rnea_cs_values(p, cs, qd, qdd, *, gravity: bool = True, keep=A.keep) -> Rnea
         # a_i = R_i^T a_{i-1} + wd_i x r_i + w_i x (w_i x r_i)             (7.109)
         acc = A.add(A.add(A.matTvec(R, acc), A.cross(wd_new, r)), A.cross(w_new, A.cross(w_new, r)))
         # a_Ci = a_i + wd_i x r_Ci + w_i x (w_i x r_Ci)                     (7.110)
-        fw["acc_c"].append(keep(A.add(A.add(acc, A.cross(wd_new, rc)), A.cross(w_new, A.cross(w_new, rc)))))
+        acc_c.append(keep(A.add(A.add(acc, A.cross(wd_new, rc)), A.cross(w_new, A.cross(w_new, rc)))))
         w, wd, acc = keep(w_new), keep(wd_new), keep(acc)
-        fw["w"].append(w)
-        fw["wd"].append(wd)
+        ws.append(w)
+        wds.append(wd)
 
     # Backward recursion: forces and moments.                              (7.111)
-    f_l, mu_l, fin_l, tau = [None] * n, [None] * n, [None] * n, [None] * n
+    tau = [None] * n
     f_next, mu_next = z3, z3
     for i in reversed(range(n)):
         if i == n - 1:
@@ -129,19 +97,17 @@ def rnea_cs_values(p, cs, qd, qdd, *, gravity: bool = True, keep=A.keep) -> Rnea
         else:
             R_next = consts[i + 1][0]
             f_in, mu_in = A.matvec(R_next, f_next), A.matvec(R_next, mu_next)
-        _, r, rc, I, axis, _, _ = consts[i]
-        wi, wdi = fw["w"][i], fw["wd"][i]
-        f = A.add(f_in, A.scale(p.mass[i], fw["acc_c"][i]))
+        _, r, rc, I, axis = consts[i]
+        wi, wdi = ws[i], wds[i]
+        f = A.add(f_in, A.scale(robot.mass[i], acc_c[i]))
         mu = A.add(
             A.add(A.neg(A.cross(f, A.add(r, rc))), mu_in),
             A.add(A.cross(f_in, rc), A.add(A.matvec(I, wdi), A.cross(wi, A.matvec(I, wi)))),
         )
         f, mu = keep(f), keep(mu)
-        f_l[i], mu_l[i], fin_l[i] = f, mu, f_in
         tau[i] = A.dot(mu, axis)
         f_next, mu_next = f, mu
-    return RneaValues(consts, fw["w"], fw["wd"], fw["acc_c"], fw["w_prev"], fw["wd_prev"], fw["acc_prev"],
-                      f_l, mu_l, fin_l, keep(tuple(tau)))
+    return keep(tuple(tau))
 
 
 def gravity_torque(robot: Robot, q):
