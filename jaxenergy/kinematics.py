@@ -5,12 +5,9 @@ One sample per function: ``q`` is ``(n,)``; batch with ``jax.vmap`` at the call 
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 
 from jaxenergy import _algebra as A
-from jaxenergy.errors import RobotError
-from jaxenergy.ik import validate_ur_geometry
 from jaxenergy.robot import Robot
 
 
@@ -138,29 +135,14 @@ def manipulability_ur(robot: Robot, q):
     return jnp.abs(det_jacobian_ur(robot, q))
 
 
-def _concrete_ur_geometry(robot: Robot) -> bool:
-    """True if the robot's DH leaves are concrete (not traced) and have the UR geometry."""
-    leaves = (robot.dh_a, robot.dh_d, robot.dh_alpha)
-    if any(isinstance(x, jax.core.Tracer) for x in leaves):
-        return False
-    try:
-        validate_ur_geometry(robot)
-    except RobotError:
-        return False
-    return True
-
-
 def manipulability(robot: Robot, q):
     """Yoshikawa manipulability ``m = sqrt(det(J J^T))`` of the tool Jacobian (Eq. 9).
 
     For a 6-joint arm ``m = |det J|`` exactly, which keeps the gradient finite at
-    singularities. For other joint counts a NaN-safe square root is used. When the robot's
-    DH parameters are concrete Python/NumPy values with the UR geometry (checked in Python,
-    before tracing) the closed form :func:`manipulability_ur` is used; otherwise (any other
-    arm, or DH parameters traced by ``jit``/``grad``) the generic determinant.
+    singularities. For other joint counts a NaN-safe square root is used. Any arm; the
+    closed form of a UR-geometry arm is :func:`manipulability_ur` (what the pipeline uses
+    through its IK, :func:`jaxenergy.trajectory.ik_strategy`).
     """
-    if _concrete_ur_geometry(robot):
-        return manipulability_ur(robot, q)
     J = jacobian(robot, q)
     if robot.n_joints == 6:
         return jnp.abs(jnp.linalg.det(J))

@@ -30,10 +30,9 @@ import jax.numpy as jnp
 from jaxenergy.dynamics import rnea, rnea_cs
 from jaxenergy.electrical import EnergyOptions, MotorState, drawn_power, motor_state
 from jaxenergy.grid import time_grid, trapezoid
-from jaxenergy.kinematics import det_jacobian_ur_cs, jacobian
 from jaxenergy.robot import Robot
 from jaxenergy.task import Task
-from jaxenergy.trajectory import OrientationFn, ProgressFn, joint_state, select_branch
+from jaxenergy.trajectory import OrientationFn, ProgressFn, ik_strategy, select_branch
 
 # Below this manipulability 1/m is capped (keeps Eq. 10 finite at exact singularities).
 MIN_MANIPULABILITY = 1e-9
@@ -118,28 +117,22 @@ def motor_state_at(robot: Robot, q, qd, qdd, options: EnergyOptions = EnergyOpti
     return MotorState(*(jnp.stack(x) for x in ms))
 
 
-def sample(robot: Robot, task: Task, rpy_fn: OrientationFn, branch, t,
+def sample(robot: Robot, task: Task, rpy_fn: OrientationFn, ik_start, t,
            options: EnergyOptions = EnergyOptions(), law_fn: ProgressFn | None = None) -> Sample:
-    """The full pipeline at one time instant ``t`` [s] on the IK branch ``branch``.
-
-    The manipulability is the UR closed form (:func:`jaxenergy.kinematics.det_jacobian_ur_cs`):
-    the pipeline rests on the UR inverse kinematics, so it assumes the UR geometry anyway.
-    With ``robot.ik == "numeric"`` (any 6-joint arm; ``branch`` is then the start
-    configuration) the IK is :mod:`jaxenergy.ik_numeric` and ``m = |det J|`` by LU.
-    ``law_fn``: the speed law along the path (None: the task's trapezoid;
-    :mod:`jaxenergy.timelaw`).
+    """The full pipeline at one time instant ``t`` [s] from the IK start ``ik_start``
+    (:func:`jaxenergy.trajectory.select_branch`: a UR branch's sign triple, or the numerical
+    IK's start configuration). The joint state and the manipulability come from the robot's
+    IK (:func:`jaxenergy.trajectory.ik_strategy`). ``law_fn``: the speed law along the path
+    (None: the task's trapezoid; :mod:`jaxenergy.timelaw`).
     """
-    js = joint_state(robot, task, rpy_fn, branch, t, law_fn)
+    ik = ik_strategy(robot)
+    js = ik.joint_state(robot, task, rpy_fn, ik_start, t, law_fn)
     tau_link = rnea_cs(robot, js.cs, js.qd, js.qdd)
     ms, drawn = power_from_link(robot, tau_link, js.qd, js.qdd, options)
     rpy = rpy_fn(t)
-    if robot.ik == "numeric":
-        m = jnp.abs(jnp.linalg.det(jacobian(robot, jnp.stack(js.q))))
-    else:
-        m = jnp.abs(det_jacobian_ur_cs(robot, js.cs))
     return Sample(rpy=(rpy[0], rpy[1], rpy[2]), q=js.q, qd=js.qd, qdd=js.qdd, tau_link=tau_link,
                   tau_m=ms.tau_m, current=ms.current, voltage=ms.voltage, power=ms.power, drawn=drawn,
-                  manipulability=m, valid=js.valid)
+                  manipulability=ik.manipulability(robot, js), valid=js.valid)
 
 
 def series(robot: Robot, task: Task, rpy_fn: OrientationFn, options: EnergyOptions = EnergyOptions(),

@@ -51,7 +51,7 @@ from jaxenergy.path import straight_line
 from jaxenergy.robot import Robot
 from jaxenergy.rotation import rpy_to_matrix
 from jaxenergy.task import ANGLES, Task
-from jaxenergy.trajectory import joint_state, select_branch
+from jaxenergy.trajectory import ik_strategy, joint_state, select_branch
 
 
 class ReachReport(NamedTuple):
@@ -187,7 +187,7 @@ def check_reachable(robot: Robot, task: Task, rpy_fn=None, n_check: int | None =
       UnreachableError: one line naming the first unreachable time, the position, its
         distance from the shoulder and the arm's reach.
     """
-    if robot.ik == "numeric":
+    if not ik_strategy(robot).closed_form:
         return check_reachable_numeric(robot, task, rpy_fn, n_check, box)
     ik_mod.validate_ur_geometry(robot)  # RobotError (a JaxEnergyError) naming the DH entry
     dtype = jnp.result_type(float)
@@ -242,7 +242,7 @@ def _numeric_valid(robot: Robot, task: Task, rpys, t):
 
 def check_reachable_numeric(robot: Robot, task: Task, rpy_fn=None, n_check: int | None = None,
                             box: bool = True) -> ReachReport:
-    """:func:`check_reachable` for ``robot.ik == "numeric"``: the numerical IK must converge.
+    """:func:`check_reachable` for an iterative IK (the numerical one): it must converge.
 
     Checks ``n_check`` samples (default: at most 101, evenly spread with both ends) of the
     nominal orientation (or ``rpy_fn``) and, with ``box``, of each of the ``3^k`` box

@@ -30,7 +30,8 @@ _ARRAY_FIELDS = (
     "q_min", "q_max", "qd_max", "tau_peak", "tau_cont",
 )
 
-# Inverse kinematics a robot may name (Robot.ik): the UR closed form, or Newton along the path.
+# Inverse kinematics a robot may name (Robot.ik): the UR closed form, or Newton along the path
+# (the functions of each: jaxenergy.trajectory.IK_STRATEGIES, the one reader of the name).
 IK_KINDS = ("ur", "numeric")
 
 
@@ -59,9 +60,9 @@ class Robot:
       tau_peak: (n,) peak joint torque the drive delivers [Nm, joint side].
       tau_cont: (n,) continuous (rated) motor torque T_cs [Nm, motor side].
       name: static label.
-      ik: static, which inverse kinematics the pipeline uses: ``"ur"`` (the closed form of
-        :mod:`jaxenergy.ik`, UR geometry) or ``"numeric"`` (:mod:`jaxenergy.ik_numeric`,
-        any 6-joint arm).
+      ik: static, the inverse kinematics chosen when the robot is built: ``"ur"`` (the closed
+        form of :mod:`jaxenergy.ik`, UR geometry) or ``"numeric"`` (:mod:`jaxenergy.ik_numeric`,
+        any 6-joint arm); its functions: :func:`jaxenergy.trajectory.ik_strategy`.
     """
 
     dh_a: Array
@@ -202,6 +203,8 @@ def validate_robot(robot: Robot) -> None:
     n = robot.n_joints
     if robot.ik not in IK_KINDS:
         raise RobotError(f"robot {robot.name!r}: ik = {robot.ik!r}, expected one of {IK_KINDS}")
+    if robot.ik == "numeric" and n != 6:
+        raise RobotError(f"robot {robot.name!r}: {n} joints; the numerical IK (a non-UR geometry) needs 6")
     if n < 1:
         raise RobotError(f"robot {robot.name!r}: expected at least one joint, got {n}")
     expected = {name: (n,) for name in _ARRAY_FIELDS}

@@ -295,9 +295,7 @@ def load_robot(source, drive=None, *, tool_site: str | None = None, name: str | 
         tool_offset=kin["tool_offset"], **{k: drv[k] for k in DRIVE_FIELDS},
         name=name or model_name or "robot", ik="numeric")
     robot = _snap_ur(robot)
-    validate_robot(robot)
-    if robot.ik == "numeric" and n != 6:
-        raise RobotError(f"robot {robot.name!r}: {n} joints; the numerical IK (a non-UR geometry) needs 6")
+    validate_robot(robot)  # a numerical-IK arm needs 6 joints
     return robot
 
 

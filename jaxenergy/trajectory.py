@@ -25,6 +25,7 @@ import jax.numpy as jnp
 from jaxenergy import _algebra as A
 from jaxenergy import ik as ik_mod
 from jaxenergy import ik_numeric
+from jaxenergy.kinematics import det_jacobian_ur_cs, jacobian
 from jaxenergy.path import line_point, trapezoidal_law
 from jaxenergy.robot import Robot
 from jaxenergy.rotation import rpy_matrix_cs
@@ -89,33 +90,62 @@ def tool_pose(task: Task, rpy_fn: OrientationFn, t, law_fn: ProgressFn | None = 
     return A.mat_to_array(tuple(tuple(x.v for x in row) for row in R)), jnp.stack([x.v for x in p])
 
 
-def select_branch(robot: Robot, task: Task, rpy_fn: OrientationFn, t0=None, law_fn: ProgressFn | None = None):
-    """Sign triple (3,) of the valid IK branch nearest ``task.ik_reference`` at t0 (default 0).
+class IKStrategy(NamedTuple):
+    """One inverse kinematics as the functions the pipeline calls: the IK seam.
 
-    With ``robot.ik == "numeric"``: the start configuration (n,) [rad] that the numerical IK
-    reaches from ``task.ik_reference`` (:func:`jaxenergy.ik_numeric.solve_start`); it fixes
-    the branch that every sample follows.
+    ``robot.ik`` names one entry of :data:`IK_STRATEGIES` when the robot is built; every
+    consumer asks :func:`ik_strategy` (the one reader of that name) for the functions, the way
+    brax's environments choose a physics pipeline once.
+
+    Attributes:
+      start: ``(robot, task, R, p) -> start``, the *IK start* that fixes which solution the
+        path follows, from the tool pose at t0: the UR closed form's branch (a sign triple
+        (3,) nearest ``task.ik_reference``), the numerical IK's start configuration (n,) [rad].
+      joint_state: ``(robot, task, rpy_fn, start, t, law_fn) -> JointState`` at time t.
+      manipulability: ``(robot, JointState) -> m = |det J|`` of that joint state.
+      closed_form: every pose is solved exactly, so an unreachable pose is proven so (the
+        numerical IK can only fail to converge).
     """
-    t0 = jnp.zeros(()) if t0 is None else t0
-    R, p = tool_pose(task, rpy_fn, t0, law_fn)
-    if robot.ik == "numeric":
-        return ik_numeric.solve_start(robot, R, p, jnp.stack(_task_vec(task.ik_reference, R.dtype)))
+
+    start: Callable
+    joint_state: Callable
+    manipulability: Callable
+    closed_form: bool
+
+
+def _start_ur(robot: Robot, task: Task, R, p):
     sol = ik_mod.ik(robot, R, p)
     q_ref = jnp.stack(_task_vec(task.ik_reference, sol.q.dtype))
     index = ik_mod.nearest_branch(sol.q, sol.valid, q_ref)
     return jnp.asarray(ik_mod.BRANCHES, dtype=sol.q.dtype)[index]
 
 
-def joint_state(robot: Robot, task: Task, rpy_fn: OrientationFn, branch, t,
+def _start_numeric(robot: Robot, task: Task, R, p):
+    return ik_numeric.solve_start(robot, R, p, jnp.stack(_task_vec(task.ik_reference, R.dtype)))
+
+
+def select_branch(robot: Robot, task: Task, rpy_fn: OrientationFn, t0=None, law_fn: ProgressFn | None = None):
+    """The IK start at t0 (default 0) of the robot's IK (:attr:`IKStrategy.start`): the sign
+    triple (3,) of the valid closed-form branch nearest ``task.ik_reference``, or the numerical
+    IK's start configuration (n,) [rad] reached from it (:func:`jaxenergy.ik_numeric.solve_start`)."""
+    t0 = jnp.zeros(()) if t0 is None else t0
+    R, p = tool_pose(task, rpy_fn, t0, law_fn)
+    return ik_strategy(robot).start(robot, task, R, p)
+
+
+def joint_state(robot: Robot, task: Task, rpy_fn: OrientationFn, start, t,
                 law_fn: ProgressFn | None = None) -> JointState:
-    """The joint motion at time t on the IK branch ``branch`` (:func:`select_branch`).
+    """The joint motion at time t from the IK start ``start`` (:func:`select_branch`), by the
+    robot's IK (:attr:`IKStrategy.joint_state`)."""
+    return ik_strategy(robot).joint_state(robot, task, rpy_fn, start, t, law_fn)
+
+
+def joint_state_ur(robot: Robot, task: Task, rpy_fn: OrientationFn, branch, t,
+                   law_fn: ProgressFn | None = None) -> JointState:
+    """:func:`joint_state` by the UR closed form on the branch ``branch`` (a sign triple).
 
     A caller that uses ``cs, qd, qdd`` but not ``q`` never evaluates an ``atan2`` (dead code).
-    With ``robot.ik == "numeric"``, ``branch`` is the start configuration and the state comes
-    from :func:`joint_state_numeric`.
     """
-    if robot.ik == "numeric":
-        return joint_state_numeric(robot, task, rpy_fn, branch, t, law_fn)
     dtype = jnp.result_type(t)
     signs = jnp.asarray(branch).astype(dtype)
     R, p = tool_pose_jet(task, rpy_fn, t, law_fn)
@@ -127,13 +157,14 @@ def joint_state(robot: Robot, task: Task, rpy_fn: OrientationFn, branch, t,
     return JointState(q, tuple(th.d for th in thetas), tuple(th.dd for th in thetas), cs, valid)
 
 
-def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, q0, t,
+def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, q_start, t,
                         law_fn: ProgressFn | None = None) -> JointState:
     """:func:`joint_state` by the numerical IK (:mod:`jaxenergy.ik_numeric`), any 6-joint arm.
 
-    q by continuation from the start configuration ``q0`` (:func:`select_branch`) and Newton
-    polish, differentiable by the implicit function theorem; qd and qdd from the tool pose's
-    Taylor jet through ``J^-1``; each q within pi of ``task.ik_reference`` as in the closed form.
+    q by continuation from the start configuration ``q_start`` (:func:`select_branch`) and
+    Newton polish, differentiable by the implicit function theorem; qd and qdd from the tool
+    pose's Taylor jet through ``J^-1``; each q within pi of ``task.ik_reference`` as in the
+    closed form.
     """
     dtype = jnp.result_type(t)
     Rj, pj = tool_pose_jet(task, rpy_fn, t, law_fn)
@@ -143,7 +174,7 @@ def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, q0, t,
 
     R, Rd, Rdd = part(Rj, "v"), part(Rj, "d"), part(Rj, "dd")
     p, pd, pdd = (jnp.stack([getattr(x, k) for x in pj]) for k in ("v", "d", "dd"))
-    q0 = jnp.asarray(q0, dtype)
+    q0 = jnp.asarray(q_start, dtype)
     guess = ik_numeric.track(robot, lambda tau: tool_pose(task, rpy_fn, tau, law_fn), q0, t)
     q = ik_numeric.solve_pose(robot, R, p, guess)
     valid = ik_numeric.converged(robot, q, R, p)
@@ -153,3 +184,20 @@ def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, q0, t,
     qs = tuple(ik_mod.unwrap_near(q[i], ref[i]) for i in range(n))
     cs = tuple(A.cis(robot.dh_theta[i] + q[i]) for i in range(n))
     return JointState(qs, tuple(qd[i] for i in range(n)), tuple(qdd[i] for i in range(n)), cs, valid)
+
+
+IK_STRATEGIES = {
+    # UR geometry: closed form on jets; m(q) by the closed-form det J from the IK's (cos, sin)
+    "ur": IKStrategy(start=_start_ur, joint_state=joint_state_ur,
+                     manipulability=lambda robot, js: jnp.abs(det_jacobian_ur_cs(robot, js.cs)),
+                     closed_form=True),
+    # any 6-joint arm: Newton along the path; m(q) = |det J| by LU
+    "numeric": IKStrategy(start=_start_numeric, joint_state=joint_state_numeric,
+                          manipulability=lambda robot, js: jnp.abs(jnp.linalg.det(jacobian(robot, jnp.stack(js.q)))),
+                          closed_form=False),
+}
+
+
+def ik_strategy(robot: Robot) -> IKStrategy:
+    """The robot's IK, :data:`IK_STRATEGIES` ``[robot.ik]`` (the one place that reads the name)."""
+    return IK_STRATEGIES[robot.ik]

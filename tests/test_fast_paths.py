@@ -46,17 +46,16 @@ def test_closed_form_det_matches_lu_determinant(rng):
         assert np.max(np.abs(a)) > 0.05  # the configurations are not all singular
 
 
-def test_manipulability_selects_closed_form_only_for_concrete_ur_geometry(rng):
+def test_manipulability_is_the_generic_determinant_and_the_closed_form_agrees_on_ur_geometry(rng):
     q = rng.uniform(-np.pi, np.pi, 6)
     robot = ur5()
     ref = abs(np.linalg.det(np.asarray(kinematics.jacobian(robot, q))))
-    assert kinematics._concrete_ur_geometry(robot)
     np.testing.assert_allclose(float(kinematics.manipulability(robot, q)), ref, rtol=1e-12)
-    # traced robot (jit argument): the generic determinant, same value
+    np.testing.assert_allclose(float(kinematics.manipulability_ur(robot, q)), ref, rtol=1e-12)
+    # traced robot (jit argument): same value
     np.testing.assert_allclose(float(jax.jit(kinematics.manipulability)(robot, q)), ref, rtol=1e-12)
-    # a non-UR arm (a4 != 0): generic determinant, and the closed form would be wrong
+    # a non-UR arm (a4 != 0): the generic determinant is right, the closed form would be wrong
     bent = dataclasses.replace(robot, dh_a=np.array([0.0, -0.425, -0.39225, 0.05, 0.0, 0.0]))
-    assert not kinematics._concrete_ur_geometry(bent)
     ref_bent = abs(np.linalg.det(np.asarray(kinematics.jacobian(bent, q))))
     np.testing.assert_allclose(float(kinematics.manipulability(bent, q)), ref_bent, rtol=1e-12)
     assert abs(float(kinematics.manipulability_ur(bent, q)) - ref_bent) > 1e-4
