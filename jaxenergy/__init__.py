@@ -1,84 +1,107 @@
 """jaxenergy: energy-optimal motions of functionally redundant robot arms, in JAX.
 
-The public API (each name is documented in docs/api.md with a runnable example). Switch on
-float64 first with :func:`enable_x64` (never a side effect of this import). Three entry points
-share their module's name and are called through it, so that no name here hides a module:
-``jaxenergy.metrics.evaluate``, ``jaxenergy.optimizer.optimize`` and
-``jaxenergy.paper.reproduce``.
+    import jaxenergy as je
+    je.enable_x64(); je.set_cpu_xla_flags()           # explicit set-up, never an import side effect
+    task = je.paper_tc1()                             # or je.load_task("task.toml")
+    m = je.evaluate(task, "linear", [0.1, 0.0, 0.0, 0.0])            # robot=je.get_robot("ur10e")
+    result = je.optimize(task, "linear")
 
-The names are imported on first use (PEP 562 ``__getattr__``): ``import jaxenergy`` itself
-imports neither JAX nor MuJoCo, so that ``jaxenergy --help`` and argument errors answer at
-once; the first access of any public name imports the API. The import adds the CPU XLA flag
-of :func:`set_cpu_xla_flags` to ``XLA_FLAGS`` while JAX has no backend (it halves the compile of
-the gradients; opt out with ``JAXENERGY_NO_CPU_FLAGS=1``). ``__version__`` is the installed
-package's version (its metadata).
+Every name below is documented in docs/api.md with a runnable example. The names load on first
+use (PEP 562), so ``import jaxenergy`` imports neither JAX nor MuJoCo (``jaxenergy --help``
+answers at once). ``__version__`` is the installed package's version.
 """
 
 import importlib
 from importlib import metadata as _metadata
-
-from jaxenergy import _xla_flags
-
-# XLA reads XLA_FLAGS when JAX creates its first backend: add the CPU flags the kernels are
-# tuned for now, unless a backend exists or JAXENERGY_NO_CPU_FLAGS is set (_xla_flags.py).
-_xla_flags.apply_default()
 
 try:
     __version__ = _metadata.version("jaxenergy")
 except _metadata.PackageNotFoundError:  # a source tree that was never installed
     __version__ = "0+unknown"
 
-# Public names bound to modules (public name -> module), see above.
-_MODULES = {"evaluate": "metrics", "optimize": "optimizer", "reproduce": "paper"}
+# Public name -> (module, attribute): the whole public API, one line a name.
+_API = {
+    # evaluate and optimise a motion
+    "evaluate": ("api", "public_evaluate"),
+    "time_series": ("api", "time_series"),
+    "optimize": ("api", "public_optimize"),
+    "reproduce": ("api", "public_reproduce"),
+    # tasks and robots
+    "load_task": ("taskfile", "load_task"),
+    "loads_task": ("taskfile", "loads_task"),
+    "load_builtin": ("taskfile", "load_builtin"),
+    "paper_tc1": ("taskfile", "paper_tc1"),
+    "paper_tc2": ("taskfile", "paper_tc2"),
+    "validate_task": ("taskfile", "validate_task"),
+    "Task": ("task", "Task"),
+    "stack_tasks": ("task", "stack_tasks"),
+    "load_robot": ("robot_file", "load_robot"),
+    "get_robot": ("robots", "get_robot"),
+    "ROBOTS": ("robots", "ROBOTS"),
+    "Robot": ("robot", "Robot"),
+    "ur5": ("robot", "ur5"),
+    "default_robot": ("robot", "default_robot"),
+    # orientation profiles
+    "orientation": ("profiles", "orientation"),
+    "nominal_params": ("profiles", "nominal_params"),
+    "param_bounds": ("profiles", "param_bounds"),
+    "register_profile": ("profiles", "register_profile"),
+    # option objects, each named for what it holds
+    "EnergyOptions": ("electrical", "EnergyOptions"),
+    "DriveOptions": ("drive", "DriveOptions"),
+    "LimitOptions": ("limits", "LimitOptions"),
+    "OptimizerOptions": ("optimizer", "OptimizerOptions"),
+    "Tolerances": ("verify", "Tolerances"),
+    # results
+    "Metrics": ("metrics", "Metrics"),
+    "OptimizeResult": ("optimizer", "OptimizeResult"),
+    "metrics_from_series": ("metrics", "metrics_from_series"),
+    "candidate_energy": ("metrics", "candidate_energy"),
+    "limit_summary": ("limits", "limit_summary"),
+    # the pipeline, for custom objectives (jax.grad, jax.vmap)
+    "Sample": ("pipeline", "Sample"),
+    "sample": ("pipeline", "sample"),
+    "series": ("pipeline", "series"),
+    "power_from_link": ("pipeline", "power_from_link"),
+    "joint_trajectory_energy": ("pipeline", "joint_trajectory_energy"),
+    # many tasks, devices, verification
+    "baseline": ("optimizer", "baseline"),
+    "evaluate_candidates": ("optimizer", "evaluate_candidates"),
+    "optimize_many": ("optimizer", "optimize_many"),
+    "optimize_tasks": ("sweep", "optimize_tasks"),
+    "nominal_energies": ("sweep", "nominal_energies"),
+    "device_mesh": ("sweep", "device_mesh"),
+    "init_distributed": ("sweep", "init_distributed"),
+    "verify_rows": ("verify", "verify_rows"),
+    "verify_results_file": ("verify", "verify_results_file"),
+    # numerical set-up, called explicitly
+    "enable_x64": ("config", "enable_x64"),
+    "set_cpu_xla_flags": ("_xla_flags", "set_cpu_xla_flags"),
+    # errors
+    "JaxEnergyError": ("errors", "JaxEnergyError"),
+    "TaskError": ("errors", "TaskError"),
+    "RobotError": ("errors", "RobotError"),
+    "OptionsError": ("errors", "OptionsError"),
+    "NumericalError": ("errors", "NumericalError"),
+    "UnreachableError": ("errors", "UnreachableError"),
+    "IKConvergenceError": ("errors", "IKConvergenceError"),
+}
 
+# Deprecated names, kept one release (each warns when called; CHANGELOG.md names the replacement).
+_DEPRECATED = {name: ("api", name) for name in (
+    "evaluate_profile", "evaluate_params", "evaluate_batch", "evaluate_with_limits",
+    "evaluate_profile_with_limits", "evaluate_batch_with_limits")}
 
-def _import_api() -> dict:
-    """The public API, name -> object (all but the modules)."""
-    from jaxenergy.api import (evaluate_batch, evaluate_batch_with_limits, evaluate_params, evaluate_profile,
-                               evaluate_profile_with_limits, evaluate_with_limits, time_series)
-    from jaxenergy.config import enable_x64, set_cpu_xla_flags
-    from jaxenergy.drive import DriveOptions
-    from jaxenergy.electrical import EnergyOptions
-    from jaxenergy.errors import (IKConvergenceError, JaxEnergyError, NumericalError, OptionsError, RobotError,
-                                  TaskError, UnreachableError)
-    from jaxenergy.metrics import Metrics, candidate_energy, metrics_from_series
-    from jaxenergy.limits import LimitOptions, limit_summary
-    from jaxenergy.optimizer import OptimizeResult, OptimizerOptions, baseline, evaluate_candidates, optimize_many
-    from jaxenergy.pipeline import Sample, joint_trajectory_energy, power_from_link, sample, series
-    from jaxenergy.profiles import orientation, param_bounds, nominal_params, register_profile
-    from jaxenergy.robot import Robot, ur5
-    from jaxenergy.robot_file import load_robot
-    from jaxenergy.robots import ROBOTS, get_robot
-    from jaxenergy.sweep import device_mesh, init_distributed, nominal_energies, optimize_tasks
-    from jaxenergy.task import Task, stack_tasks
-    from jaxenergy.taskfile import load_builtin, load_task, loads_task, paper_tc1, paper_tc2, validate_task
-    from jaxenergy.verify import Tolerances, verify_results_file, verify_rows
-
-    return {name: value for name, value in locals().items() if name in __all__}
-
-
-__all__ = [
-    "DriveOptions", "EnergyOptions", "IKConvergenceError", "JaxEnergyError", "LimitOptions", "Metrics", "NumericalError",
-    "OptimizeResult", "OptimizerOptions", "OptionsError", "ROBOTS", "Robot", "RobotError", "Sample", "Task", "TaskError",
-    "Tolerances", "UnreachableError", "baseline", "candidate_energy", "device_mesh", "enable_x64", "evaluate", "evaluate_batch",
-    "evaluate_batch_with_limits", "evaluate_candidates", "evaluate_params", "evaluate_profile",
-    "evaluate_profile_with_limits", "evaluate_with_limits", "get_robot", "init_distributed", "joint_trajectory_energy",
-    "limit_summary", "load_builtin", "load_robot", "load_task", "loads_task", "metrics_from_series",
-    "nominal_energies", "nominal_params", "optimize", "optimize_many", "optimize_tasks",
-    "orientation", "paper_tc1", "paper_tc2", "param_bounds", "power_from_link", "register_profile", "reproduce",
-    "sample", "series", "set_cpu_xla_flags", "stack_tasks", "time_series", "ur5", "validate_task",
-    "verify_results_file", "verify_rows",
-]
+__all__ = sorted(_API)
 
 
 def __getattr__(name: str):
-    if name in _MODULES:
-        return importlib.import_module(f"{__name__}.{_MODULES[name]}")
-    if name in __all__:
-        api = _import_api()
-        globals().update(api)
-        return api[name]
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    where = _API.get(name) or _DEPRECATED.get(name)
+    if where is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{where[0]}"), where[1])
+    globals()[name] = value
+    return value
 
 
 def __dir__():

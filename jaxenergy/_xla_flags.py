@@ -1,11 +1,8 @@
-"""The CPU XLA flags jaxenergy's kernels are tuned for, without importing JAX.
+"""The CPU XLA flags jaxenergy's kernels are tuned for, set by an explicit call (no JAX import).
 
-``import jaxenergy`` calls :func:`apply_default` (docs/performance.md, "The CPU flag, set by the import"): XLA reads
-``XLA_FLAGS`` once, when JAX creates its first backend, so a library that waited for an entry
-point to set them left every user of the Python API with twice the compile times (the README's
-gradient example: 46.0 s as written against 27.6 s with the flag, BENCHMARKS.md 2026-12-18).
-The flag changes only which of XLA:CPU's code emitters compiles a fusion, never a result
-beyond round-off. Opt out with ``JAXENERGY_NO_CPU_FLAGS=1``; a flag the user already set wins.
+XLA reads ``XLA_FLAGS`` once, when JAX creates its first backend: :func:`set_cpu_xla_flags` must
+run before the first computation. The CLI calls it; a Python user calls ``je.set_cpu_xla_flags()``
+(docs/performance.md, "The CPU flag"). ``import jaxenergy`` never edits ``XLA_FLAGS``.
 """
 
 from __future__ import annotations
@@ -49,18 +46,25 @@ def cpu_xla_flags_supported(version: tuple[int, ...] | None = None) -> bool:
 def set_cpu_xla_flags() -> bool:
     """Add the CPU XLA flags jaxenergy's kernels are tuned for to ``XLA_FLAGS``.
 
-    Must run before JAX initialises its backend (i.e. before the first computation).
-    ``import jaxenergy`` calls it when that still holds (:func:`apply_default`); entry points
-    call it again (a no-op then), so that a script importing JAX first still gets it. Flags the
+    Call it before JAX's first computation (XLA reads the variable when it creates its backend;
+    importing JAX or jaxenergy creates none). It changes which of XLA:CPU's emitters compiles a
+    fusion, never a result beyond round-off, and halves the compile of the gradients. Flags the
     user already set win. A jaxlib outside :data:`CPU_XLA_FLAGS_JAXLIB` gets none (XLA would
     abort on an unknown flag); so does a process with ``JAXENERGY_NO_CPU_FLAGS`` set. Returns
-    whether flags were added or already present.
+    whether the flags are in ``XLA_FLAGS`` now (after a backend exists they no longer act:
+    a :class:`RuntimeWarning` says so).
     """
     current = os.environ.get("XLA_FLAGS", "")
     if os.environ.get(OPT_OUT) or not cpu_xla_flags_supported():
         return False
     extra = [f for f in CPU_XLA_FLAGS if f.split("=")[0] not in current]
     if extra:
+        if backends_initialized():
+            import warnings
+
+            warnings.warn("jaxenergy.set_cpu_xla_flags(): JAX's backend exists already, so XLA_FLAGS no longer "
+                          "acts; call it before the first JAX computation", RuntimeWarning, stacklevel=2)
+            return False
         os.environ["XLA_FLAGS"] = " ".join([current, *extra]).strip()
     return True
 
@@ -74,13 +78,3 @@ def backends_initialized() -> bool:
         return False
     probe = getattr(xb, "backends_are_initialized", None)
     return bool(probe()) if probe is not None else bool(getattr(xb, "_backends", None))
-
-
-def apply_default() -> bool:
-    """What ``import jaxenergy`` does: :func:`set_cpu_xla_flags` unless JAX's backends exist.
-
-    Returns whether the flags are in effect for this process's CPU backend.
-    """
-    if backends_initialized():
-        return any(f.split("=")[0] in os.environ.get("XLA_FLAGS", "") for f in CPU_XLA_FLAGS)
-    return set_cpu_xla_flags()

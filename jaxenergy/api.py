@@ -1,16 +1,19 @@
-"""High-level entry points: compiled, cached evaluation of tasks and profiles.
+"""The public entry points: one ``evaluate``, one ``time_series``, one ``optimize``.
 
-This is where jaxenergy jit-compiles (the core modules never do). The task is a traced
-argument (a pytree, :class:`jaxenergy.task.Task`): each function compiles once per profile
-kind, options, dtype and task *shape* (free angles, sample count), so tasks of one shape
-share a compilation. Every function takes one task; for a batch of tasks, vmap the core
-functions (:func:`jaxenergy.metrics.evaluate`) over :func:`jaxenergy.task.stack_tasks`.
+Each takes ``(task, profile, params, *, robot, <options>)``; the robot defaults to the paper's UR5
+(:func:`jaxenergy.robot.default_robot`). Inputs are validated in Python, then a compiled kernel
+runs (this is where jaxenergy jit-compiles: the core modules never do); the task is a traced
+argument, so tasks of one shape share a compilation. The old entry points stay one release as
+deprecated aliases (CHANGELOG.md).
 """
 
 from __future__ import annotations
 
 import functools
+import importlib
 import inspect
+import warnings
+from typing import Callable
 
 import jax
 import jax.numpy as jnp
@@ -18,11 +21,14 @@ import numpy as np
 
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError
-from jaxenergy.metrics import Metrics, evaluate, metrics_from_series
-from jaxenergy.limits import SINGULARITY_THRESHOLD, limit_summary
+from jaxenergy.limits import SINGULARITY_THRESHOLD, LimitOptions, limit_summary
+from jaxenergy.metrics import Metrics, metrics_from_series
+from jaxenergy.metrics import evaluate as _evaluate_core
+from jaxenergy import optimizer as _optimizer
+from jaxenergy.optimizer import OptimizeResult, OptimizerOptions
 from jaxenergy.pipeline import series
 from jaxenergy.profiles import orientation
-from jaxenergy.robot import Robot, ur5
+from jaxenergy.robot import Robot, default_robot
 from jaxenergy.task import Task
 from jaxenergy.taskfile import check_profile_params
 
@@ -48,67 +54,208 @@ def _compiled(fn):
     return call
 
 
-@_compiled
-def evaluate_params(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()) -> Metrics:
-    """Compiled :func:`jaxenergy.metrics.evaluate` of a profile's parameters (one candidate)."""
-    return evaluate(robot, task, orientation(task, kind, params), options, dtype=_dtype(robot))
+def _one(robot, params, task, kind, options):
+    return _evaluate_core(robot, task, orientation(task, kind, params), options, dtype=_dtype(robot))
+
+
+def _one_with_limits(robot, params, task, kind, options, threshold):
+    t, ik_start, s = series(robot, task, orientation(task, kind, params), options, dtype=_dtype(robot))
+    return metrics_from_series(task, ik_start, s), limit_summary(robot, t, s, threshold)
 
 
 @_compiled
-def evaluate_batch(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()) -> Metrics:
-    """:func:`evaluate_params` vmapped over a (K, P) batch of parameter vectors."""
-    return jax.vmap(lambda p: evaluate(robot, task, orientation(task, kind, p), options, dtype=_dtype(robot)))(params)
+def _evaluate_one(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()) -> Metrics:
+    return _one(robot, params, task, kind, options)
 
 
 @_compiled
-def time_series(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()):
-    """Time grid (N,), IK branch (3,) and every pipeline quantity over time, stacked
-    (:class:`jaxenergy.pipeline.Sample` with (N, n) joint fields; for plots and checks)."""
+def _evaluate_many(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()) -> Metrics:
+    return jax.vmap(lambda p: _one(robot, p, task, kind, options))(params)
+
+
+@_compiled
+def _limits_one(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions(),
+                threshold=SINGULARITY_THRESHOLD):
+    return _one_with_limits(robot, params, task, kind, options, threshold)
+
+
+@_compiled
+def _limits_many(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions(),
+                 threshold=SINGULARITY_THRESHOLD):
+    return jax.vmap(lambda p: _one_with_limits(robot, p, task, kind, options, threshold))(params)
+
+
+@_compiled
+def _series(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()):
     return series(robot, task, orientation(task, kind, params), options, dtype=_dtype(robot))
 
 
 def check_params(task: Task, kind: str, params) -> np.ndarray:
-    """A profile's parameter vector validated in Python (:func:`jaxenergy.taskfile.check_profile_params`:
-    name, count, finite values; bounds not enforced), as a float array."""
-    return np.asarray(check_profile_params(task, kind, np.asarray(params, dtype=object).reshape(-1).tolist()
-                                           if np.ndim(params) else params, check_bounds=False), dtype=float)
+    """A profile's parameters validated in Python (:func:`jaxenergy.taskfile.check_profile_params`:
+    name, count, finite values; bounds not enforced), as a float array: (P,), or (K, P) for a
+    batch of K candidates (each row checked)."""
+    arr = np.asarray(params, dtype=object)
+    if arr.ndim == 2:
+        rows = [check_profile_params(task, kind, row.tolist(), check_bounds=False) for row in arr]
+        return np.asarray(rows, dtype=float).reshape(len(rows), -1)
+    values = arr.reshape(-1).tolist() if arr.ndim else params
+    return np.asarray(check_profile_params(task, kind, values, check_bounds=False), dtype=float)
 
 
-def evaluate_profile(task: Task, kind: str = "none", params=(), robot: Robot | None = None,
-                     options: EnergyOptions = EnergyOptions()) -> Metrics:
-    """Evaluate one profile on a task (validated, compiled, cached). Python floats in, Metrics out."""
-    robot = ur5() if robot is None else robot
-    return evaluate_params(robot, jnp.asarray(check_params(task, kind, params)), task, kind, options)
+def _threshold(value) -> jax.Array:
+    if not (np.isfinite(value) and value >= 0):
+        raise JaxEnergyError(f"singularity threshold {value!r}: expected a non-negative manipulability [m^3]")
+    return jnp.asarray(float(value))
 
 
-def _with_limits(robot, params, task, kind, options, threshold):
-    t, branch, s = series(robot, task, orientation(task, kind, params), options, dtype=_dtype(robot))
-    return metrics_from_series(task, branch, s), limit_summary(robot, t, s, threshold)
+def evaluate(task: Task, profile: str = "none", params=(), *, robot: Robot | None = None,
+             energy: EnergyOptions = EnergyOptions(), limits: bool = False,
+             singularity_threshold: float = SINGULARITY_THRESHOLD):
+    """Energy and figures of merit of a profile on a task (validated, compiled, cached).
 
-
-@_compiled
-def evaluate_with_limits(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions(),
-                         threshold=SINGULARITY_THRESHOLD):
-    """:func:`evaluate_params` plus the feasibility report (:func:`jaxenergy.limits.limit_summary`).
+    Args:
+      task: the task (:func:`jaxenergy.taskfile.load_task`, :func:`jaxenergy.taskfile.paper_tc1`).
+      profile: a registered profile family; ``"none"`` keeps the nominal orientation.
+      params: its parameters, (P,) for one candidate or (K, P) for K candidates (one vmapped kernel).
+      robot: the arm (default: :func:`jaxenergy.robot.default_robot`, the paper's UR5).
+      energy: the energy model (:class:`jaxenergy.electrical.EnergyOptions`).
+      limits: also return the feasibility report (:func:`jaxenergy.limits.limit_summary`).
+      singularity_threshold: the manipulability [m^3] under which ``limits`` flags a singularity.
 
     Returns:
-      (Metrics, LimitSummary) of one candidate; ``threshold`` (manipulability [m^3]) is traced.
+      :class:`jaxenergy.metrics.Metrics` (batched fields for (K, P) params), or
+      ``(Metrics, LimitSummary)`` with ``limits=True``.
     """
-    return _with_limits(robot, params, task, kind, options, threshold)
+    robot = default_robot(robot)
+    arr = jnp.asarray(check_params(task, profile, params))
+    many = arr.ndim == 2
+    if limits:
+        fn = _limits_many if many else _limits_one
+        return fn(robot, arr, task, profile, energy, _threshold(singularity_threshold))
+    return (_evaluate_many if many else _evaluate_one)(robot, arr, task, profile, energy)
 
 
-@_compiled
-def evaluate_batch_with_limits(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions(),
-                               threshold=SINGULARITY_THRESHOLD):
-    """:func:`evaluate_with_limits` vmapped over a (K, P) batch of parameter vectors."""
-    return jax.vmap(lambda p: _with_limits(robot, p, task, kind, options, threshold))(params)
+def time_series(task: Task, profile: str = "none", params=(), *, robot: Robot | None = None,
+                energy: EnergyOptions = EnergyOptions()):
+    """Time grid (N,), IK start and every pipeline quantity over time of one candidate.
+
+    Arguments as :func:`evaluate` (one candidate). Returns ``(t, ik_start, samples)``: the IK
+    start is the UR branch's sign triple (3,) or the numerical IK's start configuration (n,);
+    ``samples`` a :class:`jaxenergy.pipeline.Sample` with (N, n) joint fields (plots, checks).
+    The former order ``time_series(robot, params, task, kind, options)`` still works, with a
+    DeprecationWarning, for one release.
+    """
+    robot = default_robot(robot)
+    return _series(robot, jnp.asarray(check_params(task, profile, params)), task, profile, energy)
 
 
-def evaluate_profile_with_limits(task: Task, kind: str = "none", params=(), robot: Robot | None = None,
-                                 options: EnergyOptions = EnergyOptions(), threshold: float = SINGULARITY_THRESHOLD):
-    """:func:`evaluate_profile` plus the feasibility report: ``(Metrics, LimitSummary)``."""
-    robot = ur5() if robot is None else robot
-    arr = check_params(task, kind, params)
-    if not (np.isfinite(threshold) and threshold >= 0):
-        raise JaxEnergyError(f"singularity threshold {threshold!r}: expected a non-negative manipulability [m^3]")
-    return evaluate_with_limits(robot, jnp.asarray(arr), task, kind, options, jnp.asarray(float(threshold)))
+def _former_order(new: Callable, former: Callable, old: str) -> Callable:
+    """``new``, also answering a call in the former order (a Robot first) by ``former``, with a warning."""
+    @functools.wraps(new)
+    def call(*args, **kwargs):
+        if (args and isinstance(args[0], Robot)) or "kind" in kwargs:
+            _warn(old, f"{new.__name__}(task, profile, params, robot=...)")
+            return former(*args, **kwargs)
+        return new(*args, **kwargs)
+
+    return call
+
+
+time_series = _former_order(time_series, _series, "time_series(robot, params, task, kind, options)")
+
+
+def optimize(task: Task, profile: str, params=None, *, objective: str = "energy", robot: Robot | None = None,
+             energy: EnergyOptions = EnergyOptions(), optimizer: OptimizerOptions = OptimizerOptions(),
+             limits: LimitOptions = LimitOptions(), progress: Callable | None = None) -> OptimizeResult:
+    """Optimise a profile family's parameters on a task (:func:`jaxenergy.optimizer.optimize`).
+
+    Args:
+      task, profile: as :func:`evaluate` (``profile`` not ``"none"``).
+      params: a start for the local stage (default: the screening's best).
+      objective: ``"energy"`` (Eq. 8) or ``"manipulability"`` (Eq. 10).
+      robot: as :func:`evaluate`.
+      energy: the energy model; optimizer: :class:`jaxenergy.optimizer.OptimizerOptions`
+        (screening, local stage, stops); limits: :class:`jaxenergy.limits.LimitOptions`
+        (ratings enforced); progress: a callback.
+
+    Returns:
+      :class:`jaxenergy.optimizer.OptimizeResult`.
+    """
+    return _optimizer.optimize(task, profile, objective, robot=default_robot(robot), options=energy, opt=optimizer,
+                               progress=progress, limits=limits, x0=params)
+
+
+# --- deprecated, one release (CHANGELOG.md) -------------------------------------------------------
+
+def _warn(old: str, new: str) -> None:
+    warnings.warn(f"jaxenergy: {old} is deprecated and will be removed in the next release; use {new}",
+                  DeprecationWarning, stacklevel=3)
+
+
+def _deprecated(fn: Callable, old: str, new: str) -> Callable:
+    @functools.wraps(fn)
+    def call(*args, **kwargs):
+        _warn(old, new)
+        return fn(*args, **kwargs)
+
+    call.jitted = getattr(fn, "jitted", None)
+    return call
+
+
+evaluate_params = _deprecated(_evaluate_one, "evaluate_params(robot, params, task, kind, options)",
+                              "evaluate(task, profile, params, robot=..., energy=...)")
+evaluate_batch = _deprecated(_evaluate_many, "evaluate_batch(robot, params, task, kind, options)",
+                             "evaluate(task, profile, params_KxP, robot=..., energy=...)")
+evaluate_with_limits = _deprecated(_limits_one, "evaluate_with_limits(robot, params, task, kind, options, threshold)",
+                                   "evaluate(task, profile, params, robot=..., limits=True)")
+evaluate_batch_with_limits = _deprecated(
+    _limits_many, "evaluate_batch_with_limits(robot, params, task, kind, options, threshold)",
+    "evaluate(task, profile, params_KxP, robot=..., limits=True)")
+
+
+def _profile(task, kind="none", params=(), robot=None, options=EnergyOptions()):
+    return evaluate(task, kind, params, robot=robot, energy=options)
+
+
+def _profile_with_limits(task, kind="none", params=(), robot=None, options=EnergyOptions(),
+                         threshold=SINGULARITY_THRESHOLD):
+    return evaluate(task, kind, params, robot=robot, energy=options, limits=True, singularity_threshold=threshold)
+
+
+evaluate_profile = _deprecated(_profile, "evaluate_profile(task, kind, params, robot, options)",
+                               "evaluate(task, profile, params, robot=..., energy=...)")
+evaluate_profile_with_limits = _deprecated(
+    _profile_with_limits, "evaluate_profile_with_limits(task, kind, params, robot, options, threshold)",
+    "evaluate(task, profile, params, robot=..., energy=..., limits=True, singularity_threshold=...)")
+
+
+class _FormerModule:
+    """A public function under a name that was a module until this release (``je.evaluate``,
+    ``je.optimize``, ``je.reproduce``): called, it is the function; an attribute of the former
+    module (``je.optimize.OptimizerOptions``) still resolves, with a DeprecationWarning."""
+
+    def __init__(self, fn: Callable, name: str, module: str):
+        functools.update_wrapper(self, fn)
+        self._fn, self._name, self._module = fn, name, module
+
+    def __call__(self, *args, **kwargs):
+        return self._fn(*args, **kwargs)
+
+    def __getattr__(self, attr: str):
+        if attr.startswith("_"):
+            raise AttributeError(attr)
+        _warn(f"jaxenergy.{self._name}.{attr} (jaxenergy.{self._name} was a module)", f"jaxenergy.{self._module}.{attr}")
+        return getattr(importlib.import_module(f"jaxenergy.{self._module}"), attr)
+
+    def __repr__(self) -> str:
+        return f"<function jaxenergy.{self._name}>"
+
+
+def reproduce(out: str = "results", **kwargs) -> dict:
+    """Run the paper's study into folder ``out`` (:func:`jaxenergy.paper.reproduce`, its arguments)."""
+    return importlib.import_module("jaxenergy.paper").reproduce(out, **kwargs)
+
+
+public_evaluate = _FormerModule(evaluate, "evaluate", "metrics")
+public_optimize = _FormerModule(optimize, "optimize", "optimizer")
+public_reproduce = _FormerModule(reproduce, "reproduce", "paper")

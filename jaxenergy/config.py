@@ -1,16 +1,15 @@
-"""Numerical configuration, switched on explicitly by entry points (CLI, scripts, tests).
+"""Numerical configuration, switched on explicitly by entry points (CLI, scripts, tests, users).
 
-Importing :mod:`jaxenergy` never changes JAX's configuration (call :func:`enable_x64` from an
-entry point); it adds the CPU XLA flags of :func:`set_cpu_xla_flags` to ``XLA_FLAGS`` while JAX
-has no backend yet (:mod:`jaxenergy._xla_flags`; opt out with ``JAXENERGY_NO_CPU_FLAGS=1``).
+Importing :mod:`jaxenergy` changes neither JAX's configuration nor ``XLA_FLAGS``: call
+:func:`enable_x64` and :func:`set_cpu_xla_flags` (:mod:`jaxenergy._xla_flags`) first.
 """
 
 from __future__ import annotations
 
 import jax
 
-# The CPU XLA flags live in a module that imports no JAX (``import jaxenergy`` applies them);
-# re-exported here, beside enable_x64, for the entry points.
+# The CPU XLA flags live in a module that imports no JAX (the CLI sets them before importing
+# it); re-exported here, beside enable_x64, for the entry points.
 from jaxenergy._xla_flags import (CPU_XLA_FLAGS, CPU_XLA_FLAGS_JAXLIB,  # noqa: F401 (re-exported)
                                   cpu_xla_flags_supported, set_cpu_xla_flags)
 

@@ -194,6 +194,12 @@ def ur5(*, point_masses: bool = False, dtype=np.float64) -> Robot:
     return robot.point_masses() if point_masses else robot
 
 
+def default_robot(robot: Robot | None = None) -> Robot:
+    """``robot``, or the robot every entry point uses when none is given: the paper's UR5
+    (:func:`ur5`). The one place that default is written."""
+    return ur5() if robot is None else robot
+
+
 def validate_robot(robot: Robot) -> None:
     """Check shapes and physical sanity in Python, before tracing.
 

@@ -5,14 +5,14 @@ functions alike, so a function-level import does not hide a cycle) into the grap
 "module -> jaxenergy modules it imports". The tests fail on
 
 * any cycle of that graph (the cycle is printed), and
-* any private name taken from another module: ``from jaxenergy.x import _name`` or
-  ``x._name`` where ``x`` is bound to a jaxenergy module. A private *module* shared on
-  purpose (``jaxenergy._algebra``) may be imported; names with a leading underscore
-  inside another module may not.
+* any private name taken from another module (``from jaxenergy.x import _name``, ``x._name``;
+  a private *module* shared on purpose, ``jaxenergy._algebra``, may be imported),
+* a read of the robot's IK name (``robot.ik``) outside its seam (``trajectory.ik_strategy``;
+  ``robot.py`` declares and validates it), and
+* a module docstring over 15 lines.
 
-Nothing is imported: the source is read, so the tests run in milliseconds. The exception is
-the check that no exported name hides a module (:func:`shadowed_modules`): ``__init__``
-loads its API lazily, so it checks what the package's names resolve to.
+The source is read, not imported (milliseconds), except by the check that no exported name
+hides a module (:func:`shadowed_modules`).
 """
 
 from __future__ import annotations
@@ -81,6 +81,41 @@ def parse(module: str):
 
 
 GRAPH = {m: parse(m) for m in MODULES}
+
+# The IK seam: the modules that may read ``Robot.ik`` (trajectory.ik_strategy; robot.py validates it).
+IK_SEAM = {"trajectory", "robot"}
+MAX_DOCSTRING_LINES = 15
+
+
+def _source(module: str) -> str:
+    with open(os.path.join(ROOT, module + ".py"), encoding="utf-8") as f:
+        return f.read()
+
+
+def ik_name_reads(source: str, name: str = "module") -> list[str]:
+    """Where ``source`` reads an ``ik`` attribute of something that is not a module
+    (``robot.ik``, ``getattr(robot, "ik")``); ``ik_mod.ik(...)``, a module's function, is not one."""
+    tree = ast.parse(source)
+    modules = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            modules |= {(a.asname or a.name).split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith(PACKAGE) and node.module == PACKAGE:
+            modules |= {a.asname or a.name for a in node.names}
+    found = []
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Attribute) and node.attr == "ik" and isinstance(node.ctx, ast.Load)
+                and not (isinstance(node.value, ast.Name) and node.value.id in modules)):
+            found.append(f"{name}.py, line {node.lineno}: {ast.unparse(node)}")
+        elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "getattr"
+              and len(node.args) >= 2 and isinstance(node.args[1], ast.Constant) and node.args[1].value == "ik"):
+            found.append(f"{name}.py, line {node.lineno}: {ast.unparse(node)}")
+    return found
+
+
+def docstring_lines(source: str) -> int:
+    doc = ast.get_docstring(ast.parse(source), clean=False)
+    return len(doc.strip().splitlines()) if doc else 0
 
 
 def strongly_connected(graph: dict[str, set[str]]) -> list[list[str]]:
@@ -154,6 +189,31 @@ def test_no_import_cycles():
 def test_no_private_names_across_modules(module):
     private = GRAPH[module][1]
     assert not private, "private names taken from another module:\n" + "\n".join(private)
+
+
+def test_ik_name_is_read_only_in_its_seam():
+    reads = [r for m in sorted(set(MODULES) - IK_SEAM) for r in ik_name_reads(_source(m), m)]
+    assert not reads, ("the robot's IK name read outside its seam (ask jaxenergy.trajectory.ik_strategy(robot) "
+                       "for the IK's functions instead):\n" + "\n".join(reads))
+
+
+def test_ik_name_reads_are_detected():
+    src = ("from jaxenergy import ik as ik_mod\nimport numpy as np\n"
+           "def f(robot, r2):\n    a = ik_mod.ik(robot, 1, 2)\n    robot2 = robot.replace(ik='ur')\n"
+           "    if robot.ik == 'numeric':\n        return getattr(r2, 'ik')\n")
+    assert ik_name_reads(src, "x") == ["x.py, line 6: robot.ik", "x.py, line 7: getattr(r2, 'ik')"]
+
+
+def test_module_docstrings_are_short():
+    long = [f"{m}.py: {n} lines" for m in MODULES if (n := docstring_lines(_source(m))) > MAX_DOCSTRING_LINES]
+    assert not long, (f"module docstrings over {MAX_DOCSTRING_LINES} lines (say what the file owns; measurements "
+                      "go to BENCHMARKS.md, decisions to docs/):\n" + "\n".join(long))
+
+
+def test_docstring_length_is_measured():
+    assert docstring_lines('"""One line."""\nx = 1\n') == 1
+    assert docstring_lines('"""Head.\n\n' + "more\n" * 20 + '"""\n') == 22
+    assert docstring_lines("x = 1\n") == 0
 
 
 def shadowed_modules(package, modules) -> list[str]:

@@ -1,5 +1,6 @@
-"""config: the CPU XLA flags are added only for jaxlib versions that accept them, by
-``import jaxenergy`` itself while JAX has no backend, and never against the user's choice."""
+"""config: the CPU XLA flags are added by an explicit call only (never by ``import jaxenergy``),
+only for jaxlib versions that accept them, never against the user's choice, and not once
+JAX's backend exists (where they could no longer act)."""
 
 import os
 import subprocess
@@ -11,6 +12,12 @@ from jaxenergy import _xla_flags, config
 
 FLAG = "--xla_cpu_use_fusion_emitters=false"
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+
+
+@pytest.fixture(autouse=True)
+def _no_backend_yet(monkeypatch):
+    """The calls below act as before JAX's first computation (this process may have made one)."""
+    monkeypatch.setattr(_xla_flags, "backends_initialized", lambda: False)
 
 
 def test_flags_gated_by_jaxlib_version(monkeypatch):
@@ -50,15 +57,31 @@ def _flags_after(code, **env):
 
 
 @pytest.mark.skipif(not config.cpu_xla_flags_supported(), reason="this jaxlib takes no CPU flags")
-def test_import_applies_flags_before_the_backend():
-    # the README's Python example: import, then compute; no call to remember
-    assert _flags_after("import jaxenergy") == repr(FLAG)
-    assert _flags_after("import jax, jaxenergy") == repr(FLAG)  # importing JAX creates no backend
+def test_only_the_explicit_call_sets_the_flag():
+    # no import side effect, not even when the API is loaded
+    assert _flags_after("import jaxenergy") == "None"
+    assert _flags_after("import jaxenergy as je; je.evaluate, je.ur5") == "None"
+    # the README's set-up line
+    assert _flags_after("import jaxenergy as je; je.set_cpu_xla_flags()") == repr(FLAG)
+    assert _flags_after("import jax, jaxenergy as je; je.set_cpu_xla_flags()") == repr(FLAG)  # no backend yet
     # a backend that exists already read XLA_FLAGS: adding the flag then would only mislead
-    assert _flags_after("import jax.numpy as jnp; jnp.ones(2).block_until_ready(); import jaxenergy") == "None"
-    assert _flags_after("import jaxenergy", JAXENERGY_NO_CPU_FLAGS="1") == "None"
-    assert _flags_after("import jaxenergy", XLA_FLAGS="--xla_cpu_use_fusion_emitters=true") == \
-        repr("--xla_cpu_use_fusion_emitters=true")
-    # importing the package still imports neither JAX nor MuJoCo (``jaxenergy --help`` answers at once)
-    assert _flags_after("import jaxenergy, sys; assert 'jax' not in sys.modules and 'mujoco' not in sys.modules") \
-        == repr(FLAG)
+    late = ("import warnings, jax.numpy as jnp, jaxenergy as je; jnp.ones(2).block_until_ready()\n"
+            "with warnings.catch_warnings(record=True) as w:\n    warnings.simplefilter('always')\n"
+            "    assert je.set_cpu_xla_flags() is False and 'backend' in str(w[0].message)")
+    assert _flags_after(late) == "None"
+    assert _flags_after("import jaxenergy as je; je.set_cpu_xla_flags()", JAXENERGY_NO_CPU_FLAGS="1") == "None"
+    assert _flags_after("import jaxenergy as je; je.set_cpu_xla_flags()",
+                        XLA_FLAGS="--xla_cpu_use_fusion_emitters=true") == repr("--xla_cpu_use_fusion_emitters=true")
+    # importing the package imports neither JAX nor MuJoCo (``jaxenergy --help`` answers at once)
+    assert _flags_after("import jaxenergy, sys; assert 'jax' not in sys.modules and 'mujoco' not in sys.modules; "
+                        "jaxenergy.set_cpu_xla_flags(); assert 'jax' not in sys.modules") == repr(FLAG)
+
+
+def test_the_cli_sets_the_flag_before_jax_computes():
+    """``cli.main`` calls :func:`set_cpu_xla_flags` before the command runs (its source, read)."""
+    import inspect
+
+    from jaxenergy import cli
+
+    src = inspect.getsource(cli.main)
+    assert src.index("set_cpu_xla_flags()") < src.index("args.func(args)")
