@@ -1,20 +1,13 @@
 """Compiled, chunked batch evaluation of candidates: the optimiser's kernels.
 
-A *work item* is (family index, padded profile parameters, a block of ``block`` sample
-times); its kernel runs the per-sample pipeline (:func:`jaxenergy.pipeline.sample`) at those
-times, with the exact energy model and, for the same kinematics and link torques, the
-smoothed one (:func:`jaxenergy.pipeline.power_from_link`). The family is a traced integer
-(:func:`jaxenergy.profiles.unified_orientation`) and the task a traced argument, so one
-compiled kernel serves every family, both objectives, all three stages of the optimiser and
-every task with the same free angles (the kernels get their sample times explicitly).
-
-:class:`Evaluator` feeds the kernel fixed-size chunks of items (bounded memory, one shape:
-one compile), screening grids and the task's exact grid in blocks
-(:func:`jaxenergy.grid.blocks`, zero weights pad the last block), and reduces the per-sample
-streams to figures in NumPy. The reductions happen outside the kernel so that XLA fuses the
-whole per-sample pipeline into one elementwise loop and computes it once
-(docs/performance.md). Compiled executables are cached per process;
-:func:`enable_compilation_cache` adds JAX's persistent cache on disk.
+A *work item* is (family index, padded profile parameters, a block of sample times); its kernel
+runs the per-sample pipeline (:func:`jaxenergy.pipeline.sample`) at those times with the exact
+energy model and the smoothed one. The family is a traced integer and the task a traced
+argument, so one compiled kernel serves every family, objective, optimiser stage and task with
+the same free angles. :class:`Evaluator` feeds the kernel fixed-size chunks (bounded memory, one
+shape, one compile) and reduces the per-sample streams to figures in NumPy, outside the kernel,
+so that XLA fuses the pipeline into one loop (docs/performance.md). Executables are cached per
+process; :func:`enable_compilation_cache` adds JAX's persistent cache on disk.
 """
 
 from __future__ import annotations

@@ -1,41 +1,16 @@
 """Command-line interface: ``jaxenergy evaluate|optimize|reproduce|verify``.
 
-All argument parsing and all printing of the package are here; the modules below compute
-and write files. Every user error is printed as one line naming the value and what was
-expected, with exit status 2 and no traceback.
+All argument parsing and all printing of the package are here; the modules below compute and
+write files. A user error is one line naming the value and what was expected, exit status 2, no
+traceback; a motion beyond a rated limit exits 3, a singular or non-physical one 4
+(:data:`EXIT_STATUS_HELP`, README.md "Command line"). Numeric options accept negative values as
+typed (:func:`join_negative_values`). Every command logs through the ``jaxenergy`` logger
+(``-q``/``-v``), shows progress (:class:`Progress`), uses JAX's persistent compilation cache
+unless ``--no-cache`` and checks every output path before any work (:func:`check_output_path`).
 
-An infeasible outcome is not a result (:data:`EXIT_STATUS_HELP`, README.md "Command line"):
-a motion beyond a rated limit exits with 3 (:data:`EXIT_LIMITS`; its figures are printed), a
-singular or non-physical motion (:func:`jaxenergy.limits.physical_summary`) with 4
-(:data:`EXIT_INFEASIBLE`; no energy and no saving are reported for it). Either says so in
-the first output line, naming the time, joint and value (on stderr with ``--json``), and the
-JSON carries ``"feasible": false``, ``"status"`` and ``"reason"``. A saving is computed only
-between two physical motions.
-
-Options that take numbers accept negative values where users type them:
-``--params -0.349,0.349,4.363,4.363`` and ``--kp -1e-3`` as well as ``--params=-0.349,...``
-(:func:`join_negative_values`).
-
-Imports: at module level only the standard library, tqdm and :mod:`jaxenergy.errors`. The
-library (JAX, MuJoCo) is imported inside the function that uses it, after the arguments are
-parsed, so that ``--help``, ``--version`` and argument errors answer without importing JAX
-(about 0.1 s instead of 2 s; tests/test_files_and_cli.py checks ``sys.modules``). Keep new
-library imports inside functions. (``verify --help`` lists the backends of
-:mod:`jaxenergy.simulate` and imports it: :class:`LibraryChoices`.)
-
-Every command (the options of :func:`common_options`):
-
-* logs through the ``jaxenergy`` logger (:func:`configure_logging`): ``-q/--quiet`` keeps
-  warnings and errors only, the default adds progress, ``-v/--verbose`` debug notes (the
-  cache folder, timings) and XLA's own log lines, hidden otherwise
-  (:func:`quiet_native_logs`: "Very slow compile?", constant-folding alarms);
-* shows the progress of long work with its rate and ETA (:class:`Progress`, tqdm): bars on a
-  terminal, one line per stage on any other stream;
-* uses JAX's persistent compilation cache unless ``--no-cache``
-  (:func:`use_compilation_cache`; a cache folder that cannot be written is a one-line error);
-* checks every output path before any work (:func:`check_output_path`, the paths named by
-  the sub-command's ``outputs`` default); a file that still cannot be written after the work
-  (:func:`save_json`) leaves the result printed and one error line naming the path.
+Imports: at module level only the standard library, tqdm and :mod:`jaxenergy.errors`; the library
+(JAX, MuJoCo) is imported after the arguments are parsed, so that ``--help``, ``--version`` and
+argument errors answer without JAX (tests/test_files_and_cli.py). Keep new imports inside functions.
 """
 
 from __future__ import annotations

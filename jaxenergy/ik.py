@@ -1,44 +1,15 @@
-"""Closed-form inverse kinematics of the UR5 / UR-family arm, all 8 branches.
+"""Closed-form inverse kinematics of the UR-family arms, all 8 branches (Hawkins 2013).
 
-Source: K. P. Hawkins, "Analytic inverse kinematics for the Universal Robots UR-5/UR-10
-arms", Georgia Tech technical report, 2013. The geometry it assumes (checked by
-:func:`validate_ur_geometry`): standard DH with ``a1 = a4 = a5 = a6 = 0``, ``d2 = d3 = 0``,
-``alpha = [pi/2, 0, 0, pi/2, -pi/2, 0]``. The lengths ``a2, a3, d1, d4, d5, d6`` and the
-offsets ``dh_theta`` are read from the robot leaves, so gradients with respect to them flow.
+Source: K. P. Hawkins, "Analytic inverse kinematics for the Universal Robots UR-5/UR-10 arms",
+Georgia Tech technical report, 2013. The geometry it assumes is checked by
+:func:`validate_ur_geometry` (standard DH, ``a1 = a4 = a5 = a6 = 0``, ``d2 = d3 = 0``, the UR
+twists); lengths and offsets are robot leaves, so gradients with respect to them flow. A branch
+is a sign triple ``(s1, s5, s3)`` (shoulder, wrist, elbow; :data:`BRANCHES`). Values and
+derivatives are finite for every input (guarded ``acos``/``atan2``/square roots), singularities
+included; ``valid`` is False only where an ``acos`` argument leaves ``[-1, 1]`` by more than
+:func:`reach_tol`. Conventions, singularities and tolerances: docs/ik_notes.md.
 
-Notation: ``theta_i = q_i + dh_theta_i`` is the DH joint angle; ``x_k, y_k, z_k`` are the
-axes of DH frame k in the base frame; ``o_k`` its origin. The tool point is
-``p = o_6 + R_06 @ tool_offset``.
-
-A branch is a sign triple ``(s1, s5, s3)`` (see :data:`BRANCHES`):
-
-* shoulder ``s1``: ``theta1 = atan2(p5y, p5x) + pi/2 + s1 * acos(d4 / r)`` with ``p5 = o_5``
-  the wrist centre and ``r = |p5_xy|`` (Hawkins 2013, sign convention kept);
-* wrist ``s5``: ``theta5 = s5 * acos(z1 . z6)``, i.e. ``s5 = sign(sin theta5)``;
-* elbow ``s3``: ``theta3 = s3 * acos(c3)`` of the planar 2R problem, ``s3 = sign(sin theta3)``.
-
-Every ``acos`` is evaluated as ``atan2(s * sqrt(1 - x^2), x)`` with a clipped, double-``where``
-guarded square root, and every ``atan2`` with guarded arguments, so values are finite for
-every input and gradients (reverse or forward mode, also nested) are finite everywhere,
-including the wrist singularity ``sin theta5 = 0``, the shoulder singularity ``r = |d4|`` and
-the boundary of the workspace (where the gradient of the clipped square root is 0).
-
-Singularity and reachability conventions (docs/ik_notes.md):
-
-* ``valid`` is False when an ``acos`` argument lies outside ``[-1, 1]`` by more than
-  :func:`reach_tol` (1e-9 in float64): ``|d4| > (1 + tol) r`` (shoulder) or
-  ``|c3| > 1 + tol`` (elbow). The returned ``q`` is still finite (arguments clipped): the
-  clipped solution points the arm at the unreachable target.
-* The wrist angle is always defined (``z1 . z6`` is a cosine), so the wrist never makes a
-  branch invalid.
-* Wrist singularity: where ``|sin theta5| <= singular_tol`` (1e-12 in float64, 1e-6 in
-  float32), ``theta6`` is undefined (only ``theta4 +/- theta6`` is); the code then sets
-  ``theta6 = 0`` (``q6 = -dh_theta6``) and solves ``theta4`` (and ``theta2, theta3``)
-  consistently with that choice, so FK(IK(pose)) = pose still holds (to
-  ``~ 2 * singular_tol``) and the branch stays valid.
-
-One sample per function; batch with ``jax.vmap`` at the call site. Scalar (tuple-of-scalars)
-arithmetic only, so under ``vmap`` the kernel is purely elementwise.
+One sample per function, scalar (tuple-of-scalars) arithmetic; batch with ``jax.vmap``.
 """
 
 from __future__ import annotations

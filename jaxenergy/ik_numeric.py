@@ -1,31 +1,13 @@
 """Numerical inverse kinematics of any 6-joint arm: Newton along the path, derivatives by the IFT.
 
-For arms without the UR closed form (:mod:`jaxenergy.ik`), selected by ``Robot.ik =
-"numeric"``. The pipeline (:mod:`jaxenergy.trajectory`) uses it in three steps:
-
-* **start configuration** (:func:`solve_start`): from the task's IK reference, damped Newton
-  iterations on the tool pose at t = 0. The solution found fixes the branch: every later
-  sample is reached by continuation from it, so the arm stays on the branch of its start.
-* **tracking** (:func:`track`): one sample at time t is reached from the start by
-  ``TRACK_STEPS`` steps along the path, ``tau_j = t j / TRACK_STEPS``, each warm-started from
-  the previous one (secant predictor ``2 q_j - q_{j-1}``, then ``TRACK_NEWTON`` Newton
-  corrections), in a ``lax.scan``. The per-sample form keeps the pipeline's one-sample
-  signature (``jax.vmap`` over the grid at the call site) at ``TRACK_STEPS`` times the cost
-  of a scan over the grid itself; the tracked value is a warm start only (no gradient
-  flows through it, ``lax.stop_gradient``).
-* **polish and derivatives** (:func:`solve_pose`): ``POLISH_NEWTON`` full Newton steps on
-  the pose residual from the tracked value; a ``jax.custom_jvp`` gives its derivatives by the
-  implicit function theorem: with ``e(q, x) = 0`` the residual and ``de/dq = J`` (the
-  geometric tool Jacobian) at the solution, ``dq = -J^-1 (de/dx) dx`` for any tangent of the
-  target pose or the robot's parameters. Joint rates (:func:`joint_rates`) follow from the
-  same relation along time: ``qd = J^-1 [p'; w]`` and
-  ``qdd = J^-1 ([p''; w'] - J' qd)``, with ``J' qd`` by a forward derivative of J along qd.
-
-Residual: ``e = [p(q) - p*; 1/2 sum_k r*_k x r_k(q)]`` (``r_k`` the columns of the flange
-orientation), zero exactly at the target pose and with ``de/dq = J`` there. Convergence:
-``|e| <= tol`` (:func:`residual_tol`, 1e-9 in float64) and a finite solution; otherwise the
-sample's ``valid`` flag is False, and :func:`jaxenergy.reach.check_reachable` raises
-:class:`IKConvergenceError` before an evaluation (docs/model.md).
+For arms without the UR closed form (:mod:`jaxenergy.ik`), the ``"numeric"`` entry of
+:data:`jaxenergy.trajectory.IK_STRATEGIES`. :func:`solve_start` finds the start configuration
+from the task's IK reference at t = 0 (it fixes the branch); :func:`track` reaches a sample by
+continuation from it (a warm start, no gradient); :func:`solve_pose` polishes by Newton steps,
+with derivatives by the implicit function theorem (``dq = -J^-1 (de/dx) dx``);
+:func:`joint_rates` gives qd, qdd through ``J^-1``. A sample whose residual exceeds
+:func:`residual_tol` is not ``valid``. The method in full: docs/ik_notes.md, "Arms without the
+closed form".
 
 One sample per function; batch with ``jax.vmap`` at the call site.
 """

@@ -1,58 +1,17 @@
 """Feasibility of a motion: joint limits, drive torque limits, singularities, numerical status.
 
-Four limit checks on the sampled time series of one candidate (:class:`jaxenergy.metrics.Sample`
-with leading time axis N, from :func:`jaxenergy.metrics.samples` or :func:`jaxenergy.api.time_series`),
-each reduced to the joint that comes closest to (or goes furthest beyond) its limit:
+Four checks on the time series of one candidate (:class:`jaxenergy.pipeline.Sample`, leading
+time axis N), each reduced to the joint closest to (or furthest beyond) its limit: ``position``
+(q against ``[q_min, q_max]``), ``speed`` (|qd| against ``qd_max``), ``torque_peak`` (the motor
+torque at the joint, ``n eta |tau_m|``, against ``tau_peak``) and ``torque_rms`` (RMS motor torque
+against ``tau_cont``). Near-singular poses are reported (minimum of m = |det J|, first time below
+:data:`SINGULARITY_THRESHOLD`), not infeasible; a *singular or non-physical* motion
+(:func:`physical_summary`) is. The definitions and their sources: docs/model.md, "Limits and
+feasibility" and "Singular and non-physical motions".
 
-* ``position``: joint angle q [rad], unwrapped continuously along time (``jnp.unwrap``: the
-  pipeline keeps each sample within pi of ``task.ik_reference``, so a joint travelling more than
-  pi would show a 2 pi jump), against ``[q_min, q_max]`` (UR5: +/-2 pi, datasheet).
-* ``speed``: |qd| [rad/s] against ``qd_max`` (UR5: pi rad/s on every joint, datasheet).
-* ``torque_peak``: the motor torque expressed at the joint, ``n eta |tau_m|`` [Nm], against the
-  peak joint torque ``tau_peak`` (UR5: 150 Nm joints 1-3, 28 Nm joints 4-6, Section 3: "can
-  exert a peak torque of 28 Nm at the joint"). The rating is read as the torque the joint
-  delivers to the link when the whole motor peak torque goes through the reducer, i.e. the
-  motor peak is ``tau_peak / (n eta)``; ``tau_m`` includes rotor and reducer inertia and
-  friction (Eq. 1), so this is the motor's own limit restated at the joint (at rest it equals
-  the link torque). Comparing ``n |tau_m|`` would cap the joint output at eta * 150 Nm; comparing
-  the link torque would ignore the drive's own inertia and friction.
-* ``torque_rms``: RMS motor torque over the motion, ``sqrt(1/T integral tau_m^2 dt)`` (trapezoid)
-  [Nm, motor side], against the continuous torque ``tau_cont`` (T_cs, Table 3). For one motion
-  this is the RMS the motor would see if the motion were repeated back to back without dwell.
-
-Each check reports the worst joint (largest ``ratio`` = value / limit; for positions
-``|q - mid| / half_range``), its peak value (signed q for positions, magnitudes otherwise), the
-limit it is compared with, the time of the peak and ``ok = ratio <= 1``. Non-finite values make
-a check fail (NaN ratio compares False).
-
-Near-singular poses are reported, not treated as infeasible: the minimum of the manipulability
-m = |det J| (Eq. 9) with its time, and the first time it drops below a threshold
-(:data:`SINGULARITY_THRESHOLD`, a warning).
-
-A *singular or non-physical* motion is infeasible (``physical``, :func:`physical_summary`;
-docs/model.md, "Singular and non-physical motions"): one whose sampled joint speeds or
-torques are not finite or exceed every drive of the arm by a wide factor
-(:data:`PHYSICAL_FACTOR` x the rated joint speed, x the larger of the peak joint torque and
-the continuous motor torque at the joint), at a sample or between two samples (a jump of q,
-or of qd, between neighbouring samples: where a fixed IK branch crosses a singularity
-between two grid points), whose manipulability falls below :data:`MANIPULABILITY_FLOOR`, or
-that passes a singular pose between two samples (:data:`PASSAGE_CURVATURE`).
-Its energy is not the energy of a motion: the report names the criterion, joint, time and
-value of the worst violation, :func:`feasible` is False, and the optimiser never returns it
-(:attr:`jaxenergy.batch.Figures.feasible`, :func:`physical_ok`).
-
-Measured on the paper's tasks (nominal orientation, UR5 Tables 1-4): test case 1 as the paper
-specifies it (1 m in 0.75 s) exceeds the UR5's pi rad/s joint speed limit on joints 1 and 5
-(4.061 rad/s each, t = 0.343 s) and joint 3 (3.816 rad/s, t = 0.600 s); no constant orientation
-within the +/-20 deg bounds brings it below (best 3.97 rad/s) and none of the paper's optimised
-rows is within it. Test case 2 is within every limit (worst: 89 % of the speed limit).
-
-Everything here is traced JAX code for one candidate (vmap for a batch; no jit), except the
-NumPy/Python helpers (:func:`limit_penalty_weighted` and :func:`physical_ok` with
-``xp=numpy``, :func:`limit_summary_batch`, :func:`describe_reasons`, :func:`check_finite_result`). The
-report of a :class:`LimitSummary` as JSON and as text is :mod:`jaxenergy.results`
-(:func:`~jaxenergy.results.limits_report_dict`, :func:`~jaxenergy.results.violations_text`,
-:func:`~jaxenergy.results.format_limits`).
+Traced JAX code for one candidate (vmap for a batch; no jit), except the NumPy helpers
+(:func:`limit_penalty_weighted`, :func:`physical_ok` with ``xp=numpy``, :func:`limit_summary_batch`,
+:func:`describe_reasons`, :func:`check_finite_result`). The report as JSON and text: :mod:`jaxenergy.results`.
 """
 
 from __future__ import annotations

@@ -1,23 +1,13 @@
 """MJCF (MuJoCo XML) export of a standard-DH arm, for MuJoCo, MJX and the viewer.
 
-Frame mapping. DH gives ``T_{i-1,i} = Rz(q_i) C_i`` with the constant part
-``C_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``. MuJoCo body ``link{i}`` is DH frame
-``i-1`` turned by the joint, ``B_i = F_{i-1} Rz(q_i)``, so its hinge is the local z axis
-through the body origin (= ``z_{i-1}``). Since ``F_i = B_i C_i``:
-
-* body ``link{i+1}`` sits in body ``link{i}`` at the fixed pose ``C_i`` (``link1`` at the base);
-* link ``i``'s centre of mass in body ``link{i}`` is ``p_Ci + R_Ci com_i`` and its inertia
-  about the COM is ``R_Ci I_i R_Ci^T`` (``fullinertia``, body axes);
-* site ``frame{i}`` at pose ``C_i`` in body ``link{i}`` is DH frame ``i``; site ``tool`` is
-  the flange frame ``n`` moved to the tool point.
-
-Physics is the rigid-body model plus, optionally, the drive's reflected inertia as joint
-``armature = (J_m + J_r) n^2`` and its viscous friction as joint ``damping = f_v n^2``
-(motor side -> joint side). Contacts are disabled, joint limits never produce forces, and
-visual geoms carry no mass (``inertiafromgeom="false"``). Each joint has a ``motor``
-actuator with gear 1, so ``ctrl`` is the joint torque [Nm].
-
-NumPy and ``mujoco`` (:func:`mj_model`) only; nothing here is traced by JAX.
+Frames: DH gives ``T_{i-1,i} = Rz(q_i) C_i`` with ``C_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``;
+body ``link{i}`` is DH frame ``i-1`` turned by the joint (hinge on its local z axis), body
+``link{i+1}`` sits in it at the fixed pose ``C_i``, link ``i``'s centre of mass and inertia are
+moved by ``C_i`` into it (``fullinertia``), site ``frame{i}`` is DH frame ``i`` and site ``tool``
+the tool point. Physics: the rigid bodies plus, optionally, the drive's reflected inertia as
+``armature = (J_m + J_r) n^2`` and viscous friction as ``damping = f_v n^2``; no contacts, no
+limit forces, massless visual geoms; one ``motor`` actuator per joint (gear 1: ``ctrl`` is the
+joint torque [Nm]). NumPy and ``mujoco`` (:func:`mj_model`) only; nothing here is traced by JAX.
 """
 
 from __future__ import annotations

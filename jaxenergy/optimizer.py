@@ -1,66 +1,17 @@
 """Three-stage global optimiser of a profile's parameters (energy or manipulability).
 
-Stage 1 (screening) evaluates a large quasi-random batch inside the bounds (a scrambled
-Halton sequence, plus the nominal point and the corners of the box) on a coarse *screening*
-grid of the task's time axis, with the exact power model.
-
-Stage 2 (descent) runs projected gradient descent from the best ``n_starts`` distinct
-candidates: an optax chain (Adam scaling, exponentially decayed learning rate), then
-``optax.apply_updates`` and ``optax.projections.projection_box`` onto the bounds after every
-step, in unit-box coordinates, on the *smoothed* objective (softplus power, tanh Coulomb
-sign) on the same screening grid. The gradient (``OptimizerOptions.gradient``): by default
-one-sided finite differences of the compiled forward kernel (``fd_step`` in unit-box
-coordinates, pointing into the box), ``P + 1`` forward evaluations; ``"autodiff"`` takes
-``jax.value_and_grad`` of the same objective through the batch gradient kernel, compiled in
-the background while stage 1 screens. Measured on the 2-core CPU (BENCHMARKS.md, issue 11):
-the stencil is the cheaper of the two for every family tried, the paper's (P = 4) and the
-free-form ``bspline4``-``bspline16`` (P = 8-32); the smoothed objective is C-infinity, so the
-stencil is accurate to ~1e-5 relative. All starts
-(and, with :func:`optimize_many`, all problems of a task) step in lockstep through the same
-batched kernel; a start stops when its best value changed by less than ``rtol`` over
-``window`` steps and its last step moved less than ``xtol`` (its ``converged`` flag).
-
-Smoothing (stage 2 only): softplus temperature 0.5 W per motor (bias at most T log 2 =
-0.35 W per motor and instant where the power is near zero, ~0.1 J over a task; the gradient
-is what matters) and Coulomb sign ``tanh(qd / 0.05 rad/s)``: with |qdd| ~ 10 rad/s^2 the
-transition lasts ~5 ms, comparable to the screening grid's 12-20 ms, so the coarse-grid sum
-stays smooth in the parameters; a sharper sign (1e-3 rad/s, 0.1 ms) would make it a
-near-step each time a zero crossing passes a sample. Stage 3 reports the exact model.
-
-Stage 3 (final) re-evaluates the finalists (each start's best point and the best screening
-candidate) with the *exact* model on the task's own time grid and returns the best feasible.
-
-Compile once: every evaluation goes through the compiled, chunked kernels of
-:mod:`jaxenergy.batch` (work items of ``screen_samples`` sample times). Stages 1 and 2 give
-each item the screening grid; stage 3 splits the task's exact grid into blocks of that size
-and adds the partial sums, so the exact figures equal :func:`jaxenergy.metrics.evaluate`'s
-up to summation order. One compile per task shape serves every family, both objectives and
-all three stages: the paper's 20 optimisations compile twice (one kernel per sample count).
-
-Free-form families (``bspline<M>``, :mod:`jaxenergy.profiles`) are their own kernel groups:
-problems are batched per (task, group), each group with its own compiled kernels. Their 8-64
-parameters make quasi-random screening weak, so ``optimize(..., x0=...)`` takes warm starts
-(e.g. :func:`jaxenergy.profiles.fit_params` of the best paper family's optimum), screened
-with the nominal point and random points (boxes of more than :data:`MAX_CORNER_DIM`
-parameters skip the corners; beyond 16 dimensions the points are uniform random).
-
-State is declared: stage 1 returns a :class:`Screening` per problem, stage 2 steps a
-:class:`Descent` (NamedTuple of named (M, ...) arrays over all starts of all problems),
-stage 3 reduces the :class:`Finalists`.
-
-Limits (:mod:`jaxenergy.limits`): the result carries the feasibility report of the returned
-motion on the exact grid (joint position, speed, peak and RMS torque, singularity). By default
-they are only reported, like the paper. With ``LimitOptions(enforce=True)`` stages 1-2 add the
-smooth limit penalty (:func:`jaxenergy.limits.limit_penalty_weighted` on the screening grid,
-with a relative margin) to the objective, the best zero-penalty screening candidate joins the
-finalists, and stage 3 excludes every finalist that violates a limit on the exact grid; if
-none satisfies them, the best finalist is returned with ``feasible=False`` and the reason.
-
-No NaN escapes: a candidate whose IK branch is lost or whose energy, torques or
-manipulability are non-finite is infeasible: excluded from every argmin and counted; a
-descent start whose stencil meets an infeasible point stops there (flag ``ok`` False); a
-stage without any feasible candidate raises :class:`~jaxenergy.errors.NumericalError` (or
-:class:`~jaxenergy.errors.UnreachableError`) naming the stage.
+Stage 1 screens a quasi-random batch inside the bounds (scrambled Halton, the nominal point, the
+box corners; warm starts ``x0``) on a coarse screening grid with the exact model. Stage 2 runs
+projected gradient descent (optax: Adam, decayed rate, box projection, unit-box coordinates) from
+the best ``n_starts`` on the smoothed objective, all starts and problems in lockstep through one
+batched kernel; its gradient (``OptimizerOptions.gradient``) is one-sided differences of the
+forward kernel or reverse mode (BENCHMARKS.md, "Optimiser"). Stage 3 re-evaluates the finalists
+with the exact model on the task's own grid and returns the best feasible. Every evaluation goes
+through the compiled kernels of :mod:`jaxenergy.batch` (one compile per task shape and family
+group). With ``LimitOptions(enforce=True)`` stages 1-2 add the smooth limit penalty and stage 3
+excludes violations. No NaN escapes: a non-finite candidate is infeasible, and a stage without a
+feasible one raises :class:`~jaxenergy.errors.NumericalError`. Smoothing and its choice:
+docs/model.md.
 """
 
 from __future__ import annotations

@@ -1,44 +1,15 @@
 """The paper's study: the 20 optimisations of Tables 5-8 beside the published numbers.
 
-For each test case (``paper-tc1``, ``paper-tc2``) and objective (energy, Eq. 8;
-manipulability, Eq. 10) the five profile families are optimised; the "no optimisation" row
-is the nominal orientation. :func:`reproduce` writes into ``out``:
-
-* ``results.json``: one entry per table row (24: 20 optimisations + 4 baselines) with our
-  figures and the paper's beside them, plus the settings, timings and findings;
-* ``results.md``: the four tables shaped like the paper's (ours, paper) and the findings;
-* ``fig2_motor_speed.png`` ... ``fig6_power_nominal_vs_optimal.png`` (Figures 2-6, test
-  case 1, as in the paper; ``*_tc2.png`` for test case 2 on request; ``.svg`` or ``.pdf``
-  with ``figure_format``);
-* ``rows/``: one cache file per finished row, keyed by a hash of the task, profile,
-  objective, every option and the source of every module that shapes a row
-  (:func:`row_key`, :func:`code_fingerprint`); a rerun skips finished rows (resume after an
-  interruption). Rows of one test case are optimised together (lockstep) and written when
-  that case ends, so an interruption loses at most the rows of the case in progress.
-
-The row cache is validated before it is trusted (:func:`load_cached_row`). A cache file is
-``{"cache_schema", "key", "code_fingerprint", "sha256", "row"}``: the row as it goes into
-results.json, with the key and fingerprint it was computed under and the SHA-256 of its
-canonical JSON (:func:`content_hash`). An entry is used only if it is UTF-8 JSON of that
-layout, its key is the key of the row looked up and its fingerprint the current code's, its
-hash matches its row (any edit of any field, the parameters and the optimiser's report
-included), its row has every key and type a row needs (:data:`ROW_SCHEMA`) and describes the
-row looked up (test case, objective, profile, task, label, table, the paper's numbers), and
-its figures equal an exact re-evaluation of its parameters (the optimiser's exact kernel, one
-batch per test case with the baseline; milliseconds once compiled, and the kernel is the one
-the optimiser and the baseline compile anyway) to the tolerance of
-:func:`jaxenergy.verify.compare_claim`. Both checks, because they guard different things: the
-hash that the file is what this code wrote (a hand-edited hash or a copied entry passes it),
-the re-evaluation that the numbers that reach results.md are this model's numbers for the
-row's parameters, whatever the file says. Any other entry (truncated, not JSON, ``{}``,
-tampered, stale, for another row) is recomputed, logged (``logging``, logger
-``jaxenergy.paper``) and named in the progress and in results.json's ``row_cache``;
-never a ``KeyError``. The baseline ("no optimisation") row is evaluated on every run (it is
-the same batch that checks the cached rows).
-
-Every file is written atomically (:func:`jaxenergy.results.atomic_write`). Progress is
-reported to an optional reporter (the command line's is :class:`jaxenergy.cli.Progress`);
-this module prints nothing.
+For each test case (``paper-tc1``, ``paper-tc2``) and objective (energy, Eq. 8; manipulability,
+Eq. 10) the five profile families are optimised; the "no optimisation" row is the nominal
+orientation. :func:`reproduce` writes into ``out``: ``results.json`` (24 rows with the paper's
+figures beside ours, settings, timings, findings), ``results.md`` (the four tables), the figures
+2-6, and ``rows/``, one cache file per finished row keyed by a hash of everything that shapes it
+(:func:`row_key`, :func:`code_fingerprint`), so that a rerun resumes. A cached row is used only
+if its layout, key, fingerprint, content hash (:func:`content_hash`) and schema
+(:data:`ROW_SCHEMA`) check out and its figures equal an exact re-evaluation of its parameters
+(:func:`load_cached_row`); any other entry is recomputed and named in ``row_cache``. Files are
+written atomically; progress goes to an optional reporter; this module prints nothing.
 """
 
 from __future__ import annotations

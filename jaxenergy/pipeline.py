@@ -1,23 +1,13 @@
 """The per-sample pipeline, written once: every consumer calls it.
 
-    rpy_fn(t)                        orientation profile (jaxenergy.profiles)
-    -> tool pose (jet in t)          straight line + trapezoidal speed law, Eq. 7 rotation
-    -> IK -> q, qd, qdd, (cos, sin)  closed-form UR IK on one branch (jaxenergy.trajectory)
-    -> RNEA -> tau_link              link dynamics (jaxenergy.dynamics, Eq. 1 without drive)
-    -> drive -> tau_m, I, V, W       Eqs. 1-4 (jaxenergy.drive, jaxenergy.electrical)
-    -> drawn power                   Eq. 5 with the options' mode
-    and m(q) = |det J|               closed-form UR manipulability (jaxenergy.kinematics)
+    rpy_fn(t) -> tool pose (jet in t) -> IK -> q, qd, qdd, (cos, sin) -> RNEA -> tau_link
+      -> drive -> tau_m, I, V, W (Eqs. 1-4) -> drawn power (Eq. 5);  m(q) = |det J|
 
-:func:`sample` is that sequence at one instant; :func:`series` runs it over the task's grid
-(one candidate) for reports, limits and plots; :func:`power_from_link` is its electrical tail
-for consumers that already have link torques (a MuJoCo rollout, a joint trajectory given as
-data). The metrics (:mod:`jaxenergy.metrics`), the optimiser's kernels (:mod:`jaxenergy.batch`),
-the limits report and the MuJoCo plan (:mod:`jaxenergy.simulate`) all call these.
-
-Quantities are n-tuples of scalars (structure of arrays): under ``jax.vmap`` the whole
-per-sample computation stays elementwise, so XLA fuses it into one loop; unused fields are
-dead code and cost nothing under ``jit``. :meth:`Sample.stacked` is the array view.
-One sample per call; batch with ``jax.vmap`` at the call site.
+The IK and the manipulability are the robot's (:func:`jaxenergy.trajectory.ik_strategy`).
+:func:`sample` is that sequence at one instant; :func:`series` runs it over the task's grid;
+:func:`power_from_link` is its electrical tail for link torques from elsewhere. Quantities are
+n-tuples of scalars, so under ``jax.vmap`` the whole sample stays elementwise (one fused loop);
+:meth:`Sample.stacked` is the array view. One sample per call; batch with ``jax.vmap``.
 """
 
 from __future__ import annotations

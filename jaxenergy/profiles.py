@@ -1,35 +1,14 @@
 """Motion profiles of the free orientation angles (Section 4).
 
-Each free angle follows one profile family with its own parameters; the parameter vector
-of a task concatenates them in the order of ``task.free``. For the paper's tasks (free =
-pitch, yaw): ``constant`` takes ``[pitch, yaw]``; the others take
-``[pitch0, pitch_f, yaw0, yaw_f]`` (absolute angles [rad]).
-
-A new family joins by one call of :func:`register_profile` (or the decorator form) with a
-function ``angle(task, p, t)`` of its per-angle parameters ``p`` and the time ``t``; rates
-and accelerations are exact by ``jax.jvp`` along time.
-
-The *unified* form (:func:`unified_orientation`) takes the family as a traced integer
-(:func:`family_index`) and a padded parameter vector (:func:`pad_params`): ``n_max =
-max n_params`` slots per free angle, the unused ones ignored. Every family of one *group*
-is in it (selected with ``jnp.select``, so all angle functions are evaluated and one is
-kept); one compiled kernel then serves every family of the group, which is what the
-optimiser uses. It agrees with :func:`orientation` exactly.
-
-Groups: a family registers into the group ``"unified"`` by default (the paper's five and
-any small family a user adds). A free-form family with many parameters (the B-splines
-``bspline<M>``, :func:`register_bspline`) is its own group: adding it to the paper's
-group would widen the padded vector and make every paper family evaluate a 32-point
-spline, changing the kernel the reproduction compiles. Each group gets its own compiled
-kernel; :func:`orientation`, the evaluator, the CLI and the results files treat every
-registered family alike.
-
-B-spline families (docs/model.md, "Free-form profiles"): ``bspline<M>`` (M = 4 ... 32) is
-a clamped uniform cubic B-spline of each free angle over [0, T] whose M parameters are its
-control points, with the first and the last doubled (M + 2 points: zero rate at both ends,
-rest to rest); ``bspline<M>f`` uses the M points as they are (free end rates). A clamped
-B-spline lies in the convex hull of its control points, so clipping the points to an
-angle's bounds keeps the whole curve inside them (the optimiser's box projection).
+Each free angle follows one profile family with its own parameters; a task's parameter vector
+concatenates them in the order of ``task.free`` (paper tasks: ``constant`` takes ``[pitch, yaw]``,
+the others ``[pitch0, pitch_f, yaw0, yaw_f]``, absolute angles [rad]). A family joins by
+:func:`register_profile` with a function ``angle(task, p, t)``; rates are exact by ``jax.jvp``.
+The *unified* form (:func:`unified_orientation`) takes the family as a traced integer and padded
+parameters, so one compiled kernel serves every family of a *group* (``"unified"``: the paper's
+five and small user families); it agrees with :func:`orientation` exactly. The free-form
+B-splines ``bspline<M>`` / ``bspline<M>f`` (:func:`register_bspline`; docs/model.md, "Free-form
+profiles") are their own groups, so they do not widen the paper's kernel.
 """
 
 from __future__ import annotations

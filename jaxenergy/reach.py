@@ -1,37 +1,14 @@
 """Pre-flight reachability of a task: fail in Python, before any optimisation, with one line.
 
-What "reachable" means here (any IK branch, not only the one the trajectory will follow):
+Reachable means: at every sample of the task's grid the tool pose (nominal orientation, or
+``rpy_fn``) and each of the ``3^k`` constant orientations at the lower bound, midpoint and upper
+bound of each free angle has a solution of the robot's IK (any closed-form branch; for an
+iterative IK, convergence from its start configuration). A failure names the time, the position,
+its distance from the shoulder and the arm's reach (:func:`arm_reach`, the UR geometry's closed
+form). The box is a sample, not a proof. Definitions and the reach formulas: docs/model.md,
+"Task files and input validation".
 
-* **The path.** At every sample of the task's time grid, the tool pose (the path position
-  with the nominal orientation, or with ``rpy_fn`` when given) has at least one valid
-  closed-form IK branch (:func:`jaxenergy.ik.ik`, tolerance ``ik.reach_tol``).
-* **The orientation box** ("bounds outside the reachable set"). Each free angle at its
-  lower bound, midpoint and upper bound (fixed angles at nominal): the ``3^k`` orientations
-  of this grid (9 for the paper's two free angles: the corners, the edge midpoints and the
-  centre), each held constant along the whole path, must be reachable at every sample too.
-  The box is a sample, not a proof: a hole strictly inside the box is not detected (the
-  evaluation's own ``valid`` flag still reports it on the branch actually followed).
-
-The arm's reach (UR geometry, DH lengths; ``S = (0, 0, d1)`` is the shoulder, the origin of
-DH frame 1 on the shoulder-lift axis):
-
-* wrist-centre reach ``sqrt((|a2| + |a3| + |d5|)^2 + d4^2)`` = 0.9184 m for the UR5: the
-  largest ``|o5 - S|`` over all joint angles, with ``o5 = p - d6 z6`` the wrist centre;
-* tool-point reach ``max_phi sqrt((|a2| + |a3| + sqrt(d5^2 + d6^2 sin^2 phi))^2 +
-  (|d4| + d6 cos phi)^2)`` (+ ``|tool_offset|``, then an upper bound) = 0.9499 m for the UR5:
-  the largest ``|p - S|`` over all joint angles (checked against 2e5 random configurations).
-
-A point beyond these distances is out of reach for every orientation; one inside may still be
-unreachable for the given orientation (the wrist centre inside the ``|d4|`` cylinder around
-the base axis, or out of the elbow's annulus); the message says which.
-
-A robot with ``ik = "numeric"`` (any 6-joint arm, :mod:`jaxenergy.ik_numeric`) is checked
-by :func:`check_reachable_numeric` instead: the numerical IK itself, followed from the start
-configuration along the path (nominal orientation and each box orientation), must converge at
-every checked sample; otherwise :class:`jaxenergy.errors.IKConvergenceError`.
-
-The check is compiled here (like :mod:`jaxenergy.api`, an entry-point module): one small
-vmapped kernel of ``ik`` over (orientations x samples), run once per task.
+The check is compiled here (an entry-point module): one small vmapped kernel per task.
 """
 
 from __future__ import annotations

@@ -1,29 +1,16 @@
 """The files jaxenergy writes: atomic writes, JSON, the rows of a results file, the limits report.
 
-* :func:`atomic_write` is the one writer of every file the package produces (results.json,
-  results.md, the row cache, figures, MJCF, verification reports): a temporary file in the
-  destination's folder, flushed and fsync'ed, then ``os.replace`` onto the destination, so
-  that a reader (or an interrupted run) sees the old file or the new one, never a part.
-* :func:`dumps_json` / :func:`write_json` are the one JSON encoding: two-space indent,
-  NumPy arrays and scalars as lists and numbers (:func:`json_default`). Non-finite floats
-  are written as Python's ``json`` writes them (``NaN``, ``Infinity``: read back by
-  ``json.load``, not strict JSON); the limits report (:func:`limits_report_dict`) carries
-  ``null`` for them instead.
-* A *results file* (``jaxenergy optimize --out``, ``jaxenergy reproduce``'s results.json) is
-  ``{"rows": [...]}``, a list of rows or one row object; a row names a task (``task_spec``,
-  :meth:`jaxenergy.task.Task.to_dict`, or ``task``, a built-in name or TOML path), a
-  ``profile`` and its ``params`` (:class:`Row`, :func:`parse_row`, :func:`load_rows`), and
-  may state figures of that motion, its *claims* (:data:`CLAIMS`: ``energy_J``,
-  ``saving_percent``, ``manipulability_index``, ...), which :mod:`jaxenergy.verify`
-  recomputes. A row written by ``optimize`` or ``reproduce`` (it names its ``objective``)
-  states at least :data:`REQUIRED_CLAIMS`. :func:`schema_problems` checks a row (or any
-  object) against a schema of keys and value kinds (the row cache of
-  :mod:`jaxenergy.paper` uses it).
-* The feasibility report of one motion as JSON (:func:`limits_report_dict`), as a one-line
-  note (:func:`violations_text`, a row's ``limits_note``; :func:`physical_text` for a
-  singular or non-physical motion), as an outcome (:func:`outcome`: feasible, a rated limit
-  violated, or infeasible) and as screen text (:func:`format_limits`) of the checks of
-  :mod:`jaxenergy.limits`.
+* :func:`atomic_write` is the one writer of every file the package produces (temporary file in
+  the destination's folder, fsync, ``os.replace``): a reader sees the old file or the new one.
+* :func:`dumps_json` / :func:`write_json` are the one JSON encoding (NumPy values as lists and
+  numbers; non-finite floats as Python writes them, ``null`` in the limits report).
+* A *results file* is ``{"rows": [...]}``; a row names a task, a ``profile`` and its ``params``
+  (:class:`Row`, :func:`parse_row`, :func:`load_rows`) and may state *claims* (:data:`CLAIMS`),
+  which :mod:`jaxenergy.verify` recomputes; an optimiser's row states :data:`REQUIRED_CLAIMS`.
+  :func:`schema_problems` checks a row against a schema of keys and value kinds.
+* The feasibility report of :mod:`jaxenergy.limits` as JSON (:func:`limits_report_dict`), a
+  one-line note (:func:`violations_text`, :func:`physical_text`), an outcome (:func:`outcome`)
+  and screen text (:func:`format_limits`).
 """
 
 from __future__ import annotations

@@ -1,37 +1,16 @@
 """Any revolute serial arm from a model file (MJCF or URDF, through MuJoCo's own parser).
 
-:func:`load_robot` compiles the file with ``mujoco.MjModel`` (MuJoCo reads URDF as well as
-MJCF) and turns the chain of hinge joints into the same :class:`jaxenergy.robot.Robot` the
-rest of the library uses, so every stage (RNEA, drive, energy, the optimiser, the MuJoCo
-verification) applies unchanged. Drive data come from a small TOML file beside the model
-(:func:`load_drive`).
-
-From joint frames to DH. Standard DH is not a restriction for a chain of revolute joints:
-any two joint axes (lines in space) have a common normal, so ``a, d, alpha, theta`` describe
-every such chain (Hartenberg and Denavit 1955; Siciliano et al. 2010, Sec. 2.8.2). With the
-model at ``qpos = 0`` (MuJoCo's ``mj_kinematics``), each joint's world axis ``z_{i-1}`` and
-anchor give the lines; frame i is built on the axis of joint i+1:
-
-* frame 0 is the world frame: joint 1 must turn about the world ``+z`` axis through the
-  origin (a :class:`RobotError` otherwise; a base pose is not modelled);
-* intersecting or skew axes: ``x_i`` along the common normal ``z_{i-1} x z_i``, origin where
-  it meets ``z_i``; parallel axes: ``x_i`` along the perpendicular from ``o_{i-1}`` to
-  ``z_i`` (so ``d_i = 0``); coincident axes: ``x_i = x_{i-1}``. The sign of ``x_i`` makes
-  ``x_i . x_{i-1} >= 0`` (``a_i`` may then be negative), which reproduces the UR
-  convention (``theta_i = 0`` at the zero pose, ``a2, a3 < 0``);
-* the flange frame n is the tool site's frame (``tool_site``, default the site ``"tool"``,
-  else the last link's body frame); its z axis must be parallel to the last joint axis;
-  ``alpha_n = a_n = 0``, ``d_n`` the site's height along the axis, the rest ``tool_offset``;
-* ``dh_theta_i`` is the DH angle at ``qpos = 0``, so ``q`` here is MuJoCo's ``qpos``.
-
-Link i is joint i's body together with its joint-less descendants (welded children), its
-mass, COM and inertia about the COM combined (parallel-axis theorem) and expressed in DH
-frame i. Gravity is ``opt.gravity``. When the result has the UR geometry
-(:func:`jaxenergy.ik.validate_ur_geometry` to 1e-9) those entries are set to their exact
-values and the closed-form IK is used (``ik="ur"``); otherwise ``ik="numeric"``
-(:mod:`jaxenergy.ik_numeric`, 6 joints).
-
-NumPy, ``mujoco`` and ``tomllib`` only; nothing here is traced by JAX.
+:func:`load_robot` compiles the file with ``mujoco.MjModel`` and turns its chain of hinge joints
+into a :class:`jaxenergy.robot.Robot` (drive data from a TOML beside it, :func:`load_drive`).
+From joint frames to DH: any two joint axes have a common normal, so standard DH describes every
+revolute chain (Siciliano et al. 2010, Sec. 2.8.2). At ``qpos = 0`` joint 1 must turn about the
+world ``+z`` axis through the origin; ``x_i`` runs along the common normal of consecutive axes
+(for parallel axes, the perpendicular from ``o_{i-1}``, so ``d_i = 0``), signed so that
+``x_i . x_{i-1} >= 0`` (the UR convention); the flange frame is the tool site's; ``dh_theta`` is
+the DH angle at ``qpos = 0``, so ``q`` is MuJoCo's ``qpos``. Link i is joint i's body with its
+welded children (parallel-axis theorem), in DH frame i. An arm with the UR geometry (to 1e-9)
+gets it exactly and the closed-form IK (``ik="ur"``); any other the numerical IK
+(``ik="numeric"``, 6 joints). NumPy, ``mujoco`` and ``tomllib`` only; nothing is traced by JAX.
 """
 
 from __future__ import annotations

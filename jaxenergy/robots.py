@@ -1,28 +1,11 @@
 """The built-in robots: the Universal Robots family, and a registry by name (:func:`get_robot`).
 
 Every arm here is a :class:`jaxenergy.robot.Robot` with the UR geometry, so the closed-form
-IK (:mod:`jaxenergy.ik`) and every fast path of the pipeline apply. Sources (docs/model.md,
-section "The UR family"):
-
-* DH parameters ``a, d, alpha``, link masses and centres of mass in the DH link frames:
-  Universal Robots, "DH parameters for calculations of kinematics and dynamics"
-  (https://www.universal-robots.com/articles/ur/application-installation/dh-parameters-for-calculations-of-kinematics-and-dynamics/),
-  CB3 and e-Series tables. The same numbers are in Universal Robots' ROS 2 description
-  (https://github.com/UniversalRobots/Universal_Robots_ROS2_Description, ``config/<model>/
-  default_kinematics.yaml`` and ``physical_parameters.yaml``, whose COM comments map them to
-  the URDF frames).
-* Link inertia tensors about the COM, axes of DH frame i: ``physical_parameters.yaml`` of that
-  description (commit 2221ec0f, 2024-10-14). UR10, UR10e, UR16e: the full tensors "extracted
-  from URSim", whose inertial ``rotation`` there makes their axes the DH frame's (the
-  description gives the UR10e's tensors for the UR10 as well). UR3, UR3e, UR5e: the
-  description's cylinder approximations (radial, axial), cylinder axis along DH axis
-  y1, x2, x3, y4, y5, z6 (as for the built-in UR5, :func:`jaxenergy.robot.ur5`).
-* Drive (motors, reducers, peak torques): not published per model. Scaled from the paper's
-  UR5 (Tables 3-4) by the rule of :func:`scaled_drive`, with the factors of
-  :data:`DRIVE_SCALE`; speed limits from the UR datasheets. Assumptions, written in
-  docs/model.md.
-
-The UR5 is :func:`jaxenergy.robot.ur5` (the paper's Tables 1-4), unchanged.
+IK (:mod:`jaxenergy.ik`) and every fast path of the pipeline apply. DH parameters, masses and
+centres of mass: Universal Robots' published DH tables; link inertia tensors: the
+``physical_parameters.yaml`` of Universal Robots' ROS 2 description; drives scaled from the
+paper's UR5 by :func:`scaled_drive` (:data:`DRIVE_SCALE`). Sources and assumptions:
+docs/model.md, "The UR family". The UR5 is :func:`jaxenergy.robot.ur5` (Tables 1-4), unchanged.
 """
 
 from __future__ import annotations

@@ -1,54 +1,17 @@
 """Simulation of planned motions with MuJoCo (MJX or C MuJoCo): the plan, the rollout, the inverse.
 
-A planned motion (task + orientation profile + parameters) is simulated on a MuJoCo model
-of the same arm, built independently as MJCF by :mod:`jaxenergy.mjcf` (bodies with the
-links' mass, COM and inertia; hinges on the DH z axes; ``armature = (J_m + J_r) n^2``;
-``damping = f_v n^2``; a gear-1 motor per joint, so ``ctrl`` is the joint torque).
-:mod:`jaxenergy.verify` turns what is simulated here into figures and pass/fail verdicts;
-docs/model.md, "MJX verification", records the decisions.
-
-Plan (:func:`plan`).
-  The planned joint trajectory ``(q, qd, qdd)`` of every plan sample and the planned
-  joint-side torque :func:`jaxenergy.drive.joint_torque` (link RNEA + armature + viscous),
-  also at the stage times of the rollout below. Coulomb friction and the reducer efficiency
-  are not in MuJoCo: they are motor-side losses that the simulator never sees.
-
-Inverse (:func:`mjx_inverse_batch`, :func:`mujoco_inverse_batch`).
-  ``mjx.inverse`` (or ``mj_inverse``) on the planned ``(q, qd, qdd)`` of every plan sample,
-  the torque that :mod:`jaxenergy.verify` compares with the planned one.
-
-Forward rollout (:func:`stage_sequence`, :func:`mjx_rollout`, :func:`mujoco_rollout`).
-  From the planned ``q(0), qd(0)`` the planned joint torque is applied as actuator input and
-  the state is integrated with classical RK4 built on ``mjx.forward`` (MuJoCo's own
-  ``qacc``: CRBA mass matrix with armature, its own RNE bias forces, passive damping).
-  The feedforward torque is a known, piecewise-smooth function of time, so the RK4 stages
-  are given the torque *at the stage times* (``feedforward="exact"``): the controller knows
-  its planned trajectory. The first and last stage of a step take the one-sided limits
-  ``t0 + eps`` and ``t1 - eps`` (eps = 64 machine epsilons x T, :func:`stage_offset`), so
-  that the speed law's switch instants (where qdd, hence the torque, jumps) fall between
-  steps, never inside one (RK4 across a jump is first order: 4e-3 rad of drift at 1 ms on
-  paper-tc1). The simulation grid is the plan grid (step ``task.step``) subdivided
-  ``substeps`` times with its points nearest the switch instants set onto them; this is
-  exact whenever the ramp is a multiple of the step (the paper's tasks; flagged in
-  ``breakpoints_on_grid`` otherwise). ``feedforward="linear"`` (torque interpolated between
-  the 1 ms plan samples) and ``"zoh"`` (held for a plan step, which is what MuJoCo's own RK4
-  does with a constant ``ctrl``) show what a sampled-data controller that ignores the switch
-  instants gets: about 1e-2 rad of open-loop drift. An optional PD on the planned path,
-  ``kp (q_p - q) + kd (qd_p - qd)``, is added to the applied torque.
-
-  The whole rollout is one flat sequence of forward-dynamics "stages" (a record stage at
-  each plan sample, then 4 RK4 stages per step), so that ``mjx.forward`` appears once in the
-  compiled program: each copy costs ~15 s of XLA compile on the 2-core CPU.
-
-Precision. MJX runs in float64 when ``jax_enable_x64`` is on (the jaxenergy default):
-``put_model`` keeps float64 leaves and ``mjx.inverse`` agrees with our torque to 1e-13 Nm;
-:func:`mjx_model` with ``dtype=float32`` casts the model for float32 runs. The C MuJoCo
-functions (``backend="mujoco"``) run the same stage sequence over ``mj_forward`` /
-``mj_inverse`` in float64, one row at a time in a Python loop.
-
-Like :mod:`jaxenergy.api` this module jit-compiles its batched kernels (the plan once per
-task and set of profile kinds, rows vmapped; the MJX stage scan and inverse once per
-row-count bucket, in fixed-size chunks shared by all tasks).
+A planned motion (task + orientation profile + parameters) is simulated on a MuJoCo model of the
+same arm built independently as MJCF (:mod:`jaxenergy.mjcf`). :func:`plan` gives the planned
+``(q, qd, qdd)`` and joint-side torque (:func:`jaxenergy.drive.joint_torque`; Coulomb friction and
+the reducer efficiency are motor-side losses MuJoCo never sees); :func:`mjx_inverse_batch` /
+:func:`mujoco_inverse_batch` run MuJoCo's inverse dynamics on it; :func:`mjx_rollout` /
+:func:`mujoco_rollout` integrate the planned torque by RK4 on MuJoCo's forward dynamics, the
+feedforward torque given at the stage times, with the speed law's switch instants between steps
+(:func:`stage_offset`, :func:`breakpoints_on_grid`), as one flat stage sequence so that
+``mjx.forward`` is compiled once. MJX runs in float64 with x64 on (``dtype=float32`` casts the
+model). :mod:`jaxenergy.verify` turns the results into verdicts; the decisions: docs/model.md,
+"MJX verification", and docs/internals.md. Like :mod:`jaxenergy.api`, this module jit-compiles
+its batched kernels.
 """
 
 from __future__ import annotations

@@ -1,52 +1,15 @@
 """Sweeps: many tasks through the one pipeline, batched over tasks, sharded over devices.
 
-A sweep is a list of tasks (:class:`jaxenergy.task.Task`, data) that differ in their leaves
-(start, end, duration, bounds, ...) and share the free angles. Two entry points:
-
-* :func:`nominal_energies`: the exact energy of each task's nominal orientation, ``jax.vmap``
-  over the stacked tasks (:func:`jaxenergy.task.stack_tasks`) of
-  :func:`jaxenergy.metrics.candidate_energy`. Tasks of one sample count share one compile.
-  Tasks of different durations (different sample counts at the same step) are either
-  *grouped* by sample count (one compile per count, no wasted samples) or *padded* to the
-  largest count (one compile; each task's grid is its own, the padding samples repeat its
-  final time with quadrature weight 0, :func:`jaxenergy.grid.blocks`, through the optimiser's
-  kernel :func:`jaxenergy.batch.item_streams`, which takes the sample times explicitly).
-  ``experiments/sweep_duration.py --json`` measures both; the figures are in BENCHMARKS.md.
-* :func:`optimize_tasks`: one profile family optimised for every task, the optimiser's
-  three stages (:mod:`jaxenergy.optimizer`) batched over tasks in lockstep:
-
-  1. *screening*: the optimiser's candidates (:func:`jaxenergy.optimizer.candidates`: the
-     nominal point, the corners of the box, scrambled Halton points; the same unit-box
-     points for every task, mapped into each task's own box) evaluated with the exact model
-     on each task's coarse screening grid (the task with ``opt.screen_samples`` samples,
-     :meth:`Task.with_samples`: every duration has the same grid size, so one compile serves
-     all); every task's best ``opt.n_starts`` candidates start stage 2;
-  2. *descent*: projected gradient descent in the unit box with the optimiser's optax chain
-     (:func:`jaxenergy.optimizer.descent_transform`, then ``optax.projections.projection_box``)
-     on the smoothed energy (``options.smooth(opt.temperature, opt.sign_eps)``), gradients by
-     reverse-mode autodiff (``jax.value_and_grad`` of :func:`jaxenergy.metrics.candidate_energy`),
-     ``opt.steps`` steps for every start (no early stop: lockstep), each start's best point
-     kept; a start that meets an unreachable or non-finite point stops there;
-  3. *final*: exact re-evaluation on each task's own grid of every start's best point, the best
-     screening candidate and the nominal orientation, with the feasibility report
-     (:func:`jaxenergy.limits.limit_summary`: joint speed and torque limits, singular or
-     non-physical motion); tasks are grouped by sample count here. The optimum is the
-     finalist of least exact energy among those reachable, finite and physical.
-
-  A task none of whose screening candidates is reachable on its IK branch, or whose every
-  finalist is singular or non-physical, is skipped: its row carries ``status`` and the reason.
-
-Sharding: every batch of tasks is split across devices along its leading axis with
-``jax.sharding.NamedSharding`` on a 1-D :class:`jax.sharding.Mesh` (axis ``"tasks"``, default
-all local devices, :func:`device_mesh`); the robot and the candidate set are replicated. Each
-task's computation is independent of the others', so the sharded result equals the one-device
-result (tests/test_sweep.py checks it on 4 host devices). Several hosts: :func:`init_distributed`
-(``jax.distributed.initialize``, driven by the environment) and :func:`process_share` give each
-process its own share of the tasks, run on its local devices (README, "Sweeps on several GPUs
-or hosts").
-
-This module compiles its kernels (like :mod:`jaxenergy.api` and :mod:`jaxenergy.optimizer`,
-an entry point); the per-task functions are the library's own (pipeline, evaluate, limits).
+A sweep is a list of tasks that share the free angles and differ in their leaves.
+:func:`nominal_energies` gives each task's nominal energy (``jax.vmap`` over stacked tasks;
+different sample counts grouped per count or padded with zero weights). :func:`optimize_tasks`
+runs the optimiser's three stages for one family over every task in lockstep (screening on each
+task's coarse grid, projected descent on the smoothed energy, exact finals with the feasibility
+report); a task with no reachable screening candidate or no physical finalist is skipped with its
+reason. Batches are split over devices along their leading axis (``NamedSharding`` on a 1-D
+mesh, :func:`device_mesh`; the sharded result equals the one-device one); several hosts join by
+:func:`init_distributed` and take their share by :func:`process_share`. The stages in detail:
+docs/internals.md. This module compiles its kernels (an entry point).
 """
 
 from __future__ import annotations

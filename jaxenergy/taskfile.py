@@ -1,39 +1,17 @@
 """Task files: tasks as hand-written TOML data, validated in Python before any tracing.
 
-Format (SI units, radians; ``#`` starts a comment)::
+A task file has ``name`` (optional, default the file's stem), ``[path]`` (``start``, ``end`` [m],
+``duration``, ``ramp`` [s]: a straight line with a trapezoidal speed law), ``[orientation]``
+(``nominal`` [roll, pitch, yaw] with R = Rx(yaw) Ry(pitch) Rz(roll), ``free`` angles, and
+``bound`` either side of nominal, per angle, or absolute ``lower``/``upper``), optional
+``[sampling] dt`` (default 0.001 s) and ``[ik] reference`` (joint angles, default 0). The full
+format with every rule: docs/internals.md, "Task files" (and README.md's example).
 
-    name = "paper-tc1"              # optional; default: the file's stem
-
-    [path]                          # straight line, trapezoidal speed law (required)
-    start = [-0.5, 0.5, 0.3]        # tool position at t = 0, base frame [m]
-    end = [0.5, 0.5, 0.3]           # tool position at t = duration [m]
-    duration = 0.75                 # T [s], 0 < T <= 10000
-    ramp = 0.15                     # acceleration (= deceleration) time [s], dt <= ramp <= T/2
-
-    [orientation]                   # [roll, pitch, yaw], R = Rx(yaw) Ry(pitch) Rz(roll) (required)
-    nominal = [0.0, 0.0, 4.71238898038469]
-    free = ["pitch", "yaw"]         # angles the optimiser may vary (distinct; may be empty)
-    bound = 0.3490658503988659      # either side of nominal, 0 <= bound <= pi, every free angle
-    # bound = {pitch = 0.2, yaw = 0.35}                # or one bound per free angle
-    # lower = [0.0, -0.2, 4.4]                         # or absolute bounds, all three angles;
-    # upper = [0.0, 0.3, 5.0]                          # fixed angles: lower = upper = nominal
-
-    [sampling]                      # optional
-    dt = 0.001                      # sampling step [s] (default 0.001), 0 < dt < T, <= 1e6 samples
-
-    [ik]                            # optional
-    reference = [-0.864, -0.937, 1.031, -0.094, 2.277, -3.141592653589793]  # [rad], default 0
-
-Every rule is checked here, in Python; a violation raises :class:`TaskError` with one line
-that names the file, the key, the offending value and what was expected, e.g.
-``task file foo.toml: [path] duration = -1.0: expected a positive number of seconds``.
-Unknown tables and keys, wrong types (a string for a number, a bool for a number, a list of
-the wrong length), non-finite numbers (TOML ``nan``, ``inf``) are all rejected.
-:func:`validate_task` applies the same value rules to a :class:`Task` built in Python.
-
-Built-in task files ship in ``jaxenergy/tasks/`` (:func:`builtin_task_names`,
-:func:`load_builtin`): ``paper-tc1``, ``paper-tc2`` (:func:`paper_tc1`, :func:`paper_tc2`) and
-``paper-tc2-as-printed`` (y = 3 m, unreachable). They are the only definition of the paper's tasks.
+Every rule is checked here, in Python; a violation raises :class:`TaskError`, one line naming the
+file, the key, the value and what was expected. Unknown keys, wrong types and non-finite numbers
+are rejected; :func:`validate_task` applies the same rules to a :class:`Task` built in Python.
+Built-in task files ship in ``jaxenergy/tasks/`` (:func:`load_builtin`): ``paper-tc1``,
+``paper-tc2`` and ``paper-tc2-as-printed`` (unreachable), the only definition of the paper's tasks.
 """
 
 from __future__ import annotations

@@ -1,25 +1,11 @@
-"""Co-designed time laws (issue 14): a smooth monotone speed law along the task's straight path.
+"""Co-designed time laws: a smooth monotone speed law along the task's straight path.
 
-The paper moves the tool along its straight path with a fixed trapezoidal speed law
-(:func:`jaxenergy.path.trapezoidal_law`). Here the progress ``s(t)`` (normalised arc length,
-0 at t = 0, 1 at t = T, the same path in the same total time) is a clamped uniform cubic
-B-spline of x = t / T with control points
-
-    P = [0, 0, c_1, ..., c_K, 1],   c_j = sum_{i <= j} d_i / sum_i d_i,   d_i = softplus(raw_i) > 0,
-
-so the path speed ``s'(t)`` is a quadratic B-spline whose coefficients are proportional to the
-increments ``d_i`` (>= 0): s is monotone (strictly increasing inside (0, T)), rest to rest
-(``s'(0) = s'(T) = 0``: the first two and the last two control points coincide), ``s(0) = 0``
-and ``s(T) = 1`` exactly, and C2 (continuous acceleration, unlike the trapezoid). The
-derivatives that the pipeline needs are exact: the jets of ``law_fn`` are taken by
-``jax.jvp`` along t (:func:`jaxenergy.trajectory.tool_pose_jet`), like the orientation
-profiles' (:func:`jaxenergy.profiles.bspline_basis`).
-
-K = n_ctrl - 3 raw parameters (n_ctrl control points). The law depends on the ratios of the
-increments only (one direction of ``raw`` is nearly free; the box ``|raw| <= RAW_BOUND``
-keeps it bounded). docs/model.md, "Time-law co-design", records the choice.
-
-One law per call; vmap at the call site.
+The progress ``s(t)`` (normalised arc length, the same path in the same total time T) is a
+clamped uniform cubic B-spline of t / T with control points ``[0, 0, c_1, ..., c_K, 1]``,
+``c_j`` the normalised cumulative sums of ``softplus(raw)``: monotone, rest to rest, ``s(0) = 0``,
+``s(T) = 1`` exactly, C2. K = n_ctrl - 3 raw parameters, boxed by ``|raw| <= RAW_BOUND``; the
+pipeline takes its exact jets along t (:func:`jaxenergy.trajectory.tool_pose_jet`). The choice:
+docs/model.md, "Time-law co-design". One law per call; vmap at the call site.
 """
 
 from __future__ import annotations

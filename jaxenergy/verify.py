@@ -1,68 +1,18 @@
 """Verification of planned motions by MuJoCo simulation: figures and pass/fail of each row.
 
-The motions are simulated by :mod:`jaxenergy.simulate` (plan, inverse dynamics at the
-planned states, feedforward RK4 rollout with MJX or C MuJoCo); docs/model.md, "MJX
-verification", records the decisions. For each row :func:`verify_rows` reports:
+The motions are simulated by :mod:`jaxenergy.simulate`. For each row :func:`verify_rows` reports
+the inverse check (MuJoCo's inverse dynamics against our joint-side torque), the rollout's joint
+tracking error, tool-path and orientation deviations, the PD share, and the electrical energy
+recomputed by our drive model from the *simulated* motion and the *applied* torque (Coulomb
+friction's sign taken from the plan where both speeds are below :data:`REST_SPEED`); each figure
+against its threshold (:class:`Tolerances`). ``dtype="float32"`` runs MJX with x64 off;
+``backend="mujoco"`` is C MuJoCo in float64.
 
-Inverse check: ``max |tau_MuJoCo - tau_ours|`` of MuJoCo's inverse dynamics at every
-planned sample against our joint-side torque :func:`jaxenergy.drive.joint_torque` (link
-RNEA + armature + viscous; Coulomb friction and the reducer efficiency are motor-side
-losses MuJoCo never sees, so the comparison is joint side).
-
-Measured on the rollout (at the plan samples): joint tracking error ``max |q_sim - q_p|``;
-tool-point deviation from the planned straight segment [mm] and from the planned point at
-the same time [mm]; orientation error, the angle of ``R_p^T R_sim`` [deg], the tool pose
-coming from MuJoCo's own kinematics (site ``tool``); the RMS share of a PD on the planned
-path in the applied torque; and the electrical energy recomputed by our electrical model
-from the *simulated* motion and the *applied* torque:
-
-    tau_link = tau_applied - armature qacc_sim - damping qd_sim   (what MuJoCo's links got)
-    tau_m    = motor_torque_from_link(tau_link, qd_sim, qacc_sim)  (drive: Eq. 1)
-    E        = trapezoid(sum_i max(V_i I_i, 0))                    (Eqs. 2-6)
-
-so the link torques are not recomputed by our RNEA (they are the applied torque less the
-drive terms of the simulated motion; armature and damping are read from the MuJoCo model),
-and qacc is MuJoCo's. One exception concerns Coulomb friction's ``sign(qd)``, which is
-discontinuous at rest: a joint that is still in the plan (qd exactly 0, or round-off such
-as 1e-16 rad/s) is still in the simulation only up to integration noise (1e-12 rad/s in
-float64, 1e-6 in float32), and the noise's sign would switch friction on or off (0.5 % of
-the energy on paper-tc2, whose joints 1, 5, 6 never move). Where both speeds are below
-:data:`REST_SPEED` the planned speed is used; ``energy_rollout_sim_sign_J`` is the energy
-without this rule. The planned energy is the pipeline's (Eq. 6), recomputed from the planned
-joint torque less our drive terms (= RNEA) to round-off.
-
-Each figure is compared with its threshold (:class:`Tolerances`). ``dtype="float32"`` runs
-the whole check with x64 switched off (``jax.enable_x64(False)``), so MJX's intermediates
-are float32 too; ``backend="mujoco"`` is C MuJoCo in float64.
-
-Claims. A row may state figures of its motion (:data:`jaxenergy.results.CLAIMS`:
-``energy_J``, ``saving_percent``, ``manipulability_index``, ...); a row that names its
-``objective`` (written by ``optimize --out`` or ``reproduce``) or states any of
-:data:`jaxenergy.results.REQUIRED_CLAIMS` must state all three of those. Every claim is
-recomputed (:func:`recompute_claims`) from the row's task and parameters with the library's
-exact pipeline (:func:`jaxenergy.optimizer.evaluate_candidates`, the optimiser's own exact
-kernel, in float64 whatever ``dtype`` the simulation runs in), the saving against the task's
-nominal orientation (:func:`jaxenergy.optimizer.baseline`): ``100 (E_nominal - E) /
-E_nominal``. A claim passes when ``|claim - recomputed| <= CLAIM_RTOL |recomputed| +
-CLAIM_ATOL[unit]``; a claim that is absent where required, null, not a number or not finite
-fails, and so does one whose recomputed value is not finite. The row's ``claims`` hold, per
-claim, the value in the file, the recomputed value and ``ok``; ``claims_ok`` is their
-conjunction, each failed claim is named in ``failed`` (``"claim energy_J"``) and the row's
-``ok`` includes them.
-
-Why :data:`CLAIM_RTOL` = 1e-6: the file's numbers are float64 from the same model and, for
-``optimize``/``reproduce`` rows, the same compiled kernel, so an untampered claim agrees to
-round-off (measured: bit for bit on ``optimize`` and ``reproduce`` rows of both paper tasks,
-since the optimiser's stage 3 and :func:`~jaxenergy.optimizer.evaluate_candidates` run the same
-executable; other optimiser block sizes change only the summation order, ~1e-15). 1e-6 leaves
-nine orders of magnitude for other platforms, BLAS builds and XLA versions, and is still 100x
-below the last digit the reports print (results.md: 0.01 J of ~80-110 J = 1e-4, an index
-of 0.05 to 1e-4 = 2e-3, a saving to 0.01 points): any edit a reader could see fails. A
-change of the model that moves a figure by more than that makes a file written before it fail,
-as it should (its numbers are no longer this model's). The
-absolute floors (:data:`CLAIM_ATOL`) only matter near zero (a baseline row's saving is 0):
-1e-9 J, 1e-12 s or m^3, 1e-4 percentage points (an energy off by 1e-6 relative moves a
-saving by 1e-4 points).
+Claims: every figure a row states (:data:`jaxenergy.results.CLAIMS`) is recomputed from its task
+and parameters by the optimiser's exact kernel (:func:`recompute_claims`) and passes within
+:data:`CLAIM_RTOL` (1e-6 relative) plus :data:`CLAIM_ATOL` per unit; a missing required claim
+fails. The formulas and why these tolerances: docs/model.md, "MJX verification", and
+docs/internals.md.
 """
 
 from __future__ import annotations

@@ -3,22 +3,18 @@
 Extracts the first ```python block under "## Python" of README.md, runs it with ``python`` in a
 fresh process with an empty persistent compilation cache (``/usr/bin/time -v`` for the peak
 resident memory where it exists), and prints one JSON object: ``wall_s``, ``max_rss_gb``, the
-example's printed lines, and the load average. ``--with-cpu-flag`` first calls
-``jaxenergy.set_cpu_xla_flags()`` in the same process (since ``import jaxenergy`` sets the flag
-itself, a no-op unless JAX created its backend first; ``JAXENERGY_NO_CPU_FLAGS=1`` in the
-environment runs the example without it, the output's ``cpu_flag_opt_out``). Targets (issue 11):
-< 20 s and < 2 GB on the CPU.
+example's printed lines, and the load average. The example calls ``je.set_cpu_xla_flags()``
+itself; ``JAXENERGY_NO_CPU_FLAGS=1`` in the environment runs it without the flag (the output's
+``cpu_flag_opt_out``). ``--repeat N`` runs it N times and adds the median.
 
 ``--phases`` instead times the example's stages in this process (import, the nominal
 evaluation, tracing and compiling the full-robot gradient, running it) and, beside them, the
 compile of ``jax.grad`` of the same energy with respect to the 4 profile parameters and to the 6
 masses alone (empty compilation cache; the CPU flag only with ``--with-cpu-flag``).
-
 ``--compiler-options JSON`` (with ``--phases``) compiles the full-robot gradient alone with those
-XLA options (``lower(...).compile(compiler_options=...)``), e.g.
-``'{"xla_backend_optimization_level": 0}'``; ``rerun_s`` is its mean run time over 5 calls.
+XLA options (``lower(...).compile(compiler_options=...)``); ``rerun_s`` is its mean over 5 calls.
 
-Usage: python scripts/time_readme_example.py [--with-cpu-flag] [--phases [--compiler-options JSON]]
+Usage: python scripts/time_readme_example.py [--repeat N] [--phases [--with-cpu-flag] [--compiler-options JSON]]
 """
 import argparse, json, os, re, shutil, subprocess, sys, tempfile, time
 
@@ -41,11 +37,11 @@ import jaxenergy as je
 je.enable_x64()
 robot, task = je.ur5(), je.paper_tc1()
 out = {{"import_s": time.perf_counter() - T0}}
-t = time.perf_counter(); m = je.evaluate_profile(task, "none"); float(m.energy)
-out["evaluate_profile_s"] = time.perf_counter() - t
+t = time.perf_counter(); m = je.evaluate(task); float(m.energy)
+out["evaluate_s"] = time.perf_counter() - t
 params = jnp.asarray(je.nominal_params(task, "linear"))
 smooth = je.EnergyOptions().smooth(temperature=0.5)
-E = lambda r, p: je.evaluate.evaluate(r, task, je.orientation(task, "linear", p), smooth).energy
+E = lambda r, p: je.candidate_energy(r, task, je.orientation(task, "linear", p), smooth)
 for name, f, args in (("all_robot", jax.grad(E), (robot, params)),
                       ("profile_params", jax.grad(E, argnums=1), (robot, params)),
                       ("masses", jax.grad(lambda m, p: E(dataclasses.replace(robot, mass=m), p)), (robot.mass, params))):
@@ -63,7 +59,8 @@ print("PHASES " + json.dumps(out))
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--with-cpu-flag", action="store_true")
+    ap.add_argument("--with-cpu-flag", action="store_true", help="with --phases: call je.set_cpu_xla_flags() first")
+    ap.add_argument("--repeat", type=int, default=1, help="run the example this many times; adds the median")
     ap.add_argument("--phases", action="store_true")
     ap.add_argument("--compiler-options", default=None,
                     help="with --phases: a JSON dict of XLA options for the full-robot gradient's compile alone")
@@ -83,9 +80,15 @@ def main():
                    load_average=os.getloadavg())
         print(json.dumps(res, indent=1))
         return
-    code = example()
-    if a.with_cpu_flag:
-        code = "import jaxenergy\njaxenergy.set_cpu_xla_flags()\n" + code
+    if a.repeat < 1:
+        raise SystemExit(f"--repeat {a.repeat}: expected a positive integer")
+    runs = [run_example(example()) for _ in range(a.repeat)]
+    walls = sorted(r["wall_s"] for r in runs)
+    print(json.dumps({"runs": runs, "median_wall_s": walls[len(walls) // 2],
+                      "cpu_flag_opt_out": bool(os.environ.get("JAXENERGY_NO_CPU_FLAGS"))}, indent=1))
+
+
+def run_example(code: str) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "example.py")
         with open(path, "w") as fh:
@@ -98,10 +101,8 @@ def main():
     if p.returncode != 0:
         raise SystemExit(p.stderr[-4000:])
     rss = re.search(r"Maximum resident set size \(kbytes\): (\d+)", p.stderr)
-    print(json.dumps({"wall_s": wall, "max_rss_gb": int(rss.group(1)) / 1e6 if rss else None,
-                      "with_cpu_flag": a.with_cpu_flag,
-                      "cpu_flag_opt_out": bool(os.environ.get("JAXENERGY_NO_CPU_FLAGS")), "printed": p.stdout.strip().splitlines(),
-                      "load_average": os.getloadavg()}, indent=1))
+    return {"wall_s": wall, "max_rss_gb": int(rss.group(1)) / 1e6 if rss else None,
+            "printed": p.stdout.strip().splitlines(), "load_average": os.getloadavg()}
 
 
 if __name__ == "__main__":

@@ -220,23 +220,19 @@ def shadowed_modules(package, modules) -> list[str]:
     """The names ``package`` exports that are one of its ``modules``' names but resolve to
     something other than that module, each with what it resolves to.
 
-    Exported: ``__all__`` and the names of the lazy API table (``_import_api()``, PEP 562:
-    ``__init__`` imports them on first access). Every name is accessed first, so that the
-    table has been loaded into the package's namespace as it is after any use. A module's name
-    may be exported as the module itself (``_MODULES``: ``evaluate``, ``optimize``,
-    ``reproduce``), never as an entry of the table, whose objects would replace the module.
+    Exported: ``__all__`` and the deprecated names (``_DEPRECATED``), each accessed first, so
+    that the lazy table (PEP 562) has loaded it into the package's namespace as after any use:
+    after ``from jaxenergy.x import x``, ``from jaxenergy import x`` would give the function.
     """
-    table = package._import_api()
-    exported = set(package.__all__) | set(table)
+    exported = set(package.__all__) | set(getattr(package, "_DEPRECATED", {}))
     for name in sorted(exported):
         getattr(package, name)
     bad = []
     for name in sorted(exported & set(modules)):
         value = getattr(package, name)
         module = f"{package.__name__}.{name}"
-        if name in table or not (isinstance(value, types.ModuleType) and value.__name__ == module):
-            bad.append(f"{name}: {_describe(value)}{' (an entry of the lazy table)' if name in table else ''}, "
-                       f"not the module {module}")
+        if not (isinstance(value, types.ModuleType) and value.__name__ == module):
+            bad.append(f"{name}: {_describe(value)}, not the module {module}")
     return bad
 
 
@@ -249,38 +245,44 @@ def _describe(value) -> str:
 
 
 def test_package_names_do_not_shadow_modules():
-    """A name the package exports must not be a module's name bound to another object: after
-    ``from jaxenergy.x import x`` in ``__init__``, ``from jaxenergy import x`` gives the
-    function, not the module. (Imports the package's API, unlike the tests above.)"""
+    """No name the package exports is a module's name bound to another object. (Imports the
+    package's API, unlike the tests above.)"""
     import jaxenergy
 
     modules = set(MODULES) - {"__init__", "__main__"}
-    assert {"evaluate", "optimize", "reproduce"} <= set(jaxenergy.__all__)  # bound to modules
-    assert set(jaxenergy._MODULES.values()) <= modules
+    assert {"evaluate", "optimize", "reproduce", "time_series"} <= set(jaxenergy.__all__)
+    assert {m for m, _ in jaxenergy._API.values()} <= modules | {"_xla_flags"}
     bad = shadowed_modules(jaxenergy, modules)
     assert not bad, "jaxenergy/__init__.py binds module names to other objects:\n" + "\n".join(bad)
-    assert all(isinstance(getattr(jaxenergy, m), types.ModuleType) for m in ("evaluate", "optimize", "reproduce"))
+    assert all(callable(getattr(jaxenergy, m)) for m in ("evaluate", "optimize", "reproduce", "time_series"))
 
 
 def test_shadowing_is_detected():
-    """The check above fails on a function exported under a module's name (``metrics``: a
-    package like jaxenergy's ``__init__``, lazy table and all)."""
+    """The check above fails on a function exported under a module's name (``metrics``)."""
     import jaxenergy
     from jaxenergy.metrics import candidate_energy
 
-    def fake(table):
+    def fake(metrics):
         pkg = types.ModuleType("jaxenergy")
         pkg.__all__ = ["metrics", "ur5"]
-        pkg._import_api = lambda: table
-        pkg.metrics = table.get("metrics", jaxenergy.metrics)
-        pkg.ur5 = table["ur5"]
+        pkg.metrics, pkg.ur5 = metrics, jaxenergy.ur5
         return pkg
 
-    assert shadowed_modules(fake({"ur5": jaxenergy.ur5}), MODULES) == []
-    bad = shadowed_modules(fake({"ur5": jaxenergy.ur5, "metrics": candidate_energy}), MODULES)
+    assert shadowed_modules(fake(jaxenergy.metrics), MODULES) == []
+    bad = shadowed_modules(fake(candidate_energy), MODULES)
     assert len(bad) == 1 and bad[0].startswith("metrics: jaxenergy.metrics.candidate_energy"), bad
-    # the module itself, but through the lazy table (whose loading would overwrite it)
-    assert shadowed_modules(fake({"ur5": jaxenergy.ur5, "metrics": jaxenergy.metrics}), MODULES)
+
+
+def test_init_is_one_line_a_name():
+    """``__init__`` is a table: every public name on its own line, resolving to its module's object."""
+    import importlib
+
+    import jaxenergy
+
+    src = _source("__init__")
+    for name, (module, attr) in jaxenergy._API.items():
+        assert sum(f'"{name}":' in line for line in src.splitlines()) == 1, name
+        assert getattr(jaxenergy, name) is getattr(importlib.import_module(f"jaxenergy.{module}"), attr)
 
 
 @pytest.mark.parametrize("source, cycles", [
