@@ -497,7 +497,7 @@ def print_first_line(args, line: str) -> None:
 
 
 def cmd_evaluate(args) -> int:
-    from jaxenergy.api import evaluate_profile_with_limits
+    from jaxenergy.api import evaluate
     from jaxenergy.electrical import EnergyOptions
     from jaxenergy.limits import SINGULARITY_THRESHOLD
     from jaxenergy.profiles import nominal_params
@@ -510,8 +510,8 @@ def cmd_evaluate(args) -> int:
         params = nominal_params(task, args.profile)
     threshold = SINGULARITY_THRESHOLD if args.singularity_threshold is None else args.singularity_threshold
     options = EnergyOptions(mode=args.energy_mode, return_efficiency=args.return_efficiency)
-    metrics, limits = evaluate_profile_with_limits(task, args.profile, params, robot=robot, options=options,
-                                                   threshold=threshold)
+    metrics, limits = evaluate(task, args.profile, params, robot=robot, energy=options, limits=True,
+                               singularity_threshold=threshold)
     out = metrics_dict(task, metrics)
     if options != EnergyOptions():
         out["energy_options"] = {"mode": options.mode, "return_efficiency": options.return_efficiency}
