@@ -171,7 +171,8 @@ def optimize(task: Task, profile: str, params=None, *, objective: str = "energy"
 
     Args:
       task, profile: as :func:`evaluate` (``profile`` not ``"none"``).
-      params: a start for the local stage (default: the screening's best).
+      params: warm starts, (P,) or (K, P), screened with the quasi-random candidates
+        (e.g. :func:`jaxenergy.profiles.fit_params` of another family's optimum).
       objective: ``"energy"`` (Eq. 8) or ``"manipulability"`` (Eq. 10).
       robot: as :func:`evaluate`.
       energy: the energy model; optimizer: :class:`jaxenergy.optimizer.OptimizerOptions`
