@@ -120,9 +120,10 @@ def sample(robot: Robot, task: Task, rpy_fn: OrientationFn, ik_start, t,
     tau_link = rnea_cs(robot, js.cs, js.qd, js.qdd)
     ms, drawn = power_from_link(robot, tau_link, js.qd, js.qdd, options)
     rpy = rpy_fn(t)
+    m = ik.manipulability(robot, js)
     return Sample(rpy=(rpy[0], rpy[1], rpy[2]), q=js.q, qd=js.qd, qdd=js.qdd, tau_link=tau_link,
                   tau_m=ms.tau_m, current=ms.current, voltage=ms.voltage, power=ms.power, drawn=drawn,
-                  manipulability=ik.manipulability(robot, js), valid=js.valid)
+                  manipulability=m, valid=js.valid)
 
 
 def series(robot: Robot, task: Task, rpy_fn: OrientationFn, options: EnergyOptions = EnergyOptions(),
