@@ -1,18 +1,17 @@
-"""Joint motion from the task: orientation profile -> tool pose -> IK -> q, qd, qdd.
+"""Joint motion from the task: orientation profile -> tool pose -> IK -> q, qd, qdd; the IK seam.
 
-The first stages of the per-sample pipeline (:mod:`jaxenergy.pipeline`). q(t) comes from the
-closed-form IK on one branch (chosen at t = 0 as the valid branch nearest the task's
-reference configuration); qd and qdd are exact, by forward-mode differentiation of the IK
-along time written out to second order: the tool pose's second-order Taylor jet
-(:func:`tool_pose_jet`) propagated through the closed-form IK
-(:func:`jaxenergy.ik.ik_solve_branch` on :class:`jaxenergy._algebra.J2` jets). It equals
-``jax.jvp`` of the IK twice to rounding (tests/test_fast_paths.py) with fewer divisions and
-square roots, a smaller program to compile and a cheaper one to differentiate
-(docs/performance.md).
+The first stages of the per-sample pipeline (:mod:`jaxenergy.pipeline`). :func:`tool_pose_jet`
+gives the tool pose as a second-order Taylor jet in t; the robot's IK, chosen once by its name
+(:data:`IK_STRATEGIES`, :func:`ik_strategy`: the only reader of ``robot.ik``), turns it into
+q, qd, qdd: the UR closed form on one branch, the jets propagated through
+:func:`jaxenergy.ik.ik_solve_branch` (equal to ``jax.jvp`` twice to rounding, with a smaller
+program; docs/performance.md), or the numerical IK from its start configuration
+(:mod:`jaxenergy.ik_numeric`). :func:`select_branch` gives the IK start at t = 0 (nearest the
+task's reference configuration), :func:`joint_state` the motion at time t from it.
 
 An *orientation function* ``rpy_fn(t) -> (3,)`` gives the task angles ``[roll, pitch, yaw]``
-[rad] at time t; :mod:`jaxenergy.profiles` builds them from profile parameters. The task is
-data (:class:`jaxenergy.task.Task`, a pytree): its path and IK reference may be traced.
+[rad] at time t (:mod:`jaxenergy.profiles`). The task is data (a pytree): its path and IK
+reference may be traced.
 """
 
 from __future__ import annotations
