@@ -10,10 +10,8 @@ format with every rule: docs/internals.md, "Task files" (and README.md's example
 Every rule is checked here, in Python; a violation raises :class:`TaskError`, one line naming the
 file, the key, the value and what was expected. Unknown keys, wrong types and non-finite numbers
 are rejected; :func:`validate_task` applies the same rules to a :class:`Task` built in Python.
-The optional ``[tool]`` table (TCP and payload, UR's ``set_tcp``/``set_payload``) is read by
-:func:`tool_table`. Built-in task files ship in ``jaxenergy/tasks/`` (:func:`load_builtin`):
-``paper-tc1``, ``paper-tc2`` and ``paper-tc2-as-printed`` (unreachable), the only definition of
-the paper's tasks.
+The optional ``[tool]`` table (TCP, payload) is read by :func:`tool_table`. Built-in task files
+ship in ``jaxenergy/tasks/`` (:func:`load_builtin`), the only definition of the paper's tasks.
 """
 
 from __future__ import annotations

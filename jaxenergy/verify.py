@@ -11,9 +11,8 @@ against its threshold (:class:`Tolerances`). ``dtype="float32"`` runs MJX with x
 Claims: every figure a row states (:data:`jaxenergy.results.CLAIMS`) is recomputed from its task
 and parameters by the optimiser's exact kernel (:func:`recompute_claims`) and passes within
 :data:`CLAIM_RTOL` (1e-6 relative) plus :data:`CLAIM_ATOL` per unit; a missing required claim
-fails, and an infeasible motion's claims must be null. Statements (:data:`STATEMENTS`): the
-row's stated outcome, its bounds and its grid are recomputed too. The formulas and why these
-tolerances: docs/model.md, "MJX verification", and docs/internals.md.
+fails, an infeasible motion's claims must be null; the row's stated outcome, bounds and grid
+(:data:`STATEMENTS`) are recomputed too. Formulas, tolerances: docs/model.md, docs/internals.md.
 """
 
 from __future__ import annotations
