@@ -8,9 +8,9 @@ import sys
 import pytest
 
 from jaxenergy import _xla_flags, config
+from paths import source_pythonpath
 
 FLAG = "--xla_cpu_use_fusion_emitters=false"
-ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 
 
 def test_flags_gated_by_jaxlib_version(monkeypatch):
@@ -42,15 +42,16 @@ def test_user_flag_wins(monkeypatch):
 def _flags_after(code, **env):
     """XLA_FLAGS as a fresh interpreter sees it after ``code``."""
     e = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXENERGY_NO_CPU_FLAGS")}
-    e.update(env, PYTHONPATH=ROOT)
+    e.update(env, PYTHONPATH=source_pythonpath())
     p = subprocess.run([sys.executable, "-c", code + "\nimport os; print(repr(os.environ.get('XLA_FLAGS')))"],
                        env=e, capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr[-2000:]
     return p.stdout.strip().splitlines()[-1]
 
 
-@pytest.mark.skipif(not config.cpu_xla_flags_supported(), reason="this jaxlib takes no CPU flags")
 def test_import_applies_flags_before_the_backend():
+    # a jaxlib that takes no CPU flag is outside constraints.in's bound: a failure, not a skip
+    assert config.cpu_xla_flags_supported(), f"jaxlib {_xla_flags.jaxlib_version()}: outside constraints.in"
     # the README's Python example: import, then compute; no call to remember
     assert _flags_after("import jaxenergy") == repr(FLAG)
     assert _flags_after("import jax, jaxenergy") == repr(FLAG)  # importing JAX creates no backend

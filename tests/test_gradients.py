@@ -189,6 +189,7 @@ def test_gradients_equal_plain_autodiff(grads):
 
 @pytest.mark.slow
 @pytest.mark.heavy
+@pytest.mark.timeout(2700)  # 895 s measured (BENCHMARKS.md): 3x that, past the slow suite's 1,800 s
 def test_gradients_equal_plain_autodiff_every_group(grads):
     """As above for a leaf of every kind (inertial, drive, DH) on a corner of the box and near the
     wrist singularity (a few minutes of compilation)."""

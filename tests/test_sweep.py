@@ -15,6 +15,7 @@ import pytest
 
 import jaxenergy as je
 from jaxenergy import sweep
+from paths import source_pythonpath
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TC1 = je.paper_tc1()
@@ -67,7 +68,7 @@ _SHARDED = textwrap.dedent("""
 
 
 def _run_sharded(mode):
-    env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env = dict(os.environ, PYTHONPATH=source_pythonpath())
     env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
     p = subprocess.run([sys.executable, "-c", _SHARDED, mode], capture_output=True, text=True, env=env,
                        cwd=ROOT, timeout=1500)
