@@ -1,38 +1,55 @@
-# jaxenergy: every target bootstraps .venv from nothing.
+# jaxenergy: every target bootstraps .venv from nothing, with the versions of constraints.txt.
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
+# What is installed: the checkout, editable (developers), or a built wheel (CI: PACKAGE=dist/...whl).
+PACKAGE ?= -e .
+CONSTRAINTS ?= constraints.txt
+INSTALL = $(PIP) install -q -c $(CONSTRAINTS)
 # Test processes (pytest-xdist): the suites are compile-bound and XLA compiles on one thread,
 # so two workers use both of CI's cores. The default suite goes one file per worker (module
 # fixtures built once); the slow suite test by test (one file holds a third of its time), after
 # its `heavy` tests (plain AD of the whole robot: 4.3 GB and 9.1 GB, measured alone) have
 # run alone in one process (BENCHMARKS.md, "2026-12-18 (evening)").
 TEST_WORKERS ?= $(shell $(PYTHON) -c 'import os; print(max(1, min(4, os.cpu_count() or 1)))')
-PYTEST = $(PY) -m pytest -q -n $(TEST_WORKERS)
+PYTEST_ARGS ?=
+# INSTALLED=1 tests the package installed in $(VENV) (CI): pytest runs from a scratch folder,
+# where the checkout's jaxenergy/ is not importable, and tests/conftest.py fails the run unless
+# jaxenergy came from site-packages. Otherwise the tests run from the checkout.
+INSTALLED ?=
+ifeq ($(INSTALLED),1)
+RUN_PYTEST = mkdir -p $(VENV)/testrun && cd $(VENV)/testrun && JAXENERGY_TEST_INSTALLED=1 $(abspath $(PY)) -m pytest \
+	-c $(CURDIR)/pyproject.toml --rootdir=$(CURDIR) -p no:cacheprovider
+TEST_DIR = $(CURDIR)/tests
+else
+RUN_PYTEST = $(PY) -m pytest
+TEST_DIR = tests
+endif
+PYTEST = $(RUN_PYTEST) -q -n $(TEST_WORKERS) $(PYTEST_ARGS)
 
-.PHONY: install test test-slow reproduce bench clean
+.PHONY: install test test-slow reproduce bench constraints clean
 
-$(VENV)/.runtime: pyproject.toml
+$(VENV)/.runtime: pyproject.toml $(CONSTRAINTS)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
-	$(PIP) install -q -e .
+	$(INSTALL) $(PACKAGE)
 	touch $@
 
-$(VENV)/.dev: pyproject.toml
+$(VENV)/.dev: pyproject.toml $(CONSTRAINTS)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
-	$(PIP) install -q -e '.[dev]'
+	$(INSTALL) $(PACKAGE)'[dev]'
 	touch $(VENV)/.runtime $@
 
 install: $(VENV)/.dev
 
 test: $(VENV)/.dev
-	$(PYTEST) --dist loadfile
+	$(PYTEST) --dist loadfile $(TEST_DIR)
 
 test-slow: $(VENV)/.dev
-	$(PY) -m pytest -q -m 'slow and heavy'
-	$(PYTEST) --dist worksteal -m 'slow and not heavy'
+	$(RUN_PYTEST) -q $(PYTEST_ARGS) -m 'slow and heavy' $(TEST_DIR)
+	$(PYTEST) --dist worksteal -m 'slow and not heavy' $(TEST_DIR)
 
 reproduce: $(VENV)/.runtime
 	$(VENV)/bin/jaxenergy reproduce --out results
@@ -40,5 +57,18 @@ reproduce: $(VENV)/.runtime
 bench: $(VENV)/.dev
 	$(PY) scripts/bench.py --reproduce
 
+# The newest versions within constraints.in's bounds, resolved in a fresh environment, written
+# to constraints.txt (README, "Dependencies": the cadence). Run the suites before committing it.
+constraints:
+	rm -rf .venv-constraints
+	$(PYTHON) -m venv .venv-constraints
+	.venv-constraints/bin/python -m pip install -q --upgrade pip
+	.venv-constraints/bin/python -m pip install -q -c constraints.in '.[dev]'
+	{ printf '%s\n' "# The versions CI passes with (pip freeze of the dev environment; \`make constraints\` regenerates" \
+	    "# it within the bounds of constraints.in). Used by every install of the Makefile and by .ci/run."; \
+	  .venv-constraints/bin/python -m pip freeze --exclude-editable | grep -v '^jaxenergy'; } > constraints.txt.tmp
+	mv constraints.txt.tmp constraints.txt
+	rm -rf .venv-constraints
+
 clean:
-	rm -rf $(VENV) results .pytest_cache .hypothesis
+	rm -rf $(VENV) results .pytest_cache .hypothesis dist build

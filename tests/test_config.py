@@ -5,8 +5,6 @@ import os
 import subprocess
 import sys
 
-import pytest
-
 from jaxenergy import _xla_flags, config
 from paths import source_pythonpath
 
