@@ -55,6 +55,8 @@ DRIVE_FIELDS = ("gear_ratio", "motor_kt", "motor_kb", "motor_R", "motor_Jm", "mo
                 "reducer_Tc", "reducer_Jr", "reducer_eta", "tau_peak", "tau_cont", "qd_max", "q_min", "q_max")
 _REQUIRED = ("gear_ratio", "motor_kt", "motor_kb", "motor_R", "reducer_eta", "tau_peak", "tau_cont", "qd_max")
 _DEFAULTS = {"motor_Tc": 0.0, "reducer_Tc": 0.0, "reducer_Jr": 0.0}
+# Joints of an arm read from a file: both inverse kinematics (closed-form UR, numerical) are 6R.
+N_JOINTS = 6
 
 
 def mj_model_of(source) -> mujoco.MjModel:
@@ -79,7 +81,7 @@ def _chain(model: mujoco.MjModel):
         raise RobotError(f"model {model.names[:40]!r}: no joints")
     for j in range(n):
         if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
-            raise RobotError(f"joint {j} ({mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)}): "
+            raise RobotError(f"joint {j + 1} ({mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)}): "
                              "expected a hinge (revolute) joint; only revolute serial arms are supported")
     bodies = [int(model.jnt_bodyid[j]) for j in range(n)]
     if len(set(bodies)) != n:
@@ -216,12 +218,102 @@ def kinematics_from_model(model: mujoco.MjModel, tool_site: str | None = None) -
     )
 
 
+# Drive values: what each key holds and the range it must lie in (the task file's rules: a number,
+# not a bool, string, table or date; finite; in range), as in jaxenergy.robot.validate_robot.
+_UNITS = {"gear_ratio": "", "motor_kt": " [Nm/A]", "motor_kb": " [V s/rad]", "motor_R": " [ohm]",
+          "motor_Jm": " [kg m^2]", "motor_Tc": " [Nm]", "motor_fv": " [Nm s/rad]", "reducer_Tc": " [Nm]",
+          "reducer_Jr": " [kg m^2]", "reducer_eta": "", "tau_peak": " [Nm]", "tau_cont": " [Nm]",
+          "qd_max": " [rad/s]", "q_min": " [rad]", "q_max": " [rad]"}
+_POSITIVE = ("gear_ratio", "motor_kt", "tau_peak", "tau_cont", "qd_max")
+
+
+def _range_of(key: str) -> str:
+    if key == "reducer_eta":
+        return "in (0, 1]"
+    if key in _POSITIVE:
+        return "> 0"
+    if key in ("q_min", "q_max"):
+        return "finite"
+    return ">= 0"
+
+
+def _in_range(key: str, x: float) -> bool:
+    if key == "reducer_eta":
+        return 0.0 < x <= 1.0
+    if key in _POSITIVE:
+        return x > 0.0
+    if key in ("q_min", "q_max"):
+        return True
+    return x >= 0.0
+
+
+def _fmt_value(value) -> str:
+    from jaxenergy.taskfile import _fmt   # the task file's rendering of TOML values
+    return _fmt(value.tolist() if isinstance(value, np.ndarray) else value)
+
+
+def check_drive(table: dict, n: int, where: str = "drive") -> dict:
+    """Drive fields (a TOML ``[drive]`` table or a dict) validated and broadcast to ``(n,)`` arrays.
+
+    Each value is a number or a list of ``n`` numbers: not a bool, string, table or date;
+    finite; in its range (``gear_ratio``, ``motor_kt``, ``tau_peak``, ``tau_cont``, ``qd_max``
+    > 0; ``reducer_eta`` in (0, 1]; the other drive terms >= 0; ``q_min < q_max`` per joint).
+    Joints are counted from 1. Raises a one-line :class:`RobotError` naming ``where`` (the file),
+    the key, the joint and the value.
+    """
+    out = {}
+    for key, value in table.items():
+        if key == "name":
+            continue
+        if key not in DRIVE_FIELDS:
+            raise RobotError(f"{where}: unknown key {key!r}, expected one of {', '.join(DRIVE_FIELDS)}")
+        what = f"a number{_UNITS[key]} {_range_of(key)}"
+        expected = f"expected {what} or a list of {n} numbers (one per joint)"
+        if hasattr(value, "__array__") and not isinstance(value, (bool, int, float, str)):
+            arr_in = np.asarray(value)
+            if arr_in.ndim <= 1 and arr_in.dtype.kind in "iuf":
+                value = arr_in.tolist()
+        if isinstance(value, (list, tuple)):
+            if len(value) != n:
+                raise RobotError(f"{where}: {key} = {_fmt_value(value)}: {expected}")
+            items = list(value)
+        else:
+            items = None
+        arr = np.empty(n)
+        for j, x in enumerate(items if items is not None else [value] * n):
+            label = f"{key} = " if items is None else f"{key}[{j + 1}] (joint {j + 1}) = "
+            if isinstance(x, np.generic) and not isinstance(x, np.bool_):
+                x = x.item()
+            if not isinstance(x, (int, float)) or isinstance(x, bool):
+                raise RobotError(f"{where}: {label}{_fmt_value(x)}: "
+                                 + (f"expected {what}" if items is not None else expected))
+            try:
+                f = float(x)
+            except OverflowError:
+                f = math.inf
+            if not math.isfinite(f):
+                raise RobotError(f"{where}: {label}{_fmt_value(x)}: expected {what} (a finite number, not nan or inf)")
+            if not _in_range(key, f):
+                raise RobotError(f"{where}: {label}{_fmt_value(x)}: expected {what}")
+            arr[j] = f
+        out[key] = arr
+    if "q_min" in out and "q_max" in out:
+        for j in range(n):
+            if not out["q_min"][j] < out["q_max"][j]:
+                raise RobotError(f"{where}: q_min[{j + 1}] (joint {j + 1}) = {float(out['q_min'][j])!r}: expected below "
+                                 f"q_max[{j + 1}] = {float(out['q_max'][j])!r}")
+    return out
+
+
 def load_drive(path, n: int) -> dict:
     """Drive data from a TOML file: ``[drive]`` keys of :data:`DRIVE_FIELDS`, each a number
-    (every joint) or a list of ``n`` numbers; SI units, motor side as :class:`Robot`.
+    (every joint) or a list of ``n`` numbers; SI units, motor side as :class:`Robot`; validated
+    by :func:`check_drive`.
 
-    ``motor_Jm`` and ``motor_fv`` may be left out: they are then taken from the model's joint
-    ``armature = (J_m + J_r) n^2`` and ``damping = f_v n^2`` (:mod:`jaxenergy.mjcf`'s mapping).
+    ``motor_Jm`` and ``motor_fv`` may be left out where the model gives them: they are then taken
+    from the model's joint ``armature = (J_m + J_r) n^2`` and ``damping = f_v n^2``
+    (:mod:`jaxenergy.mjcf`'s mapping). A URDF has no armature: its drive file gives ``motor_Jm``
+    (:func:`load_robot` says so otherwise); ``<dynamics damping>`` gives ``motor_fv``.
     """
     path = os.fspath(path)
     try:
@@ -231,22 +323,21 @@ def load_drive(path, n: int) -> dict:
         raise RobotError(f"drive file {path!r}: {e.strerror or e}") from None
     except tomllib.TOMLDecodeError as e:
         raise RobotError(f"drive file {path!r}: not valid TOML ({e})") from None
-    table = doc.get("drive", doc)
-    out = {}
-    for key, value in table.items():
-        if key == "name":
-            continue
-        if key not in DRIVE_FIELDS:
-            raise RobotError(f"drive file {path!r}: unknown key {key!r}, expected one of {', '.join(DRIVE_FIELDS)}")
-        arr = np.asarray(value, dtype=float)
-        if arr.ndim == 0:
-            arr = np.full(n, float(arr))
-        if arr.shape != (n,):
-            raise RobotError(f"drive file {path!r}: {key} = {value!r}: expected a number or a list of {n} numbers")
-        out[key] = arr
+    where = f"drive file {path!r}"
+    if "drive" in doc:
+        unknown = [k for k in doc if k not in ("drive", "name")]
+        if unknown:
+            raise RobotError(f"{where}: unknown key or table {unknown[0]!r} beside [drive]: expected only [drive]")
+        table = doc["drive"]
+        if not isinstance(table, dict):
+            raise RobotError(f"{where}: drive = {_fmt_value(table)}: expected the table [drive]")
+        where += ": [drive]"
+    else:  # the keys at the top level
+        table = doc
+    out = check_drive(table, n, where)
     missing = [k for k in _REQUIRED if k not in out]
     if missing:
-        raise RobotError(f"drive file {path!r}: missing {', '.join(missing)}")
+        raise RobotError(f"{where}: missing {', '.join(missing)}")
     return out
 
 
@@ -271,19 +362,40 @@ def load_robot(source, drive=None, *, tool_site: str | None = None, name: str | 
         axis and the tool z along the last joint, or drive data that fail validation.
     """
     model = mj_model_of(source)
+    label = _model_label(source, model)
+    if model.njnt != N_JOINTS:  # before any tool-axis or drive check: nothing else can fix this
+        raise RobotError(f"{label}: {model.njnt} joints: jaxenergy needs {N_JOINTS} joints (its inverse kinematics, "
+                         "closed-form UR or numerical, is for 6R arms)")
     kin = kinematics_from_model(model, tool_site)
     n = len(kin["mass"])
     if drive is None:
         if not isinstance(source, (str, os.PathLike)) or os.fspath(source).lstrip().startswith("<"):
             raise RobotError("drive: expected a drive TOML path or dict for a model given as XML text or MjModel")
         drive = drive_path(source)
-    drv = dict(drive) if isinstance(drive, dict) else load_drive(drive, n)
-    drv = {k: np.broadcast_to(np.asarray(v, float), (n,)).copy() for k, v in drv.items()}
+    if isinstance(drive, dict):
+        drv = check_drive(drive, n, "drive")
+        missing = [k for k in _REQUIRED if k not in drv]
+        if missing:
+            raise RobotError(f"drive: missing {', '.join(missing)}")
+        where = "drive"
+    else:
+        drv = load_drive(drive, n)
+        where = f"drive file {os.fspath(drive)!r}"
     for k, v in _DEFAULTS.items():
         drv.setdefault(k, np.full(n, v))
     gear = drv["gear_ratio"]
     if "motor_Jm" not in drv:
-        drv["motor_Jm"] = kin["armature"] / gear**2 - drv["reducer_Jr"]
+        # armature = (J_m + J_r) n^2; a URDF has no armature (0): the drive file must say J_m
+        jm = kin["armature"] / gear**2 - drv["reducer_Jr"]
+        for j in range(n):
+            if kin["armature"][j] <= 0 or jm[j] < 0:
+                raise RobotError(
+                    f"{where}: motor_Jm missing and the model's joint {j + 1} armature = {float(kin['armature'][j])!r} "
+                    + ("(none given; a URDF has no armature)" if kin["armature"][j] <= 0 else
+                       f"is below reducer_Jr n^2 = {float(drv['reducer_Jr'][j] * gear[j] ** 2)!r}")
+                    + ": expected motor_Jm [kg m^2] (rotor inertia) in the drive file, or the model's "
+                    "armature = (J_m + J_r) n^2")
+        drv["motor_Jm"] = jm
     if "motor_fv" not in drv:
         drv["motor_fv"] = kin["damping"] / gear**2
     drv.setdefault("q_min", kin["q_min"])
@@ -296,9 +408,14 @@ def load_robot(source, drive=None, *, tool_site: str | None = None, name: str | 
         name=name or model_name or "robot", ik="numeric")
     robot = _snap_ur(robot)
     validate_robot(robot)
-    if robot.ik == "numeric" and n != 6:
-        raise RobotError(f"robot {robot.name!r}: {n} joints; the numerical IK (a non-UR geometry) needs 6")
     return robot
+
+
+def _model_label(source, model) -> str:
+    if isinstance(source, (str, os.PathLike)) and not os.fspath(source).lstrip().startswith("<"):
+        return f"model {os.fspath(source)!r}"
+    name = bytes(model.names).split(b"\x00")[0].decode() if model.nnames else ""
+    return f"model {name!r}" if name else "model"
 
 
 def _snap_ur(robot: Robot) -> Robot:
@@ -322,5 +439,5 @@ def drive_toml(robot: Robot) -> str:
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["DRIVE_FIELDS", "drive_path", "drive_toml", "kinematics_from_model", "load_drive", "load_robot",
-           "mj_model_of"]
+__all__ = ["DRIVE_FIELDS", "N_JOINTS", "check_drive", "drive_path", "drive_toml", "kinematics_from_model",
+           "load_drive", "load_robot", "mj_model_of"]

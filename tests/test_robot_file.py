@@ -4,6 +4,7 @@ original file; URDF through MuJoCo's importer; errors."""
 
 import dataclasses
 import os
+import re
 
 import jax
 import jax.numpy as jnp
@@ -155,3 +156,73 @@ def test_errors(tmp_path):
         load_drive(tmp_path / "d.toml", 6)
     with pytest.raises(RobotError, match="drive"):
         load_robot(to_mjcf(ur5()))  # XML text: no file beside it
+
+
+@pytest.mark.parametrize("line, match", [
+    ("motor_R = true", r"\[drive\]: motor_R = true: expected a number \[ohm\] >= 0 or a list of 6 numbers"),
+    ('motor_R = "9"', r'motor_R = "9": expected a number \[ohm\] >= 0'),
+    ("motor_R = {a = 1}", r"motor_R = \{a = 1\}: expected a number"),
+    ("motor_R = 1979-05-27", r"motor_R = 1979-05-27: expected a number"),
+    ("motor_R = nan", r"motor_R = nan: expected a number \[ohm\] >= 0 \(a finite number, not nan or inf\)"),
+    ("motor_R = -1.0", r"motor_R = -1.0: expected a number \[ohm\] >= 0"),
+    ("motor_R = [9.0, 9.0, true, 2.9, 2.9, 2.9]", r"motor_R\[3\] \(joint 3\) = true: expected a number \[ohm\] >= 0"),
+    ("motor_R = [9.0, 9.0, 9.0, 2.9, 2.9, inf]", r"motor_R\[6\] \(joint 6\) = inf: .*not nan or inf"),
+    ("reducer_eta = 1.2", r"reducer_eta = 1.2: expected a number in \(0, 1\]"),
+    ("gear_ratio = [100, 100, 0, 100, 100, 100]", r"gear_ratio\[3\] \(joint 3\) = 0: expected a number > 0"),
+    ("q_min = [-1, -1, -1, 2, -1, -1]\nq_max = 1.5", r"q_min\[4\] \(joint 4\) = 2.0: expected below q_max\[4\] = 1.5"),
+])
+def test_drive_toml_values_are_validated(tmp_path, line, match):
+    """The drive TOML follows the task file's rules: a number (not a bool, string, table or
+    date), finite, in range; one line naming the file, the key, the joint (from 1), the value."""
+    base = open(os.path.join(HERE, "models", "arm6.toml")).read()
+    key = line.split(" ")[0]
+    text = "\n".join(l for l in base.splitlines() if not l.startswith(key + " ")) + "\n" + line + "\n"
+    path = tmp_path / "drive.toml"
+    path.write_text(text)
+    with pytest.raises(RobotError, match=match) as e:
+        load_drive(path, 6)
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith(f"drive file {str(path)!r}: [drive]: "), msg
+
+
+def test_motor_r_true_is_an_error_not_one_ohm(tmp_path):
+    """`motor_R = true` once read as 1 ohm (7.86 J instead of 8.79 J, exit 0): now a load error,
+    and a dict drive goes through the same checks."""
+    model = tmp_path / "arm.xml"
+    model.write_text(open(ARM6).read())
+    text = open(os.path.join(HERE, "models", "arm6.toml")).read()
+    (tmp_path / "arm.toml").write_text(re.sub(r"(?m)^motor_R = .*$", "motor_R = true", text))
+    with pytest.raises(RobotError, match="motor_R = true: expected a number"):
+        load_robot(model)
+    drive = load_drive(os.path.join(HERE, "models", "arm6.toml"), 6)
+    with pytest.raises(RobotError, match=r"^drive: motor_R = true: expected"):
+        load_robot(ARM6, dict(drive, motor_R=True))
+    with pytest.raises(RobotError, match=r"^drive: motor_kt\[2\] \(joint 2\) = -1.0: expected a number \[Nm/A\] > 0"):
+        load_robot(ARM6, dict(drive, motor_kt=[1.0, -1.0, 1.0, 1.0, 1.0, 1.0]))
+    with pytest.raises(RobotError, match="^drive: missing motor_R"):
+        load_robot(ARM6, {k: v for k, v in drive.items() if k != "motor_R"})
+
+
+def _chain_xml(n: int, tool_axis: str = "0 0 1") -> str:
+    """A chain of n hinges whose tool site is not along the last axis, and no drive file."""
+    body = '<site name="tool" zaxis="{}"/>'.format(tool_axis)
+    for i in range(n, 0, -1):
+        axis = "0 0 1" if i == 1 else "0 1 0"
+        body = (f'<body name="b{i}" pos="0 0 {0.1 if i > 1 else 0}"><joint name="j{i}" axis="{axis}"/>'
+                f'<inertial pos="0 0 0.05" mass="1" diaginertia="0.01 0.01 0.01"/>{body}</body>')
+    return f'<mujoco model="chain{n}"><worldbody>{body}</worldbody></mujoco>'
+
+
+@pytest.mark.parametrize("n", [5, 7])
+def test_a_file_without_six_joints_says_so_first(n):
+    """5 or 7 joints: "needs 6 joints" before the tool-axis or the drive error it also has."""
+    with pytest.raises(RobotError, match=f"{n} joints: jaxenergy needs 6 joints"):
+        load_robot(_chain_xml(n, tool_axis="1 0 0"), {})
+    with pytest.raises(RobotError, match="tool frame z axis"):  # with 6 joints the next error shows
+        load_robot(_chain_xml(6, tool_axis="1 0 0"), {})
+
+
+def test_robot_file_errors_count_joints_from_one():
+    slide = to_mjcf(ur5()).replace('<joint name="joint1"', '<joint name="joint1" type="slide"')
+    with pytest.raises(RobotError, match=r"^joint 1 \(joint1\): expected a hinge"):
+        load_robot(slide, _ur5_drive())
