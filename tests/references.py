@@ -279,21 +279,24 @@ def paper_motor_sample(robot: Robot, tau_link, qd, qdd, options) -> dict:
     return out
 
 
-def paper_drawn(power_row, mode: str) -> float:
+def paper_drawn(power_row, mode: str, return_efficiency: float = 1.0) -> float:
     """Power drawn from the supply at one instant from the per-motor powers (Eq. 5, Section 2).
 
     "per_motor": only positive motor powers count (no regenerative drives, no sharing: a
     motor's braking power goes to its resistor); "regeneration": the plain sum of Eq. 5;
-    "bus": the motors share a bus, the sum is drawn when positive.
+    "bus": the motors share a bus, the sum is drawn when positive. ``return_efficiency``
+    eta_r < 1 (regeneration, bus): a motor's negative power counts at eta_r of its size
+    (docs/model.md, "Drive variants").
     """
     if mode == "per_motor":
+        assert return_efficiency == 1.0
         total = 0.0
         for w in power_row:
             total += w if w > 0.0 else 0.0
         return total
     total = 0.0
     for w in power_row:
-        total += w
+        total += w if w > 0.0 else return_efficiency * w
     if mode == "regeneration":
         return total
     assert mode == "bus", mode
@@ -324,8 +327,32 @@ def paper_series(robot: Robot, qd, qdd, tau_link, options) -> dict:
     """Eqs. 1-5 along a trajectory: (N, n) tau_m, current, voltage, power and (N,) drawn."""
     rows = [paper_motor_sample(robot, tau_link[k], qd[k], qdd[k], options) for k in range(len(qd))]
     out = {key: np.stack([r[key] for r in rows]) for key in rows[0]}
-    out["drawn"] = np.array([paper_drawn(r["power"], options.mode) for r in rows])
+    out["drawn"] = np.array([paper_drawn(r["power"], options.mode, options.return_efficiency) for r in rows])
     return out
+
+
+def paper_drawn_vectorized(robot: Robot, qd, qdd, tau_link, options) -> np.ndarray:
+    """:func:`paper_series`'s drawn power (N,) with each joint's Eqs. 1-5 as NumPy array
+    arithmetic over the samples instead of a Python loop (the same formulas, term by term; for
+    the thousands of committed rows; tests/test_committed_rows.py checks the two agree)."""
+    drive = options.drive
+    assert options.temperature is None and drive.sign_eps is None, "the reference is the exact model"
+    g = lambda name: np.asarray(getattr(robot, name), dtype=np.float64)  # noqa: E731
+    n, eta = g("gear_ratio"), g("reducer_eta")
+    w, a, tl = (np.asarray(x, dtype=np.float64) for x in (qd, qdd, tau_link))
+    sign = np.where(np.abs(w) <= drive.rest_speed, 0.0, np.sign(w))
+    if drive.directional_efficiency:
+        load = np.where(tl * w < 0.0, tl * eta / n, tl / (n * eta))
+    else:
+        load = tl / (n * eta)
+    tau_m = (g("motor_Jm") + g("reducer_Jr")) * n * a + g("motor_fv") * n * w \
+        + (g("motor_Tc") + g("reducer_Tc")) * sign + load
+    current = tau_m / g("motor_kt")
+    power = (g("motor_R") * current + g("motor_kb") * (n * w)) * current
+    if options.mode == "per_motor":
+        return np.maximum(power, 0.0).sum(axis=1)
+    total = np.where(power > 0.0, power, options.return_efficiency * power).sum(axis=1)
+    return total if options.mode == "regeneration" else np.maximum(total, 0.0)
 
 
 def paper_energy(robot: Robot, t, q, qd, qdd, options, tau_link=None) -> float:
