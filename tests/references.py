@@ -331,6 +331,16 @@ def paper_series(robot: Robot, qd, qdd, tau_link, options) -> dict:
     return out
 
 
+def drive_variants() -> dict:
+    """experiments/beyond.py's drive variants (its ``DRIVES``), spelled out again: the
+    ``drive_mode`` of a committed row -> its energy options."""
+    from jaxenergy.electrical import EnergyOptions
+
+    return {"per_motor": EnergyOptions(), "regeneration": EnergyOptions(mode="regeneration"),
+            "regeneration_eta0.7": EnergyOptions(mode="regeneration", return_efficiency=0.7),
+            "bus": EnergyOptions(mode="bus")}
+
+
 def paper_drawn_vectorized(robot: Robot, qd, qdd, tau_link, options) -> np.ndarray:
     """:func:`paper_series`'s drawn power (N,) with each joint's Eqs. 1-5 as NumPy array
     arithmetic over the samples instead of a Python loop (the same formulas, term by term; for

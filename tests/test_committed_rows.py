@@ -34,7 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from references import paper_drawn_vectorized, paper_grid, paper_link_torques, paper_series, paper_trapezoid
+from references import drive_variants, paper_drawn_vectorized, paper_grid, paper_link_torques, paper_series, paper_trapezoid
 
 from jaxenergy import profiles as prof
 from jaxenergy import timelaw
@@ -47,12 +47,7 @@ from paths import ROOT, RESULTS
 ROBOT = ur5()
 TOL = {"beyond": 1e-9, "beyond_timelaw": 1e-9, "sweep_bounds": 1e-8, "sweep_duration": 1e-8,
        "sweep_workspace": 1e-5}
-DRIVES = {  # experiments/beyond.py's DRIVES, spelled out again
-    "per_motor": EnergyOptions(),
-    "regeneration": EnergyOptions(mode="regeneration"),
-    "regeneration_eta0.7": EnergyOptions(mode="regeneration", return_efficiency=0.7),
-    "bus": EnergyOptions(mode="bus"),
-}
+DRIVES = drive_variants()
 
 
 def _script(name):

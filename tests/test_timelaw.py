@@ -1,5 +1,5 @@
-"""Time-law co-design (issue 14): the progress law, its threading through the pipeline, the
-default path unchanged, and the co-designed rows re-evaluated independently."""
+"""Time-law co-design: the progress law, its threading through the pipeline, the default path
+unchanged, and the co-designed rows re-evaluated by the test-side reference of Eqs. 1-6."""
 
 import json
 import os
@@ -21,7 +21,8 @@ from jaxenergy.pipeline import series  # noqa: E402
 from jaxenergy.robot import ur5  # noqa: E402
 from jaxenergy.taskfile import resolve_task  # noqa: E402
 
-ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+from paths import ROOT  # noqa: E402
+
 RESULTS = os.path.join(ROOT, "experiments", "results", "beyond_timelaw.json")
 
 
@@ -108,37 +109,46 @@ def test_codesigned_energy_reevaluated(task):
     assert abs(e - e_fixed) > 1e-3
 
 
-@pytest.mark.skipif(not os.path.exists(RESULTS), reason="no committed beyond_timelaw.json")
 def test_committed_rows_reproduce():
-    """Every committed time-law row: its energy re-evaluated independently (pipeline.series +
-    trapezoid rule, with its own speed law) equals the reported one; fields of issue 14."""
+    """Every committed time-law row (24: all drive modes), its energy re-evaluated by the
+    test-side reference of Eqs. 1-6 (tests/references.py: Pinocchio's RNEA and NumPy on the
+    joint trajectory of the row's orientation and speed law), and its peak joint speeds."""
+    from references import drive_variants, paper_drawn_vectorized, paper_grid, paper_link_torques, paper_trapezoid
+
+    DRIVES = drive_variants()
+
     with open(RESULTS) as f:
         rows = json.load(f)["rows"]
     robot = ur5()
-    assert {r["time_law"] for r in rows} == {"fixed", "optimised"}
-    assert "per_motor" in {r["drive_mode"] for r in rows}
+    assert len(rows) == 24 and {r["time_law"] for r in rows} == {"fixed", "optimised"}
+    assert set(DRIVES) == {r["drive_mode"] for r in rows}
     kernels = {}  # one compiled series per (test case, profile, fixed / optimised law)
 
     def kernel(task, kind, fixed):
         def run(p, w):
             law = None if fixed else timelaw.progress_fn(task.duration, w)
             _, _, s = series(robot, task, prof.orientation(task, kind, p), law_fn=law)
-            return grid.trapezoid(s.drawn, task.step), jnp.max(jnp.abs(s.qd), axis=0)
+            return s.q, s.qd, s.qdd
         return kernels.setdefault((task.name, kind, fixed), jax.jit(run))
 
+    worst = 0.0
     for r in rows:
         assert r["verified"] is True
-        if r["drive_mode"] != "per_motor":  # the other drives' options live in beyond.DRIVES
-            continue
         task = resolve_task(r["test_case"])
         prof.register_bspline(prof.control_points(r["profile"]))
         fixed = r["time_law"] == "fixed"
         w = jnp.zeros(2) if fixed else jnp.asarray(r["time_law_params"])
-        e, peak = kernel(task, r["profile"], fixed)(jnp.asarray(r["params"]), w)
-        assert float(e) == pytest.approx(r["energy_J"], rel=1e-9)
-        np.testing.assert_allclose(np.asarray(peak), r["per_joint_peak_speed_rad_s"], rtol=1e-9)
+        q, qd, qdd = (np.asarray(x) for x in jax.device_get(kernel(task, r["profile"], fixed)(
+            jnp.asarray(r["params"]), w)))
+        drawn = paper_drawn_vectorized(robot, qd, qdd, paper_link_torques(robot, q, qd, qdd), DRIVES[r["drive_mode"]])
+        e = paper_trapezoid(paper_grid(task), drawn)
+        assert e == pytest.approx(r["energy_J"], rel=1e-9), (r["test_case"], r["family"], r["drive_mode"])
+        worst = max(worst, abs(e - r["energy_J"]) / e)
+        peak = np.max(np.abs(qd), axis=0)
+        np.testing.assert_allclose(peak, r["per_joint_peak_speed_rad_s"], rtol=1e-9)
         if r["feasible"]:
-            assert np.all(np.asarray(peak) <= np.asarray(r["speed_cap_rad_s"]) * (1 + 1e-9))
+            assert np.all(peak <= np.asarray(r["speed_cap_rad_s"]) * (1 + 1e-9))
+    assert worst < 1e-9, worst
 
 
 @pytest.mark.slow
