@@ -1,8 +1,8 @@
 """Physics check of planned motions by MuJoCo simulation (jaxenergy.simulate, jaxenergy.verify).
 
-The default tests use MJX for the inverse check and C MuJoCo (float64) for the rollout; the
-MJX rollout (one ~20-50 s XLA compile on the 2-core CPU) is in the slow tests, where it is
-checked against the C MuJoCo rollout.
+The default tests here use C MuJoCo (float64) for the inverse check and the rollout; the MJX
+inverse check and the MJX rollouts of these rows (float64 against C MuJoCo, and float32) are in
+the slow tests. The default suite's MJX rollout, of a short task, is tests/test_mjx_rollout.py.
 """
 
 import dataclasses
