@@ -3,6 +3,7 @@
 import importlib.util
 import json
 import logging
+import math
 import os
 
 import numpy as np
@@ -36,9 +37,9 @@ def test_quick_rows_figures_and_the_issue_target(quick):
         assert r["verified"] is True, r["verification"]
         assert len(r["params"]) == (4 if r["family"] == "paper" else 2 * r["control_points"])  # pitch, yaw
     paper, free = rows[0], rows[1]
-    # the paper's best (poly5) saves 18.38 % on TC1 (tests/test_reproduce.py guards the value)
+    # the paper's best family (poly5) saves 18.38 % on TC1, as in the reproduction's Table 6 row
     assert paper["profile"] == "poly5" and paper["saving_percent"] == pytest.approx(18.38, abs=0.01)
-    # issue 14's target: a free-form profile saves >= 25 % with every joint within its cap
+    # the target: a free-form profile saves >= 25 % with every joint within its cap
     assert free["profile"] == "bspline4" and free["control_points"] == 4
     assert free["saving_percent"] >= 25.0 and free["feasible"]
     caps = np.asarray(free["speed_cap_rad_s"])
@@ -68,7 +69,10 @@ def test_cli_evaluate_reproduces_a_row(quick, capsys, monkeypatch, drive):
     assert out["profile"] == row["profile"]
     # the optimiser's exact kernel and the API's evaluation differ only in summation order
     assert out["energy_J"] == pytest.approx(row["energy_J"], rel=1e-10)
-    assert rc in (0, 3)  # feasible against qd_max = pi, or limits reported (the cap is max(pi, nominal))
+    # the row is feasible against its caps max(pi, nominal peak) (torque limits included); evaluate
+    # checks the robot's qd_max = pi: limits reported (exit 3) exactly when a peak exceeds pi
+    over = any(v > math.pi for v in row["per_joint_peak_speed_rad_s"])
+    assert row["feasible"] and rc == (cli.EXIT_LIMITS if over else cli.EXIT_OK), (rc, row["per_joint_peak_speed_rad_s"])
 
 
 def test_optimize_many_groups_families_by_kernel(quick):

@@ -25,7 +25,7 @@ for other BLAS builds and compilers, and is far below any term of the model: the
 the viscous friction f_v n qd, reaches 1e-2 Nm on motor torques of ~1 Nm.
 
 MuJoCo's DC motor (``<dcmotor>``: added in MuJoCo 3.7, its ``ff`` input in 3.12; written and
-measured with mujoco 4.0.1; older versions skip these tests with the version in the reason).
+measured with mujoco 4.0.1; an older MuJoCo fails these tests, naming its version).
 What it represents, and how the checks below use it (the per-joint motors are six
 independent hinges; each check reads MuJoCo's own outputs at the library's sampled states):
 
@@ -263,9 +263,9 @@ LUGRE_STIFFNESS, LUGRE_DAMPING, MJ_STEP = 1.0, 0.0, 1e-9
 
 
 def _need_dcmotor(min_version=(3, 7)):
-    if not HAS_DCMOTOR or MJ_VERSION < min_version:
-        pytest.skip(f"mujoco {mujoco.__version__}: the <dcmotor> features used here need MuJoCo "
-                    f">= {'.'.join(map(str, min_version))}")
+    # the dev extras pin a MuJoCo that has them (constraints.txt): an older one fails, not skips
+    assert HAS_DCMOTOR and MJ_VERSION >= min_version, (
+        f"mujoco {mujoco.__version__}: the <dcmotor> features used here need MuJoCo >= {'.'.join(map(str, min_version))}")
 
 
 def _hinges_xml(actuators: str, timestep: float = 0.002) -> str:

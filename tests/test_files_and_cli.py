@@ -373,8 +373,8 @@ def test_xla_banners_are_hidden_by_the_command_line():
         return proc.stderr
 
     plain = run("import jaxenergy, jaxenergy.cli  # importing changes nothing")
-    if "slow_operation_alarm" not in plain:
-        pytest.skip("XLA's alarm did not fire on this machine (the fold took < 1 s)")
+    # a failure, not a skip: without the alarm the second run would prove nothing
+    assert "slow_operation_alarm" in plain, "XLA's alarm did not fire (the fold took < 1 s): make _SLOW_FOLD slower"
     assert run("from jaxenergy.cli import quiet_native_logs; quiet_native_logs(0)") == ""
 
 

@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import scipy.interpolate as scipy_interpolate  # a dev dependency: missing is an error, not a skip
 
 from jaxenergy import limits as lim
 from jaxenergy import profiles as prof
@@ -16,7 +17,6 @@ from jaxenergy.errors import JaxEnergyError, OptionsError
 from jaxenergy.robot import ur5
 from jaxenergy.taskfile import check_profile_params, resolve_task
 
-scipy_interpolate = pytest.importorskip("scipy.interpolate")
 
 TC1 = resolve_task("paper-tc1")
 ONE = jnp.asarray(1.0)

@@ -81,7 +81,7 @@ def test_vmap_over_stacked_tasks_equals_one_by_one():
         stack_tasks([TC1, paper_tc2()])
 
 
-@pytest.mark.slow  # dE/dT against central differences is in the default suite too (test_gradients)
+@pytest.mark.slow  # dE/dT, dE/d(ramp) by jacfwd and grad: test_gradients.test_task_scalar_derivatives (slow too)
 def test_derivative_with_respect_to_the_duration_matches_central_difference():
     """Forward mode reaches the task's scalars: dE/dT of the smoothed energy (same grid size).
 

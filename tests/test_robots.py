@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxenergy.cli import EXIT_LIMITS, EXIT_OK, main
+from jaxenergy.cli import EXIT_LIMITS, main
 from jaxenergy.dynamics import gravity_torque
 from jaxenergy.errors import RobotError
 from jaxenergy.ik import ik, validate_ur_geometry, wrap_to_pi
@@ -78,11 +78,12 @@ def test_registry():
 
 def test_cli_evaluate_robot(capsys):
     """``jaxenergy evaluate paper-tc1 --robot ur10e``: the UR10e's energy, not the UR5's."""
-    # tc1's speeds exceed the rated joint speeds of both arms: a report, exit status EXIT_LIMITS
-    assert main(["evaluate", "paper-tc1", "--robot", "ur10e", "--json", "-q"]) in (EXIT_OK, EXIT_LIMITS)
+    # tc1's speeds exceed the rated joint speeds of both arms (UR5: 4.06 rad/s at joint 1, against
+    # pi): a report, exit status EXIT_LIMITS
+    assert main(["evaluate", "paper-tc1", "--robot", "ur10e", "--json", "-q"]) == EXIT_LIMITS
     out = json.loads(capsys.readouterr().out)
     assert out["robot"] == "ur10e" and out["reachable"]
-    assert main(["evaluate", "paper-tc1", "--json", "-q"]) in (EXIT_OK, EXIT_LIMITS)
+    assert main(["evaluate", "paper-tc1", "--json", "-q"]) == EXIT_LIMITS
     ur5_out = json.loads(capsys.readouterr().out)
     assert ur5_out["robot"] == "ur5"
     assert out["energy_J"] > 1.5 * ur5_out["energy_J"]  # heavier links and bigger drives
