@@ -6,11 +6,16 @@ relative change of p. Parameters: every nonzero entry of the Robot fields of Tab
 the inertias (``PARAMETERS`` below; a zero entry has elasticity 0 and no relative step), named
 by field with 1-based joint indices (``mass[1]``, ``motor_R[1]``, ``com[2][1]``, ``inertia[3][1,1]``).
 
-The derivatives are of the smoothed energy model (``EnergyOptions().smooth(0.5, 0.05)``, the
-optimiser's stage-2 model, jaxenergy/optimizer.py): the exact model's Coulomb sign jumps where a
-joint stands still (test case 1's joint 6), so its energy is not differentiable in the DH
-lengths there and a central difference across the jump means nothing. The full mode also
-gives the exact model's autodiff elasticities (``elasticities_exact_ad``) beside them.
+``elasticities`` are those of the energy itself, the exact model (Eqs. 1-6, the Coulomb sign
+with its 1e-4 rad/s dead band, ``EnergyOptions()``), by autodiff: one reverse pass gives every
+parameter. Within the dead band a still joint (test case 1's joint 6) has no Coulomb torque, so
+the exact energy is differentiable there; it is piecewise smooth only where a sample's power or
+speed changes sign, which a central difference with a relative step of 1e-4 rarely straddles
+(docs/model.md, "Sensitivity"). ``elasticities_smoothed`` are those of the smoothed model
+(``EnergyOptions().smooth(0.5, 0.05)``, the optimiser's stage-2 model; its softplus adds
+1.36 J to test case 2's 89.99 J). Central differences check both: of every parameter in the
+full mode, of a sample (one entry of every field, ``fd_sample``) with ``--quick``, which still
+gives every parameter group its autodiff elasticity.
 
 At the optimum theta* of ``--profile`` (:func:`jaxenergy.optimizer.optimize`, exact model):
 * envelope value: ``dE*/dp = dE/dp (p, theta*)``, the profile held at its optimum (the
@@ -43,7 +48,6 @@ PARAMETERS = ("dh_a", "dh_d", "dh_alpha",                       # Table 1
               "mass", "com", "inertia",                          # Table 2, inertias
               "gear_ratio", "motor_kt", "motor_kb", "motor_R", "motor_Jm", "motor_Tc", "motor_fv",  # Table 3
               "reducer_Tc", "reducer_Jr", "reducer_eta")         # Table 4
-QUICK_PARAMETERS = ("mass", "motor_R", "gear_ratio", "inertia")
 FD_STEP = 1e-4          # relative step of the central differences (truncation ~1e-8 relative; 1e-6 leaves rounding 1e-8 absolute)
 TOP = 10                # re-optimised for the ten largest envelope elasticities
 QUICK_TOP = 2
@@ -70,6 +74,15 @@ def names_and_values(robot, fields):
     return out
 
 
+def fd_sample(entries):
+    """The central-difference sample of ``--quick``: the largest entry of every field."""
+    best = {}
+    for e in entries:
+        if e[1] not in best or abs(e[3]) > abs(best[e[1]][3]):
+            best[e[1]] = e
+    return [e for e in entries if best[e[1]] is e]
+
+
 def perturbed(robot, field, idx, factor):
     import numpy as np
 
@@ -84,7 +97,8 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--task", required=True, help="a built-in task name or a TOML file")
     p.add_argument("--profile", default="poly5", help="family of the optimum (default poly5)")
-    p.add_argument("--quick", action="store_true", help="a subset of the parameters, two re-optimisations")
+    p.add_argument("--quick", action="store_true",
+                   help="every parameter by autodiff, central differences on a sample, two re-optimisations")
     p.add_argument("--out", required=True)
     args = p.parse_args(argv)
 
@@ -111,11 +125,11 @@ def main(argv=None):
     robot = ur5()
     exact = EnergyOptions()
     smooth = exact.smooth(TEMPERATURE, SIGN_EPS)
-    fields = QUICK_PARAMETERS if args.quick else PARAMETERS
-    entries = names_and_values(robot, fields)
+    entries = names_and_values(robot, PARAMETERS)
+    fd_entries = fd_sample(entries) if args.quick else entries
     opt = OptimizerOptions(candidates=64, candidates_4=64, n_starts=2, steps=10) if args.quick else OptimizerOptions()
 
-    # one compiled energy and one compiled gradient serve the nominal and the optimum (family traced)
+    # one compiled energy and one compiled gradient per model serve the nominal and the optimum (family traced)
     def energy(r, family, x, options):
         return candidate_energy(r, task, prof.unified_orientation(task, family, x), options)
 
@@ -126,27 +140,28 @@ def main(argv=None):
     motions = {"nominal": (prof.family_index("constant"),
                            prof.pad_params(task, "constant", prof.nominal_params(task, "constant"))),
                "optimum": (prof.family_index(kind), prof.pad_params(task, kind, best.params))}
-    result = {"task": task.name, "profile": kind, "model": {"temperature_W": TEMPERATURE, "sign_eps_rad_s": SIGN_EPS},
-              "fd_relative_step": FD_STEP}
+    result = {"task": task.name, "profile": kind, "model": {"exact_rest_speed_rad_s": exact.drive.rest_speed,
+                                                            "smoothed_temperature_W": TEMPERATURE,
+                                                            "smoothed_sign_eps_rad_s": SIGN_EPS},
+              "fd_relative_step": FD_STEP, "fd_sample": [e[0] for e in fd_entries]}
     table = {}
-    bar = progress_bar(2 * len(entries), "central differences", "parameter")
+    bar = progress_bar(4 * len(fd_entries), "central differences", "parameter")
     for label, (fam, x) in motions.items():
         fam, x = jnp.asarray(fam), jnp.asarray(x)
-        e_s = float(E(robot, fam, x, smooth))
-        e_x = float(E(robot, fam, x, exact))
-        g = G(robot, fam, x, smooth)
-        ad, fd = {}, {}
-        for name, field, idx, v in entries:
-            ad[name] = float(np.asarray(getattr(g, field))[idx]) * v / e_s
-            hi = float(E(perturbed(robot, field, idx, 1 + FD_STEP), fam, x, smooth))
-            lo = float(E(perturbed(robot, field, idx, 1 - FD_STEP), fam, x, smooth))
-            fd[name] = (hi - lo) / (2 * FD_STEP * e_s)
-            bar.update(1)
-        table[label] = {"energy_J": e_x, "energy_smooth_J": e_s, "elasticities": ad, "elasticities_fd": fd}
-        if not args.quick:
-            gx = jax.grad(energy)(robot, fam, x, exact)
-            table[label]["elasticities_exact_ad"] = {n: float(np.asarray(getattr(gx, f))[i]) * v / e_x
-                                                     for n, f, i, v in entries}
+        row = {}
+        for model, options in (("", exact), ("_smoothed", smooth)):
+            e = float(E(robot, fam, x, options))
+            g = G(robot, fam, x, options)  # one reverse pass: every parameter
+            fd = {}
+            for name, field, idx, v in fd_entries:
+                hi = float(E(perturbed(robot, field, idx, 1 + FD_STEP), fam, x, options))
+                lo = float(E(perturbed(robot, field, idx, 1 - FD_STEP), fam, x, options))
+                fd[name] = (hi - lo) / (2 * FD_STEP * e)
+                bar.update(1)
+            row["energy" + model + "_J"] = e
+            row["elasticities" + model] = {n: float(np.asarray(getattr(g, f))[i]) * v / e for n, f, i, v in entries}
+            row["elasticities" + model + "_fd"] = fd
+        table[label] = row
     bar.close()
     nom, opt_t = table["nominal"], table["optimum"]
     ranked = sorted(opt_t["elasticities"], key=lambda n: -abs(opt_t["elasticities"][n]))
@@ -164,35 +179,42 @@ def main(argv=None):
     e0, e1 = nom["energy_J"], best.energy
     saving = {n: -100.0 * (e1 / e0) * (opt_t["elasticities"][n] - nom["elasticities"][n]) for n, *_ in entries}
     result.update(
-        energy_J=e0, elasticities=nom["elasticities"], elasticities_fd=nom["elasticities_fd"],
-        optimum={"params": best.params.tolist(), "energy_J": e1, "energy_smooth_J": opt_t["energy_smooth_J"],
+        energy_J=e0, energy_smoothed_J=nom["energy_smoothed_J"],
+        elasticities=nom["elasticities"], elasticities_fd=nom["elasticities_fd"],
+        elasticities_smoothed=nom["elasticities_smoothed"], elasticities_smoothed_fd=nom["elasticities_smoothed_fd"],
+        optimum={"params": best.params.tolist(), "energy_J": e1, "energy_smoothed_J": opt_t["energy_smoothed_J"],
                  "saving_percent": 100.0 * (1 - e1 / e0),
                  "envelope": opt_t["elasticities"], "envelope_fd": opt_t["elasticities_fd"],
+                 "envelope_smoothed": opt_t["elasticities_smoothed"],
+                 "envelope_smoothed_fd": opt_t["elasticities_smoothed_fd"],
                  "reoptimised": reopt, "reoptimised_relative_step": REOPT_STEP,
-                 "saving_pp_per_relative_change": saving},
-        energy_smooth_J=nom["energy_smooth_J"])
-    if not args.quick:
-        result["elasticities_exact_ad"] = nom["elasticities_exact_ad"]
-        result["optimum"]["envelope_exact_ad"] = opt_t["elasticities_exact_ad"]
-    rel = [abs(a - b) / max(abs(a), 1e-300) for t in (nom, opt_t) for a, b in
-           zip(t["elasticities"].values(), t["elasticities_fd"].values()) if abs(a) > 1e-6]
-    result["ad_vs_fd_max_relative"] = max(rel) if rel else 0.0
+                 "saving_pp_per_relative_change": saving})
+    for model in ("", "_smoothed"):
+        rel = [abs(t["elasticities" + model][n] - b) / abs(t["elasticities" + model][n])
+               for t in (nom, opt_t) for n, b in t["elasticities" + model + "_fd"].items()
+               if abs(t["elasticities" + model][n]) > 1e-6]
+        result["ad_vs_fd_max_relative" + model] = max(rel) if rel else 0.0
     result["wall_s"] = time.perf_counter() - t_start
     result["command"] = "python experiments/sensitivity.py " + " ".join(sys.argv[1:] if argv is None else argv)
     os.makedirs(args.out, exist_ok=True)
     write_json(os.path.join(args.out, "sensitivity.json"), result)
-    cols = ["parameter", "value", "elasticity_nominal", "elasticity_nominal_fd", "elasticity_optimum_envelope",
-            "elasticity_optimum_envelope_fd", "elasticity_optimum_reoptimised", "saving_pp_per_relative_change"]
-    rows = [{"parameter": n, "value": f"{v:.10g}", "elasticity_nominal": f"{nom['elasticities'][n]:.10g}",
-             "elasticity_nominal_fd": f"{nom['elasticities_fd'][n]:.10g}",
-             "elasticity_optimum_envelope": f"{opt_t['elasticities'][n]:.10g}",
-             "elasticity_optimum_envelope_fd": f"{opt_t['elasticities_fd'][n]:.10g}",
-             "elasticity_optimum_reoptimised": f"{reopt[n]:.10g}" if n in reopt else "",
+    cols = ["parameter", "value", "elasticity_nominal", "elasticity_nominal_fd", "elasticity_nominal_smoothed",
+            "elasticity_optimum_envelope", "elasticity_optimum_envelope_fd", "elasticity_optimum_envelope_smoothed",
+            "elasticity_optimum_reoptimised", "saving_pp_per_relative_change"]
+    g10 = lambda d, n: f"{d[n]:.10g}" if n in d else ""  # noqa: E731
+    rows = [{"parameter": n, "value": f"{v:.10g}", "elasticity_nominal": g10(nom["elasticities"], n),
+             "elasticity_nominal_fd": g10(nom["elasticities_fd"], n),
+             "elasticity_nominal_smoothed": g10(nom["elasticities_smoothed"], n),
+             "elasticity_optimum_envelope": g10(opt_t["elasticities"], n),
+             "elasticity_optimum_envelope_fd": g10(opt_t["elasticities_fd"], n),
+             "elasticity_optimum_envelope_smoothed": g10(opt_t["elasticities_smoothed"], n),
+             "elasticity_optimum_reoptimised": g10(reopt, n),
              "saving_pp_per_relative_change": f"{saving[n]:.10g}"}
             for n, _, _, v in sorted(entries, key=lambda e: -abs(nom["elasticities"][e[0]]))]
     write_csv(os.path.join(args.out, "sensitivity.csv"), rows, cols)
     plot(rows, os.path.join(args.out, "sensitivity.png"), task.name, kind)
-    print(f"{len(entries)} parameters, AD vs FD max relative difference {result['ad_vs_fd_max_relative']:.2e}, "
+    print(f"{len(entries)} parameters, AD vs FD max relative difference {result['ad_vs_fd_max_relative']:.2e} "
+          f"(exact), {result['ad_vs_fd_max_relative_smoothed']:.2e} (smoothed), "
           f"{result['wall_s']:.0f} s -> {args.out}/sensitivity.json")
     return 0
 

@@ -37,6 +37,7 @@ NumPy, ``mujoco`` and ``tomllib`` only; nothing here is traced by JAX.
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import math
 import os
 import tomllib
@@ -247,9 +248,25 @@ def _in_range(key: str, x: float) -> bool:
     return x >= 0.0
 
 
-def _fmt_value(value) -> str:
-    from jaxenergy.taskfile import _fmt   # the task file's rendering of TOML values
-    return _fmt(value.tolist() if isinstance(value, np.ndarray) else value)
+def _fmt_value(value, depth: int = 0) -> str:
+    """A TOML value as the file spells it (``true``, ``"9"``, ``{a = 1}``, ``1979-05-27``, ``nan``)."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf") if math.isinf(value) else repr(value)
+    if isinstance(value, str):
+        return '"' + (value if len(value) <= 40 else value[:37] + "...").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        items = [_fmt_value(v, depth + 1) if depth < 3 else "..." for v in value[:8]]
+        return "[" + ", ".join(items + (["..."] if len(value) > 8 else [])) + "]"
+    if isinstance(value, dict):
+        items = [f"{k} = {_fmt_value(v, depth + 1) if depth < 3 else '...'}" for k, v in list(value.items())[:6]]
+        return "{" + ", ".join(items + (["..."] if len(value) > 6 else [])) + "}"
+    if isinstance(value, (datetime.date, datetime.time)):
+        return value.isoformat()
+    return repr(value)
 
 
 def check_drive(table: dict, n: int, where: str = "drive") -> dict:
