@@ -248,11 +248,16 @@ def test_hessian_vector_product_equals_difference_of_gradients():
     assert np.all(np.isfinite(hvp))
 
 
-def test_exact_energy_gradient_is_finite_at_rest():
-    """The exact model (sign with its dead band, max(W, 0)) has a finite gradient too."""
+def test_exact_energy_gradient_at_rest_equals_central_differences():
+    """The exact model (sign with its dead band, max(W, 0)) at the nominal motion, where joint 6
+    stands still: its gradient equals central differences (a still joint inside the dead band
+    has no Coulomb torque, so nothing jumps), to 1e-6 of the largest component."""
     kind, p = NOMINAL
-    g = jax.jit(jax.grad(lambda q: energy(ROBOT, TASK, kind, q, je.EnergyOptions())))(jnp.asarray(p))
-    assert np.all(np.isfinite(np.asarray(g))) and np.max(np.abs(np.asarray(g))) > 1.0
+    f = lambda q: energy(ROBOT, TASK, kind, q, je.EnergyOptions())  # noqa: E731
+    g = np.asarray(jax.jit(jax.grad(f))(jnp.asarray(p)))
+    fd = _central(jax.jit(f), p, 1e-6)
+    assert np.max(np.abs(fd)) > 1.0
+    np.testing.assert_allclose(g, fd, rtol=0, atol=1e-6 * np.max(np.abs(fd)))
 
 
 def _central(f, x, h):
