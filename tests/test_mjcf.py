@@ -146,9 +146,17 @@ def test_point_mass_variant():
     np.testing.assert_allclose(m.body_inertia[1:], MIN_INERTIA, rtol=1e-12)
     np.testing.assert_allclose(m.body_mass[1:], robot.mass, rtol=0, atol=PARAM_TOL)
     # Point masses put link 6's COM on the joint-6 axis: only the armature holds M positive definite.
+    # MuJoCo's forward dynamics at rest equals Pinocchio's: M from its RNEA columns plus the
+    # armature (J_m + J_r) n^2, gravity torques, qacc = -M^-1 g (MuJoCo's MIN_INERTIA bodies aside).
     d = mujoco.MjData(m)
+    q = np.array([0.3, -1.1, 1.4, -0.6, 0.9, 0.2])
+    d.qpos[:] = q
     mujoco.mj_forward(m, d)
-    assert np.isfinite(d.qacc).all()
+    zero = np.zeros(6)
+    g = pin_rnea(robot, q, zero, zero)
+    M = np.stack([pin_rnea(robot, q, zero, e) - g for e in np.eye(6)], axis=1) + np.diag(drive_armature(robot))
+    assert np.linalg.eigvalsh(M).min() > 0.5 * drive_armature(robot).min()
+    np.testing.assert_allclose(d.qacc, np.linalg.solve(M, -g), rtol=1e-8, atol=1e-8)
 
 
 def test_float32_robot_exports():
