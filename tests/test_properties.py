@@ -25,6 +25,8 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+from references import paper_drawn_vectorized, paper_link_torques, paper_trapezoid
+
 from jaxenergy import ik as ik_mod
 from jaxenergy.dynamics import rnea
 from jaxenergy.electrical import EnergyOptions, current, drawn_power, voltage
@@ -280,8 +282,10 @@ def check_properties(start, end, nominal, params, k, grad=False):
     assume(bool(m.valid))                              # reachable on the chosen branch
     assume(float(m.min_manipulability) > MIN_M_REGULAR)
 
-    # energy finite and positive (exact and smoothed), gradients finite
-    assert np.isfinite(m.energy) and m.energy > 0
+    # the energy is the test-side reference's (Pinocchio's RNEA and Eqs. 1-6 in NumPy on this
+    # joint trajectory, tests/references.py); gradients finite
+    drawn = paper_drawn_vectorized(ROBOT, s.qd, s.qdd, paper_link_torques(ROBOT, s.q, s.qd, s.qdd), EnergyOptions())
+    assert float(m.energy) == pytest.approx(paper_trapezoid(t, drawn), rel=1e-10) and m.energy > 0
     assert bool(m.finite)
     if grad:
         assert np.isfinite(out["values"]).all() and out["values"][0] > 0 and out["values"][1] >= 0
