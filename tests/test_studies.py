@@ -66,19 +66,30 @@ def test_sensitivity_quick_autodiff_equals_central_differences(tmp_path):
     d = json.loads((tmp_path / "sensitivity.json").read_text())
     assert d["task"] == "paper-tc1" and d["energy_J"] == pytest.approx(82.22, abs=0.01)
     names = set(d["elasticities"])
-    assert {"mass[2]", "motor_R[1]", "gear_ratio[3]", "inertia[3][1,1]"} <= names
-    assert names == set(d["elasticities_fd"]) == set(d["optimum"]["envelope"]) == set(d["optimum"]["envelope_fd"])
-    pairs = [(d["elasticities"], d["elasticities_fd"]), (d["optimum"]["envelope"], d["optimum"]["envelope_fd"])]
+    # every parameter group by autodiff (one reverse pass), exact and smoothed models
+    assert {n.split("[")[0] for n in names} == set(mod.PARAMETERS)
+    assert names == set(d["elasticities_smoothed"]) == set(d["optimum"]["envelope"]) \
+        == set(d["optimum"]["envelope_smoothed"])
+    # central differences on a sample: one entry of every field
+    sample = set(d["fd_sample"])
+    assert sample <= names and {n.split("[")[0] for n in sample} == set(mod.PARAMETERS)
+    assert sample == set(d["elasticities_fd"]) == set(d["optimum"]["envelope_fd"]) == set(d["elasticities_smoothed_fd"])
+    # float64 autodiff against central differences (relative step 1e-4 of p). The exact energy is
+    # piecewise smooth (a sample's power changing sign within the step): measured 8.3e-6 relative
+    # at worst (gear_ratio[1]); the smoothed one 1.3e-7.
     large = 0
-    for ad, fd in pairs:
-        for n in ad:
-            if abs(ad[n]) > 1e-12:
-                # float64 autodiff against central differences (relative step 1e-4 of p)
-                assert abs(ad[n] - fd[n]) <= 1e-5 * abs(ad[n]), (n, ad[n], fd[n])
-                large += abs(ad[n]) > 1e-2
-            else:  # a parameter the energy does not see (e.g. the flange's inertia about its axis at rest)
-                assert abs(fd[n]) <= 1e-12, (n, fd[n])
-    assert large >= 10
+    for model, rel in (("", 5e-5), ("_smoothed", 1e-5)):
+        for ad, fd in ((d["elasticities" + model], d["elasticities" + model + "_fd"]),
+                       (d["optimum"]["envelope" + model], d["optimum"]["envelope" + model + "_fd"])):
+            for n in fd:
+                if abs(ad[n]) > 1e-12:
+                    assert abs(ad[n] - fd[n]) <= rel * abs(ad[n]), (model, n, ad[n], fd[n])
+                    large += abs(ad[n]) > 1e-2
+                else:  # a parameter the energy does not see
+                    assert abs(fd[n]) <= 1e-12, (n, fd[n])
+    assert large >= 40
+    # the smoothed model is a different energy (softplus adds to it), the exact one the reported
+    assert d["energy_smoothed_J"] > d["energy_J"]
     # the resistance enters the copper loss only: its elasticity is the copper-loss share, in (0, 1)
     assert 0 < d["elasticities"]["motor_R[2]"] < 1
     opt = d["optimum"]
