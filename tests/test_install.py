@@ -1,0 +1,78 @@
+"""What is tested is what is installed: the package under test has every module and task file of
+the checkout, comes from where the mode says (tests/paths.py), with the versions CI pins; the
+time limits are in force."""
+
+import ast
+import os
+import re
+import sysconfig
+import tomllib
+from importlib import metadata
+
+import jaxenergy
+from conftest import SLOW_TIMEOUT_S
+from paths import INSTALLED, ROOT
+
+PACKAGE_DIR = os.path.dirname(os.path.realpath(jaxenergy.__file__))
+
+
+def _pins():
+    pins = {}
+    with open(os.path.join(ROOT, "constraints.txt")) as f:
+        for line in f:
+            line = line.split("#")[0].strip()
+            if line:
+                name, version = line.split("==")
+                pins[re.sub(r"[-_.]+", "-", name).lower()] = version
+    return pins
+
+
+def test_the_package_under_test_is_the_installed_one_in_installed_mode():
+    root = os.path.realpath(ROOT)
+    if INSTALLED:  # CI: the wheel's files in site-packages, nothing from the checkout
+        assert PACKAGE_DIR.startswith(os.path.realpath(sysconfig.get_paths()["purelib"]) + os.sep), PACKAGE_DIR
+        assert not PACKAGE_DIR.startswith(root + os.sep), PACKAGE_DIR
+    else:  # developers: the checkout itself (PYTHONPATH or the editable install)
+        assert PACKAGE_DIR == os.path.join(root, "jaxenergy"), PACKAGE_DIR
+
+
+def test_every_module_and_task_file_is_in_the_package():
+    """A module or task file the wheel leaves out fails here (and in every test that needs it)."""
+    src = os.path.join(ROOT, "jaxenergy")
+    want = {os.path.relpath(os.path.join(d, f), src) for d, _, fs in os.walk(src) for f in fs
+            if f.endswith((".py", ".toml")) and "__pycache__" not in d}
+    have = {os.path.relpath(os.path.join(d, f), PACKAGE_DIR) for d, _, fs in os.walk(PACKAGE_DIR) for f in fs}
+    assert want and "tasks/paper-tc1.toml" in want
+    assert sorted(want - have) == []
+
+
+def test_installed_versions_are_the_pinned_ones():
+    """constraints.txt pins every dependency (runtime and dev extras) within constraints.in's
+    bounds; CI's environment has exactly those versions."""
+    pins = _pins()
+    with open(os.path.join(ROOT, "pyproject.toml"), "rb") as f:
+        project = tomllib.load(f)["project"]
+    deps = project["dependencies"] + project["optional-dependencies"]["dev"]
+    names = {re.sub(r"[-_.]+", "-", re.match(r"[A-Za-z0-9_.-]+", d).group(0)).lower() for d in deps}
+    assert names <= set(pins), sorted(names - set(pins))
+    for pkg in ("jax", "jaxlib"):  # constraints.in: < 0.11 (no CPU flag beyond)
+        assert tuple(int(x) for x in pins[pkg].split(".")[:2]) < (0, 11), pins[pkg]
+    if INSTALLED:
+        wrong = {n: (metadata.version(n), v) for n, v in pins.items() if metadata.version(n) != v}
+        assert wrong == {}
+
+
+def test_time_limits():
+    """pytest-timeout is on: 600 s per test, 1,800 s for slow tests, the 895 s heavy test 3x its time."""
+    from importlib.util import find_spec
+
+    assert find_spec("pytest_timeout") is not None
+    with open(os.path.join(ROOT, "pyproject.toml"), "rb") as f:
+        ini = tomllib.load(f)["tool"]["pytest"]["ini_options"]
+    assert ini["timeout"] == 600 and ini["timeout_method"] == "thread" and SLOW_TIMEOUT_S == 1800
+    tree = ast.parse(open(os.path.join(ROOT, "tests", "test_gradients.py")).read())
+    fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef)
+              and n.name == "test_gradients_equal_plain_autodiff_every_group")
+    limits = [d.args[0].value for d in fn.decorator_list
+              if isinstance(d, ast.Call) and getattr(d.func, "attr", "") == "timeout"]
+    assert limits and limits[0] >= 3 * 895
