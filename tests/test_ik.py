@@ -276,14 +276,21 @@ def _time_derivatives(R0, p0):
 
 
 @pytest.mark.parametrize("name", sorted(SINGULAR))
-def test_gradients_finite_at_singularities(name):
+def test_gradients_at_singularities_are_finite_and_agree_across_modes(name):
+    """At a singular pose the derivatives are the guarded ones (docs/ik_notes.md), finite, and the
+    same whichever way they are taken: reverse mode of the sum over the 8 branches equals the sum
+    of the forward-mode Jacobians of the branches (position and orientation angle). Shoulder and
+    boundary: the sqrt of a rounding-level discriminant costs ~sqrt(eps) (measured 3.4e-9)."""
     R0, p0 = SINGULAR[name]
-    g_p, g_angle = _reverse_grad_sum_q(R0, p0)
-    assert np.all(np.isfinite(np.asarray(g_p))) and np.isfinite(float(g_angle)), (g_p, g_angle)
-    for part in _forward_jacobians(R0, p0):   # also wrt the robot lengths dh_d
-        assert np.all(np.isfinite(np.asarray(part)))
-    qd, qdd = _time_derivatives(R0, p0)
-    assert np.all(np.isfinite(np.asarray(qd))) and np.all(np.isfinite(np.asarray(qdd)))
+    g_p, g_angle = (np.asarray(x) for x in _reverse_grad_sum_q(R0, p0))
+    jp, ja, jd = (np.asarray(x) for x in _forward_jacobians(R0, p0))   # (8, 6, 3), (8, 6), (8, 6, 6)
+    for part in (g_p, g_angle, jp, ja, jd):
+        assert np.all(np.isfinite(part)), name
+    rtol = 1e-12 if name in ("wrist", "unreachable_far") else 1e-7
+    np.testing.assert_allclose(g_p, jp.sum(axis=(0, 1)), rtol=rtol, atol=1e-12)
+    np.testing.assert_allclose(float(g_angle), ja.sum(), rtol=rtol, atol=1e-12)
+    qd, qdd = (np.asarray(x) for x in _time_derivatives(R0, p0))
+    assert np.all(np.isfinite(qd)) and np.all(np.isfinite(qdd))
 
 
 def test_gradients_match_finite_differences_at_regular_pose():
