@@ -185,7 +185,7 @@ def test_drive_toml_values_are_validated(tmp_path, line, match):
     assert "\n" not in msg and msg.startswith(f"drive file {str(path)!r}: [drive]: "), msg
 
 
-def test_motor_r_true_is_an_error_not_one_ohm(tmp_path):
+def test_motor_r_true_is_an_error_not_one_ohm(tmp_path, capsys):
     """`motor_R = true` once read as 1 ohm (7.86 J instead of 8.79 J, exit 0): now a load error,
     and a dict drive goes through the same checks."""
     model = tmp_path / "arm.xml"
@@ -201,6 +201,12 @@ def test_motor_r_true_is_an_error_not_one_ohm(tmp_path):
         load_robot(ARM6, dict(drive, motor_kt=[1.0, -1.0, 1.0, 1.0, 1.0, 1.0]))
     with pytest.raises(RobotError, match="^drive: missing motor_R"):
         load_robot(ARM6, {k: v for k, v in drive.items() if k != "motor_R"})
+    # the command line: exit status 2 and the one line, before any computation
+    from jaxenergy import cli
+
+    assert cli.main(["evaluate", os.path.join(HERE, "models", "arm6-line.toml"), "--robot", str(model), "-q"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "motor_R = true: expected a number [ohm] >= 0" in err[0] and "arm.toml" in err[0], err
 
 
 def _chain_xml(n: int, tool_axis: str = "0 0 1") -> str:
