@@ -57,9 +57,15 @@ def test_installed_versions_are_the_pinned_ones():
     assert names <= set(pins), sorted(names - set(pins))
     for pkg in ("jax", "jaxlib"):  # constraints.in: < 0.11 (no CPU flag beyond)
         assert tuple(int(x) for x in pins[pkg].split(".")[:2]) < (0, 11), pins[pkg]
-    if INSTALLED:
-        wrong = {n: (metadata.version(n), v) for n, v in pins.items() if metadata.version(n) != v}
-        assert wrong == {}
+    if INSTALLED:  # a pin of a package nothing requires (constraints only constrain) is not installed
+        installed = {}
+        for n in pins:
+            try:
+                installed[n] = metadata.version(n)
+            except metadata.PackageNotFoundError:
+                pass
+        assert names <= set(installed), sorted(names - set(installed))
+        assert {n: (v, pins[n]) for n, v in installed.items() if v != pins[n]} == {}
 
 
 def test_time_limits():
