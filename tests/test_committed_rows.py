@@ -16,7 +16,7 @@ nominal energy and saving) must agree:
 * sweep_workspace.csv: its start points and directions are stored with 6 decimals, so the task
   re-made from them is ~1e-6 m off the one computed: 1e-5 relative.
 
-Default suite: a sample (one row of each file, chosen to share three compiled kernels); slow
+Default suite: a sample (one row of each file but the time-law one, sharing kernels); slow
 suite: every row of every file. A row without an energy (an unreachable or singular task) must
 say why (``status``/``reason``, ``infeasible_reason``); every other row is checked, none skipped.
 Worst errors measured over the full sets are in the test's tolerance comments.
@@ -62,17 +62,22 @@ _KERNELS: dict = {}
 
 def _trajectory(task, kind, params, law=None):
     """The library's joint trajectory (numpy q, qd, qdd) of a task, profile and speed law: one
-    compiled kernel per (profile, law or not); the task is a traced argument."""
-    key = (kind, law is not None)
+    compiled kernel per (profile group, law or not), the family, its padded parameters and the
+    task traced (the paper's five families share one kernel per task shape)."""
+    group = "none" if kind == "none" else prof.group_of(kind)
+    key = (group, law is not None)
     if key not in _KERNELS:
-        def run(tk, p, w):
+        def run(tk, fam, p, w):
             law_fn = timelaw.progress_fn(tk.duration, w) if key[1] else None
-            _, _, s = series(ROBOT, tk, prof.orientation(tk, kind, p), law_fn=law_fn)
+            rpy = prof.orientation(tk, "none", p) if group == "none" else prof.unified_orientation(tk, fam, p, group)
+            _, _, s = series(ROBOT, tk, rpy, law_fn=law_fn)
             return s.q, s.qd, s.qdd
         _KERNELS[key] = jax.jit(run)
     w = jnp.zeros(2) if law is None else jnp.asarray(law, dtype=jnp.float64)
+    fam = 0 if kind == "none" else prof.family_index(kind)
+    padded = np.zeros(0) if kind == "none" else prof.pad_params(task, kind, params)
     return tuple(np.asarray(x) for x in jax.device_get(
-        _KERNELS[key](task, jnp.asarray(params, dtype=jnp.float64), w)))
+        _KERNELS[key](task, jnp.asarray(fam), jnp.asarray(padded, dtype=jnp.float64), w)))
 
 
 def reference_energy(task, kind, params, options=EnergyOptions(), law=None) -> float:
