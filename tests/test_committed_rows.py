@@ -13,13 +13,17 @@ nominal energy and saving) must agree:
 * JSON rows (beyond.json, beyond_timelaw.json): the numbers are stored in full, 1e-9 relative;
 * CSV rows (sweep_bounds, sweep_duration: energies and parameters with 10 significant digits):
   1e-8 relative;
-* sweep_workspace.csv: its start points and directions are stored with 6 decimals, so the task
-  re-made from them is ~1e-6 m off the one computed: 1e-5 relative.
+* sweep_workspace.csv: its lines are redrawn from the run's seed (summary.json; the CSV's
+  6-decimal start points and directions must round from them), 1e-8 relative.
 
 Default suite: a sample (one row of each file but the time-law one, sharing kernels); slow
 suite: every row of every file. A row without an energy (an unreachable or singular task) must
 say why (``status``/``reason``, ``infeasible_reason``); every other row is checked, none skipped.
-Worst errors measured over the full sets are in the test's tolerance comments.
+Worst relative energy errors measured over the full sets (2-core CPU, float64): beyond.json 40
+rows 2.6e-15, beyond_timelaw.json 24 rows 2.3e-15, sweep_bounds 90 rows 1.3e-10, sweep_duration
+140 rows 2.5e-10, sweep_workspace 586 rows 7.0e-9 (its other 414 rows: unreachable or
+singular, each with its reason); nominal energies within 4.5e-10, savings within 1.8e-7
+percentage points. The CSV figures are the 10-digit rounding of energies and parameters.
 """
 
 from __future__ import annotations
@@ -46,7 +50,7 @@ from paths import ROOT, RESULTS
 
 ROBOT = ur5()
 TOL = {"beyond": 1e-9, "beyond_timelaw": 1e-9, "sweep_bounds": 1e-8, "sweep_duration": 1e-8,
-       "sweep_workspace": 1e-5}
+       "sweep_workspace": 1e-8}
 DRIVES = drive_variants()
 
 
@@ -125,8 +129,12 @@ def sweep_claims(name, rows):
     if name == "sweep_duration":
         scaled = _script("sweep_duration").scaled
     if name == "sweep_workspace":
-        make_task = _script("sweep_workspace").make_task
-        kind = _script("sweep_workspace").FAMILY
+        ws = _script("sweep_workspace")
+        make_task, kind = ws.make_task, ws.FAMILY
+        with open(os.path.join(RESULTS, name, "summary.json")) as f:
+            summary = json.load(f)
+        # the lines themselves, redrawn from the run's seed (the CSV keeps 6 decimals of them)
+        starts, directions, *_ = ws.draw_lines(summary["tasks"], summary["config"]["seed"], ROBOT)
     for r in rows:
         if name == "sweep_bounds":
             task, kind = resolve_task(r["task"]), r["family"]
@@ -136,8 +144,10 @@ def sweep_claims(name, rows):
             assert task.samples == int(r["samples"]) and float(r["ramp_s"]) == pytest.approx(task.ramp, rel=1e-5)
             label = f"{r['task']} T={r['duration_s']} {kind}"
         else:
-            task = make_task([float(r[k]) for k in ("start_x", "start_y", "start_z")],
-                             [float(r[k]) for k in ("dir_x", "dir_y", "dir_z")])
+            i = int(r["index"])
+            for cols, exact in ((("start_x", "start_y", "start_z"), starts[i]), (("dir_x", "dir_y", "dir_z"), directions[i])):
+                assert np.abs(np.array([float(r[c]) for c in cols]) - exact).max() <= 5e-7, (i, cols)
+            task = make_task(starts[i], directions[i])
             label = f"workspace {r['index']}"
         nominal = float(r["nominal_J"]) if r["nominal_J"] else math.nan
         energy = float(r["optimal_J"]) if r["optimal_J"] else math.nan
