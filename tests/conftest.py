@@ -17,7 +17,9 @@ from paths import INSTALLED, ROOT
 
 # Installed mode (CI): the package must come from site-packages, never from the checkout, so a
 # module or data file the wheel leaves out fails the tests that need it. PYTHONSAFEPATH keeps
-# subprocesses started in the checkout (cwd, a script's folder) from importing it too.
+# subprocesses started in the checkout (cwd, a script's folder) from importing it too; a study
+# script run as a subprocess that inserts the checkout into its own path still would (none of
+# the tests does: they load experiments/*.py in-process, where jaxenergy is already imported).
 if INSTALLED:
     _where = os.path.realpath(jaxenergy.__file__)
     _site = os.path.realpath(sysconfig.get_paths()["purelib"])
@@ -25,6 +27,8 @@ if INSTALLED:
         raise pytest.UsageError(f"JAXENERGY_TEST_INSTALLED=1 but jaxenergy was imported from {_where}: expected "
                                 f"the installed package under {_site} (run pytest outside the checkout)")
     os.environ["PYTHONSAFEPATH"] = "1"
+    # scripts/bench.py puts this folder (else the checkout) first on its path: an empty one
+    os.environ.setdefault("JAXENERGY_BENCH_ROOT", tempfile.mkdtemp(prefix="jaxenergy-no-source-"))
 
 # Time limits (pytest-timeout; the default suite's 600 s is pyproject.toml's): a slow test gets
 # 1,800 s unless it carries its own @pytest.mark.timeout.
