@@ -189,6 +189,7 @@ def test_gradients_equal_plain_autodiff(grads):
 
 @pytest.mark.slow
 @pytest.mark.heavy
+@pytest.mark.timeout(2700)  # 895 s measured (BENCHMARKS.md): 3x that, past the slow suite's 1,800 s
 def test_gradients_equal_plain_autodiff_every_group(grads):
     """As above for a leaf of every kind (inertial, drive, DH) on a corner of the box and near the
     wrist singularity (a few minutes of compilation)."""
@@ -247,11 +248,16 @@ def test_hessian_vector_product_equals_difference_of_gradients():
     assert np.all(np.isfinite(hvp))
 
 
-def test_exact_energy_gradient_is_finite_at_rest():
-    """The exact model (sign with its dead band, max(W, 0)) has a finite gradient too."""
+def test_exact_energy_gradient_at_rest_equals_central_differences():
+    """The exact model (sign with its dead band, max(W, 0)) at the nominal motion, where joint 6
+    stands still: its gradient equals central differences (a still joint inside the dead band
+    has no Coulomb torque, so nothing jumps), to 1e-6 of the largest component."""
     kind, p = NOMINAL
-    g = jax.jit(jax.grad(lambda q: energy(ROBOT, TASK, kind, q, je.EnergyOptions())))(jnp.asarray(p))
-    assert np.all(np.isfinite(np.asarray(g))) and np.max(np.abs(np.asarray(g))) > 1.0
+    f = lambda q: energy(ROBOT, TASK, kind, q, je.EnergyOptions())  # noqa: E731
+    g = np.asarray(jax.jit(jax.grad(f))(jnp.asarray(p)))
+    fd = _central(jax.jit(f), p, 1e-6)
+    assert np.max(np.abs(fd)) > 1.0
+    np.testing.assert_allclose(g, fd, rtol=0, atol=1e-6 * np.max(np.abs(fd)))
 
 
 def _central(f, x, h):
