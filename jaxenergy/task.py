@@ -26,6 +26,47 @@ from jaxenergy.errors import TaskError
 ANGLES = ("roll", "pitch", "yaw")
 
 _DATA_FIELDS = ("start", "end", "duration", "ramp", "nominal", "lower", "upper", "dt", "ik_reference")
+_POINT_FIELDS = ("points", "nominal_points")
+_LABELS = ("name", "source")
+COLLINEAR_ANGLE = 1e-9
+"""A polyline corner turning by less than this [rad] is collinear: no blend arc."""
+
+
+def corner_flags(kind, points) -> tuple:
+    """Static flags of a polyline's inner corners: True where the corner carries a blend arc."""
+    if kind != "polyline" or len(points) < 3:
+        return ()
+    try:
+        P = np.asarray(points, dtype=float)
+    except (TypeError, ValueError, jax.errors.TracerArrayConversionError):
+        return (True,) * (len(points) - 2)
+    d = np.diff(P, axis=0)
+    n = np.linalg.norm(d, axis=1)
+    if not np.all(n > 0):
+        return (True,) * (len(points) - 2)
+    u = d / n[:, None]
+    cos = np.clip(np.sum(u[:-1] * u[1:], axis=1), -1.0, 1.0)
+    return tuple(bool(np.arccos(c) > COLLINEAR_ANGLE) for c in cos)
+
+
+def _sync_ends(task) -> None:
+    """start and end of a path given by points: its first and last point."""
+    if task.kind != "line" and len(task.points) >= 2:
+        object.__setattr__(task, "start", tuple(task.points[0]))
+        object.__setattr__(task, "end", tuple(task.points[-1]))
+
+
+def _leaf_fields(kind: str, law: str, has_nominal_points: bool) -> tuple:
+    """The task's pytree leaves, by kind: the line keeps the paper's fields exactly."""
+    fields = _DATA_FIELDS if kind == "line" else tuple(f for f in _DATA_FIELDS if f not in ("start", "end")) + (
+        "points",)
+    if kind == "polyline":
+        fields += ("blend",)
+    if law == "double_s":
+        fields += ("jerk_time",)
+    if has_nominal_points:
+        fields += ("nominal_points",)
+    return fields
 
 
 def sample_count(duration, dt) -> int:
@@ -61,6 +102,20 @@ class Task:
         and its actual step is :attr:`step`.
       ik_reference: (6,) joint angles [rad]; the IK branch nearest it at t = 0 is used.
       name: label (not a pytree field).
+      kind: path kind (static): ``"line"`` (start to end, the paper's path), ``"polyline"``,
+        ``"arc"``, ``"spline"`` or ``"points"`` (:mod:`jaxenergy.path`, docs/model.md "Tool paths").
+      points: ((3,), ...) the defining points of the other kinds [m] (polyline, spline, points:
+        the points; arc: start, via, end); ``start`` and ``end`` are then its first and last.
+      blend: polyline blend radius [m] (UR's: the sphere about each inner corner).
+      law: speed law (static): ``"trapezoid"`` or ``"double_s"`` (jerk-limited, ``jerk_time``).
+      jerk_time: jerk phase of the double-S law [s].
+      nominal_points: ((3,), ...) a nominal ``[roll, pitch, yaw]`` per defining point (line:
+        start and end), interpolated by slerp over the arc length; empty: ``nominal``
+        throughout. With them ``nominal`` is the first, and the angles are offsets about the
+        interpolated nominal: ``R = R_n(sigma) R(nominal)^T R(rpy)``.
+      source: label of the file a ``points`` path was read from (not a pytree field).
+      corners: which inner corners of a polyline carry a blend arc (static, derived from the
+        points: collinear corners do not).
       samples: N = ``sample_count(duration, dt)``, points of the time grid (static; not a
         constructor argument: ``dataclasses.replace`` recomputes it from duration and dt).
         :meth:`replace` keeps it (for traced values: the shape stays), :meth:`with_samples`
@@ -78,10 +133,20 @@ class Task:
     dt: float = 1e-3
     ik_reference: tuple = (0.0,) * 6
     name: str = "task"
+    kind: str = "line"
+    points: tuple = ()
+    blend: float = 0.0
+    law: str = "trapezoid"
+    jerk_time: float = 0.0
+    nominal_points: tuple = ()
+    source: str = ""
     samples: int = dataclasses.field(init=False)
+    corners: tuple = dataclasses.field(init=False, default=())
 
     def __post_init__(self):
         object.__setattr__(self, "samples", sample_count(self.duration, self.dt))
+        object.__setattr__(self, "corners", corner_flags(self.kind, self.points))
+        _sync_ends(self)
 
     def replace(self, **changes) -> "Task":
         """A copy with some fields changed and the same sample count (shape): works on traced
@@ -101,6 +166,15 @@ class Task:
         out = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
+            if f.name in _EXTRA_DEFAULTS:
+                if v == _EXTRA_DEFAULTS[f.name]:
+                    continue  # a line task's dict is the paper's
+                if f.name in _POINT_FIELDS:
+                    v = [[float(x) for x in row] for row in v]
+                elif f.name in ("blend", "jerk_time"):
+                    v = float(v)
+                out[f.name] = v
+                continue
             out[f.name] = [float(x) for x in v] if f.name in _DATA_FIELDS and isinstance(v, (tuple, list)) else (
                 list(v) if isinstance(v, tuple) else v)
         return out
@@ -113,7 +187,10 @@ class Task:
         if unknown:
             raise TaskError(f"task dict has unknown keys {sorted(unknown)}: expected a subset of {sorted(fields)}")
         kw = {k: tuple(float(x) if not isinstance(x, str) else x for x in v) if isinstance(v, list) else v
-              for k, v in d.items() if k != "samples"}
+              for k, v in d.items() if k not in ("samples", "corners") and k not in _POINT_FIELDS}
+        for k in _POINT_FIELDS:
+            if k in d:
+                kw[k] = tuple(tuple(float(x) for x in row) for row in d[k])
         task = cls(**kw)
         n = d.get("samples", task.samples)
         if isinstance(n, bool) or not isinstance(n, int) or n < 2:
@@ -144,29 +221,47 @@ class Task:
 
     @property
     def shape_key(self) -> tuple:
-        """What fixes the shapes of a compiled function of this task: (free, samples)."""
-        return self.free, self.samples
+        """What fixes the shapes of a compiled function of this task: (free, samples, path kind,
+        speed law, number of points, blended corners, number of nominal points)."""
+        return (self.free, self.samples, self.kind, self.law, len(self.points), self.corners,
+                len(self.nominal_points))
 
 
 def _fields(task: Task) -> dict:
     return {f.name: getattr(task, f.name) for f in dataclasses.fields(task)}
 
 
+_EXTRA_DEFAULTS = {"kind": "line", "points": (), "blend": 0.0, "law": "trapezoid", "jerk_time": 0.0,
+                   "nominal_points": (), "source": "", "corners": ()}
+
+
 def _build(values: dict) -> Task:
     """A Task from every field's value, ``samples`` included, without recomputing it."""
     task = object.__new__(Task)
+    for k, v in _EXTRA_DEFAULTS.items():
+        object.__setattr__(task, k, v)
     for k, v in values.items():
         object.__setattr__(task, k, v)
+    if "corners" not in values:
+        object.__setattr__(task, "corners", corner_flags(task.kind, task.points))
+    _sync_ends(task)
     return task
 
 
 def _flatten(task: Task):
-    return tuple(getattr(task, f) for f in _DATA_FIELDS), (task.free, task.samples)
+    fields = _leaf_fields(task.kind, task.law, bool(task.nominal_points))
+    meta = (task.free, task.samples) if fields == _DATA_FIELDS else (
+        task.free, task.samples, task.kind, task.law, task.corners, fields)
+    return tuple(getattr(task, f) for f in fields), meta
 
 
 def _unflatten(meta, leaves):
-    free, samples = meta
-    return _build(dict(zip(_DATA_FIELDS, leaves), free=free, samples=samples, name=""))
+    if len(meta) == 2:
+        free, samples = meta
+        return _build(dict(zip(_DATA_FIELDS, leaves), free=free, samples=samples, name=""))
+    free, samples, kind, law, corners, fields = meta
+    return _build(dict(zip(fields, leaves), free=free, samples=samples, name="", kind=kind, law=law,
+                       corners=corners))
 
 
 jax.tree_util.register_pytree_node(Task, _flatten, _unflatten)

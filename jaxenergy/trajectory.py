@@ -25,9 +25,9 @@ import jax.numpy as jnp
 from jaxenergy import _algebra as A
 from jaxenergy import ik as ik_mod
 from jaxenergy import ik_numeric
-from jaxenergy.path import line_point, trapezoidal_law
+from jaxenergy.path import nominal_rotation_jet, position_jet, speed_law, trapezoidal_law
 from jaxenergy.robot import Robot
-from jaxenergy.rotation import rpy_matrix_cs
+from jaxenergy.rotation import rpy_matrix_cs, rpy_to_matrix
 from jaxenergy.task import Task
 
 OrientationFn = Callable[[jax.Array], jax.Array]
@@ -70,17 +70,35 @@ def tool_pose_jet(task: Task, rpy_fn: OrientationFn, t, law_fn: ProgressFn | Non
     derivatives come from nested ``jax.jvp`` of those cheap scalar functions; the
     orientation's cosines and sines from :func:`A.cis`, their derivatives by the chain rule.
     Computed in the dtype of ``t``. ``law_fn``: the progress function s(t) along the path
-    (None: the task's trapezoidal law, :func:`jaxenergy.path.trapezoidal_law`).
+    (None: the task's own speed law, :func:`jaxenergy.path.speed_law`). The position is the
+    task's path at that progress (:func:`jaxenergy.path.position_jet`); with
+    ``task.nominal_points`` the orientation is the profile's offset about the slerped nominal.
     """
     dtype = jnp.result_type(t)
     rpy, drpy, ddrpy = A.jet_of(lambda s: _angles(rpy_fn(s)), t)
     cs = [A.jet_cos_sin(*A.cis(rpy[i]), A.J2(rpy[i], drpy[i], ddrpy[i])) for i in range(3)]
-    if law_fn is None:
+    if law_fn is None and task.law == "trapezoid":
         s = A.J2(*A.jet_of(lambda u: trapezoidal_law(u, jnp.asarray(task.duration, dtype),
                                                       jnp.asarray(task.ramp, dtype)), t))
+    elif law_fn is None:
+        s = A.J2(*A.jet_of(lambda u: speed_law(task, u), t))
     else:
         s = A.J2(*A.jet_of(lambda u: jnp.asarray(law_fn(u), dtype), t))
-    return rpy_matrix_cs(*cs), line_point(_task_vec(task.start, dtype), _task_vec(task.end, dtype), s)
+    R = rpy_matrix_cs(*cs)
+    if task.nominal_points:
+        # R = R_n(sigma) R(nominal)^T R(rpy): the free angles are offsets about the slerped nominal
+        Rn = nominal_rotation_jet(task, s, _nominal_rotations(task, dtype))
+        R0 = rpy_to_matrix(jnp.asarray(task.nominal, dtype))
+        M = tuple(tuple(sum((Rn[i][l] * R0[j, l] for l in range(3)), A.jet_const(jnp.zeros((), dtype)))
+                        for j in range(3)) for i in range(3))
+        R = tuple(tuple(sum((M[i][l] * R[l][j] for l in range(3)), A.jet_const(jnp.zeros((), dtype)))
+                        for j in range(3)) for i in range(3))
+    return R, position_jet(task, s)
+
+
+def _nominal_rotations(task: Task, dtype):
+    """(m, 3, 3) rotations of the task's ``nominal_points``."""
+    return jax.vmap(rpy_to_matrix)(jnp.asarray(task.nominal_points, dtype))
 
 
 def tool_pose(task: Task, rpy_fn: OrientationFn, t, law_fn: ProgressFn | None = None):
