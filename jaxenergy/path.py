@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxenergy import _algebra as A
+from jaxenergy.rotation import rpy_to_matrix
 
 PATH_KINDS = ("line", "polyline", "arc", "spline", "points")
 """Path kinds of the ``[path]`` table (docs/model.md, "Tool paths")."""
@@ -566,7 +567,25 @@ def nominal_rotation_jet(task, s, rotations):
                        for j in range(3)) for i in range(3))
 
 
-__all__ = ["trapezoidal_law", "double_s_law", "speed_law", "line_point", "straight_line", "path_length",
+def nominal_frame(task, t):
+    """(3, 3) ``R_n(sigma(t)) R(nominal)^T``: what turns a constant orientation ``R(rpy)`` into
+    the one about the slerped nominal at time t (identity without ``nominal_points``)."""
+    dtype = jnp.result_type(t)
+    if not task.nominal_points:
+        return jnp.eye(3, dtype=dtype)
+    s = A.jet_const(speed_law(task, t))
+    rotations = jax.vmap(rpy_to_matrix)(jnp.asarray(task.nominal_points, dtype))
+    Rn = A.mat_to_array(tuple(tuple(x.v for x in row) for row in nominal_rotation_jet(task, s, rotations)))
+    return Rn @ rpy_to_matrix(jnp.asarray(task.nominal, dtype)).T
+
+
+def arc_length_at(task, t):
+    """Arc length [m] travelled at time t [s] under the task's own speed law."""
+    dtype = jnp.result_type(t)
+    return path_length(task, dtype) * speed_law(task, t)
+
+
+__all__ = ["nominal_frame", "arc_length_at", "trapezoidal_law", "double_s_law", "speed_law", "line_point", "straight_line", "path_length",
            "path_frame", "position_jet", "path_point", "path_position", "defining_arc_lengths",
            "nominal_rotation_jet", "geometry", "polyline_pieces", "arc_geometry", "spline_table",
            "spline_slopes", "corner_angles", "circle_through", "PATH_KINDS", "SPEED_LAWS", "JUNCTION_TOL"]

@@ -47,7 +47,7 @@ import numpy as np
 
 from jaxenergy import ik as ik_mod
 from jaxenergy.errors import IKConvergenceError, JaxEnergyError, UnreachableError
-from jaxenergy.path import straight_line
+from jaxenergy.path import arc_length_at, nominal_frame, path_length, path_position, straight_line
 from jaxenergy.robot import Robot
 from jaxenergy.rotation import rpy_to_matrix
 from jaxenergy.task import ANGLES, Task
@@ -107,7 +107,14 @@ def box_orientations(task: Task) -> tuple:
 
 
 def _positions(task: Task, t):
+    if task.kind != "line" or task.law != "trapezoid":
+        return jax.vmap(lambda s: path_position(task, s))(t).astype(t.dtype)
     return jax.vmap(lambda s: straight_line(s, task.start, task.end, task.duration, task.ramp))(t).astype(t.dtype)
+
+
+def _frames(task: Task, t):
+    """(N, 3, 3) turn from a constant orientation to the one about the slerped nominal."""
+    return jax.vmap(lambda s: nominal_frame(task, s))(t)
 
 
 def _any_branch(robot, R, p):
@@ -119,6 +126,9 @@ def _reach_constant(robot: Robot, task: Task, t, rpys):
     """(M, N) bool: some IK branch reaches the path position at t[j] with orientation rpys[i]."""
     p = _positions(task, t)
     R = jax.vmap(rpy_to_matrix)(rpys.astype(t.dtype))
+    if task.nominal_points:
+        F = _frames(task, t)
+        return jax.vmap(lambda Ri: jax.vmap(lambda Fj, pj: _any_branch(robot, Fj @ Ri, pj))(F, p))(R)
     return jax.vmap(lambda Ri: jax.vmap(lambda pj: _any_branch(robot, Ri, pj))(p))(R)
 
 
@@ -127,7 +137,11 @@ def _reach_profile(robot: Robot, task: Task, rpy_fn, t):
     """(N,) bool and (N, 3) rpy along the path with a time-varying orientation."""
     p = _positions(task, t)
     rpy = jax.vmap(rpy_fn)(t)
-    ok = jax.vmap(lambda a, b: _any_branch(robot, rpy_to_matrix(a), b))(rpy, p)
+    if task.nominal_points:
+        F = _frames(task, t)
+        ok = jax.vmap(lambda a, f, b: _any_branch(robot, f @ rpy_to_matrix(a), b))(rpy, F, p)
+    else:
+        ok = jax.vmap(lambda a, b: _any_branch(robot, rpy_to_matrix(a), b))(rpy, p)
     return ok, rpy
 
 
@@ -204,8 +218,12 @@ def check_reachable(robot: Robot, task: Task, rpy_fn=None, n_check: int | None =
     t_np = np.asarray(t)
 
     def fail(kind: str, rpy, j: int, what: str):
+        where = ""
+        if task.kind != "line":
+            sigma = float(arc_length_at(task, jnp.asarray(t_np[j], dtype)))
+            where = f", arc length {sigma:.4g} m of {float(path_length(task, dtype)):.4g} m"
         raise UnreachableError(
-            f"task {task.name!r} {kind}: at t = {t_np[j]:.6g} s (sample {int(idx[j])} of {task.samples}) no IK "
+            f"task {task.name!r} {kind}: at t = {t_np[j]:.6g} s{where} (sample {int(idx[j])} of {task.samples}) no IK "
             f"branch reaches the pose with [roll, pitch, yaw] = {_fmt_vec(rpy)} rad ({what}): "
             f"{_diagnose(robot, rpy, p[j], reach, wrist_reach)}")
 

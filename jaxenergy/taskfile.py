@@ -44,9 +44,13 @@ import os
 import tomllib
 from importlib import resources
 
+import numpy as np
+
 from jaxenergy.errors import TaskError
+from jaxenergy.path import PATH_KINDS, SPEED_LAWS
 from jaxenergy.profiles import get_profile, is_profile, profile_names
-from jaxenergy.task import ANGLES, Task, symmetric_bounds
+from jaxenergy.rotation import rpy_to_matrix
+from jaxenergy.task import ANGLES, Task, corner_flags, symmetric_bounds
 
 MAX_DURATION = 1.0e4
 """Longest accepted task duration [s]."""
@@ -55,12 +59,26 @@ MAX_SAMPLES = 1_000_000
 MAX_COORDINATE = 1.0e3
 """Largest accepted |coordinate| of a path point [m] (anything beyond is a typo, not a task)."""
 MAX_NAME = 200
+MAX_POINTS = 10_000
+"""Most defining points of a path (a ``points`` file's rows)."""
+MIN_SEGMENT = 1e-6
+"""Shortest segment between consecutive points [m] (coincident points are an error)."""
+SLERP_MAX_ANGLE = math.pi - 1e-6
+"""Largest rotation [rad] between consecutive nominal points (a half turn has no unique slerp)."""
+_KIND_KEYS = {
+    "line": ("start", "end"),
+    "polyline": ("points", "blend"),
+    "arc": ("start", "via", "end"),
+    "spline": ("points",),
+    "points": ("file",),
+}
+_COMMON_PATH_KEYS = ("kind", "duration", "ramp", "law", "jerk_time")
 DEFAULT_DT = 1.0e-3
 N_JOINTS = 6
 
 SECTIONS = {
-    "path": ("start", "end", "duration", "ramp"),
-    "orientation": ("nominal", "free", "bound", "lower", "upper"),
+    "path": ("kind", "start", "end", "duration", "ramp", "points", "blend", "via", "file", "law", "jerk_time"),
+    "orientation": ("nominal", "nominal_points", "free", "bound", "lower", "upper"),
     "sampling": ("dt",),
     "ik": ("reference",),
 }
@@ -150,7 +168,9 @@ class _Where:
     _FIELD_SECTION = {"start": "path", "end": "path", "duration": "path", "ramp": "path",
                       "nominal": "orientation", "free": "orientation", "lower": "orientation",
                       "upper": "orientation", "bound": "orientation", "dt": "sampling",
-                      "ik_reference": "ik", "name": None}
+                      "ik_reference": "ik", "name": None, "kind": "path", "points": "path", "blend": "path",
+                      "via": "path", "file": "path", "law": "path", "jerk_time": "path",
+                      "nominal_points": "orientation"}
     _FIELD_KEY = {"ik_reference": "reference"}
 
     def label(self, field: str, index=None) -> str:
@@ -208,6 +228,7 @@ def _check_values(where: _Where, task: Task) -> None:
         for i, v in enumerate(getattr(task, field)):
             if abs(v) > MAX_COORDINATE:
                 where.fail(lab(field, i), v, f"expected a coordinate within +/- {MAX_COORDINATE:g} m")
+    _check_path(where, task)
     T = task.duration
     if not T > 0:
         where.fail(lab("duration"), T, "expected a positive number of seconds")
@@ -224,6 +245,11 @@ def _check_values(where: _Where, task: Task) -> None:
     if not dt <= ramp <= 0.5 * T:
         where.fail(lab("ramp"), ramp, f"expected dt = {_num(dt)} <= ramp <= duration / 2 = {_num(0.5 * T)} s "
                                       "(the speed ramp must span a sample and fit twice in the motion)")
+    if task.law == "double_s":
+        jt = task.jerk_time
+        if not 0.0 < jt <= 0.5 * ramp:
+            where.fail(lab("jerk_time"), jt, f"expected 0 < jerk_time <= ramp / 2 = {_num(0.5 * ramp)} s "
+                                             "(two jerk phases fit in the acceleration phase)")
     free = task.free
     for j, a in enumerate(free):
         if a not in ANGLES:
@@ -250,6 +276,101 @@ def _check_values(where: _Where, task: Task) -> None:
         where.fail(lab("name"), task.name, f"expected at most {MAX_NAME} characters")
     if any(not ch.isprintable() for ch in task.name):
         where.fail(lab("name"), task.name, "expected printable characters only (no newline, tab or control)")
+
+
+def _fmt3(p) -> str:
+    return "[" + ", ".join(_num(float(x)) for x in p) + "]"
+
+
+def _check_path(where: _Where, task: Task) -> None:
+    """Geometry rules of the path kinds (docs/model.md, "Tool paths")."""
+    kind = task.kind
+    if kind not in PATH_KINDS:
+        where.fail(where.label("kind"), kind, f"expected one of {', '.join(map(repr, PATH_KINDS))}")
+    if task.law not in SPEED_LAWS:
+        where.fail(where.label("law"), task.law, f"expected one of {', '.join(map(repr, SPEED_LAWS))}")
+    if kind == "line":
+        if task.points:
+            where.fail(where.label("points"), task.points, 'expected no points for kind = "line" (start, end)')
+        if float(np.linalg.norm(np.subtract(task.end, task.start))) < MIN_SEGMENT:
+            where.fail(where.label("end"), task.end, f"expected an end point at least {MIN_SEGMENT:g} m from start "
+                                                     f"= {_fmt3(task.start)} (a path of zero length)")
+        _check_nominal_points(where, task, 2)
+        return
+    pts = np.asarray(task.points, dtype=float)
+    label = where.label("points")
+    least = {"arc": 3, "polyline": 2, "spline": 2, "points": 2}[kind]
+    if pts.ndim != 2 or pts.shape[1] != 3 or not least <= pts.shape[0] <= MAX_POINTS:
+        where.fail(label, task.points, f"expected {least} to {MAX_POINTS} points [x, y, z] [m]")
+    if kind == "arc" and pts.shape[0] != 3:
+        where.fail(label, task.points, "expected 3 points (start, via, end)")
+    if not np.all(np.isfinite(pts)) or np.max(np.abs(pts)) > MAX_COORDINATE:
+        i, j = np.argwhere(~(np.abs(pts) <= MAX_COORDINATE))[0]
+        where.fail(f"{label}[{i}][{j}]", float(pts[i, j]), f"expected a finite coordinate within +/- "
+                                                          f"{MAX_COORDINATE:g} m")
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    if kind == "arc":
+        u, w = pts[1] - pts[0], pts[2] - pts[0]
+        names = ("start", "via", "end")
+        for a, b in ((0, 1), (1, 2), (0, 2)):
+            if np.linalg.norm(pts[b] - pts[a]) < MIN_SEGMENT:
+                where.fail(where.label(names[b]), tuple(pts[b]),
+                           f"expected a point distinct from {names[a]} = {_fmt3(pts[a])} (coincident)")
+        if np.linalg.norm(np.cross(u, w)) < 1e-9 * np.linalg.norm(u) * np.linalg.norm(w):
+            where.fail(where.label("via"), tuple(pts[1]), f"expected a via point off the line through start = "
+                                                         f"{_fmt3(pts[0])} and end = {_fmt3(pts[2])} (collinear: "
+                                                         "no circle)")
+        _check_nominal_points(where, task, 3)
+        return
+    k = int(np.argmin(seg))
+    if seg[k] < MIN_SEGMENT:
+        where.fail(f"{label}[{k + 1}]", tuple(pts[k + 1]), f"expected a point at least {MIN_SEGMENT:g} m from "
+                                                         f"points[{k}] = {_fmt3(pts[k])} (coincident)")
+    if kind == "polyline":
+        u = np.diff(pts, axis=0) / seg[:, None]
+        phi = np.arccos(np.clip(np.sum(u[:-1] * u[1:], axis=1), -1.0, 1.0))
+        blend = task.blend
+        corners = corner_flags(kind, task.points)
+        if any(corners) and not blend > 0.0:
+            where.fail(where.label("blend"), blend, "expected a blend radius > 0 [m] (the polyline has inner "
+                                                    "corners: a corner without a blend stops the tool)")
+        if blend < 0.0:
+            where.fail(where.label("blend"), blend, "expected a blend radius >= 0 [m]")
+        for c in range(len(phi)):
+            if phi[c] > math.pi - 1e-9:
+                where.fail(f"{label}[{c + 1}]", tuple(pts[c + 1]), f"corner {c + 1} reverses the path (turning "
+                                                                   "angle pi): expected a corner that turns by less "
+                                                                   "than pi")
+            if corners[c]:
+                half = 0.5 * min(seg[c], seg[c + 1])
+                if blend > half * (1 + 1e-12):
+                    where.fail(where.label("blend"), blend,
+                               f"at corner {c + 1} (points[{c + 1}] = {_fmt3(pts[c + 1])}) expected a blend at most "
+                               f"half of each adjacent segment, {_num(half)} m (blends would overlap)")
+    _check_nominal_points(where, task, pts.shape[0])
+
+
+def _check_nominal_points(where: _Where, task: Task, count: int) -> None:
+    nps = task.nominal_points
+    if not nps:
+        return
+    label = where.label("nominal_points")
+    arr = np.asarray(nps, dtype=float)
+    if arr.ndim != 2 or arr.shape != (count, 3):
+        where.fail(label, nps, f"expected {count} orientations [roll, pitch, yaw] [rad], one per defining point "
+                               f"of the {task.kind}")
+    if not np.all(np.isfinite(arr)):
+        where.fail(label, nps, "expected finite angles [rad]")
+    if tuple(float(x) for x in arr[0]) != tuple(float(x) for x in task.nominal):
+        where.fail(where.label("nominal"), task.nominal, f"expected the first nominal point {_fmt3(arr[0])} "
+                                                         "(nominal_points set the nominal orientation)")
+    Rs = [np.asarray(rpy_to_matrix(np.asarray(r))) for r in arr]
+    for k in range(count - 1):
+        c = 0.5 * (np.trace(Rs[k].T @ Rs[k + 1]) - 1.0)
+        if np.arccos(np.clip(c, -1.0, 1.0)) > SLERP_MAX_ANGLE:
+            where.fail(f"{label}[{k + 1}]", tuple(arr[k + 1]), f"expected an orientation less than a half turn "
+                                                             f"from nominal_points[{k}] (a half turn has no unique "
+                                                             "interpolation)")
 
 
 def validate_task(task: Task) -> Task:
@@ -372,7 +493,7 @@ def _name_from(source: str) -> str:
     return stem or "task"
 
 
-def loads_task(text: str, source: str = "<string>", default_name: str | None = None) -> Task:
+def loads_task(text: str, source: str = "<string>", default_name: str | None = None, base_dir=None) -> Task:
     """Parse and validate a task file's text.
 
     Args:
@@ -380,6 +501,8 @@ def loads_task(text: str, source: str = "<string>", default_name: str | None = N
       source: name used in error messages (the path for files).
       default_name: task name when the file has no ``name`` key (default: the stem of
         ``source``, ``"task"`` for ``"<string>"``).
+      base_dir: folder that a ``points`` path's ``file`` is relative to (default: the folder
+        of ``source``; the working directory for ``"<string>"``).
 
     Raises:
       TaskError: one line naming the source, key, value and the expectation.
@@ -407,20 +530,45 @@ def loads_task(text: str, source: str = "<string>", default_name: str | None = N
         name = default_name if default_name is not None else ("task" if source == "<string>" else _name_from(source))
 
     path = _table(where, doc, "path", True)
-    start = _vector(where, "start", _required(where, path, "path", "start", "a list of 3 coordinates [m]"), 3,
-                    "coordinates [m]")
-    end = _vector(where, "end", _required(where, path, "path", "end", "a list of 3 coordinates [m]"), 3,
-                  "coordinates [m]")
+    geo = _path_geometry(where, path, source, base_dir)
+    start, end = geo["start"], geo["end"]
     duration = _to_float(where, "[path] duration",
                          _required(where, path, "path", "duration", "a positive number of seconds"),
                          "a positive number of seconds")
     ramp = _to_float(where, "[path] ramp", _required(where, path, "path", "ramp", "the speed ramp time [s]"),
                      "the speed ramp time [s] (a number)")
 
+    law, jerk_time = "trapezoid", 0.0
+    if "law" in path:
+        law = path["law"]
+        if not isinstance(law, str) or law not in SPEED_LAWS:
+            where.fail("[path] law", law, f"expected one of {', '.join(map(_quote, SPEED_LAWS))}")
+    if law == "double_s":
+        jerk_time = _to_float(where, "[path] jerk_time",
+                              _required(where, path, "path", "jerk_time", 'the jerk phase [s] of law = "double_s"'),
+                              "the jerk phase [s] (a number)")
+    elif "jerk_time" in path:
+        where.fail("[path] jerk_time", path["jerk_time"], 'expected it only with law = "double_s"')
+
     orient = _table(where, doc, "orientation", True)
-    nominal = _vector(where, "nominal",
-                      _required(where, orient, "orientation", "nominal", "[roll, pitch, yaw] [rad]"), 3,
-                      "angles [rad]")
+    count = len(geo["points"]) if geo["kind"] != "line" else 2
+    nominal_points = geo.pop("nominal_points", ())
+    if "nominal_points" in orient:
+        if nominal_points:
+            where.fail("[orientation] nominal_points", orient["nominal_points"],
+                       f"expected either nominal_points or the roll, pitch, yaw columns of {geo['source']}, not both")
+        nominal_points = _point_list(where, "nominal_points", orient["nominal_points"], count, count,
+                                     "orientations [roll, pitch, yaw] [rad]", f"one per defining point of the "
+                                     f"{geo['kind']}")
+    if nominal_points:
+        if "nominal" in orient:
+            where.fail("[orientation] nominal", orient["nominal"],
+                       "expected either nominal or nominal_points, not both")
+        nominal = tuple(nominal_points[0])
+    else:
+        nominal = _vector(where, "nominal", _required(where, orient, "orientation", "nominal",
+                                                      "[roll, pitch, yaw] [rad] (or nominal_points)"), 3,
+                          "angles [rad]")
     free = _free(where, _required(where, orient, "orientation", "free",
                                   'a list of free angle names, e.g. ["pitch", "yaw"] (or [])'))
     lower, upper = _bounds(where, orient, nominal, free)
@@ -435,10 +583,140 @@ def loads_task(text: str, source: str = "<string>", default_name: str | None = N
     if "reference" in ik:
         reference = _vector(where, "ik_reference", ik["reference"], N_JOINTS, "joint angles [rad]")
 
+    extra = {} if geo["kind"] == "line" else dict(kind=geo["kind"], points=geo["points"], blend=geo["blend"],
+                                                  source=geo["source"])
+    if law != "trapezoid":
+        extra.update(law=law, jerk_time=jerk_time)
+    if nominal_points:
+        extra["nominal_points"] = nominal_points
     task = Task(start=start, end=end, duration=duration, ramp=ramp, nominal=nominal, free=free,
-                lower=lower, upper=upper, dt=dt, ik_reference=reference, name=name)
+                lower=lower, upper=upper, dt=dt, ik_reference=reference, name=name, **extra)
     _check_values(where, task)
     return task
+
+
+def _point_list(where: _Where, field: str, x, least: int, most: int, what: str, why: str = "") -> tuple:
+    """A list of [a, b, c] rows (least..most of them) as a tuple of 3-tuples of floats."""
+    label = where.label(field)
+    count = f"{least}" if least == most else f"{least} to {most}"
+    if not isinstance(x, list) or not least <= len(x) <= most:
+        where.fail(label, x, f"expected a list of {count} {what}" + (f" ({why})" if why else ""))
+    rows = []
+    for k, row in enumerate(x):
+        if not isinstance(row, list) or len(row) != 3:
+            where.fail(f"{label}[{k}]", row, f"expected a list of 3 numbers ({what})")
+        rows.append(tuple(_to_float(where, f"{label}[{k}][{i}]", v, "a number") for i, v in enumerate(row)))
+    return tuple(rows)
+
+
+def _path_geometry(where: _Where, path: dict, source: str, base_dir) -> dict:
+    """kind, start, end, points, blend (and a points file's nominal_points) of a [path] table."""
+    kind = path.get("kind", "line")
+    if not isinstance(kind, str) or kind not in PATH_KINDS:
+        where.fail("[path] kind", kind, f"expected one of {', '.join(map(_quote, PATH_KINDS))}")
+    allowed = _KIND_KEYS[kind] + _COMMON_PATH_KEYS
+    for key, v in path.items():
+        if key not in allowed:
+            keys = ", ".join(_KIND_KEYS[kind])
+            where.fail(f"[path] {key}", v, f"not a key of kind = {_quote(kind)}, expected {keys} (and duration, "
+                                           "ramp, law, jerk_time)")
+    geo = dict(kind=kind, points=(), blend=0.0, source="")
+    if kind in ("line", "arc"):
+        start = _vector(where, "start", _required(where, path, "path", "start", "a list of 3 coordinates [m]"), 3,
+                        "coordinates [m]")
+        if kind == "arc":
+            via = _vector(where, "via", _required(where, path, "path", "via", "a list of 3 coordinates [m]"), 3,
+                          "coordinates [m]")
+        end = _vector(where, "end", _required(where, path, "path", "end", "a list of 3 coordinates [m]"), 3,
+                      "coordinates [m]")
+        if kind == "arc":
+            geo["points"] = (start, via, end)
+        return dict(geo, start=start, end=end)
+    if kind == "points":
+        points, nominal_points, src = _read_points_file(where, path, source, base_dir)
+        geo.update(points=points, source=src, nominal_points=nominal_points)
+    else:
+        points = _point_list(where, "points", _required(where, path, "path", "points",
+                                                        "a list of points [[x, y, z], ...] [m]"),
+                             2, MAX_POINTS, "points [x, y, z] [m]")
+        geo["points"] = points
+        if kind == "polyline" and "blend" in path:
+            geo["blend"] = _to_float(where, "[path] blend", path["blend"], "a blend radius [m] (a number)")
+    if len(points) == 2 and kind in ("polyline", "spline"):  # two points: the line, bit for bit
+        return dict(kind="line", points=(), blend=0.0, source="", start=points[0], end=points[1])
+    return dict(geo, start=points[0], end=points[-1])
+
+
+_CSV_COLUMNS = ("x", "y", "z", "roll", "pitch", "yaw")
+
+
+def _read_points_file(where: _Where, path: dict, source: str, base_dir):
+    """Points (and optional roll, pitch, yaw per row) of a ``points`` path's CSV file."""
+    name = _required(where, path, "path", "file", 'the CSV file of the points, e.g. "seam.csv"')
+    if not isinstance(name, str) or not name.strip():
+        where.fail("[path] file", name, "expected the name of a CSV file (a string), relative to the task file")
+    if base_dir is None:
+        base_dir = os.path.dirname(source) if source != "<string>" else os.getcwd()
+    full = os.path.join(base_dir, name)
+    lab = f"[path] file = {_quote(name)}"
+    try:
+        with open(full, "rb") as f:
+            raw = f.read(64 * 1024 * 1024 + 1)
+    except FileNotFoundError:
+        where.fail(lab, None, f"not found (looked for {full}; the path is relative to the task file)", has_value=False)
+    except IsADirectoryError:
+        where.fail(lab, None, "is a directory, expected a CSV file of x, y, z rows", has_value=False)
+    except OSError as e:
+        where.fail(lab, None, f"cannot be read: {e.strerror or e}", has_value=False)
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        where.fail(lab, None, f"byte {e.start} is not UTF-8: expected a UTF-8 CSV file", has_value=False)
+    rows = [(n + 1, line.strip()) for n, line in enumerate(text.splitlines())]
+    rows = [(n, line) for n, line in rows if line and not line.startswith("#")]
+    if not rows:
+        where.fail(lab, None, "is empty: expected rows of x, y, z [m] (header optional)", has_value=False)
+    cells = [(n, [c.strip() for c in line.split(",")]) for n, line in rows]
+    ncol = len(cells[0][1])
+    header = None
+    first = cells[0][1]
+    if not all(_is_float_text(c) for c in first):
+        header = [c.lower() for c in first]
+        if tuple(header) not in (_CSV_COLUMNS[:3], _CSV_COLUMNS):
+            where.fail(f"{lab} line {cells[0][0]}", ",".join(first)[:60],
+                       "expected the header x,y,z or x,y,z,roll,pitch,yaw (or no header)")
+        cells = cells[1:]
+    if ncol not in (3, 6):
+        where.fail(f"{lab} line {cells[0][0] if header is None else rows[0][0]}", ",".join(first)[:60],
+                   "expected 3 columns x, y, z [m] or 6 with roll, pitch, yaw [rad]")
+    if not 2 <= len(cells) <= MAX_POINTS:
+        where.fail(lab, None, f"has {len(cells)} data rows: expected 2 to {MAX_POINTS} rows of x, y, z [m]",
+                   has_value=False)
+    values = []
+    for n, row in cells:
+        if len(row) != ncol:
+            where.fail(f"{lab} line {n}", ",".join(row)[:60], f"expected {ncol} comma-separated numbers")
+        out = []
+        for c in row:
+            try:
+                x = float(c)
+            except ValueError:
+                x = None
+            if x is None or not math.isfinite(x):
+                where.fail(f"{lab} line {n}", c[:60], "expected a finite number")
+            out.append(x)
+        values.append(tuple(out))
+    points = tuple(v[:3] for v in values)
+    nominal_points = tuple(v[3:] for v in values) if ncol == 6 else ()
+    return points, nominal_points, name
+
+
+def _is_float_text(c: str) -> bool:
+    try:
+        float(c)
+    except ValueError:
+        return False
+    return True
 
 
 def load_task(path) -> Task:
@@ -553,14 +831,27 @@ def _toml_list(xs) -> str:
 def task_to_toml(task: Task) -> str:
     """The task as TOML text that :func:`loads_task` reads back to an equal (==) task.
 
-    Symmetric bounds are written as ``bound``, others as ``lower``/``upper`` lists.
+    Symmetric bounds are written as ``bound``, others as ``lower``/``upper`` lists. A ``points``
+    path is written as a ``spline`` with its points inline (the file's name is not kept).
     """
     validate_task(task)
-    lines = [f"name = {_quote(task.name)}", "", "[path]",
-             f"start = {_toml_list(task.start)}", f"end = {_toml_list(task.end)}",
-             f"duration = {_toml_float(task.duration)}", f"ramp = {_toml_float(task.ramp)}", "",
-             "[orientation]  # [roll, pitch, yaw], R = Rx(yaw) Ry(pitch) Rz(roll)",
-             f"nominal = {_toml_list(task.nominal)}",
+    kind = "spline" if task.kind == "points" else task.kind
+    if kind == "line":
+        geometry = [f"start = {_toml_list(task.start)}", f"end = {_toml_list(task.end)}"]
+    elif kind == "arc":
+        geometry = [f'kind = "arc"', f"start = {_toml_list(task.points[0])}", f"via = {_toml_list(task.points[1])}",
+                    f"end = {_toml_list(task.points[2])}"]
+    else:
+        geometry = [f"kind = {_quote(kind)}", "points = [" + ", ".join(_toml_list(p) for p in task.points) + "]"]
+        if kind == "polyline":
+            geometry.append(f"blend = {_toml_float(task.blend)}")
+    timing = [f"duration = {_toml_float(task.duration)}", f"ramp = {_toml_float(task.ramp)}"]
+    if task.law != "trapezoid":
+        timing += [f"law = {_quote(task.law)}", f"jerk_time = {_toml_float(task.jerk_time)}"]
+    nominal = (["nominal_points = [" + ", ".join(_toml_list(p) for p in task.nominal_points) + "]"]
+               if task.nominal_points else [f"nominal = {_toml_list(task.nominal)}"])
+    lines = [f"name = {_quote(task.name)}", "", "[path]", *geometry, *timing, "",
+             "[orientation]  # [roll, pitch, yaw], R = Rx(yaw) Ry(pitch) Rz(roll)", *nominal,
              "free = [" + ", ".join(_quote(a) for a in task.free) + "]"]
     if task.free:
         i = task.free_index[0]
