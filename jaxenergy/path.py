@@ -420,8 +420,27 @@ def _points(task, dtype):
     return jnp.asarray(task.points, dtype)
 
 
+@jax.custom_jvp
+def _stored_spline(points, stored: Spline) -> Spline:
+    """``stored`` (the task's precomputed :func:`spline_table` of ``points``), differentiable
+    in ``points`` as :func:`spline_table` is: the value costs nothing per sample; a derivative
+    pass with respect to the points differentiates the table's construction."""
+    del points
+    return stored
+
+
+@_stored_spline.defjvp
+def _stored_spline_jvp(primals, tangents):
+    points, stored = primals
+    _, out_dot = jax.jvp(spline_table, (points,), (tangents[0],))
+    return stored, out_dot
+
+
 def geometry(task, dtype=jnp.float64):
-    """The task's path data (line: None; polyline/arc: :class:`Pieces`; spline: :class:`Spline`)."""
+    """The task's path data (line: None; polyline/arc: :class:`Pieces`; spline: :class:`Spline`).
+
+    A spline's table is the task's own (``task.tables``, built with the task), cast to ``dtype``.
+    """
     if task.kind == "line":
         return None
     P = _points(task, dtype)
@@ -429,7 +448,10 @@ def geometry(task, dtype=jnp.float64):
         return polyline_pieces(P, jnp.asarray(task.blend, dtype), task.corners)
     if task.kind == "arc":
         return arc_pieces(P)
-    return spline_table(P)
+    if not task.tables:
+        return spline_table(P)
+    stored = Spline(*(jnp.asarray(x, dtype) for x in task.tables))
+    return _stored_spline(P, stored)
 
 
 def path_length(task, dtype=jnp.float64, geo=None):

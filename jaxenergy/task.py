@@ -19,9 +19,11 @@ import dataclasses
 import math
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from jaxenergy.errors import TaskError
+from jaxenergy.path import spline_table
 
 ANGLES = ("roll", "pitch", "yaw")
 
@@ -49,6 +51,16 @@ def corner_flags(kind, points) -> tuple:
     return tuple(bool(np.arccos(c) > COLLINEAR_ANGLE) for c in cos)
 
 
+def path_tables(kind, points) -> tuple:
+    """The derived leaves of a spline path (:func:`jaxenergy.path.spline_table`), () otherwise."""
+    if kind not in ("spline", "points") or len(points) < 3:
+        return ()
+    try:
+        return tuple(spline_table(jnp.asarray(points)))
+    except (TypeError, ValueError):  # not numbers: validate_task names the value
+        return ()
+
+
 def _sync_ends(task) -> None:
     """start and end of a path given by points: its first and last point."""
     if task.kind != "line" and len(task.points) >= 2:
@@ -64,6 +76,8 @@ def _leaf_fields(kind: str, law: str, has_nominal_points: bool) -> tuple:
         fields += ("blend",)
     if law == "double_s":
         fields += ("jerk_time",)
+    if kind in ("spline", "points"):
+        fields += ("tables",)
     if has_nominal_points:
         fields += ("nominal_points",)
     return fields
@@ -116,6 +130,9 @@ class Task:
       source: label of the file a ``points`` path was read from (not a pytree field).
       corners: which inner corners of a polyline carry a blend arc (static, derived from the
         points: collinear corners do not).
+      tables: a spline's coefficients and arc-length table (:func:`jaxenergy.path.spline_table`),
+        leaves derived from ``points`` when the task is built or its points replaced, so that a
+        sample does not rebuild them; derivatives with respect to ``points`` go through them.
       samples: N = ``sample_count(duration, dt)``, points of the time grid (static; not a
         constructor argument: ``dataclasses.replace`` recomputes it from duration and dt).
         :meth:`replace` keeps it (for traced values: the shape stays), :meth:`with_samples`
@@ -142,18 +159,23 @@ class Task:
     source: str = ""
     samples: int = dataclasses.field(init=False)
     corners: tuple = dataclasses.field(init=False, default=())
+    tables: tuple = dataclasses.field(init=False, default=(), compare=False, repr=False)
 
     def __post_init__(self):
         object.__setattr__(self, "samples", sample_count(self.duration, self.dt))
         object.__setattr__(self, "corners", corner_flags(self.kind, self.points))
         _sync_ends(self)
+        object.__setattr__(self, "tables", path_tables(self.kind, self.points))
 
     def replace(self, **changes) -> "Task":
         """A copy with some fields changed and the same sample count (shape): works on traced
         values (inside ``jit``/``vmap``/``grad``), e.g. ``task.replace(duration=T)``."""
         if "samples" in changes:
             raise TaskError("Task.replace keeps the sample count: use with_samples(n) to change it")
-        return _build(dict(_fields(self), **changes))
+        values = dict(_fields(self), **changes)
+        if "points" in changes or "kind" in changes:
+            values.pop("tables")  # derived from the new points
+        return _build(values)
 
     def with_samples(self, samples: int) -> "Task":
         """The task on a grid of ``samples`` points (dt = duration / (samples - 1)); concrete values."""
@@ -166,6 +188,8 @@ class Task:
         out = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
+            if f.name == "tables":
+                continue  # derived from the points
             if f.name in _EXTRA_DEFAULTS:
                 if v == _EXTRA_DEFAULTS[f.name]:
                     continue  # a line task's dict is the paper's
@@ -187,7 +211,7 @@ class Task:
         if unknown:
             raise TaskError(f"task dict has unknown keys {sorted(unknown)}: expected a subset of {sorted(fields)}")
         kw = {k: tuple(float(x) if not isinstance(x, str) else x for x in v) if isinstance(v, list) else v
-              for k, v in d.items() if k not in ("samples", "corners") and k not in _POINT_FIELDS}
+              for k, v in d.items() if k not in ("samples", "corners", "tables") and k not in _POINT_FIELDS}
         for k in _POINT_FIELDS:
             if k in d:
                 kw[k] = tuple(tuple(float(x) for x in row) for row in d[k])
@@ -232,7 +256,7 @@ def _fields(task: Task) -> dict:
 
 
 _EXTRA_DEFAULTS = {"kind": "line", "points": (), "blend": 0.0, "law": "trapezoid", "jerk_time": 0.0,
-                   "nominal_points": (), "source": "", "corners": ()}
+                   "nominal_points": (), "source": "", "corners": (), "tables": ()}
 
 
 def _build(values: dict) -> Task:
@@ -244,6 +268,8 @@ def _build(values: dict) -> Task:
         object.__setattr__(task, k, v)
     if "corners" not in values:
         object.__setattr__(task, "corners", corner_flags(task.kind, task.points))
+    if "tables" not in values:
+        object.__setattr__(task, "tables", path_tables(task.kind, task.points))
     _sync_ends(task)
     return task
 

@@ -224,7 +224,7 @@ def _vector(where: _Where, field: str, x, n: int, what: str) -> tuple:
 def _check_values(where: _Where, task: Task) -> None:
     """Every value rule on a structurally sound task (floats and tuples of the right sizes)."""
     lab = where.label
-    for field in ("start", "end"):
+    for field in ("start", "end") if task.kind == "line" else ():
         for i, v in enumerate(getattr(task, field)):
             if abs(v) > MAX_COORDINATE:
                 where.fail(lab(field, i), v, f"expected a coordinate within +/- {MAX_COORDINATE:g} m")
@@ -278,6 +278,10 @@ def _check_values(where: _Where, task: Task) -> None:
         where.fail(lab("name"), task.name, "expected printable characters only (no newline, tab or control)")
 
 
+def _floats(p) -> list:
+    return [float(x) for x in p]
+
+
 def _fmt3(p) -> str:
     return "[" + ", ".join(_num(float(x)) for x in p) + "]"
 
@@ -299,6 +303,8 @@ def _check_path(where: _Where, task: Task) -> None:
         return
     pts = np.asarray(task.points, dtype=float)
     label = where.label("points")
+    if kind == "points" and task.source and where.file:
+        label = f"[path] file = {_quote(task.source)}: points"
     least = {"arc": 3, "polyline": 2, "spline": 2, "points": 2}[kind]
     if pts.ndim != 2 or pts.shape[1] != 3 or not least <= pts.shape[0] <= MAX_POINTS:
         where.fail(label, task.points, f"expected {least} to {MAX_POINTS} points [x, y, z] [m]")
@@ -314,17 +320,17 @@ def _check_path(where: _Where, task: Task) -> None:
         names = ("start", "via", "end")
         for a, b in ((0, 1), (1, 2), (0, 2)):
             if np.linalg.norm(pts[b] - pts[a]) < MIN_SEGMENT:
-                where.fail(where.label(names[b]), tuple(pts[b]),
+                where.fail(where.label(names[b]), _floats(pts[b]),
                            f"expected a point distinct from {names[a]} = {_fmt3(pts[a])} (coincident)")
         if np.linalg.norm(np.cross(u, w)) < 1e-9 * np.linalg.norm(u) * np.linalg.norm(w):
-            where.fail(where.label("via"), tuple(pts[1]), f"expected a via point off the line through start = "
+            where.fail(where.label("via"), _floats(pts[1]), f"expected a via point off the line through start = "
                                                          f"{_fmt3(pts[0])} and end = {_fmt3(pts[2])} (collinear: "
                                                          "no circle)")
         _check_nominal_points(where, task, 3)
         return
     k = int(np.argmin(seg))
     if seg[k] < MIN_SEGMENT:
-        where.fail(f"{label}[{k + 1}]", tuple(pts[k + 1]), f"expected a point at least {MIN_SEGMENT:g} m from "
+        where.fail(f"{label}[{k + 1}]", _floats(pts[k + 1]), f"expected a point at least {MIN_SEGMENT:g} m from "
                                                          f"points[{k}] = {_fmt3(pts[k])} (coincident)")
     if kind == "polyline":
         u = np.diff(pts, axis=0) / seg[:, None]
@@ -338,7 +344,7 @@ def _check_path(where: _Where, task: Task) -> None:
             where.fail(where.label("blend"), blend, "expected a blend radius >= 0 [m]")
         for c in range(len(phi)):
             if phi[c] > math.pi - 1e-9:
-                where.fail(f"{label}[{c + 1}]", tuple(pts[c + 1]), f"corner {c + 1} reverses the path (turning "
+                where.fail(f"{label}[{c + 1}]", _floats(pts[c + 1]), f"corner {c + 1} reverses the path (turning "
                                                                    "angle pi): expected a corner that turns by less "
                                                                    "than pi")
             if corners[c]:
@@ -368,7 +374,7 @@ def _check_nominal_points(where: _Where, task: Task, count: int) -> None:
     for k in range(count - 1):
         c = 0.5 * (np.trace(Rs[k].T @ Rs[k + 1]) - 1.0)
         if np.arccos(np.clip(c, -1.0, 1.0)) > SLERP_MAX_ANGLE:
-            where.fail(f"{label}[{k + 1}]", tuple(arr[k + 1]), f"expected an orientation less than a half turn "
+            where.fail(f"{label}[{k + 1}]", _floats(arr[k + 1]), f"expected an orientation less than a half turn "
                                                              f"from nominal_points[{k}] (a half turn has no unique "
                                                              "interpolation)")
 

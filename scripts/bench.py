@@ -35,7 +35,11 @@ and the wall time of ``jaxenergy reproduce`` (20 optimisations, compile included
 Usage:
   python scripts/bench.py [--quick] [--json] [--ks 1,64,1024,16384] [--dtypes float64,float32]
                           [--repeats 5] [--chunk C] [--grad-chunk C] [--no-anchors] [--no-grad]
-                          [--reproduce]
+                          [--reproduce] [--paths]
+
+``--paths``: the float64 pipeline at the largest K on a task of each path kind with test-case
+1's duration, sampling, orientation and IK reference (:data:`PATH_ROWS`), each as a ratio of
+the line's cost.
 
 ``--quick`` (about a minute on the quiet 2-core CPU): K = 64, float64 and float32, small anchor
 batches, the gradients (every Robot leaf of one candidate; the profile parameters of K = 64,
@@ -185,6 +189,29 @@ def pipeline_fn(jax, jnp, task, kind, dtype, chunk):
         return chunked(jax, lambda p: evaluate(robot, task, orientation(task, kind, p), dtype=dtype), params, chunk)
 
     return run
+
+
+PATH_ROWS = {
+    # tasks of paper-tc1's duration, ramp, sampling, orientation and IK reference, near its line
+    "line": {},
+    "line double_s": dict(law="double_s", jerk_time=0.05),
+    "polyline": dict(kind="polyline", points=((-0.5, 0.5, 0.3), (0.0, 0.55, 0.3), (0.5, 0.5, 0.3)), blend=0.05),
+    "arc": dict(kind="arc", points=((-0.5, 0.5, 0.3), (0.0, 0.6, 0.3), (0.5, 0.5, 0.3))),
+    "spline": dict(kind="spline", points=((-0.5, 0.5, 0.3), (-0.25, 0.53, 0.32), (0.0, 0.55, 0.3),
+                                          (0.25, 0.53, 0.28), (0.5, 0.5, 0.3))),
+    "points (50 rows)": dict(kind="points", points=tuple((x, 0.5 + 0.05 * (1 - (2 * x) ** 2), 0.3 + 0.02 * x)
+                                                         for x in [-0.5 + i / 49 for i in range(50)])),
+}
+"""Path kinds timed by ``--paths`` (samples/s of the pipeline, each against the line)."""
+
+
+def path_tasks(base):
+    """The :data:`PATH_ROWS` tasks built from paper-tc1 (validated)."""
+    import dataclasses
+
+    from jaxenergy.taskfile import validate_task
+    return {label: validate_task(dataclasses.replace(base, name=f"bench-{label.split()[0]}", **kw))
+            for label, kw in PATH_ROWS.items()}
 
 
 def grad_fn(jax, jnp, task, kind, dtype, chunk, mode):
@@ -643,7 +670,10 @@ def summarize(results, dev, flops, load_start, t_start, jax, reproduce_s, reprod
     pin_par = pin_r.get("parallel", {})
     pin_der = pin_r.get("derivatives", {})
     check = results.get("check", {})
+    paths = {r["path"]: {"samples_per_s": r["samples_per_s"], "cost_vs_line": r["cost_vs_line"]}
+             for r in results.get("paths", [])}
     return {
+        "path_samples_per_s": paths or None,
         "check_ok": check.get("ok"),  # None until the check has run (intermediate --out files)
         "check_reference": check.get("reference"),
         "check_max_rel_err": check.get("max_rel_err"),
@@ -727,6 +757,8 @@ def main() -> int:
     ap.add_argument("--no-anchors", action="store_true")
     ap.add_argument("--no-grad", action="store_true")
     ap.add_argument("--reproduce", action="store_true", help="also time `jaxenergy reproduce` (minutes)")
+    ap.add_argument("--paths", action="store_true", help="also time the pipeline on each path kind (float64, "
+                                                         "the largest K), against the line")
     ap.add_argument("--rnea-batch", type=int, default=None)
     ap.add_argument("--out", default=None, help="also write the JSON object here (rewritten after every step)")
     ap.add_argument("--dump-hlo", default=None, help="write the optimised HLO of the K=64 pipeline into this folder")
@@ -814,6 +846,23 @@ def main() -> int:
             log(f"pipeline {dt:7s} K={k:6d} x N={n}: {r['samples_per_s']:10.3g} samples/s "
                 f"(best {r['best_samples_per_s']:.3g}; run {r['run_s'] * 1e3:.1f} ms, compile {r['compile_s']:.1f} s, "
                 f"{r['runs']} runs, load {r['load']:.1f})")
+            checkpoint()
+
+    # --- path kinds: the same pipeline on tasks of tc1's duration and sampling
+    if args.paths:
+        results["paths"] = []
+        k = max(ks)
+        for label, ptask in path_tasks(task).items():
+            params = random_params(np, ptask, args.profile, k, "float64")
+            params[0] = p_nominal
+            fn = pipeline_fn(jax, jnp, ptask, args.profile, jnp.float64, chunk)
+            r = timed(jax, fn, (robots["float64"], jnp.asarray(params)), repeats, budget)
+            r.update(path=label, K=k, N=ptask.samples, samples_per_s=k * ptask.samples / r["run_s"],
+                     nominal_energy_J=float(timed.last_output.energy[0]), load=os.getloadavg()[0])
+            r["cost_vs_line"] = results["paths"][0]["samples_per_s"] / r["samples_per_s"] if results["paths"] else 1.0
+            results["paths"].append(r)
+            log(f"path {label:17s} K={k} x N={ptask.samples}: {r['samples_per_s']:10.3g} samples/s, "
+                f"{r['cost_vs_line']:.2f}x the line's cost (compile {r['compile_s']:.1f} s, load {r['load']:.1f})")
             checkpoint()
 
     # the independent energy check of every (dtype, K) kernel just timed (fails the run)

@@ -236,7 +236,7 @@ def test_double_s_law():
     assert float(jnp.max(a)) == pytest.approx(amax, rel=1e-12)
     j = jax.vmap(jax.grad(jax.grad(jax.grad(f))))(ts)
     assert float(jnp.max(jnp.abs(j))) == pytest.approx(amax / Tj, rel=1e-12)
-    assert bool(jnp.all(jnp.diff(a) ** 2 < (amax * 0.01) ** 2))  # continuous acceleration
+    assert bool(jnp.all(jnp.abs(jnp.diff(a)) < 1.01 * (amax / Tj) * float(ts[1])))  # continuous: |da| <= j dt
     tr = jax.vmap(lambda t: P.trapezoidal_law(t, T, Ta))(ts)
     near = jax.vmap(lambda t: P.double_s_law(t, T, Ta, 1e-7))(ts)
     assert float(jnp.max(jnp.abs(near - tr))) < 1e-7
@@ -404,7 +404,8 @@ def test_cli_bad_path_exit_2_nothing_written(tmp_path):
     """On the command line: one line on stderr, exit 2, no output file."""
     (tmp_path / "bad.toml").write_text(_toml('kind = "arc"\nstart = [0.3, 0, 0]\nvia = [0.4, 0, 0]\nend = [0.5, 0, 0]'))
     out = tmp_path / "out.json"
-    r = subprocess.run([sys.executable, "-m", "jaxenergy", "optimize", str(tmp_path / "bad.toml"), "--out", str(out)],
+    r = subprocess.run([sys.executable, "-m", "jaxenergy", "optimize", str(tmp_path / "bad.toml"), "--profile", "constant",
+                        "--out", str(out)],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "collinear" in r.stderr
