@@ -83,7 +83,7 @@ def evaluate_profile(task: Task, kind: str = "none", params=(), robot: Robot | N
 
 def _with_limits(robot, params, task, kind, options, threshold):
     t, branch, s = series(robot, task, orientation(task, kind, params), options, dtype=_dtype(robot))
-    return metrics_from_series(task, branch, s), limit_summary(robot, t, s, threshold)
+    return metrics_from_series(task, branch, s), limit_summary(robot, t, s, threshold, task=task)
 
 
 @_compiled

@@ -68,6 +68,7 @@ import numpy as np
 from jaxenergy.drive import reflected_inertia
 from jaxenergy.errors import JaxEnergyError, NumericalError
 from jaxenergy.grid import trapezoid_weights
+from jaxenergy.path import tool_motion
 from jaxenergy.pipeline import MIN_MANIPULABILITY
 from jaxenergy.robot import Robot
 
@@ -179,6 +180,22 @@ class PhysicalSummary(NamedTuple):
     ratio: jax.Array
 
 
+class ToolPeaks(NamedTuple):
+    """Peak speed [m/s] and acceleration [m/s^2] of the TCP along its path, and when [s]."""
+
+    speed: jax.Array
+    speed_time: jax.Array
+    acceleration: jax.Array
+    acceleration_time: jax.Array
+
+
+def tool_peaks(task, t) -> ToolPeaks:
+    """:class:`ToolPeaks` of the task's path and own speed law over the times t (N,) [s]."""
+    v, a = jax.vmap(lambda ti: tool_motion(task, ti))(jnp.asarray(t))
+    iv, ia = jnp.argmax(v), jnp.argmax(a)
+    return ToolPeaks(speed=v[iv], speed_time=t[iv], acceleration=a[ia], acceleration_time=t[ia])
+
+
 class LimitSummary(NamedTuple):
     """Feasibility report of one candidate motion (see the module docstring)."""
 
@@ -189,6 +206,7 @@ class LimitSummary(NamedTuple):
     singularity: SingularitySummary
     duration: jax.Array   # motion duration T [s]
     physical: PhysicalSummary
+    tool: ToolPeaks | None = None   # the TCP's peaks (reported, not a limit), when the task is given
 
 
 @dataclasses.dataclass(frozen=True)
@@ -325,7 +343,7 @@ def singularity_summary(t, manipulability, threshold=SINGULARITY_THRESHOLD) -> S
                               first_time=first, ok=~below)
 
 
-def limit_summary(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD) -> LimitSummary:
+def limit_summary(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD, task=None) -> LimitSummary:
     """Feasibility report of one candidate from its time series.
 
     Args:
@@ -334,6 +352,8 @@ def limit_summary(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD) -> L
       series: :class:`jaxenergy.metrics.Sample` with leading axis N (needs q, qd, tau_m,
         manipulability).
       threshold: manipulability threshold of the singularity report [m^3].
+      task: the task, for the TCP's peak speed and acceleration (:class:`ToolPeaks`; None: not
+        reported).
     """
     t = jnp.asarray(t)
     q, (r_pos, r_speed, r_torque), tau_joint, rms, r_rms = _ratios(robot, series)
@@ -348,7 +368,8 @@ def limit_summary(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD) -> L
                       ratio=r_rms[j], per_joint=rms, per_joint_ratio=r_rms)
     return LimitSummary(position=position, speed=speed, torque_peak=torque, torque_rms=rms_check,
                         singularity=singularity_summary(t, series.manipulability, threshold),
-                        duration=t[-1] - t[0], physical=physical_summary(robot, t, series))
+                        duration=t[-1] - t[0], physical=physical_summary(robot, t, series),
+                        tool=None if task is None else tool_peaks(task, t))
 
 
 def limit_summary_batch(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD) -> LimitSummary:

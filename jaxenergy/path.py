@@ -601,13 +601,22 @@ def nominal_frame(task, t):
     return Rn @ rpy_to_matrix(jnp.asarray(task.nominal, dtype)).T
 
 
+def tool_motion(task, t):
+    """Tool speed |p'| [m/s] and acceleration |p''| [m/s^2] at time t under the task's own law."""
+    s = A.J2(*A.jet_of(lambda u: speed_law(task, u), t))
+    p = position_jet(task, s)
+    v = jnp.sqrt(sum(x.d * x.d for x in p))
+    a = jnp.sqrt(sum(x.dd * x.dd for x in p))
+    return v, a
+
+
 def arc_length_at(task, t):
     """Arc length [m] travelled at time t [s] under the task's own speed law."""
     dtype = jnp.result_type(t)
     return path_length(task, dtype) * speed_law(task, t)
 
 
-__all__ = ["nominal_frame", "arc_length_at", "trapezoidal_law", "double_s_law", "speed_law", "line_point", "straight_line", "path_length",
+__all__ = ["tool_motion", "nominal_frame", "arc_length_at", "trapezoidal_law", "double_s_law", "speed_law", "line_point", "straight_line", "path_length",
            "path_frame", "position_jet", "path_point", "path_position", "defining_arc_lengths",
            "nominal_rotation_jet", "geometry", "polyline_pieces", "arc_geometry", "spline_table",
            "spline_slopes", "corner_angles", "circle_through", "PATH_KINDS", "SPEED_LAWS", "JUNCTION_TOL"]

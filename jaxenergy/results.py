@@ -396,6 +396,11 @@ def limits_report_dict(summary: LimitSummary) -> dict:
         "first_time_below_s": _num(s.first_time) if bool(s.below) else None,
     }
     out["physical"] = _physical_dict(summary.physical)
+    if getattr(summary, "tool", None) is not None:
+        tp = summary.tool
+        out["tool"] = {"peak_speed_m_s": _num(tp.speed), "peak_speed_time_s": _num(tp.speed_time),
+                       "peak_acceleration_m_s2": _num(tp.acceleration),
+                       "peak_acceleration_time_s": _num(tp.acceleration_time)}
     out["all_ok"] = all(out[REPORT_KEYS[name]]["ok"] for name in CHECKS) and out["physical"]["ok"]
     return out
 
@@ -483,6 +488,11 @@ def format_limits(report: dict) -> str:
     else:
         lines.append(f"  ok   singularity: min manipulability {_fmt(s['min_manipulability'], 5)} at t = {_fmt(s['time_s'])} s"
                      f" (threshold {s['threshold']:g})")
+    if "tool" in report:
+        tp = report["tool"]
+        lines.append(f"  tool peak speed {_fmt(tp['peak_speed_m_s'])} m/s at t = {_fmt(tp['peak_speed_time_s'])} s, "
+                     f"peak acceleration {_fmt(tp['peak_acceleration_m_s2'])} m/s^2 at t = "
+                     f"{_fmt(tp['peak_acceleration_time_s'])} s")
     return "\n".join(lines)
 
 

@@ -9,9 +9,16 @@ Format (SI units, radians; ``#`` starts a comment)::
     end = [0.5, 0.5, 0.3]           # tool position at t = duration [m]
     duration = 0.75                 # T [s], 0 < T <= 10000
     ramp = 0.15                     # acceleration (= deceleration) time [s], dt <= ramp <= T/2
+    # kind = "line"                 # default; or (docs/model.md, "Tool paths"):
+    # kind = "polyline", points = [[x, y, z], ...] (2+), blend = 0.03   # UR blend radius [m]
+    # kind = "arc", start, via, end
+    # kind = "spline", points = [[x, y, z], ...] (2+)
+    # kind = "points", file = "seam.csv"   # x,y,z rows (+ roll,pitch,yaw), relative to this file
+    # law = "double_s", jerk_time = 0.05   # jerk-limited S-curve, 0 < jerk_time <= ramp / 2
 
     [orientation]                   # [roll, pitch, yaw], R = Rx(yaw) Ry(pitch) Rz(roll) (required)
     nominal = [0.0, 0.0, 4.71238898038469]
+    # nominal_points = [[r, p, y], ...]   # instead: one per defining point, slerped by arc length
     free = ["pitch", "yaw"]         # angles the optimiser may vary (distinct; may be empty)
     bound = 0.3490658503988659      # either side of nominal, 0 <= bound <= pi, every free angle
     # bound = {pitch = 0.2, yaw = 0.35}                # or one bound per free angle
@@ -33,7 +40,8 @@ the wrong length), non-finite numbers (TOML ``nan``, ``inf``) are all rejected.
 
 Built-in task files ship in ``jaxenergy/tasks/`` (:func:`builtin_task_names`,
 :func:`load_builtin`): ``paper-tc1``, ``paper-tc2`` (:func:`paper_tc1`, :func:`paper_tc2`) and
-``paper-tc2-as-printed`` (y = 3 m, unreachable). They are the only definition of the paper's tasks.
+``paper-tc2-as-printed`` (y = 3 m, unreachable), the only definition of the paper's tasks;
+``weld-seam`` (a blended polyline) and ``paint-arc`` (an arc with ``nominal_points``).
 """
 
 from __future__ import annotations

@@ -410,3 +410,23 @@ def test_cli_bad_path_exit_2_nothing_written(tmp_path):
     assert r.returncode == 2, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "collinear" in r.stderr
     assert not out.exists()
+
+
+@pytest.mark.slow  # the gradient of the energy in the waypoints compiles for minutes on 2 cores
+def test_api_placement_example():
+    """docs/api.md, "Placing the workpiece": the block runs and its descent matches the grid."""
+    import contextlib
+    import io
+    import os
+    import re
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    text = open(os.path.join(root, "docs", "api.md"), encoding="utf-8").read()
+    section = text.split("## Placing the workpiece")[1]
+    code = re.findall(r"```py\n(.*?)```", section, flags=re.S)[0]
+    out = io.StringIO()
+    ns: dict = {}
+    with contextlib.redirect_stdout(out):
+        exec(compile(code, "docs/api.md placement", "exec"), ns)
+    assert "descent" in out.getvalue()
+    assert ns["e_best"] < ns["E_grid"][2, 2]  # better than the drawn placement
