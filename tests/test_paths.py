@@ -21,7 +21,7 @@ from jaxenergy.errors import TaskError, UnreachableError
 from jaxenergy.reach import check_reachable
 from jaxenergy.robot import ur5
 from jaxenergy.rotation import rpy_to_matrix
-from jaxenergy.task import Task
+from jaxenergy.task import Task, stack_tasks
 from jaxenergy.taskfile import load_builtin, load_task, loads_task, task_to_toml
 from jaxenergy.trajectory import tool_pose, tool_pose_jet
 
@@ -430,3 +430,31 @@ def test_api_placement_example():
         exec(compile(code, "docs/api.md placement", "exec"), ns)
     assert "descent" in out.getvalue()
     assert ns["e_best"] < ns["E_grid"][2, 2]  # better than the drawn placement
+
+
+def test_task_pytree_round_trips():
+    """Each kind: to_dict/from_dict, flatten/unflatten and stacking keep the task; the line's
+    dict and leaves are the paper's (no new keys)."""
+    line = loads_task(_toml("start = [0.3, 0, 0]\nend = [0.5, 0, 0]"))
+    assert set(line.to_dict()) == {"start", "end", "duration", "ramp", "nominal", "free", "lower", "upper", "dt",
+                                   "ik_reference", "name", "samples"}
+    assert len(jax.tree_util.tree_leaves(line)) == 3 + 3 + 1 + 1 + 3 + 3 + 3 + 1 + 6
+    for kind, task in TASKS.items():
+        back = Task.from_dict(task.to_dict())
+        assert back == task, kind
+        leaves, tree = jax.tree_util.tree_flatten(task)
+        again = jax.tree_util.tree_unflatten(tree, leaves)
+        assert again.points == task.points and again.kind == task.kind and again.law == task.law
+        batch = stack_tasks([task, task])
+        assert np.asarray(batch.points[0][0]).shape == (2,)
+
+
+def test_gradient_through_task_pytree_reaches_spline_points():
+    """jax.grad with respect to the task itself: the spline's derived tables pass their
+    derivative on to the points (custom JVP), equal to differentiating a rebuilt task."""
+    task = TASKS["spline"]
+    f = lambda tk: jnp.sum(P.path_point(tk, 0.4) * jnp.array([1.0, 2.0, 3.0]))  # noqa: E731
+    g_task = jax.grad(f)(task)
+    g_pts = jax.grad(lambda pts: f(task.replace(points=pts)))(task.points)
+    np.testing.assert_allclose(np.asarray(g_task.points), np.asarray(g_pts), rtol=1e-10, atol=1e-12)
+    assert np.abs(np.asarray(g_pts)).max() > 0.1
