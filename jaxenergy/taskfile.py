@@ -304,9 +304,6 @@ def _check_path(where: _Where, task: Task) -> None:
     if kind == "line":
         if task.points:
             where.fail(where.label("points"), task.points, 'expected no points for kind = "line" (start, end)')
-        if float(np.linalg.norm(np.subtract(task.end, task.start))) < MIN_SEGMENT:
-            where.fail(where.label("end"), task.end, f"expected an end point at least {MIN_SEGMENT:g} m from start "
-                                                     f"= {_fmt3(task.start)} (a path of zero length)")
         _check_nominal_points(where, task, 2)
         return
     pts = np.asarray(task.points, dtype=float)

@@ -171,8 +171,10 @@ def rollout_metrics(robot: Robot, armature, damping, planned: dict, sim: dict, r
         err_tau = jnp.max(jnp.abs(sm["tau_mj"] - pl["tau"]))
         err_q = jnp.max(jnp.abs(sm["q"] - pl["q"]))
         err_v = jnp.max(jnp.abs(sm["v"] - pl["qd"]))
-        dev = jax.vmap(lambda p: _segment_distance(p, a.astype(p.dtype), b.astype(p.dtype)))(sm["tool_p"])
         pos = jnp.linalg.norm(sm["tool_p"] - pl["p"], axis=-1)
+        # off the line: distance to the plan's point at the same time (bounds the deviation)
+        dev = jax.vmap(lambda p: _segment_distance(p, a.astype(p.dtype), b.astype(p.dtype)))(sm["tool_p"]) \
+            if task.kind == "line" else pos
         ang = jax.vmap(_angle)(pl["R"], sm["tool_R"])
         # energy from the simulated motion and the applied torque (module docstring)
         tau_link = sm["tau_applied"] - armature[None] * sm["qacc"] - damping[None] * sm["v"]

@@ -848,22 +848,41 @@ def main() -> int:
                 f"{r['runs']} runs, load {r['load']:.1f})")
             checkpoint()
 
-    # --- path kinds: the same pipeline on tasks of tc1's duration and sampling
+    # --- path kinds: the same pipeline on tasks of tc1's duration and sampling. The machine is
+    # shared, so every kind is compiled first and then timed round-robin (one run of each per
+    # round): the ratio to the line is the median of the per-round ratios.
     if args.paths:
-        results["paths"] = []
         k = max(ks)
+        runs = {}
         for label, ptask in path_tasks(task).items():
             params = random_params(np, ptask, args.profile, k, "float64")
             params[0] = p_nominal
             fn = pipeline_fn(jax, jnp, ptask, args.profile, jnp.float64, chunk)
-            r = timed(jax, fn, (robots["float64"], jnp.asarray(params)), repeats, budget)
-            r.update(path=label, K=k, N=ptask.samples, samples_per_s=k * ptask.samples / r["run_s"],
-                     nominal_energy_J=float(timed.last_output.energy[0]), load=os.getloadavg()[0])
-            r["cost_vs_line"] = results["paths"][0]["samples_per_s"] / r["samples_per_s"] if results["paths"] else 1.0
+            args_ = (robots["float64"], jnp.asarray(params))
+            t0 = time.perf_counter()
+            compiled = jax.jit(fn).lower(*args_).compile()
+            compile_s = time.perf_counter() - t0
+            out = block(jax, compiled(*args_))  # first run, dropped
+            runs[label] = (compiled, args_, ptask.samples, compile_s, float(out.energy[0]))
+        rounds = {label: [] for label in runs}
+        for _ in range(max(repeats, 3) * 3):
+            for label, (compiled, args_, *_rest) in runs.items():
+                t0 = time.perf_counter()
+                block(jax, compiled(*args_))
+                rounds[label].append(time.perf_counter() - t0)
+        results["paths"] = []
+        line_times = rounds["line"]
+        for label, (compiled, args_, n_samples, compile_s, e0) in runs.items():
+            times = rounds[label]
+            r = dict(path=label, K=k, N=n_samples, run_s=median(times), run_min_s=min(times), runs=len(times),
+                     compile_s=compile_s, samples_per_s=k * n_samples / median(times),
+                     cost_vs_line=median([a / b for a, b in zip(times, line_times)]),
+                     cost_vs_line_best=min(times) / min(line_times), nominal_energy_J=e0, load=os.getloadavg()[0])
             results["paths"].append(r)
-            log(f"path {label:17s} K={k} x N={ptask.samples}: {r['samples_per_s']:10.3g} samples/s, "
-                f"{r['cost_vs_line']:.2f}x the line's cost (compile {r['compile_s']:.1f} s, load {r['load']:.1f})")
-            checkpoint()
+            log(f"path {label:17s} K={k} x N={n_samples}: {r['samples_per_s']:10.3g} samples/s, "
+                f"{r['cost_vs_line']:.2f}x the line's cost (best/best {r['cost_vs_line_best']:.2f}x; compile "
+                f"{compile_s:.1f} s, {len(times)} rounds, load {r['load']:.1f})")
+        checkpoint()
 
     # the independent energy check of every (dtype, K) kernel just timed (fails the run)
     results["check"] = results.get("check", {})

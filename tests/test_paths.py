@@ -320,7 +320,7 @@ def _toml(path_body: str, orientation: str = "nominal = [0.0, 0.0, 3.14159265358
 BAD_PATHS = [
     ('kind = "circle"\nstart = [0, 0, 0]\nend = [1, 0, 0]', '[path] kind = "circle"'),
     ("kind = 3\nstart = [0, 0, 0]\nend = [1, 0, 0]", "[path] kind = 3"),
-    ('start = [0.3, 0, 0]\nend = [0.3, 0, 0]', "zero length"),
+    ('kind = "line"\nstart = [0.3, 0, 0]\nvia = [0.4, 0.1, 0]\nend = [0.5, 0, 0]', "[path] via"),
     ('start = [0.3, 0, 0]\nend = [0.5, 0, 0]\npoints = [[0, 0, 0], [1, 0, 0]]', "[path] points"),
     ('kind = "polyline"\npoints = [[0.3, 0, 0]]', "[path] points"),
     ('kind = "polyline"', "[path] points: missing"),
