@@ -160,15 +160,6 @@ class Pieces(NamedTuple):
     is_arc: np.ndarray
 
 
-def corner_angles(points):
-    """(n - 2,) turning angles phi [rad] of a polyline's inner corners (NumPy, concrete)."""
-    P = np.asarray(points, dtype=float)
-    d = np.diff(P, axis=0)
-    u = d / np.linalg.norm(d, axis=1, keepdims=True)
-    c = np.clip(np.sum(u[:-1] * u[1:], axis=1), -1.0, 1.0)
-    return np.arccos(c)
-
-
 def _safe_arccos(c):
     ok = (c > -1.0) & (c < 1.0)
     return jnp.where(ok, jnp.arccos(jnp.where(ok, c, 0.0)), jnp.where(c >= 1.0, 0.0, jnp.pi))
@@ -619,4 +610,4 @@ def arc_length_at(task, t):
 __all__ = ["tool_motion", "nominal_frame", "arc_length_at", "trapezoidal_law", "double_s_law", "speed_law", "line_point", "straight_line", "path_length",
            "path_frame", "position_jet", "path_point", "path_position", "defining_arc_lengths",
            "nominal_rotation_jet", "geometry", "polyline_pieces", "arc_geometry", "spline_table",
-           "spline_slopes", "corner_angles", "circle_through", "PATH_KINDS", "SPEED_LAWS", "JUNCTION_TOL"]
+           "spline_slopes", "circle_through", "PATH_KINDS", "SPEED_LAWS", "JUNCTION_TOL"]

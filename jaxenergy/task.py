@@ -1,11 +1,13 @@
 """Functionally redundant tasks: a tool path in time plus the free orientation angles.
 
-A :class:`Task` is data. It is a pytree: its geometry and timing (start, end, duration,
-ramp, nominal orientation, angle bounds, sampling step, IK reference) are leaves, so a
+A :class:`Task` is data. It is a pytree: its geometry and timing (start, end or the path's
+points and blend, duration, ramp, jerk time, nominal orientation(s), angle bounds, sampling
+step, IK reference) are leaves, so a
 compiled function takes a task as an ordinary argument, one compiled kernel serves every
 task of the same *shape*, a batch of tasks can be stacked (:func:`stack_tasks`) and
 evaluated under ``jax.vmap``, and ``jax.grad`` reaches the task's scalars. Static (the
-pytree's structure) is only what fixes shapes: the free angles and the number of samples.
+pytree's structure) is only what fixes shapes: the free angles, the number of samples, the
+path kind and speed law, the number of points and which polyline corners are blended.
 The name is a label outside the pytree: a task rebuilt from its leaves (inside ``jit``,
 ``vmap`` or ``tree_map``) is named ``""``.
 
