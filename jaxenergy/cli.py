@@ -817,7 +817,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("evaluate", parents=common, help="energy and figures of one motion",
                        epilog=PARAMS_ORDER + " " + EXIT_STATUS_HELP)
-    p.add_argument("task", help="task file (TOML) or built-in name: paper-tc1, paper-tc2, paper-tc2-as-printed")
+    p.add_argument("task", help="task file (TOML) or built-in name: paper-tc1, paper-tc2, paper-tc2-as-printed, weld-seam, paint-arc")
     p.add_argument("--profile", default="none", help="orientation profile: none, constant, linear, trapezoidal, poly3, poly5, "
                         "bspline<M>, bspline<M>f (4 <= M <= 32)")
     p.add_argument("--params", default=None, type=floats_argument, metavar="V1,V2,...",
@@ -837,7 +837,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("optimize", parents=common, help="optimise a profile's parameters (energy or manipulability)",
                        epilog=PARAMS_ORDER + " The result's params are in this order. " + EXIT_STATUS_HELP)
-    p.add_argument("task", help="task file (TOML) or built-in name: paper-tc1, paper-tc2")
+    p.add_argument("task", help="task file (TOML) or built-in name: paper-tc1, paper-tc2, weld-seam, paint-arc")
     p.add_argument("--profile", required=True, help="profile family: constant (pitch,yaw), linear, trapezoidal, "
                                                     "poly3, poly5 (pitch0,pitch_f,yaw0,yaw_f), bspline<M>, "
                                                     "bspline<M>f (M control points per angle)")

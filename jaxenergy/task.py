@@ -104,7 +104,7 @@ def sample_count(duration, dt) -> int:
 
 @dataclasses.dataclass(frozen=True)
 class Task:
-    """A straight-line task with a trapezoidal speed law (Section 4, Eq. 7).
+    """A task: a tool path with its speed law and the free orientation angles (Section 4, Eq. 7).
 
     Attributes:
       start, end: (3,) tool positions at t = 0 and t = duration, base frame [m].
