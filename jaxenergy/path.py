@@ -13,6 +13,7 @@ computed once per call.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -411,38 +412,60 @@ def _points(task, dtype):
     return jnp.asarray(task.points, dtype)
 
 
-@jax.custom_jvp
-def _stored_spline(points, stored: Spline) -> Spline:
-    """``stored`` (the task's precomputed :func:`spline_table` of ``points``), differentiable
-    in ``points`` as :func:`spline_table` is: the value costs nothing per sample; a derivative
-    pass with respect to the points differentiates the table's construction."""
-    del points
+def pieces_is_arc(kind, corners) -> np.ndarray:
+    """Static (K,) flags of a polyline's or an arc's pieces: which are arcs."""
+    if kind == "arc":
+        return np.array([True])
+    flags = [False]
+    for has_arc in corners:
+        flags += [True, False] if has_arc else [False]
+    return np.array(flags, dtype=bool)
+
+
+def build_tables(kind, corners, points, blend):
+    """The derived leaves of a path (arrays): a polyline's or an arc's piece table (without the
+    static ``is_arc``), a spline's :class:`Spline`; () for a line."""
+    if kind == "polyline":
+        return tuple(polyline_pieces(points, blend, corners))[:-1]
+    if kind == "arc":
+        return tuple(arc_pieces(points))[:-1]
+    if kind in ("spline", "points"):
+        return tuple(spline_table(points))
+    return ()
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1))
+def _stored(kind, corners, inputs, stored):
+    """``stored`` (the task's precomputed :func:`build_tables` of ``inputs``), differentiable in
+    ``inputs`` (points, blend) as :func:`build_tables` is: the value costs nothing per sample; a
+    derivative pass with respect to the points differentiates the table's construction."""
+    del inputs
     return stored
 
 
-@_stored_spline.defjvp
-def _stored_spline_jvp(primals, tangents):
-    points, stored = primals
-    _, out_dot = jax.jvp(spline_table, (points,), (tangents[0],))
+@_stored.defjvp
+def _stored_jvp(kind, corners, primals, tangents):
+    inputs, stored = primals
+    _, out_dot = jax.jvp(lambda x: build_tables(kind, corners, *x), (inputs,), (tangents[0],))
     return stored, out_dot
 
 
 def geometry(task, dtype=jnp.float64):
     """The task's path data (line: None; polyline/arc: :class:`Pieces`; spline: :class:`Spline`).
 
-    A spline's table is the task's own (``task.tables``, built with the task), cast to ``dtype``.
+    The tables are the task's own (``task.tables``, built with the task), cast to ``dtype``.
     """
     if task.kind == "line":
         return None
-    P = _points(task, dtype)
-    if task.kind == "polyline":
-        return polyline_pieces(P, jnp.asarray(task.blend, dtype), task.corners)
-    if task.kind == "arc":
-        return arc_pieces(P)
-    if not task.tables:
-        return spline_table(P)
-    stored = Spline(*(jnp.asarray(x, dtype) for x in task.tables))
-    return _stored_spline(P, stored)
+    inputs = (_points(task, dtype), jnp.asarray(task.blend, dtype))
+    if task.tables:
+        stored = tuple(jnp.asarray(x, dtype) for x in task.tables)
+        tables = _stored(task.kind, task.corners, inputs, stored)
+    else:
+        tables = build_tables(task.kind, task.corners, *inputs)
+    if task.kind in ("polyline", "arc"):
+        return Pieces(*tables, is_arc=pieces_is_arc(task.kind, task.corners))
+    return Spline(*tables)
 
 
 def path_length(task, dtype=jnp.float64, geo=None):

@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxenergy.errors import TaskError
-from jaxenergy.path import spline_table
+from jaxenergy.path import build_tables
 
 ANGLES = ("roll", "pitch", "yaw")
 
@@ -53,12 +53,16 @@ def corner_flags(kind, points) -> tuple:
     return tuple(bool(np.arccos(c) > COLLINEAR_ANGLE) for c in cos)
 
 
-def path_tables(kind, points) -> tuple:
-    """The derived leaves of a spline path (:func:`jaxenergy.path.spline_table`), () otherwise."""
-    if kind not in ("spline", "points") or len(points) < 3:
+def path_tables(kind, points, blend, corners) -> tuple:
+    """The derived leaves of a path other than a line (:func:`jaxenergy.path.build_tables`)."""
+    least = {"polyline": 2, "arc": 3, "spline": 3, "points": 3}.get(kind)
+    if least is None or len(points) < least or (kind == "arc" and len(points) != 3):
         return ()
     try:
-        return tuple(spline_table(jnp.asarray(points)))
+        P = jnp.asarray(points)
+        if P.ndim != 2 or P.shape[1] != 3:
+            return ()
+        return build_tables(kind, corners, P, jnp.asarray(blend, P.dtype))
     except (TypeError, ValueError):  # not numbers: validate_task names the value
         return ()
 
@@ -78,7 +82,7 @@ def _leaf_fields(kind: str, law: str, has_nominal_points: bool) -> tuple:
         fields += ("blend",)
     if law == "double_s":
         fields += ("jerk_time",)
-    if kind in ("spline", "points"):
+    if kind != "line":
         fields += ("tables",)
     if has_nominal_points:
         fields += ("nominal_points",)
@@ -132,9 +136,10 @@ class Task:
       source: label of the file a ``points`` path was read from (not a pytree field).
       corners: which inner corners of a polyline carry a blend arc (static, derived from the
         points: collinear corners do not).
-      tables: a spline's coefficients and arc-length table (:func:`jaxenergy.path.spline_table`),
-        leaves derived from ``points`` when the task is built or its points replaced, so that a
-        sample does not rebuild them; derivatives with respect to ``points`` go through them.
+      tables: the path's piece table or spline coefficients and arc-length table
+        (:func:`jaxenergy.path.build_tables`), leaves derived from ``points`` and ``blend`` when the
+        task is built or they are replaced, so that a sample does not rebuild them; derivatives
+        with respect to the points and the blend go through them.
       samples: N = ``sample_count(duration, dt)``, points of the time grid (static; not a
         constructor argument: ``dataclasses.replace`` recomputes it from duration and dt).
         :meth:`replace` keeps it (for traced values: the shape stays), :meth:`with_samples`
@@ -167,7 +172,7 @@ class Task:
         object.__setattr__(self, "samples", sample_count(self.duration, self.dt))
         object.__setattr__(self, "corners", corner_flags(self.kind, self.points))
         _sync_ends(self)
-        object.__setattr__(self, "tables", path_tables(self.kind, self.points))
+        object.__setattr__(self, "tables", path_tables(self.kind, self.points, self.blend, self.corners))
 
     def replace(self, **changes) -> "Task":
         """A copy with some fields changed and the same sample count (shape): works on traced
@@ -175,7 +180,7 @@ class Task:
         if "samples" in changes:
             raise TaskError("Task.replace keeps the sample count: use with_samples(n) to change it")
         values = dict(_fields(self), **changes)
-        if "points" in changes or "kind" in changes:
+        if {"points", "blend", "kind"} & set(changes):
             values.pop("tables")  # derived from the new points
         return _build(values)
 
@@ -271,7 +276,7 @@ def _build(values: dict) -> Task:
     if "corners" not in values:
         object.__setattr__(task, "corners", corner_flags(task.kind, task.points))
     if "tables" not in values:
-        object.__setattr__(task, "tables", path_tables(task.kind, task.points))
+        object.__setattr__(task, "tables", path_tables(task.kind, task.points, task.blend, task.corners))
     _sync_ends(task)
     return task
 

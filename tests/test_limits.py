@@ -345,7 +345,10 @@ def test_cli_evaluate_reports_limits(tc1, capsys):
     out = json.loads(capsys.readouterr().out)
     lim = out["limits"]
     assert set(lim) == {"joint_position", "joint_speed", "joint_torque_peak", "motor_torque_rms", "singularity",
-                        "physical", "all_ok"}
+                        "physical", "tool", "all_ok"}
+    # the TCP's peaks: L / (T - ramp) = 1 / 0.6 m/s and that over the ramp, 1 / (0.6 * 0.15) m/s^2
+    assert lim["tool"]["peak_speed_m_s"] == pytest.approx(1 / 0.6, rel=1e-12)
+    assert lim["tool"]["peak_acceleration_m_s2"] == pytest.approx(1 / (0.6 * 0.15), rel=1e-12)
     assert lim["physical"]["ok"] is True and out["feasible"] is False and out["status"] == "limits"
     assert lim["all_ok"] is False and lim["joint_speed"]["violating_joints"] == [1, 3, 5]
     assert lim["joint_speed"]["peak"] == pytest.approx(float(summary.speed.peak), rel=1e-12)

@@ -449,12 +449,12 @@ def test_task_pytree_round_trips():
         assert np.asarray(batch.points[0][0]).shape == (2,)
 
 
-def test_gradient_through_task_pytree_reaches_spline_points():
-    """jax.grad with respect to the task itself: the spline's derived tables pass their
+def test_gradient_through_task_pytree_reaches_points():
+    """jax.grad with respect to the task itself: the derived tables of every kind pass their
     derivative on to the points (custom JVP), equal to differentiating a rebuilt task."""
-    task = TASKS["spline"]
     f = lambda tk: jnp.sum(P.path_point(tk, 0.4) * jnp.array([1.0, 2.0, 3.0]))  # noqa: E731
-    g_task = jax.grad(f)(task)
-    g_pts = jax.grad(lambda pts: f(task.replace(points=pts)))(task.points)
-    np.testing.assert_allclose(np.asarray(g_task.points), np.asarray(g_pts), rtol=1e-10, atol=1e-12)
-    assert np.abs(np.asarray(g_pts)).max() > 0.1
+    for kind, task in TASKS.items():
+        g_task = jax.grad(f)(task)
+        g_pts = jax.grad(lambda pts, task=task: f(task.replace(points=pts)))(task.points)
+        np.testing.assert_allclose(np.asarray(g_task.points), np.asarray(g_pts), rtol=1e-10, atol=1e-12, err_msg=kind)
+        assert np.abs(np.asarray(g_pts)).max() > 0.1, kind
