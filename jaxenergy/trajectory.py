@@ -33,8 +33,9 @@ from jaxenergy.task import Task
 OrientationFn = Callable[[jax.Array], jax.Array]
 ProgressFn = Callable[[jax.Array], jax.Array]
 """A *progress function* ``law_fn(t) -> s``: the normalised arc length s in [0, 1] along the
-task's straight path at time t [s] (the speed law; :mod:`jaxenergy.timelaw`). Every function
-of this module takes ``law_fn=None``: the task's trapezoidal law (the paper's setting)."""
+task's path at time t [s] (the speed law; :mod:`jaxenergy.timelaw`). Every function of this
+module takes ``law_fn=None``: the task's own law (the trapezoid, the paper's setting, or the
+double-S, :func:`jaxenergy.path.speed_law`)."""
 
 
 class JointState(NamedTuple):
