@@ -458,3 +458,14 @@ def test_gradient_through_task_pytree_reaches_points():
         g_pts = jax.grad(lambda pts, task=task: f(task.replace(points=pts)))(task.points)
         np.testing.assert_allclose(np.asarray(g_task.points), np.asarray(g_pts), rtol=1e-10, atol=1e-12, err_msg=kind)
         assert np.abs(np.asarray(g_pts)).max() > 0.1, kind
+
+
+@pytest.mark.parametrize("name", ["weld-seam", "paint-arc"])
+def test_builtin_jobs_reachable_by_ur5_and_ur10e(name):
+    """The pre-flight (every IK branch, nominal and the bound box, along the whole path) passes."""
+    from jaxenergy.robots import get_robot
+
+    task = load_builtin(name)
+    for robot in ("ur5", "ur10e"):
+        rep = check_reachable(get_robot(robot), task)
+        assert rep.samples == task.samples and rep.max_distance < rep.reach, (name, robot)
