@@ -61,7 +61,7 @@ def _one(robot, params, task, kind, options):
 
 def _one_with_limits(robot, params, task, kind, options, threshold):
     t, ik_start, s = series(robot, task, orientation(task, kind, params), options, dtype=_dtype(robot))
-    return metrics_from_series(task, ik_start, s), limit_summary(robot, t, s, threshold)
+    return metrics_from_series(task, ik_start, s), limit_summary(robot, t, s, threshold, task=task)
 
 
 @_compiled

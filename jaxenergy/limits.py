@@ -29,6 +29,7 @@ from jaxenergy.drive import reflected_inertia
 from jaxenergy.errors import JaxEnergyError, NumericalError
 from jaxenergy.grid import trapezoid_weights
 from jaxenergy.ik import validate_ur_geometry
+from jaxenergy.path import tool_motion
 from jaxenergy.pipeline import MIN_MANIPULABILITY
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.robots import RATED_PAYLOAD
@@ -143,6 +144,22 @@ class PhysicalSummary(NamedTuple):
     ratio: jax.Array
 
 
+class ToolPeaks(NamedTuple):
+    """Peak speed [m/s] and acceleration [m/s^2] of the TCP along its path, and when [s]."""
+
+    speed: jax.Array
+    speed_time: jax.Array
+    acceleration: jax.Array
+    acceleration_time: jax.Array
+
+
+def tool_peaks(task, t) -> ToolPeaks:
+    """:class:`ToolPeaks` of the task's path and own speed law over the times t (N,) [s]."""
+    v, a = jax.vmap(lambda ti: tool_motion(task, ti))(jnp.asarray(t))
+    iv, ia = jnp.argmax(v), jnp.argmax(a)
+    return ToolPeaks(speed=v[iv], speed_time=t[iv], acceleration=a[ia], acceleration_time=t[ia])
+
+
 class LimitSummary(NamedTuple):
     """Feasibility report of one candidate motion (see the module docstring)."""
 
@@ -153,6 +170,7 @@ class LimitSummary(NamedTuple):
     singularity: SingularitySummary
     duration: jax.Array   # motion duration T [s]
     physical: PhysicalSummary
+    tool: ToolPeaks | None = None   # the TCP's peaks (reported, not a limit), when the task is given
 
 
 @dataclasses.dataclass(frozen=True)
@@ -292,7 +310,7 @@ def singularity_summary(t, manipulability, threshold=SINGULARITY_THRESHOLD) -> S
                               first_time=first, ok=~below)
 
 
-def limit_summary(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD) -> LimitSummary:
+def limit_summary(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD, task=None) -> LimitSummary:
     """Feasibility report of one candidate from its time series.
 
     Args:
@@ -302,6 +320,8 @@ def limit_summary(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD) -> L
         manipulability).
       threshold: manipulability threshold of the singularity report [m^3] (None: the arm's
         own, :func:`singularity_threshold`).
+      task: the task, for the TCP's peak speed and acceleration (:class:`ToolPeaks`; None: not
+        reported).
     """
     t = jnp.asarray(t)
     threshold = singularity_threshold(robot) if threshold is None else threshold
@@ -317,7 +337,8 @@ def limit_summary(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD) -> L
                       ratio=r_rms[j], per_joint=rms, per_joint_ratio=r_rms)
     return LimitSummary(position=position, speed=speed, torque_peak=torque, torque_rms=rms_check,
                         singularity=singularity_summary(t, series.manipulability, threshold),
-                        duration=t[-1] - t[0], physical=physical_summary(robot, t, series))
+                        duration=t[-1] - t[0], physical=physical_summary(robot, t, series),
+                        tool=None if task is None else tool_peaks(task, t))
 
 
 def limit_summary_batch(robot: Robot, t, series, threshold=None) -> LimitSummary:
