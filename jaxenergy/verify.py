@@ -232,7 +232,7 @@ def recompute_claims(task: Task, profile: str, params, robot: Robot | None = Non
     e0, m0 = float(nominal.energy[0]), float(nominal.manipulability_index[0])
     fig = evaluate_candidates(task, profile, params if profile != "none" else None, robot, options)
     if profile == "none":
-        fig = type(fig)(*(np.repeat(np.asarray(f), len(params), axis=0) for f in fig))
+        fig = fig.take(np.zeros(len(params), dtype=int))   # the nominal, once per row
     out = []
     for k in range(len(params)):
         e, m = float(fig.energy[k]), float(fig.manipulability_index[k])
