@@ -88,7 +88,7 @@ BACKEND = "mujoco"                           # verification: C MuJoCo, float64
 QUICK = dict(CASES=("paper-tc1",), PAPER_FAMILIES=("poly5",), CONTROL_POINTS=(4,),
              DRIVES={"per_motor": EnergyOptions()},
              PAPER_OPT=OptimizerOptions(candidates_4=64, steps=20),
-             FREE_OPT=OptimizerOptions(candidates_4=16, n_starts=2, steps=30, gradient="fd"))
+             FREE_OPT=OptimizerOptions(candidates_4=128, n_starts=2, steps=30, gradient="fd"))
 
 
 # ----------------------------------------------------------------------------- study
