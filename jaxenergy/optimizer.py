@@ -196,8 +196,9 @@ def evaluator(robot: Robot, task, options: EnergyOptions, opt: OptimizerOptions,
                      opt.screen_samples, penalty, group, mesh)
 
 
-FD_MAX_PARAMS = 32
-"""Padded parameter count up to which stage 2 takes finite differences (``gradient="auto"``)."""
+FD_MAX_PARAMS = 64
+"""Padded parameter count up to which stage 2 takes finite differences (``gradient="auto"``):
+every registered family (bspline32: 64)."""
 
 
 def _gradient(opt: OptimizerOptions, ev: Evaluator) -> str:
@@ -205,8 +206,8 @@ def _gradient(opt: OptimizerOptions, ev: Evaluator) -> str:
 
     ``"auto"``: one-sided finite differences of the forward kernel where they cost less than
     reverse mode, i.e. up to :data:`FD_MAX_PARAMS` padded parameters (measured on the 2-core
-    CPU, BENCHMARKS.md "Optimiser": the stencil is the cheaper for the paper's families, P = 4,
-    and for bspline4-bspline16, P = 8-32), ``jax.value_and_grad`` beyond.
+    CPU, BENCHMARKS.md "Optimiser": the stencil is the cheaper for the paper's families and for
+    bspline4-bspline32, P = 8-64), ``jax.value_and_grad`` beyond.
     """
     if opt.gradient != "auto":
         return opt.gradient

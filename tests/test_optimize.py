@@ -445,14 +445,15 @@ def test_a_new_family_joins_by_one_function():
 
 def test_gradient_option_is_checked_by_name():
     """The default is the one rule ('auto': the stencil up to FD_MAX_PARAMS padded parameters,
-    measured cheaper on the CPU, reverse mode beyond); anything but 'auto', 'fd' or 'autodiff'
-    is refused with the value named."""
+    measured cheaper on the CPU for every registered family, reverse mode beyond); anything but
+    'auto', 'fd' or 'autodiff' is refused with the value named."""
     assert O.OptimizerOptions().gradient == "auto"
     ev = O.evaluator(O.ur5(), TC1, O.EnergyOptions(), O.OptimizerOptions())
     assert O._gradient(O.OptimizerOptions(), ev) == "fd"          # the paper's families: P = 4
     big = O.evaluator(O.ur5(), TC1, O.EnergyOptions(), O.OptimizerOptions(), group=prof.group_of("bspline32"))
-    assert O._gradient(O.OptimizerOptions(), big) == "autodiff"   # bspline32: P = 64
-    assert O._gradient(O.OptimizerOptions(gradient="fd"), big) == "fd"
+    assert prof.padded_size(TC1, big.group) == O.FD_MAX_PARAMS == 64
+    assert O._gradient(O.OptimizerOptions(), big) == "fd"             # bspline32: measured cheaper too
+    assert O._gradient(O.OptimizerOptions(gradient="autodiff"), big) == "autodiff"
     with pytest.raises(JaxEnergyError, match="'reverse'"):
         O.OptimizerOptions(gradient="reverse")
 
