@@ -659,10 +659,10 @@ def _record_of(result):
 def nominal_status(task, robot) -> str:
     """The outcome of the task's nominal motion as ``jaxenergy evaluate`` reports it
     (``"feasible"``, ``"limits"`` or ``"infeasible"``; :func:`outcome_status`)."""
-    from jaxenergy.api import evaluate_profile_with_limits
+    from jaxenergy.api import evaluate
     from jaxenergy.results import limits_report_dict, outcome
 
-    metrics, limits = evaluate_profile_with_limits(task, "none", robot=robot)
+    metrics, limits = evaluate(task, "none", robot=robot, limits=True)
     if not bool(metrics.valid):
         return "infeasible"
     return outcome_status(*outcome(limits_report_dict(limits)), float(metrics.energy))[0]

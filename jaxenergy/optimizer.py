@@ -649,7 +649,9 @@ def _optimize_group(ev: Evaluator, problems, opt: OptimizerOptions, progress,
     tix = np.concatenate([np.full(len(x), p.ti) for p, x in zip(probs, xs)])
     X = np.vstack(xs)
     cut = np.concatenate([[0], np.cumsum([len(x) for x in xs])])[::per].tolist() + [len(X)]
-    fig_all = concatenate([ev.exact(fam[a:b], X[a:b], limits.singularity_threshold, tix[a:b])
+    threshold = (lim.singularity_threshold(ev.robot) if limits.singularity_threshold is None
+                 else limits.singularity_threshold)  # None: the arm's own
+    fig_all = concatenate([ev.exact(fam[a:b], X[a:b], threshold, tix[a:b])
                            for a, b in zip(cut[:-1], cut[1:]) if b > a])
     lim_ok_all = np.asarray(lim.feasible(fig_all.limits))
     final_wall = time.perf_counter() - t0

@@ -220,7 +220,7 @@ class SweepResult(NamedTuple):
 
 def optimize_tasks(tasks, kind: str, robot: Robot | None = None, options: EnergyOptions = EnergyOptions(),
                    opt: OptimizerOptions = OptimizerOptions(), chunk: int = 64, mesh: Mesh | None = None,
-                   threshold: float = lim.SINGULARITY_THRESHOLD, progress: Callable | None = None) -> SweepResult:
+                   threshold: float | None = None, progress: Callable | None = None) -> SweepResult:
     """Optimise profile family ``kind`` (energy) for every task: :func:`jaxenergy.optimizer.optimize_many`
     of the problems ``(task, kind, "energy")`` in lockstep, as rows (a row equals ``optimize``'s).
 
@@ -232,7 +232,8 @@ def optimize_tasks(tasks, kind: str, robot: Robot | None = None, options: Energy
       chunk: tasks per compiled call: the work items of one call are ``chunk * opt.n_starts``
         (at least ``opt.chunk``; rounded up to a multiple of the devices; bounds memory).
       mesh: the devices (:func:`device_mesh`; default all local devices).
-      threshold: manipulability threshold of the singularity report [m^3].
+      threshold: manipulability threshold of the singularity report [m^3] (None: the arm's own,
+        :func:`jaxenergy.limits.singularity_threshold`).
       progress: optional ``progress(stage, done, total)`` callback.
     """
     tasks = list(tasks)
@@ -251,7 +252,7 @@ def optimize_tasks(tasks, kind: str, robot: Robot | None = None, options: Energy
     mesh = device_mesh() if mesh is None else mesh
     run = dataclasses.replace(opt, chunk=max(opt.chunk, chunk * opt.n_starts))
     res = optimize_many([(t, kind, "energy") for t in tasks], robot, options, run, progress,
-                        lim.LimitOptions(singularity_threshold=float(threshold)),
+                        lim.LimitOptions(singularity_threshold=None if threshold is None else float(threshold)),
                         mesh=None if mesh.devices.size == 1 else mesh, on_failure="status")
     B = len(tasks)
     nominal_ok = np.array([bool(r.nominal.admissible) for r in res])

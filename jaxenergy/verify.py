@@ -176,7 +176,7 @@ def _exact_records(task: Task, profile: str, params, robot: Robot, options: Ener
     padded = np.stack([prof.pad_params(task, kind, check_profile_params(task, kind, list(p), check_bounds=False))
                        for p in rows])
     ev = evaluator(robot, task, options, OptimizerOptions(), group=prof.group_of(kind))
-    fig = ev.exact(np.full(len(padded), prof.family_index(kind)), padded, lim.SINGULARITY_THRESHOLD)
+    fig = ev.exact(np.full(len(padded), prof.family_index(kind)), padded, lim.singularity_threshold(robot))
     records, status = [], []
     for k in range(len(padded)):
         rec = fig.take(k)

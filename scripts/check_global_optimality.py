@@ -44,7 +44,7 @@ import numpy as np  # noqa: E402
 import scipy.optimize  # noqa: E402
 
 from jaxenergy import profiles as prof  # noqa: E402
-from jaxenergy.api import evaluate_batch  # noqa: E402
+from jaxenergy.api import evaluate as evaluate_profiles  # noqa: E402
 from jaxenergy.electrical import EnergyOptions  # noqa: E402
 from jaxenergy.metrics import evaluate  # noqa: E402
 from jaxenergy.optimizer import optimize_many  # noqa: E402
@@ -68,7 +68,7 @@ def grid_reference(task, n, chunk):
         block = pts[a:a + chunk]
         pad = chunk - len(block)
         x = np.concatenate([block, np.repeat(block[:1], pad, axis=0)]) if pad else block
-        m = jax.device_get(evaluate_batch(robot, jnp.asarray(x), task, "constant"))
+        m = jax.device_get(evaluate_profiles(task, "constant", np.asarray(x), robot=robot))
         E.append(np.asarray(m.energy)[:len(block)])
         invm.append(np.asarray(m.inverse_manipulability)[:len(block)])
         ok.append((np.asarray(m.valid) & np.asarray(m.finite))[:len(block)])
