@@ -2,10 +2,13 @@
 
 For arms without the UR closed form (:mod:`jaxenergy.ik`), the ``"numeric"`` entry of
 :data:`jaxenergy.trajectory.IK_STRATEGIES`. :func:`solve_start` finds the start configuration
-from the task's IK reference at t = 0 (it fixes the branch); :func:`track` reaches a sample by
-continuation from it (a warm start, no gradient); :func:`solve_pose` polishes by Newton steps,
-with derivatives by the implicit function theorem (``dq = -J^-1 (de/dx) dx``);
-:func:`joint_rates` gives qd, qdd through ``J^-1``. A sample whose residual exceeds
+from the task's IK reference at t = 0 (it fixes the branch); :func:`solve_path` follows the
+path from it once per motion, a table of converged configurations at evenly spaced knots (a
+``lax.scan``, each knot warm-started from the previous two); :func:`seed` interpolates that
+table at a sample's time (a warm start, no gradient); :func:`solve_pose` polishes by Newton
+steps, with derivatives by the implicit function theorem (``dq = -J^-1 (de/dx) dx``);
+:func:`joint_rates` gives qd, qdd through ``J^-1``. :func:`track` is the per-sample
+continuation from t = 0 (a reference for the table's answers). A sample whose residual exceeds
 :func:`residual_tol` is not ``valid``. The method in full: docs/ik_notes.md, "Arms without the
 closed form".
 
@@ -21,10 +24,14 @@ from jaxenergy.errors import IKConvergenceError
 from jaxenergy.kinematics import fk, jacobian
 from jaxenergy.robot import Robot
 
-# Continuation steps from t = 0 to each sample, Newton corrections per step, final Newton steps.
+# Intervals of the path table (solve_path) and Newton corrections per knot; final Newton steps
+# per sample from the table's interpolated seed.
+PATH_KNOTS = 32
+PATH_NEWTON = 3
+POLISH_NEWTON = 3
+# Continuation steps from t = 0 to one sample and Newton corrections per step (track).
 TRACK_STEPS = 16
 TRACK_NEWTON = 2
-POLISH_NEWTON = 3
 # Iterations and the largest joint step [rad] of the damped solve from the IK reference.
 START_ITERATIONS = 60
 START_MAX_STEP = 0.5
@@ -116,6 +123,44 @@ def track(robot: Robot, pose_fn, q0, t):
     return jax.lax.stop_gradient(q)
 
 
+def solve_path(robot: Robot, pose_fn, q0, duration):
+    """Path table (PATH_KNOTS + 1, 6) [rad]: the solutions at ``tau_j = j duration / PATH_KNOTS``.
+
+    One ``lax.scan`` along the knots from the start configuration ``q0``: each knot starts from
+    the secant prediction ``2 q_j - q_(j-1)`` of the two before it, then ``PATH_NEWTON`` Newton
+    steps limited to ``START_MAX_STEP`` rad, so the table stays on the start's branch. No
+    derivative (warm starts; every sample is solved again by :func:`solve_pose`).
+
+    Args:
+      pose_fn: ``tau -> (R (3, 3), p (3,))`` the target pose along the path.
+      q0: (6,) start configuration (:func:`solve_start`).
+      duration: () the path's duration [s].
+    """
+    robot, q0, duration = (jax.lax.stop_gradient(x) for x in (robot, q0, duration))
+    taus = duration * jnp.arange(PATH_KNOTS + 1, dtype=q0.dtype) / PATH_KNOTS
+
+    def step(carry, tau):
+        q_prev, q = carry
+        R, p = pose_fn(tau)
+        q_new = jax.lax.fori_loop(0, PATH_NEWTON, lambda _, x: _newton(robot, x, R, p, START_MAX_STEP),
+                                  2.0 * q - q_prev)
+        return (q, q_new), q_new
+
+    _, table = jax.lax.scan(step, (q0, q0), taus)
+    return jax.lax.stop_gradient(table)
+
+
+def seed(table, t, duration):
+    """Warm start (6,) at time ``t`` [s]: the path table (:func:`solve_path`) interpolated
+    linearly between its two knots around ``t`` (clamped to the path); no gradient."""
+    table, t, duration = (jax.lax.stop_gradient(x) for x in (table, t, duration))
+    m = table.shape[0] - 1
+    u = jnp.clip(t / duration * m, 0.0, float(m))
+    j = jnp.clip(jnp.floor(u), 0, m - 1).astype(jnp.int32)
+    w = u - j
+    return (1.0 - w) * table[j] + w * table[j + 1]
+
+
 def _vee(S):
     A = 0.5 * (S - S.T)
     return jnp.stack([A[2, 1], A[0, 2], A[1, 0]])
@@ -137,5 +182,5 @@ def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd):
     return qd, qdd
 
 
-__all__ = ["IKConvergenceError", "converged", "joint_rates", "pose_residual", "residual_tol", "solve_pose",
-           "solve_start", "track"]
+__all__ = ["IKConvergenceError", "converged", "joint_rates", "pose_residual", "residual_tol", "seed",
+           "solve_path", "solve_pose", "solve_start", "track"]

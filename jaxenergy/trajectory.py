@@ -98,9 +98,11 @@ class IKStrategy(NamedTuple):
     brax's environments choose a physics pipeline once.
 
     Attributes:
-      start: ``(robot, task, R, p) -> start``, the *IK start* that fixes which solution the
-        path follows, from the tool pose at t0: the UR closed form's branch (a sign triple
-        (3,) nearest ``task.ik_reference``), the numerical IK's start configuration (n,) [rad].
+      start: ``(robot, task, R, p, pose_fn) -> start``, the *IK start* that fixes which
+        solution the path follows, from the tool pose (R, p) at t0 (``pose_fn``: ``tau -> (R,
+        p)`` along the path): the UR closed form's branch (a sign triple (3,) nearest
+        ``task.ik_reference``), the numerical IK's path table (PATH_KNOTS + 1, n) [rad] whose
+        row 0 is its start configuration (:func:`jaxenergy.ik_numeric.solve_path`).
       joint_state: ``(robot, task, rpy_fn, start, t, law_fn) -> JointState`` at time t.
       manipulability: ``(robot, JointState) -> m = |det J|`` of that joint state.
       closed_form: every pose is solved exactly, so an unreachable pose is proven so (the
@@ -113,24 +115,26 @@ class IKStrategy(NamedTuple):
     closed_form: bool
 
 
-def _start_ur(robot: Robot, task: Task, R, p):
+def _start_ur(robot: Robot, task: Task, R, p, pose_fn=None):
     sol = ik_mod.ik(robot, R, p)
     q_ref = jnp.stack(_task_vec(task.ik_reference, sol.q.dtype))
     index = ik_mod.nearest_branch(sol.q, sol.valid, q_ref)
     return jnp.asarray(ik_mod.BRANCHES, dtype=sol.q.dtype)[index]
 
 
-def _start_numeric(robot: Robot, task: Task, R, p):
-    return ik_numeric.solve_start(robot, R, p, jnp.stack(_task_vec(task.ik_reference, R.dtype)))
+def _start_numeric(robot: Robot, task: Task, R, p, pose_fn):
+    q0 = ik_numeric.solve_start(robot, R, p, jnp.stack(_task_vec(task.ik_reference, R.dtype)))
+    return ik_numeric.solve_path(robot, pose_fn, q0, jnp.asarray(task.duration, R.dtype))
 
 
 def select_branch(robot: Robot, task: Task, rpy_fn: OrientationFn, t0=None, law_fn: ProgressFn | None = None):
     """The IK start at t0 (default 0) of the robot's IK (:attr:`IKStrategy.start`): the sign
     triple (3,) of the valid closed-form branch nearest ``task.ik_reference``, or the numerical
-    IK's start configuration (n,) [rad] reached from it (:func:`jaxenergy.ik_numeric.solve_start`)."""
+    IK's path table from the start configuration reached from it (row 0;
+    :func:`jaxenergy.ik_numeric.solve_path`)."""
     t0 = jnp.zeros(()) if t0 is None else t0
     R, p = tool_pose(task, rpy_fn, t0, law_fn)
-    return ik_strategy(robot).start(robot, task, R, p)
+    return ik_strategy(robot).start(robot, task, R, p, lambda tau: tool_pose(task, rpy_fn, tau, law_fn))
 
 
 def joint_state(robot: Robot, task: Task, rpy_fn: OrientationFn, start, t,
@@ -161,10 +165,10 @@ def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, q_start
                         law_fn: ProgressFn | None = None) -> JointState:
     """:func:`joint_state` by the numerical IK (:mod:`jaxenergy.ik_numeric`), any 6-joint arm.
 
-    q by continuation from the start configuration ``q_start`` (:func:`select_branch`) and
-    Newton polish, differentiable by the implicit function theorem; qd and qdd from the tool
-    pose's Taylor jet through ``J^-1``; each q within pi of ``task.ik_reference`` as in the
-    closed form.
+    q by Newton polish from the path table ``q_start`` (:func:`select_branch`) interpolated at
+    t (:func:`jaxenergy.ik_numeric.seed`), differentiable by the implicit function theorem; qd
+    and qdd from the tool pose's Taylor jet through ``J^-1``; each q within pi of
+    ``task.ik_reference`` as in the closed form.
     """
     dtype = jnp.result_type(t)
     Rj, pj = tool_pose_jet(task, rpy_fn, t, law_fn)
@@ -174,8 +178,7 @@ def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, q_start
 
     R, Rd, Rdd = part(Rj, "v"), part(Rj, "d"), part(Rj, "dd")
     p, pd, pdd = (jnp.stack([getattr(x, k) for x in pj]) for k in ("v", "d", "dd"))
-    q0 = jnp.asarray(q_start, dtype)
-    guess = ik_numeric.track(robot, lambda tau: tool_pose(task, rpy_fn, tau, law_fn), q0, t)
+    guess = ik_numeric.seed(jnp.asarray(q_start, dtype), t, jnp.asarray(task.duration, dtype))
     q = ik_numeric.solve_pose(robot, R, p, guess)
     valid = ik_numeric.converged(robot, q, R, p)
     qd, qdd = ik_numeric.joint_rates(robot, q, R, Rd, Rdd, pd, pdd)

@@ -2,21 +2,27 @@
 implicit-function derivatives, energies and the convergence error."""
 
 import dataclasses
+import os
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxenergy import ik as ik_mod
+from jaxenergy import ik_numeric
 from jaxenergy.errors import IKConvergenceError, UnreachableError
 from jaxenergy.optimizer import OptimizerOptions, optimize
 from jaxenergy.pipeline import sample
 from jaxenergy.profiles import nominal_params, orientation
 from jaxenergy.reach import check_reachable
 from jaxenergy.robot import ur5
+from jaxenergy.robot_file import load_robot
 from jaxenergy.robots import get_robot
-from jaxenergy.taskfile import resolve_task
-from jaxenergy.trajectory import joint_state, select_branch
+from jaxenergy.taskfile import load_task, resolve_task
+from jaxenergy.trajectory import joint_state, select_branch, tool_pose
+
+MODELS = os.path.join(os.path.dirname(__file__), "models")
 
 # Joint angles: the issue's bound; measured ~1e-15 rad (Newton to machine precision).
 Q_TOL = 1e-10
@@ -101,3 +107,47 @@ def test_same_optimum_constant_family():
     numeric = optimize(task, "constant", "energy", robot=_numeric(ur5()), opt=opt)
     np.testing.assert_allclose(numeric.params, closed.params, atol=1e-8)
     assert abs(numeric.energy - closed.energy) <= 1e-8 * closed.energy
+
+
+@jax.jit
+def _table_and_reference(robot, task, params, t):
+    """q (len(t), 6) of the pipeline's numerical IK (path table, then polish) beside the same
+    samples each solved by continuation from the start configuration (ik_numeric.track), and
+    the table's dq/dparams at t (forward mode, through the implicit-function JVP)."""
+    def q_of(p, ti):
+        fn = orientation(task, "linear", p)
+        return jnp.stack(joint_state(robot, task, fn, select_branch(robot, task, fn, jnp.zeros(())), ti).q)
+
+    fn = orientation(task, "linear", params)
+    R0, p0 = tool_pose(task, fn, jnp.zeros(()))
+    q0 = ik_numeric.solve_start(robot, R0, p0, jnp.asarray(task.ik_reference, t.dtype))
+
+    def reference(ti):
+        R, p = tool_pose(task, fn, ti)
+        guess = ik_numeric.track(robot, lambda tau: tool_pose(task, fn, tau), q0, ti)
+        q = ik_numeric.solve_pose(robot, R, p, guess)
+        return jnp.stack([ik_mod.unwrap_near(q[i], task.ik_reference[i]) for i in range(6)])
+
+    q = jax.vmap(lambda ti: q_of(params, ti))(t)
+    dq = jax.vmap(lambda ti: jax.jacfwd(lambda p: q_of(p, ti))(params))(t)
+    return q, jax.vmap(reference)(t), dq
+
+
+@pytest.mark.parametrize("which", ["ur5", "ur10e", "arm6"])
+def test_path_table_equals_per_sample_continuation(which):
+    """The path table's warm starts reach the solution that per-sample continuation from the
+    start configuration reaches, to 1e-12 rad (both Newton-converged), on the UR5, the UR10e
+    and the non-UR arm of tests/models; dq/dparams finite."""
+    if which == "arm6":
+        robot = load_robot(os.path.join(MODELS, "arm6.xml"))
+        task = load_task(os.path.join(MODELS, "arm6-line.toml"))
+    else:
+        robot = _numeric(dataclasses.replace(get_robot(which), name=""))  # one compile for both
+        task = resolve_task("paper-tc1")
+    assert robot.ik == "numeric"
+    p0 = jnp.asarray(nominal_params(task, "linear"))
+    params = p0 + 0.5 * jnp.asarray([0.1, -0.15, 0.05, 0.2])[:p0.size]
+    t = jnp.linspace(0.0, task.duration, 9)
+    q, q_ref, dq = jax.device_get(_table_and_reference(robot, task, params, t))
+    np.testing.assert_allclose(q, q_ref, atol=1e-12, rtol=0)
+    assert np.isfinite(dq).all()
