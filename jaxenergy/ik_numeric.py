@@ -19,16 +19,17 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import jax.scipy.linalg
 
 from jaxenergy.errors import IKConvergenceError
 from jaxenergy.kinematics import fk, jacobian
 from jaxenergy.robot import Robot
 
-# Intervals of the path table (solve_path) and Newton corrections per knot; final Newton steps
-# per sample from the table's interpolated seed.
-PATH_KNOTS = 32
+# Intervals of the path table (solve_path) and Newton corrections per knot; chord steps per
+# sample from the table's interpolated seed (solve_pose).
+PATH_KNOTS = 64
 PATH_NEWTON = 3
-POLISH_NEWTON = 3
+POLISH_STEPS = 4
 # Continuation steps from t = 0 to one sample and Newton corrections per step (track).
 TRACK_STEPS = 16
 TRACK_NEWTON = 2
@@ -66,12 +67,22 @@ def _newton(robot: Robot, q, R_t, p_t, max_step=None):
 
 @jax.custom_jvp
 def solve_pose(robot: Robot, R_t, p_t, q_guess):
-    """Joint angles (6,) [rad] reaching the pose (R_t, p_t) near ``q_guess`` (Newton steps).
+    """Joint angles (6,) [rad] reaching the pose (R_t, p_t) near ``q_guess`` (chord steps).
 
-    Derivatives with respect to the pose and the robot's parameters by the implicit
-    function theorem (module docstring); none with respect to ``q_guess``.
+    ``POLISH_STEPS`` chord (simplified Newton) steps: the Jacobian at ``q_guess`` factored once
+    and reused, the residual evaluated at every iterate; from a seed within ~1e-3 rad each
+    step gains that factor, so the result is converged to rounding. Derivatives with respect
+    to the pose and the robot's parameters by the implicit function theorem (module
+    docstring); none with respect to ``q_guess``.
     """
-    return jax.lax.fori_loop(0, POLISH_NEWTON, lambda _, q: _newton(robot, q, R_t, p_t), q_guess)
+    lu = jax.scipy.linalg.lu_factor(jacobian(robot, q_guess))
+
+    def step(_, q):
+        q_new = q - jax.scipy.linalg.lu_solve(lu, pose_residual(robot, q, R_t, p_t))
+        # a singular step (non-finite) keeps the last iterate; the residual then flags it
+        return jnp.where(jnp.all(jnp.isfinite(q_new)), q_new, q)
+
+    return jax.lax.fori_loop(0, POLISH_STEPS, step, q_guess)
 
 
 @solve_pose.defjvp
@@ -173,12 +184,12 @@ def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd):
       R, Rd, Rdd: (3, 3) tool orientation and its first and second time derivatives.
       pd, pdd: (3,) tool point velocity [m/s] and acceleration [m/s^2].
     """
-    J = jacobian(robot, q)
+    lu = jax.scipy.linalg.lu_factor(jacobian(robot, q))
     w = _vee(Rd @ R.T)
     wd = _vee(Rdd @ R.T + Rd @ Rd.T)
-    qd = jnp.linalg.solve(J, jnp.concatenate([pd, w]))
+    qd = jax.scipy.linalg.lu_solve(lu, jnp.concatenate([pd, w]))
     _, Jd = jax.jvp(lambda x: jacobian(robot, x), (q,), (qd,))
-    qdd = jnp.linalg.solve(J, jnp.concatenate([pdd, wd]) - Jd @ qd)
+    qdd = jax.scipy.linalg.lu_solve(lu, jnp.concatenate([pdd, wd]) - Jd @ qd)
     return qd, qdd
 
 

@@ -3,7 +3,8 @@
 Times the pipeline's joint stage, :func:`jaxenergy.trajectory.joint_state` (tool-pose jet ->
 IK -> q, qd, qdd), for K candidates of test-case 1 (a random poly5 orientation profile each)
 x N = 751 samples, on the UR5 twice: ``ik="ur"`` (closed form on jets) and ``ik="numeric"``
-(continuation from the start configuration, Newton polish, qd/qdd by J^-1). Also the whole
+(the path table once per candidate, each sample's chord polish from it, qd/qdd by J^-1; the
+table is part of the IK start, so it is inside the timed kernels). Also the whole
 per-sample pipeline (:func:`jaxenergy.pipeline.sample`, drawn power summed) for both. Reports
 samples/s (K x N / median run time), the ratio, the compile times, the device kind and the
 load average; and checks that the two agree (max |q difference| <= 1e-10 rad in float64),

@@ -111,9 +111,10 @@ def test_same_optimum_constant_family():
 
 @jax.jit
 def _table_and_reference(robot, task, params, t):
-    """q (len(t), 6) of the pipeline's numerical IK (path table, then polish) beside the same
-    samples each solved by continuation from the start configuration (ik_numeric.track), and
-    the table's dq/dparams at t (forward mode, through the implicit-function JVP)."""
+    """q (len(t), 6) of the pipeline's numerical IK (path table, seed, chord polish) beside the
+    same samples each solved by continuation from the start configuration (ik_numeric.track)
+    and 3 full Newton steps, and the pipeline's dq/dparams at t (forward mode, through the
+    implicit-function JVP)."""
     def q_of(p, ti):
         fn = orientation(task, "linear", p)
         return jnp.stack(joint_state(robot, task, fn, select_branch(robot, task, fn, jnp.zeros(())), ti).q)
@@ -125,7 +126,7 @@ def _table_and_reference(robot, task, params, t):
     def reference(ti):
         R, p = tool_pose(task, fn, ti)
         guess = ik_numeric.track(robot, lambda tau: tool_pose(task, fn, tau), q0, ti)
-        q = ik_numeric.solve_pose(robot, R, p, guess)
+        q = jax.lax.fori_loop(0, 3, lambda _, x: ik_numeric._newton(robot, x, R, p), guess)  # 3 Newton steps
         return jnp.stack([ik_mod.unwrap_near(q[i], task.ik_reference[i]) for i in range(6)])
 
     q = jax.vmap(lambda ti: q_of(params, ti))(t)
