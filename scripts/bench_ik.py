@@ -14,7 +14,11 @@ Every timing: compile separate from run (``jit(...).lower(...).compile()``), the
 blocked on, the first run dropped, the median of the rest.
 
 Usage:
-  python scripts/bench_ik.py [--ks 1,64,1024] [--repeats 5] [--dtype float64] [--json]
+  python scripts/bench_ik.py [--ks 1,64,1024] [--stages joint_state,pipeline] [--repeats 5]
+                             [--dtype float64] [--json]
+
+Each row is also written to stderr as soon as it is measured. The agreement check needs the
+``joint_state`` stage (it is skipped, and said so, without it).
 """
 
 from __future__ import annotations
@@ -81,10 +85,15 @@ def timed(fn, arg, repeats):
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ks", default="1,64,1024", help="comma-separated candidate counts")
+    ap.add_argument("--stages", default="joint_state,pipeline", help="comma-separated: joint_state, pipeline")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--dtype", default="float64", choices=("float64", "float32"))
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+    stages = [x for x in args.stages.split(",") if x]
+    for x in stages:
+        if x not in ("joint_state", "pipeline"):
+            ap.error(f"--stages: unknown stage {x!r}; expected joint_state or pipeline")
     dtype = jnp.dtype(args.dtype)
     task = resolve_task("paper-tc1")
     t = time_grid(task, dtype)
@@ -98,7 +107,7 @@ def main() -> int:
     for K in (int(k) for k in args.ks.split(",")):
         params = jnp.asarray(rng.uniform(lo, hi, (K, lo.size)), dtype)
         outs = {}
-        for stage in ("joint_state", "pipeline"):
+        for stage in stages:
             row = {"K": K, "stage": stage}
             for kind, robot in robots.items():
                 out, c, r = timed(kernels(robot, task, t)[stage], params, args.repeats)
@@ -107,6 +116,9 @@ def main() -> int:
                 row[f"{kind}_compile_s"] = c
             row["numeric_over_closed"] = row["numeric_samples_per_s"] / row["closed_samples_per_s"]
             report["rows"].append(row)
+            print(json.dumps(row), file=sys.stderr, flush=True)
+        if "joint_state" not in stages:
+            continue
         dq = float(np.max(np.abs(outs[("joint_state", "numeric")] - outs[("joint_state", "closed")])))
         report.setdefault("max_q_difference_rad", {})[K] = dq
         if args.dtype == "float64" and not dq <= Q_TOL:
@@ -121,7 +133,7 @@ def main() -> int:
             print(f"  K={row['K']:6d} {row['stage']:12s} closed {row['closed_samples_per_s']:12.4g} /s  numeric "
                   f"{row['numeric_samples_per_s']:12.4g} /s  ratio {row['numeric_over_closed']:.3f}  (compile "
                   f"{row['closed_compile_s']:.1f} s / {row['numeric_compile_s']:.1f} s)")
-        print(f"  max |q numeric - q closed| = {report['max_q_difference_rad']} rad; check "
+        print(f"  max |q numeric - q closed| = {report.get('max_q_difference_rad', 'not checked')} rad; check "
               f"{'ok' if ok else 'FAILED'}")
     return 0 if ok else 1
 
