@@ -3,14 +3,13 @@
 For arms without the UR closed form (:mod:`jaxenergy.ik`), the ``"numeric"`` entry of
 :data:`jaxenergy.trajectory.IK_STRATEGIES`. :func:`solve_start` finds the start configuration
 from the task's IK reference at t = 0 (it fixes the branch); :func:`solve_path` follows the
-path from it once per motion, a table of converged configurations at evenly spaced knots (a
-``lax.scan``, each knot warm-started from the previous two); :func:`seed` interpolates that
-table at a sample's time (a warm start, no gradient); :func:`solve_pose` polishes by Newton
-steps, with derivatives by the implicit function theorem (``dq = -J^-1 (de/dx) dx``);
-:func:`joint_rates` gives qd, qdd through ``J^-1``. :func:`track` is the per-sample
-continuation from t = 0 (a reference for the table's answers). A sample whose residual exceeds
-:func:`residual_tol` is not ``valid``. The method in full: docs/ik_notes.md, "Arms without the
-closed form".
+path from it once per motion (a ``lax.scan`` over evenly spaced knots); :func:`seed`
+interpolates that table at a sample's time (a warm start, no gradient); :func:`solve_pose`
+polishes by chord steps, with derivatives by the implicit function theorem
+(``dq = -J^-1 (de/dx) dx``); :func:`joint_rates` gives qd, qdd through ``J^-1``;
+:func:`track` is per-sample continuation from t = 0 (the table's reference). A sample whose
+residual exceeds :func:`residual_tol` is not ``valid``. The method in full: docs/ik_notes.md,
+"Arms without the closed form".
 
 One sample per function; batch with ``jax.vmap`` at the call site.
 """
