@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import jax.scipy.linalg
 
 from jaxenergy.errors import IKConvergenceError
 from jaxenergy.kinematics import fk, jacobian
@@ -64,6 +63,27 @@ def _newton(robot: Robot, q, R_t, p_t, max_step=None):
     return jnp.where(jnp.all(jnp.isfinite(q_new)), q_new, q)
 
 
+def inverse_det(A):
+    """(inverse (n, n), determinant ()) of a small square matrix by Gauss-Jordan elimination
+    with partial pivoting, unrolled: elementwise work that ``jax.vmap`` batches into fused
+    loops (no per-matrix LAPACK call). A singular matrix gives non-finite entries."""
+    n = A.shape[0]
+    idx = jnp.arange(n)
+    M = jnp.concatenate([A, jnp.eye(n, dtype=A.dtype)], axis=1)
+    det = jnp.ones((), A.dtype)
+    for k in range(n):
+        col = jnp.where(idx >= k, jnp.abs(M[:, k]), -1.0)
+        is_p = idx == jnp.argmax(col)
+        row_p = jnp.sum(jnp.where(is_p[:, None], M, 0.0), axis=0)
+        swapped = jnp.any(is_p & (idx != k))
+        M = jnp.where((idx == k)[:, None], row_p, jnp.where(is_p[:, None], M[k], M))
+        pivot = row_p[k]
+        det = det * jnp.where(swapped, -pivot, pivot)
+        row_k = M[k] / pivot
+        M = jnp.where((idx == k)[:, None], row_k, M - M[:, k:k + 1] * row_k)
+    return M[:, n:], det
+
+
 @jax.custom_jvp
 def solve_pose(robot: Robot, R_t, p_t, q_guess):
     """Joint angles (6,) [rad] reaching the pose (R_t, p_t) near ``q_guess`` (chord steps).
@@ -74,10 +94,10 @@ def solve_pose(robot: Robot, R_t, p_t, q_guess):
     to the pose and the robot's parameters by the implicit function theorem (module
     docstring); none with respect to ``q_guess``.
     """
-    lu = jax.scipy.linalg.lu_factor(jacobian(robot, q_guess))
+    J_inv, _ = inverse_det(jacobian(robot, q_guess))
 
     def step(_, q):
-        q_new = q - jax.scipy.linalg.lu_solve(lu, pose_residual(robot, q, R_t, p_t))
+        q_new = q - J_inv @ pose_residual(robot, q, R_t, p_t)
         # a singular step (non-finite) keeps the last iterate; the residual then flags it
         return jnp.where(jnp.all(jnp.isfinite(q_new)), q_new, q)
 
@@ -183,14 +203,14 @@ def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd):
       R, Rd, Rdd: (3, 3) tool orientation and its first and second time derivatives.
       pd, pdd: (3,) tool point velocity [m/s] and acceleration [m/s^2].
     """
-    lu = jax.scipy.linalg.lu_factor(jacobian(robot, q))
+    J_inv, _ = inverse_det(jacobian(robot, q))
     w = _vee(Rd @ R.T)
     wd = _vee(Rdd @ R.T + Rd @ Rd.T)
-    qd = jax.scipy.linalg.lu_solve(lu, jnp.concatenate([pd, w]))
+    qd = J_inv @ jnp.concatenate([pd, w])
     _, Jd = jax.jvp(lambda x: jacobian(robot, x), (q,), (qd,))
-    qdd = jax.scipy.linalg.lu_solve(lu, jnp.concatenate([pdd, wd]) - Jd @ qd)
+    qdd = J_inv @ (jnp.concatenate([pdd, wd]) - Jd @ qd)
     return qd, qdd
 
 
-__all__ = ["IKConvergenceError", "converged", "joint_rates", "pose_residual", "residual_tol", "seed",
+__all__ = ["IKConvergenceError", "converged", "inverse_det", "joint_rates", "pose_residual", "residual_tol", "seed",
            "solve_path", "solve_pose", "solve_start", "track"]
