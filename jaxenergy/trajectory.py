@@ -194,9 +194,10 @@ IK_STRATEGIES = {
     "ur": IKStrategy(start=_start_ur, joint_state=joint_state_ur,
                      manipulability=lambda robot, js: jnp.abs(det_jacobian_ur_cs(robot, js.cs)),
                      closed_form=True),
-    # any 6-joint arm: Newton along the path; m(q) = |det J| by LU
+    # any 6-joint arm: Newton along the path; m(q) = |det J| by unrolled elimination
     "numeric": IKStrategy(start=_start_numeric, joint_state=joint_state_numeric,
-                          manipulability=lambda robot, js: jnp.abs(jnp.linalg.det(jacobian(robot, jnp.stack(js.q)))),
+                          manipulability=lambda robot, js: jnp.abs(
+                              ik_numeric.inverse_det(jacobian(robot, jnp.stack(js.q)))[1]),
                           closed_form=False),
 }
 

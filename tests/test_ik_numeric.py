@@ -47,7 +47,7 @@ def _states(robot, task, params, t):
     def one(p, ti):
         fn = orientation(task, "linear", p)
         s = sample(robot, task, fn, select_branch(robot, task, fn, jnp.zeros(())), ti)
-        return jnp.stack(s.q), jnp.stack(s.qd), jnp.stack(s.qdd), s.drawn, s.valid
+        return jnp.stack(s.q), jnp.stack(s.qd), jnp.stack(s.qdd), s.drawn, s.manipulability, s.valid
 
     def at(ti):
         out = one(params, ti)
@@ -63,14 +63,16 @@ def test_numeric_equals_closed_form(name):
     params = jnp.asarray(nominal_params(task, "linear")) + jnp.asarray([0.1, -0.15, 0.05, 0.2])
     closed = dataclasses.replace(get_robot(name), name="")  # one compile for both arms
     t = jnp.asarray(TIMES)
-    (q, qd, qdd, drawn, valid), dq = jax.device_get(_states(closed, task, params, t))
-    (qn, qdn, qddn, drawnn, validn), dqn = jax.device_get(_states(_numeric(closed), task, params, t))
+    (q, qd, qdd, drawn, m, valid), dq = jax.device_get(_states(closed, task, params, t))
+    (qn, qdn, qddn, drawnn, mn, validn), dqn = jax.device_get(_states(_numeric(closed), task, params, t))
     assert valid.all() and validn.all()
     np.testing.assert_allclose(qn, q, atol=Q_TOL, rtol=0)
     np.testing.assert_allclose(qdn, qd, atol=RATE_TOL, rtol=0)
     np.testing.assert_allclose(qddn, qdd, atol=RATE_TOL * 10, rtol=0)
     np.testing.assert_allclose(dqn, dq, atol=GRAD_TOL, rtol=0)
     np.testing.assert_allclose(drawnn, drawn, atol=POWER_TOL, rtol=0)
+    # |det J| by elimination against the UR closed-form determinant; measured ~1e-15 relative
+    np.testing.assert_allclose(mn, m, rtol=1e-10, atol=0)
 
 
 @pytest.mark.slow  # ~10 s; the default-suite budget (forward derivatives stay default)
