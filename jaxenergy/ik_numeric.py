@@ -27,7 +27,7 @@ from jaxenergy.robot import Robot
 # sample from the table's interpolated seed (solve_pose).
 PATH_KNOTS = 64
 PATH_NEWTON = 3
-POLISH_STEPS = 4
+POLISH_STEPS = 5
 # Continuation steps from t = 0 to one sample and Newton corrections per step (track).
 TRACK_STEPS = 16
 TRACK_NEWTON = 2
