@@ -76,11 +76,11 @@ def inverse_det(A):
         is_p = idx == jnp.argmax(col)
         row_p = jnp.sum(jnp.where(is_p[:, None], M, 0.0), axis=0)
         swapped = jnp.any(is_p & (idx != k))
-        M = jnp.where((idx == k)[:, None], row_p, jnp.where(is_p[:, None], M[k], M))
+        M = jnp.where((idx == k)[:, None], row_p[None, :], jnp.where(is_p[:, None], M[k][None, :], M))
         pivot = row_p[k]
         det = det * jnp.where(swapped, -pivot, pivot)
         row_k = M[k] / pivot
-        M = jnp.where((idx == k)[:, None], row_k, M - M[:, k:k + 1] * row_k)
+        M = jnp.where((idx == k)[:, None], row_k[None, :], M - M[:, k:k + 1] * row_k[None, :])
     return M[:, n:], det
 
 
