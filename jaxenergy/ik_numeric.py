@@ -2,12 +2,14 @@
 
 For arms without the UR closed form (:mod:`jaxenergy.ik`), the ``"numeric"`` entry of
 :data:`jaxenergy.trajectory.IK_STRATEGIES`. :func:`solve_start` finds the start configuration
-from the task's IK reference at t = 0 (it fixes the branch); :func:`track` reaches a sample by
-continuation from it (a warm start, no gradient); :func:`solve_pose` polishes by Newton steps,
-with derivatives by the implicit function theorem (``dq = -J^-1 (de/dx) dx``);
-:func:`joint_rates` gives qd, qdd through ``J^-1``. A sample whose residual exceeds
-:func:`residual_tol` is not ``valid``. The method in full: docs/ik_notes.md, "Arms without the
-closed form".
+from the task's IK reference at t = 0 (it fixes the branch); :func:`solve_path` follows the
+path from it once per motion (a ``lax.scan`` over evenly spaced knots); :func:`seed`
+interpolates that table at a sample's time (a warm start, no gradient); :func:`solve_pose`
+polishes by chord steps, with derivatives by the implicit function theorem
+(``dq = -J^-1 (de/dx) dx``); :func:`joint_rates` gives qd, qdd through ``J^-1``;
+:func:`track` is per-sample continuation from t = 0 (the table's reference). A sample whose
+residual exceeds :func:`residual_tol` is not ``valid``. The method in full: docs/ik_notes.md,
+"Arms without the closed form".
 
 One sample per function; batch with ``jax.vmap`` at the call site.
 """
@@ -21,10 +23,14 @@ from jaxenergy.errors import IKConvergenceError
 from jaxenergy.kinematics import fk, jacobian
 from jaxenergy.robot import Robot
 
-# Continuation steps from t = 0 to each sample, Newton corrections per step, final Newton steps.
+# Intervals of the path table (solve_path) and Newton corrections per knot; chord steps per
+# sample from the table's interpolated seed (solve_pose).
+PATH_KNOTS = 64
+PATH_NEWTON = 3
+POLISH_STEPS = 5
+# Continuation steps from t = 0 to one sample and Newton corrections per step (track).
 TRACK_STEPS = 16
 TRACK_NEWTON = 2
-POLISH_NEWTON = 3
 # Iterations and the largest joint step [rad] of the damped solve from the IK reference.
 START_ITERATIONS = 60
 START_MAX_STEP = 0.5
@@ -57,14 +63,45 @@ def _newton(robot: Robot, q, R_t, p_t, max_step=None):
     return jnp.where(jnp.all(jnp.isfinite(q_new)), q_new, q)
 
 
+def inverse_det(A):
+    """(inverse (n, n), determinant ()) of a small square matrix by Gauss-Jordan elimination
+    with partial pivoting, unrolled: elementwise work that ``jax.vmap`` batches into fused
+    loops (no per-matrix LAPACK call). A singular matrix gives non-finite entries."""
+    n = A.shape[0]
+    idx = jnp.arange(n)
+    M = jnp.concatenate([A, jnp.eye(n, dtype=A.dtype)], axis=1)
+    det = jnp.ones((), A.dtype)
+    for k in range(n):
+        col = jnp.where(idx >= k, jnp.abs(M[:, k]), -1.0)
+        is_p = idx == jnp.argmax(col)
+        row_p = jnp.sum(jnp.where(is_p[:, None], M, 0.0), axis=0)
+        swapped = jnp.any(is_p & (idx != k))
+        M = jnp.where((idx == k)[:, None], row_p[None, :], jnp.where(is_p[:, None], M[k][None, :], M))
+        pivot = row_p[k]
+        det = det * jnp.where(swapped, -pivot, pivot)
+        row_k = M[k] / pivot
+        M = jnp.where((idx == k)[:, None], row_k[None, :], M - M[:, k:k + 1] * row_k[None, :])
+    return M[:, n:], det
+
+
 @jax.custom_jvp
 def solve_pose(robot: Robot, R_t, p_t, q_guess):
-    """Joint angles (6,) [rad] reaching the pose (R_t, p_t) near ``q_guess`` (Newton steps).
+    """Joint angles (6,) [rad] reaching the pose (R_t, p_t) near ``q_guess`` (chord steps).
 
-    Derivatives with respect to the pose and the robot's parameters by the implicit
-    function theorem (module docstring); none with respect to ``q_guess``.
+    ``POLISH_STEPS`` chord (simplified Newton) steps: the Jacobian at ``q_guess`` factored once
+    and reused, the residual evaluated at every iterate; from a seed within ~1e-3 rad each
+    step gains that factor, so the result is converged to rounding. Derivatives with respect
+    to the pose and the robot's parameters by the implicit function theorem (module
+    docstring); none with respect to ``q_guess``.
     """
-    return jax.lax.fori_loop(0, POLISH_NEWTON, lambda _, q: _newton(robot, q, R_t, p_t), q_guess)
+    J_inv, _ = inverse_det(jacobian(robot, q_guess))
+
+    def step(_, q):
+        q_new = q - J_inv @ pose_residual(robot, q, R_t, p_t)
+        # a singular step (non-finite) keeps the last iterate; the residual then flags it
+        return jnp.where(jnp.all(jnp.isfinite(q_new)), q_new, q)
+
+    return jax.lax.fori_loop(0, POLISH_STEPS, step, q_guess)
 
 
 @solve_pose.defjvp
@@ -116,6 +153,44 @@ def track(robot: Robot, pose_fn, q0, t):
     return jax.lax.stop_gradient(q)
 
 
+def solve_path(robot: Robot, pose_fn, q0, duration):
+    """Path table (PATH_KNOTS + 1, 6) [rad]: the solutions at ``tau_j = j duration / PATH_KNOTS``.
+
+    One ``lax.scan`` along the knots from the start configuration ``q0``: each knot starts from
+    the secant prediction ``2 q_j - q_(j-1)`` of the two before it, then ``PATH_NEWTON`` Newton
+    steps limited to ``START_MAX_STEP`` rad, so the table stays on the start's branch. No
+    derivative (warm starts; every sample is solved again by :func:`solve_pose`).
+
+    Args:
+      pose_fn: ``tau -> (R (3, 3), p (3,))`` the target pose along the path.
+      q0: (6,) start configuration (:func:`solve_start`).
+      duration: () the path's duration [s].
+    """
+    robot, q0, duration = (jax.lax.stop_gradient(x) for x in (robot, q0, duration))
+    taus = duration * jnp.arange(PATH_KNOTS + 1, dtype=q0.dtype) / PATH_KNOTS
+
+    def step(carry, tau):
+        q_prev, q = carry
+        R, p = pose_fn(tau)
+        q_new = jax.lax.fori_loop(0, PATH_NEWTON, lambda _, x: _newton(robot, x, R, p, START_MAX_STEP),
+                                  2.0 * q - q_prev)
+        return (q, q_new), q_new
+
+    _, table = jax.lax.scan(step, (q0, q0), taus)
+    return jax.lax.stop_gradient(table)
+
+
+def seed(table, t, duration):
+    """Warm start (6,) at time ``t`` [s]: the path table (:func:`solve_path`) interpolated
+    linearly between its two knots around ``t`` (clamped to the path); no gradient."""
+    table, t, duration = (jax.lax.stop_gradient(x) for x in (table, t, duration))
+    m = table.shape[0] - 1
+    u = jnp.clip(t / duration * m, 0.0, float(m))
+    j = jnp.clip(jnp.floor(u), 0, m - 1).astype(jnp.int32)
+    w = u - j
+    return (1.0 - w) * table[j] + w * table[j + 1]
+
+
 def _vee(S):
     A = 0.5 * (S - S.T)
     return jnp.stack([A[2, 1], A[0, 2], A[1, 0]])
@@ -128,14 +203,14 @@ def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd):
       R, Rd, Rdd: (3, 3) tool orientation and its first and second time derivatives.
       pd, pdd: (3,) tool point velocity [m/s] and acceleration [m/s^2].
     """
-    J = jacobian(robot, q)
+    J_inv, _ = inverse_det(jacobian(robot, q))
     w = _vee(Rd @ R.T)
     wd = _vee(Rdd @ R.T + Rd @ Rd.T)
-    qd = jnp.linalg.solve(J, jnp.concatenate([pd, w]))
+    qd = J_inv @ jnp.concatenate([pd, w])
     _, Jd = jax.jvp(lambda x: jacobian(robot, x), (q,), (qd,))
-    qdd = jnp.linalg.solve(J, jnp.concatenate([pdd, wd]) - Jd @ qd)
+    qdd = J_inv @ (jnp.concatenate([pdd, wd]) - Jd @ qd)
     return qd, qdd
 
 
-__all__ = ["IKConvergenceError", "converged", "joint_rates", "pose_residual", "residual_tol", "solve_pose",
-           "solve_start", "track"]
+__all__ = ["IKConvergenceError", "converged", "inverse_det", "joint_rates", "pose_residual", "residual_tol", "seed",
+           "solve_path", "solve_pose", "solve_start", "track"]
