@@ -59,7 +59,7 @@ from jaxenergy import profiles as prof  # noqa: E402
 from jaxenergy import timelaw  # noqa: E402
 from jaxenergy.metrics import evaluate  # noqa: E402
 from jaxenergy.pipeline import series as pipeline_series  # noqa: E402
-from jaxenergy.api import evaluate  # noqa: E402
+from jaxenergy.api import evaluate as evaluate_profile  # noqa: E402
 from jaxenergy import study as runner  # noqa: E402
 from jaxenergy.electrical import EnergyOptions  # noqa: E402
 from jaxenergy.errors import JaxEnergyError  # noqa: E402
@@ -97,7 +97,7 @@ QUICK = dict(CASES=("paper-tc1",), PAPER_FAMILIES=("poly5",), CONTROL_POINTS=(4,
 
 def nominal(task, options):
     """Nominal energy [J] and per-joint peak speeds [rad/s] of the task under a drive model."""
-    metrics, summary = evaluate(task, "none", [], energy=options, limits=True)
+    metrics, summary = evaluate_profile(task, "none", [], energy=options, limits=True)
     return float(metrics.energy), limits_report_dict(summary)["joint_speed"]["per_joint_peak"]
 
 

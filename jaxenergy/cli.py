@@ -519,7 +519,8 @@ def metrics_dict(task, metrics, limits=None) -> dict:
         "duration_s": task.duration,
         "samples": task.samples,
         "q0": m["q0"].tolist(),
-        "ik_branch": m["branch"].astype(int).tolist(),
+        # the closed form's sign triple; a numerical IK starts from a path table (q0 says where)
+        **({"ik_branch": m["branch"].astype(int).tolist()} if m["branch"].shape == (3,) else {}),
         **{k: fig[k] for k in ("peak_joint_speed_rad_s", "peak_motor_torque_Nm", "reachable", "finite")},
     }
 
