@@ -91,6 +91,46 @@ def _write(path: str, exp, out_tree) -> None:
         raise
 
 
+def _specs(leaves):
+    return [jax.ShapeDtypeStruct(np.shape(x), x.dtype if hasattr(x, "dtype") else np.asarray(x).dtype)
+            for x in leaves]
+
+
+def _export(fn: Callable, leaves, in_tree):
+    """(exported, out_tree) of ``fn`` traced at the leaves' shapes, inputs and outputs flat."""
+    out_tree = []
+
+    def flat(*xs):
+        out_leaves, tree = jax.tree_util.tree_flatten(fn(*jax.tree_util.tree_unflatten(in_tree, xs)))
+        out_tree.append(tree)
+        return out_leaves
+
+    exp = export.export(jax.jit(flat))(*_specs(leaves))
+    return exp, out_tree[0]
+
+
+def _entry(name: str, fn: Callable, args, cache_dir: str, static):
+    """(exported, out_tree, loaded) for ``fn`` at ``args``' shapes: read, or exported and written."""
+    leaves, in_tree = jax.tree_util.tree_flatten(args)
+    path = os.path.join(cache_dir, program_key(name, args, static) + ".prog")
+    entry = _read(path)
+    if entry is not None:
+        return (*entry, True)
+    exp, out_tree = _export(fn, leaves, in_tree)
+    try:
+        _write(path, exp, out_tree)
+    except OSError as e:
+        log.warning("program cache %s not written (%s)", path, e)
+    return exp, out_tree, False
+
+
+def _unflattening(fn_flat: Callable, out_tree) -> Callable:
+    def call(*a):
+        return jax.tree_util.tree_unflatten(out_tree, fn_flat(*jax.tree_util.tree_leaves(a)))
+
+    return call
+
+
 def load_or_export(name: str, fn: Callable, args, cache_dir: str | None, static=()) -> tuple[Callable, bool]:
     """A jitted callable computing ``fn(*args)`` for arguments shaped like ``args``.
 
@@ -103,37 +143,18 @@ def load_or_export(name: str, fn: Callable, args, cache_dir: str | None, static=
       ``(call, loaded)``: ``call(*args)`` returns what ``fn`` returns; ``loaded`` says the program
       came from disk (no tracing of ``fn``).
     """
-    leaves, in_tree = jax.tree_util.tree_flatten(args)
     if cache_dir is None:
         return jax.jit(fn), False
-    path = os.path.join(cache_dir, program_key(name, args, static) + ".prog")
-    entry = _read(path)
-    loaded = entry is not None
-    if entry is None:
-        out_tree = []
+    exp, out_tree, loaded = _entry(name, fn, args, cache_dir, static)
+    return _unflattening(jax.jit(exp.call), out_tree), loaded
 
-        def flat(*xs):
-            out = fn(*jax.tree_util.tree_unflatten(in_tree, xs))
-            out_leaves, tree = jax.tree_util.tree_flatten(out)
-            out_tree.append(tree)
-            return out_leaves
 
-        specs = [jax.ShapeDtypeStruct(np.shape(x), x.dtype if hasattr(x, "dtype") else np.asarray(x).dtype)
-                 for x in leaves]
-        exp = export.export(jax.jit(flat))(*specs)
-        entry = exp, out_tree[0]
-        try:
-            _write(path, *entry)
-        except OSError as e:
-            log.warning("program cache %s not written (%s)", path, e)
-    exp, out_tree = entry
-    call_flat = jax.jit(exp.call)
-
-    def call(*a):
-        xs = jax.tree_util.tree_leaves(a)
-        return jax.tree_util.tree_unflatten(out_tree, call_flat(*xs))
-
-    return call, loaded
+def compiled_program(name: str, fn: Callable, args, cache_dir: str, static=()) -> tuple[Callable, bool]:
+    """:func:`load_or_export`, compiled ahead of time for exactly ``args``' shapes (XLA's own
+    persistent cache, where enabled, serves the compilation)."""
+    exp, out_tree, loaded = _entry(name, fn, args, cache_dir, static)
+    leaves = jax.tree_util.tree_leaves(args)
+    return _unflattening(jax.jit(exp.call).lower(*_specs(leaves)).compile(), out_tree), loaded
 
 
 # ---------------------------------------------------------------------------------------
@@ -197,4 +218,4 @@ def _listen() -> None:
         _LISTENING = True
 
 
-__all__ = ["load_or_export", "program_key", "package_fingerprint", "CompileCounter"]
+__all__ = ["load_or_export", "compiled_program", "program_key", "package_fingerprint", "CompileCounter"]

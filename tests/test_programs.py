@@ -86,3 +86,38 @@ def test_compile_counter_counts_compilations():
     with programs.CompileCounter() as d:
         f(np.ones(11))
     assert d.programs == 0
+
+
+def test_engine_kernels_from_the_program_cache_equal_the_traced_ones(tmp_path, monkeypatch):
+    """The engine's forward kernel through the program cache (written, then read back in a
+    'later process': the in-memory executables forgotten) gives the figures of the plain
+    traced kernel bit for bit; a corrupt entry is rebuilt."""
+    import jaxenergy as je
+    from jaxenergy import batch
+    from jaxenergy import profiles as prof
+
+    task = je.paper_tc1()
+    ev = batch.Evaluator(je.ur5(), task, je.EnergyOptions(), je.EnergyOptions().smooth(0.5, 0.05), 4, 16)
+    lo, hi = (np.asarray(b) for b in prof.param_bounds(task, "linear"))
+    X = np.stack([prof.pad_params(task, "linear", lo + f * (hi - lo)) for f in (0.1, 0.5, 0.9)])
+    fam = np.full(3, prof.family_index("linear"))
+
+    def figures():
+        batch.clear_compiled()
+        return ev.screen(fam, X)
+
+    monkeypatch.setattr(batch, "_PROGRAM_DIR", None)
+    plain = figures()
+    folder = tmp_path / "programs"
+    monkeypatch.setattr(batch, "_PROGRAM_DIR", str(folder))
+    cold = figures()
+    [entry] = os.listdir(folder)
+    warm = figures()
+    (folder / entry).write_bytes(b"corrupt")
+    rebuilt = figures()
+    batch.clear_compiled()
+    for other in (cold, warm, rebuilt):
+        for a, b in zip(plain, other):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert np.all(np.isfinite(plain.energy)) and plain.energy.min() > 10.0  # real motions, tens of J
+    assert os.listdir(folder) == [entry] and (folder / entry).read_bytes() != b"corrupt"
