@@ -26,6 +26,7 @@ from jaxenergy.limits import singularity_threshold as singularity_threshold_of
 from jaxenergy.metrics import Metrics, metrics_from_series
 from jaxenergy.metrics import evaluate as _evaluate_core
 from jaxenergy import optimizer as _optimizer
+from jaxenergy import programs
 from jaxenergy.optimizer import OptimizeResult, OptimizerOptions
 from jaxenergy.pipeline import series
 from jaxenergy.profiles import orientation
@@ -38,18 +39,37 @@ def _dtype(robot: Robot):
     return jnp.result_type(robot.mass)
 
 
+_STATIC = ("kind", "options")
+
+
 def _compiled(fn):
     """``jax.jit(fn)`` with ``kind`` and ``options`` static, every argument bound by name with
     its default filled in: a call that omits ``options`` and one that passes the default share
-    one compilation (``jax.jit`` alone keys them apart)."""
-    jitted = jax.jit(fn, static_argnames=("kind", "options"))
+    one compilation (``jax.jit`` alone keys them apart). Where the program cache is on
+    (:func:`jaxenergy.programs.cache_dir`), the program comes from it: a later process skips
+    the tracing."""
+    jitted = jax.jit(fn, static_argnames=_STATIC)
     signature = inspect.signature(fn)
+    kept: dict = {}
 
     @functools.wraps(fn)
     def call(*args, **kwargs):
         bound = signature.bind(*args, **kwargs)
         bound.apply_defaults()
-        return jitted(**bound.arguments)
+        folder = programs.cache_dir()
+        if folder is None:
+            return jitted(**bound.arguments)
+        static = tuple(bound.arguments[k] for k in _STATIC)
+        names = [k for k in bound.arguments if k not in _STATIC]
+        dynamic = tuple(bound.arguments[k] for k in names)
+        key = (static, jax.tree_util.tree_structure(dynamic),
+               tuple((np.shape(x), np.result_type(x).str) for x in jax.tree_util.tree_leaves(dynamic)))
+        if key not in kept:
+            def traced(*dyn):
+                return fn(**dict(zip(names, dyn)), **dict(zip(_STATIC, static)))
+
+            kept[key] = programs.compiled_program(f"api.{fn.__name__}", traced, dynamic, folder, repr(static))[0]
+        return kept[key](*dynamic)
 
     call.jitted = jitted
     return call

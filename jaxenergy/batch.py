@@ -186,16 +186,13 @@ def _full_key(key, args):
     return (key, treedef, tuple((np.shape(x), np.asarray(x).dtype.str) for x in leaves))
 
 
-_PROGRAM_DIR: str | None = None  # exported programs (jaxenergy.programs), set with the XLA cache
-
-
 def _compile(full, build, args):
     t0 = time.perf_counter()
     key, sharded = full[0], full[0][-1] is not None  # a mesh's device ids end a sharded key
-    if _PROGRAM_DIR is None or sharded:
+    if programs.cache_dir() is None or sharded:
         exe = jax.jit(build()).lower(*args).compile()
     else:  # traced once per key and shapes on this machine, whatever the process
-        exe, _ = programs.compiled_program(repr(key), build(), args, _PROGRAM_DIR)
+        exe, _ = programs.compiled_program(repr(key), build(), args, programs.cache_dir())
     dt = time.perf_counter() - t0
     with _LOCK:
         _COMPILED[full] = exe
@@ -260,11 +257,10 @@ def enable_compilation_cache(path: str | None = None) -> str:
     Directory: ``path``, else ``$JAXENERGY_CACHE_DIR``, else ``~/.cache/jaxenergy/xla``.
     Returns the directory.
     """
-    global _PROGRAM_DIR
     path = path or os.environ.get("JAXENERGY_CACHE_DIR") or os.path.join(
         os.path.expanduser("~"), ".cache", "jaxenergy", "xla")
     os.makedirs(path, exist_ok=True)
-    _PROGRAM_DIR = os.path.join(path, "programs")
+    programs.set_cache_dir(os.path.join(path, "programs"))
     jax.config.update("jax_compilation_cache_dir", path)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
     return path

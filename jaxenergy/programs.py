@@ -25,6 +25,18 @@ MAGIC = b"jaxenergy-program\n"
 SCHEMA = "1"
 _PACKAGE = os.path.dirname(os.path.abspath(__file__))
 _FINGERPRINT: str | None = None
+_DIR: str | None = None  # the entries' folder; None: no program cache (plain tracing)
+
+
+def set_cache_dir(path: str | None) -> None:
+    """Keep exported programs in ``path`` (None: off); the CLI sets it with the XLA cache."""
+    global _DIR
+    _DIR = None if path is None else os.fspath(path)
+
+
+def cache_dir() -> str | None:
+    """The folder of the program cache, or None when it is off."""
+    return _DIR
 
 
 def package_fingerprint() -> str:
@@ -218,4 +230,4 @@ def _listen() -> None:
         _LISTENING = True
 
 
-__all__ = ["load_or_export", "compiled_program", "program_key", "package_fingerprint", "CompileCounter"]
+__all__ = ["set_cache_dir", "cache_dir", "load_or_export", "compiled_program", "program_key", "package_fingerprint", "CompileCounter"]

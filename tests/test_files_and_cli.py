@@ -361,7 +361,7 @@ def test_progress_on_a_terminal_draws_tqdm_bars():
 _SLOW_FOLD = """
 {setup}
 import jax, jax.numpy as jnp, numpy as np
-c = np.arange(8000, dtype=np.float32)
+c = np.arange(32000, dtype=np.float32)  # a fold of ~3 s on the 2-core CPU idle (8000: under 1 s there)
 print(float(jax.jit(lambda: jnp.sort(jnp.sin(jnp.asarray(c))))()[0]))
 """
 

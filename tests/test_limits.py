@@ -407,8 +407,8 @@ def test_optimizer_counts_nonfinite_candidates_by_reason():
     from jaxenergy import optimizer as O
 
     class Poisoned(O.Evaluator):
-        def streams(self, family, params, t):
-            st = super().streams(family, params, t)
+        def streams(self, family, params, t, task_index=None):
+            st = super().streams(family, params, t, task_index)
             bad = np.asarray(params)[:, 0] > 0.1
             return st._replace(drawn=np.where(bad[:, None], np.nan, st.drawn))
 
@@ -429,8 +429,9 @@ def test_optimizer_enforce_without_feasible_candidate_says_so(tc1_constant_defau
     assert r.infeasible_reason.startswith("no finalist satisfies the limits; the best violates: joint speed")
     assert not r.history["finalists_within_limits"].any()
     assert np.isfinite(r.energy)
-    # the default run is unchanged by the limit machinery: its finalists are the n_starts + 1
-    assert tc1_constant_default.stages["final"].evaluations == O.OptimizerOptions().n_starts + 1
+    # the default run is unchanged by the limit machinery: its finalists are the n_starts starts'
+    # bests, the best screening candidate and the nominal orientation (docs/model.md, "Optimiser")
+    assert tc1_constant_default.stages["final"].evaluations == O.OptimizerOptions().n_starts + 2
 
 
 @pytest.mark.parametrize("bad", [dict(enforce=1), dict(scale=-1.0), dict(margin=1.0), dict(singularity_threshold=math.nan)])

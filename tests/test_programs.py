@@ -106,10 +106,10 @@ def test_engine_kernels_from_the_program_cache_equal_the_traced_ones(tmp_path, m
         batch.clear_compiled()
         return ev.screen(fam, X)
 
-    monkeypatch.setattr(batch, "_PROGRAM_DIR", None)
+    monkeypatch.setattr(programs, "_DIR", None)
     plain = figures()
     folder = tmp_path / "programs"
-    monkeypatch.setattr(batch, "_PROGRAM_DIR", str(folder))
+    monkeypatch.setattr(programs, "_DIR", str(folder))
     cold = figures()
     [entry] = os.listdir(folder)
     warm = figures()

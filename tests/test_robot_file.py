@@ -221,10 +221,11 @@ def _chain_xml(n: int, tool_axis: str = "0 0 1") -> str:
 
 @pytest.mark.parametrize("n", [5, 7])
 def test_a_file_without_six_joints_says_so_first(n):
-    """5 or 7 joints: "needs 6 joints" before the tool-axis or the drive error it also has."""
+    """5 or 7 joints: "needs 6 joints" before the drive error it also has (a tool site off the
+    last axis is a TCP rotation, not an error)."""
     with pytest.raises(RobotError, match=f"{n} joints: jaxenergy needs 6 joints"):
         load_robot(_chain_xml(n, tool_axis="1 0 0"), {})
-    with pytest.raises(RobotError, match="tool frame z axis"):  # with 6 joints the next error shows
+    with pytest.raises(RobotError, match="drive: missing gear_ratio"):  # with 6 joints the next error shows
         load_robot(_chain_xml(6, tool_axis="1 0 0"), {})
 
 
