@@ -1,4 +1,4 @@
-"""Beyond the paper's five families (issue 14): free-form profiles within the limits, drive variants.
+"""Beyond the paper's five families: free-form profiles within the limits, drive variants.
 
 For each test case and drive variant: the nominal motion; the best of the paper's five
 families; free-form clamped cubic B-splines of pitch and yaw (``bspline<M>``, M control
@@ -14,14 +14,14 @@ peak joint torque, RMS motor torque, joint range. Each row is re-simulated in Mu
     python experiments/beyond.py [--quick] --out DIR
 
 writes ``DIR/beyond.json`` (``{"rows": [...], "settings": ..., "timing": ...}``), one row per
-optimum with the fields of issue 14, and figures ``DIR/beyond_savings.png``,
+optimum with its fields, and figures ``DIR/beyond_savings.png``,
 ``DIR/beyond_profiles.png``, ``DIR/beyond_speeds.png``. A row of the paper's drive model is
 reproduced by ``jaxenergy evaluate TEST_CASE --profile PROFILE --params=P1,P2,...``.
 Every row of ``beyond.json`` has ``time_law = "fixed"`` (the paper's trapezoid).
 
     python experiments/beyond.py --time-law [--quick] [--warm FILE] --out DIR
 
-runs the time-law co-design instead (issue 14, an option reported apart from the paper's
+runs the time-law co-design instead (an option reported apart from the paper's
 setting) and writes ``DIR/beyond_timelaw.json`` and ``DIR/beyond_timelaw.md`` (and sets its
 section of ``DIR/beyond.md`` if that exists): for each test case and drive variant
 (``--quick``: paper-tc1, per_motor, a few steps), the fixed-law free-form optimum of ``FILE``
@@ -368,7 +368,7 @@ def timelaw_figure(rows, out):
 
 
 def timelaw_markdown(rows, settings, timing) -> str:
-    lines = ["## Time-law co-design (issue 14; apart from the paper's setting)", "",
+    lines = ["## Time-law co-design (apart from the paper's setting)", "",
              f"Command: `{settings['command']}`; total {timing['total_s']} s. The same straight path in the same "
              "total time; `fixed`: the paper's trapezoidal speed law; `optimised`: the progress s(t) a monotone "
              f"rest-to-rest cubic B-spline with {settings['time_law_control_points']} control points "
@@ -530,7 +530,7 @@ def _limit_cells(r) -> str:
 
 def markdown(rows, settings, timing) -> str:
     """The table of beyond.json as markdown (beyond.md)."""
-    lines = [f"# Beyond the paper's five families (issue 14)", "",
+    lines = ["# Beyond the paper's five families", "",
              f"Command: `{settings['command']}`; load average at the end {settings['load_average']}; "
              f"total {timing['total_s']} s. Speed cap per joint: max(pi rad/s, the nominal motion's peak). "
              "Saving against the nominal orientation under the same drive model. Every row re-simulated in "

@@ -216,7 +216,7 @@ class LimitOptions:
 
 def speed_caps(robot: Robot, nominal_peak) -> np.ndarray:
     """Per-joint speed cap (n,) [rad/s]: ``max(qd_max, the nominal motion's peak |qd| on that
-    joint)`` (issue 14: a motion may go as fast as the rated limit or as the task itself does)."""
+    joint)`` (a motion may go as fast as the rated limit or as the task itself does)."""
     return np.maximum(np.asarray(robot.qd_max, dtype=float), np.asarray(nominal_peak, dtype=float))
 
 

@@ -24,7 +24,6 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jaxenergy import grid
 from jaxenergy import limits as lim
 from jaxenergy import profiles as prof
 from jaxenergy.batch import Evaluator, Partial, compile_stats, clear_compiled, enable_compilation_cache

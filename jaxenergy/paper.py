@@ -28,7 +28,6 @@ from jaxenergy import profiles as prof
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.figures import FORMATS, paper_figures
 from jaxenergy.optimizer import OptimizerOptions, compile_stats, evaluator, optimize_many
-from jaxenergy.record import SCALARS
 from jaxenergy.errors import JaxEnergyError
 from jaxenergy.results import (CLAIMS, SCHEMA_VERSION, atomic_write, describe, dumps_json, figures_to_json, parse_row,
                                physical_text, schema_problems, write_json)

@@ -151,7 +151,7 @@ def ur5(*, point_masses: bool = False, dtype=np.float64) -> Robot:
         _cylinder_inertia(9.90863e-5, 1.32134e-4, 2),   # link 6, axis z6
     ])
     six = lambda v: f([v] * 6)  # noqa: E731
-    big, small = (0, 1, 2), (3, 4, 5)
+    big = (0, 1, 2)  # shoulder and elbow drives; joints 4-6 are the small size
 
     def per_size(v_big: float, v_small: float) -> np.ndarray:
         return f([v_big if i in big else v_small for i in range(6)])

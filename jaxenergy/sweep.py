@@ -17,7 +17,6 @@ import dataclasses
 import functools
 import math
 import os
-import time
 from typing import Callable, NamedTuple
 
 import jax

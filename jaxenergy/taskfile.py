@@ -823,7 +823,7 @@ def task_to_toml(task: Task) -> str:
     if kind == "line":
         geometry = [f"start = {_toml_list(task.start)}", f"end = {_toml_list(task.end)}"]
     elif kind == "arc":
-        geometry = [f'kind = "arc"', f"start = {_toml_list(task.points[0])}", f"via = {_toml_list(task.points[1])}",
+        geometry = ['kind = "arc"', f"start = {_toml_list(task.points[0])}", f"via = {_toml_list(task.points[1])}",
                     f"end = {_toml_list(task.points[2])}"]
     else:
         geometry = [f"kind = {_quote(kind)}", "points = [" + ", ".join(_toml_list(p) for p in task.points) + "]"]

@@ -419,7 +419,7 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
         (the rollout row by row on ``"mujoco"``; the claims count the rows that state any).
       law_params: None (every row on the task's trapezoidal speed law, the paper's setting) or
         one raw parameter vector (K,) per row of a co-designed time law
-        (:func:`jaxenergy.timelaw.progress_fn`; issue 14); the claims, recomputed on the
+        (:func:`jaxenergy.timelaw.progress_fn`); the claims, recomputed on the
         trapezoid, are then not available (``claims=False``).
 
     Returns:

@@ -5,7 +5,7 @@ The tasks are the workspace sweep's (experiments/sweep_workspace.py: test case 1
 timing, random midpoints and directions), pre-filtered to the reach sphere. A first call on
 one batch compiles the kernels (reported as ``compile_s``, with that batch's run); the timed
 call then runs ``--tasks`` tasks. ``--devices 1,2,4`` times the same tasks on the first 1, 2,
-4 devices (the scaling of issue 16), and checks that every device count gives the same
+4 devices (the device scaling), and checks that every device count gives the same
 energies as the first (max relative difference). Usage::
 
     python scripts/bench_sweep.py [--tasks 2000] [--batch 50] [--family poly5] [--devices 1,all] [--json]

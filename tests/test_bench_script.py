@@ -1,4 +1,4 @@
-"""scripts/bench.py: the --json object carries the keys issue 5 names, its anchors run, and its
+"""scripts/bench.py: the --json object carries the keys the benchmark contract names, its anchors run, and its
 energy check against the independent (Pinocchio + NumPy) reference passes - and fails the run
 when the benchmarked kernel's energy is off."""
 

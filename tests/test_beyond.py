@@ -1,4 +1,4 @@
-"""experiments/beyond.py --quick end to end (issue 14), and the CLI round trip of its rows."""
+"""experiments/beyond.py --quick end to end, and the CLI round trip of its rows."""
 
 import importlib.util
 import json

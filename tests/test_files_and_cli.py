@@ -1,4 +1,4 @@
-"""Files written and everyday use of the command line (issue 12, "Files" and "Everyday use").
+"""Files written and everyday use of the command line ("Files" and "Everyday use").
 
 * File modes: :func:`jaxenergy.results.atomic_write` leaves a file as ``open(path, "w")``
   would: a new file follows the umask, an existing file keeps its mode, a symbolic link is

@@ -1,4 +1,4 @@
-"""Free-form B-spline profiles, speed caps and the drive's return efficiency (issue 14).
+"""Free-form B-spline profiles, speed caps and the drive's return efficiency.
 
 The spline is checked against an independent evaluation (scipy.interpolate.BSpline, de
 Boor's algorithm in Fortran/C), with time derivatives from the library's nested jvp.

@@ -1,4 +1,4 @@
-"""Singular and non-physical motions are infeasible outcomes, never results (issue 12).
+"""Singular and non-physical motions are infeasible outcomes, never results.
 
 docs/model.md, "Singular and non-physical motions": a motion whose sampled joint speeds or
 torques are not finite or beyond 10 x every drive rating (at a sample or between two samples),

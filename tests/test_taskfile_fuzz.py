@@ -1,4 +1,4 @@
-"""Fuzz test of the task-file loader (issue 6): every input either loads into a valid Task or
+"""Fuzz test of the task-file loader: every input either loads into a valid Task or
 raises the one-line TaskError; never any other exception.
 
 Inputs: near-valid documents (the paper's keys with plausible and boundary values, the three

@@ -1,5 +1,5 @@
 """Never a wrong number reported as a result: verification checks the figures a results file
-claims, and the row cache of ``reproduce`` is validated before it is trusted (issue 12).
+claims, and the row cache of ``reproduce`` is validated before it is trusted.
 
 * ``jaxenergy verify`` recomputes each row's energy, saving and manipulability index (and the
   other figures it states) from its task and parameters and fails a row whose claim
