@@ -11,7 +11,7 @@ INSTALL = $(PIP) install -q -c $(CONSTRAINTS)
 # so two workers use both of CI's cores. The default suite goes one file per worker (module
 # fixtures built once); the slow suite test by test (one file holds a third of its time), after
 # its `heavy` tests (plain AD of the whole robot: 4.3 GB and 9.1 GB, measured alone) have
-# run alone in one process (BENCHMARKS.md, "2026-12-18 (evening)").
+# run alone in one process (BENCHMARKS.md, "Test suites").
 TEST_WORKERS ?= $(shell $(PYTHON) -c 'import os; print(max(1, min(4, os.cpu_count() or 1)))')
 PYTEST_ARGS ?=
 # INSTALLED=1 tests the package installed in $(VENV) (CI): pytest runs from a scratch folder,
