@@ -112,15 +112,20 @@ def floats_argument(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
-def seed_argument(text: str) -> int:
-    """argparse ``type`` of ``--seed``: an integer >= 0 (NumPy's generators take no negative seed)."""
+def int_argument(text: str, minimum: int, expected: str) -> int:
+    """An argparse ``type``: an integer >= ``minimum``; else ``'<text>': expected <expected>``."""
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected an integer >= 0") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value}: expected an integer >= 0")
+        value = None
+    if value is None or value < minimum:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected {expected}")
     return value
+
+
+def seed_argument(text: str) -> int:
+    """argparse ``type`` of ``--seed``: an integer >= 0 (NumPy's generators take no negative seed)."""
+    return int_argument(text, 0, "an integer >= 0")
 
 
 def prepare_task(spec: str, profile: str | None = None, params=None, robot=None):

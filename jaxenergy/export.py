@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import json
 import math
 import os
 
@@ -29,7 +28,7 @@ from jaxenergy.limits import SINGULARITY_THRESHOLD, limit_summary
 from jaxenergy.mjcf import mj_model
 from jaxenergy.pipeline import map_samples, power_from_link, sample
 from jaxenergy.profiles import orientation
-from jaxenergy.results import describe, dumps_json, limits_report_dict, outcome, parse_row
+from jaxenergy.results import describe, dumps_json, limits_report_dict, outcome, parse_row, row_objects
 from jaxenergy.robot import Robot
 from jaxenergy.simulate import check_model, mujoco_inverse_batch, mujoco_rollout, stage_sequence, tool_site
 from jaxenergy.task import Task
@@ -115,18 +114,7 @@ def read_motion(path, row: int | None = None) -> Motion:
       JaxEnergyError: one line naming the file, the row and what was expected.
     """
     path = os.fspath(path)
-    try:
-        with open(path, "rb") as f:
-            raw = f.read()
-    except OSError as e:
-        raise JaxEnergyError(f"results file {path!r}: {e.strerror or e}") from None
-    try:
-        data = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, ValueError, RecursionError) as e:
-        raise JaxEnergyError(f"results file {path!r}: not a JSON results file ({type(e).__name__})") from None
-    rows = data["rows"] if isinstance(data, dict) and "rows" in data else [data] if isinstance(data, dict) else data
-    if not isinstance(rows, list) or not rows:
-        raise JaxEnergyError(f"results file {path!r}: expected {{'rows': [...]}}, a list of rows or one row object")
+    rows = row_objects(path)
     if row is None:
         if len(rows) > 1:
             raise JaxEnergyError(f"results file {path!r} has {len(rows)} rows: expected --row N, 0 <= N < {len(rows)}")

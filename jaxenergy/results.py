@@ -269,8 +269,9 @@ def parse_row(obj, index: int = 0) -> Row:
     return Row(task, profile, tuple(params), extra)
 
 
-def load_rows(path) -> list[Row]:
-    """Rows of a results file: ``{"rows": [...]}``, a list of rows, or a single row object.
+def row_objects(path) -> list:
+    """The row objects of a results file, as JSON values, not yet parsed: ``{"rows": [...]}``
+    (of a schema version this package reads), a list of rows, or a single row object.
 
     Raises:
       JaxEnergyError: one line naming the file and what was wrong (unreadable, not UTF-8
@@ -304,7 +305,16 @@ def load_rows(path) -> list[Row]:
         data = [data]
     if not isinstance(data, list) or not data:
         raise JaxEnergyError(f"results file {path!r}: expected {{'rows': [...]}}, a list of rows or one row object")
-    return [parse_row(r, i) for i, r in enumerate(data)]
+    return data
+
+
+def load_rows(path) -> list[Row]:
+    """Rows of a results file (:func:`row_objects`), each parsed (:func:`parse_row`).
+
+    Raises:
+      JaxEnergyError: one line naming the file and what was wrong, or the row.
+    """
+    return [parse_row(r, i) for i, r in enumerate(row_objects(path))]
 
 
 # ---------------------------------------------------------------------------------------

@@ -25,7 +25,7 @@ import numpy as np
 from tqdm import tqdm
 
 from jaxenergy import __version__
-from jaxenergy.cli import check_output_path
+from jaxenergy.cli import check_output_path, int_argument
 from jaxenergy.errors import JaxEnergyError
 from jaxenergy.paper import code_fingerprint, read_json_file
 from jaxenergy.results import atomic_write, dumps_json, schema_problems
@@ -44,13 +44,7 @@ class StudyParser(argparse.ArgumentParser):
 
 def positive_int(text: str) -> int:
     """An argparse type: an integer >= 1 (``0`` is an error, never a default)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive integer")
-    return value
+    return int_argument(text, 1, "a positive integer")
 
 
 def check_family(name: str) -> str:

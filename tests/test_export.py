@@ -195,7 +195,7 @@ def test_export_bad_input(tmp_path, capsys, case):
 
 
 @pytest.mark.parametrize("content, part", [
-    ("{", "not a JSON results file"),
+    ("{", "not valid JSON"),
     ("[]", "expected {'rows': [...]}"),
     (json.dumps({"rows": [{"task": "paper-tc1"}, {"task": "paper-tc1"}]}), "has 2 rows: expected --row N"),
     (json.dumps({"task": "no-such-task", "profile": "linear", "params": LINEAR}), "no-such-task"),

@@ -178,7 +178,7 @@ def test_unwritable_outputs_fail_at_once(tmp_path):
 def test_seed_minus_one_is_an_argument_error():
     [r], err = _run([["optimize", "paper-tc1", "--profile", "constant", "--seed", "-1"]])
     assert r["rc"] == 2 and not r["jax"]
-    assert err.splitlines() == ["jaxenergy: error: argument --seed: -1: expected an integer >= 0"]
+    assert err.splitlines() == ["jaxenergy: error: argument --seed: '-1': expected an integer >= 0"]
 
 
 @pytest.mark.parametrize("where, reason", [
