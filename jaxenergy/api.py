@@ -63,7 +63,7 @@ def _compiled(fn):
         names = [k for k in bound.arguments if k not in _STATIC]
         dynamic = tuple(bound.arguments[k] for k in names)
         key = (static, jax.tree_util.tree_structure(dynamic),
-               tuple((np.shape(x), np.result_type(x).str) for x in jax.tree_util.tree_leaves(dynamic)))
+               programs.leaf_signature(dynamic))
         if key not in kept:
             def traced(*dyn):
                 return fn(**dict(zip(names, dyn)), **dict(zip(_STATIC, static)))

@@ -16,6 +16,7 @@ import tempfile
 from typing import Callable
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jax import export
 
@@ -59,8 +60,7 @@ def program_key(name: str, args, static=()) -> str:
     import jaxlib
 
     parts = [SCHEMA, name, repr(static), str(tree),
-             repr([(tuple(np.shape(x)), np.asarray(x).dtype.str if not hasattr(x, "dtype") else np.dtype(x.dtype).str)
-                   for x in leaves]),
+             repr(leaf_signature(leaves)),
              package_fingerprint(), jax.__version__, jaxlib.__version__, jax.default_backend(),
              str(jax.device_count()), str(bool(jax.config.jax_enable_x64))]
     return hashlib.sha256("\0".join(parts).encode()).hexdigest()[:32]
@@ -103,9 +103,24 @@ def _write(path: str, exp, out_tree) -> None:
         raise
 
 
+def _weak(x) -> bool:
+    """A leaf that JAX types weakly (a Python number, or an array traced from one): it does not
+    promote the arrays it meets, so it must stay weak in the exported program too."""
+    return bool(getattr(x, "weak_type", False)) or (isinstance(x, (bool, int, float, complex))
+                                                    and not isinstance(x, np.generic))
+
+
+def _dtype(x) -> np.dtype:
+    return np.dtype(x.dtype) if hasattr(x, "dtype") else jnp.asarray(x).dtype
+
+
+def leaf_signature(args) -> tuple:
+    """Shape, dtype and weak typing of every leaf of ``args``: what a program is compiled for."""
+    return tuple((tuple(np.shape(x)), _dtype(x).str, _weak(x)) for x in jax.tree_util.tree_leaves(args))
+
+
 def _specs(leaves):
-    return [jax.ShapeDtypeStruct(np.shape(x), x.dtype if hasattr(x, "dtype") else np.asarray(x).dtype)
-            for x in leaves]
+    return [jax.ShapeDtypeStruct(np.shape(x), _dtype(x), weak_type=_weak(x)) for x in leaves]
 
 
 def _export(fn: Callable, leaves, in_tree):
@@ -230,4 +245,4 @@ def _listen() -> None:
         _LISTENING = True
 
 
-__all__ = ["set_cache_dir", "cache_dir", "load_or_export", "compiled_program", "program_key", "package_fingerprint", "CompileCounter"]
+__all__ = ["leaf_signature", "set_cache_dir", "cache_dir", "load_or_export", "compiled_program", "program_key", "package_fingerprint", "CompileCounter"]

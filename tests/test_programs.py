@@ -121,3 +121,20 @@ def test_engine_kernels_from_the_program_cache_equal_the_traced_ones(tmp_path, m
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert np.all(np.isfinite(plain.energy)) and plain.energy.min() > 10.0  # real motions, tens of J
     assert os.listdir(folder) == [entry] and (folder / entry).read_bytes() != b"corrupt"
+
+
+def test_api_evaluate_through_the_program_cache_keeps_dtypes_and_values(tmp_path, monkeypatch):
+    """The public evaluate from the cache: a float32 robot stays float32 (the task's Python
+    numbers stay weakly typed in the exported program) and every figure equals the traced one."""
+    import jaxenergy as je
+
+    task = je.paper_tc1()
+    robot = je.ur5().astype(np.float32)
+    params = np.array(je.nominal_params(task, "linear"), dtype=np.float32) + np.float32(0.05)
+    monkeypatch.setattr(programs, "_DIR", None)
+    plain = je.evaluate(task, "linear", params, robot=robot)
+    monkeypatch.setattr(programs, "_DIR", str(tmp_path))
+    cached = je.evaluate(task, "linear", params, robot=robot)
+    assert os.listdir(tmp_path) and cached.energy.dtype == plain.energy.dtype == np.float32
+    for a, b in zip(plain, cached):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

@@ -169,14 +169,15 @@ def _committed(name):
     return read_csv(os.path.join(ROOT, "experiments", "results", name, f"{name}.csv"))
 
 
-def _replay(rows, make):
+def _replay(rows, make, family=None):
     """Re-run committed sweep rows (their tasks, the default optimiser) through the one optimiser:
-    the same optimum, energy and nominal energy (the CSV holds 10 significant digits)."""
+    the same optimum, energy and nominal energy (the CSV holds 10 significant digits). A row
+    without a ``family`` column is of ``family`` (the sweep's summary.json names it)."""
     from jaxenergy.optimizer import optimize
 
     for r in rows:
         task = make(r)
-        one = optimize(task, r["family"])
+        one = optimize(task, r.get("family") or family)
         assert r["status"] == one.status == "ok", r
         np.testing.assert_allclose(one.energy, float(r["optimal_J"]), rtol=1e-9)
         np.testing.assert_allclose(float(one.nominal.energy), float(r["nominal_J"]), rtol=1e-9)
@@ -209,4 +210,6 @@ def test_committed_sweep_rows_replay():
 
     start, direction, _, _, _ = ws.draw_lines(len(rows), 0, ur5())  # the committed run: seed 0
     ok = [r for r in rows if r["status"] == "ok"]
-    _replay(ok[:3], lambda r: ws.make_task(start[int(r["index"])], direction[int(r["index"])]))
+    with open(os.path.join(ROOT, "experiments", "results", "sweep_workspace", "summary.json")) as f:
+        family = json.load(f)["family"]
+    _replay(ok[:3], lambda r: ws.make_task(start[int(r["index"])], direction[int(r["index"])]), family)
