@@ -180,7 +180,11 @@ def _replay(rows, make, family=None):
         one = optimize(task, r.get("family") or family)
         assert r["status"] == one.status == "ok", r
         np.testing.assert_allclose(one.energy, float(r["optimal_J"]), rtol=1e-9)
-        np.testing.assert_allclose(float(one.nominal.energy), float(r["nominal_J"]), rtol=1e-9)
+        nominal = float(r["nominal_J"]) if r["nominal_J"] else float("nan")
+        if np.isfinite(nominal):
+            np.testing.assert_allclose(float(one.nominal.energy), nominal, rtol=1e-9)
+        else:  # the row states no nominal energy: its nominal is no physical motion, here too
+            assert not bool(one.nominal.admissible), r
         np.testing.assert_allclose(one.params, [float(x) for x in r["params"].split(";")], rtol=1e-9, atol=1e-9)
         assert one.winner == r["winner"] and str(one.feasible) == r["feasible"]
 
