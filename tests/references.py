@@ -25,6 +25,25 @@ from jaxenergy.mjcf import mj_model
 from jaxenergy.robot import Robot, ur5
 
 
+
+def urdf_chain(end_links: str = "") -> str:
+    """A 6-joint URDF test arm (offsets, a wrist whose axes do not meet, products of inertia),
+    with ``end_links`` (fixed links and joints after the last link ``l6``) appended."""
+    axes = ["0 0 1", "0 1 0", "0 1 0", "1 0 0", "0 1 0", "0 0 1"]
+    origins = [("0 0 0.2", "0 0 0"), ("0.05 0 0.1", "0 0 0.3"), ("0 0 0.5", "0 0 0"),
+               ("0.1 0 0.05", "0.2 0 0"), ("0.3 0 0", "0 0 0"), ("0.05 0.02 0", "0 1.5707963267948966 0")]
+    parts, parent = [], "base"
+    for i, (axis, (xyz, rpy)) in enumerate(zip(axes, origins), start=1):
+        parts.append(
+            f'<link name="l{i}"><inertial><origin xyz="0.01 0.0 0.02" rpy="0 0 0"/><mass value="{2.0 / i}"/>'
+            f'<inertia ixx="0.01" ixy="0.001" ixz="0" iyy="0.012" iyz="0" izz="0.008"/></inertial></link>'
+            f'<joint name="j{i}" type="revolute"><parent link="{parent}"/><child link="l{i}"/>'
+            f'<origin xyz="{xyz}" rpy="{rpy}"/><axis xyz="{axis if i < 6 else "0 0 1"}"/>'
+            '<limit lower="-3" upper="3" effort="100" velocity="3"/></joint>')
+        parent = f"l{i}"
+    links = "\n  ".join(parts + ([end_links] if end_links else []))
+    return f'<robot name="urdf6">\n  <link name="base"/>\n  {links}\n</robot>'
+
 def _key(robot: Robot):
     """Hashable snapshot of a robot's parameters (for caching built models)."""
     leaves = [np.asarray(getattr(robot, f.name)) for f in robot.__dataclass_fields__.values()

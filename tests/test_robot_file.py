@@ -21,6 +21,7 @@ from jaxenergy.mjcf import to_mjcf
 from jaxenergy.robot import ur5
 from jaxenergy.robot_file import DRIVE_FIELDS, drive_toml, load_drive, load_robot
 from jaxenergy.taskfile import resolve_task
+from references import urdf_chain
 
 HERE = os.path.dirname(__file__)
 ARM6 = os.path.join(HERE, "models", "arm6.xml")
@@ -102,31 +103,9 @@ def test_arm6_against_mujoco(arm6):
         np.testing.assert_allclose(J[k], np.vstack([jp, jr]), atol=KIN_TOL)
 
 
-URDF = """<robot name="urdf6">
-  <link name="base"/>
-  {links}
-</robot>"""
-
-
-def _urdf():
-    axes = ["0 0 1", "0 1 0", "0 1 0", "1 0 0", "0 1 0", "0 0 1"]
-    origins = [("0 0 0.2", "0 0 0"), ("0.05 0 0.1", "0 0 0.3"), ("0 0 0.5", "0 0 0"),
-               ("0.1 0 0.05", "0.2 0 0"), ("0.3 0 0", "0 0 0"), ("0.05 0.02 0", "0 1.5707963267948966 0")]
-    parts, parent = [], "base"
-    for i, (axis, (xyz, rpy)) in enumerate(zip(axes, origins), start=1):
-        parts.append(
-            f'<link name="l{i}"><inertial><origin xyz="0.01 0.0 0.02" rpy="0 0 0"/><mass value="{2.0 / i}"/>'
-            f'<inertia ixx="0.01" ixy="0.001" ixz="0" iyy="0.012" iyz="0" izz="0.008"/></inertial></link>'
-            f'<joint name="j{i}" type="revolute"><parent link="{parent}"/><child link="l{i}"/>'
-            f'<origin xyz="{xyz}" rpy="{rpy}"/><axis xyz="{axis if i < 6 else "0 0 1"}"/>'
-            '<limit lower="-3" upper="3" effort="100" velocity="3"/></joint>')
-        parent = f"l{i}"
-    return URDF.format(links="\n  ".join(parts))
-
-
 def test_urdf_through_mujoco(tmp_path):
     path = tmp_path / "urdf6.urdf"
-    path.write_text(_urdf())
+    path.write_text(urdf_chain())
     drive = {k: v for k, v in _ur5_drive().items() if k not in ("q_min", "q_max")}  # limits from the URDF
     robot = load_robot(path, drive)
     model = mujoco.MjModel.from_xml_path(os.fspath(path))

@@ -35,7 +35,7 @@ from jaxenergy.robot_file import load_robot
 from jaxenergy.robots import PEAK_TORQUE, RATED_PAYLOAD, ROBOTS, get_robot
 from jaxenergy.taskfile import loads_task, loads_tool, resolve_tool
 from jaxenergy.tool import Tool, is_zero, lump_payload, rotvec_to_matrix, with_tool
-from references import _dh_fixed, mj_inverse_torque, mj_site_pose, pin_model
+from references import _dh_fixed, mj_inverse_torque, mj_site_pose, pin_model, urdf_chain
 
 HERE = os.path.dirname(__file__)
 TC2 = os.path.join(os.path.dirname(HERE), "jaxenergy", "tasks", "paper-tc2.toml")
@@ -365,22 +365,6 @@ def test_tool_file_forms(tmp_path):
 # URDF / MJCF fixed end frames as the TCP
 
 
-def _urdf6(end_links: str) -> str:
-    axes = ["0 0 1", "0 1 0", "0 1 0", "1 0 0", "0 1 0", "0 0 1"]
-    origins = [("0 0 0.2", "0 0 0"), ("0.05 0 0.1", "0 0 0.3"), ("0 0 0.5", "0 0 0"),
-               ("0.1 0 0.05", "0.2 0 0"), ("0.3 0 0", "0 0 0"), ("0.05 0.02 0", "0 1.5707963267948966 0")]
-    parts, parent = [], "base"
-    for i, (axis, (xyz, rpy)) in enumerate(zip(axes, origins), start=1):
-        parts.append(
-            f'<link name="l{i}"><inertial><origin xyz="0.01 0.0 0.02" rpy="0 0 0"/><mass value="{2.0 / i}"/>'
-            f'<inertia ixx="0.01" ixy="0.001" ixz="0" iyy="0.012" iyz="0" izz="0.008"/></inertial></link>'
-            f'<joint name="j{i}" type="revolute"><parent link="{parent}"/><child link="l{i}"/>'
-            f'<origin xyz="{xyz}" rpy="{rpy}"/><axis xyz="{axis if i < 6 else "0 0 1"}"/>'
-            '<limit lower="-3" upper="3" effort="100" velocity="3"/></joint>')
-        parent = f"l{i}"
-    return f'<robot name="urdf6">\n  <link name="base"/>\n  {"".join(parts)}\n  {end_links}\n</robot>'
-
-
 # flange 0.04 m along the last axis, turned 0.5 rad; tool0 further out, tilted off the axis
 URDF_END = ('<link name="flange"/><link name="tool0"/>'
             '<joint name="f" type="fixed"><parent link="l6"/><child link="flange"/>'
@@ -397,7 +381,7 @@ def _ur5_drive():
 
 
 def test_urdf_tool0_is_the_tcp(tmp_path):
-    text = _urdf6(URDF_END)
+    text = urdf_chain(URDF_END)
     path = tmp_path / "urdf6.urdf"
     path.write_text(text)
     robot = load_robot(path, _ur5_drive())
