@@ -52,7 +52,7 @@ def parser():
 
 def work(args, argv):
     from jaxenergy.optimizer import OptimizerOptions
-    from jaxenergy.results import atomic_write, write_json
+    from jaxenergy.results import write_json
     from jaxenergy.sweep import throughput
 
     cases = QUICK["cases"] if args.quick else CASES
@@ -64,12 +64,9 @@ def work(args, argv):
                                             "optimizer": opt.to_dict(), "batch": batch, "columns": columns})
     rows, computed, wall = study.sweep_variants(args.out, columns, cases, families, bounds, bounded,
                                                 lambda b, t: {"bound_deg": f"{b:g}"}, opt, batch, "bounds sweep", key)
-    study.write_csv(os.path.join(args.out, "sweep_bounds.csv"), rows, columns)
-    study.plot_saving(rows, "bound_deg", "bound of pitch and yaw [+/- deg]", os.path.join(args.out, "sweep_bounds.png"),
-                      "Saving against the bound of the free angles")
-    head = study.headline(rows)
-    atomic_write(os.path.join(args.out, "results.md"),
-                 study.headline_markdown("Bounds sweep: saving against the bound of the free angles", head))
+    head = study.write_variant_sweep(args.out, "sweep_bounds", rows, columns, "bound_deg",
+                                     "bound of pitch and yaw [+/- deg]", "Saving against the bound of the free angles",
+                                     "Bounds sweep")
     write_json(os.path.join(args.out, "summary.json"),
                {"cases": list(cases), "bounds_deg": list(bounds), "families": list(families), "rows": len(rows),
                 "headline": head,

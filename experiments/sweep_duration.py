@@ -76,7 +76,7 @@ def parser():
 
 def work(args, argv):
     from jaxenergy.optimizer import OptimizerOptions
-    from jaxenergy.results import atomic_write, write_json
+    from jaxenergy.results import write_json
     from jaxenergy.sweep import throughput
     from jaxenergy.taskfile import resolve_task
 
@@ -91,12 +91,9 @@ def work(args, argv):
         args.out, columns, cases, families, durations, scaled,
         lambda T, t: {"duration_s": f"{T:g}", "ramp_s": f"{float(t.ramp):.6g}", "samples": t.samples},
         opt, batch, "duration sweep", key)
-    study.write_csv(os.path.join(args.out, "sweep_duration.csv"), rows, columns)
-    study.plot_saving(rows, "duration_s", "duration T [s] (ramps scaled)", os.path.join(args.out, "sweep_duration.png"),
-                      "Saving against the task's duration")
-    head = study.headline(rows)
-    atomic_write(os.path.join(args.out, "results.md"),
-                 study.headline_markdown("Duration sweep: saving against the task's duration", head))
+    head = study.write_variant_sweep(args.out, "sweep_duration", rows, columns, "duration_s",
+                                     "duration T [s] (ramps scaled)", "Saving against the task's duration",
+                                     "Duration sweep")
     summary = {"cases": list(cases), "durations_s": list(durations), "families": list(families),
                "rows": len(rows), "headline": head, "config_key": key,
                "throughput": study.kept_throughput(args.out, key, computed, throughput(computed, wall)),

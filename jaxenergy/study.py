@@ -455,6 +455,17 @@ def _floats(pts, key):
     return np.array([float(p[1][key]) if p[1].get(key, "") not in ("",) else np.nan for p in pts])
 
 
+def write_variant_sweep(out, name: str, rows, columns, x_key: str, xlabel: str, title: str, label: str) -> dict:
+    """The files of a sweep over one task variant (bounds, duration): ``<name>.csv``, its plot
+    ``<name>.png`` (:func:`plot_saving`) and ``results.md`` (``"<label>: <title>"``); returns the
+    headline (:func:`headline`)."""
+    write_csv(os.path.join(out, f"{name}.csv"), rows, columns)
+    plot_saving(rows, x_key, xlabel, os.path.join(out, f"{name}.png"), title)
+    head = headline(rows)
+    atomic_write(os.path.join(out, "results.md"), headline_markdown(f"{label}: {title[0].lower()}{title[1:]}", head))
+    return head
+
+
 def plot_saving(rows, x_key: str, xlabel: str, path, title: str, group_key: str = "task") -> None:
     """Saving [%] (top) and energies [J] (bottom) against ``x_key``, one column per ``group_key`` value
     and one colour per family: the optimum with the rated limits enforced (solid; a filled marker:
