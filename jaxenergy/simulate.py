@@ -28,6 +28,7 @@ import numpy as np
 from jaxenergy.drive import joint_torque_from_link
 from jaxenergy.errors import JaxEnergyError
 from jaxenergy.grid import time_grid
+from jaxenergy.path import JUNCTION_TOL, geometry, path_length, speed_law
 from jaxenergy.profiles import n_params, orientation
 from jaxenergy.pipeline import sample
 from jaxenergy.robot import Robot
@@ -142,6 +143,46 @@ def stage_offset(task: Task, dtype) -> float:
     return 64.0 * float(jnp.finfo(dtype).eps) * task.duration
 
 
+def junction_arc_lengths(task: Task, dtype=jnp.float64):
+    """(J,) arc lengths [m] of the path's junctions where the acceleration jumps: the ends of
+    a polyline's blend arcs (a line/arc or arc/arc boundary; J static, 0 for every other
+    kind: a line, one arc and a C2 spline have none inside the path)."""
+    if task.kind != "polyline":
+        return jnp.zeros((0,), dtype)
+    geo = geometry(task, dtype)
+    arc = geo.is_arc
+    ks = [k for k in range(1, len(arc)) if arc[k - 1] or arc[k]]
+    return geo.sigma0[np.asarray(ks, dtype=int)]
+
+
+def time_at_progress(progress, target, duration, iterations: int = 64):
+    """Time t in [0, duration] with ``progress(t) = target`` (bisection; ``progress`` is
+    non-decreasing): 64 halvings reach the rounding of t in float64."""
+    dtype = jnp.result_type(target)
+
+    def body(_, lh):
+        lo, hi = lh
+        mid = 0.5 * (lo + hi)
+        below = progress(mid) < target
+        return jnp.where(below, mid, lo), jnp.where(below, hi, mid)
+
+    lo, hi = jax.lax.fori_loop(0, iterations, body, (jnp.zeros((), dtype), jnp.asarray(duration, dtype)))
+    return 0.5 * (lo + hi)
+
+
+def junction_times(task: Task, progress, dtype):
+    """(J,) times t_j of the junctions and (J, 2) times just before and after each one.
+
+    The one-sided times are those of the arc lengths ``sigma_j -/+ delta``, delta 10
+    :data:`jaxenergy.path.JUNCTION_TOL` (plus 64 rounding units of the length, for float32):
+    outside the junction rule's band, so that each one takes its own side's piece."""
+    sig = junction_arc_lengths(task, dtype)
+    L = path_length(task, dtype)
+    delta = 10.0 * JUNCTION_TOL + 64.0 * float(jnp.finfo(dtype).eps) * L
+    inv = jax.vmap(lambda x: time_at_progress(progress, x / L, task.duration))
+    return inv(sig), jnp.stack([inv(sig - delta), inv(sig + delta)], axis=1)
+
+
 def _plan_one(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: int, dtype, law=None):
     """Planned quantities of one row (no simulation): see :func:`plan`."""
     rpy = _rpy_fn(task, kinds, kind_index, params)
@@ -159,13 +200,20 @@ def _plan_one(robot: Robot, params, kind_index, task: Task, kinds: tuple, subste
     eps = stage_offset(task, dtype)
     stages = jnp.stack([t0 + eps, 0.5 * (t0 + t1), t1 - eps], axis=1)
     # one vmapped pipeline over plan samples and stage times (one copy in the compiled graph)
+    # and, for a path with junctions, the times just before and after each (rows M.. of the
+    # stage arrays: t_j-, t_j+, t_j+), where the rollout splits its step (stage_sequence)
+    progress = law_fn if law_fn is not None else (lambda t: speed_law(task, t))
+    tj, tj_sides = junction_times(task, progress, dtype)
+    J = tj.shape[0]
+    if J:
+        stages = jnp.concatenate([stages, tj_sides[:, [0, 1, 1]]])
     N, M = task.samples, stages.shape[0]
     q, qd, qdd, tau, tau_link, valid = jax.vmap(state)(jnp.concatenate([t_plan, stages.reshape(-1)]))
     sq, sqd, stau = (x[N:].reshape(M, 3, -1) for x in (q, qd, tau))
     q, qd, qdd, tau, tau_link, valid = q[:N], qd[:N], qdd[:N], tau[:N], tau_link[:N], valid[:N]
     R, p = jax.vmap(lambda t: tool_pose(task, rpy, t, law_fn))(t_plan)
     return dict(q=q, qd=qd, qdd=qdd, tau=tau, tau_link=tau_link, valid=jnp.all(valid), R=R, p=p,
-                stage_q=sq, stage_qd=sqd, stage_tau=stau)
+                stage_q=sq, stage_qd=sqd, stage_tau=stau, sim_t=ts, junction_t=tj)
 
 
 @functools.partial(jax.jit, static_argnames=("kinds", "substeps", "dtype"))
@@ -195,19 +243,39 @@ def plan(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: i
         params, kind_index, law_params)
 
 
+def _junction_count(planned) -> int:
+    """J, the junctions of the plan's path (0 for a plan without ``junction_t``)."""
+    return int(np.shape(planned["junction_t"])[-1]) if "junction_t" in planned else 0
+
+
 def stage_feedforward(planned, feedforward: str, substeps: int) -> np.ndarray:
-    """(R, M, 3, n) feedforward torque at the RK4 stages (t0+, t_mid, t1-) of every step."""
+    """(R, M + J, 3, n) feedforward torque at the RK4 stages (t0+, t_mid, t1-) of every step,
+    then at (t_j-, t_j+, t_j+) of each of the J junctions (:func:`plan`)."""
     if feedforward == "exact":
         return np.asarray(planned["stage_tau"])
     tau = np.asarray(planned["tau"])  # (R, N, n) plan samples
-    M = planned["stage_tau"].shape[1]
+    J = _junction_count(planned)
+    M = planned["stage_tau"].shape[1] - J
     k = np.arange(M)
     j = k // substeps
     if feedforward == "zoh":
-        return np.repeat(tau[:, j, None, :], 3, axis=2)
-    w = ((k % substeps)[:, None] + np.array([0.0, 0.5, 1.0])[None, :]) / substeps
-    w = w[None, :, :, None]
-    return (1.0 - w) * tau[:, j, None, :] + w * tau[:, j + 1, None, :]
+        out = np.repeat(tau[:, j, None, :], 3, axis=2)
+    else:
+        w = ((k % substeps)[:, None] + np.array([0.0, 0.5, 1.0])[None, :]) / substeps
+        w = w[None, :, :, None]
+        out = (1.0 - w) * tau[:, j, None, :] + w * tau[:, j + 1, None, :]
+    if not J:
+        return out
+    # at a junction: the plan samples' torque, held or interpolated, at t_j
+    tj = np.asarray(planned["junction_t"])  # (R, J)
+    N = tau.shape[1]
+    step = np.asarray(planned["sim_t"])[:, -1:] / (N - 1)
+    x = np.clip(tj / step, 0.0, N - 1.0)
+    i0 = np.minimum(np.floor(x).astype(int), N - 2)
+    f = (x - i0)[..., None] if feedforward == "linear" else np.zeros(x.shape + (1,))
+    rows = np.arange(tau.shape[0])[:, None]
+    at = (1.0 - f) * tau[rows, i0] + f * tau[rows, i0 + 1]
+    return np.concatenate([out, np.repeat(at[:, :, None, :], 3, axis=2)], axis=1)
 
 
 # ----------------------------------------------------------------------------- stage sequence
@@ -228,6 +296,11 @@ RK_SLOT = (0, 1, 1, 2)  # stage time: t0+, mid, mid, t1-
 
 def stage_sequence(planned: dict, stage_tau: np.ndarray, substeps: int):
     """Flat stage sequence of a batch of rows (numpy).
+
+    ``stage_tau`` (R, M + J, 3, n): :func:`stage_feedforward`. A step that holds a junction of
+    the path (``planned["junction_t"]``, :func:`plan`) is split there into two Heun steps
+    (:func:`split_step`); a junction within :data:`JUNCTION_SNAP` of a step boundary takes
+    that boundary, the one-sided stages on either side its one-sided values.
 
     Returns:
       seq: dict of (R, L, ...) arrays tau, q_p, qd_p (n) and c, w, end (scalars per stage),
@@ -254,7 +327,68 @@ def stage_sequence(planned: dict, stage_tau: np.ndarray, substeps: int):
     end[pos] = i.ravel() == 3
     for name, v in (("c", c), ("w", w), ("end", end)):
         seq[name] = np.broadcast_to(v.astype(q_p.dtype if v.dtype != bool else bool), (R, L)).copy()
+    J = _junction_count(planned)
+    if J:
+        M = (N - 1) * S
+        first = lambda m: (m // S) * per + 1 + 4 * (m % S)  # noqa: E731  first stage of step m
+        src = {"tau": stage_tau, "q_p": sq, "qd_p": sqd}
+        for r in range(R):
+            ts = np.asarray(planned["sim_t"][r], np.float64)
+            for tj, ks in merged_junctions(np.asarray(planned["junction_t"][r], np.float64), ts):
+                before = {name: x[r, M + ks[0], 0] for name, x in src.items()}  # t_j- of the first
+                after = {name: x[r, M + ks[-1], 1] for name, x in src.items()}  # t_j+ of the last
+                m = int(np.clip(np.searchsorted(ts, tj, side="right") - 1, 0, M - 1))
+                h = ts[-1] / M
+                snap = JUNCTION_SNAP * h
+                if tj - ts[m] <= snap or ts[m + 1] - tj <= snap:  # on a step boundary g
+                    g = m if tj - ts[m] <= snap else m + 1
+                    for name in src:
+                        if g > 0:
+                            seq[name][r, first(g - 1) + 3] = before[name]
+                        if g < M:
+                            seq[name][r, first(g)] = after[name]
+                    continue
+                split_step(seq, r, first(m), (tj - ts[m]) / h, (ts[m + 1] - tj) / h, before, after)
     return seq, rec
+
+
+JUNCTION_SNAP = 1e-6
+"""A junction closer than this fraction of a step to a step boundary is on it."""
+
+
+def merged_junctions(tj: np.ndarray, ts: np.ndarray):
+    """The junction times ``tj`` (J,) inside the grid ``ts``, those closer than
+    :data:`JUNCTION_SNAP` steps merged: a list of (time, [indices into tj]); at most one per
+    step (else a one-line error)."""
+    h = (ts[-1] - ts[0]) / (ts.size - 1)
+    out = []
+    for k in np.argsort(tj, kind="stable"):
+        if out and tj[k] - out[-1][0] <= JUNCTION_SNAP * h:
+            out[-1][1].append(int(k))
+        else:
+            out.append((float(tj[k]), [int(k)]))
+    out = [(t, ks) for t, ks in out if ts[0] < t < ts[-1]]
+    steps = [int(np.searchsorted(ts, t, side="right")) - 1 for t, _ in out]
+    for a, b, (ta, _), (tb, _) in zip(steps[:-1], steps[1:], out[:-1], out[1:]):
+        near = min(ta - ts[a], ts[a + 1] - ta, tb - ts[b], ts[b + 1] - tb) <= JUNCTION_SNAP * h
+        if a == b and not near:
+            raise JaxEnergyError(f"path junctions at t = {ta:.9g} s and {tb:.9g} s in one simulation step of "
+                                 f"{h:g} s: expected at most one per step (raise --substeps)")
+    return out
+
+
+def split_step(seq: dict, r: int, first: int, f1: float, f2: float, before: dict, after: dict) -> None:
+    """Replace the 4 RK4 stages of one step (from index ``first`` of row ``r``) by two Heun
+    (explicit trapezoid) steps of f1 h and f2 h that meet at a junction: stages at t0+, t_j-
+    (the first piece) and t_j+, t1- (the second), each piece evaluated on its own side of the
+    acceleration jump. ``before``/``after``: tau, q_p, qd_p at t_j- and t_j+."""
+    i = first
+    for name in ("tau", "q_p", "qd_p"):
+        seq[name][r, i + 1] = before[name]
+        seq[name][r, i + 2] = after[name]
+    seq["c"][r, i:i + 4] = (0.0, f1, 0.0, f2)
+    seq["w"][r, i:i + 4] = (0.5 * f1, 0.5 * f1, 0.5 * f2, 0.5 * f2)
+    seq["end"][r, i:i + 4] = (False, True, False, True)
 
 
 def pad_sequence(seq: dict, length: int) -> dict:
@@ -405,7 +539,7 @@ def mujoco_inverse_batch(model, q, qd, qdd):
 
 
 __all__ = ["FEEDFORWARD", "BACKENDS", "import_mjx", "allow_rank_promotion", "make_data", "mjx_model", "cast_floats",
-           "check_model", "tool_site", "sim_grid", "breakpoints_on_grid", "stage_offset", "plan", "stage_feedforward",
-           "RK_C", "RK_W", "RK_SLOT", "stage_sequence", "pad_sequence", "stage_scan", "mjx_stages", "mjx_inverse",
+           "check_model", "tool_site", "junction_arc_lengths", "time_at_progress", "junction_times", "sim_grid", "breakpoints_on_grid", "stage_offset", "plan", "stage_feedforward",
+           "RK_C", "RK_W", "RK_SLOT", "stage_sequence", "JUNCTION_SNAP", "merged_junctions", "split_step", "pad_sequence", "stage_scan", "mjx_stages", "mjx_inverse",
            "STAGE_CHUNK", "INVERSE_CHUNK", "mjx_rollout", "mjx_inverse_batch", "mujoco_rollout",
            "mujoco_inverse_batch"]

@@ -1,6 +1,7 @@
 """jaxenergy animate: the arm following a row's motion beside the nominal one, the drawn power
-under them; frame count and size of the GIF on CPU without OpenGL (matplotlib, Agg), the
-drawn chain against FK, and bad input (one line, exit 2, nothing written)."""
+under them; frame count and size of the GIF, and of the MP4 where ffmpeg exists (read from the
+file's boxes; without ffmpeg a one-line error before any work), on CPU without OpenGL
+(matplotlib, Agg), the drawn chain against FK, and bad input (one line, exit 2, nothing written)."""
 
 import json
 import os
@@ -66,8 +67,62 @@ def test_animate_bad_input(tmp_path, capsys, argv, part):
 def test_mp4_without_ffmpeg_is_a_clear_error(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(A.shutil, "which", lambda name: None)
     rc, _, err = _main(capsys, ["animate", _row(tmp_path), "--out", str(tmp_path / "m.mp4")])
-    assert rc == 2 and "mp4 needs ffmpeg, which is not installed" in err
+    assert rc == 2 and len(err.splitlines()) == 1
+    assert "mp4 needs ffmpeg, which is not installed" in err and ".gif" in err
     assert not (tmp_path / "m.mp4").exists()
+
+
+def test_mp4_with_ffmpeg_off_path_fails_before_any_work(tmp_path, capsys, monkeypatch):
+    """PATH without ffmpeg: the error comes before the results file is read (a missing one
+    would otherwise be the error) and before any plan is computed."""
+    empty = tmp_path / "bin"
+    empty.mkdir()
+    monkeypatch.setenv("PATH", str(empty))
+    called = []
+    monkeypatch.setattr(A, "scene", lambda *a, **k: called.append(1))
+    rc, _, err = _main(capsys, ["animate", str(tmp_path / "absent.json"), "--out", str(tmp_path / "m.mp4")])
+    assert rc == 2 and len(err.splitlines()) == 1 and "mp4 needs ffmpeg" in err and "absent.json" not in err
+    assert not called and sorted(os.listdir(tmp_path)) == ["bin"]
+
+
+def _mp4_boxes(data, start=0, end=None):
+    """{type: [payload, ...]} of the ISO base media boxes in data[start:end], descending into
+    the containers on the way to the sample table (ISO/IEC 14496-12)."""
+    end = len(data) if end is None else end
+    out = {}
+    while start + 8 <= end:
+        size = int.from_bytes(data[start:start + 4], "big")
+        kind = data[start + 4:start + 8].decode("latin-1")
+        head = 8
+        if size == 1:
+            size, head = int.from_bytes(data[start + 8:start + 16], "big"), 16
+        size = size or end - start
+        body = (start + head, start + size)
+        out.setdefault(kind, []).append(data[body[0]:body[1]])
+        if kind in ("moov", "trak", "mdia", "minf", "stbl"):
+            for k, v in _mp4_boxes(data, *body).items():
+                out.setdefault(k, []).extend(v)
+        start += size
+    return out
+
+
+@pytest.mark.skipif(A.shutil.which("ffmpeg") is None, reason="ffmpeg is not installed")
+def test_mp4_frames_and_size_with_ffmpeg(tmp_path, capsys):
+    out = tmp_path / "m.mp4"
+    rc, stdout, err = _main(capsys, ["animate", _row(tmp_path), "--out", str(out), "--frames", "4", "--fps", "5",
+                                     "--size", "320x240", "--renderer", "matplotlib"])
+    assert rc == 0, err
+    assert stdout.startswith(f"wrote {out}: 4 frames at 5 fps, 320x240 (matplotlib)")
+    boxes = _mp4_boxes(out.read_bytes())
+    assert "ftyp" in boxes and len(boxes["trak"]) == 1                 # one video track
+    stsz = boxes["stsz"][0]                                               # sample sizes: one per frame
+    assert int.from_bytes(stsz[8:12], "big") == 4
+    tkhd = boxes["tkhd"][0]                                               # width, height: 16.16 fixed point
+    assert (int.from_bytes(tkhd[-8:-4], "big") >> 16, int.from_bytes(tkhd[-4:], "big") >> 16) == (320, 240)
+    mdhd = boxes["mdhd"][0]                                               # duration / time scale = 4 / 5 s
+    scale, duration = int.from_bytes(mdhd[12:16], "big"), int.from_bytes(mdhd[16:20], "big")
+    assert duration / scale == pytest.approx(4 / 5)
+    assert sorted(os.listdir(tmp_path)) == ["m.mp4", "row.json"]           # written atomically, no leftovers
 
 
 def test_gif_frames_and_size_without_gl(tmp_path, capsys, monkeypatch):
