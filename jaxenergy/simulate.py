@@ -171,16 +171,29 @@ def time_at_progress(progress, target, duration, iterations: int = 64):
 
 
 def junction_times(task: Task, progress, dtype):
-    """(J,) times t_j of the junctions and (J, 2) times just before and after each one.
-
-    The one-sided times are those of the arc lengths ``sigma_j -/+ delta``, delta 10
-    :data:`jaxenergy.path.JUNCTION_TOL` (plus 64 rounding units of the length, for float32):
-    outside the junction rule's band, so that each one takes its own side's piece."""
+    """(J,) times t_j of the junctions and (J, 2, 2) times on either side of each one: those
+    of the arc lengths ``sigma_j - delta``, ``sigma_j - 2 delta`` (before) and ``sigma_j +
+    delta``, ``sigma_j + 2 delta`` (after), delta 10 :data:`jaxenergy.path.JUNCTION_TOL`
+    (plus 64 rounding units of the length, for float32): outside the junction rule's band,
+    so that each takes its own side's piece (:func:`one_sided`)."""
     sig = junction_arc_lengths(task, dtype)
     L = path_length(task, dtype)
     delta = 10.0 * JUNCTION_TOL + 64.0 * float(jnp.finfo(dtype).eps) * L
     inv = jax.vmap(lambda x: time_at_progress(progress, x / L, task.duration))
-    return inv(sig), jnp.stack([inv(sig - delta), inv(sig + delta)], axis=1)
+    sides = jnp.stack([jnp.stack([inv(sig - delta), inv(sig - 2.0 * delta)], axis=1),
+                       jnp.stack([inv(sig + delta), inv(sig + 2.0 * delta)], axis=1)], axis=1)
+    return inv(sig), sides
+
+
+def one_sided(tj, sides, x):
+    """(J, 2, ...) one-sided limits at the junctions (before, after) of a quantity ``x``
+    (J, 2, 2, ...) at :func:`junction_times`' side times: the line through the two values of
+    each side, at t_j (second-order accurate in delta; the value at ``sigma_j -/+ delta``
+    alone is first order, and the jerk of a blend arc makes that 1e-8 rad/s per junction)."""
+    t1, t2 = sides[..., 0], sides[..., 1]
+    f = (tj[:, None] - t1) / (t1 - t2)
+    f = f.reshape(f.shape + (1,) * (x.ndim - 3))
+    return x[:, :, 0] + f * (x[:, :, 0] - x[:, :, 1])
 
 
 def _plan_one(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: int, dtype, law=None):
@@ -200,16 +213,18 @@ def _plan_one(robot: Robot, params, kind_index, task: Task, kinds: tuple, subste
     eps = stage_offset(task, dtype)
     stages = jnp.stack([t0 + eps, 0.5 * (t0 + t1), t1 - eps], axis=1)
     # one vmapped pipeline over plan samples and stage times (one copy in the compiled graph)
-    # and, for a path with junctions, the times just before and after each (rows M.. of the
-    # stage arrays: t_j-, t_j+, t_j+), where the rollout splits its step (stage_sequence)
+    # and, for a path with junctions, the one-sided limits at each (rows M.. of the stage
+    # arrays: t_j-, t_j+, t_j+), where the rollout splits its step (stage_sequence)
     progress = law_fn if law_fn is not None else (lambda t: speed_law(task, t))
     tj, tj_sides = junction_times(task, progress, dtype)
     J = tj.shape[0]
-    if J:
-        stages = jnp.concatenate([stages, tj_sides[:, [0, 1, 1]]])
     N, M = task.samples, stages.shape[0]
-    q, qd, qdd, tau, tau_link, valid = jax.vmap(state)(jnp.concatenate([t_plan, stages.reshape(-1)]))
-    sq, sqd, stau = (x[N:].reshape(M, 3, -1) for x in (q, qd, tau))
+    times = [t_plan, stages.reshape(-1)] + ([tj_sides.reshape(-1)] if J else [])
+    q, qd, qdd, tau, tau_link, valid = jax.vmap(state)(jnp.concatenate(times))
+    sq, sqd, stau = (x[N:N + 3 * M].reshape(M, 3, -1) for x in (q, qd, tau))
+    if J:
+        lim = [one_sided(tj, tj_sides, x[N + 3 * M:].reshape(J, 2, 2, -1)) for x in (q, qd, tau)]
+        sq, sqd, stau = (jnp.concatenate([a, b[:, [0, 1, 1]]]) for a, b in zip((sq, sqd, stau), lim))
     q, qd, qdd, tau, tau_link, valid = q[:N], qd[:N], qdd[:N], tau[:N], tau_link[:N], valid[:N]
     R, p = jax.vmap(lambda t: tool_pose(task, rpy, t, law_fn))(t_plan)
     return dict(q=q, qd=qd, qdd=qdd, tau=tau, tau_link=tau_link, valid=jnp.all(valid), R=R, p=p,
@@ -539,7 +554,7 @@ def mujoco_inverse_batch(model, q, qd, qdd):
 
 
 __all__ = ["FEEDFORWARD", "BACKENDS", "import_mjx", "allow_rank_promotion", "make_data", "mjx_model", "cast_floats",
-           "check_model", "tool_site", "junction_arc_lengths", "time_at_progress", "junction_times", "sim_grid", "breakpoints_on_grid", "stage_offset", "plan", "stage_feedforward",
+           "check_model", "tool_site", "junction_arc_lengths", "time_at_progress", "junction_times", "one_sided", "sim_grid", "breakpoints_on_grid", "stage_offset", "plan", "stage_feedforward",
            "RK_C", "RK_W", "RK_SLOT", "stage_sequence", "JUNCTION_SNAP", "merged_junctions", "split_step", "pad_sequence", "stage_scan", "mjx_stages", "mjx_inverse",
            "STAGE_CHUNK", "INVERSE_CHUNK", "mjx_rollout", "mjx_inverse_batch", "mujoco_rollout",
            "mujoco_inverse_batch"]
