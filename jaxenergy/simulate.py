@@ -189,7 +189,7 @@ def one_sided(tj, sides, x):
     """(J, 2, ...) one-sided limits at the junctions (before, after) of a quantity ``x``
     (J, 2, 2, ...) at :func:`junction_times`' side times: the line through the two values of
     each side, at t_j (second-order accurate in delta; the value at ``sigma_j -/+ delta``
-    alone is first order, and the jerk of a blend arc makes that 1e-8 rad/s per junction)."""
+    alone would be first order)."""
     t1, t2 = sides[..., 0], sides[..., 1]
     f = (tj[:, None] - t1) / (t1 - t2)
     f = f.reshape(f.shape + (1,) * (x.ndim - 3))
