@@ -7,11 +7,12 @@ the reducer efficiency are motor-side losses MuJoCo never sees); :func:`mjx_inve
 :func:`mujoco_inverse_batch` run MuJoCo's inverse dynamics on it; :func:`mjx_rollout` /
 :func:`mujoco_rollout` integrate the planned torque by RK4 on MuJoCo's forward dynamics, the
 feedforward torque given at the stage times, with the speed law's switch instants between steps
-(:func:`stage_offset`, :func:`breakpoints_on_grid`), as one flat stage sequence so that
-``mjx.forward`` is compiled once. MJX runs in float64 with x64 on (``dtype=float32`` casts the
-model). :mod:`jaxenergy.verify` turns the results into verdicts; the decisions: docs/model.md,
-"MJX verification", and docs/internals.md. Like :mod:`jaxenergy.api`, this module jit-compiles
-its batched kernels.
+(:func:`stage_offset`, :func:`breakpoints_on_grid`) and a step split at each path junction
+(:func:`junction_times`, :func:`split_step`), as one flat stage sequence so that ``mjx.forward``
+is compiled once. MJX runs in float64 with x64 on (``dtype=float32`` casts the model).
+:mod:`jaxenergy.verify` turns the results into verdicts; the decisions: docs/model.md, "MJX
+verification", and docs/internals.md. Like :mod:`jaxenergy.api`, this module jit-compiles its
+batched kernels.
 """
 
 from __future__ import annotations
