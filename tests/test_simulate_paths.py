@@ -183,3 +183,16 @@ def test_weld_seam_optimum_verifies_in_mujoco(name):
     assert res["ok"], res["failed"]
     assert res["max_tracking_error_rad"] < 1e-5 and res["max_path_deviation_mm"] < 1e-3
     assert res["energy_rel_error"] < 1e-6
+
+
+def test_feedforward_from_plan_samples_at_a_junction():
+    """--feedforward linear / zoh: at a junction, the plan samples' torque interpolated / held."""
+    planned, stage_tau, H, _ = _hinge_plan(0.0437)
+    planned["stage_tau"] = stage_tau
+    planned["tau"] = (np.arange(11.0) ** 2)[None, :, None]
+    lin = sim.stage_feedforward(planned, "linear", 1)
+    zoh = sim.stage_feedforward(planned, "zoh", 1)
+    assert lin.shape == zoh.shape == (1, 11, 3, 1)
+    np.testing.assert_allclose(lin[0, 10, :, 0], 16.0 + 0.37 * 9.0, rtol=1e-12)  # between samples 4 and 5
+    np.testing.assert_allclose(zoh[0, 10, :, 0], 16.0)
+    np.testing.assert_allclose(lin[0, 4, :, 0], [16.0, 20.5, 25.0])              # the step itself, as before
