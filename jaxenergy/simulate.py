@@ -250,8 +250,10 @@ def plan(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: i
       dict of arrays with a leading R axis: q, qd, qdd, tau, tau_link (N, n) (tau: joint-side
       torque; tau_link: the link RNEA torque of the pipeline),
       R (N, 3, 3), p (N, 3) planned tool pose, valid (), and the values at
-      the RK4 stages (t0+, t_mid, t1-) of every simulation step: stage_q, stage_qd,
-      stage_tau (M, 3, n).
+      the RK4 stages (t0+, t_mid, t1-) of every simulation step, then the one-sided limits
+      (t_j-, t_j+, t_j+) at each of the path's J junctions (:func:`junction_times`):
+      stage_q, stage_qd, stage_tau (M + J, 3, n); sim_t (M + 1,) the simulation grid and
+      junction_t (J,) the junction times.
     """
     if law_params is None:
         return jax.vmap(lambda p, k: _plan_one(robot, p, k, task, kinds, substeps, dtype))(params, kind_index)
