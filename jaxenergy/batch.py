@@ -262,8 +262,14 @@ def enable_compilation_cache(path: str | None = None) -> str:
     os.makedirs(path, exist_ok=True)
     programs.set_cache_dir(os.path.join(path, "programs"))
     jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_CACHED_COMPILE_S)
     return path
+
+
+# Compilations shorter than this are not written to XLA's cache (JAX's default: 1 s). The
+# pre-flight's program compiles in about 0.8 s and a warm command should load it, not compile
+# it; the dispatches of single operations (a few ms each) stay out of the folder.
+MIN_CACHED_COMPILE_S = 0.2
 
 
 # ---------------------------------------------------------------------------------------

@@ -157,11 +157,12 @@ def robot_argument(spec: str):
     """The robot ``--robot SPEC`` names: a built-in name (:func:`jaxenergy.robots.get_robot`) or
     an MJCF/URDF file with its drive TOML beside it (:func:`jaxenergy.robot_file.load_robot`);
     RobotError naming the known ones otherwise."""
-    from jaxenergy.robot_file import load_robot
+    if is_robot_file(spec):
+        from jaxenergy.robot_file import load_robot  # imports MuJoCo: only for a file
+
+        return load_robot(spec)
     from jaxenergy.robots import get_robot
 
-    if is_robot_file(spec):
-        return load_robot(spec)
     return get_robot(spec)
 
 

@@ -8,11 +8,13 @@ trusted. The key and the file layout are in docs/performance.md ("Program cache"
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import logging
 import os
 import pickle
 import tempfile
+import threading
 from typing import Callable
 
 import jax
@@ -181,7 +183,53 @@ def compiled_program(name: str, fn: Callable, args, cache_dir: str, static=()) -
     persistent cache, where enabled, serves the compilation)."""
     exp, out_tree, loaded = _entry(name, fn, args, cache_dir, static)
     leaves = jax.tree_util.tree_leaves(args)
-    return _unflattening(jax.jit(exp.call).lower(*_specs(leaves)).compile(), out_tree), loaded
+    with _lapack_only_if_called(exp):
+        lowered = jax.jit(exp.call).lower(*_specs(leaves))
+    return _unflattening(lowered.compile(), out_tree), loaded
+
+
+_RUN: dict = {}
+
+
+def run(name: str, fn: Callable, args, static=()):
+    """``fn(*args)`` by a program kept per process and, where the cache is on, on disk
+    (:func:`compiled_program`): the helper of entry-point modules whose checks run once per
+    command (one dispatch, no tracing in a warm process). ``fn`` must be the same function for
+    one ``name`` and ``static``."""
+    folder = _DIR
+    key = (name, static, folder, jax.tree_util.tree_structure(args), leaf_signature(args))
+    call = _RUN.get(key)
+    if call is None:
+        call = jax.jit(fn) if folder is None else compiled_program(name, fn, args, folder, static)[0]
+        _RUN[key] = call
+    return call(*args)
+
+
+_SKIP_LAPACK = threading.local()
+_PATCHED = False
+
+
+@contextlib.contextmanager
+def _lapack_only_if_called(exp):
+    """While lowering an exported program in this thread: skip JAX's LAPACK set-up (an import of
+    SciPy, about 0.5 s) unless the program calls LAPACK. JAX's lowering of an exported call sets
+    it up for every CPU program; a program without a LAPACK custom call never uses it."""
+    global _PATCHED
+    from jax._src.export import _export as X
+
+    original = getattr(X, "_ensure_backends_initialized", None)
+    if not _PATCHED and original is not None:
+        def ensure(platforms):
+            if not getattr(_SKIP_LAPACK, "on", False):
+                original(platforms)
+
+        X._ensure_backends_initialized = ensure
+        _PATCHED = True
+    _SKIP_LAPACK.on = b"lapack" not in bytes(exp.mlir_module_serialized)
+    try:
+        yield
+    finally:
+        _SKIP_LAPACK.on = False
 
 
 # ---------------------------------------------------------------------------------------
@@ -245,4 +293,4 @@ def _listen() -> None:
         _LISTENING = True
 
 
-__all__ = ["leaf_signature", "set_cache_dir", "cache_dir", "load_or_export", "compiled_program", "program_key", "package_fingerprint", "CompileCounter"]
+__all__ = ["leaf_signature", "set_cache_dir", "cache_dir", "load_or_export", "compiled_program", "run", "program_key", "package_fingerprint", "CompileCounter"]

@@ -8,7 +8,8 @@ its distance from the shoulder and the arm's reach (:func:`arm_reach`, the UR ge
 form). The box is a sample, not a proof. Definitions and the reach formulas: docs/model.md,
 "Task files and input validation".
 
-The check is compiled here (an entry-point module): one small vmapped kernel per task.
+The check is compiled here (an entry-point module): one vmapped program per task shape, kept
+in the program cache (:func:`jaxenergy.programs.run`) where it is on.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxenergy import ik as ik_mod
+from jaxenergy import programs
 from jaxenergy.errors import IKConvergenceError, JaxEnergyError, UnreachableError
 from jaxenergy.path import arc_length_at, nominal_frame, path_length, path_position, straight_line
 from jaxenergy.robot import Robot
@@ -98,15 +100,17 @@ def _any_branch(robot, R, p):
     return ik_mod.ik(robot, R, p).valid.any()
 
 
-@functools.partial(jax.jit, static_argnames=("task",))
 def _reach_constant(robot: Robot, task: Task, t, rpys):
-    """(M, N) bool: some IK branch reaches the path position at t[j] with orientation rpys[i]."""
+    """(M, N) bool: some IK branch reaches the path position at t[j] with orientation rpys[i];
+    and the (N, 3) path positions."""
     p = _positions(task, t)
     R = jax.vmap(rpy_to_matrix)(rpys.astype(t.dtype))
     if task.nominal_points:
         F = _frames(task, t)
-        return jax.vmap(lambda Ri: jax.vmap(lambda Fj, pj: _any_branch(robot, Fj @ Ri, pj))(F, p))(R)
-    return jax.vmap(lambda Ri: jax.vmap(lambda pj: _any_branch(robot, Ri, pj))(p))(R)
+        ok = jax.vmap(lambda Ri: jax.vmap(lambda Fj, pj: _any_branch(robot, Fj @ Ri, pj))(F, p))(R)
+    else:
+        ok = jax.vmap(lambda Ri: jax.vmap(lambda pj: _any_branch(robot, Ri, pj))(p))(R)
+    return ok, p
 
 
 @functools.partial(jax.jit, static_argnames=("task", "rpy_fn"))
@@ -192,9 +196,9 @@ def check_reachable(robot: Robot, task: Task, rpy_fn=None, n_check: int | None =
         more, more_labels = box_orientations(task)
         rpys += more
         labels += more_labels
-    ok = np.asarray(_reach_constant(robot, task, t, jnp.asarray(np.asarray(rpys, dtype=float), dtype=dtype)))
-    p = np.asarray(_positions(task, t))
-    t_np = np.asarray(t)
+    ok, p = programs.run("reach.constant", _reach_constant,
+                         (robot, task, t, jnp.asarray(np.asarray(rpys, dtype=float), dtype=dtype)))
+    ok, p, t_np = np.asarray(ok), np.asarray(p), np.asarray(t)
 
     def fail(kind: str, rpy, j: int, what: str):
         where = ""
@@ -226,15 +230,15 @@ def check_reachable(robot: Robot, task: Task, rpy_fn=None, n_check: int | None =
                        max_distance=float(np.linalg.norm(p - S, axis=1).max()))
 
 
-@jax.jit
 def _numeric_valid(robot: Robot, task: Task, rpys, t):
-    """(orientations, samples) convergence flags of the numerical IK, constant orientations ``rpys``."""
+    """(orientations, samples) convergence flags of the numerical IK, constant orientations
+    ``rpys``; and the (N, 3) path positions."""
     def one(rpy):
         fn = lambda s: rpy  # noqa: E731  constant orientation
         q0 = select_branch(robot, task, fn, t[0])
         return jax.vmap(lambda ti: joint_state(robot, task, fn, q0, ti).valid)(t)
 
-    return jax.vmap(one)(rpys)
+    return jax.vmap(one)(rpys), _positions(task, t)
 
 
 def check_reachable_numeric(robot: Robot, task: Task, rpy_fn=None, n_check: int | None = None,
@@ -257,8 +261,9 @@ def check_reachable_numeric(robot: Robot, task: Task, rpy_fn=None, n_check: int 
     if box and task.free:
         more, more_labels = box_orientations(task)
         rpys, labels = rpys + more, labels + more_labels
-    ok = np.asarray(_numeric_valid(robot, task, jnp.asarray(np.asarray(rpys, dtype=float), dtype=dtype), t))
-    t_np, p = np.asarray(t), np.asarray(_positions(task, t))
+    ok, p = programs.run("reach.numeric", _numeric_valid,
+                         (robot, task, jnp.asarray(np.asarray(rpys, dtype=float), dtype=dtype), t))
+    ok, p, t_np = np.asarray(ok), np.asarray(p), np.asarray(t)
     checks = [(m, ok[m], rpys[m], labels[m]) for m in range(len(rpys))]
     if rpy_fn is not None:
         q0 = select_branch(robot, task, rpy_fn, t[0])
