@@ -206,6 +206,18 @@ def run(name: str, fn: Callable, args, static=()):
 
 
 _SKIP_LAPACK = threading.local()
+
+
+def _calls_lapack(module: bytes) -> bool:
+    """Whether a serialized module names one of jaxlib's LAPACK custom-call targets (the module's
+    source locations may say "lapack" too: a false yes only costs the set-up)."""
+    try:
+        from jax._src.lib import lapack
+
+        targets = [name.encode() for name in lapack._lapack.registrations()]
+    except Exception:  # noqa: BLE001 - another jaxlib: set LAPACK up whenever the word appears
+        targets = [b"lapack"]
+    return any(t in module for t in targets) or not targets
 _PATCHED = False
 
 
@@ -225,7 +237,7 @@ def _lapack_only_if_called(exp):
 
         X._ensure_backends_initialized = ensure
         _PATCHED = True
-    _SKIP_LAPACK.on = b"lapack" not in bytes(exp.mlir_module_serialized)
+    _SKIP_LAPACK.on = not _calls_lapack(bytes(exp.mlir_module_serialized))
     try:
         yield
     finally:

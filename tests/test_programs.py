@@ -138,3 +138,45 @@ def test_api_evaluate_through_the_program_cache_keeps_dtypes_and_values(tmp_path
     assert os.listdir(tmp_path) and cached.energy.dtype == plain.energy.dtype == np.float32
     for a, b in zip(plain, cached):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_lapack_set_up_only_for_programs_that_call_it(tmp_path):
+    """Lowering an exported program skips JAX's LAPACK set-up only when the program has no
+    LAPACK call; a program with one (a linear solve) still runs and matches NumPy."""
+    A = np.array([[4.0, 1.0, 0.5], [1.0, 3.0, 0.2], [0.5, 0.2, 2.0]])
+    b = np.array([1.0, -2.0, 0.5])
+    solve, _ = programs.compiled_program("solve", jnp.linalg.solve, (A, b), str(tmp_path))
+    np.testing.assert_allclose(np.asarray(solve(A, b)), np.linalg.solve(A, b), rtol=1e-14)
+    flags = {}
+    for name, fn, args in (("solve", jnp.linalg.solve, (A, b)), ("f", _fn2, (b, np.float64(0.5)))):
+        exp = programs._entry(name, fn, args, str(tmp_path), ())[0]
+        with programs._lapack_only_if_called(exp):
+            flags[name] = programs._SKIP_LAPACK.on
+        assert not programs._SKIP_LAPACK.on
+    assert flags == {"solve": False, "f": True}
+
+
+def test_run_serves_one_program_per_shape(tmp_path, monkeypatch):
+    """programs.run: traced once per shape in a process, read back (no tracing) in a later one,
+    equal values; with no cache folder a plain jit."""
+    calls = []
+
+    def f(x, w):
+        calls.append(1)
+        return _fn2(x, w)
+
+    x, w = np.linspace(0, 1, 9), np.float64(0.25)
+    monkeypatch.setattr(programs, "_RUN", {})
+    monkeypatch.setattr(programs, "_DIR", str(tmp_path))
+    a = programs.run("f", f, (x, w))
+    programs.run("f", f, (x + 1, w))
+    assert len(calls) == 1
+    monkeypatch.setattr(programs, "_RUN", {})
+    b = programs.run("f", f, (x, w))
+    assert len(calls) == 1  # from disk
+    monkeypatch.setattr(programs, "_DIR", None)
+    c = programs.run("f", f, (x, w))
+    assert len(calls) == 2
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(c))
+    np.testing.assert_allclose(np.asarray(a), np.sin(x) * w + np.cos(x) ** 2, rtol=1e-15)

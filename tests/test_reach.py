@@ -3,6 +3,7 @@ against an independent closed-form condition, the paper tasks pass, test-case 2 
 
 import dataclasses
 import math
+import os
 
 import jax
 import jax.numpy as jnp
@@ -123,3 +124,40 @@ def test_bad_arguments(robot):
     bent = dataclasses.replace(robot, dh_a=np.array([0.0, -0.425, -0.39225, 0.01, 0.0, 0.0]))
     with pytest.raises(JaxEnergyError, match="dh_a"):
         check_reachable(bent, paper_tc1())
+
+
+def test_preflight_from_the_program_cache_same_answers(robot, tmp_path, monkeypatch):
+    """The pre-flight through the program cache: one entry, written once and then read back
+    without tracing (a 'later process': the in-memory programs forgotten); the same report, and
+    the same one-line failure, as the plain traced check."""
+    from jaxenergy import programs
+    from jaxenergy import reach
+
+    traced = []
+    kernel = reach._reach_constant
+
+    def counting(*args):
+        traced.append(1)
+        return kernel(*args)
+
+    monkeypatch.setattr(reach, "_reach_constant", counting)
+    task = paper_tc1()
+    far = dataclasses.replace(task, end=(0.5, 0.7, 0.3), name="far-end")
+
+    def both():
+        monkeypatch.setattr(programs, "_RUN", {})
+        report = check_reachable(robot, task)
+        with pytest.raises(UnreachableError) as exc:
+            check_reachable(robot, far)
+        return report, _one_line(exc)
+
+    monkeypatch.setattr(programs, "_DIR", None)
+    plain = both()
+    assert len(traced) == 1  # one program for both tasks (the task is an argument)
+    monkeypatch.setattr(programs, "_DIR", str(tmp_path))
+    cold = both()
+    assert len(traced) == 2 and len(os.listdir(tmp_path)) == 1
+    warm = both()
+    assert len(traced) == 2  # read back, not traced
+    assert plain == cold == warm
+    assert plain[0].orientations == 10 and "pitch lower" in plain[1]
