@@ -126,7 +126,7 @@ def check_params(task: Task, kind: str, params) -> np.ndarray:
 def _threshold(value) -> jax.Array:
     if not (np.isfinite(value) and value >= 0):
         raise JaxEnergyError(f"singularity threshold {value!r}: expected a non-negative manipulability [m^3]")
-    return jnp.asarray(float(value))
+    return jax.device_put(float(value))  # as jnp.asarray, without compiling a conversion
 
 
 def evaluate(task: Task, profile: str = "none", params=(), *, robot: Robot | None = None,
@@ -149,7 +149,7 @@ def evaluate(task: Task, profile: str = "none", params=(), *, robot: Robot | Non
       ``(Metrics, LimitSummary)`` with ``limits=True``.
     """
     robot = default_robot(robot)
-    arr = jnp.asarray(check_params(task, profile, params))
+    arr = jax.device_put(check_params(task, profile, params))  # as jnp.asarray, no compile
     many = arr.ndim == 2
     if limits:
         fn = _limits_many if many else _limits_one

@@ -113,7 +113,7 @@ def _weak(x) -> bool:
 
 
 def _dtype(x) -> np.dtype:
-    return np.dtype(x.dtype) if hasattr(x, "dtype") else jnp.asarray(x).dtype
+    return np.dtype(x.dtype) if hasattr(x, "dtype") else np.dtype(jnp.result_type(x))  # no dispatch
 
 
 def leaf_signature(args) -> tuple:

@@ -163,7 +163,7 @@ def _grid(task: Task, n_check, dtype):
             raise JaxEnergyError(f"n_check = {n_check!r}: expected an integer >= 2 (or None for every sample)")
         idx = np.unique(np.round(np.linspace(0, N - 1, n_check)).astype(int))
     t = np.linspace(0.0, task.duration, N)[idx]
-    return idx, jnp.asarray(t, dtype=dtype)
+    return idx, jax.device_put(np.asarray(t, dtype=dtype))  # as jnp.asarray, no compile
 
 
 def check_reachable(robot: Robot, task: Task, rpy_fn=None, n_check: int | None = None,
@@ -197,7 +197,7 @@ def check_reachable(robot: Robot, task: Task, rpy_fn=None, n_check: int | None =
         rpys += more
         labels += more_labels
     ok, p = programs.run("reach.constant", _reach_constant,
-                         (robot, task, t, jnp.asarray(np.asarray(rpys, dtype=float), dtype=dtype)))
+                         (robot, task, t, jax.device_put(np.asarray(rpys, dtype=dtype))))
     ok, p, t_np = np.asarray(ok), np.asarray(p), np.asarray(t)
 
     def fail(kind: str, rpy, j: int, what: str):
@@ -262,7 +262,7 @@ def check_reachable_numeric(robot: Robot, task: Task, rpy_fn=None, n_check: int 
         more, more_labels = box_orientations(task)
         rpys, labels = rpys + more, labels + more_labels
     ok, p = programs.run("reach.numeric", _numeric_valid,
-                         (robot, task, jnp.asarray(np.asarray(rpys, dtype=float), dtype=dtype), t))
+                         (robot, task, jax.device_put(np.asarray(rpys, dtype=dtype)), t))
     ok, p, t_np = np.asarray(ok), np.asarray(p), np.asarray(t)
     checks = [(m, ok[m], rpys[m], labels[m]) for m in range(len(rpys))]
     if rpy_fn is not None:
