@@ -143,6 +143,9 @@ def _entry(name: str, fn: Callable, args, cache_dir: str, static):
     leaves, in_tree = jax.tree_util.tree_flatten(args)
     path = os.path.join(cache_dir, program_key(name, args, static) + ".prog")
     entry = _read(path)
+    for c in _COUNTERS:
+        c.loaded += entry is not None
+        c.exported += entry is None
     if entry is not None:
         return (*entry, True)
     exp, out_tree = _export(fn, leaves, in_tree)
@@ -259,12 +262,17 @@ class CompileCounter:
 
     ``with CompileCounter() as c: ...`` then ``c.programs``, ``c.seconds`` (dict). Counts every
     XLA compilation of the process in that span (persistent-cache hits included: they still
-    pass through the backend's compile step, at the cost of a load), from ``jax.monitoring``.
+    pass through the backend's compile step, at the cost of a load), from ``jax.monitoring``;
+    and the program-cache entries read (``loaded``) and traced and written (``exported``).
+    ``JAXENERGY_COMPILE_REPORT=FILE`` in the environment writes the whole process's counts to
+    FILE (JSON) at exit: a warm command shows ``exported`` 0 and ``programs == cache_hits``.
     """
 
     def __init__(self):
         self.programs = 0
         self.cache_hits = 0
+        self.loaded = 0
+        self.exported = 0
         self.seconds = {"trace": 0.0, "lower": 0.0, "compile": 0.0}
 
     def __enter__(self):
@@ -277,7 +285,8 @@ class CompileCounter:
         return False
 
     def as_dict(self) -> dict:
-        return {"programs": self.programs, "cache_hits": self.cache_hits,
+        return {"programs": self.programs, "cache_hits": self.cache_hits, "loaded": self.loaded,
+                "exported": self.exported,
                 **{f"{k}_s": round(v, 3) for k, v in self.seconds.items()}}
 
 
@@ -303,6 +312,23 @@ def _listen() -> None:
         jax.monitoring.register_event_duration_secs_listener(_on_duration)
         jax.monitoring.register_event_listener(_on_event)
         _LISTENING = True
+
+
+def _report_at_exit(path: str) -> None:
+    import atexit
+    import json
+
+    counter = CompileCounter().__enter__()
+
+    def write():
+        with open(path, "w") as f:
+            json.dump(counter.as_dict(), f)
+
+    atexit.register(write)
+
+
+if os.environ.get("JAXENERGY_COMPILE_REPORT"):  # a debug option of the process, off by default
+    _report_at_exit(os.environ["JAXENERGY_COMPILE_REPORT"])
 
 
 __all__ = ["leaf_signature", "set_cache_dir", "cache_dir", "load_or_export", "compiled_program", "run", "program_key", "package_fingerprint", "CompileCounter"]

@@ -180,3 +180,31 @@ def test_run_serves_one_program_per_shape(tmp_path, monkeypatch):
     np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     np.testing.assert_array_equal(np.asarray(a), np.asarray(c))
     np.testing.assert_allclose(np.asarray(a), np.sin(x) * w + np.cos(x) ** 2, rtol=1e-15)
+
+
+def test_warm_command_traces_and_compiles_nothing(tmp_path):
+    """A second ``jaxenergy evaluate`` with the same cache folder: every program from the
+    program cache (none exported) and every XLA compilation a persistent-cache hit; its
+    numbers equal the first run's and a ``--no-cache`` run's."""
+    import json
+    import subprocess
+    import sys
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = dict(os.environ, PYTHONPATH=root, JAXENERGY_CACHE_DIR=str(tmp_path / "cache"))
+
+    def run(i, *extra):
+        report = tmp_path / f"r{i}.json"
+        out = subprocess.run([sys.executable, "-m", "jaxenergy.cli", "evaluate", "paper-tc1", "--json", *extra],
+                             env=dict(env, JAXENERGY_COMPILE_REPORT=str(report)), capture_output=True, text=True)
+        assert out.returncode in (0, 3), out.stderr  # 3: the nominal motion is over a limit
+        return json.loads(report.read_text()), out.stdout
+
+    cold, first = run(0)
+    warm, second = run(1)
+    plain, third = run(2, "--no-cache")
+    assert cold["exported"] >= 2 and cold["loaded"] == 0  # the pre-flight and the evaluation
+    assert warm["exported"] == 0 and warm["loaded"] == cold["exported"]
+    assert warm["programs"] == warm["cache_hits"] >= 2
+    assert plain["exported"] == plain["loaded"] == 0
+    assert first == second == third and '"energy_J"' in first
