@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxenergy import limits as lim
+from jaxenergy import programs
 from jaxenergy import profiles as prof
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError, TaskError
@@ -479,6 +480,11 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
     return results
 
 
+def _plan_rows(robot, params, kind_index, task, laws, *, kinds, substeps, dtype):
+    """:func:`jaxenergy.simulate.plan` with the arrays first (the program cache's argument order)."""
+    return plan(robot, params, kind_index, task, kinds, substeps, dtype, laws)
+
+
 def _no_progress(stage: str, done: int, total: int) -> None:
     """The progress callback of :func:`verify_rows` when none is given."""
 
@@ -514,8 +520,10 @@ def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_
             params[j, :len(rows[i].params)] = rows[i].params
         kind_index = np.array([kinds.index(rows[i].profile) for i in idx])
         laws = None if law_params is None else jnp.asarray(law_params[idx], dtype=jdt)
-        planned = jax.device_get(plan(rob, jnp.asarray(params, dtype=jdt), jnp.asarray(kind_index), task, kinds,
-                                      substeps, jdt, laws))
+        planned = jax.device_get(programs.run(  # traced once per shape on this machine
+            "verify.plan", functools.partial(_plan_rows, kinds=kinds, substeps=substeps, dtype=jdt),
+            (rob, jnp.asarray(params, dtype=jdt), jnp.asarray(kind_index), task, laws),
+            static=(kinds, substeps, np.dtype(jdt).str)))
         plans[task] = planned
         seqs[task], recs[task] = stage_sequence(planned, stage_feedforward(planned, feedforward, substeps), substeps)
         progress("plan", sum(len(groups[t]) for t in plans), R)
@@ -551,8 +559,9 @@ def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_
         sim = {k: jnp.asarray(v[r0:r0 + Rg][:, rec], dtype=jdt) for k, v in out.items()}
         sim["tau_mj"] = jnp.asarray(tau_mj[b0:b0 + Rg * N].reshape(Rg, N, n), dtype=jdt)
         r0, b0 = r0 + Rg, b0 + Rg * N
-        metrics = jax.device_get(rollout_metrics(rob, armature, damping, planned, sim,
-                                                 jnp.asarray(REST_SPEED[dtype], jdt), task, options))
+        metrics = jax.device_get(programs.run(
+            "verify.rollout_metrics", functools.partial(rollout_metrics, options=options),
+            (rob, armature, damping, planned, sim, jnp.asarray(REST_SPEED[dtype], jdt), task), static=(options,)))
         on_grid = breakpoints_on_grid(task, substeps)
         for j, i in enumerate(idx):
             m = {k: (bool(v[j]) if v.dtype == bool else float(v[j])) for k, v in metrics.items()}

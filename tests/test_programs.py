@@ -208,3 +208,34 @@ def test_warm_command_traces_and_compiles_nothing(tmp_path):
     assert warm["programs"] == warm["cache_hits"] >= 2
     assert plain["exported"] == plain["loaded"] == 0
     assert first == second == third and '"energy_J"' in first
+
+
+@pytest.mark.slow
+def test_verify_from_the_program_cache_equals_the_traced_check(tmp_path, monkeypatch):
+    """The MuJoCo verification's plan and figures through the program cache (written, then read
+    back untraced in a 'later process') equal the plainly traced ones exactly. Default-suite
+    stand-in: test_run_serves_one_program_per_shape (programs.run, which serves them)."""
+    from jaxenergy import verify as vf
+
+    rows = [{"task": "paper-tc1", "profile": "poly5", "params": [0.2, -0.2, 4.9, 4.5]}]
+    traced = []
+    plan = vf.plan
+
+    def counting(*a, **k):
+        traced.append(1)
+        return plan(*a, **k)
+
+    monkeypatch.setattr(vf, "plan", counting)
+
+    def check():
+        monkeypatch.setattr(programs, "_RUN", {})
+        return vf.verify_rows(rows, backend="mujoco")
+
+    monkeypatch.setattr(programs, "_DIR", None)
+    plain = check()
+    monkeypatch.setattr(programs, "_DIR", str(tmp_path))
+    cold = check()
+    n = len(traced)
+    warm = check()
+    assert len(traced) == n == 2 and len(os.listdir(tmp_path)) == 2  # plan and figures, read back
+    assert plain == cold == warm and plain[0]["ok"]
