@@ -8,11 +8,13 @@ trusted. The key and the file layout are in docs/performance.md ("Program cache"
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import logging
 import os
 import pickle
 import tempfile
+import threading
 from typing import Callable
 
 import jax
@@ -111,7 +113,7 @@ def _weak(x) -> bool:
 
 
 def _dtype(x) -> np.dtype:
-    return np.dtype(x.dtype) if hasattr(x, "dtype") else jnp.asarray(x).dtype
+    return np.dtype(x.dtype) if hasattr(x, "dtype") else np.dtype(jnp.result_type(x))  # no dispatch
 
 
 def leaf_signature(args) -> tuple:
@@ -141,6 +143,9 @@ def _entry(name: str, fn: Callable, args, cache_dir: str, static):
     leaves, in_tree = jax.tree_util.tree_flatten(args)
     path = os.path.join(cache_dir, program_key(name, args, static) + ".prog")
     entry = _read(path)
+    for c in _COUNTERS:
+        c.loaded += entry is not None
+        c.exported += entry is None
     if entry is not None:
         return (*entry, True)
     exp, out_tree = _export(fn, leaves, in_tree)
@@ -181,7 +186,65 @@ def compiled_program(name: str, fn: Callable, args, cache_dir: str, static=()) -
     persistent cache, where enabled, serves the compilation)."""
     exp, out_tree, loaded = _entry(name, fn, args, cache_dir, static)
     leaves = jax.tree_util.tree_leaves(args)
-    return _unflattening(jax.jit(exp.call).lower(*_specs(leaves)).compile(), out_tree), loaded
+    with _lapack_only_if_called(exp):
+        lowered = jax.jit(exp.call).lower(*_specs(leaves))
+    return _unflattening(lowered.compile(), out_tree), loaded
+
+
+_RUN: dict = {}
+
+
+def run(name: str, fn: Callable, args, static=()):
+    """``fn(*args)`` by a program kept per process and, where the cache is on, on disk
+    (:func:`compiled_program`): the helper of entry-point modules whose checks run once per
+    command (one dispatch, no tracing in a warm process). ``fn`` must be the same function for
+    one ``name`` and ``static``."""
+    folder = _DIR
+    key = (name, static, folder, jax.tree_util.tree_structure(args), leaf_signature(args))
+    call = _RUN.get(key)
+    if call is None:
+        call = jax.jit(fn) if folder is None else compiled_program(name, fn, args, folder, static)[0]
+        _RUN[key] = call
+    return call(*args)
+
+
+_SKIP_LAPACK = threading.local()
+
+
+def _calls_lapack(module: bytes) -> bool:
+    """Whether a serialized module names one of jaxlib's LAPACK custom-call targets (the module's
+    source locations may say "lapack" too: a false yes only costs the set-up)."""
+    try:
+        from jax._src.lib import lapack
+
+        targets = [name.encode() for name in lapack._lapack.registrations()]
+    except Exception:  # noqa: BLE001 - another jaxlib: set LAPACK up whenever the word appears
+        targets = [b"lapack"]
+    return any(t in module for t in targets) or not targets
+_PATCHED = False
+
+
+@contextlib.contextmanager
+def _lapack_only_if_called(exp):
+    """While lowering an exported program in this thread: skip JAX's LAPACK set-up (an import of
+    SciPy, about 0.5 s) unless the program calls LAPACK. JAX's lowering of an exported call sets
+    it up for every CPU program; a program without a LAPACK custom call never uses it."""
+    global _PATCHED
+    from jax._src.export import _export as X
+
+    original = getattr(X, "_ensure_backends_initialized", None)
+    if not _PATCHED and original is not None:
+        def ensure(platforms):
+            if not getattr(_SKIP_LAPACK, "on", False):
+                original(platforms)
+
+        X._ensure_backends_initialized = ensure
+        _PATCHED = True
+    _SKIP_LAPACK.on = not _calls_lapack(bytes(exp.mlir_module_serialized))
+    try:
+        yield
+    finally:
+        _SKIP_LAPACK.on = False
 
 
 # ---------------------------------------------------------------------------------------
@@ -199,12 +262,17 @@ class CompileCounter:
 
     ``with CompileCounter() as c: ...`` then ``c.programs``, ``c.seconds`` (dict). Counts every
     XLA compilation of the process in that span (persistent-cache hits included: they still
-    pass through the backend's compile step, at the cost of a load), from ``jax.monitoring``.
+    pass through the backend's compile step, at the cost of a load), from ``jax.monitoring``;
+    and the program-cache entries read (``loaded``) and traced and written (``exported``).
+    ``JAXENERGY_COMPILE_REPORT=FILE`` in the environment writes the whole process's counts to
+    FILE (JSON) at exit: a warm command shows ``exported`` 0 and ``programs == cache_hits``.
     """
 
     def __init__(self):
         self.programs = 0
         self.cache_hits = 0
+        self.loaded = 0
+        self.exported = 0
         self.seconds = {"trace": 0.0, "lower": 0.0, "compile": 0.0}
 
     def __enter__(self):
@@ -217,7 +285,8 @@ class CompileCounter:
         return False
 
     def as_dict(self) -> dict:
-        return {"programs": self.programs, "cache_hits": self.cache_hits,
+        return {"programs": self.programs, "cache_hits": self.cache_hits, "loaded": self.loaded,
+                "exported": self.exported,
                 **{f"{k}_s": round(v, 3) for k, v in self.seconds.items()}}
 
 
@@ -245,4 +314,21 @@ def _listen() -> None:
         _LISTENING = True
 
 
-__all__ = ["leaf_signature", "set_cache_dir", "cache_dir", "load_or_export", "compiled_program", "program_key", "package_fingerprint", "CompileCounter"]
+def _report_at_exit(path: str) -> None:
+    import atexit
+    import json
+
+    counter = CompileCounter().__enter__()
+
+    def write():
+        with open(path, "w") as f:
+            json.dump(counter.as_dict(), f)
+
+    atexit.register(write)
+
+
+if os.environ.get("JAXENERGY_COMPILE_REPORT"):  # a debug option of the process, off by default
+    _report_at_exit(os.environ["JAXENERGY_COMPILE_REPORT"])
+
+
+__all__ = ["leaf_signature", "set_cache_dir", "cache_dir", "load_or_export", "compiled_program", "run", "program_key", "package_fingerprint", "CompileCounter"]
