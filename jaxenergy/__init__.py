@@ -53,7 +53,7 @@ _API = {
     "OptimizerOptions": ("optimizer", "OptimizerOptions"),
     "Tolerances": ("verify", "Tolerances"),
     # results
-    "Metrics": ("metrics", "Metrics"),
+    "Figures": ("record", "Figures"),
     "OptimizeResult": ("optimizer", "OptimizeResult"),
     "metrics_from_series": ("metrics", "metrics_from_series"),
     "candidate_energy": ("metrics", "candidate_energy"),
@@ -90,7 +90,7 @@ _API = {
 # Deprecated names, kept one release (each warns when called; CHANGELOG.md names the replacement).
 _DEPRECATED = {name: ("api", name) for name in (
     "evaluate_profile", "evaluate_params", "evaluate_batch", "evaluate_with_limits",
-    "evaluate_profile_with_limits", "evaluate_batch_with_limits")}
+    "evaluate_profile_with_limits", "evaluate_batch_with_limits")} | {"Metrics": ("metrics", "Metrics")}
 
 __all__ = sorted(_API)
 

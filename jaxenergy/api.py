@@ -23,13 +23,14 @@ from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError
 from jaxenergy.limits import SINGULARITY_THRESHOLD, LimitOptions, limit_summary
 from jaxenergy.limits import singularity_threshold as singularity_threshold_of
-from jaxenergy.metrics import Metrics, metrics_from_series
 from jaxenergy.metrics import evaluate as _evaluate_core
+from jaxenergy.metrics import metrics_from_series
 from jaxenergy import optimizer as _optimizer
 from jaxenergy import programs
 from jaxenergy.optimizer import OptimizeResult, OptimizerOptions
 from jaxenergy.pipeline import series
 from jaxenergy.profiles import orientation
+from jaxenergy.record import Figures
 from jaxenergy.robot import Robot, default_robot
 from jaxenergy.task import Task
 from jaxenergy.taskfile import check_profile_params
@@ -81,16 +82,16 @@ def _one(robot, params, task, kind, options):
 
 def _one_with_limits(robot, params, task, kind, options, threshold):
     t, ik_start, s = series(robot, task, orientation(task, kind, params), options, dtype=_dtype(robot))
-    return metrics_from_series(task, ik_start, s), limit_summary(robot, t, s, threshold, task=task)
+    return metrics_from_series(task, ik_start, s, limit_summary(robot, t, s, threshold, task=task))
 
 
 @_compiled
-def _evaluate_one(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()) -> Metrics:
+def _evaluate_one(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()) -> Figures:
     return _one(robot, params, task, kind, options)
 
 
 @_compiled
-def _evaluate_many(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()) -> Metrics:
+def _evaluate_many(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()) -> Figures:
     return jax.vmap(lambda p: _one(robot, p, task, kind, options))(params)
 
 
@@ -145,8 +146,9 @@ def evaluate(task: Task, profile: str = "none", params=(), *, robot: Robot | Non
         (None: the arm's own, :func:`jaxenergy.limits.singularity_threshold`).
 
     Returns:
-      :class:`jaxenergy.metrics.Metrics` (batched fields for (K, P) params), or
-      ``(Metrics, LimitSummary)`` with ``limits=True``.
+      The record of the motion, :class:`jaxenergy.record.Figures` (batched fields for (K, P)
+      params; ``q0`` and ``ik_start`` its start), with its report in ``.limits`` (and the
+      physical check, the RMS torques) when ``limits=True``.
     """
     robot = default_robot(robot)
     arr = jnp.asarray(check_params(task, profile, params))
@@ -230,10 +232,23 @@ evaluate_params = _deprecated(_evaluate_one, "evaluate_params(robot, params, tas
                               "evaluate(task, profile, params, robot=..., energy=...)")
 evaluate_batch = _deprecated(_evaluate_many, "evaluate_batch(robot, params, task, kind, options)",
                              "evaluate(task, profile, params_KxP, robot=..., energy=...)")
-evaluate_with_limits = _deprecated(_limits_one, "evaluate_with_limits(robot, params, task, kind, options, threshold)",
-                                   "evaluate(task, profile, params, robot=..., limits=True)")
+
+
+def _pair(fn: Callable) -> Callable:
+    """The former return of the limit entry points: ``(record, record.limits)``."""
+    @functools.wraps(fn)
+    def call(*args, **kwargs):
+        rec = fn(*args, **kwargs)
+        return rec, rec.limits
+
+    call.jitted = getattr(fn, "jitted", None)
+    return call
+
+
+evaluate_with_limits = _deprecated(_pair(_limits_one), "evaluate_with_limits(robot, params, task, kind, options, "
+                                   "threshold)", "evaluate(task, profile, params, robot=..., limits=True)")
 evaluate_batch_with_limits = _deprecated(
-    _limits_many, "evaluate_batch_with_limits(robot, params, task, kind, options, threshold)",
+    _pair(_limits_many), "evaluate_batch_with_limits(robot, params, task, kind, options, threshold)",
     "evaluate(task, profile, params_KxP, robot=..., limits=True)")
 
 
@@ -242,7 +257,8 @@ def _profile(task, kind="none", params=(), robot=None, options=EnergyOptions()):
 
 
 def _profile_with_limits(task, kind="none", params=(), robot=None, options=EnergyOptions(), threshold=None):
-    return evaluate(task, kind, params, robot=robot, energy=options, limits=True, singularity_threshold=threshold)
+    rec = evaluate(task, kind, params, robot=robot, energy=options, limits=True, singularity_threshold=threshold)
+    return rec, rec.limits
 
 
 evaluate_profile = _deprecated(_profile, "evaluate_profile(task, kind, params, robot, options)",

@@ -141,7 +141,7 @@ def prepare_task(spec: str, profile: str | None = None, params=None, robot=None)
       TaskError, UnreachableError: one line each (printed by :func:`main`, exit status 2).
     """
     from jaxenergy.reach import check_reachable
-    from jaxenergy.robot import ur5
+    from jaxenergy.robot import default_robot
     from jaxenergy.taskfile import check_profile_name, check_profile_params, resolve_task
 
     task = resolve_task(spec)
@@ -149,7 +149,7 @@ def prepare_task(spec: str, profile: str | None = None, params=None, robot=None)
         check_profile_name(profile)
         if params is not None:
             check_profile_params(task, profile, params)
-    check_reachable(ur5() if robot is None else robot, task)
+    check_reachable(default_robot(robot), task)
     return task
 
 
@@ -501,32 +501,25 @@ class Progress:
 # evaluate, optimize
 
 
-def metrics_dict(task, metrics, limits=None) -> dict:
-    """JSON-ready figures of one evaluated motion (:class:`jaxenergy.metrics.Metrics` and its
-    limit summary): the figures under the record's keys (:func:`jaxenergy.results.figures_to_json`)
+def evaluate_dict(task, rec) -> dict:
+    """JSON-ready figures of one evaluated motion (its record, :class:`jaxenergy.record.Figures`,
+    with its limit report) under the record's keys (:func:`jaxenergy.results.figures_to_json`),
     and the motion's grid, start configuration and IK branch."""
     import numpy as np
 
-    from jaxenergy.record import figures
     from jaxenergy.results import figures_to_json
 
-    m = {k: np.asarray(v) for k, v in metrics._asdict().items()}
-    physical = True if limits is None else bool(np.asarray(limits.physical.ok))
-    with np.errstate(invalid="ignore"):
-        rec = figures(**{k: m[k] for k in ("energy", "manipulability_index", "inverse_manipulability",
-                                           "min_manipulability", "peak_joint_speed", "peak_motor_torque", "valid",
-                                           "finite")}, physical=np.bool_(physical), xp=np)
     fig = figures_to_json(rec)
+    start = np.asarray(rec.ik_start)
     return {
         "task": task.name,
-        "energy_J": float(m["energy"]),
-        **{k: fig[k] for k in ("manipulability_index", "inverse_manipulability_s", "min_manipulability")},
+        **{k: fig[k] for k in ("energy_J", "manipulability_index", "inverse_manipulability_s", "min_manipulability")},
         "duration_s": task.duration,
         "samples": task.samples,
-        "q0": m["q0"].tolist(),
+        "q0": np.asarray(rec.q0).tolist(),
         # the closed form's sign triple; a numerical IK starts from a path table (q0 says where)
-        **({"ik_branch": m["branch"].astype(int).tolist()} if m["branch"].shape == (3,) else {}),
-        **{k: fig[k] for k in ("peak_joint_speed_rad_s", "peak_motor_torque_Nm", "reachable", "finite")},
+        **({"ik_branch": start.astype(int).tolist()} if start.shape == (3,) else {}),
+        **{k: fig[k] for k in ("peak_joint_speed_rad_s", "peak_motor_torque_Nm", "reachable", "finite", "limits")},
     }
 
 
@@ -556,13 +549,43 @@ def print_first_line(args, line: str) -> None:
         print(line, file=sys.stderr if args.json else sys.stdout, flush=True)
 
 
+def report_motion(args, out: dict, robot, tool, energy, heading: str, lines, line: str | None = None) -> int:
+    """The end of ``evaluate`` and ``optimize``: the payload check and the tool into the row
+    ``out``, its outcome (:func:`outcome_status`; ``line``: the note of a motion beyond a rated
+    limit, else the report's), ``--out`` written, then the outcome's line and the JSON, or the
+    text: ``task <name>  <heading>``, ``lines`` (figures of ``out``), the limits and the note."""
+    from jaxenergy.limits import add_payload_check
+    from jaxenergy.results import format_limits, outcome
+    from jaxenergy.tool import is_zero, tool_to_dict
+
+    add_payload_check(out["limits"], robot, tool.payload)
+    if not is_zero(tool):
+        out["tool"] = tool_to_dict(tool)
+    status, text = outcome(out["limits"])
+    status, text, rc = outcome_status(status, line if status == "limits" and line is not None else text, energy)
+    out.update(status=status, feasible=status == "feasible", reason=text)
+    if status == "infeasible":
+        out["energy_J"] = None  # not the energy of a motion
+    if getattr(args, "out", None):
+        save_json(args, args.out, out)  # a failure: the result is printed, then one error line (main)
+    print_first_line(args, text)
+    if args.json:
+        print_json(out)
+        return rc
+    arm = "" if args.robot == "ur5" else f"  robot {robot.name}"  # the paper's UR5: as before
+    print(f"task {out['task']}{arm}  {heading}")
+    print("\n".join(lines(out)))
+    print(format_limits(out["limits"]))
+    if out.get("infeasible_reason"):
+        print(f"  note: {out['infeasible_reason']}")
+    return rc
+
+
 def cmd_evaluate(args) -> int:
     from jaxenergy.api import evaluate
     from jaxenergy.electrical import EnergyOptions
-    from jaxenergy.limits import add_payload_check, singularity_threshold
+    from jaxenergy.limits import singularity_threshold
     from jaxenergy.profiles import nominal_params
-    from jaxenergy.results import format_limits, limits_report_dict, outcome
-    from jaxenergy.tool import is_zero, tool_to_dict
 
     params = args.params  # a list of floats (floats_argument) or None
     robot, tool = tool_robot(robot_argument(args.robot), args)
@@ -571,38 +594,27 @@ def cmd_evaluate(args) -> int:
         params = nominal_params(task, args.profile)
     threshold = singularity_threshold(robot) if args.singularity_threshold is None else args.singularity_threshold
     options = EnergyOptions(mode=args.energy_mode, return_efficiency=args.return_efficiency)
-    metrics, limits = evaluate(task, args.profile, params, robot=robot, energy=options, limits=True,
-                               singularity_threshold=threshold)
-    out = metrics_dict(task, metrics, limits)
+    rec = evaluate(task, args.profile, params, robot=robot, energy=options, limits=True,
+                   singularity_threshold=threshold)
+    out = evaluate_dict(task, rec)
     if options != EnergyOptions():
         out["energy_options"] = {"mode": options.mode, "return_efficiency": options.return_efficiency}
-    out.update(**robot_record(args.robot), profile=args.profile, params=list(params))
-    out["limits"] = add_payload_check(limits_report_dict(limits), robot, tool.payload)
-    if not is_zero(tool):
-        out["tool"] = tool_to_dict(tool)
+    out.update(**robot_record(args.robot), profile=args.profile, params=list(params), limits=out.pop("limits"))
     if not out["reachable"]:
         raise JaxEnergyError(f"task {task.name!r}: the path leaves the arm's workspace on the chosen IK branch")
-    status, line, rc = outcome_status(*outcome(out["limits"]), out["energy_J"])
-    out.update(status=status, feasible=status == "feasible", reason=line)
-    if status == "infeasible":
-        out["energy_J"] = None  # not the energy of a motion
-    print_first_line(args, line)
-    if args.json:
-        print_json(out)
-    else:
-        arm = "" if args.robot == "ur5" else f"  robot {robot.name}"  # the paper's UR5: as before
-        print(f"task {task.name}{arm}  profile {args.profile}  params {list(params)}")
-        if status == "infeasible":
-            print("  energy                infeasible (a singular or non-physical motion)")
-        else:
-            print(f"  energy                {out['energy_J']:.4f} J")
-        print(f"  manipulability index  {_num_text(out['manipulability_index'], '.5f')}")
-        print(f"  duration              {out['duration_s']} s, {out['samples']} samples")
-        print(f"  peak joint speed      {_num_text(out['peak_joint_speed_rad_s'], '.3f')} rad/s")
-        print(f"  peak motor torque     {_num_text(out['peak_motor_torque_Nm'], '.3f')} Nm")
-        print(f"  q0                    {[round(v, 4) for v in out['q0']]}")
-        print(format_limits(out["limits"]))
-    return rc
+
+    def lines(o):
+        energy = ("infeasible (a singular or non-physical motion)" if o["status"] == "infeasible"
+                  else f"{_num_text(o['energy_J'], '.4f')} J")
+        return [f"  energy                {energy}",
+                f"  manipulability index  {_num_text(o['manipulability_index'], '.5f')}",
+                f"  duration              {o['duration_s']} s, {o['samples']} samples",
+                f"  peak joint speed      {_num_text(o['peak_joint_speed_rad_s'], '.3f')} rad/s",
+                f"  peak motor torque     {_num_text(o['peak_motor_torque_Nm'], '.3f')} Nm",
+                f"  q0                    {[round(v, 4) for v in o['q0']]}"]
+
+    return report_motion(args, out, robot, tool, float(rec.energy), f"profile {args.profile}  params {list(params)}",
+                         lines)
 
 
 def optimize_dict(task, result, base, base_status: str | None = None) -> dict:
@@ -668,17 +680,15 @@ def nominal_status(task, robot) -> str:
     from jaxenergy.api import evaluate
     from jaxenergy.results import limits_report_dict, outcome
 
-    metrics, limits = evaluate(task, "none", robot=robot, limits=True)
-    if not bool(metrics.valid):
+    rec = evaluate(task, "none", robot=robot, limits=True)
+    if not bool(rec.valid):
         return "infeasible"
-    return outcome_status(*outcome(limits_report_dict(limits)), float(metrics.energy))[0]
+    return outcome_status(*outcome(limits_report_dict(rec.limits)), float(rec.energy))[0]
 
 
 def cmd_optimize(args) -> int:
-    from jaxenergy.limits import LimitOptions, add_payload_check
+    from jaxenergy.limits import LimitOptions
     from jaxenergy.optimizer import OptimizerOptions, baseline, optimize
-    from jaxenergy.tool import is_zero, tool_to_dict
-    from jaxenergy.results import format_limits
 
     t0 = time.perf_counter()
     robot, tool = tool_robot(robot_argument(args.robot), args)
@@ -696,43 +706,28 @@ def cmd_optimize(args) -> int:
         if progress:
             progress.close()
     out = {**robot_record(args.robot, args.out), **optimize_dict(task, result, base, nominal_status(task, robot))}
-    add_payload_check(out["limits"], robot, tool.payload)
-    if not is_zero(tool):
-        out["tool"] = tool_to_dict(tool)
     out["wall_s"] = time.perf_counter() - t0
-    from jaxenergy.results import outcome
 
-    status, line = outcome(result.limits)
-    if status == "limits":  # the optimiser's own note: enforced (no finalist within) or not
-        line = result.infeasible_reason
-    status, line, rc = outcome_status(status, line, result.energy)
-    out.update(status=status, feasible=status == "feasible", reason=line)
-    if args.out:
-        save_json(args, args.out, out)  # a failure: the result is printed, then one error line (main)
-    print_first_line(args, line)
-    if args.json:
-        print_json(out)
-    else:
-        arm = "" if args.robot == "ur5" else f"  robot {robot.name}"  # the paper's UR5: as before
-        print(f"task {task.name}{arm}  profile {args.profile}  objective {args.objective}")
-        print(f"  params                {[round(v, 6) for v in out['params']]} rad")
-        if out["saving_percent"] is not None:
-            print(f"  energy                {out['energy_J']:.4f} J  (nominal {out['baseline_energy_J']:.4f} J, "
-                  f"saving {out['saving_percent']:.2f} %)")
+    def lines(o):
+        if o["saving_percent"] is not None:
+            energy = (f"{o['energy_J']:.4f} J  (nominal {o['baseline_energy_J']:.4f} J, "
+                      f"saving {o['saving_percent']:.2f} %)")
         else:
-            energy = "infeasible" if out["energy_J"] is None else f"{out['energy_J']:.4f} J"
             nominal = ("infeasible: a singular or non-physical motion (jaxenergy evaluate names where)"
-                       if out["baseline_energy_J"] is None else f"{out['baseline_energy_J']:.4f} J")
-            print(f"  energy                {energy}  (nominal {nominal}, saving infeasible)")
-        print(f"  manipulability index  {_num_text(out['manipulability_index'], '.5f')}  (nominal "
-              f"{out['baseline_manipulability_index']:.5f})")
-        print(f"  integral of 1/m       {_num_text(out['inverse_manipulability_s'], '.4f')} s")
-        print(f"  evaluations           {out['evaluations']}  (converged: {out['converged']}, winner: {out['winner']})")
-        print(f"  wall time             {out['wall_s']:.2f} s")
-        print(format_limits(out["limits"]))
-        if out["infeasible_reason"]:
-            print(f"  note: {out['infeasible_reason']}")
-    return rc
+                       if o["baseline_energy_J"] is None else f"{o['baseline_energy_J']:.4f} J")
+            energy = ("infeasible" if o["energy_J"] is None else f"{o['energy_J']:.4f} J") + \
+                f"  (nominal {nominal}, saving infeasible)"
+        return [f"  params                {[round(v, 6) for v in o['params']]} rad",
+                f"  energy                {energy}",
+                f"  manipulability index  {_num_text(o['manipulability_index'], '.5f')}  (nominal "
+                f"{o['baseline_manipulability_index']:.5f})",
+                f"  integral of 1/m       {_num_text(o['inverse_manipulability_s'], '.4f')} s",
+                f"  evaluations           {o['evaluations']}  (converged: {o['converged']}, winner: {o['winner']})",
+                f"  wall time             {o['wall_s']:.2f} s"]
+
+    # beyond a rated limit: the optimiser's own note (enforced, no finalist within, or not)
+    return report_motion(args, out, robot, tool, result.energy, f"profile {args.profile}  objective {args.objective}",
+                         lines, line=result.infeasible_reason)
 
 
 # ---------------------------------------------------------------------------------------
@@ -770,6 +765,17 @@ def cmd_reproduce(args) -> int:
 
 # ---------------------------------------------------------------------------------------
 # verify
+
+
+def add_arm_arguments(p, robot: bool = True) -> None:
+    """``--robot`` (when ``robot``) and ``--tool`` (added to an argparse sub-parser)."""
+    if robot:
+        p.add_argument("--robot", default="ur5", metavar="NAME",
+                       help="built-in robot: ur5 (the paper's, default), ur3, ur10, ur3e, ur5e, ur10e, ur16e; or an "
+                            "MJCF/URDF file (.xml, .urdf) with its drive data in the .toml beside it")
+    p.add_argument("--tool", default=None, metavar="FILE",
+                   help="TOML file with a [tool] table (tcp, payload, payload_com, payload_inertia); replaces the "
+                        "task file's [tool] (default: the task's, else the bare flange)")
 
 
 def add_verify_arguments(p) -> None:
@@ -1051,12 +1057,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="profile parameters [rad], comma-separated: constant pitch,yaw; the other families "
                         "pitch0,pitch_f,yaw0,yaw_f (default: the nominal orientation)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--robot", default="ur5", metavar="NAME",
-                   help="built-in robot: ur5 (the paper's, default), ur3, ur10, ur3e, ur5e, ur10e, ur16e; or an "
-                        "MJCF/URDF file (.xml, .urdf) with its drive data in the .toml beside it")
-    p.add_argument("--tool", default=None, metavar="FILE",
-                   help="TOML file with a [tool] table (tcp, payload, payload_com, payload_inertia); replaces the "
-                        "task file's [tool] (default: the task's, else the bare flange)")
+    add_arm_arguments(p)
     p.add_argument("--singularity-threshold", type=float, default=None, metavar="M",
                    help="report samples with manipulability below M [m^3] (default: 0.01 on the UR5, the same "
                         "fraction of the arm's largest manipulability on other UR arms)")
@@ -1077,12 +1078,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--out", default=None, metavar="FILE",
                    help="also write the JSON object to FILE (atomically; checked before the optimisation)")
-    p.add_argument("--robot", default="ur5", metavar="NAME",
-                   help="built-in robot: ur5 (the paper's, default), ur3, ur10, ur3e, ur5e, ur10e, ur16e; or an "
-                        "MJCF/URDF file (.xml, .urdf) with its drive data in the .toml beside it")
-    p.add_argument("--tool", default=None, metavar="FILE",
-                   help="TOML file with a [tool] table (tcp, payload, payload_com, payload_inertia); replaces the "
-                        "task file's [tool] (default: the task's, else the bare flange)")
+    add_arm_arguments(p)
     p.add_argument("--seed", type=seed_argument, default=0, help="seed of the quasi-random screening, >= 0 (default 0)")
     p.add_argument("--enforce-limits", action="store_true",
                    help="constrain the optimum to the joint position, speed and torque limits (default: report them)")

@@ -316,7 +316,7 @@ def limit_summary(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD, task
     Args:
       robot: parameters (limits q_min, q_max, qd_max, tau_peak, tau_cont; n and eta).
       t: (N,) uniform sample times [s].
-      series: :class:`jaxenergy.metrics.Sample` with leading axis N (needs q, qd, tau_m,
+      series: :class:`jaxenergy.pipeline.Sample` with leading axis N (needs q, qd, tau_m,
         manipulability).
       threshold: manipulability threshold of the singularity report [m^3] (None: the arm's
         own, :func:`singularity_threshold`).
@@ -634,7 +634,8 @@ def reason_codes(metrics, grad=None, summary: LimitSummary | None = None, xp=jnp
     (``xp=numpy``: NumPy in and out, no compilation).
 
     Args:
-      metrics: :class:`jaxenergy.metrics.Metrics` (``valid``, ``energy``, ``finite``).
+      metrics: the record of the motion, :class:`jaxenergy.record.Figures` (``valid``,
+        ``energy``, ``finite``).
       grad: optional gradient of the candidate's objective, (..., P); any non-finite entry
         sets NONFINITE_GRADIENT.
       summary: optional :class:`LimitSummary`; each failed check sets its bit (the physical

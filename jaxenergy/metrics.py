@@ -1,13 +1,14 @@
 """Figures of merit of one candidate motion: energy (Eq. 6), manipulability index and the
 objective of Eq. 10, peaks and validity, reduced from the per-sample pipeline
-(:mod:`jaxenergy.pipeline`).
+(:mod:`jaxenergy.pipeline`) into the one record of a motion (:class:`jaxenergy.record.Figures`).
 
-One candidate per call; batch candidates with ``jax.vmap`` at the call site.
+One candidate per call; batch candidates with ``jax.vmap`` at the call site. ``Metrics``, the
+former record, is a deprecated alias of ``Figures`` for one release (CHANGELOG.md).
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -16,38 +17,12 @@ from jax import lax
 
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.grid import time_grid, trapezoid, trapezoid_weights
+from jaxenergy.limits import LimitSummary
 from jaxenergy.pipeline import MIN_MANIPULABILITY, Sample, map_samples, sample
+from jaxenergy.record import Figures, figures
 from jaxenergy.robot import Robot
 from jaxenergy.task import Task
 from jaxenergy.trajectory import OrientationFn, ProgressFn, joint_state, select_branch
-
-
-class Metrics(NamedTuple):
-    """Figures of one candidate motion (scalars unless noted).
-
-    Attributes:
-      energy: energy drawn [J] (exact, or smoothed when ``options.temperature`` is set).
-      manipulability_index: time integral of m(q) [s] (the index of Tables 5-8).
-      inverse_manipulability: time integral of 1/m(q) [s] (the objective of Eq. 10).
-      min_manipulability: smallest m(q) along the path.
-      peak_joint_speed: max |qd| over joints and time [rad/s].
-      peak_motor_torque: max |tau_m| over motors and time [Nm].
-      valid: every sample has an IK solution on the chosen branch.
-      finite: energy, torques and manipulability are all finite.
-      q0: (n,) joint angles at t = 0 [rad].
-      branch: (3,) IK sign triple used.
-    """
-
-    energy: jax.Array
-    manipulability_index: jax.Array
-    inverse_manipulability: jax.Array
-    min_manipulability: jax.Array
-    peak_joint_speed: jax.Array
-    peak_motor_torque: jax.Array
-    valid: jax.Array
-    finite: jax.Array
-    q0: jax.Array
-    branch: jax.Array
 
 
 def _max_abs(xs):
@@ -113,7 +88,7 @@ def _nan_where(bad, x):
     return jnp.where(bad, jnp.asarray(jnp.nan, x.dtype), x)
 
 
-def _metrics(task: Task, branch, streams, q0) -> Metrics:
+def _metrics(task: Task, ik_start, streams, q0, summary: LimitSummary | None = None) -> Figures:
     e, m_sum, inv_sum, m_min, qd_max, tau_max, valid = _reduce_streams(*streams)
     h = task.step
     energy, m_index = h * e, h * m_sum
@@ -121,30 +96,28 @@ def _metrics(task: Task, branch, streams, q0) -> Metrics:
     # NaN through the sums (the max/min reductions skip NaN: _nan_where).
     finite = jnp.isfinite(energy) & jnp.isfinite(tau_max) & jnp.isfinite(m_index)
     bad = jnp.isnan(energy) | jnp.isnan(m_index)
-    return Metrics(
-        energy=energy,
-        manipulability_index=m_index,
-        inverse_manipulability=h * inv_sum,
-        min_manipulability=_nan_where(bad, m_min),
-        peak_joint_speed=_nan_where(bad, qd_max),
-        peak_motor_torque=_nan_where(bad, tau_max),
-        valid=valid > 0.5,
-        finite=finite,
-        q0=q0,
-        branch=branch,
-    )
+    # the physical check needs the whole series: the limit report's, else unchecked (record.Figures)
+    physical = jnp.asarray(True) if summary is None else summary.physical.ok
+    return figures(energy=energy, manipulability_index=m_index, inverse_manipulability=h * inv_sum,
+                   min_manipulability=_nan_where(bad, m_min), peak_joint_speed=_nan_where(bad, qd_max),
+                   peak_motor_torque=_nan_where(bad, tau_max), valid=valid > 0.5, finite=finite, physical=physical,
+                   limits=summary, q0=q0, ik_start=ik_start)
 
 
-def metrics_from_series(task: Task, branch, s: Sample) -> Metrics:
-    """Reduce a stacked sample series (:func:`jaxenergy.pipeline.series`) to :class:`Metrics`."""
+def metrics_from_series(task: Task, ik_start, s: Sample, summary: LimitSummary | None = None) -> Figures:
+    """Reduce a stacked sample series (:func:`jaxenergy.pipeline.series`) to the record of the
+    motion (:class:`jaxenergy.record.Figures`), with its limit report ``summary`` when given
+    (:func:`jaxenergy.limits.limit_summary`: the physical check, the RMS torques)."""
     n = s.qd.shape[-1]
-    return _metrics(task, branch, _streams(s._replace(qd=tuple(s.qd[:, i] for i in range(n)),
-                                                      tau_m=tuple(s.tau_m[:, i] for i in range(n)))), s.q[0])
+    return _metrics(task, ik_start, _streams(s._replace(qd=tuple(s.qd[:, i] for i in range(n)),
+                                                        tau_m=tuple(s.tau_m[:, i] for i in range(n)))),
+                    s.q[0], summary)
 
 
 def evaluate(robot: Robot, task: Task, rpy_fn: OrientationFn,
-             options: EnergyOptions = EnergyOptions(), dtype=None, law_fn: ProgressFn | None = None) -> Metrics:
-    """Energy and figures of merit of one candidate orientation profile.
+             options: EnergyOptions = EnergyOptions(), dtype=None, law_fn: ProgressFn | None = None) -> Figures:
+    """Energy and figures of merit of one candidate orientation profile (its record, without
+    the limit report: ``physical`` unchecked, :class:`jaxenergy.record.Figures`).
 
     Args:
       robot: parameters (a pytree: differentiate with respect to any field).
@@ -177,3 +150,11 @@ def candidate_energy(robot: Robot, task: Task, rpy_fn: OrientationFn,
     drawn = map_samples(lambda a, ti: sample(a[0], a[1], rpy_fn, branch, ti, options, law_fn).drawn,
                         (robot, task), t)
     return trapezoid(drawn, task.step)
+
+
+def __getattr__(name: str):
+    if name == "Metrics":  # deprecated, one release (CHANGELOG.md)
+        warnings.warn("jaxenergy: Metrics is deprecated and will be removed in the next release; use "
+                      "jaxenergy.record.Figures (what evaluate returns)", DeprecationWarning, stacklevel=2)
+        return Figures
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,7 +1,7 @@
 """The one record of a motion: :class:`Figures`, a pytree of its figures of merit.
 
-Every path that evaluates or optimises a motion (the batch engine, the optimiser, the
-sweeps, the studies) returns this record; :func:`jaxenergy.results.figures_to_json` and
+Every path that evaluates or optimises a motion (``evaluate``, the batch engine, the
+optimiser, the sweeps, the studies) returns this record; :func:`jaxenergy.results.figures_to_json` and
 :func:`jaxenergy.results.figures_from_json` are its one JSON mapping.
 """
 
@@ -46,7 +46,14 @@ class Figures:
       feasible: (...) bool, ``reason == 0``: reachable, finite, physical and (with
         ``limits``) within every rated limit.
       limits: :class:`jaxenergy.limits.LimitSummary` with leading axes ``...`` (joint
-        position, speed, peak and RMS torque, singularity, physical check), or None.
+        position, speed, peak and RMS torque, singularity, physical check, the tool's
+        peaks), or None.
+      q0: (..., n) joint angles at t = 0 [rad], or None (not kept by the batch engine).
+      ik_start: (..., 3) the closed-form IK's sign triple, or (..., n) the numerical IK's start
+        configuration (:func:`jaxenergy.api.time_series`), or None.
+
+    ``physical`` needs the whole time series: a record made without the limit report by the
+    fused one-pass reduction (``evaluate`` without ``limits=True``) states True, unchecked.
     """
 
     energy: jax.Array
@@ -63,6 +70,8 @@ class Figures:
     reason: jax.Array
     feasible: jax.Array
     limits: lim.LimitSummary | None = None
+    q0: jax.Array | None = None
+    ik_start: jax.Array | None = None
 
     @property
     def admissible(self):
@@ -102,7 +111,7 @@ class _Basic:
 
 def figures(*, energy, manipulability_index, inverse_manipulability, min_manipulability, peak_joint_speed,
             peak_motor_torque, valid, finite, physical, energy_smooth=None, rms_motor_torque=None,
-            limits: lim.LimitSummary | None = None, xp=jnp) -> Figures:
+            limits: lim.LimitSummary | None = None, q0=None, ik_start=None, xp=jnp) -> Figures:
     """A :class:`Figures` record with its ``reason`` and ``feasible`` derived from the figures.
 
     ``energy_smooth`` defaults to NaN; ``rms_motor_torque`` to the RMS of ``limits`` (its
@@ -122,7 +131,7 @@ def figures(*, energy, manipulability_index, inverse_manipulability, min_manipul
                    min_manipulability=xp.asarray(min_manipulability), peak_joint_speed=xp.asarray(peak_joint_speed),
                    peak_motor_torque=xp.asarray(peak_motor_torque), rms_motor_torque=xp.asarray(rms_motor_torque),
                    valid=xp.asarray(valid), finite=xp.asarray(finite), physical=xp.asarray(physical),
-                   reason=reason, feasible=reason == 0, limits=limits)
+                   reason=reason, feasible=reason == 0, limits=limits, q0=q0, ik_start=ik_start)
 
 
 def concatenate(records) -> Figures:

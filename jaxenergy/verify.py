@@ -39,7 +39,7 @@ from jaxenergy.results import (CLAIMS, REQUIRED_CLAIMS, describe, figures_to_jso
                                outcome, parse_row)
 from jaxenergy.task import sample_count
 from jaxenergy.taskfile import check_profile_params
-from jaxenergy.robot import Robot, ur5
+from jaxenergy.robot import Robot, default_robot
 from jaxenergy.simulate import (BACKENDS, FEEDFORWARD, STAGE_CHUNK, breakpoints_on_grid, cast_floats, check_model,
                                 make_data, mjx_inverse_batch, mjx_model, mjx_rollout, mujoco_inverse_batch,
                                 mujoco_rollout, pad_sequence, plan, stage_feedforward, stage_sequence, tool_site)
@@ -208,7 +208,7 @@ def recompute_claims(task: Task, profile: str, params, robot: Robot | None = Non
       (an infeasible motion: singular, non-physical, not finite) is None, and so is a saving
       against or of one (as ``optimize`` and ``reproduce`` write them).
     """
-    robot = ur5() if robot is None else robot
+    robot = default_robot(robot)
     params = [list(p) for p in params]
     if not params:
         return []
@@ -349,7 +349,7 @@ def check_claims(rows: Sequence[Any], robot: Robot | None = None,
       ``claims_ok`` is their conjunction. ``claims`` is empty for a row that states none, and
       nothing is evaluated for a row that states neither figures nor outcomes.
     """
-    robot = ur5() if robot is None else robot
+    robot = default_robot(robot)
     rows = [parse_row(r, i) for i, r in enumerate(rows)]
     stated = [stated_claims(r.extra) for r in rows]
     outcomes = [{k: r.extra[k] for k in STATEMENTS if k in r.extra} for r in rows]
@@ -439,7 +439,7 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
         raise JaxEnergyError(f"substeps {substeps!r}: expected an integer >= 1")
     if dtype == "float64" and not jax.config.jax_enable_x64:
         raise JaxEnergyError("dtype 'float64' needs jax_enable_x64: call jaxenergy.config.enable_x64() first")
-    robot = ur5() if robot is None else robot
+    robot = default_robot(robot)
     model_robot = robot if model_robot is None else model_robot
     if model is None:
         model = mj_model(model_robot)

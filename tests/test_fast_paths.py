@@ -21,6 +21,7 @@ from jaxenergy import ik, kinematics, profiles
 from jaxenergy.dynamics import rnea, rnea_cs
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.metrics import candidate_energy, evaluate, metrics_from_series
+from jaxenergy.record import SCALARS
 from jaxenergy.pipeline import series
 from jaxenergy.robot import ur5
 from jaxenergy.taskfile import paper_tc1
@@ -210,7 +211,7 @@ def values():
 
 def test_fused_metrics_equal_series_metrics(values):
     for fused, ref, _, _ in values:
-        for k in ref._fields:
+        for k in SCALARS + ("q0", "ik_start"):
             a, b = np.asarray(getattr(fused, k)), np.asarray(getattr(ref, k))
             if a.dtype == bool:
                 assert (a == b).all(), k

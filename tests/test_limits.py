@@ -11,12 +11,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxenergy import api
 from jaxenergy import limits as L
 from jaxenergy import results
-from jaxenergy.api import evaluate_batch_with_limits, time_series
+from jaxenergy.api import evaluate, time_series
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import NumericalError
-from jaxenergy.metrics import Metrics
+from jaxenergy.record import figures
 from jaxenergy.ik import wrap_to_pi
 from jaxenergy.pipeline import Sample
 from jaxenergy.robot import ur5
@@ -47,7 +48,7 @@ def tc1():
 
     The series comes from the optimiser's compiled kernel (``Evaluator.exact_series``, the
     same per-sample pipeline as ``api.time_series``; its compilation is shared with the
-    optimiser tests), the CLI test below checks the ``api.evaluate_with_limits`` path
+    optimiser tests), the CLI test below checks the ``api.evaluate(..., limits=True)`` path
     against it.
     """
     from jaxenergy import optimizer as O
@@ -294,9 +295,11 @@ def test_nan_series_fails_every_check_and_is_reported():
 
 def _metrics(energy, valid, finite):
     k = len(energy)
-    return Metrics(energy=np.asarray(energy), manipulability_index=np.zeros(k), inverse_manipulability=np.zeros(k),
-                   min_manipulability=np.zeros(k), peak_joint_speed=np.zeros(k), peak_motor_torque=np.zeros(k),
-                   valid=np.asarray(valid), finite=np.asarray(finite), q0=np.zeros((k, 6)), branch=np.ones((k, 3)))
+    with np.errstate(invalid="ignore"):
+        return figures(energy=np.asarray(energy), manipulability_index=np.zeros(k), inverse_manipulability=np.zeros(k),
+                       min_manipulability=np.zeros(k), peak_joint_speed=np.zeros(k), peak_motor_torque=np.zeros(k),
+                       valid=np.asarray(valid), finite=np.asarray(finite), physical=np.ones(k, bool),
+                       q0=np.zeros((k, 6)), ik_start=np.ones((k, 3)), xp=np)
 
 
 def test_reason_codes_batch():
@@ -364,8 +367,10 @@ def test_batch_nan_candidate_is_flagged_not_fatal():
     task = paper_tc1()
     nominal = [task.nominal[1], task.nominal[2]]
     params = jnp.asarray([nominal, [nominal[0] + 0.1, nominal[1]], [math.nan, nominal[1]]])
-    metrics, summary = evaluate_batch_with_limits(ROBOT, params, task, "constant")
+    metrics = api._limits_many(ROBOT, params, task, "constant")   # unvalidated: a NaN parameter passes
+    summary = metrics.limits
     codes = np.asarray(L.reason_codes(metrics, None, summary))
+    np.testing.assert_array_equal(np.asarray(metrics.reason), codes)   # the record's own reason
     assert codes[2] & L.NONFINITE_ENERGY and not codes[0] & L.NONFINITE and not codes[1] & L.NONFINITE
     assert codes[0] & L.SPEED_LIMIT                            # test-case 1 nominal: over pi rad/s
     L.check_finite_result("batch", batch=True, energy=metrics.energy)
@@ -459,8 +464,8 @@ def test_optimizer_enforce_returns_a_feasible_optimum():
     assert r.feasible is True and r.limits["all_ok"] and r.infeasible_reason == ""
     assert r.energy >= free.energy                              # the constraint costs energy
     # independently: the returned parameters evaluated by the public API are within the limits
-    metrics, summary = evaluate_batch_with_limits(ROBOT, jnp.asarray(r.params[None]), task, "constant")
-    assert bool(np.asarray(L.feasible(summary))[0])
+    metrics = evaluate(task, "constant", r.params[None], robot=ROBOT, limits=True)
+    assert bool(np.asarray(L.feasible(metrics.limits))[0]) and bool(np.asarray(metrics.feasible)[0])
     assert float(np.asarray(metrics.energy)[0]) == pytest.approx(r.energy, rel=1e-11)
     lo, hi = prof.param_bounds(task, "constant")
     assert np.all(r.params >= np.asarray(lo) - 1e-12) and np.all(r.params <= np.asarray(hi) + 1e-12)

@@ -169,7 +169,7 @@ def test_traced_line_equals_library_pipeline():
     out = pipeline(ROBOT, jnp.asarray(task.start), jnp.asarray(task.end), jnp.asarray(task.nominal),
                    jnp.asarray([pitch, pitch, yaw, yaw]), jnp.asarray(task.ik_reference))
     assert bool(out["metrics"].valid) and np.asarray(lib.valid).all()
-    np.testing.assert_array_equal(np.asarray(out["metrics"].branch), [1, 1, 1])
+    np.testing.assert_array_equal(np.asarray(out["metrics"].ik_start), [1, 1, 1])
     for name, atol in (("q", 1e-12), ("qd", 1e-10), ("tau_m", 1e-10), ("power", 1e-9), ("drawn", 1e-9),
                        ("manipulability", 1e-14)):
         np.testing.assert_allclose(np.asarray(getattr(out["s"], name)), np.asarray(getattr(lib, name))[0],
