@@ -100,7 +100,8 @@ def __getattr__(name: str):
     if where is None:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     value = getattr(importlib.import_module(f"{__name__}.{where[0]}"), where[1])
-    globals()[name] = value
+    if name in _API:  # a deprecated name warns at every use
+        globals()[name] = value
     return value
 
 

@@ -132,10 +132,12 @@ def gradient_kernel(smooth: EnergyOptions, penalty, group: str = prof.UNIFIED):
 
 
 def limits_kernel(threshold: float):
-    """``run(robot, t (N,), q, qd, tau_m (C, N, n), m (C, N)) -> LimitSummary`` of a chunk."""
+    """``run(robot, task, t (N,), q, qd, tau_m (C, N, n), m (C, N)) -> LimitSummary`` of a chunk
+    (the task's tool peaks in every report)."""
 
-    def run(robot, t, q, qd, tau_m, m):
-        return jax.vmap(lambda *x: lim.limit_summary(robot, t, _LimitSeries(*x), threshold))(q, qd, tau_m, m)
+    def run(robot, task, t, q, qd, tau_m, m):
+        return jax.vmap(lambda *x: lim.limit_summary(robot, t, _LimitSeries(*x), threshold, task=task))(
+            q, qd, tau_m, m)
 
     return run
 
@@ -466,8 +468,8 @@ class Evaluator:
             t_grid, _ = grid.uniform(float(task.duration), N)
             with np.errstate(invalid="ignore"):
                 summary = self._chunked(("limits", float(limits)), lambda: limits_kernel(float(limits)), n,
-                                        lambda take: (self.robot, t_grid, take(series.q), take(series.qd),
-                                                      take(series.tau_m), take(series.manipulability)), replicated=2)
+                                        lambda take: (self.robot, task, t_grid, take(series.q), take(series.qd),
+                                                      take(series.tau_m), take(series.manipulability)), replicated=3)
         w = grid.trapezoid_weights(N, series.tau_m.dtype, xp=np)
         with np.errstate(invalid="ignore", over="ignore"):
             rms = np.sqrt(np.sum(w[None, :, None] * series.tau_m**2, axis=1) / np.sum(w))

@@ -735,12 +735,19 @@ def cmd_optimize(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from jaxenergy.paper import reproduce, row_count
+    from jaxenergy.paper import TEST_CASES, reproduce, row_count
+    from jaxenergy.robot import default_robot
+    from jaxenergy.taskfile import load_tool
+    from jaxenergy.tool import NO_TOOL, with_tool
 
+    tool = NO_TOOL if args.tool is None else load_tool(args.tool)
+    if args.tool is not None:  # the paper's tasks within reach of the tool's TCP, before any work
+        for case in TEST_CASES:
+            prepare_task(case, robot=with_tool(default_robot(), tool))
     progress = progress_reporter(row_count())
     try:
         result = reproduce(args.out, figures=not args.no_figures, progress=progress,
-                           verify=None if args.verify == "none" else args.verify, figure_format=args.format)
+                           verify=None if args.verify == "none" else args.verify, figure_format=args.format, tool=tool)
     finally:
         if progress:
             progress.close()
@@ -1096,6 +1103,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="file format of the figures: png (default), svg or pdf (vector)")
     p.add_argument("--verify", choices=("mujoco", "mjx", "none"), default="mujoco",
                    help="re-simulate every row (C MuJoCo float64 by default, mjx, or none) and add a Verified column")
+    add_arm_arguments(p, robot=False)
     p.set_defaults(func=cmd_reproduce, outputs=(("out", "folder"),))
 
     p = sub.add_parser("verify", parents=common,

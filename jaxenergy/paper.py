@@ -29,9 +29,11 @@ from jaxenergy.electrical import EnergyOptions
 from jaxenergy.figures import FORMATS, paper_figures
 from jaxenergy.optimizer import OptimizerOptions, compile_stats, evaluator, optimize_many
 from jaxenergy.errors import JaxEnergyError
+from jaxenergy.limits import add_payload_check
 from jaxenergy.results import (CLAIMS, SCHEMA_VERSION, atomic_write, describe, dumps_json, figures_to_json, parse_row,
                                physical_text, schema_problems, write_json)
 from jaxenergy.robot import Robot, ur5
+from jaxenergy.tool import NO_TOOL, Tool, is_zero, tool_to_dict, with_tool
 from jaxenergy.taskfile import check_profile_params, load_builtin, param_names
 from jaxenergy.verify import SUMMARY_KEYS, compare_claim, verify_rows
 
@@ -127,11 +129,14 @@ def code_fingerprint() -> str:
     return h.hexdigest()[:16]
 
 
-def row_key(task, profile: str, objective: str, opt: OptimizerOptions, options: EnergyOptions) -> str:
-    """Hash of everything a row's result depends on (task, profile, objective, options, code)."""
-    blob = json.dumps({"task": task.to_dict(), "profile": profile, "objective": objective,
-                       "optimizer": opt.to_dict(), "energy": repr(options), "code": code_fingerprint(),
-                       "families": list(prof.family_names())}, sort_keys=True)
+def row_key(task, profile: str, objective: str, opt: OptimizerOptions, options: EnergyOptions,
+            tool: Tool = NO_TOOL) -> str:
+    """Hash of everything a row's result depends on (task, profile, objective, options, tool, code)."""
+    spec = {"task": task.to_dict(), "profile": profile, "objective": objective, "optimizer": opt.to_dict(),
+            "energy": repr(options), "code": code_fingerprint(), "families": list(prof.family_names())}
+    if not is_zero(tool):
+        spec["tool"] = tool_to_dict(tool)
+    blob = json.dumps(spec, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
 
@@ -310,7 +315,7 @@ def row_count(cases=TEST_CASES, objectives=OBJECTIVE_NAMES, profiles=PROFILE_ROW
 def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES, profiles=PROFILE_ROWS,
               opt: OptimizerOptions = OptimizerOptions(), options: EnergyOptions = EnergyOptions(),
               figures: bool = True, figure_cases=("paper-tc1",), progress=None,
-              verify: str | None = None, figure_format: str = "png") -> dict:
+              verify: str | None = None, figure_format: str = "png", tool: Tool = NO_TOOL) -> dict:
     """Run the study into folder ``out`` (resumable); returns the results.json content.
 
     Args:
@@ -330,11 +335,14 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
         backend (``"mujoco"``: C MuJoCo, float64, no compilation; ``"mjx"``) and add its
         figures and pass/fail as each row's ``verified`` (the CLI's default is ``"mujoco"``);
         None: no verification.
+      tool: the tool and payload the UR5 carries (:class:`jaxenergy.tool.Tool`; default the
+        bare flange, the paper's); a tool is part of each row's cache key, and every row
+        records it under ``tool`` (what ``jaxenergy verify`` builds the robot with).
     """
     if figure_format not in FORMATS:
         raise JaxEnergyError(f"figure format {figure_format!r}: expected one of {', '.join(FORMATS)}")
     t_start = time.perf_counter()
-    robot = ur5()
+    robot = with_tool(ur5(), tool)
     rows_dir = os.path.join(out, "rows")
     os.makedirs(rows_dir, exist_ok=True)
     bar = progress or None
@@ -351,7 +359,7 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
         order = [(o, p) for o in objectives for p in profiles]
         keys, paths, cached, rejected = {}, {}, {}, []
         for objective, profile in order:
-            keys[(objective, profile)] = key = row_key(task, profile, objective, opt, options)
+            keys[(objective, profile)] = key = row_key(task, profile, objective, opt, options, tool)
             paths[(objective, profile)] = path = os.path.join(rows_dir, f"{case}-{objective}-{profile}-{key}.json")
             row, reason = load_cached_row(path, key, case, objective, profile)
             if row is not None:
@@ -402,7 +410,7 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
             rows.append(_row_dict(case, objective, "none", [], base, base))
             rows.extend(done[(objective, p)] for p in profiles)
         if figures and case in figure_cases and "energy" in objectives and "trapezoidal" in profiles:
-            spath = os.path.join(rows_dir, f"{case}-series-{row_key(task, 'trapezoidal', 'energy', opt, options)}.npz")
+            spath = os.path.join(rows_dir, f"{case}-series-{row_key(task, 'trapezoidal', 'energy', opt, options, tool)}.npz")
             data = None
             if os.path.exists(spath):
                 try:
@@ -422,6 +430,9 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
             series[case] = data
         timing["cases"][case] = time.perf_counter() - t_case
     timing["optimise_s"] = time.perf_counter() - t_start
+    for r in rows if not is_zero(tool) else ():  # the robot the rows were planned with
+        r["tool"] = tool_to_dict(tool)
+        add_payload_check(r.get("limits"), robot, tool.payload)
     if verify:
         if bar:
             bar.stage(f"verifying {len(rows)} rows by simulation ({verify})")
@@ -437,6 +448,7 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
         "optimizer_options": opt.to_dict(),
         "energy_options": repr(options),
         "tasks": {c: load_builtin(c).to_dict() for c in cases},
+        **({} if is_zero(tool) else {"tool": tool_to_dict(tool)}),
         "rows": rows,
         "findings": findings,
         "row_cache": cache_report,
@@ -597,6 +609,9 @@ def markdown(result) -> str:
              "Tables 1-4; saving = 100 (E_nominal - E) / E_nominal; manipulability index = time integral "
              "of m(q) [s]; Delta = change of the manipulability index. Absolute energies differ from the "
              "paper's (see docs/model.md); compare savings.", ""]
+    if result.get("tool"):
+        lines += [f"The UR5 carries a tool: {', '.join(f'{k} = {v}' for k, v in result['tool'].items())} "
+                  "(TCP [m, rad], payload [kg], its centre of mass [m] and inertia [kg m^2]).", ""]
     titles = {5: "Energy minimization: test-case I, motion along a horizontal line.",
               6: "Manipulability maximization: test-case I, motion along a horizontal line.",
               7: "Energy minimization: test-case II, motion along a vertical line.",

@@ -27,7 +27,7 @@ import numpy as np
 from jaxenergy.errors import JaxEnergyError, TaskError
 from jaxenergy import limits as lim
 from jaxenergy.limits import (CHECKS, MANIPULABILITY_FLOOR, PHYSICAL_CAUSES, PHYSICAL_FACTOR, PHYSICAL_UNITS, Check,
-                              LimitSummary, PhysicalSummary, SingularitySummary)
+                              LimitSummary, PhysicalSummary, SingularitySummary, ToolPeaks)
 from jaxenergy.record import Figures, figures
 from jaxenergy.task import Task
 from jaxenergy.taskfile import (MAX_SAMPLES, check_profile_name, check_profile_params, param_names, resolve_task,
@@ -377,6 +377,10 @@ def _physical_dict(p: PhysicalSummary) -> dict:
     }
 
 
+# JSON key of each field of jaxenergy.limits.ToolPeaks, in its order.
+_TOOL_KEYS = ("peak_speed_m_s", "peak_speed_time_s", "peak_acceleration_m_s2", "peak_acceleration_time_s")
+
+
 def limits_report_dict(summary: LimitSummary) -> dict:
     """JSON-ready feasibility report of one candidate (joints 1-based, None for NaN).
 
@@ -386,8 +390,9 @@ def limits_report_dict(summary: LimitSummary) -> dict:
     time_s, threshold, below_threshold, first_time_below_s``: a near-singular pose, reported
     only), ``physical`` (the worst criterion of :func:`jaxenergy.limits.physical_summary`:
     ``ok, cause, joint, time_s, value, value_text, finite, limit, ratio, unit, factor,
-    manipulability_floor``) and ``all_ok`` (the motion is physical and the four limit checks
-    pass).
+    manipulability_floor``), ``tool`` (the TCP's ``peak_speed_m_s``, ``peak_acceleration_m_s2``
+    and their times, where the summary has them: reported, not a limit) and ``all_ok`` (the
+    motion is physical and the four limit checks pass).
     """
     out = {REPORT_KEYS[name]: _check_dict(name, getattr(summary, name)) for name in CHECKS}
     s = summary.singularity
@@ -400,11 +405,8 @@ def limits_report_dict(summary: LimitSummary) -> dict:
         "first_time_below_s": _num(s.first_time) if bool(s.below) else None,
     }
     out["physical"] = _physical_dict(summary.physical)
-    if getattr(summary, "tool", None) is not None:
-        tp = summary.tool
-        out["tool"] = {"peak_speed_m_s": _num(tp.speed), "peak_speed_time_s": _num(tp.speed_time),
-                       "peak_acceleration_m_s2": _num(tp.acceleration),
-                       "peak_acceleration_time_s": _num(tp.acceleration_time)}
+    if summary.tool is not None:
+        out["tool"] = {key: _num(v) for key, v in zip(_TOOL_KEYS, summary.tool)}
     out["all_ok"] = all(out[REPORT_KEYS[name]]["ok"] for name in CHECKS) and out["physical"]["ok"]
     return out
 
@@ -622,12 +624,14 @@ def limits_from_report(report: dict, duration=math.nan) -> LimitSummary:
                                joint=np.int32(-1 if p["joint"] is None else int(p["joint"]) - 1),
                                time=np.float64(_val(p["time_s"])), value=np.float64(_val(p["value"])),
                                limit=np.float64(_val(p["limit"])), ratio=np.float64(_val(p["ratio"])))
-    except (KeyError, TypeError, ValueError) as e:
+        tp = report.get("tool")
+        tool = None if tp is None else ToolPeaks(*(np.float64(_val(tp[k])) for k in _TOOL_KEYS))
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
         raise JaxEnergyError(f"limits report: {type(e).__name__} {e}: expected the keys of "
                              "jaxenergy.results.limits_report_dict") from None
     return LimitSummary(position=checks["position"], speed=checks["speed"], torque_peak=checks["torque_peak"],
                         torque_rms=checks["torque_rms"], singularity=sing, duration=np.float64(duration),
-                        physical=phys)
+                        physical=phys, tool=tool)
 
 
 def figures_from_json(obj: dict) -> Figures:

@@ -30,6 +30,7 @@ def test_api_examples_run():
             del profiles.PROFILES[name]
     printed = out.getvalue()
     assert "82.22 J, index 0.0477" in printed               # the documented nominal figures
+    assert "False 1.6666666666666" in printed                # the record's JSON: 1 m at 1 / 0.6 m/s
     assert ns["v"]["ok"] is True                             # the optimum verifies in MuJoCo
     assert 0.0 < ns["r"].energy < float(ns["base"].energy[0])  # the optimum saves energy
 
@@ -64,5 +65,9 @@ def test_former_names_warn_and_agree():
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the new names do not warn
         je.evaluate(task), je.OptimizerOptions, je.time_series(task)
+    with pytest.warns(DeprecationWarning, match="Metrics is deprecated.*record.Figures"):
+        assert je.Metrics is je.Figures
+    rec, summary = pytest.deprecated_call(je.evaluate_profile_with_limits, task, "none")
+    assert isinstance(rec, je.Figures) and summary is rec.limits and float(rec.energy) == new
     with pytest.raises(AttributeError):
         je.no_such_name

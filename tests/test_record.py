@@ -79,12 +79,30 @@ def test_record_equals_the_public_evaluation_and_limit_report(tc1_records):
     assert np.all(fig.reason & lim.SPEED_LIMIT) and not fig.feasible.any() and fig.admissible.all()
 
 
+def test_every_limit_report_carries_the_tool_peaks(tc1_records):
+    """The batch engine's limit report (optimize, reproduce, verify, the studies) carries the TCP's
+    peak speed and acceleration, :func:`jaxenergy.limits.tool_peaks`' and the line's closed form
+    (1 m in 0.75 s, 0.15 s ramps: v = L / (T - ramp), a = v / ramp), and its JSON keeps them."""
+    from jaxenergy.grid import time_grid
+
+    _, fig = tc1_records
+    tool = fig.limits.tool
+    np.testing.assert_allclose(np.asarray(tool.speed), 1.0 / 0.6, rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(tool.acceleration), 1.0 / 0.6 / 0.15, rtol=1e-12)
+    public = lim.tool_peaks(TC1, time_grid(TC1, jnp.float64))
+    for a, b in zip(tool, public):
+        np.testing.assert_allclose(np.asarray(a), float(b), rtol=1e-12)
+    report = figures_to_json(fig.take(0))["limits"]["tool"]
+    assert report["peak_speed_m_s"] == pytest.approx(1.0 / 0.6, rel=1e-12)
+    assert report["peak_acceleration_time_s"] == pytest.approx(float(public.acceleration_time), abs=1e-15)
+
+
 def test_json_round_trip(tc1_records, tmp_path):
     _, fig = tc1_records
     one = fig.take(2)
     d = figures_to_json(one, duration=TC1.duration)
     assert d["reasons"] == lim.describe_reasons(int(one.reason)) and d["reason_code"] == int(one.reason)
-    assert d["limits"] == limits_report_dict(one.limits)
+    assert d["limits"] == limits_report_dict(one.limits) and "tool" in d["limits"]
     path = tmp_path / "r.json"
     write_json(path, d)
     back = figures_from_json(json.loads(path.read_text()))

@@ -117,6 +117,14 @@ def test_results_json(study):
         assert v["energy_planned_J"] == pytest.approx(r["energy_J"], rel=1e-9)
         assert abs(v["energy_rel_error"]) < 1e-6 and v["max_torque_error_Nm"] < 1e-8
     assert d["timing"]["verify_s"] > 0
+    # every optimised row's limits report carries the tool's peaks: the line's trapezoid, closed form
+    # (1 m in 0.75 s, 0.15 s ramps: v = L / (T - ramp), a = v / ramp)
+    for r in (const, trap):
+        tool = r["limits"]["tool"]
+        assert tool["peak_speed_m_s"] == pytest.approx(1.0 / 0.6, rel=1e-9)
+        assert tool["peak_acceleration_m_s2"] == pytest.approx(1.0 / 0.6 / 0.15, rel=1e-9)
+        assert 0.15 - 1e-9 <= tool["peak_speed_time_s"] <= 0.6 + 1e-9
+    assert "tool" not in d and all("tool" not in r for r in rows)   # the bare flange: no tool recorded
 
 
 def test_markdown_and_figures(study):

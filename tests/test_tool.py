@@ -474,3 +474,72 @@ def test_singularity_threshold_per_arm():
     assert singularity_threshold(get_robot("ur3e")) < 0.2 * SINGULARITY_THRESHOLD
     arm6 = load_robot(os.path.join(HERE, "models", "arm6.xml"))  # no UR geometry: the default
     assert singularity_threshold(arm6) == SINGULARITY_THRESHOLD
+
+
+# ---------------------------------------------------------------------------------------
+# reproduce --tool: the paper's tasks with a user's tool, recorded, and verify honours it
+
+REPRO_TOOL = Tool(payload=2.0, payload_com=(0.0, 0.0, 0.04))
+
+
+@pytest.mark.parametrize("text, what", [("[tool]\npayload = -1.0\n", "[tool] payload"),
+                                        ("[tool]\nmass = 2.0\n", "[tool] mass"), ("", "no [tool] table")])
+def test_reproduce_tool_file_checked_before_any_work(tmp_path, capsys, text, what):
+    tool = tmp_path / "tool.toml"
+    tool.write_text(text)
+    out = tmp_path / "study"
+    rc = main(["reproduce", "--out", str(out), "--tool", str(tool), "--no-figures", "--verify", "none", "-q"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and what in err and str(tool) in err, err
+    assert not out.exists()
+    assert main(["reproduce", "--out", str(out), "--tool", str(tmp_path / "none.toml"), "-q"]) == 2
+    assert "cannot be read" in capsys.readouterr().err and not out.exists()
+
+
+def test_reproduce_row_key_and_markdown_name_the_tool():
+    from jaxenergy import paper as R
+    from jaxenergy.electrical import EnergyOptions
+    from jaxenergy.optimizer import OptimizerOptions
+    from jaxenergy.taskfile import paper_tc1
+    from jaxenergy.tool import NO_TOOL, tool_to_dict
+
+    args = (paper_tc1(), "linear", "energy", OptimizerOptions(), EnergyOptions())
+    assert R.row_key(*args) == R.row_key(*args, NO_TOOL) != R.row_key(*args, REPRO_TOOL)
+    text = R.markdown({"rows": [], "findings": [], "tool": tool_to_dict(REPRO_TOOL), "timing": {}})
+    assert "The UR5 carries a tool: " in text and "payload = 2.0" in text
+
+
+@pytest.mark.slow  # one optimisation and two MuJoCo re-simulations with the tool (~60 s)
+def test_reproduce_with_a_tool_records_it_and_verify_honours_it(tmp_path):
+    import json
+
+    from jaxenergy import paper as R
+    from jaxenergy.optimizer import OptimizerOptions, baseline
+    from jaxenergy.taskfile import paper_tc1
+    from jaxenergy.tool import tool_to_dict
+
+    quick = OptimizerOptions(candidates=16, candidates_4=16, n_starts=1, steps=3)
+    out = tmp_path / "study"
+    result = R.reproduce(str(out), cases=("paper-tc1",), objectives=("energy",), profiles=("constant",), opt=quick,
+                         figures=False, tool=REPRO_TOOL)
+    assert result["tool"] == tool_to_dict(REPRO_TOOL)
+    rows = result["rows"]
+    assert [r["profile"] for r in rows] == ["none", "constant"] and all(r["tool"] == result["tool"] for r in rows)
+    # the payload costs energy: the nominal row is the loaded arm's, not the paper's bare flange
+    bare = float(baseline(paper_tc1(), opt=quick).energy[0])
+    assert rows[0]["energy_J"] > bare + 1.0
+    assert rows[1]["limits"]["payload"] == {"ok": True, "payload_kg": 2.0, "rated_kg": 5.0}
+    # verify rebuilds the loaded arm from the rows (C MuJoCo, independent of the plan's dynamics)
+    path = out / "results.json"
+    assert main(["verify", str(path), "--backend", "mujoco", "--json", "--no-cache", "-q"]) == 0
+    # ... and the same rows without their tool disagree with their claimed energies
+    data = json.loads(path.read_text())
+    for r in data["rows"]:
+        del r["tool"]
+    stripped = tmp_path / "stripped.json"
+    stripped.write_text(json.dumps(data))
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        assert main(["verify", str(stripped), "--backend", "mujoco", "--json", "--no-cache", "-q"]) == 1
+    report = json.loads(buf.getvalue())
+    assert not report["claims_ok"] and not report["rows"][0]["claims"]["energy_J"]["ok"]
