@@ -76,35 +76,27 @@ def _compiled(fn):
     return call
 
 
-def _one(robot, params, task, kind, options):
-    return _evaluate_core(robot, task, orientation(task, kind, params), options, dtype=_dtype(robot))
-
-
-def _one_with_limits(robot, params, task, kind, options, threshold):
-    t, ik_start, s = series(robot, task, orientation(task, kind, params), options, dtype=_dtype(robot))
+def _one(robot, params, task, kind, options, threshold=None) -> Figures:
+    """The record of one candidate (P,) or of each of (K, P) candidates, with the limit report
+    unless ``threshold`` is None (the fused one-pass figures)."""
+    if params.ndim == 2:
+        return jax.vmap(lambda p: _one(robot, p, task, kind, options, threshold))(params)
+    fn = orientation(task, kind, params)
+    if threshold is None:
+        return _evaluate_core(robot, task, fn, options, dtype=_dtype(robot))
+    t, ik_start, s = series(robot, task, fn, options, dtype=_dtype(robot))
     return metrics_from_series(task, ik_start, s, limit_summary(robot, t, s, threshold, task=task))
 
 
 @_compiled
-def _evaluate_one(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()) -> Figures:
+def _evaluate(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()) -> Figures:
     return _one(robot, params, task, kind, options)
 
 
 @_compiled
-def _evaluate_many(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()) -> Figures:
-    return jax.vmap(lambda p: _one(robot, p, task, kind, options))(params)
-
-
-@_compiled
-def _limits_one(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions(),
-                threshold=SINGULARITY_THRESHOLD):
-    return _one_with_limits(robot, params, task, kind, options, threshold)
-
-
-@_compiled
-def _limits_many(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions(),
-                 threshold=SINGULARITY_THRESHOLD):
-    return jax.vmap(lambda p: _one_with_limits(robot, p, task, kind, options, threshold))(params)
+def _with_limits(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions(),
+                 threshold=SINGULARITY_THRESHOLD) -> Figures:
+    return _one(robot, params, task, kind, options, threshold)
 
 
 @_compiled
@@ -152,12 +144,10 @@ def evaluate(task: Task, profile: str = "none", params=(), *, robot: Robot | Non
     """
     robot = default_robot(robot)
     arr = jnp.asarray(check_params(task, profile, params))
-    many = arr.ndim == 2
     if limits:
-        fn = _limits_many if many else _limits_one
         threshold = singularity_threshold_of(robot) if singularity_threshold is None else singularity_threshold
-        return fn(robot, arr, task, profile, energy, _threshold(threshold))
-    return (_evaluate_many if many else _evaluate_one)(robot, arr, task, profile, energy)
+        return _with_limits(robot, arr, task, profile, energy, _threshold(threshold))
+    return _evaluate(robot, arr, task, profile, energy)
 
 
 def time_series(task: Task, profile: str = "none", params=(), *, robot: Robot | None = None,
@@ -228,9 +218,9 @@ def _deprecated(fn: Callable, old: str, new: str) -> Callable:
     return call
 
 
-evaluate_params = _deprecated(_evaluate_one, "evaluate_params(robot, params, task, kind, options)",
+evaluate_params = _deprecated(_evaluate, "evaluate_params(robot, params, task, kind, options)",
                               "evaluate(task, profile, params, robot=..., energy=...)")
-evaluate_batch = _deprecated(_evaluate_many, "evaluate_batch(robot, params, task, kind, options)",
+evaluate_batch = _deprecated(_evaluate, "evaluate_batch(robot, params, task, kind, options)",
                              "evaluate(task, profile, params_KxP, robot=..., energy=...)")
 
 
@@ -241,14 +231,13 @@ def _pair(fn: Callable) -> Callable:
         rec = fn(*args, **kwargs)
         return rec, rec.limits
 
-    call.jitted = getattr(fn, "jitted", None)
     return call
 
 
-evaluate_with_limits = _deprecated(_pair(_limits_one), "evaluate_with_limits(robot, params, task, kind, options, "
+evaluate_with_limits = _deprecated(_pair(_with_limits), "evaluate_with_limits(robot, params, task, kind, options, "
                                    "threshold)", "evaluate(task, profile, params, robot=..., limits=True)")
 evaluate_batch_with_limits = _deprecated(
-    _pair(_limits_many), "evaluate_batch_with_limits(robot, params, task, kind, options, threshold)",
+    _pair(_with_limits), "evaluate_batch_with_limits(robot, params, task, kind, options, threshold)",
     "evaluate(task, profile, params_KxP, robot=..., limits=True)")
 
 
@@ -256,9 +245,9 @@ def _profile(task, kind="none", params=(), robot=None, options=EnergyOptions()):
     return evaluate(task, kind, params, robot=robot, energy=options)
 
 
+@_pair
 def _profile_with_limits(task, kind="none", params=(), robot=None, options=EnergyOptions(), threshold=None):
-    rec = evaluate(task, kind, params, robot=robot, energy=options, limits=True, singularity_threshold=threshold)
-    return rec, rec.limits
+    return evaluate(task, kind, params, robot=robot, energy=options, limits=True, singularity_threshold=threshold)
 
 
 evaluate_profile = _deprecated(_profile, "evaluate_profile(task, kind, params, robot, options)",

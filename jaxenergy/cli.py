@@ -620,33 +620,25 @@ def cmd_evaluate(args) -> int:
 def optimize_dict(task, result, base, base_status: str | None = None) -> dict:
     """JSON-ready outcome of ``jaxenergy optimize`` (a results row ``jaxenergy verify`` reads).
 
-    The figures are the optimum's record (:func:`jaxenergy.results.figures_to_json` of
-    ``result.figures``). A saving is computed only between two physical motions: ``energy_J``
-    is None for a singular or non-physical optimum, ``baseline_energy_J`` for such a nominal
-    motion (``baseline_feasible`` False), and ``saving_percent`` None if either is.
-    ``base_status``: the nominal motion's outcome as ``evaluate`` finds it
-    (:func:`nominal_status`); the nominal is feasible only if both it and the optimiser's
-    figures ``base`` say so.
+    The figures are the optimum's record against the nominal's (:func:`jaxenergy.results.claims_of`
+    of ``result.figures`` and ``base``, the optimiser's baseline). A saving is computed only
+    between two physical motions: ``energy_J`` is None for a singular or non-physical optimum,
+    ``baseline_energy_J`` for such a nominal motion (``baseline_feasible`` False), and
+    ``saving_percent`` None if either is. ``base_status``: the nominal motion's outcome as
+    ``evaluate`` finds it (:func:`nominal_status`); the nominal is feasible only if both it and
+    the optimiser's figures ``base`` say so.
     """
     import math
 
-    from jaxenergy.results import figures_to_json
+    from jaxenergy.results import claims_of
 
-    fig = figures_to_json(_record_of(result))
     physical = bool(result.limits["physical"]["ok"]) and math.isfinite(result.energy)
-    e0 = float(base.energy[0])
     base_physical = bool(base.feasible[0]) and base_status != "infeasible"
     return {
         "task": task.name, "task_spec": task.to_dict(), "profile": result.profile, "objective": result.objective,
         "params": [float(x) for x in result.params],
-        "energy_J": result.energy if physical else None,
-        "baseline_energy_J": e0 if base_physical else None,
+        **claims_of(_record_of(result), base.take(0), physical, base_physical),
         "baseline_feasible": base_physical,
-        "saving_percent": 100.0 * (e0 - result.energy) / e0 if physical and base_physical else None,
-        "manipulability_index": fig["manipulability_index"],
-        "baseline_manipulability_index": float(base.manipulability_index[0]),
-        **{k: fig[k] for k in ("inverse_manipulability_s", "min_manipulability", "peak_joint_speed_rad_s",
-                               "peak_motor_torque_Nm")},
         "evaluations": result.evaluations,
         "converged": bool(result.winner_converged),
         "winner": result.winner,
@@ -659,19 +651,14 @@ def optimize_dict(task, result, base, base_status: str | None = None) -> dict:
 
 
 def _record_of(result):
-    """The record of an optimum (``result.figures``; built from its fields for a result made
-    without one)."""
-    import numpy as np
-
-    from jaxenergy.record import figures
+    """The record of an optimum (``result.figures``; read from its fields and limits report for a
+    result made without one, :func:`jaxenergy.results.figures_from_json`)."""
+    from jaxenergy.results import FIGURE_KEYS, figures_from_json
 
     if result.figures is not None:
         return result.figures
-    return figures(energy=result.energy, manipulability_index=result.manipulability_index,
-                   inverse_manipulability=result.inverse_manipulability, min_manipulability=result.min_manipulability,
-                   peak_joint_speed=result.peak_joint_speed, peak_motor_torque=result.peak_motor_torque,
-                   valid=np.bool_(True), finite=np.bool_(True), physical=np.bool_(result.limits["physical"]["ok"]),
-                   xp=np)
+    return figures_from_json({keys[0]: getattr(result, name) for name, keys in FIGURE_KEYS.items()
+                              if hasattr(result, name)} | {"limits": result.limits})
 
 
 def nominal_status(task, robot) -> str:

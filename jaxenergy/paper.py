@@ -30,7 +30,7 @@ from jaxenergy.figures import FORMATS, paper_figures
 from jaxenergy.optimizer import OptimizerOptions, compile_stats, evaluator, optimize_many
 from jaxenergy.errors import JaxEnergyError
 from jaxenergy.limits import add_payload_check
-from jaxenergy.results import (CLAIMS, SCHEMA_VERSION, atomic_write, describe, dumps_json, figures_to_json, parse_row,
+from jaxenergy.results import (CLAIMS, SCHEMA_VERSION, atomic_write, claims_of, describe, dumps_json, parse_row,
                                physical_text, schema_problems, write_json)
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.tool import NO_TOOL, Tool, is_zero, tool_to_dict, with_tool
@@ -271,26 +271,17 @@ def _physical(rec, opt_result=None) -> tuple[bool, str]:
 
 def _row_dict(case, objective, profile, params, rec, base, opt_result=None):
     """A row of the study: the record ``rec`` of its motion and ``base`` of the nominal (scalar
-    :class:`jaxenergy.record.Figures`), its figures under the keys of
-    :func:`jaxenergy.results.figures_to_json`."""
-    fig = figures_to_json(rec)
-    e, e0 = float(rec.energy), float(base.energy)
-    m, m0 = float(rec.manipulability_index), float(base.manipulability_index)
+    :class:`jaxenergy.record.Figures`), its figures :func:`jaxenergy.results.claims_of` them."""
     physical, note = _physical(rec, opt_result)
-    base_physical, _ = _physical(base)
+    claims = claims_of(rec, base, physical, _physical(base)[0])
     row = {
         "test_case": case, "task": case, "task_spec": load_builtin(case).to_dict(),
         "objective": objective, "profile": profile, "label": ROW_LABELS[profile],
         "table": TABLE_NUMBER[(case, objective)],
         "params": [float(x) for x in params],
-        "energy_J": e if physical else None,
-        "saving_percent": 100.0 * (e0 - e) / e0 if physical and base_physical else None,
+        **{k: v for k, v in claims.items() if not k.startswith("baseline_")},  # the baseline is a row
         "physical": physical,
         "physical_note": note,
-        "manipulability_index": m,
-        "manipulability_change_percent": 100.0 * (m - m0) / m0,
-        **{k: fig[k] for k in ("inverse_manipulability_s", "min_manipulability", "peak_joint_speed_rad_s",
-                               "peak_motor_torque_Nm")},
         "paper": paper_numbers(case, objective, profile),
     }
     if opt_result is not None:

@@ -573,6 +573,21 @@ def figures_to_json(fig: Figures, duration=None) -> dict:
     return out
 
 
+def claims_of(rec: Figures, base: Figures, physical: bool = True, base_physical: bool = True) -> dict:
+    """The :data:`CLAIMS` of a motion's record ``rec`` against its nominal's ``base`` (scalar
+    records): the record's figures (:func:`figures_to_json`), the energy (None unless
+    ``physical``), the saving (None unless both motions are physical) and the manipulability
+    change [%] against the nominal, and the nominal's energy (None unless ``base_physical``) and
+    index: what ``optimize --out``, ``reproduce`` and ``verify`` state of a row."""
+    fig = figures_to_json(rec)
+    e, e0 = float(rec.energy), float(base.energy)
+    m, m0 = float(rec.manipulability_index), float(base.manipulability_index)
+    return {**{k: fig[k] for k in CLAIMS if k in fig}, "energy_J": e if physical else None,
+            "saving_percent": 100.0 * (e0 - e) / e0 if physical and base_physical else None,
+            "manipulability_index": m, "manipulability_change_percent": 100.0 * (m - m0) / m0,
+            "baseline_energy_J": e0 if base_physical else None, "baseline_manipulability_index": m0}
+
+
 def _figure_value(obj: dict, keys, default=math.nan) -> float:
     for key in keys:
         if key in obj:
@@ -678,5 +693,5 @@ def figures_from_json(obj: dict) -> Figures:
 __all__ = ["atomic_write", "json_default", "dumps_json", "write_json", "CLAIMS", "REQUIRED_CLAIMS", "KINDS",
            "describe", "schema_problems", "Row", "parse_row", "load_rows",
            "REPORT_KEYS", "limits_report_dict", "active_constraints", "physical_text", "outcome", "violations_text", "format_limits",
-           "SCHEMA_VERSION", "schema_version_problem", "results_document", "FIGURE_KEYS", "figures_to_json",
+           "SCHEMA_VERSION", "schema_version_problem", "results_document", "FIGURE_KEYS", "figures_to_json", "claims_of",
            "figures_from_json", "limits_from_report"]

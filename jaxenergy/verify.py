@@ -35,8 +35,8 @@ from jaxenergy.grid import trapezoid
 from jaxenergy.mjcf import mj_model
 from jaxenergy.pipeline import power_from_link
 from jaxenergy.optimizer import OptimizerOptions, evaluator
-from jaxenergy.results import (CLAIMS, REQUIRED_CLAIMS, describe, figures_to_json, limits_report_dict, load_rows,
-                               outcome, parse_row)
+from jaxenergy.results import (CLAIMS, REQUIRED_CLAIMS, claims_of, describe, limits_report_dict, load_rows, outcome,
+                               parse_row)
 from jaxenergy.task import sample_count
 from jaxenergy.taskfile import check_profile_params
 from jaxenergy.robot import Robot, default_robot
@@ -214,24 +214,9 @@ def recompute_claims(task: Task, profile: str, params, robot: Robot | None = Non
         return []
     (nominal,), (nominal_status,) = _exact_records(task, "none", [[]], robot, options)
     records, status = _exact_records(task, profile, params, robot, options)
-    e0, m0 = float(nominal.energy), float(nominal.manipulability_index)
-    base_physical = nominal_status != "infeasible"
-    out = []
-    for rec, st in zip(records, status):
-        figs = figures_to_json(rec)
-        e, m = float(rec.energy), float(rec.manipulability_index)
-        physical = st != "infeasible"
-        out.append({
-            **{k: figs[k] for k in CLAIMS if k in figs},
-            "energy_J": e if physical else None,
-            "saving_percent": 100.0 * (e0 - e) / e0 if physical and base_physical else None,
-            "manipulability_index": m,
-            "manipulability_change_percent": 100.0 * (m - m0) / m0,
-            "baseline_energy_J": e0 if base_physical else None,
-            "baseline_manipulability_index": m0,
-            "status": st, "all_ok": bool(limits_report_dict(rec.limits)["all_ok"]), "baseline_status": nominal_status,
-        })
-    return out
+    return [{**claims_of(rec, nominal, st != "infeasible", nominal_status != "infeasible"), "status": st,
+             "all_ok": bool(limits_report_dict(rec.limits)["all_ok"]), "baseline_status": nominal_status}
+            for rec, st in zip(records, status)]
 
 
 # What a row states of its motion besides its figures (module docstring, "Statements"): key ->

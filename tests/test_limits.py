@@ -367,7 +367,7 @@ def test_batch_nan_candidate_is_flagged_not_fatal():
     task = paper_tc1()
     nominal = [task.nominal[1], task.nominal[2]]
     params = jnp.asarray([nominal, [nominal[0] + 0.1, nominal[1]], [math.nan, nominal[1]]])
-    metrics = api._limits_many(ROBOT, params, task, "constant")   # unvalidated: a NaN parameter passes
+    metrics = api._with_limits(ROBOT, params, task, "constant")   # unvalidated: a NaN parameter passes
     summary = metrics.limits
     codes = np.asarray(L.reason_codes(metrics, None, summary))
     np.testing.assert_array_equal(np.asarray(metrics.reason), codes)   # the record's own reason
