@@ -97,8 +97,8 @@ QUICK = dict(CASES=("paper-tc1",), PAPER_FAMILIES=("poly5",), CONTROL_POINTS=(4,
 
 def nominal(task, options):
     """Nominal energy [J] and per-joint peak speeds [rad/s] of the task under a drive model."""
-    metrics, summary = evaluate_profile(task, "none", [], energy=options, limits=True)
-    return float(metrics.energy), limits_report_dict(summary)["joint_speed"]["per_joint_peak"]
+    rec = evaluate_profile(task, "none", [], energy=options, limits=True)
+    return float(rec.energy), limits_report_dict(rec.limits)["joint_speed"]["per_joint_peak"]
 
 
 def row(case, family, result, e0, caps, drive, options):

@@ -501,28 +501,6 @@ class Progress:
 # evaluate, optimize
 
 
-def evaluate_dict(task, rec) -> dict:
-    """JSON-ready figures of one evaluated motion (its record, :class:`jaxenergy.record.Figures`,
-    with its limit report) under the record's keys (:func:`jaxenergy.results.figures_to_json`),
-    and the motion's grid, start configuration and IK branch."""
-    import numpy as np
-
-    from jaxenergy.results import figures_to_json
-
-    fig = figures_to_json(rec)
-    start = np.asarray(rec.ik_start)
-    return {
-        "task": task.name,
-        **{k: fig[k] for k in ("energy_J", "manipulability_index", "inverse_manipulability_s", "min_manipulability")},
-        "duration_s": task.duration,
-        "samples": task.samples,
-        "q0": np.asarray(rec.q0).tolist(),
-        # the closed form's sign triple; a numerical IK starts from a path table (q0 says where)
-        **({"ik_branch": start.astype(int).tolist()} if start.shape == (3,) else {}),
-        **{k: fig[k] for k in ("peak_joint_speed_rad_s", "peak_motor_torque_Nm", "reachable", "finite", "limits")},
-    }
-
-
 def outcome_status(status: str, line: str, energy=0.0) -> tuple[str, str, int]:
     """(status, first line, exit status) of a motion's outcome (:func:`jaxenergy.results.outcome`);
     an energy that is not finite makes a motion infeasible whatever its report says."""
@@ -582,10 +560,13 @@ def report_motion(args, out: dict, robot, tool, energy, heading: str, lines, lin
 
 
 def cmd_evaluate(args) -> int:
+    import numpy as np
+
     from jaxenergy.api import evaluate
     from jaxenergy.electrical import EnergyOptions
     from jaxenergy.limits import singularity_threshold
     from jaxenergy.profiles import nominal_params
+    from jaxenergy.results import figures_to_json
 
     params = args.params  # a list of floats (floats_argument) or None
     robot, tool = tool_robot(robot_argument(args.robot), args)
@@ -596,10 +577,16 @@ def cmd_evaluate(args) -> int:
     options = EnergyOptions(mode=args.energy_mode, return_efficiency=args.return_efficiency)
     rec = evaluate(task, args.profile, params, robot=robot, energy=options, limits=True,
                    singularity_threshold=threshold)
-    out = evaluate_dict(task, rec)
+    fig, start = figures_to_json(rec), np.asarray(rec.ik_start)   # the record's keys, its grid and start
+    out = {"task": task.name, **{k: fig[k] for k in ("energy_J", "manipulability_index", "inverse_manipulability_s",
+                                                     "min_manipulability")},
+           "duration_s": task.duration, "samples": task.samples, "q0": np.asarray(rec.q0).tolist(),
+           # the closed form's sign triple; a numerical IK starts from a path table (q0 says where)
+           **({"ik_branch": start.astype(int).tolist()} if start.shape == (3,) else {}),
+           **{k: fig[k] for k in ("peak_joint_speed_rad_s", "peak_motor_torque_Nm", "reachable", "finite")}}
     if options != EnergyOptions():
         out["energy_options"] = {"mode": options.mode, "return_efficiency": options.return_efficiency}
-    out.update(**robot_record(args.robot), profile=args.profile, params=list(params), limits=out.pop("limits"))
+    out.update(**robot_record(args.robot), profile=args.profile, params=list(params), limits=fig["limits"])
     if not out["reachable"]:
         raise JaxEnergyError(f"task {task.name!r}: the path leaves the arm's workspace on the chosen IK branch")
 

@@ -8,6 +8,7 @@ optimiser, the sweeps, the studies) returns this record; :func:`jaxenergy.result
 from __future__ import annotations
 
 import dataclasses
+from types import SimpleNamespace
 
 import jax
 import jax.numpy as jnp
@@ -100,13 +101,8 @@ SCALARS = ("energy", "energy_smooth", "manipulability_index", "inverse_manipulab
 def reason_of(valid, energy, finite, physical, summary: lim.LimitSummary | None = None, xp=jnp):
     """The reason bitmask (int32, any leading shape) of figures: :func:`jaxenergy.limits.reason_codes`
     plus ``NONPHYSICAL`` where ``physical`` is False (also without a limit summary)."""
-    code = lim.reason_codes(_Basic(valid, energy, finite), None, summary, xp=xp)
+    code = lim.reason_codes(SimpleNamespace(valid=valid, energy=energy, finite=finite), None, summary, xp=xp)
     return code | xp.where(xp.asarray(physical), 0, lim.NONPHYSICAL).astype(xp.int32)
-
-
-class _Basic:
-    def __init__(self, valid, energy, finite):
-        self.valid, self.energy, self.finite = valid, energy, finite
 
 
 def figures(*, energy, manipulability_index, inverse_manipulability, min_manipulability, peak_joint_speed,
