@@ -505,7 +505,7 @@ def test_reproduce_row_key_and_markdown_name_the_tool():
 
     args = (paper_tc1(), "linear", "energy", OptimizerOptions(), EnergyOptions())
     assert R.row_key(*args) == R.row_key(*args, NO_TOOL) != R.row_key(*args, REPRO_TOOL)
-    text = R.markdown({"rows": [], "findings": [], "tool": tool_to_dict(REPRO_TOOL), "timing": {}})
+    text = R.markdown({"rows": [], "findings": [], "tool": tool_to_dict(REPRO_TOOL), "optimizer_options": {}})
     assert "The UR5 carries a tool: " in text and "payload = 2.0" in text
 
 
