@@ -624,7 +624,7 @@ def optimize_dict(task, result, base, base_status: str | None = None) -> dict:
     return {
         "task": task.name, "task_spec": task.to_dict(), "profile": result.profile, "objective": result.objective,
         "params": [float(x) for x in result.params],
-        **claims_of(_record_of(result), base.take(0), physical, base_physical),
+        **claims_of(_record_of(result), base.energy[0], base.manipulability_index[0], physical, base_physical),
         "baseline_feasible": base_physical,
         "evaluations": result.evaluations,
         "converged": bool(result.winner_converged),

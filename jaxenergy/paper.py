@@ -273,7 +273,7 @@ def _row_dict(case, objective, profile, params, rec, base, opt_result=None):
     """A row of the study: the record ``rec`` of its motion and ``base`` of the nominal (scalar
     :class:`jaxenergy.record.Figures`), its figures :func:`jaxenergy.results.claims_of` them."""
     physical, note = _physical(rec, opt_result)
-    claims = claims_of(rec, base, physical, _physical(base)[0])
+    claims = claims_of(rec, base.energy, base.manipulability_index, physical, _physical(base)[0])
     row = {
         "test_case": case, "task": case, "task_spec": load_builtin(case).to_dict(),
         "objective": objective, "profile": profile, "label": ROW_LABELS[profile],

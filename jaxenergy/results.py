@@ -573,15 +573,15 @@ def figures_to_json(fig: Figures, duration=None) -> dict:
     return out
 
 
-def claims_of(rec: Figures, base: Figures, physical: bool = True, base_physical: bool = True) -> dict:
-    """The :data:`CLAIMS` of a motion's record ``rec`` against its nominal's ``base`` (scalar
-    records): the record's figures (:func:`figures_to_json`), the energy (None unless
-    ``physical``), the saving (None unless both motions are physical) and the manipulability
-    change [%] against the nominal, and the nominal's energy (None unless ``base_physical``) and
-    index: what ``optimize --out``, ``reproduce`` and ``verify`` state of a row."""
+def claims_of(rec: Figures, e0, m0, physical: bool = True, base_physical: bool = True) -> dict:
+    """The :data:`CLAIMS` of a motion's (scalar) record ``rec`` against its nominal's energy ``e0``
+    [J] and manipulability index ``m0``: the record's figures (:func:`figures_to_json`), the
+    energy (None unless ``physical``), the saving (None unless both motions are physical) and the
+    manipulability change [%] against the nominal, and the nominal's energy (None unless
+    ``base_physical``) and index: what ``optimize --out``, ``reproduce`` and ``verify`` state."""
     fig = figures_to_json(rec)
-    e, e0 = float(rec.energy), float(base.energy)
-    m, m0 = float(rec.manipulability_index), float(base.manipulability_index)
+    e, e0 = float(rec.energy), float(e0)
+    m, m0 = float(rec.manipulability_index), float(m0)
     return {**{k: fig[k] for k in CLAIMS if k in fig}, "energy_J": e if physical else None,
             "saving_percent": 100.0 * (e0 - e) / e0 if physical and base_physical else None,
             "manipulability_index": m, "manipulability_change_percent": 100.0 * (m - m0) / m0,

@@ -214,7 +214,8 @@ def recompute_claims(task: Task, profile: str, params, robot: Robot | None = Non
         return []
     (nominal,), (nominal_status,) = _exact_records(task, "none", [[]], robot, options)
     records, status = _exact_records(task, profile, params, robot, options)
-    return [{**claims_of(rec, nominal, st != "infeasible", nominal_status != "infeasible"), "status": st,
+    return [{**claims_of(rec, nominal.energy, nominal.manipulability_index, st != "infeasible",
+                       nominal_status != "infeasible"), "status": st,
              "all_ok": bool(limits_report_dict(rec.limits)["all_ok"]), "baseline_status": nominal_status}
             for rec, st in zip(records, status)]
 

@@ -136,5 +136,5 @@ def test_api_evaluate_through_the_program_cache_keeps_dtypes_and_values(tmp_path
     monkeypatch.setattr(programs, "_DIR", str(tmp_path))
     cached = je.evaluate(task, "linear", params, robot=robot)
     assert os.listdir(tmp_path) and cached.energy.dtype == plain.energy.dtype == np.float32
-    for a, b in zip(plain, cached):
+    for a, b in zip(jax.tree_util.tree_leaves(plain), jax.tree_util.tree_leaves(cached)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
