@@ -8,7 +8,8 @@
   a ``profile`` and its ``params`` (:class:`Row`, :func:`parse_row`, :func:`load_rows`) and may
   state *claims* (:data:`CLAIMS`), which :mod:`jaxenergy.verify` recomputes.
 * The record of a motion (:class:`jaxenergy.record.Figures`) as a row's JSON keys and back:
-  :func:`figures_to_json`, :func:`figures_from_json` (rows written before the record load too).
+  :func:`figures_to_json`, :func:`figures_from_json` (rows written before the record load too);
+  the claims of a row against its nominal, :func:`claims_of`.
 * The feasibility report of :mod:`jaxenergy.limits` as JSON (:func:`limits_report_dict`), a
   one-line note (:func:`violations_text`, :func:`physical_text`), an outcome (:func:`outcome`)
   and screen text (:func:`format_limits`).
