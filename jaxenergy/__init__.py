@@ -53,7 +53,7 @@ _API = {
     "OptimizerOptions": ("optimizer", "OptimizerOptions"),
     "Tolerances": ("verify", "Tolerances"),
     # results
-    "Metrics": ("metrics", "Metrics"),
+    "Figures": ("record", "Figures"),
     "OptimizeResult": ("optimizer", "OptimizeResult"),
     "metrics_from_series": ("metrics", "metrics_from_series"),
     "candidate_energy": ("metrics", "candidate_energy"),
@@ -90,7 +90,7 @@ _API = {
 # Deprecated names, kept one release (each warns when called; CHANGELOG.md names the replacement).
 _DEPRECATED = {name: ("api", name) for name in (
     "evaluate_profile", "evaluate_params", "evaluate_batch", "evaluate_with_limits",
-    "evaluate_profile_with_limits", "evaluate_batch_with_limits")}
+    "evaluate_profile_with_limits", "evaluate_batch_with_limits")} | {"Metrics": ("metrics", "Metrics")}
 
 __all__ = sorted(_API)
 
@@ -100,7 +100,8 @@ def __getattr__(name: str):
     if where is None:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     value = getattr(importlib.import_module(f"{__name__}.{where[0]}"), where[1])
-    globals()[name] = value
+    if name in _API:  # a deprecated name warns at every use
+        globals()[name] = value
     return value
 
 

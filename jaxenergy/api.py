@@ -23,13 +23,14 @@ from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError
 from jaxenergy.limits import SINGULARITY_THRESHOLD, LimitOptions, limit_summary
 from jaxenergy.limits import singularity_threshold as singularity_threshold_of
-from jaxenergy.metrics import Metrics, metrics_from_series
 from jaxenergy.metrics import evaluate as _evaluate_core
+from jaxenergy.metrics import metrics_from_series
 from jaxenergy import optimizer as _optimizer
 from jaxenergy import programs
 from jaxenergy.optimizer import OptimizeResult, OptimizerOptions
 from jaxenergy.pipeline import series
 from jaxenergy.profiles import orientation
+from jaxenergy.record import Figures
 from jaxenergy.robot import Robot, default_robot
 from jaxenergy.task import Task
 from jaxenergy.taskfile import check_profile_params
@@ -75,35 +76,27 @@ def _compiled(fn):
     return call
 
 
-def _one(robot, params, task, kind, options):
-    return _evaluate_core(robot, task, orientation(task, kind, params), options, dtype=_dtype(robot))
-
-
-def _one_with_limits(robot, params, task, kind, options, threshold):
-    t, ik_start, s = series(robot, task, orientation(task, kind, params), options, dtype=_dtype(robot))
-    return metrics_from_series(task, ik_start, s), limit_summary(robot, t, s, threshold, task=task)
+def _one(robot, params, task, kind, options, threshold=None) -> Figures:
+    """The record of one candidate (P,) or of each of (K, P) candidates, with the limit report
+    unless ``threshold`` is None (the fused one-pass figures)."""
+    if params.ndim == 2:
+        return jax.vmap(lambda p: _one(robot, p, task, kind, options, threshold))(params)
+    fn = orientation(task, kind, params)
+    if threshold is None:
+        return _evaluate_core(robot, task, fn, options, dtype=_dtype(robot))
+    t, ik_start, s = series(robot, task, fn, options, dtype=_dtype(robot))
+    return metrics_from_series(task, ik_start, s, limit_summary(robot, t, s, threshold, task=task))
 
 
 @_compiled
-def _evaluate_one(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()) -> Metrics:
+def _evaluate(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()) -> Figures:
     return _one(robot, params, task, kind, options)
 
 
 @_compiled
-def _evaluate_many(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions()) -> Metrics:
-    return jax.vmap(lambda p: _one(robot, p, task, kind, options))(params)
-
-
-@_compiled
-def _limits_one(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions(),
-                threshold=SINGULARITY_THRESHOLD):
-    return _one_with_limits(robot, params, task, kind, options, threshold)
-
-
-@_compiled
-def _limits_many(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions(),
-                 threshold=SINGULARITY_THRESHOLD):
-    return jax.vmap(lambda p: _one_with_limits(robot, p, task, kind, options, threshold))(params)
+def _with_limits(robot: Robot, params, task: Task, kind: str, options: EnergyOptions = EnergyOptions(),
+                 threshold=SINGULARITY_THRESHOLD) -> Figures:
+    return _one(robot, params, task, kind, options, threshold)
 
 
 @_compiled
@@ -145,17 +138,16 @@ def evaluate(task: Task, profile: str = "none", params=(), *, robot: Robot | Non
         (None: the arm's own, :func:`jaxenergy.limits.singularity_threshold`).
 
     Returns:
-      :class:`jaxenergy.metrics.Metrics` (batched fields for (K, P) params), or
-      ``(Metrics, LimitSummary)`` with ``limits=True``.
+      The record of the motion, :class:`jaxenergy.record.Figures` (batched fields for (K, P)
+      params; ``q0`` and ``ik_start`` its start), with its report in ``.limits`` (and the
+      physical check, the RMS torques) when ``limits=True``.
     """
     robot = default_robot(robot)
     arr = jax.device_put(check_params(task, profile, params))  # as jnp.asarray, no compile
-    many = arr.ndim == 2
     if limits:
-        fn = _limits_many if many else _limits_one
         threshold = singularity_threshold_of(robot) if singularity_threshold is None else singularity_threshold
-        return fn(robot, arr, task, profile, energy, _threshold(threshold))
-    return (_evaluate_many if many else _evaluate_one)(robot, arr, task, profile, energy)
+        return _with_limits(robot, arr, task, profile, energy, _threshold(threshold))
+    return _evaluate(robot, arr, task, profile, energy)
 
 
 def time_series(task: Task, profile: str = "none", params=(), *, robot: Robot | None = None,
@@ -226,14 +218,26 @@ def _deprecated(fn: Callable, old: str, new: str) -> Callable:
     return call
 
 
-evaluate_params = _deprecated(_evaluate_one, "evaluate_params(robot, params, task, kind, options)",
+evaluate_params = _deprecated(_evaluate, "evaluate_params(robot, params, task, kind, options)",
                               "evaluate(task, profile, params, robot=..., energy=...)")
-evaluate_batch = _deprecated(_evaluate_many, "evaluate_batch(robot, params, task, kind, options)",
+evaluate_batch = _deprecated(_evaluate, "evaluate_batch(robot, params, task, kind, options)",
                              "evaluate(task, profile, params_KxP, robot=..., energy=...)")
-evaluate_with_limits = _deprecated(_limits_one, "evaluate_with_limits(robot, params, task, kind, options, threshold)",
-                                   "evaluate(task, profile, params, robot=..., limits=True)")
+
+
+def _pair(fn: Callable) -> Callable:
+    """The former return of the limit entry points: ``(record, record.limits)``."""
+    @functools.wraps(fn)
+    def call(*args, **kwargs):
+        rec = fn(*args, **kwargs)
+        return rec, rec.limits
+
+    return call
+
+
+evaluate_with_limits = _deprecated(_pair(_with_limits), "evaluate_with_limits(robot, params, task, kind, options, "
+                                   "threshold)", "evaluate(task, profile, params, robot=..., limits=True)")
 evaluate_batch_with_limits = _deprecated(
-    _limits_many, "evaluate_batch_with_limits(robot, params, task, kind, options, threshold)",
+    _pair(_with_limits), "evaluate_batch_with_limits(robot, params, task, kind, options, threshold)",
     "evaluate(task, profile, params_KxP, robot=..., limits=True)")
 
 
@@ -241,6 +245,7 @@ def _profile(task, kind="none", params=(), robot=None, options=EnergyOptions()):
     return evaluate(task, kind, params, robot=robot, energy=options)
 
 
+@_pair
 def _profile_with_limits(task, kind="none", params=(), robot=None, options=EnergyOptions(), threshold=None):
     return evaluate(task, kind, params, robot=robot, energy=options, limits=True, singularity_threshold=threshold)
 

@@ -36,11 +36,11 @@ from jaxenergy.grid import trapezoid
 from jaxenergy.mjcf import mj_model
 from jaxenergy.pipeline import power_from_link
 from jaxenergy.optimizer import OptimizerOptions, evaluator
-from jaxenergy.results import (CLAIMS, REQUIRED_CLAIMS, describe, figures_to_json, limits_report_dict, load_rows,
-                               outcome, parse_row)
+from jaxenergy.results import (CLAIMS, REQUIRED_CLAIMS, claims_of, describe, limits_report_dict, load_rows, outcome,
+                               parse_row)
 from jaxenergy.task import sample_count
 from jaxenergy.taskfile import check_profile_params
-from jaxenergy.robot import Robot, ur5
+from jaxenergy.robot import Robot, default_robot
 from jaxenergy.simulate import (BACKENDS, FEEDFORWARD, STAGE_CHUNK, breakpoints_on_grid, cast_floats, check_model,
                                 make_data, mjx_inverse_batch, mjx_model, mjx_rollout, mujoco_inverse_batch,
                                 mujoco_rollout, pad_sequence, plan, stage_feedforward, stage_sequence, tool_site)
@@ -209,30 +209,16 @@ def recompute_claims(task: Task, profile: str, params, robot: Robot | None = Non
       (an infeasible motion: singular, non-physical, not finite) is None, and so is a saving
       against or of one (as ``optimize`` and ``reproduce`` write them).
     """
-    robot = ur5() if robot is None else robot
+    robot = default_robot(robot)
     params = [list(p) for p in params]
     if not params:
         return []
     (nominal,), (nominal_status,) = _exact_records(task, "none", [[]], robot, options)
     records, status = _exact_records(task, profile, params, robot, options)
-    e0, m0 = float(nominal.energy), float(nominal.manipulability_index)
-    base_physical = nominal_status != "infeasible"
-    out = []
-    for rec, st in zip(records, status):
-        figs = figures_to_json(rec)
-        e, m = float(rec.energy), float(rec.manipulability_index)
-        physical = st != "infeasible"
-        out.append({
-            **{k: figs[k] for k in CLAIMS if k in figs},
-            "energy_J": e if physical else None,
-            "saving_percent": 100.0 * (e0 - e) / e0 if physical and base_physical else None,
-            "manipulability_index": m,
-            "manipulability_change_percent": 100.0 * (m - m0) / m0,
-            "baseline_energy_J": e0 if base_physical else None,
-            "baseline_manipulability_index": m0,
-            "status": st, "all_ok": bool(limits_report_dict(rec.limits)["all_ok"]), "baseline_status": nominal_status,
-        })
-    return out
+    return [{**claims_of(rec, nominal.energy, nominal.manipulability_index, st != "infeasible",
+                       nominal_status != "infeasible"), "status": st,
+             "all_ok": bool(limits_report_dict(rec.limits)["all_ok"]), "baseline_status": nominal_status}
+            for rec, st in zip(records, status)]
 
 
 # What a row states of its motion besides its figures (module docstring, "Statements"): key ->
@@ -350,7 +336,7 @@ def check_claims(rows: Sequence[Any], robot: Robot | None = None,
       ``claims_ok`` is their conjunction. ``claims`` is empty for a row that states none, and
       nothing is evaluated for a row that states neither figures nor outcomes.
     """
-    robot = ur5() if robot is None else robot
+    robot = default_robot(robot)
     rows = [parse_row(r, i) for i, r in enumerate(rows)]
     stated = [stated_claims(r.extra) for r in rows]
     outcomes = [{k: r.extra[k] for k in STATEMENTS if k in r.extra} for r in rows]
@@ -440,7 +426,7 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
         raise JaxEnergyError(f"substeps {substeps!r}: expected an integer >= 1")
     if dtype == "float64" and not jax.config.jax_enable_x64:
         raise JaxEnergyError("dtype 'float64' needs jax_enable_x64: call jaxenergy.config.enable_x64() first")
-    robot = ur5() if robot is None else robot
+    robot = default_robot(robot)
     model_robot = robot if model_robot is None else model_robot
     if model is None:
         model = mj_model(model_robot)
