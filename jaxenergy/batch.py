@@ -132,14 +132,20 @@ def gradient_kernel(smooth: EnergyOptions, penalty, group: str = prof.UNIFIED):
 
 
 def limits_kernel(threshold: float):
-    """``run(robot, task, t (N,), q, qd, tau_m (C, N, n), m (C, N)) -> LimitSummary`` of a chunk
-    (the task's tool peaks in every report)."""
+    """``run(robot, t (N,), q, qd, tau_m (C, N, n), m (C, N)) -> LimitSummary`` of a chunk
+    (without the tool's peaks: they depend on the task alone, :func:`task_tool_peaks`)."""
 
-    def run(robot, task, t, q, qd, tau_m, m):
-        return jax.vmap(lambda *x: lim.limit_summary(robot, t, _LimitSeries(*x), threshold, task=task))(
-            q, qd, tau_m, m)
+    def run(robot, t, q, qd, tau_m, m):
+        return jax.vmap(lambda *x: lim.limit_summary(robot, t, _LimitSeries(*x), threshold))(q, qd, tau_m, m)
 
     return run
+
+
+def task_tool_peaks(task: Task, t_grid, n: int) -> lim.ToolPeaks:
+    """The TCP's peaks of ``task`` over ``t_grid`` (one program per task shape), repeated for
+    ``n`` candidates (NumPy): every candidate of a task follows the same path in the same time."""
+    peaks = programs.run("tool_peaks", lim.tool_peaks, (task, jnp.asarray(t_grid)))
+    return lim.ToolPeaks(*(np.broadcast_to(np.asarray(x), (n,)).copy() for x in peaks))
 
 
 class _LimitSeries(NamedTuple):
@@ -474,8 +480,9 @@ class Evaluator:
             t_grid, _ = grid.uniform(float(task.duration), N)
             with np.errstate(invalid="ignore"):
                 summary = self._chunked(("limits", float(limits)), lambda: limits_kernel(float(limits)), n,
-                                        lambda take: (self.robot, task, t_grid, take(series.q), take(series.qd),
-                                                      take(series.tau_m), take(series.manipulability)), replicated=3)
+                                        lambda take: (self.robot, t_grid, take(series.q), take(series.qd),
+                                                      take(series.tau_m), take(series.manipulability)), replicated=2)
+            summary = summary._replace(tool=task_tool_peaks(task, t_grid, n))
         w = grid.trapezoid_weights(N, series.tau_m.dtype, xp=np)
         with np.errstate(invalid="ignore", over="ignore"):
             rms = np.sqrt(np.sum(w[None, :, None] * series.tau_m**2, axis=1) / np.sum(w))
