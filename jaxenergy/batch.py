@@ -26,6 +26,7 @@ from jaxenergy import grid
 from jaxenergy import programs
 from jaxenergy import limits as lim
 from jaxenergy import profiles as prof
+from jaxenergy import timelaw
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError
 from jaxenergy.pipeline import MIN_MANIPULABILITY, map_samples, power_from_link, sample
@@ -79,34 +80,47 @@ class Partial(NamedTuple):
 # Kernels (one work item; vmapped over a chunk and compiled by the Evaluator).
 
 
+# --- time-law work items: the law's raw parameters ride at the end of the item's parameters ---
+def split_law(task: Task, params, law: int = 0):
+    """(profile parameters, progress function) of an item's parameters: with ``law`` = K > 0 the
+    last K entries are a co-designed time law's raw parameters (:mod:`jaxenergy.timelaw`);
+    ``law = 0``: all of them are the profile's, on the task's own speed law (None)."""
+    if not law:
+        return params, None
+    return params[..., :-law], timelaw.progress_fn(task.duration, params[..., -law:])
+# --- end of the time-law work items ---
+
+
 def item_streams(robot: Robot, task: Task, family, params, t, exact: EnergyOptions, smooth: EnergyOptions,
-                 group: str = prof.UNIFIED) -> Streams:
+                 group: str = prof.UNIFIED, law: int = 0) -> Streams:
     """The pipeline of one candidate at a block of sample times ``t`` (b,) [s] (``group``: static,
-    the profile group of ``family``, :mod:`jaxenergy.profiles`)."""
-    branch = select_branch(robot, task, prof.unified_orientation(task, family, params, group),
-                           jnp.zeros((), dtype=t.dtype))
+    the profile group of ``family``, :mod:`jaxenergy.profiles`; ``law``: static, :func:`split_law`)."""
+    p0, law0 = split_law(task, params, law)
+    branch = select_branch(robot, task, prof.unified_orientation(task, family, p0, group),
+                           jnp.zeros((), dtype=t.dtype), law0)
 
     def one(args, ti):
         r, tk, p = args
-        s = sample(r, tk, prof.unified_orientation(tk, family, p, group), branch, ti, exact)
+        p, law_fn = split_law(tk, p, law)  # each sample's own row (map_samples' one broadcast)
+        s = sample(r, tk, prof.unified_orientation(tk, family, p, group), branch, ti, exact, law_fn)
         _, drawn_s = power_from_link(r, s.tau_link, s.qd, s.qdd, smooth)
         return Streams(s.drawn, drawn_s, s.manipulability, s.valid, s.rpy, s.q, s.qd, s.tau_m, s.power)
 
     return map_samples(one, (robot, task, params), t)
 
 
-def forward_kernel(exact: EnergyOptions, smooth: EnergyOptions, group: str = prof.UNIFIED):
+def forward_kernel(exact: EnergyOptions, smooth: EnergyOptions, group: str = prof.UNIFIED, law: int = 0):
     """``run(robot, task (C,), family (C,), params (C, P), t (C, b)) -> Streams`` of a chunk (each
     item its own task: stacked Task leaves)."""
 
     def run(robot, task, family, params, t):
-        return jax.vmap(lambda tk, f, p, ti: item_streams(robot, tk, f, p, ti, exact, smooth, group))(
+        return jax.vmap(lambda tk, f, p, ti: item_streams(robot, tk, f, p, ti, exact, smooth, group, law))(
             task, family, params, t)
 
     return run
 
 
-def gradient_kernel(smooth: EnergyOptions, penalty, group: str = prof.UNIFIED):
+def gradient_kernel(smooth: EnergyOptions, penalty, group: str = prof.UNIFIED, law: int = 0):
     """``run(robot, task, family, params, t, w, weights) -> (value, grad, valid)`` of a chunk.
 
     The smoothed objective ``w_E E + w_m integral 1/m`` (+ the limit penalty when ``penalty``
@@ -115,7 +129,7 @@ def gradient_kernel(smooth: EnergyOptions, penalty, group: str = prof.UNIFIED):
     """
 
     def objective(robot, task, family, params, t, w, weights):
-        st = item_streams(robot, task, family, params, t, smooth, smooth, group)
+        st = item_streams(robot, task, family, params, t, smooth, smooth, group, law)
         value = (weights[0] * jnp.sum(w * st.drawn_smooth)
                  + weights[1] * jnp.sum(w / jnp.maximum(st.manipulability, MIN_MANIPULABILITY)))
         if penalty is not None:
@@ -286,10 +300,15 @@ class Evaluator:
         (:mod:`jaxenergy.profiles`; default the paper's families).
       mesh: a 1-D :class:`jax.sharding.Mesh`: every chunk is split over its devices along
         the items (``chunk`` rounded up to a multiple of its size); None: one device.
+      law: K > 0: every item's parameters end with K raw parameters of a co-designed time law
+        (:func:`split_law`); 0: the tasks' own speed laws.
     """
 
     def __init__(self, robot: Robot, tasks, options: EnergyOptions, smooth: EnergyOptions,
-                 chunk: int, block: int, penalty: tuple | None = None, group: str = prof.UNIFIED, mesh=None):
+                 chunk: int, block: int, penalty: tuple | None = None, group: str = prof.UNIFIED, mesh=None,
+                 law: int = 0):
+        self.law = int(law)
+        self._law_key = (("law", self.law),) if self.law else ()  # law 0: the keys of the tasks' own laws
         self.tasks = [tasks] if isinstance(tasks, Task) else list(tasks)
         if not self.tasks:
             raise JaxEnergyError("Evaluator: expected at least one task")
@@ -368,8 +387,8 @@ class Evaluator:
         stacked streams (NumPy)."""
         n = params.shape[0]
         idx = self.task_of(task_index, n)
-        st = self._chunked(("forward", self.options, self.smooth, self.group),
-                           lambda: forward_kernel(self.options, self.smooth, self.group), n,
+        st = self._chunked(("forward", self.options, self.smooth, self.group) + self._law_key,
+                           lambda: forward_kernel(self.options, self.smooth, self.group, self.law), n,
                            lambda take: (self.robot, self._tasks(take, idx), take(family).astype(np.int32),
                                          take(params), take(t)))
         return st.stacked()
@@ -395,13 +414,13 @@ class Evaluator:
         n = padded.shape[0]
         idx = self.task_of(task_index, n)
         return self._chunked(
-            self._gradient_key, lambda: gradient_kernel(self.smooth, self.penalty, self.group), n,
+            self._gradient_key, lambda: gradient_kernel(self.smooth, self.penalty, self.group, self.law), n,
             lambda take: (self.robot, self._tasks(take, idx), take(family).astype(np.int32), take(padded),
                           take(self.screen_t[idx]), take(self.screen_w[idx]), take(weights)))
 
     @property
     def _gradient_key(self):
-        return ("gradient", self.smooth, self.penalty, self.group)
+        return ("gradient", self.smooth, self.penalty, self.group) + self._law_key
 
     def prepare_gradient(self, n_params: int) -> None:
         """Start compiling :meth:`value_and_grad`'s kernel for ``n_params`` padded parameters in
@@ -409,7 +428,7 @@ class Evaluator:
         c = self.chunk
         idx = np.zeros(c, dtype=np.int64)
         precompile(self._gradient_key + (None if self.mesh is None else tuple(d.id for d in self.mesh.devices.flat),),
-                   lambda: gradient_kernel(self.smooth, self.penalty, self.group),
+                   lambda: gradient_kernel(self.smooth, self.penalty, self.group, self.law),
                    self._put((self.robot, self._tasks(lambda x: x, idx), np.zeros(c, np.int32),
                               np.zeros((c, n_params)), self.screen_t[idx], self.screen_w[idx], np.zeros((c, 2))), 1))
 

@@ -26,12 +26,13 @@ import optax
 
 from jaxenergy import limits as lim
 from jaxenergy import profiles as prof
+from jaxenergy import timelaw
 from jaxenergy.batch import Evaluator, Partial, compile_stats, clear_compiled, enable_compilation_cache
 from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError, NumericalError, UnreachableError
 from jaxenergy.record import Figures, concatenate
 from jaxenergy.results import active_constraints, limits_report_dict, violations_text
-from jaxenergy.robot import Robot, ur5
+from jaxenergy.robot import Robot, default_robot
 from jaxenergy.task import ANGLES, Task
 from jaxenergy.taskfile import check_profile_params
 
@@ -110,6 +111,63 @@ class OptimizerOptions:
         return dataclasses.asdict(self)
 
 
+@dataclasses.dataclass(frozen=True)
+class TimeLawOptions:
+    """The co-designed speed law as an option of the optimiser (docs/model.md, "Time-law co-design").
+
+    Its K = ``control_points - 3`` raw parameters (:mod:`jaxenergy.timelaw`, box
+    ``|raw| <= RAW_BOUND``) are appended to every work item's profile parameters and optimised
+    by the same three stages, jointly with the orientation or alone.
+
+    Attributes:
+      control_points: control points of the progress spline (5 to 32).
+      learning_rate: stage-2 Adam step of the law's parameters in unit-box coordinates (the
+        orientation keeps ``OptimizerOptions.learning_rate``; both decay by the same schedule).
+      free_orientation: True: orientation and law jointly; False: the law alone, the orientation
+        held at the first warm start ``x0`` of the problem (else the nominal).
+      x0: the law's warm start, raw parameters (K,); None: the task's trapezoid
+        (:func:`jaxenergy.timelaw.trapezoid_params`), which is also the nominal finalist's law.
+      spread: half width of the screening candidates' raw parameters about the warm start.
+    """
+
+    control_points: int = timelaw.DEFAULT_CTRL
+    learning_rate: float = 0.02
+    free_orientation: bool = True
+    x0: tuple | None = None
+    spread: float = 1.0
+
+    def __post_init__(self):
+        timelaw.check_n_ctrl(self.control_points)
+        for name in ("learning_rate", "spread"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise JaxEnergyError(f"time-law option {name} = {v!r}: expected a positive number")
+        if not isinstance(self.free_orientation, bool):
+            raise JaxEnergyError(f"time-law option free_orientation = {self.free_orientation!r}: expected True or "
+                                 "False")
+        if self.x0 is not None:
+            x = np.asarray(self.x0, dtype=float) if np.ndim(self.x0) == 1 else None
+            k = self.n_params
+            if x is None or x.shape != (k,) or not np.all(np.isfinite(x)) \
+                    or np.any(np.abs(x) > timelaw.RAW_BOUND):
+                raise JaxEnergyError(f"time-law option x0 of shape {np.shape(self.x0)}: expected {k} finite raw "
+                                     f"parameters within +/-{timelaw.RAW_BOUND}")
+            object.__setattr__(self, "x0", tuple(float(v) for v in x))
+
+    @property
+    def n_params(self) -> int:
+        """K, the law's raw parameters."""
+        return timelaw.n_law_params(self.control_points)
+
+    def start(self, task: Task) -> np.ndarray:
+        """The law's warm start (K,) on ``task``."""
+        return np.asarray(self.x0, dtype=float) if self.x0 is not None else \
+            timelaw.trapezoid_params(task, self.control_points)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
 class Stage(NamedTuple):
     """Diagnostics of one stage of one optimisation."""
 
@@ -155,6 +213,8 @@ class OptimizeResult(NamedTuple):
       figures: the record of the returned motion (:class:`jaxenergy.record.Figures`, NumPy
         scalars, with its limit summary): the one source of the figures above
         (:func:`jaxenergy.results.figures_to_json` maps it to a row's JSON keys).
+      time_law_params: with a :class:`TimeLawOptions`, the returned motion's raw time-law
+        parameters (K,) (:func:`jaxenergy.timelaw.progress_fn`); None: the task's own law.
     """
 
     task: str
@@ -183,16 +243,19 @@ class OptimizeResult(NamedTuple):
     figures: Figures | None = None
     nominal: Figures | None = None
     status: str = "ok"
+    time_law_params: np.ndarray | None = None
 
 
 def evaluator(robot: Robot, task, options: EnergyOptions, opt: OptimizerOptions,
-              limits: lim.LimitOptions = lim.LimitOptions(), group: str = prof.UNIFIED, mesh=None) -> Evaluator:
+              limits: lim.LimitOptions = lim.LimitOptions(), group: str = prof.UNIFIED, mesh=None,
+              time_law: TimeLawOptions | None = None) -> Evaluator:
     """The :class:`jaxenergy.batch.Evaluator` the optimiser uses for ``task`` (a task or a list of
     tasks with the same free angles: its kernels and grids) and the families of profile ``group``
-    (:mod:`jaxenergy.profiles`), on the devices of ``mesh`` (None: one)."""
+    (:mod:`jaxenergy.profiles`), on the devices of ``mesh`` (None: one); with ``time_law``, items
+    carry the law's raw parameters after the profile's."""
     penalty = (float(limits.scale), float(limits.margin)) if limits.enforce else None
     return Evaluator(robot, task, options, options.smooth(opt.temperature, opt.sign_eps), opt.chunk,
-                     opt.screen_samples, penalty, group, mesh)
+                     opt.screen_samples, penalty, group, mesh, law=0 if time_law is None else time_law.n_params)
 
 
 FD_MAX_PARAMS = 64
@@ -210,7 +273,12 @@ def _gradient(opt: OptimizerOptions, ev: Evaluator) -> str:
     """
     if opt.gradient != "auto":
         return opt.gradient
-    return "fd" if prof.padded_size(ev.task, ev.group) <= FD_MAX_PARAMS else "autodiff"
+    return "fd" if _n_item_params(ev) <= FD_MAX_PARAMS else "autodiff"
+
+
+def _n_item_params(ev: Evaluator) -> int:
+    """Parameters of the evaluator's work items: the padded profile's and the time law's."""
+    return prof.padded_size(ev.task, ev.group) + ev.law
 
 
 def evaluate_candidates(task: Task, kind: str, params, robot: Robot | None = None,
@@ -221,7 +289,7 @@ def evaluate_candidates(task: Task, kind: str, params, robot: Robot | None = Non
     Compiled once per task shape (shared with :func:`optimize`), chunked; equal to
     :func:`jaxenergy.api.evaluate_batch` up to summation order. ``kind="none"``: nominal.
     """
-    robot = ur5() if robot is None else robot
+    robot = default_robot(robot)
     if kind == "none":
         kind, params = "constant", [prof.nominal_params(task, "constant")]
     rows = np.asarray(params, dtype=float)
@@ -243,6 +311,40 @@ def baseline(task: Task, robot: Robot | None = None, options: EnergyOptions = En
 
 # ---------------------------------------------------------------------------------------
 # Quasi-random candidates.
+
+
+def law_candidates(task: Task, kind: str, n: int, law: TimeLawOptions, seed: int = 0, x0=None) -> np.ndarray:
+    """Stage-1 candidates (max(n, len(special)), n_params + K) of a co-designed time law: the
+    orientation [rad] then the law's raw parameters.
+
+    The special points: the nominal orientation (with ``law.free_orientation=False`` the held
+    one, the first warm start) on the trapezoid's law, and the warm starts ``x0`` (K, n_params)
+    on the law's warm start (:meth:`TimeLawOptions.start`). Then quasi-random orientations as in
+    :func:`candidates` (held, when the law is optimised alone), each with the law's warm start
+    perturbed uniformly by up to ``law.spread`` per raw parameter (``default_rng(seed)``).
+    """
+    lower, upper = (np.asarray(b, dtype=float) for b in prof.param_bounds(task, kind))
+    dim, k, bound = lower.size, law.n_params, timelaw.RAW_BOUND
+    w0, trap = law.start(task), timelaw.trapezoid_params(task, law.control_points)
+    nominal = np.clip(np.asarray(prof.nominal_params(task, kind), dtype=float), lower, upper)
+    warm = None if x0 is None else np.clip(np.asarray(x0, dtype=float).reshape(-1, dim), lower, upper)
+    held = nominal if warm is None else warm[0]
+    if not law.free_orientation:
+        nominal = held
+        warm = None if warm is None else np.broadcast_to(held, warm.shape)
+    special = [np.concatenate([nominal, trap])[None]]
+    special.append(np.hstack([nominal[None] if warm is None else warm, np.broadcast_to(w0, (1 if warm is None
+                                                                                          else len(warm), k))]))
+    special = np.vstack(special)
+    m = max(n - len(special), 1)
+    if law.free_orientation:
+        u = halton(m, dim, seed) if dim <= MAX_HALTON_DIM else np.random.default_rng(seed).uniform(size=(m, dim))
+        orient = lower + (upper - lower) * u
+    else:
+        orient = np.broadcast_to(held, (m, dim))
+    rng = np.random.default_rng(seed + 1)
+    raw = np.clip(w0 + law.spread * (2.0 * rng.uniform(size=(m, k)) - 1.0), -bound, bound)
+    return np.vstack([special, np.hstack([orient, raw])])[:max(n, len(special))]
 
 MAX_HALTON_DIM = 16
 """Boxes of up to this many parameters screen Halton points; beyond, uniform random points."""
@@ -337,15 +439,42 @@ class Problem:
 
     ti: int = 0                 # the task's index in the evaluator (jaxenergy.batch.Evaluator.tasks)
     nominal: np.ndarray | None = None   # (P,) padded parameters of the nominal orientation
+    law: TimeLawOptions | None = None   # the co-designed time law: its K slots end the padded vector
+    free: np.ndarray | None = None      # (P,) 1 on the slots stage 2 moves (None: ``mask``)
 
     @classmethod
-    def of(cls, task: Task, kind: str, objective: str, ti: int = 0) -> "Problem":
+    def of(cls, task: Task, kind: str, objective: str, ti: int = 0, law: TimeLawOptions | None = None,
+           held=None) -> "Problem":
+        """``law``: the time law's slots appended; ``held`` (n_params,): the orientation of a law
+        optimised alone (its nominal finalist's; None: the nominal)."""
         lo, hi = (np.asarray(b, dtype=float) for b in prof.param_bounds(task, kind))
         mask = prof.param_mask(task, kind)
         lower = prof.pad_params(task, kind, lo)
         nominal = prof.pad_params(task, kind, np.clip(np.asarray(prof.nominal_params(task, kind), dtype=float), lo, hi))
+        span = np.where(mask > 0, prof.pad_params(task, kind, hi) - lower, 1.0)
+        free = None
+        if law is not None:  # the law's slots: its raw box; the nominal finalist on the trapezoid
+            k, b = law.n_params, timelaw.RAW_BOUND
+            if not law.free_orientation and held is not None:
+                nominal = prof.pad_params(task, kind, np.clip(np.asarray(held, dtype=float), lo, hi))
+            free = np.concatenate([mask * float(law.free_orientation), np.ones(k)])
+            mask = np.concatenate([mask, np.ones(k)])
+            lower, span = np.concatenate([lower, np.full(k, -b)]), np.concatenate([span, np.full(k, 2 * b)])
+            nominal = np.concatenate([nominal, timelaw.trapezoid_params(task, law.control_points)])
         return cls(task, kind, objective, np.array(OBJECTIVES[objective]), prof.family_index(kind), lo, hi, mask,
-                   lower, np.where(mask > 0, prof.pad_params(task, kind, hi) - lower, 1.0), ti, nominal)
+                   lower, span, ti, nominal, law, free)
+
+    @property
+    def n_profile(self) -> int:
+        """Padded profile slots (the time law's follow them)."""
+        return self.lower.size - (0 if self.law is None else self.law.n_params)
+
+    def split(self, x):
+        """(native profile parameters, raw time-law parameters or None) of padded parameters ``x``."""
+        p = np.clip(prof.unpad_params(self.task, self.kind, x[:self.n_profile]), self.lower_n, self.upper_n)
+        if self.law is None:
+            return p, None
+        return p, np.clip(np.asarray(x[self.n_profile:], dtype=float), -timelaw.RAW_BOUND, timelaw.RAW_BOUND)
 
     def to_x(self, u):
         """Padded parameters of unit-box coordinates ``u``."""
@@ -396,8 +525,14 @@ def _screen(ev: Evaluator, probs, opt: OptimizerOptions, progress, limits: lim.L
     for ti, k in keys:
         task = ev.tasks[ti]
         n = opt.candidates if prof.get_profile(k).n_params == 1 else opt.candidates_4
-        padded[ti, k] = np.stack([prof.pad_params(task, k, x) for x in candidates(
-            task, k, n, opt.seed, None if x0 is None else x0.get((task, k)))])
+        warm = None if x0 is None else x0.get((task, k))
+        if ev.law:  # the law's raw parameters after the padded profile's
+            law = probs[0].law
+            c = law_candidates(task, k, n, law, opt.seed, warm)
+            q = c.shape[1] - law.n_params
+            padded[ti, k] = np.stack([np.concatenate([prof.pad_params(task, k, x[:q]), x[q:]]) for x in c])
+        else:
+            padded[ti, k] = np.stack([prof.pad_params(task, k, x) for x in candidates(task, k, n, opt.seed, warm)])
     fam = np.concatenate([np.full(len(padded[key]), prof.family_index(key[1])) for key in keys])
     tix = np.concatenate([np.full(len(padded[key]), key[0]) for key in keys])
     allp = np.concatenate([padded[key] for key in keys])
@@ -474,8 +609,10 @@ def _descent_step(steps: int, learning_rate: float, final_learning_rate: float):
     tx = descent_transform(steps, learning_rate, final_learning_rate)
 
     @jax.jit
-    def update(state, u, g, active):
+    def update(state, u, g, active, rate=None):
         updates, new_state = tx.update(g, state, u)
+        if rate is not None:  # a step factor per slot (the time law's own learning rate)
+            updates = updates * rate
         u_new = optax.projections.projection_box(optax.apply_updates(u, updates), 0.0, 1.0)
         return new_state, jnp.where(active[:, None], u_new, u)
 
@@ -533,13 +670,18 @@ def _descend(ev: Evaluator, probs, screens, opt: OptimizerOptions, progress):
     """
     t0, c0 = time.perf_counter(), ev.compile_s
     if not screens:
-        U = np.zeros((0, prof.padded_size(ev.task, ev.group)))
+        U = np.zeros((0, _n_item_params(ev)))
     else:
         U = np.concatenate([s.u0 for s in screens])                   # (M, P)
     M, P = U.shape
     owner = np.repeat(np.arange(len(probs)), opt.n_starts)
-    masks = np.stack([probs[o].mask for o in owner])
+    masks = np.stack([probs[o].mask if probs[o].free is None else probs[o].free for o in owner])
     dims = [np.flatnonzero(m > 0) for m in masks]
+    rate = None
+    if ev.law:  # the law's slots step by its own learning rate, on the same schedule
+        rate = np.ones((M, P))
+        rate[:, P - ev.law:] = probs[0].law.learning_rate / float(opt.learning_rate)
+        rate = jnp.asarray(rate)
     d = Descent(u=U, best_u=U.copy(), best_J=np.full(M, np.inf), history=np.full((opt.steps, M), np.nan),
                 active=np.ones(M, dtype=bool), ok=np.ones(M, dtype=bool), converged=np.zeros(M, dtype=bool),
                 evaluations=np.zeros(M, dtype=int), last_move=np.full(M, np.inf))
@@ -566,7 +708,10 @@ def _descend(ev: Evaluator, probs, screens, opt: OptimizerOptions, progress):
                 past = np.nanmin(d.history[:step - opt.window + 1, r])
                 if abs(past - d.best_J[r]) <= opt.rtol * max(abs(d.best_J[r]), 1e-12):
                     d.converged[r], d.active[r] = True, False
-        state, Un = update(state, jnp.asarray(d.u), jnp.asarray(G * masks), jnp.asarray(d.active))
+        if rate is None:
+            state, Un = update(state, jnp.asarray(d.u), jnp.asarray(G * masks), jnp.asarray(d.active))
+        else:
+            state, Un = update(state, jnp.asarray(d.u), jnp.asarray(G * masks), jnp.asarray(d.active), rate)
         Un = np.asarray(Un)
         d = d._replace(u=Un, last_move=np.where(d.active, np.max(np.abs(Un - d.u), axis=1), d.last_move))
     if progress:
@@ -610,12 +755,18 @@ def _failed(p: Problem, f: Failure, nominal: Figures | None = None) -> OptimizeR
 
 
 def _optimize_group(ev: Evaluator, problems, opt: OptimizerOptions, progress,
-                    limits: lim.LimitOptions = lim.LimitOptions(), x0=None, on_failure: str = "raise") -> list:
+                    limits: lim.LimitOptions = lim.LimitOptions(), x0=None, on_failure: str = "raise",
+                    time_law: TimeLawOptions | None = None) -> list:
     """The three stages for problems of the evaluator's tasks and profile group, in lockstep."""
     t_start = time.perf_counter()
-    probs = [Problem.of(*p, ti=ev.index[p[0]]) for p in problems]
+    if time_law is None:
+        probs = [Problem.of(*p, ti=ev.index[p[0]]) for p in problems]
+    else:
+        held = [None if x0 is None or x0.get((p[0], p[1])) is None else
+                np.asarray(x0[p[0], p[1]], dtype=float).reshape(-1, prof.n_params(p[0], p[1]))[0] for p in problems]
+        probs = [Problem.of(*p, ti=ev.index[p[0]], law=time_law, held=h) for p, h in zip(problems, held)]
     if _gradient(opt, ev) == "autodiff":  # compile stage 2's kernel while stage 1 screens
-        ev.prepare_gradient(prof.padded_size(ev.task, ev.group))
+        ev.prepare_gradient(_n_item_params(ev))
     screens = _screen(ev, probs, opt, progress, limits, x0)
     failures = {i: s for i, s in enumerate(screens) if isinstance(s, Failure)}
     alive = [i for i in range(len(probs)) if i not in failures]
@@ -694,9 +845,9 @@ def _optimize_group(ev: Evaluator, problems, opt: OptimizerOptions, progress,
                                    float(np.min(d.best_J[rows])), descent_wall, descent_compile),
                   "final": Stage(n, int((~feas).sum()), float(val[k]), final_wall, ev.compile_s - c0)}
         best = fig.take(k)
+        params, law_params = p.split(f.x[k])
         out.append(OptimizeResult(
-            task=p.task.name, profile=p.kind, objective=p.objective,
-            params=np.clip(prof.unpad_params(p.task, p.kind, f.x[k]), p.lower_n, p.upper_n),
+            task=p.task.name, profile=p.kind, objective=p.objective, params=params,
             energy=float(best.energy), manipulability_index=float(best.manipulability_index),
             inverse_manipulability=float(best.inverse_manipulability),
             min_manipulability=float(best.min_manipulability), peak_joint_speed=float(best.peak_joint_speed),
@@ -706,7 +857,7 @@ def _optimize_group(ev: Evaluator, problems, opt: OptimizerOptions, progress,
             history=history, stages=stages, evaluations=int(sum(st.evaluations for st in stages.values())),
             wall_s=time.perf_counter() - t_start, limits=report, feasible=bool(report["all_ok"]),
             infeasible_reason=reason, active_constraints=tuple(active_constraints(report)), figures=best,
-            nominal=nominal))
+            nominal=nominal, time_law_params=law_params))
     return out
 
 
@@ -716,7 +867,7 @@ _optimize_task = _optimize_group   # the name tests/test_limits.py calls
 def optimize(task: Task, kind: str, objective: str = "energy", robot: Robot | None = None,
              options: EnergyOptions = EnergyOptions(), opt: OptimizerOptions = OptimizerOptions(),
              progress: Callable | None = None, limits: lim.LimitOptions = lim.LimitOptions(),
-             x0=None) -> OptimizeResult:
+             x0=None, time_law: TimeLawOptions | None = None) -> OptimizeResult:
     """Optimise one profile family's parameters on a task (three stages; deterministic).
 
     The case of one problem of :func:`optimize_many` (the same code path as the sweeps).
@@ -740,18 +891,21 @@ def optimize(task: Task, kind: str, objective: str = "energy", robot: Robot | No
       x0: optional warm starts (K, n_params) [rad], screened with the stage-1 candidates
         (e.g. a free-form family fitted to the best paper family's optimum,
         :func:`jaxenergy.profiles.fit_params`).
+      time_law: optional :class:`TimeLawOptions`: the speed law along the path optimised
+        with the orientation (or alone, the orientation held at ``x0[0]``); the result's
+        ``time_law_params`` then holds it. None: the task's own speed law.
 
     Returns:
       :class:`OptimizeResult` with the exact figures of the best feasible finalist.
     """
     return optimize_many([(task, kind, objective)], robot, options, opt, progress, limits,
-                         None if x0 is None else {(task, kind): x0})[0]
+                         None if x0 is None else {(task, kind): x0}, time_law=time_law)[0]
 
 
 def optimize_many(problems, robot: Robot | None = None, options: EnergyOptions = EnergyOptions(),
                   opt: OptimizerOptions = OptimizerOptions(), progress: Callable | None = None,
                   limits: lim.LimitOptions = lim.LimitOptions(), x0: dict | None = None, mesh=None,
-                  on_failure: str = "raise") -> list:
+                  on_failure: str = "raise", time_law: TimeLawOptions | None = None) -> list:
     """Optimise (task, kind, objective) problems of many tasks in lockstep (same results as one by one).
 
     Problems of one profile group and one set of free angles are work items of one
@@ -768,6 +922,7 @@ def optimize_many(problems, robot: Robot | None = None, options: EnergyOptions =
         raises :class:`~jaxenergy.errors.UnreachableError` / :class:`NumericalError` naming the
         stage; ``"status"``: its result carries ``status`` (``"unreachable"``, ``"singular"``),
         NaN figures and the message in ``infeasible_reason`` (a sweep's skipped task).
+      time_law: optional :class:`TimeLawOptions` of every problem (:func:`optimize`).
 
     Returns:
       list of :class:`OptimizeResult`, in the order of ``problems``.
@@ -775,7 +930,9 @@ def optimize_many(problems, robot: Robot | None = None, options: EnergyOptions =
     t_all = time.perf_counter()
     if on_failure not in ("raise", "status"):
         raise JaxEnergyError(f"on_failure = {on_failure!r}: expected 'raise' or 'status'")
-    robot = ur5() if robot is None else robot
+    if time_law is not None and not isinstance(time_law, TimeLawOptions):
+        raise JaxEnergyError(f"time_law = {time_law!r}: expected a TimeLawOptions or None")
+    robot = default_robot(robot)
     problems = [tuple(p) for p in problems]
     for task, kind, objective in problems:
         _validate(task, kind, objective)
@@ -783,14 +940,15 @@ def optimize_many(problems, robot: Robot | None = None, options: EnergyOptions =
     for group, free in dict.fromkeys((prof.group_of(p[1]), p[0].free) for p in problems):
         idx = [i for i, p in enumerate(problems) if prof.group_of(p[1]) == group and p[0].free == free]
         tasks = list(dict.fromkeys(problems[i][0] for i in idx))
-        ev = evaluator(robot, tasks, options, opt, limits, group, mesh)
-        for i, r in zip(idx, _optimize_group(ev, [problems[i] for i in idx], opt, progress, limits, x0, on_failure)):
+        ev = evaluator(robot, tasks, options, opt, limits, group, mesh, time_law)
+        for i, r in zip(idx, _optimize_group(ev, [problems[i] for i in idx], opt, progress, limits, x0, on_failure,
+                                             time_law)):
             results[i] = r
     if len(problems) == 1:
         results[0] = results[0]._replace(wall_s=time.perf_counter() - t_all)
     return results
 
 
-__all__ = ["OBJECTIVES", "OptimizerOptions", "OptimizeResult", "Stage", "Figures", "Evaluator", "evaluator",
+__all__ = ["OBJECTIVES", "OptimizerOptions", "TimeLawOptions", "law_candidates", "OptimizeResult", "Stage", "Figures", "Evaluator", "evaluator",
            "optimize", "optimize_many", "evaluate_candidates", "baseline", "candidates", "halton",
            "compile_stats", "clear_compiled", "enable_compilation_cache"]
