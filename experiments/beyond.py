@@ -19,7 +19,7 @@ optimum with its fields, and figures ``DIR/beyond_savings.png``,
 reproduced by ``jaxenergy evaluate TEST_CASE --profile PROFILE --params=P1,P2,...``.
 Every row of ``beyond.json`` has ``time_law = "fixed"`` (the paper's trapezoid).
 
-    python experiments/beyond.py --time-law [--quick] [--warm FILE] --out DIR
+    python experiments/beyond.py --time-law [--quick] [--warm FILE] [--warm-law FILE] --out DIR
 
 runs the time-law co-design instead (an option reported apart from the paper's
 setting) and writes ``DIR/beyond_timelaw.json`` and ``DIR/beyond_timelaw.md`` (and sets its
@@ -29,8 +29,10 @@ section of ``DIR/beyond.md`` if that exists): for each test case and drive varia
 the same straight path in the same time with the speed law optimised alone at the nominal
 orientation, and jointly with the orientation (``time_law = "optimised"``): the progress s(t)
 a monotone rest-to-rest cubic B-spline (:mod:`jaxenergy.timelaw`) whose raw parameters
-``time_law_params`` the row carries; projected Adam on the smoothed energy + the limit
-penalty, autodiff gradients through :func:`jaxenergy.pipeline.series`. A time-law row is
+``time_law_params`` the row carries; the one optimiser (:func:`jaxenergy.optimizer.optimize`
+with :class:`jaxenergy.optimizer.TimeLawOptions`) on the smoothed energy + the limit penalty
+over the task's own grid. ``--warm-law FILE``: an earlier beyond_timelaw.json whose optima
+warm-start the law and the co-design (and are finalists: a continuation). A time-law row is
 reproduced by ``jaxenergy.metrics.evaluate(robot, task, profiles.orientation(task, profile,
 params), law_fn=timelaw.progress_fn(task.duration, time_law_params))`` (not by the CLI).
 """
@@ -51,7 +53,6 @@ enable_x64()
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-import optax  # noqa: E402
 
 from jaxenergy import grid  # noqa: E402
 from jaxenergy import limits as lim  # noqa: E402
@@ -63,7 +64,7 @@ from jaxenergy.api import evaluate as evaluate_profile  # noqa: E402
 from jaxenergy import study as runner  # noqa: E402
 from jaxenergy.electrical import EnergyOptions  # noqa: E402
 from jaxenergy.errors import JaxEnergyError  # noqa: E402
-from jaxenergy.optimizer import OptimizerOptions, evaluator, optimize, optimize_many  # noqa: E402
+from jaxenergy.optimizer import OptimizerOptions, TimeLawOptions, evaluator, optimize, optimize_many  # noqa: E402
 from jaxenergy.results import active_constraints, atomic_write, dumps_json, limits_report_dict  # noqa: E402
 from jaxenergy.robot import ur5  # noqa: E402
 from jaxenergy.taskfile import resolve_task  # noqa: E402
@@ -183,78 +184,38 @@ def verify(rows, progress=print):
 
 # ----------------------------------------------------------------------------- time-law co-design
 
-TIME_LAW = dict(CASES=CASES, DRIVES=tuple(DRIVES), CTRL=16, STEPS=1200,
-                LR_PARAMS=4e-3, LR_LAW=0.2, FINAL_LR=0.05, TEMPERATURE=0.5, SIGN_EPS=0.05)
-TIME_LAW_QUICK = dict(CASES=("paper-tc1",), DRIVES=("per_motor",), CTRL=6, STEPS=4)
+TIME_LAW = dict(CASES=CASES, DRIVES=tuple(DRIVES), CTRL=16, STEPS=40, LR_PARAMS=2e-3, LR_LAW=5e-3, FINAL_LR=2e-4,
+                CANDIDATES=8)
+TIME_LAW_QUICK = dict(CASES=("paper-tc1",), DRIVES=("per_motor",), CTRL=6, STEPS=4, LR_PARAMS=0.01, LR_LAW=0.03,
+                      FINAL_LR=0.003, CANDIDATES=4)
 WARM_FILE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results", "beyond.json")
 
 
-def law_of(task, w):
-    """The progress function of raw time-law parameters ``w`` (None: the task's trapezoid)."""
-    return None if w is None else timelaw.progress_fn(task.duration, jnp.asarray(w))
+def timelaw_options(cfg, task):
+    """The one optimiser's settings of the time-law study on ``task``: its own grid as the
+    screening grid (stage 2 on every sample), one start, the stage-2 gradient by the one rule."""
+    return OptimizerOptions(candidates_4=cfg["CANDIDATES"], n_starts=1, steps=cfg["STEPS"],
+                            learning_rate=cfg["LR_PARAMS"], final_learning_rate=cfg["FINAL_LR"],
+                            screen_samples=task.samples, chunk=2)
 
 
-def timelaw_objective(robot, task, kind, options, exact):
-    """Smoothed energy + limit penalty of (orientation params, time-law params): the pipeline once;
-    with, as aux, the exact model's feasibility (:func:`jaxenergy.limits.feasible` of the exact series)."""
-    def obj(u):
-        p, w = u
-        rpy, law = prof.orientation(task, kind, p), law_of(task, w)
-        _, _, s = pipeline_series(robot, task, rpy, options, law_fn=law)
-        t, _, s_exact = pipeline_series(robot, task, rpy, exact, law_fn=law)
-        ok = lim.feasible(lim.limit_summary(robot, t, jax.lax.stop_gradient(s_exact), LIMITS.singularity_threshold))
-        return grid.trapezoid(s.drawn, task.step) + lim.limit_penalty(robot, s, LIMITS.scale, LIMITS.margin), ok
-    return obj
-
-
-def timelaw_report(robot, task, kind, p, w, options):
-    """Exact energy [J] (:func:`jaxenergy.metrics.evaluate`) and the limits report of one motion."""
-    law = law_of(task, w)
+def timelaw_report(robot, task, kind, p, options):
+    """Exact energy [J] (:func:`jaxenergy.metrics.evaluate`) and the limits report of one motion
+    on the task's own (trapezoidal) speed law."""
     rpy = prof.orientation(task, kind, jnp.asarray(p))
-    energy = float(jax.jit(lambda: evaluate(robot, task, rpy, options, law_fn=law).energy)())
-    t, _, s = jax.jit(lambda: pipeline_series(robot, task, rpy, options, law_fn=law))()
+    energy = float(jax.jit(lambda: evaluate(robot, task, rpy, options).energy)())
+    t, _, s = jax.jit(lambda: pipeline_series(robot, task, rpy, options))()
     return energy, limits_report_dict(lim.limit_summary(robot, t, s, LIMITS.singularity_threshold))
 
 
-def codesign(robot, task, kind, p0, w0, options, cfg, free_params=True, progress=print):
-    """Projected Adam on (orientation, time law) from (p0, w0); the best penalised iterate that
-    is feasible under the exact model (the best penalised one if none is).
-
-    ``free_params=False`` keeps the orientation at p0 (the time law alone)."""
-    smooth = options.smooth(cfg["TEMPERATURE"], cfg["SIGN_EPS"])
-    vg = jax.jit(jax.value_and_grad(timelaw_objective(robot, task, kind, smooth, options), has_aux=True))
-    lo, hi = (np.asarray(b) for b in prof.param_bounds(task, kind))
-    steps = cfg["STEPS"]
-
-    def sched(lr):
-        return optax.exponential_decay(lr, steps, cfg["FINAL_LR"])
-
-    tx = optax.multi_transform({"p": optax.adam(sched(cfg["LR_PARAMS"])), "w": optax.adam(sched(cfg["LR_LAW"]))},
-                               ("p", "w"))
-    u = (jnp.asarray(p0, float), jnp.asarray(w0, float))
-    state = tx.init(u)
-    best, any_best, history = (np.inf, u), (np.inf, u), []
-    for k in range(steps + 1):
-        (f, ok), g = vg(u)
-        f = float(f)
-        history.append(f)
-        if np.isfinite(f) and f < any_best[0]:
-            any_best = (f, u)
-        if np.isfinite(f) and bool(ok) and f < best[0]:
-            best = (f, u)
-        if k == steps:
-            break
-        if k % 50 == 0:
-            progress(f"    step {k}: {f:.4f} J (best {best[0]:.4f})")
-        if not free_params:
-            g = (jnp.zeros_like(g[0]), g[1])
-        upd, state = tx.update(g, state, u)
-        u = optax.apply_updates(u, upd)
-        u = (jnp.clip(u[0], lo, hi), jnp.clip(u[1], -timelaw.RAW_BOUND, timelaw.RAW_BOUND))
-    if not np.isfinite(best[0]):
-        best = any_best
-    progress(f"  {task.name}: smoothed objective {history[0]:.3f} -> {best[0]:.3f} J in {steps} steps")
-    return np.asarray(best[1][0]), np.asarray(best[1][1]), history
+def codesign(robot, task, kind, x0, options, cfg, free_orientation=True, law0=None):
+    """The one optimiser (:func:`jaxenergy.optimizer.optimize`) with the time law as its option:
+    the orientation warm-started at ``x0`` (K, n_params) (held at ``x0[0]`` when
+    ``free_orientation`` is False), the law at ``law0`` (None: the task's trapezoid)."""
+    law = TimeLawOptions(control_points=cfg["CTRL"], learning_rate=cfg["LR_LAW"], free_orientation=free_orientation,
+                         x0=None if law0 is None else tuple(law0))
+    return optimize(task, kind, robot=robot, options=options, opt=timelaw_options(cfg, task), limits=LIMITS,
+                    x0=np.atleast_2d(x0), time_law=law)
 
 
 def timelaw_row(case, family, kind, p, w, e0, caps, drive, report, energy, fixed_energy=None):
@@ -276,7 +237,15 @@ def timelaw_row(case, family, kind, p, w, e0, caps, drive, report, energy, fixed
     return r
 
 
-def timelaw_study(cfg, warm_rows, progress=print):
+def _earlier(rows, case, drive, family):
+    """The row of an earlier time-law file for (case, drive, family), or None."""
+    return next((r for r in rows or () if r["test_case"] == case and r["drive_mode"] == drive
+                 and r["family"] == family and r["time_law"] == "optimised"), None)
+
+
+def timelaw_study(cfg, warm_rows, progress=print, law_rows=None):
+    """The time-law rows; ``law_rows``: an earlier beyond_timelaw.json's rows, whose optima
+    warm-start (and are finalists of) the law and the co-design (a continuation)."""
     robot = ur5()
     rows, timing, histories = [], {}, {}
     for drive in cfg["DRIVES"]:
@@ -293,23 +262,23 @@ def timelaw_study(cfg, warm_rows, progress=print):
             kind = warm["profile"]
             prof.register_bspline(prof.control_points(kind))
             p_fixed = np.asarray(warm["params"])
-            e_fixed, rep = timelaw_report(capped, task, kind, p_fixed, None, options)
+            e_fixed, rep = timelaw_report(capped, task, kind, p_fixed, options)
             rows.append(timelaw_row(case, "free-form", kind, p_fixed, None, e0, caps, drive, rep, e_fixed))
-            w0 = timelaw.trapezoid_params(task, cfg["CTRL"])
             # the speed law alone, at the nominal orientation (the law's own share)
             p_nom = np.asarray(prof.nominal_params(task, kind))
-            _, w_only, hist = codesign(capped, task, kind, p_nom, w0, options, cfg, free_params=False,
-                                       progress=progress)
-            e, rep = timelaw_report(capped, task, kind, p_nom, w_only, options)
-            rows.append(timelaw_row(case, "nominal orientation, time law", kind, p_nom, w_only, e0, caps, drive,
-                                    rep, e))
-            histories[f"{case} {drive} time law only"] = hist
-            # jointly with the orientation, from the fixed-law optimum
-            p_opt, w_opt, hist = codesign(capped, task, kind, p_fixed, w0, options, cfg, progress=progress)
-            e, rep = timelaw_report(capped, task, kind, p_opt, w_opt, options)
-            rows.append(timelaw_row(case, "free-form + time law", kind, p_opt, w_opt, e0, caps, drive, rep, e,
-                                    fixed_energy=e_fixed))
-            histories[f"{case} {drive} co-design"] = hist
+            prev = _earlier(law_rows, case, drive, "nominal orientation, time law")
+            r = codesign(capped, task, kind, p_nom, options, cfg, free_orientation=False,
+                         law0=None if prev is None else prev["time_law_params"])
+            rows.append(timelaw_row(case, "nominal orientation, time law", kind, r.params, r.time_law_params, e0,
+                                    caps, drive, r.limits, r.energy))
+            histories[f"{case} {drive} time law only"] = r.history["descent"][:, 0]
+            # jointly with the orientation, from the fixed-law optimum (or the earlier co-design)
+            prev = _earlier(law_rows, case, drive, "free-form + time law")
+            r = codesign(capped, task, kind, p_fixed if prev is None else prev["params"], options, cfg,
+                         law0=None if prev is None else prev["time_law_params"])
+            rows.append(timelaw_row(case, "free-form + time law", kind, r.params, r.time_law_params, e0, caps, drive,
+                                    r.limits, r.energy, fixed_energy=e_fixed))
+            histories[f"{case} {drive} co-design"] = r.history["descent"][:, 0]
             timing[f"{case} {drive}"] = round(time.perf_counter() - t0, 2)
             progress(f"{case} {drive}: nominal {e0:.2f} J; " + "; ".join(
                 f"{x['family']} ({x['time_law']}) {x['saving_percent']:.2f} % "
@@ -372,8 +341,8 @@ def timelaw_markdown(rows, settings, timing) -> str:
              f"Command: `{settings['command']}`; total {timing['total_s']} s. The same straight path in the same "
              "total time; `fixed`: the paper's trapezoidal speed law; `optimised`: the progress s(t) a monotone "
              f"rest-to-rest cubic B-spline with {settings['time_law_control_points']} control points "
-             "(jaxenergy/timelaw.py), optimised jointly with the orientation by projected Adam on the smoothed "
-             "energy + limit penalty (speed cap per joint max(pi rad/s, nominal peak)). Saving against the "
+             "(jaxenergy/timelaw.py), optimised jointly with the orientation (or alone) by the one optimiser "
+             "(`optimize(..., time_law=TimeLawOptions(...))`) on the smoothed energy + limit penalty (speed cap per joint max(pi rad/s, nominal peak)). Saving against the "
              "nominal motion (nominal orientation, trapezoid). Every row re-simulated in MuJoCo along its own "
              f"speed law ({settings['verification_backend']}, the `reproduce --verify` thresholds).", "",
              "| test case | drive | family | profile | time law | energy [J] | saving [%] | vs fixed law [%] "
@@ -393,8 +362,12 @@ HISTORY_EVERY = 10
 
 def thin_histories(histories: dict) -> dict:
     """The smoothed objective of every HISTORY_EVERY-th step and the last (a small file)."""
-    return {k: {"every": HISTORY_EVERY, "values": [float(x) for x in h[::HISTORY_EVERY]], "last": float(h[-1])}
-            for k, h in histories.items()}
+    out = {}
+    for k, h in histories.items():
+        h = np.asarray(h)[np.isfinite(h)]  # (the steps before the start stopped)
+        out[k] = {"every": HISTORY_EVERY, "values": [float(x) for x in h[::HISTORY_EVERY]],
+                  "last": float(h[-1]) if h.size else None}
+    return out
 
 
 def with_timelaw_section(text: str, section: str) -> str:
@@ -410,18 +383,22 @@ def main_timelaw(args, argv):
         cfg.update(TIME_LAW_QUICK)
     with open(args.warm) as f:
         warm_rows = json.load(f)["rows"]
+    law_rows = None
+    if args.warm_law:
+        with open(args.warm_law) as f:
+            law_rows = json.load(f)["rows"]
     t0 = time.perf_counter()
-    rows, timing, histories = timelaw_study(cfg, warm_rows)
+    rows, timing, histories = timelaw_study(cfg, warm_rows, law_rows=law_rows)
     timing["verify_s"] = round(timelaw_verify(rows), 2)
     figs = timelaw_figure(rows, args.out)
     timing["total_s"] = round(time.perf_counter() - t0, 2)
     settings = {"command": "python experiments/beyond.py " + " ".join(sys.argv[1:] if argv is None else argv),
                 "quick": args.quick, "warm_file": os.path.relpath(args.warm),
+                "warm_law_file": None if not args.warm_law else os.path.relpath(args.warm_law),
                 "cases": list(cfg["CASES"]), "drives": list(cfg["DRIVES"]),
                 "time_law_control_points": cfg["CTRL"], "steps": cfg["STEPS"],
-                "learning_rates": {"orientation_rad": cfg["LR_PARAMS"], "time_law_raw": cfg["LR_LAW"],
-                                   "final_factor": cfg["FINAL_LR"]},
-                "smoothing": {"temperature_W": cfg["TEMPERATURE"], "sign_eps_rad_s": cfg["SIGN_EPS"]},
+                "optimizer": timelaw_options(cfg, resolve_task(cfg["CASES"][0])).to_dict(),
+                "time_law": TimeLawOptions(control_points=cfg["CTRL"], learning_rate=cfg["LR_LAW"]).to_dict(),
                 "limits": dataclasses.asdict(LIMITS), "verification_backend": BACKEND,
                 "load_average": list(os.getloadavg())}
     atomic_write(os.path.join(args.out, "beyond_timelaw.json"),
@@ -553,12 +530,16 @@ def parser():
     ap.add_argument("--time-law", action="store_true",
                     help="only the time-law co-design rows (DIR/beyond_timelaw.json), warm-started from --warm")
     ap.add_argument("--warm", default=WARM_FILE, help="beyond.json whose fixed-law optima warm-start --time-law")
+    ap.add_argument("--warm-law", default=None,
+                    help="an earlier beyond_timelaw.json whose optima warm-start --time-law (a continuation)")
     return ap
 
 
 def check(args):
     if args.time_law and not os.path.isfile(args.warm):
         raise JaxEnergyError(f"--warm {args.warm}: no such file (expected a beyond.json written by this script)")
+    if args.warm_law and not (args.time_law and os.path.isfile(args.warm_law)):
+        raise JaxEnergyError(f"--warm-law {args.warm_law}: expected an existing beyond_timelaw.json, with --time-law")
 
 
 def main(argv=None):

@@ -441,28 +441,33 @@ class Problem:
     nominal: np.ndarray | None = None   # (P,) padded parameters of the nominal orientation
     law: TimeLawOptions | None = None   # the co-designed time law: its K slots end the padded vector
     free: np.ndarray | None = None      # (P,) 1 on the slots stage 2 moves (None: ``mask``)
+    warm: np.ndarray | None = None      # (W, P) warm starts that are finalists (time law only)
 
     @classmethod
     def of(cls, task: Task, kind: str, objective: str, ti: int = 0, law: TimeLawOptions | None = None,
            held=None) -> "Problem":
-        """``law``: the time law's slots appended; ``held`` (n_params,): the orientation of a law
-        optimised alone (its nominal finalist's; None: the nominal)."""
+        """``law``: the time law's slots appended; ``held`` (W, n_params): the warm starts, finalists
+        of a co-designed law (the first: the orientation of a law optimised alone)."""
         lo, hi = (np.asarray(b, dtype=float) for b in prof.param_bounds(task, kind))
         mask = prof.param_mask(task, kind)
         lower = prof.pad_params(task, kind, lo)
         nominal = prof.pad_params(task, kind, np.clip(np.asarray(prof.nominal_params(task, kind), dtype=float), lo, hi))
         span = np.where(mask > 0, prof.pad_params(task, kind, hi) - lower, 1.0)
-        free = None
+        free = warm = None
         if law is not None:  # the law's slots: its raw box; the nominal finalist on the trapezoid
             k, b = law.n_params, timelaw.RAW_BOUND
-            if not law.free_orientation and held is not None:
-                nominal = prof.pad_params(task, kind, np.clip(np.asarray(held, dtype=float), lo, hi))
+            if held is not None:
+                held = np.clip(np.asarray(held, dtype=float).reshape(-1, lo.size), lo, hi)
+                if not law.free_orientation:
+                    held = np.broadcast_to(held[0], held.shape)
+                    nominal = prof.pad_params(task, kind, held[0])
+                warm = np.stack([np.concatenate([prof.pad_params(task, kind, h), law.start(task)]) for h in held])
             free = np.concatenate([mask * float(law.free_orientation), np.ones(k)])
             mask = np.concatenate([mask, np.ones(k)])
             lower, span = np.concatenate([lower, np.full(k, -b)]), np.concatenate([span, np.full(k, 2 * b)])
             nominal = np.concatenate([nominal, timelaw.trapezoid_params(task, law.control_points)])
         return cls(task, kind, objective, np.array(OBJECTIVES[objective]), prof.family_index(kind), lo, hi, mask,
-                   lower, span, ti, nominal, law, free)
+                   lower, span, ti, nominal, law, free, warm)
 
     @property
     def n_profile(self) -> int:
@@ -729,12 +734,17 @@ class Finalists(NamedTuple):
 
 def _finalists(p: Problem, s: Screening, d: Descent, rows) -> Finalists:
     """Each live start's best point, the best screening candidate (and the best within the limits,
-    when enforced), and the nominal orientation: the optimum is never worse than the nominal."""
+    when enforced; with a co-designed time law, its warm starts), and the nominal orientation:
+    the optimum is never worse than the nominal (nor than a time law's warm start)."""
     live = [r for r in rows if np.isfinite(d.best_J[r])]
     extra = [] if s.best_within_limits is None else [s.best_within_limits[None]]
+    if p.warm is not None:
+        extra.append(p.warm)
+    extra = [np.vstack(extra)] if extra else []
     x = np.vstack([p.to_x(d.best_u[r]) for r in live] + [s.best[None]] + extra + [p.nominal[None]])
-    return Finalists(x, ["descent"] * len(live) + ["screening"] * (1 + len(extra)) + ["nominal"],
-                     live + [-1] * (2 + len(extra)))
+    n_extra = sum(len(e) for e in extra)
+    return Finalists(x, ["descent"] * len(live) + ["screening"] * (1 + n_extra) + ["nominal"],
+                     live + [-1] * (2 + n_extra))
 
 
 class Failure(NamedTuple):
@@ -762,8 +772,7 @@ def _optimize_group(ev: Evaluator, problems, opt: OptimizerOptions, progress,
     if time_law is None:
         probs = [Problem.of(*p, ti=ev.index[p[0]]) for p in problems]
     else:
-        held = [None if x0 is None or x0.get((p[0], p[1])) is None else
-                np.asarray(x0[p[0], p[1]], dtype=float).reshape(-1, prof.n_params(p[0], p[1]))[0] for p in problems]
+        held = [None if x0 is None else x0.get((p[0], p[1])) for p in problems]
         probs = [Problem.of(*p, ti=ev.index[p[0]], law=time_law, held=h) for p, h in zip(problems, held)]
     if _gradient(opt, ev) == "autodiff":  # compile stage 2's kernel while stage 1 screens
         ev.prepare_gradient(_n_item_params(ev))
