@@ -96,9 +96,9 @@ QUICK = dict(CASES=("paper-tc1",), PAPER_FAMILIES=("poly5",), CONTROL_POINTS=(4,
 # ----------------------------------------------------------------------------- study
 
 
-def nominal(task, options):
+def nominal(task, options, robot=None):
     """Nominal energy [J] and per-joint peak speeds [rad/s] of the task under a drive model."""
-    metrics, summary = evaluate_profile(task, "none", [], energy=options, limits=True)
+    metrics, summary = evaluate_profile(task, "none", [], robot=robot, energy=options, limits=True)
     return float(metrics.energy), limits_report_dict(summary)["joint_speed"]["per_joint_peak"]
 
 
@@ -180,6 +180,125 @@ def verify(rows, progress=print):
             r["verification"] = {k: rep[k] for k in SUMMARY_KEYS + ("failed",) if k in rep}
     progress(f"verified {sum(r['verified'] for r in rows)}/{len(rows)} rows ({time.perf_counter() - t0:.1f} s)")
     return time.perf_counter() - t0
+
+
+# ----------------------------------------------------------------------------- real jobs
+
+REAL_JOBS = dict(CASES=("weld-seam", "paint-arc"), ROBOTS=("ur5", "ur10e"), DRIVES={"per_motor": EnergyOptions()},
+                 PAPER_FAMILIES=PAPER_FAMILIES, CONTROL_POINTS=16, PAPER_OPT=PAPER_OPT,
+                 FREE_OPT=dataclasses.replace(FREE_OPT, gradient="auto"))
+REAL_JOBS_QUICK = dict(CASES=("paint-arc",), ROBOTS=("ur5",), PAPER_FAMILIES=("poly5",), CONTROL_POINTS=4,
+                       PAPER_OPT=QUICK["PAPER_OPT"], FREE_OPT=QUICK["FREE_OPT"])
+
+
+def best_of(results):
+    """The lowest-energy feasible result (the lowest-energy one if none is feasible)."""
+    return min((r for r in results if r.feasible), key=lambda r: r.energy, default=None) \
+        or min(results, key=lambda r: r.energy)
+
+
+def real_jobs_study(cfg, progress=print):
+    """The built-in real-job tasks on each arm: the paper's best family and ``bspline<M>`` (warm-
+    started from it), each optimised with the rated limits enforced (the headline; feasible or
+    not named per row) and without (the unconstrained optimum beside it, limits reported)."""
+    from jaxenergy.robots import get_robot
+
+    rows, timing = [], {}
+    for robot_name in cfg["ROBOTS"]:
+        base = get_robot(robot_name)
+        for drive, options in cfg["DRIVES"].items():
+            for case in cfg["CASES"]:
+                t0 = time.perf_counter()
+                task = resolve_task(case)
+                e0, peak0 = nominal(task, options, base)
+                caps = lim.speed_caps(base, peak0)
+                capped = lim.with_speed_caps(base, caps)
+                kind = prof.register_bspline(cfg["CONTROL_POINTS"])
+                out = {}
+                for mode, limits in (("enforced", LIMITS), ("unconstrained", lim.LimitOptions())):
+                    paper = best_of(optimize_many([(task, k, "energy") for k in cfg["PAPER_FAMILIES"]], capped,
+                                                  options, cfg["PAPER_OPT"], limits=limits))
+                    x0 = prof.fit_params(task, kind, prof.orientation(task, paper.profile, paper.params))[None]
+                    free = optimize(task, kind, robot=capped, options=options, opt=cfg["FREE_OPT"], limits=limits,
+                                    x0=x0)
+                    out[mode] = (paper, free)
+                for j, family in enumerate(("paper", "free-form")):
+                    r = row(case, family, out["enforced"][j], e0, caps, drive, options)
+                    u = out["unconstrained"][j]
+                    r.update(robot=robot_name, nominal_energy_J=e0, limits="enforced",
+                             unconstrained={"profile": u.profile, "params": [float(x) for x in u.params],
+                                            "energy_J": float(u.energy),
+                                            "saving_percent": 100.0 * (e0 - float(u.energy)) / e0,
+                                            "feasible": bool(u.feasible), "infeasible_reason": u.infeasible_reason})
+                    rows.append(r)
+                timing[f"{case} {robot_name} {drive}"] = round(time.perf_counter() - t0, 2)
+                progress(f"{case} {robot_name} {drive}: nominal {e0:.2f} J; " + "; ".join(
+                    f"{x['profile']} {x['saving_percent']:.2f} % {'ok' if x['feasible'] else 'INFEASIBLE'} "
+                    f"(unconstrained {x['unconstrained']['saving_percent']:.2f} %)"
+                    for x in rows[-2:]))
+    return rows, timing
+
+
+def real_jobs_verify(rows, progress=print):
+    """Every real-job row re-simulated in MuJoCo on its own arm (the default thresholds)."""
+    from jaxenergy.robots import get_robot
+
+    t0 = time.perf_counter()
+    for name in dict.fromkeys(r["robot"] for r in rows):
+        group = [r for r in rows if r["robot"] == name]
+        reports = verify_rows([{"task": r["test_case"], "profile": r["profile"], "params": r["params"]}
+                               for r in group], robot=get_robot(name), backend=BACKEND,
+                              options=group[0]["_options"], claims=False)
+        for r, rep in zip(group, reports):
+            r["verified"] = bool(rep["ok"])
+            r["verification"] = {k: rep[k] for k in SUMMARY_KEYS + ("failed",) if k in rep}
+    progress(f"verified {sum(r['verified'] for r in rows)}/{len(rows)} rows ({time.perf_counter() - t0:.1f} s)")
+    return time.perf_counter() - t0
+
+
+def real_jobs_markdown(rows, settings, timing) -> str:
+    lines = ["# Beyond the paper's families on the real jobs", "",
+             f"Command: `{settings['command']}`; load average at the end {settings['load_average']}; total "
+             f"{timing['total_s']} s. Headline: the saving with the rated limits enforced (`LimitOptions(enforce=True)`, "
+             "speed cap per joint max(the arm's rating, the nominal motion's peak)), feasible or not named per row; "
+             "beside it the unconstrained optimum of the same family (limits reported only). Saving against the "
+             "nominal orientation on the same arm. Every enforced row re-simulated in MuJoCo "
+             f"({settings['verification_backend']}, the `reproduce --verify` thresholds; the blended polyline's plan "
+             "does not pass them yet: docs/model.md, \"Tool paths\").", "",
+             "| task | robot | family | profile | nominal [J] | enforced [J] | saving, limits enforced [%] | feasible "
+             "| unconstrained: profile | [J] | saving [%] | feasible | verified |",
+             "|---|---|---|---|---:|---:|---:|---|---|---:|---:|---|---|"]
+    for r in rows:
+        u = r["unconstrained"]
+        lines.append(f"| {r['test_case']} | {r['robot']} | {r['family']} | {r['profile']} | {r['nominal_energy_J']:.3f} "
+                     f"| {r['energy_J']:.3f} | **{r['saving_percent']:.2f}** | {'yes' if r['feasible'] else '**no**'} "
+                     f"| {u['profile']} | {u['energy_J']:.3f} | {u['saving_percent']:.2f} "
+                     f"| {'yes' if u['feasible'] else 'no'} | {'yes' if r['verified'] else '**no**'} |")
+    return "\n".join(lines) + "\n"
+
+
+def main_real_jobs(args, argv):
+    cfg = dict(REAL_JOBS)
+    if args.quick:
+        cfg.update(REAL_JOBS_QUICK)
+    t0 = time.perf_counter()
+    rows, timing = real_jobs_study(cfg)
+    timing["verify_s"] = round(real_jobs_verify(rows), 2)
+    timing["total_s"] = round(time.perf_counter() - t0, 2)
+    settings = {"command": "python experiments/beyond.py " + " ".join(sys.argv[1:] if argv is None else argv),
+                "quick": args.quick, "cases": list(cfg["CASES"]), "robots": list(cfg["ROBOTS"]),
+                "paper_families": list(cfg["PAPER_FAMILIES"]), "control_points": cfg["CONTROL_POINTS"],
+                "drives": {k: dataclasses.asdict(v) for k, v in cfg["DRIVES"].items()},
+                "limits": dataclasses.asdict(LIMITS), "paper_optimizer": cfg["PAPER_OPT"].to_dict(),
+                "free_optimizer": cfg["FREE_OPT"].to_dict(), "verification_backend": BACKEND,
+                "load_average": list(os.getloadavg())}
+    for r in rows:
+        del r["_options"]
+    atomic_write(os.path.join(args.out, "beyond_real_jobs.json"),
+                 dumps_json({"rows": rows, "settings": settings, "timing": timing}))
+    atomic_write(os.path.join(args.out, "beyond_real_jobs.md"), real_jobs_markdown(rows, settings, timing))
+    print(f"{len(rows)} real-job rows, {timing['total_s']:.1f} s -> {os.path.join(args.out, 'beyond_real_jobs.json')}")
+    return rows
 
 
 # ----------------------------------------------------------------------------- time-law co-design
@@ -530,12 +649,17 @@ def parser():
     ap.add_argument("--time-law", action="store_true",
                     help="only the time-law co-design rows (DIR/beyond_timelaw.json), warm-started from --warm")
     ap.add_argument("--warm", default=WARM_FILE, help="beyond.json whose fixed-law optima warm-start --time-law")
+    ap.add_argument("--real-jobs", action="store_true",
+                    help="only the rows of the built-in real-job tasks (weld-seam, paint-arc) on the UR5 and the UR10e "
+                         "(DIR/beyond_real_jobs.json)")
     ap.add_argument("--warm-law", default=None,
                     help="an earlier beyond_timelaw.json whose optima warm-start --time-law (a continuation)")
     return ap
 
 
 def check(args):
+    if args.time_law and args.real_jobs:
+        raise JaxEnergyError("--time-law and --real-jobs: expected one of them (two separate studies)")
     if args.time_law and not os.path.isfile(args.warm):
         raise JaxEnergyError(f"--warm {args.warm}: no such file (expected a beyond.json written by this script)")
     if args.warm_law and not (args.time_law and os.path.isfile(args.warm_law)):
@@ -550,6 +674,9 @@ def work(args, argv):
     if args.time_law:
         os.makedirs(args.out, exist_ok=True)
         return main_timelaw(args, argv)
+    if args.real_jobs:
+        os.makedirs(args.out, exist_ok=True)
+        return main_real_jobs(args, argv)
     cfg = dict(CASES=CASES, PAPER_FAMILIES=PAPER_FAMILIES, CONTROL_POINTS=CONTROL_POINTS, DRIVES=DRIVES,
                PAPER_OPT=PAPER_OPT, FREE_OPT=FREE_OPT)
     if args.quick:

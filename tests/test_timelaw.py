@@ -173,3 +173,110 @@ def test_verify_rejects_bad_law_params():
         verify_rows([row], law_params=[[0.0]], claims=False)
     with pytest.raises(JaxEnergyError, match="claims=False"):
         verify_rows([row], law_params=[[0.0, 0.0]])
+
+
+# --- the time law as an option of the one optimiser ------------------------------------------
+
+
+def _beyond():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("beyond_tl", os.path.join(ROOT, "experiments", "beyond.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+TL_CFG = dict(CTRL=6, STEPS=3, LR_PARAMS=0.01, LR_LAW=0.05, FINAL_LR=0.005, CANDIDATES=4)
+
+
+@pytest.fixture(scope="module")
+def codesigned():
+    """beyond.py's time-law co-design of bspline4 on a coarse test case 1 (101 samples), and
+    the same problem through optimize() directly."""
+    from jaxenergy import limits as lim
+    from jaxenergy import optimizer as O
+
+    beyond = _beyond()
+    task = resolve_task("paper-tc1").with_samples(101)
+    kind = prof.register_bspline(4)
+    x0 = prof.fit_params(task, kind, prof.orientation(task, "poly5", [0.1, -0.1, 0.05, -0.05]))
+    robot = lim.with_speed_caps(ur5(), np.full(6, 2.0 * np.pi))  # (test case 1's nominal exceeds pi rad/s)
+    study = beyond.codesign(robot, task, kind, x0, beyond.DRIVES["per_motor"], TL_CFG)
+    law = O.TimeLawOptions(control_points=6, learning_rate=0.05)
+    opt = O.OptimizerOptions(candidates_4=4, n_starts=1, steps=3, learning_rate=0.01, final_learning_rate=0.005,
+                             screen_samples=101, chunk=2)
+    direct = O.optimize(task, kind, robot=robot, opt=opt, limits=lim.LimitOptions(enforce=True), x0=x0[None],
+                        time_law=law)
+    return task, kind, x0, study, direct, robot
+
+
+def test_time_law_option_is_the_study(codesigned):
+    """The study's co-design is optimize(..., time_law=...): the same parameters and energy."""
+    task, kind, x0, study, direct, _ = codesigned
+    np.testing.assert_array_equal(study.params, direct.params)
+    np.testing.assert_array_equal(study.time_law_params, direct.time_law_params)
+    assert study.energy == direct.energy
+    assert study.time_law_params.shape == (3,)
+
+
+def test_time_law_optimum_reevaluated_and_no_worse_than_its_warm_start(codesigned):
+    """The optimiser's exact energy of (orientation, law) equals metrics.evaluate along that law
+    (another path through the pipeline), and is no worse than the warm start (a finalist)."""
+    task, kind, x0, _, r, robot = codesigned
+    law = timelaw.progress_fn(task.duration, jnp.asarray(r.time_law_params))
+    e = float(jax.jit(lambda: evaluate(robot, task, prof.orientation(task, kind, jnp.asarray(r.params)),
+                                       law_fn=law).energy)())
+    assert r.energy == pytest.approx(e, rel=1e-10)
+    warm_law = timelaw.progress_fn(task.duration, jnp.asarray(timelaw.trapezoid_params(task, 6)))
+    e_warm = float(jax.jit(lambda: evaluate(robot, task, prof.orientation(task, kind, jnp.asarray(x0)),
+                                            law_fn=warm_law).energy)())
+    assert r.feasible and r.energy <= e_warm * (1 + 1e-12)
+    assert len(r.history["finalists"]) >= 4  # descent best, screening best(s), warm start, nominal
+
+
+def test_time_law_params_stay_in_their_box():
+    """A law optimised alone with a large step: the raw parameters within +/-RAW_BOUND, the
+    orientation held at the warm start, the law monotone from 0 to 1."""
+    from jaxenergy import optimizer as O
+
+    task = resolve_task("paper-tc1").with_samples(101)
+    kind = prof.register_bspline(4)
+    x0 = np.asarray(prof.nominal_params(task, kind)) + 0.05
+    opt = O.OptimizerOptions(candidates_4=4, n_starts=1, steps=4, learning_rate=0.01, final_learning_rate=0.01,
+                             screen_samples=101, chunk=2)
+    law = O.TimeLawOptions(control_points=6, learning_rate=0.9, free_orientation=False, spread=20.0)
+    r = O.optimize(task, kind, opt=opt, x0=x0[None], time_law=law)
+    assert np.all(np.abs(r.time_law_params) <= timelaw.RAW_BOUND)
+    np.testing.assert_allclose(r.params, x0, rtol=0, atol=1e-12)
+    s = jax.vmap(timelaw.progress_fn(task.duration, jnp.asarray(r.time_law_params)))(
+        jnp.linspace(0.0, float(task.duration), 201))
+    assert float(s[0]) == 0.0 and float(s[-1]) == pytest.approx(1.0, abs=1e-12)
+    assert np.all(np.diff(np.asarray(s)) >= -1e-15)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(control_points=3), "n_ctrl = 3"),
+    (dict(control_points=2.5), "n_ctrl = 2.5"),
+    (dict(learning_rate=0.0), "learning_rate = 0.0"),
+    (dict(learning_rate=float("nan")), "learning_rate = nan"),
+    (dict(spread=-1.0), "spread = -1.0"),
+    (dict(free_orientation="yes"), "free_orientation = 'yes'"),
+    (dict(control_points=6, x0=[0.0, 0.0]), "x0 of shape \\(2,\\)"),
+    (dict(control_points=6, x0=[0.0, 0.0, 7.0]), "within \\+/-6.0"),
+    (dict(control_points=6, x0=[[0.0, 0.0, 0.0]]), "x0 of shape \\(1, 3\\)"),
+])
+def test_bad_time_law_option_is_a_one_line_error(kwargs, match):
+    from jaxenergy import optimizer as O
+
+    with pytest.raises(JaxEnergyError, match=match) as e:
+        O.TimeLawOptions(**kwargs)
+    assert "\n" not in str(e.value)
+
+
+def test_time_law_option_of_the_wrong_type_is_a_one_line_error(task):
+    from jaxenergy import optimizer as O
+
+    with pytest.raises(JaxEnergyError, match="time_law = 12: expected a TimeLawOptions") as e:
+        O.optimize(task, "poly5", time_law=12)
+    assert "\n" not in str(e.value)
