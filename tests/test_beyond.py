@@ -121,3 +121,23 @@ def test_free_form_autodiff_gradient_equals_finite_differences(rng):
         vp, _, _ = ev.value_and_grad(fam, (x + e)[None], w)
         vm, _, _ = ev.value_and_grad(fam, (x - e)[None], w)
         assert g[0, k] == pytest.approx((vp[0] - vm[0]) / (2 * h), rel=1e-5, abs=1e-6)
+
+
+def _module():
+    spec = importlib.util.spec_from_file_location("beyond_args", os.path.join(ROOT, "experiments", "beyond.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("argv, part", [
+    (["--time-law", "--real-jobs"], "--time-law and --real-jobs"),
+    (["--warm-law", "nowhere.json", "--time-law"], "--warm-law nowhere.json"),
+    (["--warm-law", os.path.join(ROOT, "experiments", "results", "beyond_timelaw.json")], "with --time-law"),
+])
+def test_bad_study_arguments_are_one_line_errors(tmp_path, capsys, argv, part):
+    """Checked before any work: exit 2, one line naming the value, nothing written."""
+    rc = _module().main(argv + ["--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and part in err and len(err.splitlines()) == 1, err
+    assert not (tmp_path / "out").exists()
