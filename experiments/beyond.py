@@ -19,6 +19,14 @@ optimum with its fields, and figures ``DIR/beyond_savings.png``,
 reproduced by ``jaxenergy evaluate TEST_CASE --profile PROFILE --params=P1,P2,...``.
 Every row of ``beyond.json`` has ``time_law = "fixed"`` (the paper's trapezoid).
 
+    python experiments/beyond.py --real-jobs [--quick] --out DIR
+
+adds the rows of the built-in real-job tasks instead (``weld-seam``, ``paint-arc``; per_motor;
+``--quick``: paint-arc, UR5, poly5 and bspline4): on the UR5 and the UR10e, the best of the
+paper's families and ``bspline16`` warm-started from it, each optimised with the rated limits
+enforced (the headline, feasible or not named per row) and without (the unconstrained optimum
+beside it), in ``DIR/beyond_real_jobs.json`` and ``DIR/beyond_real_jobs.md``.
+
     python experiments/beyond.py --time-law [--quick] [--warm FILE] [--warm-law FILE] --out DIR
 
 runs the time-law co-design instead (an option reported apart from the paper's
