@@ -177,12 +177,16 @@ def study(cfg, progress=print):
 
 
 def verify(rows, progress=print):
-    """Every row re-simulated (C MuJoCo, float64, the default thresholds), per drive model."""
+    """Every row re-simulated (C MuJoCo, float64, the default thresholds), per drive model and
+    arm (a row's ``robot``; none: the UR5)."""
+    from jaxenergy.robots import get_robot
+
     t0 = time.perf_counter()
-    for drive in dict.fromkeys(r["drive_mode"] for r in rows):
-        group = [r for r in rows if r["drive_mode"] == drive]
+    for drive, name in dict.fromkeys((r["drive_mode"], r.get("robot")) for r in rows):
+        group = [r for r in rows if r["drive_mode"] == drive and r.get("robot") == name]
         reports = verify_rows([{"task": r["test_case"], "profile": r["profile"], "params": r["params"]}
-                               for r in group], backend=BACKEND, options=group[0]["_options"], claims=False)
+                               for r in group], None if name is None else get_robot(name), backend=BACKEND,
+                              options=group[0]["_options"], claims=False)
         for r, rep in zip(group, reports):
             r["verified"] = bool(rep["ok"])
             r["verification"] = {k: rep[k] for k in SUMMARY_KEYS + ("failed",) if k in rep}
@@ -247,23 +251,6 @@ def real_jobs_study(cfg, progress=print):
     return rows, timing
 
 
-def real_jobs_verify(rows, progress=print):
-    """Every real-job row re-simulated in MuJoCo on its own arm (the default thresholds)."""
-    from jaxenergy.robots import get_robot
-
-    t0 = time.perf_counter()
-    for name in dict.fromkeys(r["robot"] for r in rows):
-        group = [r for r in rows if r["robot"] == name]
-        reports = verify_rows([{"task": r["test_case"], "profile": r["profile"], "params": r["params"]}
-                               for r in group], robot=get_robot(name), backend=BACKEND,
-                              options=group[0]["_options"], claims=False)
-        for r, rep in zip(group, reports):
-            r["verified"] = bool(rep["ok"])
-            r["verification"] = {k: rep[k] for k in SUMMARY_KEYS + ("failed",) if k in rep}
-    progress(f"verified {sum(r['verified'] for r in rows)}/{len(rows)} rows ({time.perf_counter() - t0:.1f} s)")
-    return time.perf_counter() - t0
-
-
 def real_jobs_markdown(rows, settings, timing) -> str:
     lines = ["# Beyond the paper's families on the real jobs", "",
              f"Command: `{settings['command']}`; load average at the end {settings['load_average']}; total "
@@ -291,7 +278,7 @@ def main_real_jobs(args, argv):
         cfg.update(REAL_JOBS_QUICK)
     t0 = time.perf_counter()
     rows, timing = real_jobs_study(cfg)
-    timing["verify_s"] = round(real_jobs_verify(rows), 2)
+    timing["verify_s"] = round(verify(rows), 2)
     timing["total_s"] = round(time.perf_counter() - t0, 2)
     settings = {"command": "python experiments/beyond.py " + " ".join(sys.argv[1:] if argv is None else argv),
                 "quick": args.quick, "cases": list(cfg["CASES"]), "robots": list(cfg["ROBOTS"]),
