@@ -276,6 +276,9 @@ def main_real_jobs(args, argv):
     cfg = dict(REAL_JOBS)
     if args.quick:
         cfg.update(REAL_JOBS_QUICK)
+    if args.robots:
+        cfg["ROBOTS"] = tuple(args.robots.split(","))
+    name = "beyond_real_jobs" + ("" if not args.robots else "_" + "_".join(cfg["ROBOTS"]))
     t0 = time.perf_counter()
     rows, timing = real_jobs_study(cfg)
     timing["verify_s"] = round(verify(rows), 2)
@@ -289,10 +292,10 @@ def main_real_jobs(args, argv):
                 "load_average": list(os.getloadavg())}
     for r in rows:
         del r["_options"]
-    atomic_write(os.path.join(args.out, "beyond_real_jobs.json"),
+    atomic_write(os.path.join(args.out, name + ".json"),
                  dumps_json({"rows": rows, "settings": settings, "timing": timing}))
-    atomic_write(os.path.join(args.out, "beyond_real_jobs.md"), real_jobs_markdown(rows, settings, timing))
-    print(f"{len(rows)} real-job rows, {timing['total_s']:.1f} s -> {os.path.join(args.out, 'beyond_real_jobs.json')}")
+    atomic_write(os.path.join(args.out, name + ".md"), real_jobs_markdown(rows, settings, timing))
+    print(f"{len(rows)} real-job rows, {timing['total_s']:.1f} s -> {os.path.join(args.out, name + '.json')}")
     return rows
 
 
@@ -647,6 +650,9 @@ def parser():
     ap.add_argument("--real-jobs", action="store_true",
                     help="only the rows of the built-in real-job tasks (weld-seam, paint-arc) on the UR5 and the UR10e "
                          "(DIR/beyond_real_jobs.json)")
+    ap.add_argument("--robots", default=None,
+                    help="with --real-jobs: comma-separated arms (default ur5,ur10e; a subset writes "
+                         "DIR/beyond_real_jobs_<arms>.json)")
     ap.add_argument("--warm-law", default=None,
                     help="an earlier beyond_timelaw.json whose optima warm-start --time-law (a continuation)")
     return ap
@@ -655,6 +661,14 @@ def parser():
 def check(args):
     if args.time_law and args.real_jobs:
         raise JaxEnergyError("--time-law and --real-jobs: expected one of them (two separate studies)")
+    if args.robots is not None:
+        from jaxenergy.robots import ROBOTS
+
+        names = args.robots.split(",")
+        bad = [n for n in names if n not in ROBOTS]
+        if not args.real_jobs or bad or not names:
+            raise JaxEnergyError(f"--robots {args.robots}: expected, with --real-jobs, names from "
+                                 f"{', '.join(ROBOTS)}")
     if args.time_law and not os.path.isfile(args.warm):
         raise JaxEnergyError(f"--warm {args.warm}: no such file (expected a beyond.json written by this script)")
     if args.warm_law and not (args.time_law and os.path.isfile(args.warm_law)):
