@@ -211,6 +211,7 @@ def codesigned():
     return task, kind, x0, study, direct, robot
 
 
+@pytest.mark.slow
 def test_time_law_option_is_the_study(codesigned):
     """The study's co-design is optimize(..., time_law=...): the same parameters and energy."""
     task, kind, x0, study, direct, _ = codesigned
@@ -220,6 +221,7 @@ def test_time_law_option_is_the_study(codesigned):
     assert study.time_law_params.shape == (3,)
 
 
+@pytest.mark.slow
 def test_time_law_optimum_reevaluated_and_no_worse_than_its_warm_start(codesigned):
     """The optimiser's exact energy of (orientation, law) equals metrics.evaluate along that law
     (another path through the pipeline), and is no worse than the warm start (a finalist)."""
@@ -235,6 +237,7 @@ def test_time_law_optimum_reevaluated_and_no_worse_than_its_warm_start(codesigne
     assert len(r.history["finalists"]) >= 4  # descent best, screening best(s), warm start, nominal
 
 
+@pytest.mark.slow
 def test_time_law_params_stay_in_their_box():
     """A law optimised alone with a large step: the raw parameters within +/-RAW_BOUND, the
     orientation held at the warm start, the law monotone from 0 to 1."""
@@ -253,6 +256,44 @@ def test_time_law_params_stay_in_their_box():
         jnp.linspace(0.0, float(task.duration), 201))
     assert float(s[0]) == 0.0 and float(s[-1]) == pytest.approx(1.0, abs=1e-12)
     assert np.all(np.diff(np.asarray(s)) >= -1e-15)
+
+
+def test_time_law_work_items_without_a_compile(task):
+    """The default stand-in of the slow tests above (no kernel compiled): the law's candidates
+    in their box with the special points first, a problem's slots (the law's after the padded
+    profile's, its raw box, frozen orientation when the law is alone, the warm starts) and the
+    split back to (orientation, law)."""
+    from jaxenergy import optimizer as O
+
+    kind = prof.register_bspline(4)
+    lo, hi = (np.asarray(b) for b in prof.param_bounds(task, kind))
+    x0 = np.asarray(prof.nominal_params(task, kind)) + 0.05
+    w0 = timelaw.trapezoid_params(task, 6) + 0.5
+    for free in (True, False):
+        law = O.TimeLawOptions(control_points=6, free_orientation=free, x0=tuple(w0), spread=2.0)
+        c = O.law_candidates(task, kind, 16, law, seed=0, x0=x0[None])
+        assert c.shape == (16, lo.size + 3)
+        assert np.all((c[:, :lo.size] >= lo) & (c[:, :lo.size] <= hi))
+        assert np.all(np.abs(c[:, lo.size:]) <= timelaw.RAW_BOUND)
+        np.testing.assert_array_equal(c[1], np.concatenate([x0, w0]))          # the warm start
+        np.testing.assert_array_equal(c[0, lo.size:], timelaw.trapezoid_params(task, 6))  # nominal's law
+        assert np.max(np.abs(c[2:, lo.size:] - w0)) <= 2.0 + 1e-12
+        assert np.ptp(c[2:, lo.size:], axis=0).min() > 0.1                    # perturbed
+        if not free:  # the orientation held at the warm start
+            np.testing.assert_array_equal(c[:, :lo.size], np.broadcast_to(x0, (16, lo.size)))
+        p = O.Problem.of(task, kind, "energy", law=law, held=x0[None])
+        P = prof.padded_size(task, prof.group_of(kind))
+        assert p.lower.size == P + 3 and p.n_profile == P
+        np.testing.assert_array_equal(p.lower[P:], -timelaw.RAW_BOUND)
+        np.testing.assert_array_equal(p.span[P:], 2 * timelaw.RAW_BOUND)
+        assert p.free[:P].sum() == (prof.param_mask(task, kind).sum() if free else 0) and p.free[P:].all()
+        assert p.warm.shape == (1, P + 3)
+        orient, raw = p.split(p.warm[0])
+        np.testing.assert_allclose(orient, x0, rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(raw, w0)
+    plain = O.Problem.of(task, kind, "energy")
+    assert plain.free is None and plain.warm is None and plain.law is None
+    assert plain.split(plain.nominal)[1] is None
 
 
 @pytest.mark.parametrize("kwargs, match", [
