@@ -145,7 +145,8 @@ def test_committed_rows_reproduce():
         assert e == pytest.approx(r["energy_J"], rel=1e-9), (r["test_case"], r["family"], r["drive_mode"])
         worst = max(worst, abs(e - r["energy_J"]) / e)
         peak = np.max(np.abs(qd), axis=0)
-        np.testing.assert_allclose(peak, r["per_joint_peak_speed_rad_s"], rtol=1e-9)
+        # (atol: a joint at rest peaks at ~1e-13 rad/s, rounding of the engine's summation order)
+        np.testing.assert_allclose(peak, r["per_joint_peak_speed_rad_s"], rtol=1e-9, atol=1e-12)
         if r["feasible"]:
             assert np.all(peak <= np.asarray(r["speed_cap_rad_s"]) * (1 + 1e-9))
     assert worst < 1e-9, worst
