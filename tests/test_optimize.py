@@ -19,6 +19,7 @@ from jaxenergy import grid
 from jaxenergy import optimizer as O
 from jaxenergy import profiles as prof
 from jaxenergy.errors import JaxEnergyError, NumericalError
+from jaxenergy.robot import ur5
 from jaxenergy.task import Task
 from jaxenergy.taskfile import paper_tc1, paper_tc2
 
@@ -163,7 +164,7 @@ def test_exact_evaluation_equals_public_evaluate(rng):
 
 
 def test_series_matches_figures():
-    ev = O.evaluator(O.ur5(), TC1, O.EnergyOptions(), O.OptimizerOptions())
+    ev = O.evaluator(ur5(), TC1, O.EnergyOptions(), O.OptimizerOptions())
     s = ev.series("constant", prof.nominal_params(TC1, "constant"))
     assert s["t"].shape == (TC1.samples,) and s["qd"].shape == (TC1.samples, 6)
     h = TC1.step
@@ -251,7 +252,7 @@ class _Poisoned(O.Evaluator):
 
 def test_nan_candidates_are_excluded_and_counted():
     opt = O.OptimizerOptions()
-    ev = _Poisoned(O.ur5(), TC1, O.EnergyOptions(), O.EnergyOptions().smooth(opt.temperature, opt.sign_eps),
+    ev = _Poisoned(ur5(), TC1, O.EnergyOptions(), O.EnergyOptions().smooth(opt.temperature, opt.sign_eps),
                    opt.chunk, opt.screen_samples)
     # the manipulability optimum of test case 1 has pitch ~ +0.19 rad: inside the poisoned region
     (r,) = O._optimize_group(ev, [(TC1, "constant", "manipulability")], opt, None)
@@ -268,7 +269,7 @@ class _AllNaN(O.Evaluator):
 
 def test_all_nan_is_an_error_naming_the_stage():
     opt = O.OptimizerOptions(candidates=64)
-    ev = _AllNaN(O.ur5(), TC1, O.EnergyOptions(), O.EnergyOptions().smooth(opt.temperature, opt.sign_eps),
+    ev = _AllNaN(ur5(), TC1, O.EnergyOptions(), O.EnergyOptions().smooth(opt.temperature, opt.sign_eps),
                  opt.chunk, opt.screen_samples)
     with pytest.raises(NumericalError, match="stage 1: screening"):
         O._optimize_group(ev, [(TC1, "constant", "energy")], opt, None)
@@ -394,7 +395,7 @@ def test_autodiff_gradient_equals_finite_differences(rng):
     """The autodiff option: jax.value_and_grad of the smoothed objective == the FD stencil's slope,
     and the optimiser reaches the same optimum with it (compiles the gradient kernel: slow on CPU)."""
     opt = O.OptimizerOptions()
-    ev = O.evaluator(O.ur5(), TC1, O.EnergyOptions(), opt)
+    ev = O.evaluator(ur5(), TC1, O.EnergyOptions(), opt)
     lo, hi = (np.asarray(b) for b in prof.param_bounds(TC1, "linear"))
     X = lo + (hi - lo) * rng.uniform(size=(3, 4))
     fam = np.full(3, prof.family_index("linear"))
@@ -448,9 +449,9 @@ def test_gradient_option_is_checked_by_name():
     measured cheaper on the CPU for every registered family, reverse mode beyond); anything but
     'auto', 'fd' or 'autodiff' is refused with the value named."""
     assert O.OptimizerOptions().gradient == "auto"
-    ev = O.evaluator(O.ur5(), TC1, O.EnergyOptions(), O.OptimizerOptions())
+    ev = O.evaluator(ur5(), TC1, O.EnergyOptions(), O.OptimizerOptions())
     assert O._gradient(O.OptimizerOptions(), ev) == "fd"          # the paper's families: P = 4
-    big = O.evaluator(O.ur5(), TC1, O.EnergyOptions(), O.OptimizerOptions(), group=prof.group_of("bspline32"))
+    big = O.evaluator(ur5(), TC1, O.EnergyOptions(), O.OptimizerOptions(), group=prof.group_of("bspline32"))
     assert prof.padded_size(TC1, big.group) == O.FD_MAX_PARAMS == 64
     assert O._gradient(O.OptimizerOptions(), big) == "fd"             # bspline32: measured cheaper too
     assert O._gradient(O.OptimizerOptions(gradient="autodiff"), big) == "autodiff"

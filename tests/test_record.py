@@ -21,6 +21,7 @@ from jaxenergy.errors import JaxEnergyError
 from jaxenergy.record import Figures, figures
 from jaxenergy.results import (SCHEMA_VERSION, figures_from_json, figures_to_json, limits_report_dict, load_rows,
                                results_document, write_json)
+from jaxenergy.robot import ur5
 from jaxenergy.taskfile import paper_tc1
 
 HERE = os.path.dirname(__file__)
@@ -33,7 +34,7 @@ def tc1_records():
     """Exact records of three tc1 candidates (the nominal, a corner, an inner point), with limits."""
     lo, hi = (np.asarray(b) for b in prof.param_bounds(TC1, "constant"))
     params = np.stack([np.asarray(prof.nominal_params(TC1, "constant")), lo, 0.3 * lo + 0.7 * hi])
-    ev = O.evaluator(O.ur5(), TC1, O.EnergyOptions(), O.OptimizerOptions())
+    ev = O.evaluator(ur5(), TC1, O.EnergyOptions(), O.OptimizerOptions())
     padded = np.stack([prof.pad_params(TC1, "constant", p) for p in params])
     return params, ev.exact(np.full(3, prof.family_index("constant")), padded, lim.SINGULARITY_THRESHOLD)
 
@@ -61,7 +62,7 @@ def test_record_equals_the_public_evaluation_and_limit_report(tc1_records):
     from jaxenergy.pipeline import series as pipeline_series
 
     params, fig = tc1_records
-    robot = O.ur5()
+    robot = ur5()
     for k in range(3):
         fn = prof.orientation(TC1, "constant", jnp.asarray(params[k]))
         m = evaluate(robot, TC1, fn)
