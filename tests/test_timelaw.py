@@ -145,7 +145,8 @@ def test_committed_rows_reproduce():
         assert e == pytest.approx(r["energy_J"], rel=1e-9), (r["test_case"], r["family"], r["drive_mode"])
         worst = max(worst, abs(e - r["energy_J"]) / e)
         peak = np.max(np.abs(qd), axis=0)
-        np.testing.assert_allclose(peak, r["per_joint_peak_speed_rad_s"], rtol=1e-9)
+        # (atol: a joint at rest peaks at ~1e-13 rad/s, rounding of the engine's summation order)
+        np.testing.assert_allclose(peak, r["per_joint_peak_speed_rad_s"], rtol=1e-9, atol=1e-12)
         if r["feasible"]:
             assert np.all(peak <= np.asarray(r["speed_cap_rad_s"]) * (1 + 1e-9))
     assert worst < 1e-9, worst
@@ -173,3 +174,151 @@ def test_verify_rejects_bad_law_params():
         verify_rows([row], law_params=[[0.0]], claims=False)
     with pytest.raises(JaxEnergyError, match="claims=False"):
         verify_rows([row], law_params=[[0.0, 0.0]])
+
+
+# --- the time law as an option of the one optimiser ------------------------------------------
+
+
+def _beyond():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("beyond_tl", os.path.join(ROOT, "experiments", "beyond.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+TL_CFG = dict(CTRL=6, STEPS=3, LR_PARAMS=0.01, LR_LAW=0.05, FINAL_LR=0.005, CANDIDATES=4)
+
+
+@pytest.fixture(scope="module")
+def codesigned():
+    """beyond.py's time-law co-design of bspline4 on a coarse test case 1 (101 samples), and
+    the same problem through optimize() directly."""
+    from jaxenergy import limits as lim
+    from jaxenergy import optimizer as O
+
+    beyond = _beyond()
+    task = resolve_task("paper-tc1").with_samples(101)
+    kind = prof.register_bspline(4)
+    x0 = prof.fit_params(task, kind, prof.orientation(task, "poly5", [0.1, -0.1, 0.05, -0.05]))
+    robot = lim.with_speed_caps(ur5(), np.full(6, 2.0 * np.pi))  # (test case 1's nominal exceeds pi rad/s)
+    study = beyond.codesign(robot, task, kind, x0, beyond.DRIVES["per_motor"], TL_CFG)
+    law = O.TimeLawOptions(control_points=6, learning_rate=0.05)
+    opt = O.OptimizerOptions(candidates_4=4, n_starts=1, steps=3, learning_rate=0.01, final_learning_rate=0.005,
+                             screen_samples=101, chunk=2)
+    direct = O.optimize(task, kind, robot=robot, opt=opt, limits=lim.LimitOptions(enforce=True), x0=x0[None],
+                        time_law=law)
+    return task, kind, x0, study, direct, robot
+
+
+@pytest.mark.slow
+def test_time_law_option_is_the_study(codesigned):
+    """The study's co-design is optimize(..., time_law=...): the same parameters and energy."""
+    task, kind, x0, study, direct, _ = codesigned
+    np.testing.assert_array_equal(study.params, direct.params)
+    np.testing.assert_array_equal(study.time_law_params, direct.time_law_params)
+    assert study.energy == direct.energy
+    assert study.time_law_params.shape == (3,)
+
+
+@pytest.mark.slow
+def test_time_law_optimum_reevaluated_and_no_worse_than_its_warm_start(codesigned):
+    """The optimiser's exact energy of (orientation, law) equals metrics.evaluate along that law
+    (another path through the pipeline), and is no worse than the warm start (a finalist)."""
+    task, kind, x0, _, r, robot = codesigned
+    law = timelaw.progress_fn(task.duration, jnp.asarray(r.time_law_params))
+    e = float(jax.jit(lambda: evaluate(robot, task, prof.orientation(task, kind, jnp.asarray(r.params)),
+                                       law_fn=law).energy)())
+    assert r.energy == pytest.approx(e, rel=1e-10)
+    warm_law = timelaw.progress_fn(task.duration, jnp.asarray(timelaw.trapezoid_params(task, 6)))
+    e_warm = float(jax.jit(lambda: evaluate(robot, task, prof.orientation(task, kind, jnp.asarray(x0)),
+                                            law_fn=warm_law).energy)())
+    assert r.feasible and r.energy <= e_warm * (1 + 1e-12)
+    assert len(r.history["finalists"]) >= 4  # descent best, screening best(s), warm start, nominal
+
+
+@pytest.mark.slow
+def test_time_law_params_stay_in_their_box():
+    """A law optimised alone with a large step: the raw parameters within +/-RAW_BOUND, the
+    orientation held at the warm start, the law monotone from 0 to 1."""
+    from jaxenergy import optimizer as O
+
+    task = resolve_task("paper-tc1").with_samples(101)
+    kind = prof.register_bspline(4)
+    x0 = np.asarray(prof.nominal_params(task, kind)) + 0.05
+    opt = O.OptimizerOptions(candidates_4=4, n_starts=1, steps=4, learning_rate=0.01, final_learning_rate=0.01,
+                             screen_samples=101, chunk=2)
+    law = O.TimeLawOptions(control_points=6, learning_rate=0.9, free_orientation=False, spread=20.0)
+    r = O.optimize(task, kind, opt=opt, x0=x0[None], time_law=law)
+    assert np.all(np.abs(r.time_law_params) <= timelaw.RAW_BOUND)
+    np.testing.assert_allclose(r.params, x0, rtol=0, atol=1e-12)
+    s = jax.vmap(timelaw.progress_fn(task.duration, jnp.asarray(r.time_law_params)))(
+        jnp.linspace(0.0, float(task.duration), 201))
+    assert float(s[0]) == 0.0 and float(s[-1]) == pytest.approx(1.0, abs=1e-12)
+    assert np.all(np.diff(np.asarray(s)) >= -1e-15)
+
+
+def test_time_law_work_items_without_a_compile(task):
+    """The default stand-in of the slow tests above (no kernel compiled): the law's candidates
+    in their box with the special points first, a problem's slots (the law's after the padded
+    profile's, its raw box, frozen orientation when the law is alone, the warm starts) and the
+    split back to (orientation, law)."""
+    from jaxenergy import optimizer as O
+
+    kind = prof.register_bspline(4)
+    lo, hi = (np.asarray(b) for b in prof.param_bounds(task, kind))
+    x0 = np.asarray(prof.nominal_params(task, kind)) + 0.05
+    w0 = timelaw.trapezoid_params(task, 6) + 0.5
+    for free in (True, False):
+        law = O.TimeLawOptions(control_points=6, free_orientation=free, x0=tuple(w0), spread=2.0)
+        c = O.law_candidates(task, kind, 16, law, seed=0, x0=x0[None])
+        assert c.shape == (16, lo.size + 3)
+        assert np.all((c[:, :lo.size] >= lo) & (c[:, :lo.size] <= hi))
+        assert np.all(np.abs(c[:, lo.size:]) <= timelaw.RAW_BOUND)
+        np.testing.assert_array_equal(c[1], np.concatenate([x0, w0]))          # the warm start
+        np.testing.assert_array_equal(c[0, lo.size:], timelaw.trapezoid_params(task, 6))  # nominal's law
+        assert np.max(np.abs(c[2:, lo.size:] - w0)) <= 2.0 + 1e-12
+        assert np.ptp(c[2:, lo.size:], axis=0).min() > 0.1                    # perturbed
+        if not free:  # the orientation held at the warm start
+            np.testing.assert_array_equal(c[:, :lo.size], np.broadcast_to(x0, (16, lo.size)))
+        p = O.Problem.of(task, kind, "energy", law=law, held=x0[None])
+        P = prof.padded_size(task, prof.group_of(kind))
+        assert p.lower.size == P + 3 and p.n_profile == P
+        np.testing.assert_array_equal(p.lower[P:], -timelaw.RAW_BOUND)
+        np.testing.assert_array_equal(p.span[P:], 2 * timelaw.RAW_BOUND)
+        assert p.free[:P].sum() == (prof.param_mask(task, kind).sum() if free else 0) and p.free[P:].all()
+        assert p.warm.shape == (1, P + 3)
+        orient, raw = p.split(p.warm[0])
+        np.testing.assert_allclose(orient, x0, rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(raw, w0)
+    plain = O.Problem.of(task, kind, "energy")
+    assert plain.free is None and plain.warm is None and plain.law is None
+    assert plain.split(plain.nominal)[1] is None
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(control_points=3), "n_ctrl = 3"),
+    (dict(control_points=2.5), "n_ctrl = 2.5"),
+    (dict(learning_rate=0.0), "learning_rate = 0.0"),
+    (dict(learning_rate=float("nan")), "learning_rate = nan"),
+    (dict(spread=-1.0), "spread = -1.0"),
+    (dict(free_orientation="yes"), "free_orientation = 'yes'"),
+    (dict(control_points=6, x0=[0.0, 0.0]), "x0 of shape \\(2,\\)"),
+    (dict(control_points=6, x0=[0.0, 0.0, 7.0]), "within \\+/-6.0"),
+    (dict(control_points=6, x0=[[0.0, 0.0, 0.0]]), "x0 of shape \\(1, 3\\)"),
+])
+def test_bad_time_law_option_is_a_one_line_error(kwargs, match):
+    from jaxenergy import optimizer as O
+
+    with pytest.raises(JaxEnergyError, match=match) as e:
+        O.TimeLawOptions(**kwargs)
+    assert "\n" not in str(e.value)
+
+
+def test_time_law_option_of_the_wrong_type_is_a_one_line_error(task):
+    from jaxenergy import optimizer as O
+
+    with pytest.raises(JaxEnergyError, match="time_law = 12: expected a TimeLawOptions") as e:
+        O.optimize(task, "poly5", time_law=12)
+    assert "\n" not in str(e.value)
