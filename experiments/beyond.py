@@ -26,6 +26,7 @@ adds the rows of the built-in real-job tasks instead (``weld-seam``, ``paint-arc
 paper's families and ``bspline16`` warm-started from it, each optimised with the rated limits
 enforced (the headline, feasible or not named per row) and without (the unconstrained optimum
 beside it), in ``DIR/beyond_real_jobs.json`` and ``DIR/beyond_real_jobs.md``.
+``--reverify FILE`` re-simulates such a file's rows in MuJoCo and rewrites it (the optima kept).
 
     python experiments/beyond.py --time-law [--quick] [--warm FILE] [--warm-law FILE] --out DIR
 
@@ -71,6 +72,7 @@ from jaxenergy.pipeline import series as pipeline_series  # noqa: E402
 from jaxenergy.api import evaluate as evaluate_profile  # noqa: E402
 from jaxenergy import study as runner  # noqa: E402
 from jaxenergy.electrical import EnergyOptions  # noqa: E402
+from jaxenergy.drive import DriveOptions  # noqa: E402
 from jaxenergy.errors import JaxEnergyError  # noqa: E402
 from jaxenergy.optimizer import OptimizerOptions, TimeLawOptions, evaluator, optimize, optimize_many  # noqa: E402
 from jaxenergy.results import active_constraints, atomic_write, dumps_json, limits_report_dict  # noqa: E402
@@ -258,8 +260,9 @@ def real_jobs_markdown(rows, settings, timing) -> str:
              "speed cap per joint max(the arm's rating, the nominal motion's peak)), feasible or not named per row; "
              "beside it the unconstrained optimum of the same family (limits reported only). Saving against the "
              "nominal orientation on the same arm. Every enforced row re-simulated in MuJoCo "
-             f"({settings['verification_backend']}, the `reproduce --verify` thresholds; the blended polyline's plan "
-             "does not pass them yet: docs/model.md, \"Tool paths\").", "",
+             f"({settings['verification_backend']}, the `reproduce --verify` thresholds"
+             + (f"; re-simulated by `{settings['reverify_command']}`" if settings.get("reverify_command") else "")
+             + ").", "",
              "| task | robot | family | profile | nominal [J] | enforced [J] | saving, limits enforced [%] | feasible "
              "| unconstrained: profile | [J] | saving [%] | feasible | verified |",
              "|---|---|---|---|---:|---:|---:|---|---|---:|---:|---|---|"]
@@ -270,6 +273,26 @@ def real_jobs_markdown(rows, settings, timing) -> str:
                      f"| {u['profile']} | {u['energy_J']:.3f} | {u['saving_percent']:.2f} "
                      f"| {'yes' if u['feasible'] else 'no'} | {'yes' if r['verified'] else '**no**'} |")
     return "\n".join(lines) + "\n"
+
+
+def main_reverify(args, argv):
+    """The rows of a real-jobs results file re-simulated in MuJoCo (the optima unchanged), the file
+    and its .md rewritten in place: after a change to the verification alone."""
+    path = args.reverify
+    with open(path) as f:
+        data = json.load(f)
+    rows, settings, timing = data["rows"], data["settings"], data["timing"]
+    for r in rows:
+        d = dict(settings["drives"][r["drive_mode"]])
+        r["_options"] = EnergyOptions(**{**d, "drive": DriveOptions(**d["drive"])})
+    timing["verify_s"] = round(verify(rows), 2)
+    for r in rows:
+        del r["_options"]
+    settings["reverify_command"] = "python experiments/beyond.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    atomic_write(path, dumps_json({"rows": rows, "settings": settings, "timing": timing}))
+    atomic_write(os.path.splitext(path)[0] + ".md", real_jobs_markdown(rows, settings, timing))
+    print(f"{sum(r['verified'] for r in rows)}/{len(rows)} rows verified -> {path}")
+    return rows
 
 
 def main_real_jobs(args, argv):
@@ -641,7 +664,7 @@ def markdown(rows, settings, timing) -> str:
 def parser():
     ap = runner.StudyParser(prog="beyond.py", description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="one case, one drive, M = 4, few steps (the test suite)")
-    ap.add_argument("--out", required=True, help="output folder")
+    ap.add_argument("--out", default=None, help="output folder (required, except with --reverify)")
     ap.add_argument("--gradient", choices=("autodiff", "fd"), default=None,
                     help="stage-2 gradient of the free-form families (default: autodiff; fd with --quick)")
     ap.add_argument("--time-law", action="store_true",
@@ -653,12 +676,28 @@ def parser():
     ap.add_argument("--robots", default=None,
                     help="with --real-jobs: comma-separated arms (default ur5,ur10e; a subset writes "
                          "DIR/beyond_real_jobs_<arms>.json)")
+    ap.add_argument("--reverify", default=None, metavar="FILE",
+                    help="re-simulate the rows of a beyond_real_jobs*.json in MuJoCo and rewrite it and its .md "
+                         "(the optima unchanged)")
     ap.add_argument("--warm-law", default=None,
                     help="an earlier beyond_timelaw.json whose optima warm-start --time-law (a continuation)")
     return ap
 
 
 def check(args):
+    if args.out is None and args.reverify is None:
+        raise JaxEnergyError("--out: expected an output folder")
+    if args.reverify is not None:
+        ok = os.path.isfile(args.reverify)
+        if ok:
+            try:
+                with open(args.reverify) as f:
+                    ok = "robots" in json.load(f).get("settings", {})
+            except (OSError, ValueError):
+                ok = False
+        if not ok or args.time_law or args.real_jobs:
+            raise JaxEnergyError(f"--reverify {args.reverify}: expected an existing beyond_real_jobs*.json "
+                                 "written by this script, alone (without --time-law or --real-jobs)")
     if args.time_law and args.real_jobs:
         raise JaxEnergyError("--time-law and --real-jobs: expected one of them (two separate studies)")
     if args.robots is not None:
@@ -680,6 +719,8 @@ def main(argv=None):
 
 
 def work(args, argv):
+    if args.reverify is not None:
+        return main_reverify(args, argv)
     if args.time_law:
         os.makedirs(args.out, exist_ok=True)
         return main_timelaw(args, argv)

@@ -134,6 +134,10 @@ def _module():
     (["--time-law", "--real-jobs"], "--time-law and --real-jobs"),
     (["--warm-law", "nowhere.json", "--time-law"], "--warm-law nowhere.json"),
     (["--warm-law", os.path.join(ROOT, "experiments", "results", "beyond_timelaw.json")], "with --time-law"),
+    (["--reverify", "nowhere.json"], "--reverify nowhere.json"),
+    (["--reverify", os.path.join(ROOT, "experiments", "results", "beyond_timelaw.json")], "beyond_real_jobs"),
+    (["--reverify", os.path.join(ROOT, "experiments", "results", "beyond_real_jobs_ur5.json"), "--real-jobs"],
+     "alone"),
 ])
 def test_bad_study_arguments_are_one_line_errors(tmp_path, capsys, argv, part):
     """Checked before any work: exit 2, one line naming the value, nothing written."""
