@@ -22,10 +22,16 @@ for the best reading the energy rows are then re-optimised under the fitted mode
 savings are those its own optima give. The default model is not changed: the fits are a
 question put to the data, not a tuning.
 
-Writes ``DIR/calibration.json`` (every reading: factors, residuals per row, rms, savings at
-the fit) and ``DIR/calibration.csv`` (rows). Usage::
+The headline of the default model (``DIR/results.md``, ``calibration.json`` ``headline``): for
+every energy row, the saving of the optimum with the rated limits enforced (within the limits or
+not) and the unconstrained one beside it, each marked when it lies on a corner of the angle box
+(:func:`jaxenergy.study.optimum_point`); the fits hold the unconstrained optima (the paper's
+problem). ``--tool FILE`` puts a tool on the UR5 (its payload lumped into the last link).
 
-    python experiments/calibrate_paper.py --out DIR [--quick]
+Writes ``DIR/calibration.json`` (every reading: factors, residuals per row, rms, savings at
+the fit), ``DIR/calibration.csv`` (rows) and ``DIR/results.md``. Usage::
+
+    python experiments/calibrate_paper.py --out DIR [--quick] [--tool FILE]
 """
 
 import math
@@ -79,6 +85,7 @@ def parser():
     p = study.StudyParser(prog="calibrate_paper.py", description=__doc__.splitlines()[0])
     p.add_argument("--out", required=True)
     p.add_argument("--quick", action="store_true", help="test case 1, three readings, reduced optimiser")
+    study.add_tool_argument(p)
     return p
 
 
@@ -97,9 +104,10 @@ def work(args, argv):
     from jaxenergy import profiles as prof
     from jaxenergy.drive import DriveOptions
     from jaxenergy.electrical import EnergyOptions
+    from jaxenergy.limits import LimitOptions
     from jaxenergy.metrics import candidate_energy
     from jaxenergy.optimizer import OptimizerOptions, optimize_many
-    from jaxenergy.results import write_json
+    from jaxenergy.results import atomic_write, write_json
     from jaxenergy.robot import ur5
     from jaxenergy.study import write_csv
     from jaxenergy.taskfile import resolve_task
@@ -108,14 +116,23 @@ def work(args, argv):
     cases = QUICK_CASES if args.quick else ("paper-tc1", "paper-tc2")
     readings = {k: READINGS[k] for k in (QUICK_READINGS if args.quick else READINGS)}
     opt = OptimizerOptions(candidates=64, candidates_4=64, n_starts=2, steps=10) if args.quick else OptimizerOptions()
-    robot = ur5()
+    robot = study.tool_robot(ur5(), args)
     tasks = {c: resolve_task(c) for c in cases}
     rows = table_rows(cases, ("energy",), QUICK_PROFILES) if args.quick else table_rows(cases)
     published = np.array([r[3] for r in rows])
 
     # our motion of every row: the optimum of its (profile, objective) under the default model
     problems = [(tasks[c], k, o) for c, o, k, _ in rows if k != "none"]
-    optima = iter(optimize_many(problems, robot, opt=opt))
+    optima = optimize_many(problems, robot, opt=opt)
+    # the headline: every energy row's optimum with the rated limits enforced, beside the unconstrained one
+    energy_rows = [(c, k) for c, o, k, _ in rows if k != "none" and o == "energy"]
+    enforced = optimize_many([(tasks[c], k, "energy") for c, k in energy_rows], robot, opt=opt,
+                             limits=LimitOptions(enforce=True), on_failure="status")
+    unconstrained = [x for (c, o, k, _), x in zip([r for r in rows if r[2] != "none"], optima) if o == "energy"]
+    nominal_J = {c: float(next(x for x in optima if x.task == tasks[c].name).nominal.energy) for c in cases}
+    headline = [(f"{c} {k}", study.optimum_point(tasks[c], k, nominal_J[c], u, e))
+                for (c, k), u, e in zip(energy_rows, unconstrained, enforced)]
+    optima = iter(optima)
     motion = []
     for c, o, k, _ in rows:
         if k == "none":
@@ -225,6 +242,7 @@ def work(args, argv):
     result = {"rows": [{"task": c, "objective": o, "profile": k, "published_J": e,
                         "ours_default_J": float(base_E[i])} for i, (c, o, k, e) in enumerate(rows)],
               "readings": report, "best_physical_reading": best, "best_reoptimised": out_sav,
+              "headline": [dict(point=label, **pt) for label, pt in headline], "tool": study.tool_record(args),
               "source": "Boscariol & Richiedei 2020, Tables 5-8 (jaxenergy.paper.PAPER)",
               "wall_s": time.perf_counter() - t_start,
               "command": study.command_line("calibrate_paper.py", argv)}
@@ -235,6 +253,8 @@ def work(args, argv):
               [dict(task=c, objective=o, profile=k, published_J=f"{e:g}", ours_default_J=f"{base_E[i]:.6g}",
                     **{f"{n}_J": f"{report[n]['energies_J'][i]:.6g}" for n in report})
                for i, (c, o, k, e) in enumerate(rows)], cols)
+    atomic_write(os.path.join(args.out, "results.md"), study.points_markdown(
+        "Calibration: the optima of the default model", headline))
     for n, v in report.items():
         print(f"{n:24s} rms {100 * v['rms_relative_residual']:6.2f} %  max {100 * v['max_abs_relative_residual']:6.2f} %  "
               + ", ".join(f"{f}={x:.4g}" for f, x in v["factors"].items())

@@ -27,10 +27,17 @@ At the optimum theta* of ``--profile`` (:func:`jaxenergy.optimizer.optimize`, ex
 * the saving s = 1 - E*/E0 moves by ``ds/dln p = -(E*/E0) (eps* - eps0)`` [percentage points
   per unit relative change of p, times 100].
 
-Writes ``DIR/sensitivity.json``, ``DIR/sensitivity.csv`` and ``DIR/sensitivity.png`` (ranked
-bar chart). Usage::
+The headline (``DIR/results.md``, ``sensitivity.json`` ``headline``): the saving of the optimum
+with the rated limits enforced (within the limits or not) and the unconstrained one beside it,
+each marked when it lies on a corner of the angle box (:func:`jaxenergy.study.optimum_point`);
+the elasticities are those of the unconstrained optimum (the paper's problem). ``--tool FILE``
+(or the task file's ``[tool]``) puts a tool on the UR5: its payload is lumped into the last link,
+so the last link's entries include it.
 
-    python experiments/sensitivity.py --task paper-tc1 [--profile poly5] [--quick] --out DIR
+Writes ``DIR/sensitivity.json``, ``DIR/sensitivity.csv``, ``DIR/sensitivity.png`` (ranked bar
+chart) and ``DIR/results.md``. Usage::
+
+    python experiments/sensitivity.py --task paper-tc1 [--profile poly5] [--quick] [--tool FILE] --out DIR
 """
 
 import dataclasses
@@ -99,12 +106,19 @@ def parser():
     p.add_argument("--quick", action="store_true",
                    help="every parameter by autodiff, central differences on a sample, two re-optimisations")
     p.add_argument("--out", required=True)
+    study.add_tool_argument(p)
     return p
 
 
 def check(args):
+    from jaxenergy.taskfile import resolve_tool
+    from jaxenergy.tool import is_zero
+
     args.task_obj = study.check_task(args.task)
     study.check_family(args.profile)
+    if args.tool_obj is None:  # the task file's [tool], if any
+        tool = resolve_tool(args.task)
+        args.tool_obj = None if is_zero(tool) else tool
 
 
 def main(argv=None):
@@ -118,16 +132,17 @@ def work(args, argv):
 
     from jaxenergy import profiles as prof
     from jaxenergy.electrical import EnergyOptions
+    from jaxenergy.limits import LimitOptions
     from jaxenergy.metrics import candidate_energy
     from jaxenergy.optimizer import OptimizerOptions, optimize
-    from jaxenergy.results import write_json
+    from jaxenergy.results import atomic_write, write_json
     from jaxenergy.robot import ur5
     from jaxenergy.study import progress_bar, write_csv
 
     t_start = time.perf_counter()
     task = args.task_obj
     kind = args.profile
-    robot = ur5()
+    robot = study.tool_robot(ur5(), args)
     exact = EnergyOptions()
     smooth = exact.smooth(TEMPERATURE, SIGN_EPS)
     entries = names_and_values(robot, PARAMETERS)
@@ -142,13 +157,15 @@ def work(args, argv):
     G = jax.jit(jax.grad(energy), static_argnums=3)
 
     best = optimize(task, kind, robot=robot, options=exact, opt=opt)
+    enforced = optimize(task, kind, robot=robot, options=exact, opt=opt, limits=LimitOptions(enforce=True))
     motions = {"nominal": (prof.family_index("constant"),
                            prof.pad_params(task, "constant", prof.nominal_params(task, "constant"))),
                "optimum": (prof.family_index(kind), prof.pad_params(task, kind, best.params))}
     result = {"task": task.name, "profile": kind, "model": {"exact_rest_speed_rad_s": exact.drive.rest_speed,
                                                             "smoothed_temperature_W": TEMPERATURE,
                                                             "smoothed_sign_eps_rad_s": SIGN_EPS},
-              "fd_relative_step": FD_STEP, "fd_sample": [e[0] for e in fd_entries]}
+              "tool": study.tool_record(args), "fd_relative_step": FD_STEP,
+              "fd_sample": [e[0] for e in fd_entries]}
     table = {}
     bar = progress_bar(4 * len(fd_entries), "central differences", "parameter")
     for label, (fam, x) in motions.items():
@@ -182,6 +199,7 @@ def work(args, argv):
         reopt[name] = (hi - lo) / (2 * REOPT_STEP * best.energy)
     bar.close()
     e0, e1 = nom["energy_J"], best.energy
+    result["headline"] = study.optimum_point(task, kind, e0, best, enforced)
     saving = {n: -100.0 * (e1 / e0) * (opt_t["elasticities"][n] - nom["elasticities"][n]) for n, *_ in entries}
     result.update(
         energy_J=e0, energy_smoothed_J=nom["energy_smoothed_J"],
@@ -218,9 +236,14 @@ def work(args, argv):
             for n, _, _, v in sorted(entries, key=lambda e: -abs(nom["elasticities"][e[0]]))]
     write_csv(os.path.join(args.out, "sensitivity.csv"), rows, cols)
     plot(rows, os.path.join(args.out, "sensitivity.png"), task.name, kind)
+    atomic_write(os.path.join(args.out, "results.md"), study.points_markdown(
+        f"Sensitivity: the optimum of {kind} on {task.name}", [(task.name, result["headline"])]))
+    h = result["headline"]
     print(f"{len(entries)} parameters, AD vs FD max relative difference {result['ad_vs_fd_max_relative']:.2e} "
           f"(exact), {result['ad_vs_fd_max_relative_smoothed']:.2e} (smoothed), "
-          f"{result['wall_s']:.0f} s -> {args.out}/sensitivity.json")
+          f"{result['wall_s']:.0f} s -> {args.out}/sensitivity.json; saving {h['enforced']['saving_percent']:.2f} % "
+          f"with the limits enforced ({h['enforced']['status']}), {h['unconstrained']['saving_percent']:.2f} % "
+          "unconstrained")
     return 0
 
 

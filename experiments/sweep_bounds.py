@@ -46,6 +46,7 @@ def bounded(task, bound_deg):
 def parser():
     p = study.StudyParser(prog="sweep_bounds.py", description=__doc__.splitlines()[0])
     p.add_argument("--out", required=True)
+    study.add_tool_argument(p)
     p.add_argument("--quick", action="store_true", help="test case 1, two bounds, poly5, reduced optimiser")
     return p
 
@@ -61,15 +62,17 @@ def work(args, argv):
     opt, batch = (study.quick_optimizer(), study.QUICK_BATCH) if args.quick else (OptimizerOptions(), BATCH)
     columns = ["task", "bound_deg"] + study.RESULT_COLUMNS
     key = study.config_key("sweep_bounds", {"cases": cases, "bounds_deg": bounds, "families": families,
-                                            "optimizer": opt.to_dict(), "batch": batch, "columns": columns})
+                                            "optimizer": opt.to_dict(), "batch": batch, "columns": columns,
+                                            "tool": study.tool_record(args)})
     rows, computed, wall = study.sweep_variants(args.out, columns, cases, families, bounds, bounded,
-                                                lambda b, t: {"bound_deg": f"{b:g}"}, opt, batch, "bounds sweep", key)
+                                                lambda b, t: {"bound_deg": f"{b:g}"}, opt, batch, "bounds sweep", key,
+                                                study.tool_robot(None, args))
     head = study.write_variant_sweep(args.out, "sweep_bounds", rows, columns, "bound_deg",
                                      "bound of pitch and yaw [+/- deg]", "Saving against the bound of the free angles",
                                      "Bounds sweep")
     write_json(os.path.join(args.out, "summary.json"),
                {"cases": list(cases), "bounds_deg": list(bounds), "families": list(families), "rows": len(rows),
-                "headline": head,
+                "tool": study.tool_record(args), "headline": head,
                 "config_key": key, "throughput": study.kept_throughput(args.out, key, computed, throughput(computed, wall)),
                 "command": study.command_line("sweep_bounds.py", argv)})
     print(f"{len(rows)} rows, {wall:.0f} s -> {args.out}/sweep_bounds.csv")

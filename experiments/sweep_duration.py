@@ -47,7 +47,7 @@ def scaled(task, duration):
                 name=task.name)
 
 
-def time_nominal_modes(tasks):
+def time_nominal_modes(tasks, robot=None):
     """Seconds (compile included, and a second call: run only) of both batching modes, and their agreement."""
     import numpy as np
 
@@ -56,10 +56,10 @@ def time_nominal_modes(tasks):
     out, values = {}, {}
     for mode in ("group", "pad"):
         t0 = time.perf_counter()
-        values[mode] = nominal_energies(tasks, mode=mode, chunk=len(tasks))
+        values[mode] = nominal_energies(tasks, robot, mode=mode, chunk=len(tasks))
         first = time.perf_counter() - t0
         t0 = time.perf_counter()
-        nominal_energies(tasks, mode=mode, chunk=len(tasks))
+        nominal_energies(tasks, robot, mode=mode, chunk=len(tasks))
         out[mode] = {"first_call_s": first, "second_call_s": time.perf_counter() - t0,
                      "compiles": len({t.samples for t in tasks}) if mode == "group" else 1}
     out["max_relative_difference"] = float(np.max(np.abs(values["group"] - values["pad"]) / np.abs(values["group"])))
@@ -70,6 +70,7 @@ def time_nominal_modes(tasks):
 def parser():
     p = study.StudyParser(prog="sweep_duration.py", description=__doc__.splitlines()[0])
     p.add_argument("--out", required=True)
+    study.add_tool_argument(p)
     p.add_argument("--quick", action="store_true", help="test case 1, two durations, poly5, reduced optimiser")
     return p
 
@@ -86,20 +87,22 @@ def work(args, argv):
     opt, batch = (study.quick_optimizer(), study.QUICK_BATCH) if args.quick else (OptimizerOptions(), BATCH)
     columns = ["task", "duration_s", "ramp_s", "samples"] + study.RESULT_COLUMNS
     key = study.config_key("sweep_duration", {"cases": cases, "durations_s": durations, "families": families,
-                                              "optimizer": opt.to_dict(), "batch": batch, "columns": columns})
+                                              "optimizer": opt.to_dict(), "batch": batch, "columns": columns,
+                                              "tool": study.tool_record(args)})
     rows, computed, wall = study.sweep_variants(
         args.out, columns, cases, families, durations, scaled,
         lambda T, t: {"duration_s": f"{T:g}", "ramp_s": f"{float(t.ramp):.6g}", "samples": t.samples},
-        opt, batch, "duration sweep", key)
+        opt, batch, "duration sweep", key, study.tool_robot(None, args))
     head = study.write_variant_sweep(args.out, "sweep_duration", rows, columns, "duration_s",
                                      "duration T [s] (ramps scaled)", "Saving against the task's duration",
                                      "Duration sweep")
     summary = {"cases": list(cases), "durations_s": list(durations), "families": list(families),
-               "rows": len(rows), "headline": head, "config_key": key,
+               "rows": len(rows), "tool": study.tool_record(args), "headline": head, "config_key": key,
                "throughput": study.kept_throughput(args.out, key, computed, throughput(computed, wall)),
                "command": study.command_line("sweep_duration.py", argv)}
     if not args.quick:
-        summary["nominal_batching"] = {c: time_nominal_modes([scaled(resolve_task(c), T) for T in durations])
+        summary["nominal_batching"] = {c: time_nominal_modes([scaled(resolve_task(c), T) for T in durations],
+                                                          study.tool_robot(None, args))
                                        for c in cases}
     write_json(os.path.join(args.out, "summary.json"), summary)
     print(f"{len(rows)} rows, {wall:.0f} s -> {args.out}/sweep_duration.csv")

@@ -81,9 +81,9 @@ def make_task(start, direction):
                 free=tc1.free, lower=lower, upper=upper, dt=DT, ik_reference=tc1.ik_reference, name="workspace")
 
 
-def run_chunk(indices, start, direction, ok, dist, reach, family, opt, batch):
-    """The rows of one chunk: the geometric pre-filter, then the batched optimisation,
-    unconstrained and with the rated limits enforced (:func:`jaxenergy.study.result_row`)."""
+def run_chunk(indices, start, direction, ok, dist, reach, family, opt, batch, robot=None):
+    """The rows of one chunk: the geometric pre-filter, then the batched optimisation on ``robot``
+    (None: the UR5), unconstrained and with the rated limits enforced (:func:`jaxenergy.study.result_row`)."""
     from jaxenergy.sweep import optimize_tasks
 
     rows = {}
@@ -94,8 +94,8 @@ def run_chunk(indices, start, direction, ok, dist, reach, family, opt, batch):
                                                          f"beyond the arm's reach of {reach:.4f} m")
     if todo:
         tasks = [make_task(start[i], direction[i]) for i in todo]
-        res = optimize_tasks(tasks, family, opt=opt, chunk=batch)
-        enforced = study.enforced_optima(tasks, family, opt, batch)
+        res = optimize_tasks(tasks, family, robot=robot, opt=opt, chunk=batch)
+        enforced = study.enforced_optima(tasks, family, opt, batch, robot=robot)
         for j, i in enumerate(todo):
             rows[i] = {k: v for k, v in study.result_row(res, j, enforced[j], tasks[j]).items() if k in COLUMNS}
     out = []
@@ -154,7 +154,8 @@ def summarise(rows, family, tput, args, key, argv):
     if sav.size:
         stats = {"mean": float(sav.mean()), "median": float(np.median(sav)), "min": float(sav.min()),
                  "max": float(sav.max()), "p10": float(np.percentile(sav, 10)), "p90": float(np.percentile(sav, 90))}
-    return {"family": family, "tasks": len(rows), "status": status, "with_saving": int(sav.size),
+    return {"family": family, "tasks": len(rows), "tool": study.tool_record(args), "status": status,
+            "with_saving": int(sav.size),
             "headline": study.headline([dict(r, family=family) for r in rows])[family] if ok else {},
             "saving_percent": stats,
             "optimum_feasible": sum(r["feasible"] == "True" for r in ok),
@@ -167,6 +168,7 @@ def summarise(rows, family, tput, args, key, argv):
 def parser():
     p = study.StudyParser(prog="sweep_workspace.py", description=__doc__.splitlines()[0])
     p.add_argument("--out", required=True)
+    study.add_tool_argument(p)
     p.add_argument("--quick", action="store_true", help="six tasks, reduced optimiser (the test suite's run)")
     p.add_argument("--tasks", type=study.positive_int, default=None, help=f"tasks to draw (default {TASKS})")
     p.add_argument("--family", default=FAMILY)
@@ -182,7 +184,8 @@ def check(args):
 
 def work(args, argv):
     from jaxenergy.optimizer import OptimizerOptions
-    from jaxenergy.robot import ur5
+    from jaxenergy.programs import CompileCounter
+    from jaxenergy.robot import default_robot
     from jaxenergy.results import atomic_write, write_json
     from jaxenergy.sweep import init_distributed, process_share, throughput
 
@@ -193,10 +196,11 @@ def work(args, argv):
     opt = study.quick_optimizer() if args.quick else OptimizerOptions()
     key = study.config_key("sweep_workspace", {
         "tasks": n, "chunk": chunk, "batch": batch, "family": args.family, "seed": args.seed,
-        "optimizer": opt.to_dict(), "columns": COLUMNS,
+        "optimizer": opt.to_dict(), "columns": COLUMNS, "tool": study.tool_record(args),
         "task_set": {"length_m": LENGTH, "duration_s": DURATION, "ramp_s": RAMP, "dt_s": DT, "bound_rad": BOUND,
                      "mid_radius_m": MID_RADIUS}})
-    start, direction, ok, dist, reach = draw_lines(n, args.seed, ur5())
+    robot = study.tool_robot(None, args)
+    start, direction, ok, dist, reach = draw_lines(n, args.seed, default_robot(robot))
     store = study.ChunkStore(os.path.join(args.out, "chunks"), COLUMNS, key)
     n_chunks = -(-n // chunk)
     sizes = [min(chunk, n - c * chunk) for c in range(n_chunks)]
@@ -204,17 +208,19 @@ def work(args, argv):
     todo = [c for c in mine if not store.done(c, sizes[c])]
     bar = study.progress_bar(sum(sizes[c] for c in todo), f"workspace sweep ({args.family})", "task")
     t0, computed, first_s = time.perf_counter(), 0, None
-    for c in todo:
-        idx = list(range(c * chunk, min(n, (c + 1) * chunk)))
-        tc = time.perf_counter()
-        store.save(c, run_chunk(idx, start, direction, ok, dist, reach, args.family, opt, batch))
-        if first_s is None:
-            first_s = time.perf_counter() - tc
-        computed += len(idx)
-        bar.update(len(idx))
+    with CompileCounter() as compiles:
+        for c in todo:
+            idx = list(range(c * chunk, min(n, (c + 1) * chunk)))
+            tc = time.perf_counter()
+            store.save(c, run_chunk(idx, start, direction, ok, dist, reach, args.family, opt, batch, robot))
+            if first_s is None:
+                first_s = time.perf_counter() - tc
+            computed += len(idx)
+            bar.update(len(idx))
     bar.close()
     wall = time.perf_counter() - t0
     tput = throughput(computed, wall)
+    tput["compiles"] = compiles.as_dict()   # the XLA programs compiled by the run and their seconds
     tput["reachable_fraction_prefilter"] = float(ok.mean())
     tput["first_chunk_s"] = first_s
     if len(todo) > 1:  # the later chunks: the rate once every kernel is compiled

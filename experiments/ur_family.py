@@ -12,10 +12,12 @@ Each row: the nominal (baseline) energy and, for each profile family in ``FAMILI
 (jaxenergy.optimizer.optimize, default options, seed 0), the energy optimum with the rated
 limits enforced (the headline: what the arm can run, within the limits or not) and the
 unconstrained one beside it, its saving, parameters and whether it lies on a corner of the
-angle box. A task out of an arm's reach is reported as such.
+angle box (:func:`jaxenergy.study.optimum_point`). A task out of an arm's reach is reported as
+such. ``--tool FILE``: every arm carries that tool (its payload lumped into the last link).
 Writes ``experiments/results/ur_family.json`` and ``.md`` (atomically).
 
-Usage: ``python experiments/ur_family.py [--robots ur5,ur10e] [--families constant] [--quick] [--out STEM]``
+Usage: ``python experiments/ur_family.py [--robots ur5,ur10e] [--families constant] [--quick] [--tool FILE]
+[--out STEM]``
 (``--quick``: ``QUICK`` below, the reduced optimiser of every study's quick mode).
 """
 
@@ -55,7 +57,7 @@ def scaled_tc1(robot):
     return dataclasses.replace(task, name=f"paper-tc1-scaled-{robot.name}", start=move(task.start), end=move(task.end)), s
 
 
-def run(robots, families, opt=None):
+def run(robots, families, opt=None, args=None):
     from jaxenergy.errors import UnreachableError
     from jaxenergy.limits import LimitOptions
     from jaxenergy.optimizer import OptimizerOptions, baseline, optimize
@@ -66,7 +68,7 @@ def run(robots, families, opt=None):
     opt = OptimizerOptions() if opt is None else opt
     rows = []
     for name in robots:
-        robot = get_robot(name)
+        robot = study.tool_robot(get_robot(name), args)
         for label, (task, scale) in (("tc1", (resolve_task("paper-tc1"), 1.0)), ("tc1-scaled", scaled_tc1(robot))):
             row = {"robot": name, "task": label, "scale": scale, "start": list(task.start), "end": list(task.end)}
             try:
@@ -83,53 +85,27 @@ def run(robots, families, opt=None):
             for fam in families:
                 t0 = time.perf_counter()
                 r = optimize(task, fam, "energy", robot=unnamed, opt=opt)
-                row[fam] = {"energy_J": r.energy, "saving_percent": 100.0 * (1.0 - r.energy / row["baseline_energy_J"]),
-                            "params": [float(x) for x in r.params], "feasible": r.feasible,
-                            "limits_ok": bool(r.limits.get("all_ok", False)),
-                            "manipulability_index": r.manipulability_index,
-                            "corner": study.on_corner(task, fam, r.params)}
-                # the headline: the optimum with the rated limits enforced
+                # the headline: the optimum with the rated limits enforced, the unconstrained one beside it
                 e = optimize(task, fam, "energy", robot=unnamed, opt=opt, limits=LimitOptions(enforce=True))
-                row[fam]["enforced"] = {"energy_J": e.energy,
-                                        "saving_percent": 100.0 * (1.0 - e.energy / row["baseline_energy_J"]),
-                                        "params": [float(x) for x in e.params], "feasible": e.feasible,
-                                        "reason": e.infeasible_reason, "corner": study.on_corner(task, fam, e.params)}
-                row[fam]["wall_s"] = time.perf_counter() - t0
-                print(f"{name} {label} {fam}: {row['baseline_energy_J']:.2f} -> {e.energy:.2f} J limits enforced "
-                      f"({row[fam]['enforced']['saving_percent']:.1f} %, "
-                      f"{'feasible' if e.feasible else 'no optimum within the limits'}); unconstrained "
-                      f"{r.energy:.2f} J ({row[fam]['saving_percent']:.1f} %)", flush=True)
+                row[fam] = dict(study.optimum_point(task, fam, row["baseline_energy_J"], r, e),
+                                wall_s=time.perf_counter() - t0)
+                x, u = row[fam]["enforced"], row[fam]["unconstrained"]
+                print(f"{name} {label} {fam}: {row['baseline_energy_J']:.2f} -> {x['energy_J']:.2f} J limits enforced "
+                      f"({x['saving_percent']:.1f} %, {x['status']}); unconstrained {u['energy_J']:.2f} J "
+                      f"({u['saving_percent']:.1f} %)", flush=True)
             rows.append(row)
     return rows
 
 
 def markdown(rows, families) -> str:
-    """The table: per family the optimum with the rated limits enforced (the headline: energy,
-    saving, within the limits or not) and the unconstrained one beside it (``*``: on a corner of
-    the angle box)."""
-    cols = 5
-    head = "| robot | task | scale | nominal E [J] | " + " | ".join(
-        f"{f} enforced E [J] | {f} enforced saving | {f} within limits | {f} unconstrained saving | {f} params [rad]"
-        for f in families) + " |"
-    lines = [head, "|" + "---|" * (4 + cols * len(families))]
-    corners = 0
+    """The table (:func:`jaxenergy.study.points_markdown`): per arm, task and family the optimum
+    with the rated limits enforced (the headline) and the unconstrained one beside it."""
+    points = []
     for r in rows:
-        if "unreachable" in r:
-            lines.append(f"| {r['robot']} | {r['task']} | {r['scale']:.3f} | out of reach | "
-                         + " | ".join("-" for _ in range(cols * len(families))) + " |")
-            continue
-        cells = [f"{r['robot']}", r["task"], f"{r['scale']:.3f}", f"{r['baseline_energy_J']:.2f}"]
+        label = f"{r['robot']} {r['task']} (scale {r['scale']:.3f})"
         for f in families:
-            x = r[f]
-            e = x["enforced"]
-            corners += bool(x["corner"])
-            cells += [f"{e['energy_J']:.2f}", f"{e['saving_percent']:.1f} %", "yes" if e["feasible"] else "NO",
-                      f"{x['saving_percent']:.1f} %" + (" *" if x["corner"] else ""),
-                      "[" + ", ".join(f"{v:.3f}" for v in x["params"]) + "]"]
-        lines.append("| " + " | ".join(cells) + " |")
-    note = (f"\n`*`: {corners} unconstrained optima lie on a corner of the angle box (the saving is capped by the "
-            "bounds, not by the energy).\n" if corners else "")
-    return "\n".join(lines) + "\n" + note
+            points.append((label, {"family": f, "unreachable": r["unreachable"]} if "unreachable" in r else r[f]))
+    return study.points_markdown("UR family: test case 1 as printed and scaled to each arm's reach", points)
 
 
 def parser():
@@ -139,6 +115,7 @@ def parser():
     p.add_argument("--robots", default=None, help=f"comma-separated built-in robots (default {','.join(ROBOTS)})")
     p.add_argument("--families", default=None, help=f"comma-separated profile families (default {','.join(FAMILIES)})")
     p.add_argument("--quick", action="store_true", help="one arm (ur3), constant, reduced optimiser")
+    study.add_tool_argument(p)
     p.add_argument("--out", dest="out_stem", default=OUT, help="output path without extension")
     return p
 
@@ -162,11 +139,12 @@ def work(args, argv):
     families = args.family_names
     opt = study.quick_optimizer() if args.quick else OptimizerOptions()
     t0 = time.perf_counter()
-    rows = run(args.robot_names, families, opt)
+    rows = run(args.robot_names, families, opt, args)
     load = os.getloadavg()
     note = (f"\nCommand: `{study.command_line('ur_family.py', argv).strip()}`; "
             f"{time.perf_counter() - t0:.0f} s on {os.cpu_count()} CPU cores, load average {load[0]:.1f}.\n")
     atomic_write(args.out_stem + ".json", dumps_json({"rows": rows, "families": families, "quick": args.quick,
+                                                      "tool": study.tool_record(args),
                                                       "optimizer": opt.to_dict(), "load_average": load}))
     atomic_write(args.out_stem + ".md", markdown(rows, families) + note)
     print(markdown(rows, families) + note)

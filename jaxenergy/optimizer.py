@@ -544,7 +544,8 @@ def _descend(ev: Evaluator, probs, screens, opt: OptimizerOptions, progress):
                 active=np.ones(M, dtype=bool), ok=np.ones(M, dtype=bool), converged=np.zeros(M, dtype=bool),
                 evaluations=np.zeros(M, dtype=int), last_move=np.full(M, np.inf))
     tx, update = _descent_step(opt.steps, float(opt.learning_rate), float(opt.final_learning_rate))
-    state = tx.init(jnp.asarray(U))
+    # Adam's and the schedule's initial state is all zeros: built on the host (no eager programs)
+    state = jax.tree_util.tree_map(lambda x: np.zeros(x.shape, x.dtype), jax.eval_shape(tx.init, U))
     for step in range(opt.steps):
         rows = np.flatnonzero(d.active)
         if rows.size == 0:
@@ -566,7 +567,7 @@ def _descend(ev: Evaluator, probs, screens, opt: OptimizerOptions, progress):
                 past = np.nanmin(d.history[:step - opt.window + 1, r])
                 if abs(past - d.best_J[r]) <= opt.rtol * max(abs(d.best_J[r]), 1e-12):
                     d.converged[r], d.active[r] = True, False
-        state, Un = update(state, jnp.asarray(d.u), jnp.asarray(G * masks), jnp.asarray(d.active))
+        state, Un = update(state, d.u, G * masks, d.active)  # NumPy in: no eager conversion programs
         Un = np.asarray(Un)
         d = d._replace(u=Un, last_move=np.where(d.active, np.max(np.abs(Un - d.u), axis=1), d.last_move))
     if progress:

@@ -74,13 +74,41 @@ def check_robots(text: str) -> tuple:
     return tuple(n.lower() for n in names)
 
 
+def add_tool_argument(parser: argparse.ArgumentParser) -> None:
+    """The studies' ``--tool FILE`` (a TOML file with a ``[tool]`` table, as ``evaluate --tool``):
+    :func:`run` loads and validates it before any work into ``args.tool_obj`` (None without it)."""
+    parser.add_argument("--tool", default=None, metavar="FILE",
+                        help="TOML file with a [tool] table (tcp, payload, payload_com, payload_inertia) carried by "
+                             "every arm of the study (default: the bare flange)")
+
+
+def tool_robot(robot, args):
+    """``robot`` (None: :func:`jaxenergy.robot.default_robot`) carrying the study's tool
+    (:func:`jaxenergy.tool.with_tool`); ``robot`` unchanged without one."""
+    from jaxenergy.robot import default_robot
+    from jaxenergy.tool import with_tool
+
+    tool = getattr(args, "tool_obj", None)
+    return robot if tool is None else with_tool(default_robot(robot), tool)
+
+
+def tool_record(args):
+    """The study's tool as the ``[tool]`` keys (:func:`jaxenergy.tool.tool_to_dict`), None without
+    one: what a study's results and configuration key record."""
+    from jaxenergy.tool import tool_to_dict
+
+    tool = getattr(args, "tool_obj", None)
+    return None if tool is None else tool_to_dict(tool)
+
+
 def run(parser: argparse.ArgumentParser, argv, work, check=None):
     """The ``main`` of a study script.
 
     Parses ``argv`` (argparse errors and ``--help`` return their status), switches on the
-    numerical setup (the CPU XLA flags, float64, the compilation cache), runs ``check(args)``
-    (raises :class:`~jaxenergy.errors.JaxEnergyError` for a bad value) and checks that
-    ``args.out`` can be written as a folder, all before any work; then returns ``work(args)``.
+    numerical setup (the CPU XLA flags, float64, the compilation cache), loads ``args.tool``
+    (:func:`add_tool_argument`) into ``args.tool_obj``, runs ``check(args)`` (raises
+    :class:`~jaxenergy.errors.JaxEnergyError` for a bad value) and checks that ``args.out`` can
+    be written as a folder, all before any work; then returns ``work(args)``.
 
     Returns:
       what ``work`` returns (0 when it returns None); 2 for a bad argument (one line on
@@ -95,6 +123,10 @@ def run(parser: argparse.ArgumentParser, argv, work, check=None):
     set_cpu_xla_flags()
     enable_x64()
     try:
+        if hasattr(args, "tool"):
+            from jaxenergy.taskfile import load_tool
+
+            args.tool_obj = None if args.tool is None else load_tool(args.tool)
         if check is not None:
             check(args)
         if getattr(args, "out", None) is not None:
@@ -313,17 +345,18 @@ def on_corner(task, family: str, params) -> bool:
     return bool(np.all((np.abs(x - lo) <= tol) | (np.abs(x - up) <= tol)))
 
 
-def enforced_optima(tasks, family: str, opt, batch: int) -> list:
+def enforced_optima(tasks, family: str, opt, batch: int, robot=None) -> list:
     """The energy optimum of ``family`` on every task with the rated limits enforced
     (:func:`jaxenergy.optimizer.optimize_many`, ``LimitOptions(enforce=True)``, in lockstep,
-    ``batch`` tasks' starts per compiled call; a task without an optimum gets its status)."""
+    ``batch`` tasks' starts per compiled call; a task without an optimum gets its status;
+    ``robot`` None: :func:`jaxenergy.robot.default_robot`)."""
     import dataclasses
 
     from jaxenergy.limits import LimitOptions
     from jaxenergy.optimizer import optimize_many
 
     run = dataclasses.replace(opt, chunk=max(opt.chunk, batch * opt.n_starts))
-    return optimize_many([(t, family, "energy") for t in tasks], opt=run, limits=LimitOptions(enforce=True),
+    return optimize_many([(t, family, "energy") for t in tasks], robot, opt=run, limits=LimitOptions(enforce=True),
                          on_failure="status")
 
 
@@ -389,6 +422,65 @@ def headline(rows) -> dict:
     return out
 
 
+def optimum_summary(task, family: str, result, nominal_J: float) -> dict:
+    """One optimum (an :class:`jaxenergy.optimizer.OptimizeResult`) as a point of a study's headline:
+    ``energy_J``, ``saving_percent`` against ``nominal_J``, ``status`` (``"feasible"``: within the
+    rated limits, ``"limits"``: not, or why the task has none), ``reason``, ``params`` and
+    ``corner`` (:func:`on_corner`)."""
+    good = getattr(result, "status", "ok") == "ok"
+    energy = float(result.energy)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        saving = 100.0 * (1.0 - energy / float(nominal_J))
+    return {"energy_J": energy, "saving_percent": float(saving) if good else float("nan"),
+            "status": ("feasible" if result.feasible else "limits") if good else str(result.status),
+            "feasible": bool(good and result.feasible), "reason": str(result.infeasible_reason),
+            "params": [float(x) for x in np.asarray(result.params).reshape(-1)],
+            "corner": bool(good and on_corner(task, family, result.params))}
+
+
+def optimum_point(task, family: str, nominal_J: float, unconstrained, enforced) -> dict:
+    """A study's headline at one point: the optimum of ``family`` with the rated limits enforced
+    (``enforced``, the headline) and the unconstrained one beside it (:func:`optimum_summary`)."""
+    return {"family": family, "nominal_J": float(nominal_J),
+            "enforced": optimum_summary(task, family, enforced, nominal_J),
+            "unconstrained": optimum_summary(task, family, unconstrained, nominal_J)}
+
+
+HEADLINE_TEXT = ("Headline: the saving of the optimum with the rated limits enforced (joint position, speed, peak "
+                 "and RMS torque: `LimitOptions(enforce=True)`); beside it the unconstrained optimum (the paper's "
+                 "problem).")
+
+
+def _corner_note(family: str, corners: int, points: int) -> str:
+    return (f"- {family}: {corners} of {points} unconstrained optima lie on a corner of the angle box: there the "
+            "saving is capped by the bounds, not by the energy.")
+
+
+def points_markdown(title: str, points: list) -> str:
+    """results.md of a study of a few points: one table row per ``(label, point)`` (``point`` an
+    :func:`optimum_point`, or ``{"family", "unreachable": why}``), then the corner notes."""
+    lines = [f"# {title}", "", HEADLINE_TEXT + " Status `feasible`: within the limits; `limits`: no finalist "
+             "within them. `*`: the optimum lies on a corner of the angle box.", "",
+             "| point | family | nominal E [J] | enforced E [J] | enforced saving [%] | enforced status | "
+             "unconstrained E [J] | unconstrained saving [%] | unconstrained within limits |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    corners: dict = {}
+    for label, pt in points:
+        fam = pt["family"]
+        if "unreachable" in pt:
+            lines.append(f"| {label} | {fam} | out of reach | - | - | - | - | - | - |")
+            continue
+        e, u = pt["enforced"], pt["unconstrained"]
+        n, c = corners.get(fam, (0, 0))
+        corners[fam] = (n + 1, c + u["corner"])
+        star = lambda x: " *" if x["corner"] else ""  # noqa: E731
+        lines.append(f"| {label} | {fam} | {pt['nominal_J']:.2f} | {e['energy_J']:.2f}{star(e)} | "
+                     f"{e['saving_percent']:.2f} | {e['status']} | {u['energy_J']:.2f}{star(u)} | "
+                     f"{u['saving_percent']:.2f} | {'yes' if u['feasible'] else 'no'} |")
+    notes = [_corner_note(f, c, n) for f, (n, c) in corners.items() if c]
+    return "\n".join(lines + ([""] + notes if notes else [])) + "\n"
+
+
 def headline_markdown(title: str, head: dict) -> str:
     """results.md of a sweep: the headline per family (module docstring of each study)."""
     lines = [f"# {title}", "",
@@ -407,23 +499,22 @@ def headline_markdown(title: str, head: dict) -> str:
         lines.append(f"| {fam} | {h['points']} | {h['enforced_feasible']} of {h['points']} | "
                      f"{cell(h['saving_percent_enforced_feasible'])} | {h['unconstrained_feasible']} of {h['points']} | "
                      f"{cell(h['saving_percent_unconstrained'])} | {h['corner_unconstrained']} of {h['points']} |")
-    notes = [f"{fam}: {h['corner_unconstrained']} of {h['points']} unconstrained optima lie on a corner of the angle "
-             "box: there the saving is capped by the bounds, not by the energy" for fam, h in head.items()
+    notes = [_corner_note(fam, h["corner_unconstrained"], h["points"]) for fam, h in head.items()
              if h["corner_unconstrained"]]
     if notes:
-        lines += [""] + [f"- {n}." for n in notes]
+        lines += [""] + notes
     return "\n".join(lines) + "\n"
 
 
 def sweep_variants(out_dir, columns: list, cases, families, values, make_task, describe, opt, batch: int,
-                   desc: str, key: str):
+                   desc: str, key: str, robot=None):
     """Optimise every (test case, family) over task variants: the loop of the one-quantity sweeps.
 
     Part ``k`` of ``[(case, family) for case in cases for family in families]`` is one
     :class:`ChunkStore` chunk in ``out_dir/chunks``: the tasks ``make_task(task, v)`` for every
     ``v`` of ``values`` (``task`` resolved from ``case`` by :func:`jaxenergy.taskfile.resolve_task`),
     optimised at once by :func:`jaxenergy.sweep.optimize_tasks` (``opt``, ``batch`` tasks per
-    compiled call) and with the limits enforced (:func:`enforced_optima`), and saved as rows ``{"task": case, **describe(v, variant), **result_row(...)}``
+    compiled call; on ``robot``, None: the UR5) and with the limits enforced (:func:`enforced_optima`), and saved as rows ``{"task": case, **describe(v, variant), **result_row(...)}``
     under ``columns``. A finished part (a valid chunk of configuration ``key``) is skipped. Returns (all rows in order, tasks computed in
     this run, wall seconds).
     """
@@ -441,8 +532,8 @@ def sweep_variants(out_dir, columns: list, cases, families, values, make_task, d
     for k, (case, family) in enumerate(parts):
         if not store.done(k, len(values)):
             tasks = [make_task(resolve_task(case), v) for v in values]
-            res = optimize_tasks(tasks, family, opt=opt, chunk=batch)
-            enforced = enforced_optima(tasks, family, opt, batch)
+            res = optimize_tasks(tasks, family, robot=robot, opt=opt, chunk=batch)
+            enforced = enforced_optima(tasks, family, opt, batch, robot=robot)
             store.save(k, [dict(task=case, **describe(v, t), **result_row(res, j, enforced[j], t))
                            for j, (v, t) in enumerate(zip(values, tasks))])
             computed += len(tasks)
@@ -509,6 +600,6 @@ def plot_saving(rows, x_key: str, xlabel: str, path, title: str, group_key: str 
     plt.close(fig)
 
 
-__all__ = ["on_corner", "enforced_optima", "headline", "headline_markdown", "CORNER_RTOL", "run", "StudyParser", "positive_int", "check_family", "check_task", "check_robots", "command_line",
+__all__ = ["optimum_summary", "optimum_point", "points_markdown", "add_tool_argument", "tool_robot", "tool_record", "on_corner", "enforced_optima", "headline", "headline_markdown", "CORNER_RTOL", "run", "StudyParser", "positive_int", "check_family", "check_task", "check_robots", "command_line",
            "config_key", "kept_throughput", "CHUNK_SCHEMA", "quick_optimizer", "QUICK_BATCH", "write_csv", "read_csv", "ChunkStore", "progress_bar", "save_figure", "RESULT_COLUMNS", "result_row",
            "plot_saving"]

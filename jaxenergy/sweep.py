@@ -32,7 +32,7 @@ from jaxenergy.electrical import EnergyOptions
 from jaxenergy.errors import JaxEnergyError
 from jaxenergy.metrics import candidate_energy
 from jaxenergy.optimizer import OK, SINGULAR, UNREACHABLE, OptimizerOptions, optimize_many
-from jaxenergy.robot import Robot, ur5
+from jaxenergy.robot import Robot, default_robot
 from jaxenergy.task import Task, stack_tasks
 
 AXIS = "tasks"
@@ -143,7 +143,7 @@ def nominal_energies(tasks, robot: Robot | None = None, options: EnergyOptions =
         raise JaxEnergyError(f"nominal_energies mode = {mode!r}: expected 'group' or 'pad'")
     if not tasks:
         return np.zeros(0)
-    robot = ur5() if robot is None else robot
+    robot = default_robot(robot)
     mesh = device_mesh() if mesh is None else mesh
     rob = _replicate(mesh, robot)
     out = np.full(len(tasks), np.nan)

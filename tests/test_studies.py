@@ -30,7 +30,7 @@ def test_sweep_variants_rows_and_resume(tmp_path, monkeypatch):
 
     calls = []
 
-    def fake(tasks, family, opt, chunk):
+    def fake(tasks, family, robot=None, opt=None, chunk=None):
         calls.append((family, [float(t.duration) for t in tasks], chunk))
         n = len(tasks)
         f = np.arange(n, dtype=float)
@@ -39,7 +39,7 @@ def test_sweep_variants_rows_and_resume(tmp_path, monkeypatch):
                                nominal_feasible=np.ones(n, bool), peak_joint_speed=f, min_manipulability=f,
                                winner=np.array(["x"] * n), params=np.zeros((n, 4)), results=None)
 
-    def enforced(tasks, family, opt, batch):  # the headline's optima: limits enforced
+    def enforced(tasks, family, opt, batch, robot=None):  # the headline's optima: limits enforced
         assert batch == 7
         return [SimpleNamespace(status="ok", feasible=k % 2 == 0, energy=9.5, params=np.full(4, 0.1))
                 for k in range(len(tasks))]

@@ -130,7 +130,7 @@ def fake_sweep(monkeypatch):
     code = {"poly5": 1000.0, "constant": 2000.0}
     size = {"poly5": 4, "constant": 2}
 
-    def fake(tasks, family, opt, chunk):
+    def fake(tasks, family, robot=None, opt=None, chunk=None):
         calls.append((family, len(tasks)))
         n = len(tasks)
         nominal = np.array([code[family] + abs(t.start[0]) % 1 for t in tasks], dtype=float)
@@ -140,7 +140,7 @@ def fake_sweep(monkeypatch):
                                peak_joint_speed=np.ones(n), min_manipulability=np.ones(n),
                                winner=np.array(["x"] * n), params=np.zeros((n, size[family])), results=None)
 
-    def fake_enforced(tasks, family, opt, batch):
+    def fake_enforced(tasks, family, opt, batch, robot=None):
         calls.append((family + " enforced", len(tasks)))
         return [SimpleNamespace(status="ok", feasible=True, energy=code[family] + 0.5, params=np.zeros(size[family]))
                 for _ in tasks]
