@@ -66,6 +66,14 @@ BAD = [
     ("reproduce_paper", ["--out", "{tmp}/r", "--cases", "paper-tc3"], "--cases 'paper-tc3': expected"),
     ("reproduce_paper", ["--out", "{file}"], "exists and is not a folder"),
     ("beyond", ["--out", "{tmp}/b", "--time-law", "--warm", "{tmp}/none.json"], "--warm"),
+    # --tool FILE, validated before any work as evaluate --tool
+    ("sweep_workspace", ["--out", "{tmp}/o", "--tool", "{tmp}/none.toml"], "none.toml: cannot be read"),
+    ("sweep_workspace", ["--out", "{tmp}/o", "--tool", "{file}"], "a_file: invalid TOML"),
+    ("sweep_bounds", ["--out", "{tmp}/o", "--tool", "{tool_bad}"], "[tool] payload = -1.0"),
+    ("sweep_duration", ["--out", "{tmp}/o", "--tool", "{tmp}/none.toml"], "none.toml: cannot be read"),
+    ("sensitivity", ["--out", "{tmp}/o", "--task", "paper-tc1", "--tool", "{tool_bad}"], "[tool] payload = -1.0"),
+    ("calibrate_paper", ["--out", "{tmp}/o", "--tool", "{file}"], "a_file: invalid TOML"),
+    ("ur_family", ["--out", "{tmp}/u", "--tool", "{tool_none}"], "no [tool] table"),
 ]
 
 
@@ -74,7 +82,10 @@ def test_bad_argument_is_one_line_exit_2_before_any_work(scripts, tmp_path, a_fi
                                                          message):
     mod = scripts[name]
     monkeypatch.setattr(mod, "work", _no_work)
-    argv = [a.format(file=a_file, tmp=tmp_path) for a in argv]
+    (tmp_path / "bad_tool.toml").write_text("[tool]\npayload = -1.0\n")
+    (tmp_path / "no_tool.toml").write_text("[path]\nkind = 'line'\n")
+    argv = [a.format(file=a_file, tmp=tmp_path, tool_bad=tmp_path / "bad_tool.toml",
+                     tool_none=tmp_path / "no_tool.toml") for a in argv]
     assert mod.main(argv) == 2
     out, err = capsys.readouterr()
     assert out == ""
@@ -131,7 +142,7 @@ def fake_sweep(monkeypatch):
     size = {"poly5": 4, "constant": 2}
 
     def fake(tasks, family, robot=None, opt=None, chunk=None):
-        calls.append((family, len(tasks)))
+        calls.append((family, len(tasks), robot))
         n = len(tasks)
         nominal = np.array([code[family] + abs(t.start[0]) % 1 for t in tasks], dtype=float)
         return SimpleNamespace(kind=family, status=np.array(["ok"] * n), reason=np.array([""] * n),
@@ -141,7 +152,7 @@ def fake_sweep(monkeypatch):
                                winner=np.array(["x"] * n), params=np.zeros((n, size[family])), results=None)
 
     def fake_enforced(tasks, family, opt, batch, robot=None):
-        calls.append((family + " enforced", len(tasks)))
+        calls.append((family + " enforced", len(tasks), robot))
         return [SimpleNamespace(status="ok", feasible=True, energy=code[family] + 0.5, params=np.zeros(size[family]))
                 for _ in tasks]
 
@@ -189,6 +200,31 @@ def test_rerun_resumes_only_its_own_configuration(scripts, tmp_path, fake_sweep,
 
     assert config_key("s", {"optimizer": quick_optimizer().to_dict()}) != config_key("s", {"optimizer":
                                                                                           OptimizerOptions().to_dict()})
+
+
+def test_tool_is_carried_recorded_and_keyed(scripts, tmp_path, fake_sweep, monkeypatch):
+    """``--tool FILE``: the arm of every optimisation carries it (the payload lumped into the last
+    link), summary.json records it, and it is part of the configuration key (a rerun without it
+    into the same folder recomputes)."""
+    from jaxenergy.robot import ur5
+
+    mod = scripts["sweep_workspace"]
+    monkeypatch.setattr(mod, "saving_map", lambda *a: None)
+    tool = tmp_path / "gun.toml"
+    tool.write_text("[tool]\ntcp = [0, 0, 0.1, 0, 0, 0]\npayload = 2.0\n")
+    out = tmp_path / "ws"
+    _, bare = _workspace(mod, out)
+    assert bare["tool"] is None and all(c[2] is None for c in fake_sweep)   # the UR5 as it is
+    n = len(fake_sweep)
+    _, carried = _workspace(mod, out, "--tool", str(tool))
+    assert len(fake_sweep) > n and carried["config_key"] != bare["config_key"]
+    assert carried["tool"]["payload"] == 2.0 and carried["tool"]["tcp"] == [0, 0, 0.1, 0, 0, 0]
+    robot = fake_sweep[-1][2]
+    np.testing.assert_allclose(np.sum(robot.mass), np.sum(ur5().mass) + 2.0, rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(robot.tool_offset) - np.asarray(ur5().tool_offset), [0, 0, 0.1], atol=1e-15)
+    n = len(fake_sweep)
+    _, again = _workspace(mod, out)   # back to the bare flange: recomputed, not the tool's rows
+    assert len(fake_sweep) > n and again["config_key"] == bare["config_key"] and again["tool"] is None
 
 
 @pytest.mark.parametrize("damage", ["truncated", "edited", "another_index", "not_json", "empty_object"])
@@ -271,3 +307,27 @@ def test_headline_counts_and_markdown():
     md = headline_markdown("Sweep", {"poly5": h})
     assert "| poly5 | 2 | 1 of 2 | 10.00 (10.00, 10.00) | 0 of 2 | 25.00 (20.00, 30.00) | 2 of 2 |" in md
     assert "poly5: 2 of 2 unconstrained optima lie on a corner of the angle box" in md
+
+
+def test_optimum_point_and_points_markdown():
+    """The headline of the studies of a few points (sensitivity, calibration, UR family): the
+    optimum with the limits enforced, named feasible or not, beside the unconstrained one, its
+    saving against the same nominal, and the corner of the angle box."""
+    from jaxenergy.study import optimum_point, points_markdown
+    from jaxenergy.taskfile import paper_tc1
+
+    tc1 = paper_tc1()
+    (p_lo, y_lo), (p_up, y_up) = ([b[i] for i in tc1.free_index] for b in (tc1.lower, tc1.upper))
+    free = SimpleNamespace(status="ok", energy=60.0, feasible=False, infeasible_reason="speed", params=[p_up, y_lo])
+    held = SimpleNamespace(status="ok", energy=75.0, feasible=True, infeasible_reason="", params=[0.1, 4.9])
+    pt = optimum_point(tc1, "constant", 80.0, free, held)
+    assert pt["enforced"]["status"] == "feasible" and pt["enforced"]["saving_percent"] == pytest.approx(6.25)
+    assert pt["unconstrained"]["status"] == "limits" and pt["unconstrained"]["saving_percent"] == pytest.approx(25.0)
+    assert pt["unconstrained"]["corner"] and not pt["enforced"]["corner"]
+    failed = SimpleNamespace(status="singular", energy=float("nan"), feasible=False, infeasible_reason="why",
+                             params=[float("nan")] * 2)
+    assert optimum_point(tc1, "constant", 80.0, free, failed)["enforced"]["status"] == "singular"
+    md = points_markdown("Study", [("tc1", pt), ("far", {"family": "constant", "unreachable": "out"})])
+    assert "| tc1 | constant | 80.00 | 75.00 | 6.25 | feasible | 60.00 * | 25.00 | no |" in md
+    assert "| far | constant | out of reach |" in md
+    assert "constant: 1 of 1 unconstrained optima lie on a corner of the angle box" in md
