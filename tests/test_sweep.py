@@ -111,6 +111,8 @@ def test_sweep_workspace_quick_rows_reevaluate_and_resume(tmp_path, capsys):
     assert (out / "saving_map.png").stat().st_size > 1000
     summary = json.loads((out / "summary.json").read_text())
     assert summary["throughput"]["tasks"] == mod.QUICK["tasks"] and summary["throughput"]["tasks_per_s"] > 0
+    # unconstrained and enforced, two chunks: the engine's two kernels and the descent step at most
+    assert summary["throughput"]["compiles"]["programs"] <= 4, summary["throughput"]["compiles"]
     ok = [r for r in rows if r["status"] == "ok"]
     assert ok, rows
     for r in rows:
@@ -151,7 +153,13 @@ def test_a_sweep_row_equals_an_optimize_row():
 
     opt = OptimizerOptions(candidates=64, n_starts=2, steps=12)
     tasks = [TC1, TC1.replace(start=(-0.48, 0.5, 0.31), end=(0.52, 0.5, 0.31)), je.paper_tc2()]
-    rows = sweep.optimize_tasks(tasks, "constant", opt=opt, chunk=2)
+    from jaxenergy.programs import CompileCounter
+
+    with CompileCounter() as compiled:
+        rows = sweep.optimize_tasks(tasks, "constant", opt=opt, chunk=2)
+    # the programs of a sweep: the engine's forward kernel, its limit-report kernel and the descent's
+    # projected Adam step (no eager conversion or optax-initialisation programs: 34 before)
+    assert compiled.programs <= 4, compiled.as_dict()
     for j, task in enumerate(tasks):
         one = optimize(task, "constant", opt=opt)
         np.testing.assert_allclose(rows.params[j], one.params, rtol=1e-12, atol=1e-14)
