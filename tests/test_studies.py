@@ -113,6 +113,21 @@ def test_sensitivity_quick_autodiff_equals_central_differences(tmp_path):
     assert len(opt["reoptimised"]) == 2
     for n, v in opt["reoptimised"].items():  # re-optimised and envelope agree to the step's order
         assert abs(v - opt["envelope"][n]) <= 0.05 * abs(opt["envelope"][n]) + 1e-3, (n, v, opt["envelope"][n])
+    # the headline: the optimum with the limits enforced beside the unconstrained one (whose
+    # elasticities these are), each saving against the nominal, named feasible or not
+    h = d["headline"]
+    assert h["unconstrained"]["energy_J"] == opt["energy_J"] and h["nominal_J"] == d["energy_J"]
+    import jaxenergy as je
+
+    tc1 = je.paper_tc1()
+    metrics, summary = je.evaluate_profile_with_limits(tc1, "poly5", h["enforced"]["params"])
+    np.testing.assert_allclose(h["enforced"]["energy_J"], float(metrics.energy), rtol=1e-9)
+    assert h["enforced"]["saving_percent"] == pytest.approx(100 * (1 - float(metrics.energy) / d["energy_J"]))
+    from jaxenergy import limits as lim
+
+    assert h["enforced"]["status"] == ("feasible" if lim.feasible(summary) else "limits")
+    md = (tmp_path / "results.md").read_text()
+    assert f"| paper-tc1 | poly5 | {d['energy_J']:.2f} | {h['enforced']['energy_J']:.2f}" in md
     rows = read_csv(tmp_path / "sensitivity.csv")
     assert len(rows) == len(names)
     assert (tmp_path / "sensitivity.png").stat().st_size > 1000
@@ -205,6 +220,15 @@ def test_calibrate_paper_quick(tmp_path):
         assert r["rms_relative_residual"] >= 0 and len(r["relative_residuals"]) == 3
     assert d["best_physical_reading"] in d["readings"]
     assert (tmp_path / "calibration.csv").stat().st_size > 100
+    # the headline of the default model's energy rows: limits enforced beside unconstrained
+    head = d["headline"]
+    assert [p["point"] for p in head] == ["paper-tc1 constant", "paper-tc1 poly5"]
+    for p, i in zip(head, (1, 2)):
+        assert p["nominal_J"] == pytest.approx(rows[0]["ours_default_J"], rel=1e-12)
+        assert p["unconstrained"]["energy_J"] == pytest.approx(rows[i]["ours_default_J"], rel=1e-12)
+        assert p["enforced"]["status"] in ("feasible", "limits")
+        assert p["enforced"]["saving_percent"] == pytest.approx(100 * (1 - p["enforced"]["energy_J"] / p["nominal_J"]))
+    assert "| paper-tc1 poly5 | poly5 |" in (tmp_path / "results.md").read_text()
 
 
 @pytest.mark.slow
@@ -214,6 +238,8 @@ def test_ur_family_quick(tmp_path):
     unconstrained) re-evaluate to their energies, and each saving is against the nominal."""
     import jaxenergy as je
     from jaxenergy.robots import get_robot
+
+    from jaxenergy.study import on_corner
 
     mod = _script("ur_family")
     assert mod.main(["--quick", "--out", str(tmp_path / "ur")]) == 0
@@ -225,9 +251,12 @@ def test_ur_family_quick(tmp_path):
     task, _ = mod.scaled_tc1(robot)
     e0 = float(je.evaluate_profile(task, robot=robot).energy)
     np.testing.assert_allclose(row["baseline_energy_J"], e0, rtol=1e-9)
-    for fig in (row["constant"], row["constant"]["enforced"]):
+    for fig in (row["constant"]["unconstrained"], row["constant"]["enforced"]):
         e = float(je.evaluate_profile(task, "constant", fig["params"], robot=robot).energy)
         np.testing.assert_allclose(fig["energy_J"], e, rtol=1e-9)
         assert fig["saving_percent"] == pytest.approx(100 * (1 - e / e0), abs=1e-9)
+        assert fig["status"] in ("feasible", "limits") and fig["feasible"] == (fig["status"] == "feasible")
+        assert fig["corner"] == on_corner(task, "constant", fig["params"])
     md = (tmp_path / "ur.md").read_text()
-    assert "constant enforced E [J]" in md and "constant unconstrained saving" in md
+    assert "| ur3 tc1 (scale 1.000) | constant | out of reach |" in md
+    assert f"| ur3 tc1-scaled (scale {row['scale']:.3f}) | constant | {e0:.2f} |" in md
