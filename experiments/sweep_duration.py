@@ -18,7 +18,7 @@ headline) and ``DIR/summary.json``;
 finished (test case, family) parts are kept in ``DIR/chunks``, keyed by the configuration (a rerun
 of the same configuration skips them, another one recomputes them). Usage::
 
-    python experiments/sweep_duration.py --out DIR [--quick]
+    python experiments/sweep_duration.py --out DIR [--quick] [--tool FILE]
 """
 
 import os

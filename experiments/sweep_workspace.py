@@ -20,7 +20,10 @@ saving with the limits enforced over the workspace), ``results.md`` (the headlin
 skips them, another one recomputes them). Usage::
 
     python experiments/sweep_workspace.py --out DIR [--quick] [--tasks N] [--family F] [--seed S]
-        [--chunk C] [--batch B]
+        [--chunk C] [--batch B] [--tool FILE]
+
+``--tool FILE``: the UR5 carries that tool ([tool] table: TCP and payload) in every task;
+summary.json records it and the compile count of the run (``throughput.compiles``).
 
 Several GPUs of one host: nothing to add (every local device is used). Several hosts: README,
 "Sweeps on several GPUs or hosts".

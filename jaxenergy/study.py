@@ -6,8 +6,11 @@
   :class:`ChunkStore`: a study split into numbered chunk files, each stamped with that key and
   validated like the reproduce row cache before a rerun trusts it (resume after an interruption;
   a rerun with another configuration recomputes).
+* The headline of every study, the optimum with the rated limits enforced beside the
+  unconstrained one: :func:`result_row` and :func:`headline` (sweeps), :func:`optimum_point` and
+  :func:`points_markdown` (studies of a few points); ``--tool FILE`` (:func:`add_tool_argument`).
 * CSV tables (:func:`write_csv`, :func:`read_csv`), :func:`progress_bar`, :func:`save_figure`,
-  :func:`result_row` and :func:`plot_saving` of the sweeps, :func:`sweep_variants` (their loop).
+  :func:`plot_saving` of the sweeps, :func:`sweep_variants` (their loop).
 """
 
 from __future__ import annotations
