@@ -14,7 +14,9 @@ nominal energy and saving) must agree:
 * CSV rows (sweep_bounds, sweep_duration: energies and parameters with 10 significant digits):
   1e-8 relative;
 * sweep_workspace.csv: its lines are redrawn from the run's seed (summary.json; the CSV's
-  6-decimal start points and directions must round from them), 1e-8 relative.
+  6-decimal start points and directions must round from them), 1e-8 relative;
+* a sweep row's headline (the optimum with the limits enforced: ``enforced_J``,
+  ``enforced_params``, ``enforced_saving_percent``), where the file has it, as a row of its own.
 
 Default suite: a sample (one row of each file but the time-law one, sharing kernels); slow
 suite: every row of every file. A row without an energy (an unreachable or singular task) must
@@ -156,6 +158,10 @@ def sweep_claims(name, rows):
         saving = float(r["saving_percent"]) if r["saving_percent"] else math.nan
         out.append((label, task, kind, _params(r["params"]), EnergyOptions(), None, energy,
                     nominal, saving, r["status"], r["reason"]))
+        if r.get("enforced_J") not in (None, "", "nan"):  # the headline: the optimum with the limits enforced
+            out.append((f"{label} enforced", task, kind, _params(r["enforced_params"]), EnergyOptions(), None,
+                        float(r["enforced_J"]), nominal, float(r["enforced_saving_percent"]), r["status"],
+                        r["reason"]))
     return out
 
 
@@ -202,7 +208,7 @@ FILES = ("beyond", "beyond_timelaw", "sweep_bounds", "sweep_duration", "sweep_wo
 # ~45 s to compile: the default suite re-evaluates all 24 of them with this reference in
 # tests/test_timelaw.py (test_committed_rows_reproduce), the slow suite here too.
 SAMPLE = {"beyond": lambda c: c[0] == "paper-tc1 paper poly5 regeneration_eta0.7 fixed",
-          "sweep_bounds": lambda c: c[0] == "paper-tc1 20 deg poly5",
+          "sweep_bounds": lambda c: c[0] in ("paper-tc1 20 deg poly5", "paper-tc1 20 deg poly5 enforced"),
           "sweep_duration": lambda c: c[0] == "paper-tc1 T=0.4 poly5",
           "sweep_workspace": lambda c: c[0] == "workspace 7"}
 
@@ -210,9 +216,9 @@ SAMPLE = {"beyond": lambda c: c[0] == "paper-tc1 paper poly5 regeneration_eta0.7
 @pytest.mark.parametrize("name", sorted(SAMPLE))
 def test_a_sample_of_the_committed_rows(name):
     claims = [c for c in load_claims(name) if SAMPLE[name](c)]
-    assert len(claims) == 1, [c[0] for c in claims]
+    assert len(claims) == (2 if name == "sweep_bounds" else 1), [c[0] for c in claims]   # bounds: its headline too
     out = check(name, claims)
-    assert out["checked"] == 1, out
+    assert out["checked"] == len(claims), out
 
 
 @pytest.mark.slow
