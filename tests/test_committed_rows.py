@@ -22,8 +22,8 @@ Default suite: a sample (one row of each file but the time-law one, sharing kern
 suite: every row of every file. A row without an energy (an unreachable or singular task) must
 say why (``status``/``reason``, ``infeasible_reason``); every other row is checked, none skipped.
 Worst relative energy errors measured over the full sets (2-core CPU, float64): beyond.json 40
-rows 2.6e-15, beyond_timelaw.json 24 rows 2.3e-15, sweep_bounds 90 rows 1.3e-10, sweep_duration
-140 rows 2.5e-10, sweep_workspace 586 rows 7.0e-9 (its other 414 rows: unreachable or
+rows 2.6e-15, beyond_timelaw.json 24 rows 2.3e-15, sweep_bounds 90 rows and their 90 headline
+optima 1.3e-10, sweep_duration 140 rows and 140 headline optima 2.5e-10, sweep_workspace 586 rows 7.0e-9 (its other 414 rows: unreachable or
 singular, each with its reason); nominal energies within 4.5e-10, savings within 1.8e-7
 percentage points. The CSV figures are the 10-digit rounding of energies and parameters.
 """
