@@ -691,7 +691,6 @@ def _descend(ev: Evaluator, probs, screens, opt: OptimizerOptions, progress):
     if ev.law:  # the law's slots step by its own learning rate, on the same schedule
         rate = np.ones((M, P))
         rate[:, P - ev.law:] = probs[0].law.learning_rate / float(opt.learning_rate)
-        rate = jnp.asarray(rate)
     d = Descent(u=U, best_u=U.copy(), best_J=np.full(M, np.inf), history=np.full((opt.steps, M), np.nan),
                 active=np.ones(M, dtype=bool), ok=np.ones(M, dtype=bool), converged=np.zeros(M, dtype=bool),
                 evaluations=np.zeros(M, dtype=int), last_move=np.full(M, np.inf))
