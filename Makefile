@@ -45,7 +45,7 @@ $(VENV)/.dev: pyproject.toml $(CONSTRAINTS)
 install: $(VENV)/.dev
 
 test: $(VENV)/.dev
-	$(PYTEST) --dist loadfile $(TEST_DIR)
+	$(PYTEST) --dist loadgroup $(TEST_DIR)
 
 test-slow: $(VENV)/.dev
 	$(RUN_PYTEST) -q $(PYTEST_ARGS) -m 'slow and heavy' $(TEST_DIR)

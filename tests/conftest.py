@@ -1,17 +1,21 @@
 """Test configuration: which package is tested, time limits, float64, strict promotion, seeded
-RNG, a compilation cache of the session."""
+RNG, one versioned compilation cache kept between runs, the files' grouping on xdist workers
+and a per-file table of durations."""
 
-import atexit
+import json
 import os
 import shutil
+import sys
 import sysconfig
 import tempfile
+import time
 
 import jax
 import numpy as np
 import pytest
 
 import jaxenergy
+from jaxenergy.batch import enable_compilation_cache
 from jaxenergy.config import enable_x64, set_cpu_xla_flags
 from paths import INSTALLED, ROOT
 
@@ -35,19 +39,64 @@ if INSTALLED:
 SLOW_TIMEOUT_S = 1800
 
 
-def pytest_collection_modifyitems(config, items):
-    for item in items:
-        if item.get_closest_marker("slow") and not item.get_closest_marker("timeout"):
-            item.add_marker(pytest.mark.timeout(SLOW_TIMEOUT_S))
+# One compilation cache for every test session of this environment, so a second run is warm:
+# JAX's persistent cache of XLA executables and the program cache of exported kernels, switched
+# on for the whole process (the command line run in-process uses the same folder). The folder
+# is named by the versions that shape its entries (Python, jax, jaxlib, the package's
+# fingerprint); other versions' folders beside it are removed. Beside the package under test:
+# the checkout's .venv/cache, or <venv>/cache for an installed package (`make test INSTALLED=1`),
+# unless JAXENERGY_CACHE_DIR is set already. Tests of the caches use their own folders.
+def _test_cache_dir() -> str:
+    import jaxlib
+
+    from jaxenergy import programs
+
+    name = (f"tests-py{sys.version_info[0]}.{sys.version_info[1]}-jax{jax.__version__}-"
+            f"jaxlib{jaxlib.__version__}-{programs.package_fingerprint()}")
+    base = os.path.join(sys.prefix if INSTALLED else os.path.join(ROOT, ".venv"), "cache")
+    try:
+        for old in os.listdir(base):
+            if old.startswith("tests-") and old != name:
+                shutil.rmtree(os.path.join(base, old), ignore_errors=True)
+    except OSError:
+        pass
+    return os.path.join(base, name)
 
 
-# The command line, run in-process by the tests (cli.main), switches on JAX's persistent
-# compilation cache in $JAXENERGY_CACHE_DIR, else ~/.cache/jaxenergy/xla. The tests use a
-# folder of their own, removed at exit and inherited by their subprocesses, unless one is set
-# already (CI sets none: each run starts from an empty cache).
+def _atomic_cache_writes() -> None:
+    """JAX's file cache writes an entry in place, so the other xdist worker may read it half
+    written (a warning and a recompile) or two writers may interleave: written to a temporary
+    file and renamed instead (the entry appears whole or not at all)."""
+    try:
+        from jax._src import lru_cache
+    except ImportError:
+        return
+    plain_put = lru_cache.LRUCache.put
+
+    def put(self, key, value):
+        if getattr(self, "eviction_enabled", True) or not hasattr(lru_cache, "_CACHE_SUFFIX"):
+            return plain_put(self, key, value)
+        path = self.path / f"{key}{lru_cache._CACHE_SUFFIX}"
+        if path.exists():
+            return
+        fd, tmp = tempfile.mkstemp(dir=self.path, prefix=".tmp-")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(value)
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+
+    lru_cache.LRUCache.put = put
+
+
 if not os.environ.get("JAXENERGY_CACHE_DIR"):
-    os.environ["JAXENERGY_CACHE_DIR"] = tempfile.mkdtemp(prefix="jaxenergy-test-cache-")
-    atexit.register(shutil.rmtree, os.environ["JAXENERGY_CACHE_DIR"], ignore_errors=True)
+    os.environ["JAXENERGY_CACHE_DIR"] = _test_cache_dir()
+_atomic_cache_writes()
+enable_compilation_cache(os.environ["JAXENERGY_CACHE_DIR"])
 
 # Before the first computation (import jaxenergy above has set it already; a no-op then): without
 # the CPU flag XLA:CPU compiles take about twice as long (docs/performance.md).
@@ -60,3 +109,167 @@ jax.config.update("jax_numpy_rank_promotion", "raise")
 def rng():
     """Seeded NumPy generator (each test gets the same stream)."""
     return np.random.default_rng(0)
+
+
+# ---------------------------------------------------------------------------------------
+# Files on xdist workers (`--dist loadgroup`): a file's tests stay on one worker (its module
+# fixtures built once) unless the file names a group of its own (`pytestmark =
+# pytest.mark.xdist_group(...)`: files that compile the same programs, whose in-memory
+# executables the group then shares). With the durations of the previous run in the cache
+# folder, the groups go out longest first, so that no long file starts last.
+DURATIONS = "durations.json"
+
+
+def _group(item) -> str:
+    mark = item.get_closest_marker("xdist_group")
+    if mark is not None:
+        return str(mark.args[0] if mark.args else mark.kwargs.get("name", "default"))
+    return item.nodeid.split("::")[0]
+
+
+def _previous_durations() -> dict:
+    try:
+        with open(os.path.join(os.environ["JAXENERGY_CACHE_DIR"], DURATIONS)) as f:
+            return {str(k): float(v) for k, v in json.load(f)["groups"].items()}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return {}
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.get_closest_marker("slow") and not item.get_closest_marker("timeout"):
+            item.add_marker(pytest.mark.timeout(SLOW_TIMEOUT_S))
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(_group(item)))
+    seconds = _previous_durations()
+    if seconds and os.environ.get("PYTEST_XDIST_WORKER"):
+        # every worker sorts alike (the same file); the controller keeps this order
+        # (pytest_configure); unknown groups (new files) first: their length is unknown
+        first = {}
+        for i, item in enumerate(items):
+            first.setdefault(_group(item), i)
+        items.sort(key=lambda it: (-seconds.get(_group(it), float("inf")), first[_group(it)]))
+
+
+# ---------------------------------------------------------------------------------------
+# Per-file durations (setup, call and teardown of every test, summed over the file) and what
+# each file compiled (XLA compilations and persistent-cache hits, seconds of tracing, lowering
+# and compiling, from jax.monitoring), printed at the end of the session, longest first, and
+# written to the cache folder for the next run's order of groups.
+_EVENTS = {"/jax/core/compile/jaxpr_trace_duration": "trace_s",
+           "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower_s",
+           "/jax/core/compile/backend_compile_duration": "compile_s"}
+_COMPILES = {"programs": 0, "hits": 0, "trace_s": 0.0, "lower_s": 0.0, "compile_s": 0.0, "cpu_s": 0.0}
+_SEEN = dict(_COMPILES)
+
+
+def _on_duration(name, seconds, **_):
+    kind = _EVENTS.get(name)
+    if kind is not None:
+        _COMPILES[kind] += seconds
+        _COMPILES["programs"] += kind == "compile_s"
+
+
+def _on_event(name, **_):
+    if name == "/jax/compilation_cache/cache_hits":
+        _COMPILES["hits"] += 1
+
+
+jax.monitoring.register_event_duration_secs_listener(_on_duration)
+jax.monitoring.register_event_listener(_on_event)
+
+# JAXENERGY_TEST_PROGRAMS=<folder>: every worker writes which XLA programs (persistent-cache
+# keys) each file compiled, to find the files that share programs (one group).
+_PROGRAMS_LOG = os.environ.get("JAXENERGY_TEST_PROGRAMS")
+_CURRENT = {"file": None}
+_KEYS: dict = {}
+if _PROGRAMS_LOG:
+    import logging
+
+    class _KeyLog(logging.Handler):
+        def emit(self, record):
+            if record.msg.startswith(("Persistent compilation cache hit", "PERSISTENT COMPILATION CACHE MISS")):
+                _KEYS.setdefault(_CURRENT["file"], []).append([record.args[0], record.args[1],
+                                                                 record.msg.startswith("Persistent")])
+
+    _compiler_log = logging.getLogger("jax._src.compiler")
+    _compiler_log.setLevel(logging.DEBUG)
+    _compiler_log.addHandler(_KeyLog(logging.DEBUG))
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    _COMPILES["cpu_s"] = time.process_time()
+    delta = {k: _COMPILES[k] - _SEEN[k] for k in _COMPILES}
+    _SEEN.update(_COMPILES)
+    report.user_properties = list(report.user_properties) + [("jax_compiles", delta), ("xdist_group", _group(item))]
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    _CURRENT["file"] = item.nodeid.split("::")[0]
+    yield
+
+
+def pytest_sessionfinish(session):
+    if _PROGRAMS_LOG and _KEYS:
+        os.makedirs(_PROGRAMS_LOG, exist_ok=True)
+        name = os.environ.get("PYTEST_XDIST_WORKER", "main")
+        with open(os.path.join(_PROGRAMS_LOG, f"programs-{name}-{os.getpid()}.json"), "w") as f:
+            json.dump(_KEYS, f)
+
+
+class _PerFile:
+    def __init__(self):
+        self.files, self.groups = {}, {}
+
+    def pytest_runtest_logreport(self, report):
+        props = dict(report.user_properties)
+        row = self.files.setdefault(report.nodeid.split("::")[0], {"tests": 0, "s": 0.0, **dict.fromkeys(_COMPILES, 0)})
+        row["s"] += report.duration
+        row["tests"] += report.when == "call" or (report.when == "setup" and not report.passed)
+        for k, v in props.get("jax_compiles", {}).items():
+            row[k] += v
+        group = props.get("xdist_group")
+        if group is not None:
+            self.groups[group] = self.groups.get(group, 0.0) + report.duration
+
+    def pytest_terminal_summary(self, terminalreporter):
+        if not self.files:
+            return
+        rows = sorted(self.files.items(), key=lambda kv: -kv[1]["s"])
+        total = sum(r["s"] for _, r in rows)
+        tr = terminalreporter
+        tr.write_sep("=", f"durations per file ({total:.1f} s of tests in all)")
+        tr.write_line("seconds: setup, call and teardown of the file's tests; cpu: its process's CPU time; "
+                      "trace, lower, compile: JAX's seconds; compiled: XLA compilations (hits: from the disk cache)")
+        tr.write_line(f"{'seconds':>8} {'share':>6} {'tests':>5} {'cpu':>7} {'trace':>6} {'lower':>6} {'compile':>7} "
+                      f"{'compiled':>8} {'hits':>5}  file")
+        for name, r in rows:
+            tr.write_line(f"{r['s']:8.1f} {r['s'] / max(total, 1e-9):6.1%} {r['tests']:5d} {r['cpu_s']:7.1f} "
+                          f"{r['trace_s']:6.1f} {r['lower_s']:6.1f} {r['compile_s']:7.1f} {r['programs']:8d} "
+                          f"{r['hits']:5d}  {name}")
+        if self.groups and not os.environ.get("PYTEST_XDIST_WORKER"):
+            _write_durations(self.groups)
+
+
+def _write_durations(groups: dict) -> None:
+    folder = os.environ["JAXENERGY_CACHE_DIR"]
+    groups = {**_previous_durations(), **groups}  # a run of some files keeps the others' figures
+    try:
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-durations-")
+        with os.fdopen(fd, "w") as f:
+            json.dump({"groups": {k: round(v, 2) for k, v in groups.items()}}, f, indent=0, sort_keys=True)
+        os.replace(tmp, os.path.join(folder, DURATIONS))
+    except OSError:
+        pass
+
+
+def pytest_configure(config):
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        config.pluginmanager.register(_PerFile(), "jaxenergy-durations-per-file")
+        if _previous_durations() and hasattr(config.option, "loadscopereorder"):
+            config.option.loadscopereorder = False  # the workers' order: longest group first
