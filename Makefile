@@ -8,10 +8,12 @@ PACKAGE ?= -e .
 CONSTRAINTS ?= constraints.txt
 INSTALL = $(PIP) install -q -c $(CONSTRAINTS)
 # Test processes (pytest-xdist): the suites are compile-bound and XLA compiles on one thread,
-# so two workers use both of CI's cores. The default suite goes one file per worker (module
-# fixtures built once); the slow suite test by test (one file holds a third of its time), after
-# its `heavy` tests (plain AD of the whole robot: 4.3 GB and 9.1 GB, measured alone) have
-# run alone in one process (BENCHMARKS.md, "Test suites").
+# so two workers use both of CI's cores. The default suite goes file by file, or group by group
+# where files share programs (`--dist loadgroup`: tests/conftest.py; module fixtures built once,
+# the longest groups of the previous run first); the slow suite test by test (one file holds a
+# third of its time), after its `heavy` tests (plain AD of the whole robot: 4.3 GB and 9.1 GB,
+# measured alone) have run alone in one process (BENCHMARKS.md, "Test suites"). The tests keep
+# their compilations in $(VENV)/cache (tests/conftest.py; versioned): a second run is warm.
 TEST_WORKERS ?= $(shell $(PYTHON) -c 'import os; print(max(1, min(4, os.cpu_count() or 1)))')
 PYTEST_ARGS ?=
 # INSTALLED=1 tests the package installed in $(VENV) (CI): pytest runs from a scratch folder,
@@ -71,4 +73,4 @@ constraints:
 	rm -rf .venv-constraints
 
 clean:
-	rm -rf $(VENV) results .pytest_cache .hypothesis dist build
+	rm -rf $(VENV) .venv/cache results .pytest_cache .hypothesis dist build

@@ -127,12 +127,22 @@ def _group(item) -> str:
     return item.nodeid.split("::")[0]
 
 
-def _previous_durations() -> dict:
+def _suite(config) -> str:
+    """The suite a session runs (its -m expression): each suite keeps its own durations."""
+    return config.getoption("markexpr", "") or ""
+
+
+def _all_durations() -> dict:
     try:
         with open(os.path.join(os.environ["JAXENERGY_CACHE_DIR"], DURATIONS)) as f:
-            return {str(k): float(v) for k, v in json.load(f)["groups"].items()}
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            data = json.load(f)
+        return {str(s): {str(k): float(v) for k, v in g.items()} for s, g in data.items()}
+    except (OSError, ValueError, TypeError, AttributeError):
         return {}
+
+
+def _previous_durations(config) -> dict:
+    return _all_durations().get(_suite(config), {})
 
 
 @pytest.hookimpl(trylast=True)
@@ -142,7 +152,7 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.timeout(SLOW_TIMEOUT_S))
         if item.get_closest_marker("xdist_group") is None:
             item.add_marker(pytest.mark.xdist_group(_group(item)))
-    seconds = _previous_durations()
+    seconds = _previous_durations(config)
     if seconds and os.environ.get("PYTEST_XDIST_WORKER"):
         # every worker sorts alike (the same file); the controller keeps this order
         # (pytest_configure); unknown groups (new files) first: their length is unknown
@@ -252,17 +262,19 @@ class _PerFile:
             tr.write_line(f"{r['s']:8.1f} {r['s'] / max(total, 1e-9):6.1%} {r['tests']:5d} {r['cpu_s']:7.1f} "
                           f"{r['trace_s']:6.1f} {r['lower_s']:6.1f} {r['compile_s']:7.1f} {r['programs']:8d} "
                           f"{r['hits']:5d}  {name}")
-        if self.groups and not os.environ.get("PYTEST_XDIST_WORKER"):
-            _write_durations(self.groups)
+        if self.groups:
+            _write_durations(tr.config, self.groups)
 
 
-def _write_durations(groups: dict) -> None:
+def _write_durations(config, groups: dict) -> None:
     folder = os.environ["JAXENERGY_CACHE_DIR"]
-    groups = {**_previous_durations(), **groups}  # a run of some files keeps the others' figures
+    data = _all_durations()
+    # a run of some files keeps the others' figures
+    data[_suite(config)] = {**data.get(_suite(config), {}), **{k: round(v, 2) for k, v in groups.items()}}
     try:
         fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-durations-")
         with os.fdopen(fd, "w") as f:
-            json.dump({"groups": {k: round(v, 2) for k, v in groups.items()}}, f, indent=0, sort_keys=True)
+            json.dump(data, f, indent=0, sort_keys=True)
         os.replace(tmp, os.path.join(folder, DURATIONS))
     except OSError:
         pass
@@ -271,5 +283,5 @@ def _write_durations(groups: dict) -> None:
 def pytest_configure(config):
     if not os.environ.get("PYTEST_XDIST_WORKER"):
         config.pluginmanager.register(_PerFile(), "jaxenergy-durations-per-file")
-        if _previous_durations() and hasattr(config.option, "loadscopereorder"):
+        if _previous_durations(config) and hasattr(config.option, "loadscopereorder"):
             config.option.loadscopereorder = False  # the workers' order: longest group first
