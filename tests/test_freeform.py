@@ -17,6 +17,9 @@ from jaxenergy.errors import JaxEnergyError, OptionsError
 from jaxenergy.robot import ur5
 from jaxenergy.taskfile import check_profile_params, resolve_task
 
+# one xdist worker with test_freeform.py / test_optimize.py: both compile the optimiser's stage programs
+pytestmark = pytest.mark.xdist_group("optimiser-stages")
+
 
 TC1 = resolve_task("paper-tc1")
 ONE = jnp.asarray(1.0)

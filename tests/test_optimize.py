@@ -22,6 +22,9 @@ from jaxenergy.errors import JaxEnergyError, NumericalError
 from jaxenergy.task import Task
 from jaxenergy.taskfile import paper_tc1, paper_tc2
 
+# one xdist worker with test_freeform.py / test_optimize.py: both compile the optimiser's stage programs
+pytestmark = pytest.mark.xdist_group("optimiser-stages")
+
 KINDS = prof.family_names()
 TC1 = paper_tc1()
 
