@@ -284,7 +284,7 @@ def test_builtin_tasks_load_and_round_trip():
 def test_gradient_reaches_waypoints():
     """d(length)/d(points) of each kind against central differences."""
     for kind, task in TASKS.items():
-        g = jax.grad(lambda pts, task=task: P.path_length(task.replace(points=pts)))(task.points)
+        g = jax.jit(jax.grad(lambda pts, task=task: P.path_length(task.replace(points=pts))))(task.points)
         g = np.asarray(g)
         pts = np.asarray(task.points)
         h = 1e-6
@@ -454,8 +454,8 @@ def test_gradient_through_task_pytree_reaches_points():
     derivative on to the points (custom JVP), equal to differentiating a rebuilt task."""
     f = lambda tk: jnp.sum(P.path_point(tk, 0.4) * jnp.array([1.0, 2.0, 3.0]))  # noqa: E731
     for kind, task in TASKS.items():
-        g_task = jax.grad(f)(task)
-        g_pts = jax.grad(lambda pts, task=task: f(task.replace(points=pts)))(task.points)
+        g_task = jax.jit(jax.grad(f))(task)
+        g_pts = jax.jit(jax.grad(lambda pts, task=task: f(task.replace(points=pts))))(task.points)
         np.testing.assert_allclose(np.asarray(g_task.points), np.asarray(g_pts), rtol=1e-10, atol=1e-12, err_msg=kind)
         assert np.abs(np.asarray(g_pts)).max() > 0.1, kind
 
