@@ -158,7 +158,7 @@ def limits_kernel(threshold: float):
 def task_tool_peaks(task: Task, t_grid, n: int) -> lim.ToolPeaks:
     """The TCP's peaks of ``task`` over ``t_grid`` (one program per task shape), repeated for
     ``n`` candidates (NumPy): every candidate of a task follows the same path in the same time."""
-    peaks = programs.run("tool_peaks", lim.tool_peaks, (task, jnp.asarray(t_grid)))
+    peaks = programs.run("tool_peaks", lim.tool_peaks, (task, np.asarray(t_grid)))
     return lim.ToolPeaks(*(np.broadcast_to(np.asarray(x), (n,)).copy() for x in peaks))
 
 

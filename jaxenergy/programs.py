@@ -188,7 +188,21 @@ def compiled_program(name: str, fn: Callable, args, cache_dir: str, static=()) -
     leaves = jax.tree_util.tree_leaves(args)
     with _lapack_only_if_called(exp):
         lowered = jax.jit(exp.call).lower(*_specs(leaves))
-    return _unflattening(lowered.compile(), out_tree), loaded
+    with _always_to_xla_cache():
+        compiled = lowered.compile()
+    return _unflattening(compiled, out_tree), loaded
+
+
+def _always_to_xla_cache():
+    """A kept program's XLA compilation is written to XLA's cache however short it was (the
+    global threshold keeps single-operation dispatches out; a kept program's next process must
+    load, not compile, whatever this one's compile time was). Thread-local, JAX's own setting."""
+    try:
+        from jax._src import config as jax_config
+
+        return jax_config.persistent_cache_min_compile_time_secs(0.0)
+    except (ImportError, AttributeError, TypeError):  # another jax: the global threshold applies
+        return contextlib.nullcontext()
 
 
 _RUN: dict = {}

@@ -157,9 +157,10 @@ def test_a_sweep_row_equals_an_optimize_row():
 
     with CompileCounter() as compiled:
         rows = sweep.optimize_tasks(tasks, "constant", opt=opt, chunk=2)
-    # the programs of a sweep: the engine's forward kernel, its limit-report kernel and the descent's
-    # projected Adam step (no eager conversion or optax-initialisation programs: 34 before)
-    assert compiled.programs <= 4, compiled.as_dict()
+    # the programs of a sweep: the engine's forward kernel and the descent's projected Adam step,
+    # and per grid length (test case 1's 751 samples, test case 2's 1251) the limit-report kernel
+    # and the tool's peaks; no eager conversion or optax-initialisation programs (34 before)
+    assert compiled.programs <= 2 + 2 * 2, compiled.as_dict()
     for j, task in enumerate(tasks):
         one = optimize(task, "constant", opt=opt)
         np.testing.assert_allclose(rows.params[j], one.params, rtol=1e-12, atol=1e-14)
