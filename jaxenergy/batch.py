@@ -80,7 +80,6 @@ class Partial(NamedTuple):
 # Kernels (one work item; vmapped over a chunk and compiled by the Evaluator).
 
 
-# --- time-law work items: the law's raw parameters ride at the end of the item's parameters ---
 def split_law(task: Task, params, law: int = 0):
     """(profile parameters, progress function) of an item's parameters: with ``law`` = K > 0 the
     last K entries are a co-designed time law's raw parameters (:mod:`jaxenergy.timelaw`);
@@ -88,7 +87,6 @@ def split_law(task: Task, params, law: int = 0):
     if not law:
         return params, None
     return params[..., :-law], timelaw.progress_fn(task.duration, params[..., -law:])
-# --- end of the time-law work items ---
 
 
 def item_streams(robot: Robot, task: Task, family, params, t, exact: EnergyOptions, smooth: EnergyOptions,

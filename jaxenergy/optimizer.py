@@ -312,39 +312,6 @@ def baseline(task: Task, robot: Robot | None = None, options: EnergyOptions = En
 # Quasi-random candidates.
 
 
-def law_candidates(task: Task, kind: str, n: int, law: TimeLawOptions, seed: int = 0, x0=None) -> np.ndarray:
-    """Stage-1 candidates (max(n, len(special)), n_params + K) of a co-designed time law: the
-    orientation [rad] then the law's raw parameters.
-
-    The special points: the nominal orientation (with ``law.free_orientation=False`` the held
-    one, the first warm start) on the trapezoid's law, and the warm starts ``x0`` (K, n_params)
-    on the law's warm start (:meth:`TimeLawOptions.start`). Then quasi-random orientations as in
-    :func:`candidates` (held, when the law is optimised alone), each with the law's warm start
-    perturbed uniformly by up to ``law.spread`` per raw parameter (``default_rng(seed)``).
-    """
-    lower, upper = (np.asarray(b, dtype=float) for b in prof.param_bounds(task, kind))
-    dim, k, bound = lower.size, law.n_params, timelaw.RAW_BOUND
-    w0, trap = law.start(task), timelaw.trapezoid_params(task, law.control_points)
-    nominal = np.clip(np.asarray(prof.nominal_params(task, kind), dtype=float), lower, upper)
-    warm = None if x0 is None else np.clip(np.asarray(x0, dtype=float).reshape(-1, dim), lower, upper)
-    held = nominal if warm is None else warm[0]
-    if not law.free_orientation:
-        nominal = held
-        warm = None if warm is None else np.broadcast_to(held, warm.shape)
-    special = [np.concatenate([nominal, trap])[None]]
-    special.append(np.hstack([nominal[None] if warm is None else warm, np.broadcast_to(w0, (1 if warm is None
-                                                                                          else len(warm), k))]))
-    special = np.vstack(special)
-    m = max(n - len(special), 1)
-    if law.free_orientation:
-        u = halton(m, dim, seed) if dim <= MAX_HALTON_DIM else np.random.default_rng(seed).uniform(size=(m, dim))
-        orient = lower + (upper - lower) * u
-    else:
-        orient = np.broadcast_to(held, (m, dim))
-    rng = np.random.default_rng(seed + 1)
-    raw = np.clip(w0 + law.spread * (2.0 * rng.uniform(size=(m, k)) - 1.0), -bound, bound)
-    return np.vstack([special, np.hstack([orient, raw])])[:max(n, len(special))]
-
 MAX_HALTON_DIM = 16
 """Boxes of up to this many parameters screen Halton points; beyond, uniform random points."""
 
@@ -388,8 +355,45 @@ def candidates(task: Task, kind: str, n: int, seed: int = 0, x0=None) -> np.ndar
                                  for c in range(2 ** dim)]))
     special = np.vstack(special)
     m = max(n - len(special), 1)
-    u = halton(m, dim, seed) if dim <= MAX_HALTON_DIM else np.random.default_rng(seed).uniform(size=(m, dim))
-    return np.vstack([special, lower + (upper - lower) * u])[:max(n, len(special))]
+    return np.vstack([special, lower + (upper - lower) * _unit_points(m, dim, seed)])[:max(n, len(special))]
+
+
+def _unit_points(m: int, dim: int, seed: int) -> np.ndarray:
+    """(m, dim) screening points in the unit box: scrambled Halton points up to
+    :data:`MAX_HALTON_DIM` parameters, uniform points of ``default_rng(seed)`` beyond."""
+    return halton(m, dim, seed) if dim <= MAX_HALTON_DIM else np.random.default_rng(seed).uniform(size=(m, dim))
+
+
+def law_candidates(task: Task, kind: str, n: int, law: TimeLawOptions, seed: int = 0, x0=None) -> np.ndarray:
+    """Stage-1 candidates (max(n, len(special)), n_params + K) of a co-designed time law: the
+    orientation [rad] then the law's raw parameters.
+
+    The special points: the nominal orientation (with ``law.free_orientation=False`` the held
+    one, the first warm start) on the trapezoid's law, and the warm starts ``x0`` (K, n_params)
+    on the law's warm start (:meth:`TimeLawOptions.start`). Then quasi-random orientations as in
+    :func:`candidates` (held, when the law is optimised alone), each with the law's warm start
+    perturbed uniformly by up to ``law.spread`` per raw parameter (``default_rng(seed)``).
+    """
+    lower, upper = (np.asarray(b, dtype=float) for b in prof.param_bounds(task, kind))
+    dim, k, bound = lower.size, law.n_params, timelaw.RAW_BOUND
+    w0, trap = law.start(task), timelaw.trapezoid_params(task, law.control_points)
+    nominal = np.clip(np.asarray(prof.nominal_params(task, kind), dtype=float), lower, upper)
+    warm = None if x0 is None else np.clip(np.asarray(x0, dtype=float).reshape(-1, dim), lower, upper)
+    held = nominal if warm is None else warm[0]
+    if not law.free_orientation:
+        nominal = held
+        warm = None if warm is None else np.broadcast_to(held, warm.shape)
+    starts = nominal[None] if warm is None else warm
+    special = np.vstack([np.concatenate([nominal, trap])[None],
+                         np.hstack([starts, np.broadcast_to(w0, (len(starts), k))])])
+    m = max(n - len(special), 1)
+    if law.free_orientation:
+        orient = lower + (upper - lower) * _unit_points(m, dim, seed)
+    else:
+        orient = np.broadcast_to(held, (m, dim))
+    rng = np.random.default_rng(seed + 1)
+    raw = np.clip(w0 + law.spread * (2.0 * rng.uniform(size=(m, k)) - 1.0), -bound, bound)
+    return np.vstack([special, np.hstack([orient, raw])])[:max(n, len(special))]
 
 
 # ---------------------------------------------------------------------------------------
@@ -718,11 +722,7 @@ def _descend(ev: Evaluator, probs, screens, opt: OptimizerOptions, progress):
                 past = np.nanmin(d.history[:step - opt.window + 1, r])
                 if abs(past - d.best_J[r]) <= opt.rtol * max(abs(d.best_J[r]), 1e-12):
                     d.converged[r], d.active[r] = True, False
-        # NumPy in: no eager conversion programs
-        if rate is None:
-            state, Un = update(state, d.u, G * masks, d.active)
-        else:
-            state, Un = update(state, d.u, G * masks, d.active, rate)
+        state, Un = update(state, d.u, G * masks, d.active, rate)  # NumPy in: no eager conversion programs
         Un = np.asarray(Un)
         d = d._replace(u=Un, last_move=np.where(d.active, np.max(np.abs(Un - d.u), axis=1), d.last_move))
     if progress:

@@ -235,6 +235,8 @@ def _calls_lapack(module: bytes) -> bool:
     except Exception:  # noqa: BLE001 - another jaxlib: set LAPACK up whenever the word appears
         targets = [b"lapack"]
     return any(t in module for t in targets) or not targets
+
+
 _PATCHED = False
 
 
