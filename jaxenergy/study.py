@@ -389,7 +389,7 @@ def result_row(result, j: int, enforced=None, task=None) -> dict:
         e = enforced
         good = e.status == "ok"
         nominal = float(result.nominal_energy[j])
-        row["enforced_status"] = ("feasible" if e.feasible else "limits") if good else str(e.status)
+        row["enforced_status"] = optimum_status(e)
         if good:
             with np.errstate(invalid="ignore", divide="ignore"):
                 row.update(enforced_J=_fmt(e.energy), enforced_saving_percent=_fmt(100.0 * (1.0 - e.energy / nominal)),
@@ -425,6 +425,14 @@ def headline(rows) -> dict:
     return out
 
 
+def optimum_status(result) -> str:
+    """The status of an optimum in a study's headline: ``"feasible"`` (within the rated limits),
+    ``"limits"`` (not), or why the task has none (its ``status``)."""
+    if getattr(result, "status", "ok") != "ok":
+        return str(result.status)
+    return "feasible" if result.feasible else "limits"
+
+
 def optimum_summary(task, family: str, result, nominal_J: float) -> dict:
     """One optimum (an :class:`jaxenergy.optimizer.OptimizeResult`) as a point of a study's headline:
     ``energy_J``, ``saving_percent`` against ``nominal_J``, ``status`` (``"feasible"``: within the
@@ -435,7 +443,7 @@ def optimum_summary(task, family: str, result, nominal_J: float) -> dict:
     with np.errstate(invalid="ignore", divide="ignore"):
         saving = 100.0 * (1.0 - energy / float(nominal_J))
     return {"energy_J": energy, "saving_percent": float(saving) if good else float("nan"),
-            "status": ("feasible" if result.feasible else "limits") if good else str(result.status),
+            "status": optimum_status(result),
             "feasible": bool(good and result.feasible), "reason": str(result.infeasible_reason),
             "params": [float(x) for x in np.asarray(result.params).reshape(-1)],
             "corner": bool(good and on_corner(task, family, result.params))}
