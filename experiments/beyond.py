@@ -5,11 +5,13 @@ families; free-form clamped cubic B-splines of pitch and yaw (``bspline<M>``, M 
 points per angle, rest to rest) warm-started from that optimum (least-squares fit,
 :func:`jaxenergy.profiles.fit_params`) and refined by the optimiser's projected descent with
 autodiff gradients; and the largest free-form family once more without the speed limit (to
-show why the limits matter). Every optimum is constrained by the limits as a penalty
+show why the limits matter). Every headline optimum is constrained by the limits as a penalty
 (:class:`jaxenergy.limits.LimitOptions` ``enforce=True``): joint speed within
 ``max(qd_max, the nominal motion's peak on that joint)`` (:func:`jaxenergy.limits.speed_caps`),
-peak joint torque, RMS motor torque, joint range. Each row is re-simulated in MuJoCo
-(:func:`jaxenergy.verify.verify_rows`, the ``reproduce --verify`` thresholds).
+peak joint torque, RMS motor torque, joint range. Beside every row, ``unconstrained``: the same
+chain of optima (the paper's best, then each ``bspline<M>``) by the same optimiser with the
+limits off, reported against the same caps (as the real-job rows). Each row is re-simulated in
+MuJoCo (:func:`jaxenergy.verify.verify_rows`, the ``reproduce --verify`` thresholds).
 
     python experiments/beyond.py [--quick] --out DIR
 
@@ -131,7 +133,44 @@ def row(case, family, result, e0, caps, drive, options):
     }
 
 
+def best_of(results):
+    """The lowest-energy feasible result (the lowest-energy one if none is feasible)."""
+    return min((r for r in results if r.feasible), key=lambda r: r.energy, default=None) \
+        or min(results, key=lambda r: r.energy)
+
+
+def unconstrained_entry(task, result, e0):
+    """The unconstrained optimum beside a row (``row["unconstrained"]``): profile, params, energy,
+    saving against ``e0``, feasible against the same caps, why not, its status and whether it lies
+    on a corner of the angle box (:func:`jaxenergy.study.optimum_status`, :func:`jaxenergy.study.on_corner`)."""
+    return {"profile": result.profile, "params": [float(x) for x in result.params],
+            "energy_J": float(result.energy), "saving_percent": 100.0 * (e0 - float(result.energy)) / e0,
+            "feasible": bool(result.feasible), "infeasible_reason": result.infeasible_reason,
+            "status": runner.optimum_status(result), "corner": runner.on_corner(task, result.profile, result.params)}
+
+
+def chain(task, capped, options, cfg, limits):
+    """The best of the paper's families and ``bspline<M>`` for each M of the configuration, each
+    warm-started from the fit of the paper's best (and of the previous M's optimum), all under
+    ``limits``: (the paper's best, [the free-form optima])."""
+    best = best_of(optimize_many([(task, k, "energy") for k in cfg["PAPER_FAMILIES"]], capped, options,
+                                 cfg["PAPER_OPT"], limits=limits))
+    target = prof.orientation(task, best.profile, best.params)
+    free = []
+    for m in cfg["CONTROL_POINTS"]:
+        kind = prof.bspline_name(m)
+        x0 = prof.fit_params(task, kind, target)[None]
+        if free:  # also the previous free-form optimum, refitted
+            prev = free[-1]
+            x0 = np.vstack([x0, prof.fit_params(task, kind, prof.orientation(task, prev.profile, prev.params))])
+        free.append(optimize(task, kind, robot=capped, options=options, opt=cfg["FREE_OPT"], limits=limits, x0=x0))
+    return best, free
+
+
 def study(cfg, progress=print):
+    """The main rows: per drive and case, the paper's best and the free-form optima with the
+    limits enforced (the headline), the largest free-form family without the speed limit, and
+    beside every row the unconstrained optimum of the same chain (:func:`chain`, limits off)."""
     robot = ur5()
     rows, timing = [], {}
     for drive, options in cfg["DRIVES"].items():
@@ -141,22 +180,10 @@ def study(cfg, progress=print):
             e0, peak0 = nominal(task, options)
             caps = lim.speed_caps(robot, peak0)
             capped = lim.with_speed_caps(robot, caps)
-            paper = optimize_many([(task, k, "energy") for k in cfg["PAPER_FAMILIES"]], capped, options,
-                                  cfg["PAPER_OPT"], limits=LIMITS)
-            best = min((r for r in paper if r.feasible), key=lambda r: r.energy, default=None) \
-                or min(paper, key=lambda r: r.energy)
-            rows.append(row(case, "paper", best, e0, caps, drive, options))
+            best, free = chain(task, capped, options, cfg, LIMITS)
+            mine = [row(case, "paper", best, e0, caps, drive, options)]
+            mine += [row(case, "free-form", r, e0, caps, drive, options) for r in free]
             target = prof.orientation(task, best.profile, best.params)
-            free = []
-            for m in cfg["CONTROL_POINTS"]:
-                kind = prof.bspline_name(m)
-                x0 = prof.fit_params(task, kind, target)[None]
-                if free:  # also the previous free-form optimum, refitted
-                    prev = free[-1]
-                    x0 = np.vstack([x0, prof.fit_params(task, kind, prof.orientation(task, prev.profile, prev.params))])
-                r = optimize(task, kind, robot=capped, options=options, opt=cfg["FREE_OPT"], limits=LIMITS, x0=x0)
-                free.append(r)
-                rows.append(row(case, "free-form", r, e0, caps, drive, options))
             # the largest free-form family without the speed limit (torque and range limits kept)
             fast = lim.with_speed_caps(robot, np.full(robot.n_joints, NO_SPEED_LIMIT))
             kind = free[-1].profile
@@ -170,11 +197,17 @@ def study(cfg, progress=print):
             rep = limits_report_dict(summ)
             r = r._replace(limits=rep, feasible=bool(rep["all_ok"]), active_constraints=tuple(active_constraints(rep)),
                            infeasible_reason="" if rep["all_ok"] else "speed limit off in the optimisation")
-            rows.append(row(case, "free-form, no speed limit", r, e0, caps, drive, options))
+            mine.append(row(case, "free-form, no speed limit", r, e0, caps, drive, options))
+            # beside every row: the same chain with the limits off (reported against the same caps)
+            u_best, u_free = chain(task, capped, options, cfg, lim.LimitOptions())
+            for x, u in zip(mine, [u_best] + u_free + u_free[-1:]):
+                x.update(nominal_energy_J=e0, limits="enforced", corner=runner.on_corner(task, x["profile"], x["params"]),
+                         unconstrained=unconstrained_entry(task, u, e0))
+            rows += mine
             timing[f"{case} {drive}"] = round(time.perf_counter() - t0, 2)
             progress(f"{case} {drive}: nominal {e0:.2f} J; " + "; ".join(
-                f"{x['profile']} {x['saving_percent']:.2f} % {'ok' if x['feasible'] else 'INFEASIBLE'}"
-                for x in rows if x["test_case"] == case and x["drive_mode"] == drive))
+                f"{x['profile']} {x['saving_percent']:.2f} % {'ok' if x['feasible'] else 'INFEASIBLE'} "
+                f"(unconstrained {x['unconstrained']['saving_percent']:.2f} %) E={x['energy_J']!r}" for x in mine))
     return rows, timing
 
 
@@ -203,12 +236,6 @@ REAL_JOBS = dict(CASES=("weld-seam", "paint-arc"), ROBOTS=("ur5", "ur10e"), DRIV
                  FREE_OPT=dataclasses.replace(FREE_OPT, gradient="auto"))
 REAL_JOBS_QUICK = dict(CASES=("paint-arc",), ROBOTS=("ur5",), PAPER_FAMILIES=("poly5",), CONTROL_POINTS=4,
                        PAPER_OPT=QUICK["PAPER_OPT"], FREE_OPT=QUICK["FREE_OPT"])
-
-
-def best_of(results):
-    """The lowest-energy feasible result (the lowest-energy one if none is feasible)."""
-    return min((r for r in results if r.feasible), key=lambda r: r.energy, default=None) \
-        or min(results, key=lambda r: r.energy)
 
 
 def real_jobs_study(cfg, progress=print):
@@ -240,10 +267,7 @@ def real_jobs_study(cfg, progress=print):
                     r = row(case, family, out["enforced"][j], e0, caps, drive, options)
                     u = out["unconstrained"][j]
                     r.update(robot=robot_name, nominal_energy_J=e0, limits="enforced",
-                             unconstrained={"profile": u.profile, "params": [float(x) for x in u.params],
-                                            "energy_J": float(u.energy),
-                                            "saving_percent": 100.0 * (e0 - float(u.energy)) / e0,
-                                            "feasible": bool(u.feasible), "infeasible_reason": u.infeasible_reason})
+                             unconstrained=unconstrained_entry(task, u, e0))
                     rows.append(r)
                 timing[f"{case} {robot_name} {drive}"] = round(time.perf_counter() - t0, 2)
                 progress(f"{case} {robot_name} {drive}: nominal {e0:.2f} J; " + "; ".join(
@@ -582,6 +606,9 @@ def figures(rows, out, cfg):
             feas = [next((r["feasible"] for r in sel if r["drive_mode"] == d and label(r) == lab), True)
                     for lab in labels]
             bars = ax.bar(np.arange(len(labels)) + j * width, vals, width, label=d)
+            free = [next((r["unconstrained"]["saving_percent"] for r in sel if r["drive_mode"] == d
+                          and label(r) == lab), np.nan) for lab in labels]
+            ax.plot(np.arange(len(labels)) + j * width, free, "k_", ms=8, label="unconstrained" if j == 0 else None)
             for b, ok in zip(bars, feas):
                 if not ok:
                     b.set_hatch("//")
@@ -591,7 +618,7 @@ def figures(rows, out, cfg):
                         ha="center", va="bottom")
         ax.set_xticks(np.arange(len(labels)) + 0.4 - width / 2, labels, fontsize=7)
         ax.set_ylabel("saving vs nominal [%]")
-        ax.set_title(f"{case} (hatched: infeasible)")
+        ax.set_title(f"{case} (bars: limits enforced, hatched: infeasible; -: unconstrained)", fontsize=9)
         ax.legend(fontsize=7)
     fig.tight_layout()
     paths.append(os.path.join(out, "beyond_savings.png"))
@@ -647,17 +674,29 @@ def _limit_cells(r) -> str:
 
 def markdown(rows, settings, timing) -> str:
     """The table of beyond.json as markdown (beyond.md)."""
+    star = lambda x: " *" if x.get("corner") else ""  # noqa: E731
+    corners = sum(bool(r["unconstrained"]["corner"]) for r in rows), sum(bool(r.get("corner")) for r in rows)
     lines = ["# Beyond the paper's five families", "",
              f"Command: `{settings['command']}`; load average at the end {settings['load_average']}; "
              f"total {timing['total_s']} s. Speed cap per joint: max(pi rad/s, the nominal motion's peak). "
-             "Saving against the nominal orientation under the same drive model. Every row re-simulated in "
-             f"MuJoCo ({settings['verification_backend']}, the `reproduce --verify` thresholds).", "",
-             "| test case | drive | family | profile | energy [J] | saving [%] | peak speed / cap, worst joint "
-             "| active constraints | feasible | verified |",
-             "|---|---|---|---|---:|---:|---|---|---|---|"]
+             "Headline: the saving of the optimum with the limits enforced (`LimitOptions(enforce=True)`), feasible "
+             "or not named per row; beside it the unconstrained optimum of the same chain (the paper's best "
+             "family, then each `bspline<M>` warm-started from it, with the limits off and reported against the "
+             "same caps; the `no speed limit` row, which keeps the torque and range limits, has the largest "
+             "`bspline<M>`'s beside it). Saving against the nominal orientation under the same drive model. Every "
+             f"row re-simulated in MuJoCo ({settings['verification_backend']}, the `reproduce --verify` thresholds; "
+             "the enforced optimum). `*`: the optimum lies on a corner of the angle box "
+             f"({corners[0]} of {len(rows)} unconstrained optima, {corners[1]} of {len(rows)} enforced ones).", "",
+             "| test case | drive | family | profile | energy [J] | saving, limits enforced [%] "
+             "| peak speed / cap, worst joint | active constraints | feasible | verified "
+             "| unconstrained: profile | [J] | saving [%] | feasible |",
+             "|---|---|---|---|---:|---:|---|---|---|---|---|---:|---:|---|"]
     for r in rows:
-        lines.append(f"| {r['test_case']} | {r['drive_mode']} | {r['family']} | {r['profile']} | {r['energy_J']:.3f} "
-                     f"| {r['saving_percent']:.2f} " + _limit_cells(r))
+        u = r["unconstrained"]
+        lines.append(f"| {r['test_case']} | {r['drive_mode']} | {r['family']} | {r['profile']} | {r['energy_J']:.3f}{star(r)} "
+                     f"| **{r['saving_percent']:.2f}** " + _limit_cells(r)
+                     + f" {u['profile']} | {u['energy_J']:.3f}{star(u)} | {u['saving_percent']:.2f} "
+                     f"| {'yes' if u['feasible'] else 'no'} |")
     return "\n".join(lines) + "\n"
 
 

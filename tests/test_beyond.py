@@ -145,3 +145,79 @@ def test_bad_study_arguments_are_one_line_errors(tmp_path, capsys, argv, part):
     err = capsys.readouterr().err.strip()
     assert rc == 2 and part in err and len(err.splitlines()) == 1, err
     assert not (tmp_path / "out").exists()
+
+
+UNCONSTRAINED = {"profile", "params", "energy_J", "saving_percent", "feasible", "infeasible_reason", "status",
+                 "corner"}
+
+
+def _check_unconstrained(rows):
+    """Every main row has the unconstrained optimum beside its headline, consistent with itself:
+    its saving from its energy and the row's nominal, its status from its feasibility, the
+    free-form rows' of the same family, the ``no speed limit`` row's that of the largest M."""
+    for i, r in enumerate(rows):
+        u = r.get("unconstrained")
+        assert isinstance(u, dict) and UNCONSTRAINED <= set(u), (i, r["family"], r["profile"])
+        assert r["limits"] == "enforced" and isinstance(r["corner"], bool) and isinstance(u["corner"], bool)
+        e0 = r["nominal_energy_J"]
+        assert u["saving_percent"] == pytest.approx(100.0 * (e0 - u["energy_J"]) / e0, rel=1e-12)
+        assert r["saving_percent"] == pytest.approx(100.0 * (e0 - r["energy_J"]) / e0, rel=1e-12)
+        assert u["status"] == ("feasible" if u["feasible"] else "limits")
+        assert u["feasible"] == (u["infeasible_reason"] == "")
+        if r["family"] == "free-form":
+            assert u["profile"] == r["profile"] and len(u["params"]) == 2 * r["control_points"]
+        if r["family"] == "free-form, no speed limit":
+            assert u == rows[i - 1]["unconstrained"] and rows[i - 1]["profile"] == r["profile"]
+
+
+def _reevaluate(row):
+    """The unconstrained optimum of ``row`` re-evaluated by the API (another code path than the
+    optimiser's kernel) on the UR5 with the row's speed caps: (energy [J], within the limits)."""
+    from jaxenergy import limits as lim
+    from jaxenergy import profiles as prof
+    from jaxenergy.api import evaluate
+    from jaxenergy.results import limits_report_dict
+    from jaxenergy.robot import ur5
+    from jaxenergy.taskfile import resolve_task
+
+    from references import drive_variants
+
+    u = row["unconstrained"]
+    if u["profile"].startswith("bspline"):
+        prof.register_bspline(prof.control_points(u["profile"]))
+    robot = lim.with_speed_caps(ur5(), np.asarray(row["speed_cap_rad_s"]))
+    rec = evaluate(resolve_task(row["test_case"]), u["profile"], u["params"], robot=robot,
+                   energy=drive_variants()[row["drive_mode"]], limits=True)
+    return float(rec.energy), bool(limits_report_dict(rec.limits)["all_ok"])
+
+
+def test_committed_main_rows_carry_the_unconstrained_optimum():
+    """experiments/results/beyond.json: every main row has the unconstrained optimum beside the
+    limits-enforced headline; one of them (paper-tc1, the paper's drive, bspline16: the speed cap
+    binds) re-evaluated independently."""
+    with open(os.path.join(ROOT, "experiments", "results", "beyond.json")) as f:
+        rows = json.load(f)["rows"]
+    assert len(rows) == 40
+    _check_unconstrained(rows)
+    r = next(x for x in rows if x["test_case"] == "paper-tc1" and x["drive_mode"] == "per_motor"
+             and x["family"] == "free-form" and x["profile"] == "bspline16")
+    energy, ok = _reevaluate(r)
+    assert energy == pytest.approx(r["unconstrained"]["energy_J"], rel=1e-9)
+    assert ok == r["unconstrained"]["feasible"]
+
+
+def test_quick_rows_carry_the_unconstrained_optimum(quick):
+    """The new code path on --quick: the columns, an independent re-evaluation, and where no limit
+    binds (poly5 on paper-tc1, the paper's optimum) the unconstrained optimum is the enforced one."""
+    out, data = quick
+    rows = data["rows"]
+    _check_unconstrained(rows)
+    paper = rows[0]
+    u = paper["unconstrained"]
+    energy, ok = _reevaluate(paper)
+    assert energy == pytest.approx(u["energy_J"], rel=1e-9) and ok == u["feasible"]
+    assert u["profile"] == "poly5" and u["feasible"] and paper["active_constraints"] == []
+    assert u["energy_J"] == pytest.approx(paper["energy_J"], rel=1e-9)
+    md = (out / "beyond.md").read_text()
+    assert "| unconstrained: profile | [J] | saving [%] | feasible |" in md
+    assert f"| poly5 | {u['energy_J']:.3f}" in md
