@@ -201,7 +201,8 @@ def study(cfg, progress=print):
             # beside every row: the same chain with the limits off (reported against the same caps)
             u_best, u_free = chain(task, capped, options, cfg, lim.LimitOptions())
             for x, u in zip(mine, [u_best] + u_free + u_free[-1:]):
-                x.update(nominal_energy_J=e0, limits="enforced", corner=runner.on_corner(task, x["profile"], x["params"]),
+                x.update(nominal_energy_J=e0, limits="enforced",
+                         corner=runner.on_corner(task, x["profile"], x["params"]),
                          unconstrained=unconstrained_entry(task, u, e0))
             rows += mine
             timing[f"{case} {drive}"] = round(time.perf_counter() - t0, 2)
@@ -693,8 +694,8 @@ def markdown(rows, settings, timing) -> str:
              "|---|---|---|---|---:|---:|---|---|---|---|---|---:|---:|---|"]
     for r in rows:
         u = r["unconstrained"]
-        lines.append(f"| {r['test_case']} | {r['drive_mode']} | {r['family']} | {r['profile']} | {r['energy_J']:.3f}{star(r)} "
-                     f"| **{r['saving_percent']:.2f}** " + _limit_cells(r)
+        lines.append(f"| {r['test_case']} | {r['drive_mode']} | {r['family']} | {r['profile']} "
+                     f"| {r['energy_J']:.3f}{star(r)} | **{r['saving_percent']:.2f}** " + _limit_cells(r)
                      + f" {u['profile']} | {u['energy_J']:.3f}{star(u)} | {u['saving_percent']:.2f} "
                      f"| {'yes' if u['feasible'] else 'no'} |")
     return "\n".join(lines) + "\n"
