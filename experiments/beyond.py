@@ -201,8 +201,7 @@ def study(cfg, progress=print):
             # beside every row: the same chain with the limits off (reported against the same caps)
             u_best, u_free = chain(task, capped, options, cfg, lim.LimitOptions())
             for x, u in zip(mine, [u_best] + u_free + u_free[-1:]):
-                x.update(nominal_energy_J=e0, limits="enforced",
-                         corner=runner.on_corner(task, x["profile"], x["params"]),
+                x.update(nominal_energy_J=e0, corner=runner.on_corner(task, x["profile"], x["params"]),
                          unconstrained=unconstrained_entry(task, u, e0))
             rows += mine
             timing[f"{case} {drive}"] = round(time.perf_counter() - t0, 2)

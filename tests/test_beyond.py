@@ -158,7 +158,7 @@ def _check_unconstrained(rows):
     for i, r in enumerate(rows):
         u = r.get("unconstrained")
         assert isinstance(u, dict) and UNCONSTRAINED <= set(u), (i, r["family"], r["profile"])
-        assert r["limits"] == "enforced" and isinstance(r["corner"], bool) and isinstance(u["corner"], bool)
+        assert isinstance(r["corner"], bool) and isinstance(u["corner"], bool)
         e0 = r["nominal_energy_J"]
         assert u["saving_percent"] == pytest.approx(100.0 * (e0 - u["energy_J"]) / e0, rel=1e-12)
         assert r["saving_percent"] == pytest.approx(100.0 * (e0 - r["energy_J"]) / e0, rel=1e-12)
