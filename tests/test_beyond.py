@@ -1,4 +1,5 @@
-"""experiments/beyond.py --quick end to end, and the CLI round trip of its rows."""
+"""experiments/beyond.py --quick end to end, the CLI round trip of its rows, and the unconstrained optimum beside
+every committed main row."""
 
 import importlib.util
 import json
