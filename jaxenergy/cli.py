@@ -1,16 +1,9 @@
 """Command-line interface: ``jaxenergy evaluate|optimize|reproduce|verify|export|animate``.
 
 All argument parsing and all printing of the package are here; the modules below compute and
-write files. A user error is one line naming the value and what was expected, exit status 2, no
-traceback; a motion beyond a rated limit exits 3, a singular or non-physical one 4
-(:data:`EXIT_STATUS_HELP`, README.md "Command line"). Numeric options accept negative values as
-typed (:func:`join_negative_values`). Every command logs through the ``jaxenergy`` logger
-(``-q``/``-v``), shows progress (:class:`Progress`), uses JAX's persistent compilation cache
-unless ``--no-cache`` and checks every output path before any work (:func:`check_output_path`).
-
-Imports: at module level only the standard library, tqdm and :mod:`jaxenergy.errors`; the library
-(JAX, MuJoCo) is imported after the arguments are parsed, so that ``--help``, ``--version`` and
-argument errors answer without JAX (tests/test_files_and_cli.py). Keep new imports inside functions.
+write files. Exit statuses: :data:`EXIT_STATUS_HELP`. At module level only the standard library,
+tqdm and :mod:`jaxenergy.errors` are imported: keep library imports inside functions, so that
+``--help`` and argument errors answer without JAX (docs/internals.md, "jaxenergy/cli.py").
 """
 
 from __future__ import annotations
@@ -279,15 +272,9 @@ def configure_logging(verbosity: int = 0, stream=None) -> int:
 
 
 def quiet_native_logs(verbosity: int = 0) -> None:
-    """Hide XLA's and JAX's own log lines ("Very slow compile?", "Constant folding an
-    instruction is taking > 1s", the absl banner) unless ``-v``.
-
-    Runs before the first JAX import: XLA's C++ logging reads ``TF_CPP_MIN_LOG_LEVEL`` when
-    jaxlib loads (3 hides its INFO, WARNING and ERROR lines; a real error still reaches the
-    user as a Python exception), and JAX sets the C++ level again from its Python logger's
-    level when it loads (``jax_logging_level``: CRITICAL maps to 3, ERROR to 2, which would
-    let the alarms through). A ``TF_CPP_MIN_LOG_LEVEL`` or ``JAX_LOGGING_LEVEL`` the user set
-    wins. The command line only: importing the library changes nothing.
+    """Hide XLA's and JAX's own log lines ("Very slow compile?", the absl banner) unless ``-v``;
+    before the first JAX import (``TF_CPP_MIN_LOG_LEVEL=3`` and JAX's logger at CRITICAL, which
+    maps to the same C++ level; docs/internals.md, "jaxenergy/cli.py"). A level the user set wins.
     """
     if verbosity > 0 or "TF_CPP_MIN_LOG_LEVEL" in os.environ or "JAX_LOGGING_LEVEL" in os.environ:
         return
@@ -800,19 +787,19 @@ def format_claims(results: list[dict]) -> str:
     from jaxenergy.verify import CLAIM_RTOL
 
     lines = []
-    for what, key, head in (("claims", "claims", "figures stated"), ("statements", "statements", "statements")):
+    for key in ("claims", "statements"):
         from_rows = [r.get(key, {}) for r in results]
         stated = sum(len(c) for c in from_rows)
         bad = [(i, k, c) for i, claims in enumerate(from_rows) for k, c in claims.items() if not c["ok"]]
         with_claims = sum(bool(c) for c in from_rows)
-        if what == "claims":
-            text = (f"claims: {stated - len(bad)} of {stated} {head} by {with_claims} of {len(results)} rows agree "
-                    f"with the recomputed ones (relative tolerance {CLAIM_RTOL:g})")
-        elif not stated:
-            continue
-        else:
+        if key == "claims":
+            text = (f"claims: {stated - len(bad)} of {stated} figures stated by {with_claims} of {len(results)} "
+                    f"rows agree with the recomputed ones (relative tolerance {CLAIM_RTOL:g})")
+        elif stated:
             text = (f"statements: {stated - len(bad)} of {stated} (outcome, bounds, time grid) of {with_claims} rows "
                     "agree with the recomputed ones")
+        else:
+            continue
         lines.append(text + ("" if not bad else f"; {len(bad)} DISAGREE:"))
         for i, k, c in bad:
             r = results[i]
@@ -1100,10 +1087,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _os_error_text(e: OSError) -> str:
-    return f"{e.filename}: {e.strerror}" if e.filename and e.strerror else str(e)
-
-
 def main(argv=None) -> int:
     """``jaxenergy ...``; returns the exit status (:data:`EXIT_STATUS_HELP`; 2: bad input or an
     unwritable file, one line on stderr; 4: :class:`~jaxenergy.errors.NumericalError`, no
@@ -1137,7 +1120,8 @@ def main(argv=None) -> int:
         return EXIT_USAGE
     except OSError as e:  # a file the work could not read or write
         LOG.debug("%s", e, exc_info=True)
-        print(f"jaxenergy: error: {_os_error_text(e)}", file=sys.stderr)
+        print(f"jaxenergy: error: {f'{e.filename}: {e.strerror}' if e.filename and e.strerror else e}",
+              file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("jaxenergy: interrupted", file=sys.stderr)

@@ -42,24 +42,10 @@ def atomic_write(path, data, mode: str = "w") -> None:
     """Write ``data`` (str, or bytes with ``mode="wb"``) to ``path`` atomically.
 
     A temporary file in the destination's folder (created if missing) receives the data, is
-    flushed to disk, then renamed onto the destination (``os.replace``); on any error or
-    interruption the temporary file is removed and the destination keeps its old content.
-    Text is UTF-8.
-
-    Modes and links are left as ``open(path, "w")`` leaves them:
-
-    * a new file gets mode ``0o666`` less the process umask (the temporary file is created
-      by ``os.open`` with that mode, so the kernel applies the umask and a folder's default
-      ACL);
-    * an existing file keeps its permission bits and, where the process may set them, its
-      owner and group;
-    * a symbolic link is followed: the file it points to is replaced and the link stays (a
-      link to a missing file creates that file);
-    * an existing destination that is not a regular file or a folder (``/dev/stdout``, a
-      FIFO) is written in place, not replaced.
-
-    As with any atomic rename, a file with several hard links is replaced under this name
-    only (its other names keep the old content).
+    flushed to disk, then renamed onto the destination (``os.replace``); on any error the
+    destination keeps its old content. Text is UTF-8. Modes, owners, links and non-regular
+    destinations are treated as ``open(path, "w")`` treats them (docs/internals.md,
+    "jaxenergy/results.py").
     """
     path = os.fspath(path)
     target = os.path.realpath(path)  # a symbolic link: replace the file it points to
@@ -209,14 +195,9 @@ def _task_of(obj, index: int) -> Task:
         if not isinstance(spec, dict):
             raise JaxEnergyError(f"results row {index}: task_spec = {describe(spec)}: expected an object "
                                  "(Task.to_dict())")
-        try:
-            task = Task.from_dict(spec)
-        except (TypeError, ValueError, OverflowError) as e:
-            raise JaxEnergyError(f"results row {index}: bad task_spec: {e}") from None
-        # the rules of a task file (positive duration, sampling, bounds, ...) hold for a spec too
-        try:
-            validate_task(task)
-        except TaskError as e:
+        try:  # the rules of a task file (positive duration, sampling, bounds, ...) hold for a spec too
+            task = validate_task(Task.from_dict(spec))
+        except (TypeError, ValueError, OverflowError) as e:  # TaskError included
             raise JaxEnergyError(f"results row {index}: bad task_spec: {e}") from None
         if task.samples > MAX_SAMPLES:
             raise JaxEnergyError(f"results row {index}: bad task_spec: samples = {task.samples}: expected at most "
@@ -334,9 +315,14 @@ def _num(x):
     return x if math.isfinite(x) else None
 
 
+_QUANTITIES = {"position": "q unwrapped along time vs [q_min, q_max]", "speed": "|qd| vs qd_max",
+               "torque_peak": "n * eta * |tau_m| (motor torque at the joint) vs peak joint torque",
+               "torque_rms": "RMS of tau_m over the motion vs continuous torque T_cs (motor side)"}
+
+
 def _check_dict(name: str, c: Check) -> dict:
-    per = np.asarray(c.per_joint, dtype=float)
-    d = {
+    ratios = np.asarray(c.per_joint_ratio, dtype=float)
+    return {
         "ok": bool(c.ok),
         "worst_joint": int(c.joint) + 1,
         "peak": _num(c.peak),
@@ -344,20 +330,11 @@ def _check_dict(name: str, c: Check) -> dict:
         "ratio": _num(c.ratio),
         "time_s": None if name == "torque_rms" else _num(c.time),
         "unit": _UNITS[name],
-        "per_joint_peak": [_num(v) for v in per],
-        "per_joint_ratio": [_num(v) for v in np.asarray(c.per_joint_ratio, dtype=float)],
+        "per_joint_peak": [_num(v) for v in np.asarray(c.per_joint, dtype=float)],
+        "per_joint_ratio": [_num(v) for v in ratios],
+        "violating_joints": [int(i) + 1 for i in np.flatnonzero(~(ratios <= 1.0))],
+        "quantity": _QUANTITIES[name],
     }
-    ratios = np.asarray(c.per_joint_ratio, dtype=float)
-    d["violating_joints"] = [int(i) + 1 for i in np.flatnonzero(~(ratios <= 1.0))]
-    if name == "torque_peak":
-        d["quantity"] = "n * eta * |tau_m| (motor torque at the joint) vs peak joint torque"
-    elif name == "torque_rms":
-        d["quantity"] = "RMS of tau_m over the motion vs continuous torque T_cs (motor side)"
-    elif name == "position":
-        d["quantity"] = "q unwrapped along time vs [q_min, q_max]"
-    else:
-        d["quantity"] = "|qd| vs qd_max"
-    return d
 
 
 def _physical_dict(p: PhysicalSummary) -> dict:
@@ -645,9 +622,7 @@ def limits_from_report(report: dict, duration=math.nan) -> LimitSummary:
     except (KeyError, TypeError, ValueError, AttributeError) as e:
         raise JaxEnergyError(f"limits report: {type(e).__name__} {e}: expected the keys of "
                              "jaxenergy.results.limits_report_dict") from None
-    return LimitSummary(position=checks["position"], speed=checks["speed"], torque_peak=checks["torque_peak"],
-                        torque_rms=checks["torque_rms"], singularity=sing, duration=np.float64(duration),
-                        physical=phys, tool=tool)
+    return LimitSummary(**checks, singularity=sing, duration=np.float64(duration), physical=phys, tool=tool)
 
 
 def figures_from_json(obj: dict) -> Figures:

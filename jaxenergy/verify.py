@@ -178,15 +178,9 @@ def _exact_records(task: Task, profile: str, params, robot: Robot, options: Ener
                        for p in rows])
     ev = evaluator(robot, task, options, OptimizerOptions(), group=prof.group_of(kind))
     fig = ev.exact(np.full(len(padded), prof.family_index(kind)), padded, lim.singularity_threshold(robot))
-    records, status = [], []
-    for k in range(len(padded)):
-        rec = fig.take(k)
-        st = outcome(limits_report_dict(rec.limits))[0]
-        if not (bool(rec.admissible) and math.isfinite(float(rec.energy))):
-            st = "infeasible"
-        records.append(rec)
-        status.append(st)
-    return records, status
+    records = [fig.take(k) for k in range(len(padded))]
+    return records, ["infeasible" if not (bool(r.admissible) and math.isfinite(float(r.energy)))
+                     else outcome(limits_report_dict(r.limits))[0] for r in records]
 
 
 def recompute_claims(task: Task, profile: str, params, robot: Robot | None = None,
@@ -451,7 +445,7 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
     # float32 runs with x64 off, so that MJX's own intermediates are float32 too
     with jax.enable_x64(dtype == "float64"):
         results = _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_a, tol, options, series,
-                          timings, progress or _no_progress, law_params)
+                          timings, progress or (lambda stage, done, total: None), law_params)
     t0 = time.perf_counter()
     reports = (check_claims(rows, robot, options, progress) if claims
                else [{"claims_ok": True, "claims": {}, "statements": {}} for _ in rows])
@@ -471,10 +465,6 @@ def _plan_rows(robot, params, kind_index, task, laws, *, kinds, substeps, dtype)
     return plan(robot, params, kind_index, task, kinds, substeps, dtype, laws)
 
 
-def _no_progress(stage: str, done: int, total: int) -> None:
-    """The progress callback of :func:`verify_rows` when none is given."""
-
-
 def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_a, tol, options, series, timings,
             progress, law_params=None):
     """The body of :func:`verify_rows` (arguments validated)."""
@@ -490,7 +480,14 @@ def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_
     armature = jnp.asarray(model.dof_armature, dtype=jdt)
     damping = jnp.asarray(model.dof_damping, dtype=jdt)
 
-    clock = _Clock(timings)
+    last = [time.perf_counter()]
+
+    def clock(name):  # the wall time of a phase, into ``timings`` (or nowhere)
+        now = time.perf_counter()
+        if timings is not None:
+            timings[name] = timings.get(name, 0.0) + now - last[0]
+        last[0] = now
+
     groups: dict[Task, list[int]] = {}
     for i, r in enumerate(rows):
         groups.setdefault(r.task, []).append(i)
@@ -581,21 +578,6 @@ def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_
         progress("metrics", r0, R)
     clock("metrics_s")
     return results
-
-
-class _Clock:
-    """Wall time of the phases of :func:`verify_rows`, into a dict (or nowhere)."""
-
-    def __init__(self, store):
-        self._time = time.perf_counter
-        self._store = store
-        self._last = self._time()
-
-    def __call__(self, name):
-        now = self._time()
-        if self._store is not None:
-            self._store[name] = self._store.get(name, 0.0) + now - self._last
-        self._last = now
 
 
 def verify_results_file(path, **kw) -> list[dict]:
