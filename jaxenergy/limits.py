@@ -34,38 +34,16 @@ from jaxenergy.pipeline import MIN_MANIPULABILITY
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.robots import RATED_PAYLOAD
 
-# Manipulability m = |det J| [m^3] below which a sample counts as near-singular. UR5 figures
-# (measured): max over 20,000 random q 0.119 (median 0.014); paper tasks 0.035-0.078;
-# at the test-case-1 posture m = 0.0092 with the wrist 0.1 rad (5.7 deg) from its singularity
-# (theta5 = 0) and m = 0.0075 with the elbow 0.1 rad from stretched (theta3 = 0).
+# Manipulability m = |det J| [m^3] below which a UR5 sample counts as near-singular; other arms
+# take the same fraction (8.3 %) of their largest m (docs/model.md, "Limits and feasibility").
 SINGULARITY_THRESHOLD = 0.01
-# Other arms: the same fraction of their largest manipulability (singularity_threshold): the
-# UR5's largest m = |det J| is 0.1199 m^3 (max_manipulability_ur), so 0.01 is 8.3 % of it.
 
-# Singular / non-physical motion (docs/model.md, "Singular and non-physical motions").
-# A sampled joint speed beyond PHYSICAL_FACTOR x qd_max (UR5 datasheet: pi rad/s), or a torque
-# at the joint beyond PHYSICAL_FACTOR x max(tau_peak, n eta T_cs) (Section 3: 150 / 28 Nm;
-# Table 3 T_cs = 2.87 / 1.41 Nm through n = 100, eta = 0.75 of Table 4: 215 / 106 Nm), is
-# beyond any drive of the arm: the hardware ceilings lie within ~3x the ratings (Harmonic
-# Drive gearheads take 4000-8500 rpm at the input, machinedesign.com/print/archive/
-# flat-and-compact-harmonic-drive-gearheads: 8.9 rad/s at the joint through 100:1 = 2.8
-# qd_max; a servo motor's peak torque is a few times its continuous torque), and the paper's
-# own motions reach 1.3 qd_max (a rated limit exceeded, reported as such, not non-physical).
-# 10 leaves a factor >= 3 above any ceiling and >= 6 above those motions (docs/model.md).
+# Singular / non-physical motion; the numbers and their sources: docs/model.md, "Singular and
+# non-physical motions". A joint speed or torque beyond PHYSICAL_FACTOR x its rating:
 PHYSICAL_FACTOR = 10.0
-# Manipulability [m^3] below which a sample counts as on a singularity: the pipeline's own
-# floor of 1/m (jaxenergy/pipeline.py). m = a2 a3 |s3| |s5| |a2 c2 + a3 c23 + d5 s234| with
-# the arm factors at most a2 a3 (|a2| + |a3| + d5) = 0.152 m^3 (Table 1), so m < 1e-9 puts one
-# factor (sin theta3, sin theta5 or the shoulder term) below 1e-8 ~ sqrt(float64 eps): the
-# closed form's derivatives there (of sqrt and acos near their branch points) are rounding
-# noise, and the joint rates are not defined.
+# m below which a sample is on a singularity (the pipeline's own floor of 1/m):
 MANIPULABILITY_FLOOR = MIN_MANIPULABILITY
-# A singular pose passed between two samples (a fixed IK branch flips or kinks there, and no
-# sample shows it): m has a V-shaped local minimum, relative second difference
-# (m[k-1] + m[k+1] - 2 m[k]) / m[k] >= 2 (apex anywhere within the step); a smooth minimum
-# that lasts tau gives about (h / tau)^2 (paper tasks: below 2e-5). Above 1: the passage is
-# shorter than one sample step, and the sampled motion misses its kink (the C MuJoCo rollout
-# of such a plan leaves it: jaxenergy/verify.py, tests/test_infeasible.py).
+# relative second difference of m above which a singular pose passed between two samples:
 PASSAGE_CURVATURE = 1.0
 
 CHECKS = ("position", "speed", "torque_peak", "torque_rms")
@@ -232,11 +210,6 @@ def with_speed_caps(robot: Robot, caps) -> Robot:
     return dataclasses.replace(robot, qd_max=jnp.asarray(caps, dtype=jnp.asarray(robot.qd_max).dtype))
 
 
-def unwrapped_q(q):
-    """Joint angles (N, n) made continuous along time (2 pi jumps removed, q[0] kept)."""
-    return jnp.unwrap(q, axis=0)
-
-
 def _limit_ratios(xp, robot: Robot, q, qd, tau_m, w):
     """Utilisation of every limit, for any leading batch shape and array module ``xp``.
 
@@ -248,11 +221,7 @@ def _limit_ratios(xp, robot: Robot, q, qd, tau_m, w):
       q unwrapped (..., N, n); ratios (r_pos, r_speed, r_torque) (..., N, n); the joint-side
       motor torque n eta |tau_m| (..., N, n); RMS motor torque (..., n); its ratio (..., n).
     """
-    lead = (1,) * (q.ndim - 1)
-
-    def row(x):   # (n,) -> (1, ..., 1, n): explicit broadcasting (rank promotion "raise")
-        return xp.reshape(xp.asarray(x), lead + (-1,))
-
+    row = _row(xp, q.ndim)
     q = xp.unwrap(q, axis=-2)
     mid = 0.5 * (robot.q_max + robot.q_min)
     half = 0.5 * (robot.q_max - robot.q_min)
@@ -266,15 +235,15 @@ def _limit_ratios(xp, robot: Robot, q, qd, tau_m, w):
     return q, (r_pos, r_speed, r_torque), tau_joint, rms, r_rms
 
 
+def _row(xp, ndim: int):
+    """(n,) -> (1, ..., 1, n) against a (..., N, n) series of ``ndim`` axes: explicit
+    broadcasting (rank promotion "raise")."""
+    return lambda x: xp.reshape(xp.asarray(x), (1,) * (ndim - 1) + (-1,))
+
+
 def _weighted_mean(xp, x, w):
     """Time mean of x (..., N, n) with weights w (..., N): sum(w x) / sum(w), (..., n)."""
     return xp.sum(w[..., None] * x, axis=-2) / xp.sum(w, axis=-1)[..., None]
-
-
-def _ratios(robot: Robot, series):
-    """:func:`_limit_ratios` of one candidate's Sample series on a uniform grid."""
-    w = trapezoid_weights(series.qd.shape[0], series.qd.dtype)
-    return _limit_ratios(jnp, robot, series.q, series.qd, series.tau_m, w)
 
 
 def _argmax_nan_first(x, axis):
@@ -325,7 +294,9 @@ def limit_summary(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD, task
     """
     t = jnp.asarray(t)
     threshold = singularity_threshold(robot) if threshold is None else threshold
-    q, (r_pos, r_speed, r_torque), tau_joint, rms, r_rms = _ratios(robot, series)
+    w = trapezoid_weights(series.qd.shape[0], series.qd.dtype)
+    q, (r_pos, r_speed, r_torque), tau_joint, rms, r_rms = _limit_ratios(jnp, robot, series.q, series.qd,
+                                                                         series.tau_m, w)
     shape = r_pos.shape
     mid = jnp.asarray(0.5 * (robot.q_max + robot.q_min))[None, :]
     pos_limit = jnp.where(q >= mid, jnp.asarray(robot.q_max)[None, :], jnp.asarray(robot.q_min)[None, :])
@@ -459,11 +430,7 @@ def _physical_ratios(xp, robot: Robot, q, qd, tau_m, m, h, factor: float, floor:
       (..., N, n), between samples (..., N - 1, n), the manipulability (..., N) and the
       passage (..., N - 2).
     """
-    lead = (1,) * (q.ndim - 1)
-
-    def row(x):   # (n,) -> (1, ..., 1, n): explicit broadcasting (rank promotion "raise")
-        return xp.reshape(xp.asarray(x), lead + (-1,))
-
+    row = _row(xp, q.ndim)
     speed_max, torque_max = physical_ceilings(robot, factor, xp)
     speed = xp.abs(qd)
     # mean speed over a step: a jump of q (a fixed IK branch crossing a singularity between samples)
@@ -508,26 +475,23 @@ def physical_summary(robot: Robot, t, series, factor: float = PHYSICAL_FACTOR,
     speed_max, torque_max = physical_ceilings(robot, factor)
     mid = 0.5 * (t[:-1] + t[1:])
     times = (t, mid, t, mid, t, t[1:-1])
-    limits = (speed_max, speed_max, torque_max, torque_max, None, None)
+    limits = (speed_max, speed_max, torque_max, torque_max, jnp.asarray(floor, t.dtype),
+              jnp.asarray(PASSAGE_CURVATURE, t.dtype))
     # the joint of a passage: the largest change of speed across it
     swing = jnp.abs(series.qd[2:] - series.qd[:-2])
     worst = []
     for c, (v, r) in enumerate(zip(values, ratios)):
         if r.size == 0:   # a grid of 2 samples has no passage to look at
             zero = jnp.zeros((), t.dtype)
-            worst.append((zero, zero, jnp.asarray(PASSAGE_CURVATURE, t.dtype), jnp.int32(0), t[0]))
+            worst.append((zero, zero, limits[5], jnp.int32(0), t[0]))
             continue
         r2 = r.reshape(r.shape[0], -1)
         k = _argmax_nan_first(r2.reshape(-1), axis=0)
         i, j = k // r2.shape[1], (k % r2.shape[1]).astype(jnp.int32)
-        if c == 4:     # the manipulability: one value per sample, no joint
-            worst.append((r2.reshape(-1)[k], v.reshape(-1)[k], jnp.asarray(floor, t.dtype), jnp.int32(-1), times[c][i]))
-        elif c == 5:   # the passage: relative curvature against its limit
-            joint = _argmax_nan_first(swing[i], axis=0).astype(jnp.int32)
-            worst.append((r2.reshape(-1)[k], v.reshape(-1)[k], jnp.asarray(PASSAGE_CURVATURE, t.dtype), joint,
-                          times[c][i]))
-        else:
-            worst.append((r2.reshape(-1)[k], v.reshape(-1)[k], limits[c][j], j, times[c][i]))
+        # the manipulability (c = 4) has no joint; the passage (5) the swing's
+        joint = jnp.int32(-1) if c == 4 else _argmax_nan_first(swing[i], axis=0).astype(jnp.int32) if c == 5 else j
+        worst.append((r2.reshape(-1)[k], v.reshape(-1)[k], limits[c] if c >= 4 else limits[c][j], joint,
+                      times[c][i]))
     r_all = jnp.stack([w[0] for w in worst])
     # report a violation at a sample before one between samples (a fast motion exceeds both;
     # only a jump exceeds the second alone)

@@ -1,18 +1,12 @@
 """Simulation of planned motions with MuJoCo (MJX or C MuJoCo): the plan, the rollout, the inverse.
 
-A planned motion (task + orientation profile + parameters) is simulated on a MuJoCo model of the
-same arm built independently as MJCF (:mod:`jaxenergy.mjcf`). :func:`plan` gives the planned
-``(q, qd, qdd)`` and joint-side torque (:func:`jaxenergy.drive.joint_torque`; Coulomb friction and
-the reducer efficiency are motor-side losses MuJoCo never sees); :func:`mjx_inverse_batch` /
-:func:`mujoco_inverse_batch` run MuJoCo's inverse dynamics on it; :func:`mjx_rollout` /
-:func:`mujoco_rollout` integrate the planned torque by RK4 on MuJoCo's forward dynamics, the
-feedforward torque given at the stage times, with the speed law's switch instants between steps
-(:func:`stage_offset`, :func:`breakpoints_on_grid`) and a step split at each path junction
-(:func:`junction_times`, :func:`split_step`), as one flat stage sequence so that ``mjx.forward``
-is compiled once. MJX runs in float64 with x64 on (``dtype=float32`` casts the model).
-:mod:`jaxenergy.verify` turns the results into verdicts; the decisions: docs/model.md, "MJX
-verification", and docs/internals.md. Like :mod:`jaxenergy.api`, this module jit-compiles its
-batched kernels.
+A planned motion is simulated on a MuJoCo model of the same arm built independently as MJCF
+(:mod:`jaxenergy.mjcf`): :func:`plan` gives the planned ``(q, qd, qdd)`` and joint-side torque;
+:func:`mjx_inverse_batch` / :func:`mujoco_inverse_batch` run MuJoCo's inverse dynamics on it;
+:func:`mjx_rollout` / :func:`mujoco_rollout` integrate the planned torque by RK4 on MuJoCo's
+forward dynamics, as one flat stage sequence (:func:`stage_sequence`). :mod:`jaxenergy.verify`
+turns the results into verdicts; the decisions: docs/model.md, "MJX verification", and
+docs/internals.md. Like :mod:`jaxenergy.api`, this module jit-compiles its batched kernels.
 """
 
 from __future__ import annotations
@@ -47,14 +41,9 @@ BACKENDS = ("mjx", "mujoco")
 
 
 def import_mjx():
-    """``mujoco.mjx``, imported with stdout silenced (its optional Warp backend prints
-    "Failed to import warp" to stdout when warp is absent, which would corrupt --json).
-
-    Imported on first use, not at module level, to keep ``import jaxenergy`` light (the
-    package imports this module through :mod:`jaxenergy.verify`, and so do ``jaxenergy
-    evaluate`` and ``optimize`` through the CLI): MJX costs ~0.5 s of import on the 2-core
-    CPU, C MuJoCo (imported above) ~0.07 s.
-    """
+    """``mujoco.mjx``, imported on first use (to keep ``import jaxenergy`` light) with stdout
+    silenced (its optional Warp backend prints "Failed to import warp" to stdout when warp is
+    absent, which would corrupt --json)."""
     with contextlib.redirect_stdout(io.StringIO()):
         from mujoco import mjx
     return mjx
@@ -98,7 +87,7 @@ def check_model(model, robot: Robot) -> None:
     if (model.nq, model.nv, model.nu) != (n, n, n):
         raise JaxEnergyError(f"MuJoCo model has nq={model.nq}, nv={model.nv}, nu={model.nu}: "
                              f"expected {n} each (one hinge and one motor per joint)")
-    if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tool") < 0:
+    if tool_site(model) < 0:
         raise JaxEnergyError("MuJoCo model has no site named 'tool': expected the MJCF of jaxenergy.mjcf")
     if not (np.allclose(model.actuator_gear[:, 0], 1.0) and np.array_equal(model.actuator_trnid[:, 0], np.arange(n))):
         raise JaxEnergyError("MuJoCo model actuators: expected one gear-1 motor per joint, in joint order")
@@ -299,9 +288,8 @@ def stage_feedforward(planned, feedforward: str, substeps: int) -> np.ndarray:
 # ----------------------------------------------------------------------------- stage sequence
 #
 # The rollout is one flat sequence of "stages", each one call of forward dynamics, so that
-# MuJoCo's forward appears once in the compiled program (a copy of mjx.forward costs ~15 s
-# of XLA compile on the 2-core CPU). Per plan interval j: a record stage at the plan sample
-# (its output is the simulated state, qacc and tool pose at t_j, under the plan-sample
+# MuJoCo's forward appears once in the compiled program (docs/internals.md). Per plan interval
+# j: a record stage at the plan sample (its output is the simulated state, qacc and tool pose at t_j, under the plan-sample
 # torque), then 4 RK4 stages per simulation step. A stage evaluates
 #     x_in = x0 + c h k_prev,  k = f(x_in, tau + kp (q_p - q_in) + kd (qd_p - v_in)),
 #     acc += w h k,  and at the last stage of a step  x0 += acc, acc = 0.
@@ -465,14 +453,10 @@ STAGE_CHUNK = 1024
 INVERSE_CHUNK = 4096
 
 
-def _row_bucket(R: int) -> int:
-    return 4 * -(-R // 4)
-
-
 def mjx_rollout(mx, dx, seq: dict, x0, h, kp, kd, site: int):
     """Run a padded stage sequence (R, L) with MJX in chunks; numpy outputs (R, L, ...)."""
     R, L = seq["c"].shape
-    Rb = _row_bucket(R)
+    Rb = 4 * -(-R // 4)  # a bucket of row counts: one compile
     pad_r = lambda a: np.concatenate([a, np.repeat(a[-1:], Rb - R, axis=0)]) if Rb > R else a  # noqa: E731
     seq = {k: pad_r(v) for k, v in seq.items()}
     q0, v0 = (jnp.asarray(pad_r(np.asarray(x))) for x in x0)
