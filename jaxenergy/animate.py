@@ -74,29 +74,21 @@ def frame_count(duration: float, fps=None, frames=None) -> tuple[int, float]:
 
 @dataclasses.dataclass(frozen=True)
 class Scene:
-    """What an animation shows, numpy.
+    """What an animation shows, numpy: the motion and, beside it, the nominal motion."""
 
-    Attributes:
-      t: (N,) the row's time grid [s]; frames: (F,) indices into it.
-      q, q_nominal: (N, n) joint angles of the motion and of the nominal motion [rad].
-      power, power_nominal: (N,) drawn power [W].
-      energy_J, energy_nominal_J: their energies (trapezoidal rule, Eq. 6) [J].
-      skeleton, skeleton_nominal: (F, n + 2 + n, 3) the drawn chain at each frame [m]:
-        base, then per joint the point d_i along z_{i-1} and the frame origin, then the tool point.
-      label: the motion's profile.
-    """
-
-    t: np.ndarray
-    frames: np.ndarray
-    q: np.ndarray
+    t: np.ndarray                 # (N,) the row's time grid [s]
+    frames: np.ndarray            # (F,) indices into it
+    q: np.ndarray                 # (N, n) joint angles [rad]
     q_nominal: np.ndarray
-    power: np.ndarray
+    power: np.ndarray             # (N,) drawn power [W]
     power_nominal: np.ndarray
-    energy_J: float
+    energy_J: float               # energy (trapezoidal rule, Eq. 6) [J]
     energy_nominal_J: float
+    # (F, n + 2 + n, 3) the drawn chain at each frame [m]: base, then per joint the point d_i
+    # along z_{i-1} and the frame origin, then the tool point
     skeleton: np.ndarray
     skeleton_nominal: np.ndarray
-    label: str
+    label: str                    # the motion's profile
 
 
 def skeleton(robot, q) -> np.ndarray:

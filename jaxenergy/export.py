@@ -72,26 +72,16 @@ STOP_ACCEL = 2.0           # rad/s^2
 
 @dataclasses.dataclass(frozen=True)
 class Motion:
-    """One planned motion read from a results file (:func:`read_motion`).
-
-    Attributes:
-      task, profile, params: the row's task, orientation profile and its parameters [rad].
-      law: raw parameters of a co-designed time law (:func:`jaxenergy.timelaw.progress_fn`),
-        or None (the task's trapezoid).
-      robot: the robot the row names (``robot``; the UR5 where it names none).
-      robot_name: that name, as in the row.
-      energy_J: the energy the row states [J], or None.
-      source: ``"FILE row N"``, for notes in the written files.
-    """
+    """One planned motion read from a results file (:func:`read_motion`)."""
 
     task: Task
     profile: str
-    params: tuple
-    law: tuple | None
-    robot: Robot
-    robot_name: str
-    energy_J: float | None
-    source: str
+    params: tuple             # the profile's parameters [rad]
+    law: tuple | None         # raw parameters of a co-designed time law; None: the task's own
+    robot: Robot              # the robot the row names (the UR5 where it names none)
+    robot_name: str           # that name, as in the row
+    energy_J: float | None    # the energy the row states [J], or None
+    source: str               # "FILE row N", for notes in the written files
 
 
 def _resolve_robot(spec):
@@ -208,25 +198,16 @@ def feasibility(motion: Motion) -> tuple[str, str, dict]:
 
 @dataclasses.dataclass(frozen=True)
 class ControlTrajectory:
-    """A joint trajectory at the control ticks.
+    """A joint trajectory at the control ticks."""
 
-    Attributes:
-      t: (K,) tick times [s] (0, 1/rate, ..., T).
-      q, qd, qdd: (K, n) joint positions [rad], velocities [rad/s], accelerations [rad/s^2].
-      drawn: (K,) power drawn from the supply [W] (the pipeline's).
-      rate: the control rate [Hz].
-      joint_names: n names.
-      note: a line every written file carries ("" for none: a forced export's reason).
-    """
-
-    t: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    drawn: np.ndarray
-    rate: float
-    joint_names: tuple
-    note: str = ""
+    t: np.ndarray       # (K,) tick times [s] (0, 1/rate, ..., T)
+    q: np.ndarray       # (K, n) joint positions [rad]
+    qd: np.ndarray      # (K, n) velocities [rad/s]
+    qdd: np.ndarray     # (K, n) accelerations [rad/s^2]
+    drawn: np.ndarray   # (K,) power drawn from the supply [W] (the pipeline's)
+    rate: float         # the control rate [Hz]
+    joint_names: tuple  # n names
+    note: str = ""      # a line every written file carries ("": none; a forced export's reason)
 
     @property
     def energy_J(self) -> float:

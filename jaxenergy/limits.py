@@ -55,71 +55,45 @@ PHYSICAL_UNITS = ("rad/s", "rad/s", "Nm", "Nm", "m^3", "1")
 
 
 class Check(NamedTuple):
-    """One limit check of one candidate (scalars unless noted; vmap adds a leading axis).
+    """One limit check of one candidate (scalars unless noted; vmap adds a leading axis)."""
 
-    Attributes:
-      peak: value of the worst joint at its worst instant (position: signed q [rad]; speed:
-        |qd| [rad/s]; torque_peak: n eta |tau_m| [Nm, joint side]; torque_rms: RMS tau_m [Nm]).
-      limit: the limit ``peak`` is compared with (position: q_max or q_min, the nearer side).
-      joint: int32, 0-based index of the worst joint.
-      time: time of the peak [s] (torque_rms: the end of the motion, the RMS window's end).
-      ok: bool, ``ratio <= 1`` (False for non-finite values).
-      ratio: peak utilisation of the worst joint (> 1: violated).
-      per_joint: (n,) each joint's peak value (same convention as ``peak``).
-      per_joint_ratio: (n,) each joint's peak utilisation.
-    """
-
+    # value of the worst joint at its worst instant (position: signed q [rad]; speed: |qd|
+    # [rad/s]; torque_peak: n eta |tau_m| [Nm, joint side]; torque_rms: RMS tau_m [Nm])
     peak: jax.Array
-    limit: jax.Array
-    joint: jax.Array
-    time: jax.Array
-    ok: jax.Array
-    ratio: jax.Array
-    per_joint: jax.Array
-    per_joint_ratio: jax.Array
+    limit: jax.Array            # the limit of ``peak`` (position: the nearer of q_min, q_max)
+    joint: jax.Array            # int32, 0-based index of the worst joint
+    time: jax.Array             # time of the peak [s] (torque_rms: the end of the motion)
+    ok: jax.Array               # bool, ``ratio <= 1`` (False for non-finite values)
+    ratio: jax.Array            # peak utilisation of the worst joint (> 1: violated)
+    per_joint: jax.Array        # (n,) each joint's peak value (the convention of ``peak``)
+    per_joint_ratio: jax.Array  # (n,) each joint's peak utilisation
 
 
 class SingularitySummary(NamedTuple):
-    """Manipulability along the path (scalars).
+    """Manipulability along the path (scalars)."""
 
-    Attributes:
-      min: smallest m = |det J| [m^3]; time: when it occurs [s].
-      threshold: the threshold used [m^3].
-      below: m < threshold somewhere; first_time: first sample time with m < threshold
-        [s] (NaN if never).
-      ok: not ``below``.
-    """
-
-    min: jax.Array
-    time: jax.Array
-    threshold: jax.Array
-    below: jax.Array
-    first_time: jax.Array
-    ok: jax.Array
+    min: jax.Array         # smallest m = |det J| [m^3]
+    time: jax.Array        # when it occurs [s]
+    threshold: jax.Array   # the threshold used [m^3]
+    below: jax.Array       # m < threshold somewhere
+    first_time: jax.Array  # first sample time with m < threshold [s] (NaN if never)
+    ok: jax.Array          # not ``below``
 
 
 class PhysicalSummary(NamedTuple):
-    """Whether a sampled motion is a motion at all (scalars; see :func:`physical_summary`).
+    """Whether a sampled motion is a motion at all (scalars; see :func:`physical_summary`)."""
 
-    Attributes:
-      ok: bool, every criterion finite and within its ceiling (the motion is physical).
-      cause: int32, index into :data:`PHYSICAL_CAUSES` of the worst criterion.
-      joint: int32, 0-based joint of the worst value (-1 for the manipulability; a singular
-        passage: the joint whose speed changes most across it).
-      time: time of the worst value [s] (a criterion between samples: the step's midpoint).
-      value: the worst value (rad/s, Nm at the joint, m^3, or the passage's relative
-        curvature of m); NaN or inf if not finite.
-      limit: its ceiling (the floor for the manipulability).
-      ratio: value / ceiling (floor / m for the manipulability); > 1 or NaN: not physical.
-    """
-
-    ok: jax.Array
-    cause: jax.Array
+    ok: jax.Array     # bool, every criterion finite and within its ceiling (the motion is physical)
+    cause: jax.Array  # int32, index into :data:`PHYSICAL_CAUSES` of the worst criterion
+    # int32, 0-based joint of the worst value (-1 for the manipulability; a singular passage:
+    # the joint whose speed changes most across it)
     joint: jax.Array
-    time: jax.Array
+    time: jax.Array   # time of the worst value [s] (between samples: the step's midpoint)
+    # the worst value (rad/s, Nm at the joint, m^3, or the passage's relative curvature of m);
+    # NaN or inf if not finite
     value: jax.Array
-    limit: jax.Array
-    ratio: jax.Array
+    limit: jax.Array  # its ceiling (the floor for the manipulability)
+    ratio: jax.Array  # value / ceiling (floor / m for the manipulability); > 1 or NaN: not physical
 
 
 class ToolPeaks(NamedTuple):

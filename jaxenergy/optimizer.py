@@ -178,70 +178,45 @@ class Stage(NamedTuple):
 
 
 class OptimizeResult(NamedTuple):
-    """Outcome of :func:`optimize`.
+    """Outcome of :func:`optimize`: the exact figures of the returned motion and diagnostics."""
 
-    Attributes:
-      task, profile, objective: what was optimised.
-      params: (n_params,) optimal parameters [rad], the profile's native layout.
-      energy: exact energy [J] of ``params``.
-      manipulability_index: time integral of m(q) [s] (Tables 5-8).
-      inverse_manipulability: time integral of 1/m(q) [s] (Eq. 10's objective).
-      min_manipulability, peak_joint_speed [rad/s], peak_motor_torque [Nm]: exact figures.
-      objective_value: exact objective of ``params`` (energy or inverse manipulability).
-      winner: the finalist that won: ``"descent"`` or ``"screening"``.
-      converged: (n_starts,) stage-2 convergence flag of each start.
-      ok: (n_starts,) start stayed feasible (no infeasible stencil point).
-      winner_converged: the winning start converged (True for a screening winner).
-      history: per-stage arrays: ``screening`` best-so-far objective over the batch,
-        ``descent`` (steps, n_starts) smoothed objective (NaN after a start stopped),
-        ``finalists`` exact objective of each finalist.
-      stages: name -> :class:`Stage` for ``screening``, ``descent``, ``final``.
-      evaluations: candidate + stencil evaluations of this problem (all stages).
-      wall_s: wall time [s], compilation included.
-      limits: feasibility report of ``params`` on the exact grid
-        (:func:`jaxenergy.limits.limits_report_dict`: joint position, speed, peak torque,
-        RMS torque, singularity, ``all_ok``).
-      feasible: the returned motion satisfies every limit (``limits["all_ok"]``).
-      infeasible_reason: "" when feasible; else which limits the returned motion violates
-        (with ``LimitOptions(enforce=True)``: no finalist satisfied them).
-      active_constraints: the limits the returned motion runs at, e.g. ``"joint_speed[4]"``
-        (utilisation ratio >= 0.97: :func:`jaxenergy.results.active_constraints`).
-      nominal: the record of the task's nominal orientation (a finalist of every problem).
-      status: ``"ok"``; with ``optimize_many(..., on_failure="status")`` also ``"unreachable"``
-        or ``"singular"`` (NaN figures, the reason in ``infeasible_reason``).
-      figures: the record of the returned motion (:class:`jaxenergy.record.Figures`, NumPy
-        scalars, with its limit summary): the one source of the figures above
-        (:func:`jaxenergy.results.figures_to_json` maps it to a row's JSON keys).
-      time_law_params: with a :class:`TimeLawOptions`, the returned motion's raw time-law
-        parameters (K,) (:func:`jaxenergy.timelaw.progress_fn`); None: the task's own law.
-    """
-
-    task: str
+    task: str                       # what was optimised: the task's name, the family, the objective
     profile: str
     objective: str
-    params: np.ndarray
-    energy: float
-    manipulability_index: float
-    inverse_manipulability: float
-    min_manipulability: float
-    peak_joint_speed: float
-    peak_motor_torque: float
-    objective_value: float
-    winner: str
-    converged: np.ndarray
-    ok: np.ndarray
-    winner_converged: bool
+    params: np.ndarray              # (n_params,) optimal parameters [rad], the family's layout
+    energy: float                   # exact energy of ``params`` [J]
+    manipulability_index: float     # time integral of m(q) [s] (Tables 5-8)
+    inverse_manipulability: float   # time integral of 1/m(q) [s] (Eq. 10's objective)
+    min_manipulability: float       # [m^3]
+    peak_joint_speed: float         # [rad/s]
+    peak_motor_torque: float        # [Nm]
+    objective_value: float          # exact objective of ``params`` (energy or 1/m integral)
+    winner: str                     # the finalist that won: "descent", "screening" or "nominal"
+    converged: np.ndarray           # (n_starts,) stage-2 convergence flag of each start
+    ok: np.ndarray                  # (n_starts,) the start met no infeasible stencil point
+    winner_converged: bool          # the winning start converged (True for another winner)
+    # per-stage arrays: "screening" best-so-far objective over the batch, "descent" (steps,
+    # n_starts) smoothed objective (NaN after a start stopped), "finalists" exact objectives
     history: dict
-    stages: dict
-    evaluations: int
-    wall_s: float
-    limits: dict | None = None
-    feasible: bool | None = None
+    stages: dict                    # name -> :class:`Stage` of "screening", "descent", "final"
+    evaluations: int                # candidate + stencil evaluations of this problem
+    wall_s: float                   # wall time [s], compilation included
+    limits: dict | None = None      # limits report of ``params`` (results.limits_report_dict)
+    feasible: bool | None = None    # the returned motion satisfies every limit (``all_ok``)
+    # "" when feasible; else which limits the returned motion violates (with
+    # ``LimitOptions(enforce=True)``: no finalist satisfied them)
     infeasible_reason: str = ""
+    # the limits the motion runs at, e.g. "joint_speed[4]" (results.active_constraints)
     active_constraints: tuple = ()
+    # the record of the returned motion (NumPy scalars, with its limit summary): the one
+    # source of the figures above (results.figures_to_json maps it to a row's keys)
     figures: Figures | None = None
-    nominal: Figures | None = None
+    nominal: Figures | None = None  # the record of the nominal orientation (always a finalist)
+    # "ok"; with ``optimize_many(..., on_failure="status")`` also "unreachable" or "singular"
+    # (NaN figures, the reason in ``infeasible_reason``)
     status: str = "ok"
+    # with a :class:`TimeLawOptions`, the motion's raw time-law parameters (K,); None: the
+    # task's own law
     time_law_params: np.ndarray | None = None
 
 

@@ -22,56 +22,36 @@ from jaxenergy import limits as lim
 class Figures:
     """Figures of one motion, or of a batch (every leaf with the same leading axes ``...``).
 
-    Arrays are leaves (JAX inside ``jit``/``vmap``, NumPy outside); ``limits`` may be None
-    (figures computed without the limit report: the reason then carries no limit bit).
-
-    Attributes:
-      energy: (...) energy drawn, exact model (Eq. 6) [J].
-      energy_smooth: (...) energy drawn, smoothed model (softplus power, tanh Coulomb sign;
-        the optimiser's stage 2) [J]; NaN where not computed.
-      manipulability_index: (...) time integral of m(q) = |det J| [m^3 s] (Tables 5-8).
-      inverse_manipulability: (...) time integral of 1/m(q) [s / m^3] (Eq. 10's objective).
-      min_manipulability: (...) smallest m(q) along the path [m^3].
-      peak_joint_speed: (...) max |qd| over joints and time [rad/s].
-      peak_motor_torque: (...) max |tau_m| over motors and time [Nm, motor side].
-      rms_motor_torque: (..., n) RMS motor torque of each joint over the motion [Nm, motor
-        side] (compared with the continuous torque by ``limits.torque_rms``).
-      valid: (...) bool, every sample has an IK solution on the chosen branch (JSON
-        ``reachable``).
-      finite: (...) bool, energy, torques and manipulability are finite at every sample.
-      physical: (...) bool, a physical motion, not singular
-        (:func:`jaxenergy.limits.physical_ok`).
-      reason: (...) int32 bitmask of :mod:`jaxenergy.limits` (``UNREACHABLE``,
-        ``NONFINITE_*``, ``NONPHYSICAL``, one bit per violated limit); 0 = feasible. Text:
-        :func:`jaxenergy.limits.describe_reasons` (outside ``jit``).
-      feasible: (...) bool, ``reason == 0``: reachable, finite, physical and (with
-        ``limits``) within every rated limit.
-      limits: :class:`jaxenergy.limits.LimitSummary` with leading axes ``...`` (joint
-        position, speed, peak and RMS torque, singularity, physical check, the tool's
-        peaks), or None.
-      q0: (..., n) joint angles at t = 0 [rad], or None (not kept by the batch engine).
-      ik_start: (..., 3) the closed-form IK's sign triple, or (..., n) the numerical IK's start
-        configuration (:func:`jaxenergy.api.time_series`), or None.
-
-    ``physical`` needs the whole time series: a record made without the limit report by the
-    fused one-pass reduction (``evaluate`` without ``limits=True``) states True, unchecked.
+    Arrays are leaves (JAX inside ``jit``/``vmap``, NumPy outside). ``physical`` needs the
+    whole time series: a record made without the limit report by the fused one-pass reduction
+    (``evaluate`` without ``limits=True``) states True, unchecked.
     """
 
-    energy: jax.Array
+    energy: jax.Array                  # (...) energy drawn, exact model (Eq. 6) [J]
+    # (...) energy drawn, smoothed model (softplus power, tanh Coulomb sign; the optimiser's
+    # stage 2) [J]; NaN where not computed
     energy_smooth: jax.Array
-    manipulability_index: jax.Array
-    inverse_manipulability: jax.Array
-    min_manipulability: jax.Array
-    peak_joint_speed: jax.Array
-    peak_motor_torque: jax.Array
-    rms_motor_torque: jax.Array
-    valid: jax.Array
-    finite: jax.Array
-    physical: jax.Array
+    manipulability_index: jax.Array    # (...) time integral of m(q) = |det J| [m^3 s] (Tables 5-8)
+    inverse_manipulability: jax.Array  # (...) time integral of 1/m(q) [s / m^3] (Eq. 10)
+    min_manipulability: jax.Array      # (...) smallest m(q) along the path [m^3]
+    peak_joint_speed: jax.Array        # (...) max |qd| over joints and time [rad/s]
+    peak_motor_torque: jax.Array       # (...) max |tau_m| over motors and time [Nm, motor side]
+    rms_motor_torque: jax.Array        # (..., n) RMS motor torque of each joint [Nm, motor side]
+    valid: jax.Array     # (...) bool, every sample has an IK solution (JSON ``reachable``)
+    finite: jax.Array    # (...) bool, energy, torques and manipulability finite at every sample
+    physical: jax.Array  # (...) bool, a physical motion, not singular (limits.physical_ok)
+    # (...) int32 bitmask of :mod:`jaxenergy.limits` (``UNREACHABLE``, ``NONFINITE_*``,
+    # ``NONPHYSICAL``, one bit per violated limit); 0 = feasible; text: limits.describe_reasons
     reason: jax.Array
+    # (...) bool, ``reason == 0``: reachable, finite, physical and (with ``limits``) within
+    # every rated limit
     feasible: jax.Array
+    # with leading axes ``...``, or None (computed without the limit report: the reason then
+    # carries no limit bit)
     limits: lim.LimitSummary | None = None
-    q0: jax.Array | None = None
+    q0: jax.Array | None = None        # (..., n) joint angles at t = 0 [rad] (not kept by batch)
+    # (..., 3) the closed-form IK's sign triple, or (..., n) the numerical IK's start
+    # configuration (jaxenergy.api.time_series), or None
     ik_start: jax.Array | None = None
 
     @property

@@ -182,39 +182,22 @@ def nominal_energies(tasks, robot: Robot | None = None, options: EnergyOptions =
 
 
 class SweepResult(NamedTuple):
-    """Per-task outcome of :func:`optimize_tasks` (NumPy arrays, leading axis = tasks).
+    """Per-task outcome of :func:`optimize_tasks` (NumPy arrays, leading axis = tasks)."""
 
-    Attributes:
-      kind: the profile family.
-      nominal_energy: exact energy of the nominal orientation [J] (NaN when not a motion).
-      energy: exact energy of the optimum [J] (NaN when skipped).
-      params: (B, n_params) optimum in the family's native layout [rad] (NaN when skipped).
-      saving_percent: ``100 (1 - energy / nominal_energy)``.
-      winner: ``"descent"``, ``"screening"`` or ``"nominal"``: the finalist that won.
-      feasible: the optimum satisfies the joint speed, torque and position limits and is
-        physical (:func:`jaxenergy.limits.feasible`).
-      nominal_feasible: the same for the nominal orientation.
-      peak_joint_speed: of the optimum [rad/s]; min_manipulability: of the optimum.
-      status: ``"ok"``, ``"unreachable"`` or ``"singular"``; reason: why (``""`` when ok), and for an
-        ok task that violates limits, which.
-      stage_s: wall seconds of each stage (``screening``, ``descent``, ``final``), compile included.
-      results: the per-task :class:`jaxenergy.optimizer.OptimizeResult` (each with its record).
-    """
-
-    kind: str
-    nominal_energy: np.ndarray
-    energy: np.ndarray
-    params: np.ndarray
-    saving_percent: np.ndarray
-    winner: np.ndarray
-    feasible: np.ndarray
-    nominal_feasible: np.ndarray
-    peak_joint_speed: np.ndarray
-    min_manipulability: np.ndarray
-    status: np.ndarray
-    reason: np.ndarray
-    stage_s: dict
-    results: list = None
+    kind: str                      # the profile family
+    nominal_energy: np.ndarray     # exact energy of the nominal orientation [J] (NaN: no motion)
+    energy: np.ndarray             # exact energy of the optimum [J] (NaN when skipped)
+    params: np.ndarray             # (B, n_params) optimum, the family's layout [rad]
+    saving_percent: np.ndarray     # ``100 (1 - energy / nominal_energy)``
+    winner: np.ndarray             # "descent", "screening" or "nominal": the finalist that won
+    feasible: np.ndarray           # the optimum is physical and within every limit
+    nominal_feasible: np.ndarray   # the same for the nominal orientation
+    peak_joint_speed: np.ndarray   # of the optimum [rad/s]
+    min_manipulability: np.ndarray  # of the optimum [m^3]
+    status: np.ndarray             # "ok", "unreachable" or "singular"
+    reason: np.ndarray             # why ("" when ok), and for an ok task the violated limits
+    stage_s: dict                  # wall seconds of each stage, compile included
+    results: list = None           # the per-task OptimizeResult (each with its record)
 
 
 def optimize_tasks(tasks, kind: str, robot: Robot | None = None, options: EnergyOptions = EnergyOptions(),

@@ -65,21 +65,13 @@ REST_SPEED = {"float64": 1e-8, "float32": 1e-4}
 
 @dataclasses.dataclass(frozen=True)
 class Tolerances:
-    """Pass/fail thresholds of one verified row.
+    """Pass/fail thresholds of one verified row."""
 
-    Attributes:
-      torque_Nm: inverse check, max |tau_MuJoCo - tau_ours| over joints and samples [Nm].
-      tracking_rad: max |q_sim - q_plan| [rad].
-      path_mm: max distance of the simulated tool point from the planned segment [mm].
-      orientation_deg: max angle between simulated and planned tool rotation [deg].
-      energy_rel: |E_rollout - E_planned| / E_planned.
-    """
-
-    torque_Nm: float = 1e-8
-    tracking_rad: float = 1e-3
-    path_mm: float = 0.5
-    orientation_deg: float = 0.1
-    energy_rel: float = 5e-3
+    torque_Nm: float = 1e-8        # inverse check: max |tau_MuJoCo - tau_ours| [Nm]
+    tracking_rad: float = 1e-3     # max |q_sim - q_plan| [rad]
+    path_mm: float = 0.5           # max distance of the simulated tool point from the plan [mm]
+    orientation_deg: float = 0.1   # max angle between simulated and planned tool rotation [deg]
+    energy_rel: float = 5e-3       # |E_rollout - E_planned| / E_planned
 
     @classmethod
     def float32(cls) -> "Tolerances":
