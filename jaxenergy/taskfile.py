@@ -606,16 +606,11 @@ def _path_geometry(where: _Where, path: dict, source: str, base_dir) -> dict:
                                            "ramp, law, jerk_time)")
     geo = dict(kind=kind, points=(), blend=0.0, source="")
     if kind in ("line", "arc"):
-        start = _vector(where, "start", _required(where, path, "path", "start", "a list of 3 coordinates [m]"), 3,
-                        "coordinates [m]")
+        pts = tuple(_vector(where, key, _required(where, path, "path", key, "a list of 3 coordinates [m]"), 3,
+                            "coordinates [m]") for key in _KIND_KEYS[kind])
         if kind == "arc":
-            via = _vector(where, "via", _required(where, path, "path", "via", "a list of 3 coordinates [m]"), 3,
-                          "coordinates [m]")
-        end = _vector(where, "end", _required(where, path, "path", "end", "a list of 3 coordinates [m]"), 3,
-                      "coordinates [m]")
-        if kind == "arc":
-            geo["points"] = (start, via, end)
-        return dict(geo, start=start, end=end)
+            geo["points"] = pts
+        return dict(geo, start=pts[0], end=pts[-1])
     if kind == "points":
         points, nominal_points, src = _read_points_file(where, path, source, base_dir)
         geo.update(points=points, source=src, nominal_points=nominal_points)
@@ -680,16 +675,10 @@ def _read_points_file(where: _Where, path: dict, source: str, base_dir):
     for n, row in cells:
         if len(row) != ncol:
             where.fail(f"{lab} line {n}", ",".join(row)[:60], f"expected {ncol} comma-separated numbers")
-        out = []
         for c in row:
-            try:
-                x = float(c)
-            except ValueError:
-                x = None
-            if x is None or not math.isfinite(x):
+            if not (_is_float_text(c) and math.isfinite(float(c))):
                 where.fail(f"{lab} line {n}", c[:60], "expected a finite number")
-            out.append(x)
-        values.append(tuple(out))
+        values.append(tuple(float(c) for c in row))
     points = tuple(v[:3] for v in values)
     nominal_points = tuple(v[3:] for v in values) if ncol == 6 else ()
     return points, nominal_points, name
@@ -882,9 +871,6 @@ def resolve_task(spec: str) -> Task:
     if spec in builtin_task_names():
         return load_builtin(spec)
     return load_task(spec)
-
-
-
 
 
 def paper_tc1() -> Task:
