@@ -87,13 +87,8 @@ def cis(x):
     """``(cos x, sin x)`` of a real scalar, computed once and stored (to 1 ulp).
 
     Returns ``(c, s) / (c^2 + s^2)`` with ``c, s = cos x, sin x`` (the divisor is 1 to a
-    rounding unit); the derivative is exact, ``(-s, c) dx``, written in terms of the
-    outputs. Why: XLA's CPU fusion counts ``sin`` and ``cos`` as cheap and recomputes them
-    inside every fused loop that reads them (tens of ns per f64 call), while a division
-    counts as expensive and is computed once and stored (a division by a square root would
-    be rewritten into a cheap multiplication by ``rsqrt``, hence ``c^2 + s^2``). Use it for
-    angles whose cosine and sine feed many quantities (the tool orientation;
-    docs/performance.md).
+    rounding unit, and makes XLA:CPU store the pair instead of recomputing it in every fused
+    loop: docs/performance.md); the derivative is exact, ``(-s, c) dx``.
     """
     c, s = jnp.cos(x), jnp.sin(x)
     r = c * c + s * s

@@ -128,7 +128,7 @@ def prepare_task(spec: str, profile: str | None = None, params=None, robot=None)
     (:func:`jaxenergy.taskfile.resolve_task`); the profile name and, when ``params`` is
     given, their count, finiteness and bounds (:func:`jaxenergy.taskfile.check_profile_params`);
     then reachability of the nominal path and of the bound box on ``robot`` (default UR5;
-    :func:`jaxenergy.reach.check_reachable`, a small compiled IK check, ~2 s on CPU).
+    :func:`jaxenergy.reach.check_reachable`, a small compiled IK check).
 
     Raises:
       TaskError, UnreachableError: one line each (printed by :func:`main`, exit status 2).

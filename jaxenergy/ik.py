@@ -267,14 +267,10 @@ def ik_solve_branch(robot: Robot, R_0e, p_0e, s1, s5, s3):
     """DH angles ``theta_1..6``, their ``(cos, sin)`` pairs and validity of one branch.
 
     The tuple-of-scalars core of :func:`ik_branch` (pose as arrays or tuples, signs as
-    scalars of the pose's dtype). The ``(cos, sin)`` pairs come out of the solution itself
-    (no trigonometric call: each is a normalised ``atan2`` argument pair), so a caller that
-    needs only them, and derivatives of the angles, never evaluates ``atan2`` or ``cos``
-    (the dead angles are removed by the compiler; docs/performance.md).
-
-    The pose may also be given as second-order Taylor jets along time (``A.J2`` entries):
-    the angles then come back as jets (value, d/dt, d2/dt2; the ``(cos, sin)`` pairs as
-    values), which is how the trajectory gets exact qd, qdd (docs/performance.md).
+    scalars of the pose's dtype). The ``(cos, sin)`` pairs are normalised ``atan2`` argument
+    pairs (no trigonometric call; docs/performance.md). A pose of second-order Taylor jets
+    along time (``A.J2`` entries) gives the angles as jets (value, d/dt, d2/dt2; the pairs as
+    values): the trajectory's exact qd, qdd.
 
     Returns:
       thetas: 6-tuple of DH joint angles [rad] (not wrapped); cs: 6-tuple of

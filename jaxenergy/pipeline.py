@@ -61,10 +61,8 @@ def map_samples(fn, args, t):
 
     The floating leaves of ``args`` (robot, task, parameters) are concatenated, per dtype,
     into one vector and broadcast to (N, P); each sample unflattens its row. The values are
-    those of the plain ``vmap``. A reverse pass then sums the per-sample cotangents of all of
-    ``args`` in one reduction over the samples (the transpose of the one broadcast) instead
-    of one reduction per scalar, each of which XLA:CPU fuses with its own copy of the
-    backward pass (docs/performance.md).
+    those of the plain ``vmap``; a reverse pass sums the cotangents in one reduction over the
+    samples (docs/performance.md, "Gradients").
     """
     leaves, treedef = jax.tree_util.tree_flatten(args)
     arrays = [jnp.asarray(x) for x in leaves]

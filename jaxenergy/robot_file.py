@@ -211,12 +211,9 @@ def _mjcf_fixed_end(model, last_body):
 
 
 def _site_frame(model, data, tool_site, last_body, fixed_end=None):
-    if tool_site is None:
-        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tool")
-    else:
-        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, tool_site)
-        if sid < 0:
-            raise RobotError(f"tool_site {tool_site!r}: no such site in the model")
+    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tool" if tool_site is None else tool_site)
+    if sid < 0 and tool_site is not None:
+        raise RobotError(f"tool_site {tool_site!r}: no such site in the model")
     if sid >= 0:
         return data.site_xmat[sid].reshape(3, 3).copy(), data.site_xpos[sid].copy()
     R_b, p_b = data.xmat[last_body].reshape(3, 3).copy(), data.xpos[last_body].copy()
@@ -305,24 +302,15 @@ _UNITS = {"gear_ratio": "", "motor_kt": " [Nm/A]", "motor_kb": " [V s/rad]", "mo
 _POSITIVE = ("gear_ratio", "motor_kt", "tau_peak", "tau_cont", "qd_max")
 
 
-def _range_of(key: str) -> str:
+def _range(key: str):
+    """(text, test) of the range a drive value must lie in."""
     if key == "reducer_eta":
-        return "in (0, 1]"
+        return "in (0, 1]", lambda x: 0.0 < x <= 1.0
     if key in _POSITIVE:
-        return "> 0"
+        return "> 0", lambda x: x > 0.0
     if key in ("q_min", "q_max"):
-        return "finite"
-    return ">= 0"
-
-
-def _in_range(key: str, x: float) -> bool:
-    if key == "reducer_eta":
-        return 0.0 < x <= 1.0
-    if key in _POSITIVE:
-        return x > 0.0
-    if key in ("q_min", "q_max"):
-        return True
-    return x >= 0.0
+        return "finite", lambda x: True
+    return ">= 0", lambda x: x >= 0.0
 
 
 def _fmt_value(value, depth: int = 0) -> str:
@@ -361,7 +349,8 @@ def check_drive(table: dict, n: int, where: str = "drive") -> dict:
             continue
         if key not in DRIVE_FIELDS:
             raise RobotError(f"{where}: unknown key {key!r}, expected one of {', '.join(DRIVE_FIELDS)}")
-        what = f"a number{_UNITS[key]} {_range_of(key)}"
+        text, in_range = _range(key)
+        what = f"a number{_UNITS[key]} {text}"
         expected = f"expected {what} or a list of {n} numbers (one per joint)"
         if hasattr(value, "__array__") and not isinstance(value, (bool, int, float, str)):
             arr_in = np.asarray(value)
@@ -387,7 +376,7 @@ def check_drive(table: dict, n: int, where: str = "drive") -> dict:
                 f = math.inf
             if not math.isfinite(f):
                 raise RobotError(f"{where}: {label}{_fmt_value(x)}: expected {what} (a finite number, not nan or inf)")
-            if not _in_range(key, f):
+            if not in_range(f):
                 raise RobotError(f"{where}: {label}{_fmt_value(x)}: expected {what}")
             arr[j] = f
         out[key] = arr

@@ -183,12 +183,9 @@ _SCALED_FIELDS = ("motor_kt", "motor_kb", "motor_R", "motor_Jm", "motor_Tc", "mo
 def scaled_drive(base: Robot, s_big: float, s_small: float) -> dict:
     """Drive fields of ``base`` scaled by ``s_big`` (joints 1-3) and ``s_small`` (joints 4-6).
 
-    The rule (an assumption, docs/model.md): a motor and reducer ``s`` times the size of the
-    UR5's, made by lengthening the active part at the same winding and cross-section, so
-    torque constant, back-emf constant, resistance, rotor inertia, friction torques, reducer
-    inertia, peak and continuous torque all scale with ``s``; gear ratio (100:1) and reducer
-    efficiency are kept. At equal torque per unit ``s`` the current is unchanged and the
-    copper loss grows with ``s``.
+    The rule (an assumption, docs/model.md, "Drive scaling"): torque and back-emf constants,
+    resistance, rotor inertia, friction torques, reducer inertia, peak and continuous torque
+    scale with ``s``; gear ratio (100:1) and reducer efficiency are kept.
     """
     scale = np.array([s_big] * 3 + [s_small] * 3)
     return {f: np.asarray(getattr(base, f)) * scale for f in _SCALED_FIELDS}

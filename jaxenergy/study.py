@@ -523,11 +523,11 @@ def sweep_variants(out_dir, columns: list, cases, families, values, make_task, d
 
     Part ``k`` of ``[(case, family) for case in cases for family in families]`` is one
     :class:`ChunkStore` chunk in ``out_dir/chunks``: the tasks ``make_task(task, v)`` for every
-    ``v`` of ``values`` (``task`` resolved from ``case`` by :func:`jaxenergy.taskfile.resolve_task`),
-    optimised at once by :func:`jaxenergy.sweep.optimize_tasks` (``opt``, ``batch`` tasks per
-    compiled call; on ``robot``, None: the UR5) and with the limits enforced (:func:`enforced_optima`), and saved as rows ``{"task": case, **describe(v, variant), **result_row(...)}``
-    under ``columns``. A finished part (a valid chunk of configuration ``key``) is skipped. Returns (all rows in order, tasks computed in
-    this run, wall seconds).
+    ``v`` of ``values``, optimised at once by :func:`jaxenergy.sweep.optimize_tasks` (``opt``,
+    ``batch`` tasks per compiled call, on ``robot``) and with the limits enforced
+    (:func:`enforced_optima`), saved as rows ``{"task": case, **describe(v, variant),
+    **result_row(...)}``; a valid chunk of configuration ``key`` is skipped. Returns (all rows
+    in order, tasks computed in this run, wall seconds).
     """
     import time
 
