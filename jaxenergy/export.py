@@ -161,16 +161,13 @@ def tick_times(duration: float, rate: float) -> np.ndarray:
     return t
 
 
-def _law_fn(task, law):
-    return None if law is None else progress_fn(task.duration, law)
-
-
 @functools.partial(jax.jit, static_argnames=("kind", "options"))
 def samples_at(robot: Robot, params, task: Task, kind: str, t, law=None, options: EnergyOptions = EnergyOptions()):
     """The pipeline (:func:`jaxenergy.pipeline.sample`) at the times ``t`` (K,) [s] of one
     motion, on the branch the task's grid starts on; stacked, ``q`` unwrapped along time
     (as :func:`jaxenergy.pipeline.series`)."""
-    rpy_fn, law_fn = orientation(task, kind, params), _law_fn(task, law)
+    rpy_fn = orientation(task, kind, params)
+    law_fn = None if law is None else progress_fn(task.duration, law)
     branch = select_branch(robot, task, rpy_fn, jnp.zeros((), t.dtype), law_fn)
     s = map_samples(lambda a, ti: sample(a[0], a[1], rpy_fn, branch, ti, options, law_fn), (robot, task), t).stacked()
     return s._replace(q=jnp.unwrap(s.q, axis=0))
@@ -269,7 +266,7 @@ def csv_text(traj: ControlTrajectory) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _ur_list(q) -> str:
+def _list(q) -> str:  # a URScript list, a YAML flow sequence
     return "[" + ", ".join(_num(x) for x in q) + "]"
 
 
@@ -283,11 +280,11 @@ def urscript_text(traj: ControlTrajectory, source: str = "", lookahead: float = 
     lines += [f"  # written by jaxenergy from {source}" if source else "  # written by jaxenergy",
               f"  # {traj.t.size} control ticks at {traj.rate:g} Hz over {traj.t[-1]:g} s; servoj lookahead_time "
               f"{lookahead:g} s, gain {gain:g}",
-              f"  movej({_ur_list(traj.q[0])}, a={APPROACH_ACCEL:g}, v={APPROACH_SPEED:g})",
+              f"  movej({_list(traj.q[0])}, a={APPROACH_ACCEL:g}, v={APPROACH_SPEED:g})",
               f"  sleep({SETTLE_S:g})"]
     for k in range(1, traj.t.size):
         period = round(float(traj.t[k] - traj.t[k - 1]), 9)  # to 1 ns: 0.006, not 0.006000000000000005
-        lines.append(f"  servoj({_ur_list(traj.q[k])}, 0, 0, {period!r}, {lookahead:g}, {gain:g})")
+        lines.append(f"  servoj({_list(traj.q[k])}, 0, 0, {period!r}, {lookahead:g}, {gain:g})")
     lines += [f"  stopj({STOP_ACCEL:g})", "end"]
     return "\n".join(lines) + "\n"
 
@@ -308,10 +305,6 @@ def ros2_message(traj: ControlTrajectory) -> dict:
     }
 
 
-def _flow(xs) -> str:
-    return "[" + ", ".join(_num(x) for x in xs) + "]"
-
-
 def ros2_text(traj: ControlTrajectory, fmt: str = "yaml", source: str = "") -> str:
     """The JointTrajectory as YAML (``ros2 topic pub`` / ``echo`` layout) or JSON; a forced
     export says so in a comment (YAML) or a ``comment`` key (JSON)."""
@@ -326,8 +319,8 @@ def ros2_text(traj: ControlTrajectory, fmt: str = "yaml", source: str = "") -> s
     lines += [f"- {name}" for name in msg["joint_names"]]
     lines.append("points:")
     for p in msg["points"]:
-        lines += [f"- positions: {_flow(p['positions'])}", f"  velocities: {_flow(p['velocities'])}",
-                  f"  accelerations: {_flow(p['accelerations'])}", "  effort: []", "  time_from_start:",
+        lines += [f"- positions: {_list(p['positions'])}", f"  velocities: {_list(p['velocities'])}",
+                  f"  accelerations: {_list(p['accelerations'])}", "  effort: []", "  time_from_start:",
                   f"    sec: {p['time_from_start']['sec']}", f"    nanosec: {p['time_from_start']['nanosec']}"]
     return "\n".join(lines) + "\n"
 
