@@ -1,17 +1,10 @@
 """Feasibility of a motion: joint limits, drive torque limits, singularities, numerical status.
 
-Four checks on the time series of one candidate (:class:`jaxenergy.pipeline.Sample`, leading
-time axis N), each reduced to the joint closest to (or furthest beyond) its limit: ``position``
-(q against ``[q_min, q_max]``), ``speed`` (|qd| against ``qd_max``), ``torque_peak`` (the motor
-torque at the joint, ``n eta |tau_m|``, against ``tau_peak``) and ``torque_rms`` (RMS motor torque
-against ``tau_cont``). Near-singular poses are reported (minimum of m = |det J|, first time below
-:data:`SINGULARITY_THRESHOLD`), not infeasible; a *singular or non-physical* motion
-(:func:`physical_summary`) is. The definitions and their sources: docs/model.md, "Limits and
-feasibility" and "Singular and non-physical motions".
-
-Traced JAX code for one candidate (vmap for a batch; no jit), except the NumPy helpers
-(:func:`limit_penalty_weighted`, :func:`physical_ok` with ``xp=numpy``, :func:`limit_summary_batch`,
-:func:`describe_reasons`, :func:`check_finite_result`). The report as JSON and text: :mod:`jaxenergy.results`.
+The four limit checks (``position``, ``speed``, ``torque_peak``, ``torque_rms``) of one candidate's
+time series, the near-singularity report and the physical check (:func:`physical_summary`); the
+definitions and their sources: docs/model.md, "Limits and feasibility" and "Singular and
+non-physical motions". Traced JAX for one candidate (vmap for a batch), except the NumPy helpers
+(``xp=numpy``); the report as JSON and text: :mod:`jaxenergy.results`.
 """
 
 from __future__ import annotations

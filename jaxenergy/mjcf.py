@@ -1,13 +1,9 @@
 """MJCF (MuJoCo XML) export of a standard-DH arm, for MuJoCo, MJX and the viewer.
 
-Frames: DH gives ``T_{i-1,i} = Rz(q_i) C_i`` with ``C_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``;
-body ``link{i}`` is DH frame ``i-1`` turned by the joint (hinge on its local z axis), body
-``link{i+1}`` sits in it at the fixed pose ``C_i``, link ``i``'s centre of mass and inertia are
-moved by ``C_i`` into it (``fullinertia``), site ``frame{i}`` is DH frame ``i`` and site ``tool``
-the tool point. Physics: the rigid bodies plus, optionally, the drive's reflected inertia as
-``armature = (J_m + J_r) n^2`` and viscous friction as ``damping = f_v n^2``; no contacts, no
-limit forces, massless visual geoms; one ``motor`` actuator per joint (gear 1: ``ctrl`` is the
-joint torque [Nm]). NumPy and ``mujoco`` (:func:`mj_model`) only; nothing here is traced by JAX.
+One body per link (hinge on its local z axis), sites ``frame{i}`` (DH frame i) and ``tool``, the
+drive's reflected inertia and viscous friction as joint armature and damping, one gear-1 motor per
+joint (``ctrl`` is the joint torque [Nm]); the frame mapping: docs/internals.md. NumPy and
+``mujoco`` only; nothing here is traced by JAX.
 """
 
 from __future__ import annotations

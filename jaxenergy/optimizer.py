@@ -1,14 +1,9 @@
 """The one optimiser of a profile's parameters (energy or manipulability), three stages.
 
-Stage 1 screens quasi-random candidates (with the nominal point and the box corners) on a
-coarse grid with the exact model; stage 2 runs projected Adam (optax) from the best distinct
-ones on the smoothed model; stage 3 re-evaluates the finalists (the descent's bests, the best
-screening candidate, the nominal) exactly on each task's grid with their limit reports and
-returns the best feasible as an :class:`OptimizeResult` carrying its
-:class:`jaxenergy.record.Figures`. :func:`optimize_many` runs problems of many tasks in
-lockstep on one :class:`jaxenergy.batch.Evaluator`; :func:`optimize` is its one-problem case.
-State is declared (:class:`Screening`, :class:`Descent`, :class:`Finalists`); the rules and
-their reasons are in docs/model.md, "Optimiser".
+Screening of quasi-random candidates, projected Adam (optax) on the smoothed model, exact
+re-evaluation of the finalists: :func:`optimize_many` runs problems of many tasks in lockstep on
+one :class:`jaxenergy.batch.Evaluator`, :func:`optimize` is its one-problem case. The rules and
+their reasons: docs/model.md, "Optimiser", and docs/internals.md.
 """
 
 from __future__ import annotations
@@ -57,13 +52,10 @@ class OptimizerOptions:
       temperature: softplus temperature of the smoothed per-motor power [W] (stage 2).
       sign_eps: ``tanh(qd / eps)`` Coulomb sign of the smoothed model [rad/s] (stage 2).
       fd_step: finite-difference step in unit-box coordinates (stage 2).
-      gradient: ``"fd"`` (default): one-sided finite differences of the compiled forward
-        kernel (``P + 1`` forward evaluations, no extra compile); ``"autodiff"``:
-        ``jax.value_and_grad`` of the smoothed objective (one more compiled kernel, compiled
-        in the background while stage 1 screens). Measured on the 2-core CPU (BENCHMARKS.md):
-        ``reproduce`` takes 23 s with the stencil against 74 s with autodiff (the same optima
-        to 7e-8), and the free-form families' descent step costs 0.016-0.06 s against
-        0.14-0.19 s (bspline4-bspline16), so the stencil stays the default.
+      gradient: ``"auto"`` (default, :func:`_gradient`'s rule), ``"fd"``: one-sided finite
+        differences of the compiled forward kernel (``P + 1`` forward evaluations, no extra
+        compile), or ``"autodiff"``: ``jax.value_and_grad`` of the smoothed objective (one more
+        kernel, compiled while stage 1 screens); docs/internals.md, "jaxenergy/optimizer.py".
       screen_samples: samples of the screening grid (also the block size of stage 3).
       chunk: work items per forward call (bounds memory; fixes the compiled shape).
       seed: seed of the Halton scrambling.
@@ -241,9 +233,8 @@ def _gradient(opt: OptimizerOptions, ev: Evaluator) -> str:
     """Stage 2's gradient of a profile group: the one rule (``OptimizerOptions.gradient``).
 
     ``"auto"``: one-sided finite differences of the forward kernel where they cost less than
-    reverse mode, i.e. up to :data:`FD_MAX_PARAMS` padded parameters (measured on the 2-core
-    CPU, BENCHMARKS.md "Optimiser": the stencil is the cheaper for the paper's families and for
-    bspline4-bspline32, P = 8-64), ``jax.value_and_grad`` beyond.
+    reverse mode (BENCHMARKS.md, "Optimiser"), i.e. up to :data:`FD_MAX_PARAMS` padded
+    parameters, ``jax.value_and_grad`` beyond.
     """
     if opt.gradient != "auto":
         return opt.gradient

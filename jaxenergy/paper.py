@@ -1,15 +1,8 @@
 """The paper's study: the 20 optimisations of Tables 5-8 beside the published numbers.
 
-For each test case (``paper-tc1``, ``paper-tc2``) and objective (energy, Eq. 8; manipulability,
-Eq. 10) the five profile families are optimised; the "no optimisation" row is the nominal
-orientation. :func:`reproduce` writes into ``out``: ``results.json`` (24 rows with the paper's
-figures beside ours, settings, timings, findings), ``results.md`` (the four tables), the figures
-2-6, and ``rows/``, one cache file per finished row keyed by a hash of everything that shapes it
-(:func:`row_key`, :func:`code_fingerprint`), so that a rerun resumes. A cached row is used only
-if its layout, key, fingerprint, content hash (:func:`content_hash`) and schema
-(:data:`ROW_SCHEMA`) check out and its figures equal an exact re-evaluation of its parameters
-(:func:`load_cached_row`); any other entry is recomputed and named in ``row_cache``. Files are
-written atomically; progress goes to an optional reporter; this module prints nothing.
+:func:`reproduce` writes ``results.json``, ``results.md``, the figures 2-6 and a validated,
+resumable row cache (``rows/``, :func:`load_cached_row`) into its output folder (docs/internals.md).
+Files are written atomically; progress goes to an optional reporter; this module prints nothing.
 """
 
 from __future__ import annotations

@@ -1,14 +1,9 @@
 """Motion profiles of the free orientation angles (Section 4).
 
-Each free angle follows one profile family with its own parameters; a task's parameter vector
-concatenates them in the order of ``task.free`` (paper tasks: ``constant`` takes ``[pitch, yaw]``,
-the others ``[pitch0, pitch_f, yaw0, yaw_f]``, absolute angles [rad]). A family joins by
-:func:`register_profile` with a function ``angle(task, p, t)``; rates are exact by ``jax.jvp``.
-The *unified* form (:func:`unified_orientation`) takes the family as a traced integer and padded
-parameters, so one compiled kernel serves every family of a *group* (``"unified"``: the paper's
-five and small user families); it agrees with :func:`orientation` exactly. The free-form
-B-splines ``bspline<M>`` / ``bspline<M>f`` (:func:`register_bspline`; docs/model.md, "Free-form
-profiles") are their own groups, so they do not widen the paper's kernel.
+A family is registered (:func:`register_profile`, :func:`register_bspline`) with a function
+``angle(task, p, t)`` of its per-angle parameters; :func:`orientation` evaluates one family and
+:func:`unified_orientation` every family of a *group* from a traced index and padded parameters,
+so one compiled kernel serves the group (docs/internals.md; docs/model.md, "Free-form profiles").
 """
 
 from __future__ import annotations

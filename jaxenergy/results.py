@@ -1,18 +1,9 @@
 """The files jaxenergy writes: atomic writes, JSON, the rows of a results file, the limits report.
 
-* :func:`atomic_write` is the one writer of every file the package produces (temporary file in
-  the destination's folder, fsync, ``os.replace``): a reader sees the old file or the new one.
-* :func:`dumps_json` / :func:`write_json` are the one JSON encoding (NumPy values as lists and
-  numbers; non-finite floats as Python writes them, ``null`` in the limits report).
-* A *results file* is ``{"rows": [...]}`` stating its :data:`SCHEMA_VERSION`; a row names a task,
-  a ``profile`` and its ``params`` (:class:`Row`, :func:`parse_row`, :func:`load_rows`) and may
-  state *claims* (:data:`CLAIMS`), which :mod:`jaxenergy.verify` recomputes.
-* The record of a motion (:class:`jaxenergy.record.Figures`) as a row's JSON keys and back:
-  :func:`figures_to_json`, :func:`figures_from_json` (rows written before the record load too);
-  the claims of a row against its nominal, :func:`claims_of`.
-* The feasibility report of :mod:`jaxenergy.limits` as JSON (:func:`limits_report_dict`), a
-  one-line note (:func:`violations_text`, :func:`physical_text`), an outcome (:func:`outcome`)
-  and screen text (:func:`format_limits`).
+:func:`atomic_write` writes every file the package produces and :func:`dumps_json` is its one
+JSON encoding; a results file's rows (:func:`load_rows`); the record of a motion as a row's JSON
+keys and back (:func:`figures_to_json`, :func:`figures_from_json`); the limits report as JSON and
+text (:func:`limits_report_dict`, :func:`outcome`, :func:`format_limits`). docs/internals.md.
 """
 
 from __future__ import annotations

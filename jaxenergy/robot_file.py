@@ -1,16 +1,9 @@
 """Any revolute serial arm from a model file (MJCF or URDF, through MuJoCo's own parser).
 
 :func:`load_robot` compiles the file with ``mujoco.MjModel`` and turns its chain of hinge joints
-into a :class:`jaxenergy.robot.Robot` (drive data from a TOML beside it, :func:`load_drive`).
-From joint frames to DH: any two joint axes have a common normal, so standard DH describes every
-revolute chain (Siciliano et al. 2010, Sec. 2.8.2). At ``qpos = 0`` joint 1 must turn about the
-world ``+z`` axis through the origin; ``x_i`` runs along the common normal of consecutive axes
-(for parallel axes, the perpendicular from ``o_{i-1}``, so ``d_i = 0``), signed so that
-``x_i . x_{i-1} >= 0`` (the UR convention); the flange frame is the tool site's; ``dh_theta`` is
-the DH angle at ``qpos = 0``, so ``q`` is MuJoCo's ``qpos``. Link i is joint i's body with its
-welded children (parallel-axis theorem), in DH frame i. An arm with the UR geometry (to 1e-9)
-gets it exactly and the closed-form IK (``ik="ur"``); any other the numerical IK
-(``ik="numeric"``, 6 joints). NumPy, ``mujoco`` and ``tomllib`` only; nothing is traced by JAX.
+into a :class:`jaxenergy.robot.Robot` in standard DH (drive data from a TOML beside it,
+:func:`load_drive`); an arm with the UR geometry gets the closed-form IK, any other the numerical
+one. The frame conventions: docs/internals.md. NumPy, ``mujoco`` and ``tomllib`` only.
 """
 
 from __future__ import annotations

@@ -29,19 +29,6 @@ def rpy_matrix_cs(roll, pitch, yaw):
     )
 
 
-def rpy_to_matrix_tuple(rpy):
-    """Rotation ``Rx(yaw) Ry(pitch) Rz(roll)`` as row tuples; ``rpy``: (3,) [rad]."""
-    return rpy_matrix_cs(*[(jnp.cos(rpy[i]), jnp.sin(rpy[i])) for i in range(3)])
-
-
 def rpy_to_matrix(rpy):
     """Rotation matrix (3, 3) of task angles ``[roll, pitch, yaw]`` (Eq. 7)."""
-    return A.mat_to_array(rpy_to_matrix_tuple(rpy))
-
-
-def rotation_angle(R_a, R_b):
-    """Angle of the relative rotation R_a^T R_b [rad], NaN-safe (3,3) x (3,3) -> ()."""
-    c = 0.5 * (jnp.trace(R_a.T @ R_b) - 1.0)
-    c = jnp.clip(c, -1.0, 1.0)
-    inside = jnp.abs(c) < 1.0
-    return jnp.where(inside, jnp.arccos(jnp.where(inside, c, 0.0)), jnp.where(c > 0, 0.0, jnp.pi))
+    return A.mat_to_array(rpy_matrix_cs(*[(jnp.cos(rpy[i]), jnp.sin(rpy[i])) for i in range(3)]))

@@ -1,14 +1,9 @@
 """Sweeps: many tasks through the one engine, batched over tasks, sharded over devices.
 
-* :func:`optimize_tasks`: one profile family optimised for every task, the problems of
-  :func:`jaxenergy.optimizer.optimize_many` in lockstep (a row equals ``optimize``'s), as the
-  per-task columns of a :class:`SweepResult`; a task without a reachable candidate or a
-  physical finalist is skipped with its ``status`` and reason.
-* :func:`nominal_energies`: the exact energy of each task's nominal orientation, ``vmap``
-  over stacked tasks, grouped by sample count or padded to the largest (docs/performance.md).
-* Devices and hosts: :func:`device_mesh` (a 1-D mesh, axis ``"tasks"``: every batch of work
-  items is split over it with ``jax.sharding.NamedSharding``), :func:`init_distributed` and
-  :func:`process_share` (each process its share of the chunks).
+:func:`optimize_tasks` (one family optimised for every task by
+:func:`jaxenergy.optimizer.optimize_many`: a row equals ``optimize``'s), :func:`nominal_energies`,
+and the devices and hosts (:func:`device_mesh`, :func:`init_distributed`, :func:`process_share`);
+docs/internals.md.
 """
 
 from __future__ import annotations

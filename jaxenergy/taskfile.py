@@ -1,18 +1,10 @@
 """Task files: tasks as hand-written TOML data, validated in Python before any tracing.
 
-A task file has ``name`` (optional, default the file's stem), ``[path]`` (``start``, ``end`` [m],
-``duration``, ``ramp`` [s]: a straight line with a trapezoidal speed law), ``[orientation]``
-(``nominal`` [roll, pitch, yaw] with R = Rx(yaw) Ry(pitch) Rz(roll), ``free`` angles, and
-``bound`` either side of nominal, per angle, or absolute ``lower``/``upper``), optional
-``[sampling] dt`` (default 0.001 s) and ``[ik] reference`` (joint angles, default 0). The full
-format with every rule: docs/internals.md, "Task files" (and README.md's example).
-
-Every rule is checked here, in Python; a violation raises :class:`TaskError`, one line naming the
-file, the key, the value and what was expected. Unknown keys, wrong types and non-finite numbers
-are rejected; :func:`validate_task` applies the same rules to a :class:`Task` built in Python.
-The optional ``[tool]`` table (TCP, payload) is read by :func:`tool_table`. Built-in task files
-ship in ``jaxenergy/tasks/`` (:func:`load_builtin`): the paper's tasks and ``weld-seam``,
-``paint-arc``. Path kinds and speed laws: docs/model.md, "Tool paths".
+:func:`load_task` / :func:`loads_task` read a file, :func:`validate_task` applies the same rules
+to a :class:`Task` built in Python, :func:`tool_table` reads a ``[tool]`` table; a violated rule
+is a :class:`TaskError`, one line naming the file, the key, the value and what was expected. The
+format: docs/internals.md, "Task files"; path kinds and speed laws: docs/model.md, "Tool paths".
+Built-in task files ship in ``jaxenergy/tasks/`` (:func:`load_builtin`).
 """
 
 from __future__ import annotations

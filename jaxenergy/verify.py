@@ -1,18 +1,9 @@
 """Verification of planned motions by MuJoCo simulation: figures and pass/fail of each row.
 
-The motions are simulated by :mod:`jaxenergy.simulate`. For each row :func:`verify_rows` reports
-the inverse check (MuJoCo's inverse dynamics against our joint-side torque), the rollout's joint
-tracking error, tool-path and orientation deviations, the PD share, and the electrical energy
-recomputed by our drive model from the *simulated* motion and the *applied* torque (Coulomb
-friction's sign taken from the plan where both speeds are below :data:`REST_SPEED`); each figure
-against its threshold (:class:`Tolerances`). ``dtype="float32"`` runs MJX with x64 off;
-``backend="mujoco"`` is C MuJoCo in float64.
-
-Claims: every figure a row states (:data:`jaxenergy.results.CLAIMS`) is recomputed from its task
-and parameters by the optimiser's exact kernel (:func:`recompute_claims`) and passes within
-:data:`CLAIM_RTOL` (1e-6 relative) plus :data:`CLAIM_ATOL` per unit; a missing required claim
-fails, an infeasible motion's claims must be null; the row's stated outcome, bounds and grid
-(:data:`STATEMENTS`) are recomputed too. Formulas, tolerances: docs/model.md, docs/internals.md.
+:func:`verify_rows` simulates each row (:mod:`jaxenergy.simulate`) and checks its figures against
+:class:`Tolerances`, and recomputes every figure and outcome the row states (:func:`check_claims`)
+with the optimiser's exact kernel. Formulas and tolerances: docs/model.md, "MJX verification",
+and docs/internals.md.
 """
 
 from __future__ import annotations
