@@ -1,14 +1,10 @@
 """The motion out: a results row's planned joint trajectory at a controller's rate, as CSV,
 URScript or a ROS 2 ``trajectory_msgs/JointTrajectory``, and its re-simulation from a CSV.
 
-:func:`read_motion` is the one reader of a row to export (task, profile, parameters, time
-law, robot); :func:`control_trajectory` evaluates the pipeline itself at the control ticks,
-so that q, qd, qdd are the plan's own values (no finite differences); :func:`feasibility`
-is the row's limits report (the checks of ``jaxenergy evaluate``); the writers
-(:data:`WRITERS`) turn a :class:`ControlTrajectory` into text; :func:`verify_csv` replays an
-exported CSV in C MuJoCo (:mod:`jaxenergy.simulate`) and recomputes its energy.
-
-Like :mod:`jaxenergy.api`, this module jit-compiles its entry points.
+:func:`read_motion` reads the row, :func:`control_trajectory` evaluates the pipeline itself at
+the control ticks (q, qd, qdd are the plan's own values), :func:`feasibility` is the row's limits
+report, the writers turn a :class:`ControlTrajectory` into text and :func:`verify_csv` replays a
+CSV in C MuJoCo. Like :mod:`jaxenergy.api`, this module jit-compiles its entry points.
 """
 
 from __future__ import annotations

@@ -2,13 +2,9 @@
 
 A path is the TCP's curve P(sigma) in the base frame, parametrised by its arc length sigma in
 [0, L]; the speed law s(t) in [0, 1] moves the tool along it, ``p(t) = P(L s(t))``
-(docs/model.md, "Tool paths"). Every geometric quantity is computed here from the task's
-leaves with ``jax.numpy``, so ``jax.grad`` reaches the waypoints; what is static (the path
-kind, the number of points, which corners carry a blend arc) comes from the task's structure.
-
-One sample per call; vmap at the call site. Quantities that depend on the task only (piece
-tables, spline coefficients, arc-length tables) are not batched by a vmap over time and are
-computed once per call.
+(docs/model.md, "Tool paths"). Everything is computed from the task's leaves with ``jax.numpy``
+(``jax.grad`` reaches the waypoints); the path kind, the number of points and which corners
+carry a blend arc are static. One sample per call; vmap at the call site.
 """
 
 from __future__ import annotations

@@ -1,16 +1,10 @@
 """The runner, files and progress of the studies (``experiments/*.py``).
 
-* :func:`run`: every study's ``main``: arguments parsed and validated before any work (a bad
-  value is one line, exit 2), the numerical setup, then the study; Ctrl-C is exit 130.
-* :func:`config_key`: the hash of a study's whole configuration and of the code;
-  :class:`ChunkStore`: a study split into numbered chunk files, each stamped with that key and
-  validated like the reproduce row cache before a rerun trusts it (resume after an interruption;
-  a rerun with another configuration recomputes).
-* The headline of every study, the optimum with the rated limits enforced beside the
-  unconstrained one: :func:`result_row` and :func:`headline` (sweeps), :func:`optimum_point` and
-  :func:`points_markdown` (studies of a few points); ``--tool FILE`` (:func:`add_tool_argument`).
-* CSV tables (:func:`write_csv`, :func:`read_csv`), :func:`progress_bar`, :func:`save_figure`,
-  :func:`plot_saving` of the sweeps, :func:`sweep_variants` (their loop).
+:func:`run` is every study's ``main`` (arguments validated before any work, one line and exit 2
+for a bad one, exit 130 on Ctrl-C); :class:`ChunkStore` keeps a study's rows in chunk files keyed
+by its whole configuration (:func:`config_key`), validated before a rerun trusts them; the
+headline rows and tables (:func:`result_row`, :func:`headline`, :func:`optimum_point`), CSV,
+progress and figure helpers, and :func:`sweep_variants`, the loop of the one-quantity sweeps.
 """
 
 from __future__ import annotations
