@@ -103,12 +103,9 @@ def _cis_jvp(primals, tangents):
 
 
 # ---------------------------------------------------------------------------------------
-# Second-order Taylor arithmetic along time: a scalar with its first two time derivatives.
-# The pipeline propagates the tool pose's (value, d/dt, d2/dt2) through the inverse
-# kinematics with these rules instead of nesting jax.jvp twice: the same exact derivatives,
-# with about one division or square root per primal one (the nested jvp's rules create
-# several), a smaller program to compile and a cheaper one to differentiate
-# (docs/performance.md).
+# Second-order Taylor arithmetic along time: a scalar with its first two time derivatives,
+# propagated through the inverse kinematics instead of nesting jax.jvp twice (the same exact
+# derivatives, a smaller program; docs/performance.md).
 
 
 class J2:
@@ -233,18 +230,10 @@ def jet_of(fn, t):
 
 
 # ---------------------------------------------------------------------------------------
-# Materialisation points of derivative passes.
-#
-# XLA:CPU's fusion copies cheap elementwise producers into every consumer fusion instead of
-# storing them. In a forward pass that is what makes the per-sample pipeline one loop; in a
-# derivative pass, whose many outputs (one per parameter) all read the same forward values,
-# it copies the forward computation into each of them: the module of the full-robot reverse
-# gradient grew from 1 MB to 120 MB of HLO (docs/performance.md). A division is "expensive"
-# to XLA and is never duplicated: it is computed once and stored. :func:`keep` is the
-# identity, and under differentiation (its JVP rule, hence also its transpose) it divides
-# the value and the tangent by a runtime 1.0 (exact: x / 1 == x): the stage boundaries of
-# the pipeline are then stored once in every derivative pass, while the forward pass is
-# unchanged (its primal is the plain identity).
+# Materialisation points of derivative passes: :func:`keep` is the identity, and under
+# differentiation it divides the value and the tangent by a runtime 1.0 (exact), which XLA
+# stores instead of copying the forward computation into every derivative output
+# (docs/performance.md, "Gradients: materialisation points").
 
 
 def _one(x):

@@ -289,8 +289,8 @@ def stage_feedforward(planned, feedforward: str, substeps: int) -> np.ndarray:
 #
 # The rollout is one flat sequence of "stages", each one call of forward dynamics, so that
 # MuJoCo's forward appears once in the compiled program (docs/internals.md). Per plan interval
-# j: a record stage at the plan sample (its output is the simulated state, qacc and tool pose at t_j, under the plan-sample
-# torque), then 4 RK4 stages per simulation step. A stage evaluates
+# j: a record stage at the plan sample (its output: the simulated state, qacc and tool pose at
+# t_j, under the plan-sample torque), then 4 RK4 stages per simulation step. A stage evaluates
 #     x_in = x0 + c h k_prev,  k = f(x_in, tau + kp (q_p - q_in) + kd (qd_p - v_in)),
 #     acc += w h k,  and at the last stage of a step  x0 += acc, acc = 0.
 # Record (and padding) stages have c = w = 0 and move nothing.

@@ -48,9 +48,8 @@ CLAIM_RTOL = 1e-6
 CLAIM_ATOL = {"J": 1e-9, "s": 1e-12, "m^3": 1e-12, "%": 1e-4, "rad/s": 1e-9, "Nm": 1e-9}
 
 # Joint speed [rad/s] below which the rollout energy takes a joint as still for the sign of
-# Coulomb friction (when the plan is still there too). Far above the integration noise of a
-# still joint (float64 ~1e-12, float32 ~1e-6 rad/s measured on the paper tasks) and far
-# below any planned motion.
+# Coulomb friction (when the plan is still there too): far above the integration noise of a
+# still joint and far below any planned motion (docs/internals.md, "jaxenergy/verify.py").
 REST_SPEED = {"float64": 1e-8, "float32": 1e-4}
 
 
