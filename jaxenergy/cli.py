@@ -793,8 +793,9 @@ def format_claims(results: list[dict]) -> str:
         bad = [(i, k, c) for i, claims in enumerate(from_rows) for k, c in claims.items() if not c["ok"]]
         with_claims = sum(bool(c) for c in from_rows)
         if key == "claims":
-            text = (f"claims: {stated - len(bad)} of {stated} figures stated by {with_claims} of {len(results)} "
-                    f"rows agree with the recomputed ones (relative tolerance {CLAIM_RTOL:g})")
+            text = (f"claims: {stated - len(bad)} of {stated} figures stated by {with_claims} of "
+                    f"{len(results)} rows agree with the recomputed ones (relative tolerance "
+                    f"{CLAIM_RTOL:g})")
         elif stated:
             text = (f"statements: {stated - len(bad)} of {stated} (outcome, bounds, time grid) of {with_claims} rows "
                     "agree with the recomputed ones")
@@ -1120,8 +1121,8 @@ def main(argv=None) -> int:
         return EXIT_USAGE
     except OSError as e:  # a file the work could not read or write
         LOG.debug("%s", e, exc_info=True)
-        print(f"jaxenergy: error: {f'{e.filename}: {e.strerror}' if e.filename and e.strerror else e}",
-              file=sys.stderr)
+        text = f"{e.filename}: {e.strerror}" if e.filename and e.strerror else e
+        print(f"jaxenergy: error: {text}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("jaxenergy: interrupted", file=sys.stderr)

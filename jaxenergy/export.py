@@ -315,8 +315,10 @@ def ros2_text(traj: ControlTrajectory, fmt: str = "yaml", source: str = "") -> s
     lines += [f"- {name}" for name in msg["joint_names"]]
     lines.append("points:")
     for p in msg["points"]:
-        lines += [f"- positions: {_list(p['positions'])}", f"  velocities: {_list(p['velocities'])}",
-                  f"  accelerations: {_list(p['accelerations'])}", "  effort: []", "  time_from_start:",
+        lines += [f"- positions: {_list(p['positions'])}",
+                  f"  velocities: {_list(p['velocities'])}",
+                  f"  accelerations: {_list(p['accelerations'])}", "  effort: []",
+                  "  time_from_start:",
                   f"    sec: {p['time_from_start']['sec']}", f"    nanosec: {p['time_from_start']['nanosec']}"]
     return "\n".join(lines) + "\n"
 

@@ -262,8 +262,8 @@ def limit_summary(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD, task
     t = jnp.asarray(t)
     threshold = singularity_threshold(robot) if threshold is None else threshold
     w = trapezoid_weights(series.qd.shape[0], series.qd.dtype)
-    q, (r_pos, r_speed, r_torque), tau_joint, rms, r_rms = _limit_ratios(jnp, robot, series.q, series.qd,
-                                                                         series.tau_m, w)
+    ratios = _limit_ratios(jnp, robot, series.q, series.qd, series.tau_m, w)
+    q, (r_pos, r_speed, r_torque), tau_joint, rms, r_rms = ratios
     shape = r_pos.shape
     mid = jnp.asarray(0.5 * (robot.q_max + robot.q_min))[None, :]
     pos_limit = jnp.where(q >= mid, jnp.asarray(robot.q_max)[None, :], jnp.asarray(robot.q_min)[None, :])
@@ -455,10 +455,13 @@ def physical_summary(robot: Robot, t, series, factor: float = PHYSICAL_FACTOR,
         r2 = r.reshape(r.shape[0], -1)
         k = _argmax_nan_first(r2.reshape(-1), axis=0)
         i, j = k // r2.shape[1], (k % r2.shape[1]).astype(jnp.int32)
-        # the manipulability (c = 4) has no joint; the passage (5) the swing's
-        joint = jnp.int32(-1) if c == 4 else _argmax_nan_first(swing[i], axis=0).astype(jnp.int32) if c == 5 else j
-        worst.append((r2.reshape(-1)[k], v.reshape(-1)[k], limits[c] if c >= 4 else limits[c][j], joint,
-                      times[c][i]))
+        if c < 4:
+            limit, joint = limits[c][j], j
+        else:  # the manipulability (c = 4) has no joint; the passage (5) the swing's
+            limit = limits[c]
+            joint = jnp.int32(-1) if c == 4 else _argmax_nan_first(swing[i], axis=0)
+            joint = joint.astype(jnp.int32)
+        worst.append((r2.reshape(-1)[k], v.reshape(-1)[k], limit, joint, times[c][i]))
     r_all = jnp.stack([w[0] for w in worst])
     # report a violation at a sample before one between samples (a fast motion exceeds both;
     # only a jump exceeds the second alone)

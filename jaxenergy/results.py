@@ -186,7 +186,7 @@ def _task_of(obj, index: int) -> Task:
         if not isinstance(spec, dict):
             raise JaxEnergyError(f"results row {index}: task_spec = {describe(spec)}: expected an object "
                                  "(Task.to_dict())")
-        try:  # the rules of a task file (positive duration, sampling, bounds, ...) hold for a spec too
+        try:  # the rules of a task file (duration, sampling, bounds, ...) hold for a spec too
             task = validate_task(Task.from_dict(spec))
         except (TypeError, ValueError, OverflowError) as e:  # TaskError included
             raise JaxEnergyError(f"results row {index}: bad task_spec: {e}") from None
@@ -613,7 +613,8 @@ def limits_from_report(report: dict, duration=math.nan) -> LimitSummary:
     except (KeyError, TypeError, ValueError, AttributeError) as e:
         raise JaxEnergyError(f"limits report: {type(e).__name__} {e}: expected the keys of "
                              "jaxenergy.results.limits_report_dict") from None
-    return LimitSummary(**checks, singularity=sing, duration=np.float64(duration), physical=phys, tool=tool)
+    return LimitSummary(**checks, singularity=sing, duration=np.float64(duration), physical=phys,
+                        tool=tool)
 
 
 def figures_from_json(obj: dict) -> Figures:

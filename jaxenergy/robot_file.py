@@ -204,7 +204,8 @@ def _mjcf_fixed_end(model, last_body):
 
 
 def _site_frame(model, data, tool_site, last_body, fixed_end=None):
-    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tool" if tool_site is None else tool_site)
+    site = "tool" if tool_site is None else tool_site
+    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
     if sid < 0 and tool_site is not None:
         raise RobotError(f"tool_site {tool_site!r}: no such site in the model")
     if sid >= 0:

@@ -598,8 +598,9 @@ def _path_geometry(where: _Where, path: dict, source: str, base_dir) -> dict:
                                            "ramp, law, jerk_time)")
     geo = dict(kind=kind, points=(), blend=0.0, source="")
     if kind in ("line", "arc"):
-        pts = tuple(_vector(where, key, _required(where, path, "path", key, "a list of 3 coordinates [m]"), 3,
-                            "coordinates [m]") for key in _KIND_KEYS[kind])
+        need = "a list of 3 coordinates [m]"
+        pts = tuple(_vector(where, key, _required(where, path, "path", key, need), 3, "coordinates [m]")
+                    for key in _KIND_KEYS[kind])
         if kind == "arc":
             geo["points"] = pts
         return dict(geo, start=pts[0], end=pts[-1])
