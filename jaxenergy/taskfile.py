@@ -599,8 +599,8 @@ def _path_geometry(where: _Where, path: dict, source: str, base_dir) -> dict:
     geo = dict(kind=kind, points=(), blend=0.0, source="")
     if kind in ("line", "arc"):
         need = "a list of 3 coordinates [m]"
-        pts = tuple(_vector(where, key, _required(where, path, "path", key, need), 3, "coordinates [m]")
-                    for key in _KIND_KEYS[kind])
+        pts = tuple(_vector(where, k, _required(where, path, "path", k, need), 3, "coordinates [m]")
+                    for k in _KIND_KEYS[kind])
         if kind == "arc":
             geo["points"] = pts
         return dict(geo, start=pts[0], end=pts[-1])
