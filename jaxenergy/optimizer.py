@@ -564,29 +564,17 @@ def _screen(ev: Evaluator, probs, opt: OptimizerOptions, progress, limits: lim.L
     return out
 
 
-def _schedule(steps: int, learning_rate: float, final_learning_rate: float):
-    """Exponential decay from ``learning_rate`` to ``final_learning_rate`` at 3/4 of ``steps``."""
-    import optax  # here, not at the top: ``evaluate`` imports this module and never descends
-
-    rate = (final_learning_rate / learning_rate) ** (1.0 / max(1.0, 0.75 * steps))
-    return optax.exponential_decay(learning_rate, 1, rate, end_value=final_learning_rate * rate ** (0.25 * steps))
-
-
-def descent_transform(steps: int, learning_rate: float, final_learning_rate: float):
-    """The optax chain of stage 2 (Adam scaling, :func:`_schedule`'s decayed learning rate), for
-    callers that step their own batch of starts in the unit box (:mod:`jaxenergy.sweep`)."""
-    import optax
-
-    return optax.chain(optax.scale_by_adam(),
-                       optax.scale_by_learning_rate(_schedule(steps, learning_rate, final_learning_rate)))
-
-
 @functools.lru_cache(maxsize=None)
 def _descent_step(steps: int, learning_rate: float, final_learning_rate: float):
-    """(optax chain, jitted projected step) for the stacked starts (M, P) in the unit box."""
-    import optax
+    """(optax chain, jitted projected step) for the stacked starts (M, P) in the unit box: Adam
+    scaling, the learning rate decayed exponentially from ``learning_rate`` to
+    ``final_learning_rate`` at 3/4 of ``steps``."""
+    import optax  # here, not at the top: ``evaluate`` imports this module and never descends
 
-    tx = descent_transform(steps, learning_rate, final_learning_rate)
+    decay = (final_learning_rate / learning_rate) ** (1.0 / max(1.0, 0.75 * steps))
+    schedule = optax.exponential_decay(learning_rate, 1, decay,
+                                       end_value=final_learning_rate * decay ** (0.25 * steps))
+    tx = optax.chain(optax.scale_by_adam(), optax.scale_by_learning_rate(schedule))
 
     @jax.jit
     def update(state, u, g, active, rate=None):
