@@ -510,13 +510,11 @@ def _screen(ev: Evaluator, probs, opt: OptimizerOptions, progress, limits: lim.L
     fam = np.concatenate([np.full(len(padded[key]), prof.family_index(key[1])) for key in keys])
     tix = np.concatenate([np.full(len(padded[key]), key[0]) for key in keys])
     allp = np.concatenate([padded[key] for key in keys])
-    if progress:
-        progress("screening", 0, len(allp))
+    progress("screening", 0, len(allp))
     parts, step = [], 16 * ev.chunk  # a few chunks at a time: bounded memory, and the progress display
     for a in range(0, len(allp), step):
         parts.append(ev.screen(fam[a:a + step], allp[a:a + step], tix[a:a + step]))
-        if progress:
-            progress("screening", min(a + step, len(allp)), len(allp))
+        progress("screening", min(a + step, len(allp)), len(allp))
     part = Partial(*(np.concatenate(xs) for xs in zip(*parts)))
     by_key, offset = {}, 0
     for key in keys:
@@ -659,8 +657,7 @@ def _descend(ev: Evaluator, probs, screens, opt: OptimizerOptions, progress):
         rows = np.flatnonzero(d.active)
         if rows.size == 0:
             break
-        if progress:
-            progress("descent", step, opt.steps)
+        progress("descent", step, opt.steps)
         J, g, feasible, evals = _values_and_gradients(ev, probs, owner, rows, d, dims, opt)
         G = np.zeros((M, P))
         d.evaluations[rows] += evals
@@ -679,8 +676,7 @@ def _descend(ev: Evaluator, probs, screens, opt: OptimizerOptions, progress):
         state, Un = update(state, d.u, G * masks, d.active, rate)  # NumPy in: no eager conversion programs
         Un = np.asarray(Un)
         d = d._replace(u=Un, last_move=np.where(d.active, np.max(np.abs(Un - d.u), axis=1), d.last_move))
-    if progress:
-        progress("descent", opt.steps, opt.steps)
+    progress("descent", opt.steps, opt.steps)
     return d, owner, time.perf_counter() - t0, ev.compile_s - c0
 
 
@@ -729,6 +725,7 @@ def _optimize_group(ev: Evaluator, problems, opt: OptimizerOptions, progress,
                     time_law: TimeLawOptions | None = None) -> list:
     """The three stages for problems of the evaluator's tasks and profile group, in lockstep."""
     t_start = time.perf_counter()
+    progress = progress or (lambda stage, done, total: None)
     if time_law is None:
         probs = [Problem.of(*p, ti=ev.index[p[0]]) for p in problems]
     else:
@@ -756,8 +753,7 @@ def _optimize_group(ev: Evaluator, problems, opt: OptimizerOptions, progress,
 
     # Stage 3: exact re-evaluation of the finalists on each task's grid, with their limit reports.
     t0, c0 = time.perf_counter(), ev.compile_s
-    if progress:
-        progress("final", 0, 1)
+    progress("final", 0, 1)
     fins = {i: _finalists(probs[i], screens[i], d, rows_of[i]) for i in alive}
     # a failed problem still gets its nominal's figures (a sweep's nominal column)
     xs = [fins[i].x if i in fins else probs[i].nominal[None] for i in range(len(probs))]
@@ -774,8 +770,7 @@ def _optimize_group(ev: Evaluator, problems, opt: OptimizerOptions, progress,
                            for a, b in zip(cut[:-1], cut[1:]) if b > a])
     lim_ok_all = np.asarray(lim.feasible(fig_all.limits))
     final_wall = time.perf_counter() - t0
-    if progress:
-        progress("final", 1, 1)
+    progress("final", 1, 1)
 
     out, offset = [], 0
     for i, p in enumerate(probs):
