@@ -182,10 +182,8 @@ def _draw_matplotlib(sc: Scene, size):
     for ax, sk, color in zip(axes, (sc.skeleton, sc.skeleton_nominal), ("tab:blue", "tab:gray")):
         for i, c in enumerate("xyz"):
             getattr(ax, f"set_{c}lim")(centre[i] - half, centre[i] + half)
+            getattr(ax, f"set_{c}label")(f"{c} [m]", fontsize=8)
         ax.set_box_aspect((1, 1, 1))
-        ax.set_xlabel("x [m]", fontsize=8)
-        ax.set_ylabel("y [m]", fontsize=8)
-        ax.set_zlabel("z [m]", fontsize=8)
         ax.tick_params(labelsize=7)
         ax.plot(*sk[:, -1].T, color=color, lw=0.8, alpha=0.5)  # the tool's path
         (line,) = ax.plot(*sk[0].T, "-o", color=color, lw=3, ms=3)

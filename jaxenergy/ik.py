@@ -314,8 +314,7 @@ def ik(robot: Robot, R_0e, p_0e) -> IKSolution:
     """All 8 closed-form IK branches, in the order of :data:`BRANCHES`.
 
     ``ik_branch`` mapped over the rows of ``BRANCHES`` (one small graph, batched 8 wide;
-    on CPU this compiles ~5x faster than unrolling the 8 branches with the shoulder and
-    wrist stages shared, and runs no slower).
+    docs/ik_notes.md says why).
 
     Args:
       robot: parameters with UR geometry.

@@ -592,13 +592,11 @@ def plot_saving(rows, x_key: str, xlabel: str, path, title: str, group_key: str 
             if k == 0:
                 axes[1, c].plot(x, _floats(pts, "nominal_J"), "k:", label="nominal")
         axes[0, c].set_title(str(g), fontsize=10)
-        axes[0, c].set_ylabel("saving [%]")
-        axes[1, c].set_ylabel("energy [J]")
         axes[1, c].set_xlabel(xlabel)
-        axes[0, c].grid(alpha=0.3)
-        axes[1, c].grid(alpha=0.3)
-        axes[0, c].legend(fontsize=7)
-        axes[1, c].legend(fontsize=7)
+        for ax, ylabel in zip(axes[:, c], ("saving [%]", "energy [J]")):
+            ax.set_ylabel(ylabel)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
     fig.suptitle(title + " (solid: limits enforced, hollow marker: no optimum within the limits; dashed: "
                  "unconstrained)", fontsize=9)
     save_figure(fig, path)
