@@ -77,22 +77,16 @@ def _inertial_xml(com: np.ndarray, mass: float, I: np.ndarray) -> str:
 
 
 def link_placements(robot: Robot):
-    """Fixed DH poses ``C_i`` of frame i in the joint-i frame, for every link.
-
-    Returns:
-      list of n tuples (R (3, 3), p (3,) [m], quat (4,) wxyz).
-    """
+    """Fixed DH poses ``C_i`` of frame i in the joint-i frame, for every link: a list of n
+    tuples (R (3, 3), p (3,) [m], quat (4,) wxyz)."""
     a, d = np.asarray(robot.dh_a, float), np.asarray(robot.dh_d, float)
     alpha, theta = np.asarray(robot.dh_alpha, float), np.asarray(robot.dh_theta, float)
     return [_dh_fixed(a[i], d[i], alpha[i], theta[i]) for i in range(robot.n_joints)]
 
 
 def link_inertials(robot: Robot):
-    """Each link's COM and inertia about the COM in its joint frame (body ``link{i}``).
-
-    Returns:
-      com_j: (n, 3) [m]; inertia_j: (n, 3, 3) [kg m^2].
-    """
+    """Each link's COM (n, 3) [m] and inertia about the COM (n, 3, 3) [kg m^2] in its joint
+    frame (body ``link{i}``)."""
     com = np.asarray(robot.com, float)
     inertia = np.asarray(robot.inertia, float)
     coms, inertias = [], []
@@ -198,16 +192,7 @@ def to_mjcf(robot: Robot, *, armature: bool = True, damping: bool = True,
 
 
 def write_mjcf(robot: Robot, path, **kw) -> str:
-    """Write :func:`to_mjcf` to ``path`` atomically (:func:`jaxenergy.results.atomic_write`).
-
-    Args:
-      robot: parameters.
-      path: destination file.
-      **kw: forwarded to :func:`to_mjcf`.
-
-    Returns:
-      The path written, as a string.
-    """
+    """Write :func:`to_mjcf` (``**kw`` forwarded) to ``path`` atomically; returns the path."""
     path = os.fspath(path)
     atomic_write(path, to_mjcf(robot, **kw))
     return path

@@ -226,15 +226,12 @@ def validate_robot(robot: Robot) -> None:
         if not np.all(np.isfinite(value)):
             raise RobotError(f"robot {robot.name!r}: field {name} = {value.tolist()} is not finite")
     positive = ("mass", "gear_ratio", "motor_kt", "reducer_eta", "qd_max", "tau_peak", "tau_cont")
-    for name in positive:
-        value = np.asarray(getattr(robot, name))
-        if np.any(value <= 0):
-            raise RobotError(f"robot {robot.name!r}: field {name} = {value.tolist()}, expected > 0")
     nonneg = ("motor_kb", "motor_R", "motor_Jm", "motor_Tc", "motor_fv", "reducer_Tc", "reducer_Jr")
-    for name in nonneg:
-        value = np.asarray(getattr(robot, name))
-        if np.any(value < 0):
-            raise RobotError(f"robot {robot.name!r}: field {name} = {value.tolist()}, expected >= 0")
+    for names, below, bound in ((positive, np.less_equal, "> 0"), (nonneg, np.less, ">= 0")):
+        for name in names:
+            value = np.asarray(getattr(robot, name))
+            if np.any(below(value, 0)):
+                raise RobotError(f"robot {robot.name!r}: field {name} = {value.tolist()}, expected {bound}")
     eta = np.asarray(robot.reducer_eta)
     if np.any(eta > 1):
         raise RobotError(f"robot {robot.name!r}: reducer_eta = {eta.tolist()}, expected in (0, 1]")

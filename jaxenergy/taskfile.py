@@ -853,10 +853,8 @@ def load_builtin(name: str) -> Task:
 
 
 def resolve_task(spec: str) -> Task:
-    """The task a user names: a built-in task name (:func:`builtin_task_names`: ``paper-tc1``,
-    ``paper-tc2``, ``paper-tc2-as-printed``) or the path of a TOML task file.
-
-    Validated here, in Python, before any JAX computation.
+    """The task a user names: a built-in task name (:func:`builtin_task_names`) or the path of
+    a TOML task file, validated.
 
     Raises:
       TaskError: unknown name, unreadable file or any rule of the format violated (one line).
