@@ -84,25 +84,17 @@ def join_negative_values(argv, options=NUMBER_OPTIONS) -> list:
     return out
 
 
-def parse_floats(text: str) -> list[float]:
-    """``"v1,v2,..."`` -> floats; a clear error otherwise."""
-    if text.strip() == "":
-        return []
+def floats_argument(text: str) -> list[float]:
+    """argparse ``type`` of ``--params``: ``"v1,v2,..."`` -> floats; one line naming the value
+    otherwise (reported by argparse)."""
     values = []
-    for item in text.split(","):
+    for item in text.split(",") if text.strip() else ():
         try:
             values.append(float(item))
         except ValueError:
-            raise JaxEnergyError(f"value {item!r} in {text!r}: expected a comma-separated list of numbers") from None
+            raise argparse.ArgumentTypeError(f"value {item!r} in {text!r}: expected a comma-separated list of "
+                                             "numbers") from None
     return values
-
-
-def floats_argument(text: str) -> list[float]:
-    """argparse ``type`` of ``--params``: :func:`parse_floats`, its error reported by argparse."""
-    try:
-        return parse_floats(text)
-    except JaxEnergyError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def int_argument(text: str, minimum: int, expected: str) -> int:
@@ -114,11 +106,6 @@ def int_argument(text: str, minimum: int, expected: str) -> int:
     if value is None or value < minimum:
         raise argparse.ArgumentTypeError(f"{text!r}: expected {expected}")
     return value
-
-
-def seed_argument(text: str) -> int:
-    """argparse ``type`` of ``--seed``: an integer >= 0 (NumPy's generators take no negative seed)."""
-    return int_argument(text, 0, "an integer >= 0")
 
 
 def prepare_task(spec: str, profile: str | None = None, params=None, robot=None):
@@ -1049,7 +1036,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, metavar="FILE",
                    help="also write the JSON object to FILE (atomically; checked before the optimisation)")
     add_arm_arguments(p)
-    p.add_argument("--seed", type=seed_argument, default=0, help="seed of the quasi-random screening, >= 0 (default 0)")
+    p.add_argument("--seed", type=lambda s: int_argument(s, 0, "an integer >= 0"), default=0,  # NumPy: no seed < 0
+                   help="seed of the quasi-random screening, >= 0 (default 0)")
     p.add_argument("--enforce-limits", action="store_true",
                    help="constrain the optimum to the joint position, speed and torque limits (default: report them)")
     p.set_defaults(func=cmd_optimize, outputs=(("out", "file"),))

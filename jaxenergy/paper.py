@@ -486,10 +486,8 @@ def _verified_cell(r) -> str:
 
 
 def _get(rows, case, objective, profile):
-    for r in rows:
-        if (r["test_case"], r["objective"], r["profile"]) == (case, objective, profile):
-            return r
-    return None
+    return next((r for r in rows if (r["test_case"], r["objective"], r["profile"]) == (case, objective, profile)),
+                None)
 
 
 def assess(rows) -> list:
@@ -505,10 +503,8 @@ def assess(rows) -> list:
         return r.get("energy_J") is not None and r.get("saving_percent") is not None
 
     for case in cases:
-        en = [r for r in rows if r["test_case"] == case and r["objective"] == "energy" and r["profile"] != "none"
-              and known(r)]
-        mn = [r for r in rows if r["test_case"] == case and r["objective"] == "manipulability" and r["profile"] != "none"
-              and known(r)]
+        en, mn = ([r for r in rows if (r["test_case"], r["objective"]) == (case, objective)
+                   and r["profile"] != "none" and known(r)] for objective in ("energy", "manipulability"))
         if en:
             add(f"{case}: every energy optimisation saves energy",
                 all(r["saving_percent"] > 0 for r in en), all(r["paper"]["saving_percent"] > 0 for r in en),
