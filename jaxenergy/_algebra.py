@@ -8,7 +8,6 @@ many tiny batched matmuls (docs/performance.md).
 
 from __future__ import annotations
 
-
 import jax
 import jax.numpy as jnp
 
@@ -79,7 +78,6 @@ def matmul(a, b):
 
 def column(m, j):
     return (m[0][j], m[1][j], m[2][j])
-
 
 
 @jax.custom_jvp

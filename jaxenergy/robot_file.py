@@ -9,7 +9,6 @@ one. The frame conventions: docs/internals.md. NumPy, ``mujoco`` and ``tomllib``
 from __future__ import annotations
 
 import dataclasses
-import datetime
 import math
 import os
 import tomllib
@@ -21,6 +20,7 @@ import numpy as np
 from jaxenergy.errors import RobotError
 from jaxenergy.ik import validate_ur_geometry
 from jaxenergy.robot import Robot, validate_robot
+from jaxenergy.taskfile import format_value
 
 # Axes closer than this (sine of the angle, or distance [m]) count as parallel / intersecting.
 _GEOM_TOL = 1e-9
@@ -307,27 +307,6 @@ def _range(key: str):
     return ">= 0", lambda x: x >= 0.0
 
 
-def _fmt_value(value, depth: int = 0) -> str:
-    """A TOML value as the file spells it (``true``, ``"9"``, ``{a = 1}``, ``1979-05-27``, ``nan``)."""
-    if isinstance(value, np.ndarray):
-        value = value.tolist()
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf") if math.isinf(value) else repr(value)
-    if isinstance(value, str):
-        return '"' + (value if len(value) <= 40 else value[:37] + "...").replace('"', '\\"') + '"'
-    if isinstance(value, (list, tuple)):
-        items = [_fmt_value(v, depth + 1) if depth < 3 else "..." for v in value[:8]]
-        return "[" + ", ".join(items + (["..."] if len(value) > 8 else [])) + "]"
-    if isinstance(value, dict):
-        items = [f"{k} = {_fmt_value(v, depth + 1) if depth < 3 else '...'}" for k, v in list(value.items())[:6]]
-        return "{" + ", ".join(items + (["..."] if len(value) > 6 else [])) + "}"
-    if isinstance(value, (datetime.date, datetime.time)):
-        return value.isoformat()
-    return repr(value)
-
-
 def check_drive(table: dict, n: int, where: str = "drive") -> dict:
     """Drive fields (a TOML ``[drive]`` table or a dict) validated and broadcast to ``(n,)`` arrays.
 
@@ -352,7 +331,7 @@ def check_drive(table: dict, n: int, where: str = "drive") -> dict:
                 value = arr_in.tolist()
         if isinstance(value, (list, tuple)):
             if len(value) != n:
-                raise RobotError(f"{where}: {key} = {_fmt_value(value)}: {expected}")
+                raise RobotError(f"{where}: {key} = {format_value(value)}: {expected}")
             items = list(value)
         else:
             items = None
@@ -362,16 +341,16 @@ def check_drive(table: dict, n: int, where: str = "drive") -> dict:
             if isinstance(x, np.generic) and not isinstance(x, np.bool_):
                 x = x.item()
             if not isinstance(x, (int, float)) or isinstance(x, bool):
-                raise RobotError(f"{where}: {label}{_fmt_value(x)}: "
+                raise RobotError(f"{where}: {label}{format_value(x)}: "
                                  + (f"expected {what}" if items is not None else expected))
             try:
                 f = float(x)
             except OverflowError:
                 f = math.inf
             if not math.isfinite(f):
-                raise RobotError(f"{where}: {label}{_fmt_value(x)}: expected {what} (a finite number, not nan or inf)")
+                raise RobotError(f"{where}: {label}{format_value(x)}: expected {what} (a finite number, not nan or inf)")
             if not in_range(f):
-                raise RobotError(f"{where}: {label}{_fmt_value(x)}: expected {what}")
+                raise RobotError(f"{where}: {label}{format_value(x)}: expected {what}")
             arr[j] = f
         out[key] = arr
     if "q_min" in out and "q_max" in out:
@@ -407,7 +386,7 @@ def load_drive(path, n: int) -> dict:
             raise RobotError(f"{where}: unknown key or table {unknown[0]!r} beside [drive]: expected only [drive]")
         table = doc["drive"]
         if not isinstance(table, dict):
-            raise RobotError(f"{where}: drive = {_fmt_value(table)}: expected the table [drive]")
+            raise RobotError(f"{where}: drive = {format_value(table)}: expected the table [drive]")
         where += ": [drive]"
     else:  # the keys at the top level
         table = doc

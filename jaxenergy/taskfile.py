@@ -95,6 +95,10 @@ def _fmt(value, depth: int = 0) -> str:
     return _quote(repr(value))
 
 
+format_value = _fmt
+"""A value as a message shows it: TOML-like, one line, ASCII, bounded (also the drive files')."""
+
+
 def _quote(s: str) -> str:
     """A TOML basic string (ASCII: every non-printable or non-ASCII character escaped)."""
     out = ['"']
@@ -967,4 +971,4 @@ def resolve_tool(task_spec: str, tool_file=None):
 
 __all__ = ["load_task", "loads_task", "task_to_toml", "validate_task", "check_profile_params", "check_profile_name",
            "param_names", "builtin_task_names", "load_builtin", "resolve_task", "paper_tc1", "paper_tc2",
-           "MAX_DURATION", "MAX_SAMPLES", "MAX_COORDINATE", "DEFAULT_DT"]
+           "MAX_DURATION", "MAX_SAMPLES", "MAX_COORDINATE", "DEFAULT_DT", "format_value"]
