@@ -404,10 +404,6 @@ def spline_frame(sp: Spline, sigma):
 # A task's path: geometry, length, frame, position jet.
 
 
-def _points(task, dtype):
-    return jnp.asarray(task.points, dtype)
-
-
 def pieces_is_arc(kind, corners) -> np.ndarray:
     """Static (K,) flags of a polyline's or an arc's pieces: which are arcs."""
     if kind == "arc":
@@ -453,7 +449,7 @@ def geometry(task, dtype=jnp.float64):
     """
     if task.kind == "line":
         return None
-    inputs = (_points(task, dtype), jnp.asarray(task.blend, dtype))
+    inputs = (jnp.asarray(task.points, dtype), jnp.asarray(task.blend, dtype))
     if task.tables:
         stored = tuple(jnp.asarray(x, dtype) for x in task.tables)
         tables = _stored(task.kind, task.corners, inputs, stored)
@@ -529,7 +525,7 @@ def defining_arc_lengths(task, dtype=jnp.float64):
     if task.kind == "line":
         return jnp.concatenate([zero, L[None]])
     if task.kind == "arc":
-        P = _points(task, dtype)
+        P = jnp.asarray(task.points, dtype)
         _, r, _, _, via, _ = arc_geometry(P[0], P[1], P[2])
         return jnp.concatenate([zero, (r * via)[None], L[None]])
     if task.kind == "polyline":

@@ -78,10 +78,6 @@ def _shard(mesh: Mesh, x):
     return jax.device_put(x, NamedSharding(mesh, PartitionSpec(AXIS)))
 
 
-def _replicate(mesh: Mesh, x):
-    return jax.device_put(x, NamedSharding(mesh, PartitionSpec()))
-
-
 def _pad_rows(x: np.ndarray, size: int) -> np.ndarray:
     """Rows of ``x`` padded to ``size`` by repeating its first row (a real task: finite work)."""
     pad = size - x.shape[0]
@@ -140,7 +136,7 @@ def nominal_energies(tasks, robot: Robot | None = None, options: EnergyOptions =
         return np.zeros(0)
     robot = default_robot(robot)
     mesh = device_mesh() if mesh is None else mesh
-    rob = _replicate(mesh, robot)
+    rob = jax.device_put(robot, NamedSharding(mesh, PartitionSpec()))  # replicated
     out = np.full(len(tasks), np.nan)
     if mode == "group":
         by_n: dict = {}
