@@ -832,9 +832,8 @@ def optimize(task: Task, kind: str, objective: str = "energy", robot: Robot | No
              options: EnergyOptions = EnergyOptions(), opt: OptimizerOptions = OptimizerOptions(),
              progress: Callable | None = None, limits: lim.LimitOptions = lim.LimitOptions(),
              x0=None, time_law: TimeLawOptions | None = None) -> OptimizeResult:
-    """Optimise one profile family's parameters on a task (three stages; deterministic).
-
-    The case of one problem of :func:`optimize_many` (the same code path as the sweeps).
+    """Optimise one profile family's parameters on a task (three stages; deterministic): the
+    case of one problem of :func:`optimize_many` (the same code path as the sweeps).
 
     Args:
       task: the task (free angles and their bounds, path).
@@ -844,20 +843,16 @@ def optimize(task: Task, kind: str, objective: str = "energy", robot: Robot | No
       robot: parameters (default UR5).
       options: the exact energy model used to screen and to report; stage 2 uses
         ``options.smooth(opt.temperature, opt.sign_eps)``.
-      opt: optimiser settings.
-      progress: optional ``progress(stage, done, total)`` callback.
-      limits: :class:`jaxenergy.limits.LimitOptions`. Default: report the joint position,
-        speed and torque limits of the optimum (``result.limits``), like the paper, without
-        constraining it. ``enforce=True``: stages 1-2 minimise objective + smooth limit
-        penalty (screening grid), stage 3 returns the best finalist that satisfies every
-        limit on the exact grid; if none does, the best one with ``feasible=False`` and
-        ``infeasible_reason``.
+      opt: optimiser settings; progress: optional ``progress(stage, done, total)`` callback.
+      limits: :class:`jaxenergy.limits.LimitOptions`. Default: the limits of the optimum are
+        reported (``result.limits``), like the paper. ``enforce=True``: a smooth limit penalty
+        in stages 1-2, and stage 3 returns the best finalist within every limit (if none is,
+        the best one with ``feasible=False`` and ``infeasible_reason``).
       x0: optional warm starts (K, n_params) [rad], screened with the stage-1 candidates
-        (e.g. a free-form family fitted to the best paper family's optimum,
-        :func:`jaxenergy.profiles.fit_params`).
+        (e.g. :func:`jaxenergy.profiles.fit_params` of another family's optimum).
       time_law: optional :class:`TimeLawOptions`: the speed law along the path optimised
-        with the orientation (or alone, the orientation held at ``x0[0]``); the result's
-        ``time_law_params`` then holds it. None: the task's own speed law.
+        with the orientation (or alone, the orientation held at ``x0[0]``), in the result's
+        ``time_law_params``. None: the task's own speed law.
 
     Returns:
       :class:`OptimizeResult` with the exact figures of the best feasible finalist.

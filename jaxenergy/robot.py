@@ -121,20 +121,8 @@ def _cylinder_inertia(radial: float, axial: float, axis: int) -> np.ndarray:
 
 
 def ur5(*, point_masses: bool = False, dtype=np.float64) -> Robot:
-    """The UR5 of Boscariol et al. 2020 (Tables 1-4), inertia from ros-industrial.
-
-    Sources (see docs/model.md):
-      * DH parameters: Table 1 (Universal Robots' published DH table).
-      * masses and COM positions in the DH link frames: Table 2.
-      * link inertia tensors: not given in the paper; the cylinder approximations of
-        ros-industrial ``ur_description`` (UR5 ``physical_parameters.yaml`` radii and lengths
-        through its ``cylinder_inertial`` macro), principal values about the COM, cylinder
-        axis along DH axis y1, x2, x3, y4, y5, z6.
-      * motor constants: Table 3; reducer friction, inertia and efficiency: Table 4.
-      * gear ratio 100:1 (HFUS-2SH, Section 3).
-      * limits: +/-2 pi position and pi rad/s speed on every joint (UR5 datasheet);
-        peak joint torque 150 Nm (joints 1-3) / 28 Nm (joints 4-6) (Section 3);
-        continuous motor torque T_cs (Table 3).
+    """The UR5 of Boscariol et al. 2020 (Tables 1-4), inertia from ros-industrial; the source
+    of every value: docs/model.md, "Robot parameters".
 
     Args:
       point_masses: zero the link inertia tensors (links as point masses).

@@ -177,13 +177,11 @@ def recompute_claims(task: Task, profile: str, params, robot: Robot | None = Non
       robot, options: the model (default UR5, exact energy).
 
     Returns:
-      B dicts keyed like :data:`~jaxenergy.results.CLAIMS` (the record's JSON keys,
-      :func:`jaxenergy.results.figures_to_json`), plus ``status`` (``"feasible"``,
-      ``"limits"``, ``"infeasible"``), ``all_ok`` (every rated limit held) and
-      ``baseline_status``: the exact figures (the optimiser's exact kernel) and the nominal's,
-      saving and manipulability change in percent of the nominal. An energy that is no energy
-      (an infeasible motion: singular, non-physical, not finite) is None, and so is a saving
-      against or of one (as ``optimize`` and ``reproduce`` write them).
+      B dicts keyed like :data:`~jaxenergy.results.CLAIMS` (:func:`jaxenergy.results.claims_of`
+      of the optimiser's exact figures against the nominal's), plus ``status``
+      (``"feasible"``, ``"limits"``, ``"infeasible"``), ``all_ok`` (every rated limit held)
+      and ``baseline_status``; the energy of an infeasible motion, and a saving against or of
+      one, is None (as ``optimize`` and ``reproduce`` write them).
     """
     robot = default_robot(robot)
     params = [list(p) for p in params]
@@ -375,15 +373,12 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
       timings: a dict that receives the wall time [s] of the phases (plan_s, rollout_s,
         inverse_s, metrics_s, claims_s), compile included.
       claims: also recompute and compare the figures each row states (:func:`check_claims`).
-      progress: None, or a callback ``progress(stage, done, total)`` (the form of the
-        optimiser's, e.g. :class:`jaxenergy.cli.Progress`), called as the work goes: stages
-        ``"plan"``, ``"rollout"``, ``"inverse"``, ``"metrics"`` and ``"claims"`` in this
-        order, each counting rows from ``(stage, 0, total)`` to ``(stage, total, total)``
-        (the rollout row by row on ``"mujoco"``; the claims count the rows that state any).
-      law_params: None (every row on the task's trapezoidal speed law, the paper's setting) or
-        one raw parameter vector (K,) per row of a co-designed time law
-        (:func:`jaxenergy.timelaw.progress_fn`); the claims, recomputed on the
-        trapezoid, are then not available (``claims=False``).
+      progress: None, or the optimiser's form of callback ``progress(stage, done, total)``,
+        counting rows through the stages ``"plan"``, ``"rollout"``, ``"inverse"``,
+        ``"metrics"`` and ``"claims"`` in this order.
+      law_params: None (the task's own speed law) or one raw parameter vector (K,) per row of
+        a co-designed time law (:func:`jaxenergy.timelaw.progress_fn`); needs ``claims=False``
+        (the claims are recomputed on the task's law).
 
     Returns:
       list of dicts in the order of ``rows``: task, profile, params, the figures of
