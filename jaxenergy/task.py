@@ -110,62 +110,41 @@ def sample_count(duration, dt) -> int:
 class Task:
     """A task: a tool path with its speed law and the free orientation angles (Section 4, Eq. 7).
 
-    Attributes:
-      start, end: (3,) tool positions at t = 0 and t = duration, base frame [m].
-      duration: T [s].
-      ramp: acceleration / deceleration time of the trapezoidal speed law [s].
-      nominal: (3,) nominal ``[roll, pitch, yaw]`` [rad], ``R = Rx(yaw) Ry(pitch) Rz(roll)``.
-      free: names of the angles the optimiser may vary (subset of roll, pitch, yaw). Static.
-      lower, upper: (3,) bounds of the three angles [rad]; fixed angles have
-        lower = upper = nominal.
-      dt: requested sampling step [s]; the grid has ``samples`` points, both ends included,
-        and its actual step is :attr:`step`.
-      ik_reference: (6,) joint angles [rad]; the IK branch nearest it at t = 0 is used.
-      name: label (not a pytree field).
-      kind: path kind (static): ``"line"`` (start to end, the paper's path), ``"polyline"``,
-        ``"arc"``, ``"spline"`` or ``"points"`` (:mod:`jaxenergy.path`, docs/model.md "Tool paths").
-      points: ((3,), ...) the defining points of the other kinds [m] (polyline, spline, points:
-        the points; arc: start, via, end); ``start`` and ``end`` are then its first and last.
-      blend: polyline blend radius [m] (UR's: the sphere about each inner corner).
-      law: speed law (static): ``"trapezoid"`` or ``"double_s"`` (jerk-limited, ``jerk_time``).
-      jerk_time: jerk phase of the double-S law [s].
-      nominal_points: ((3,), ...) a nominal ``[roll, pitch, yaw]`` per defining point (line:
-        start and end), interpolated by slerp over the arc length; empty: ``nominal``
-        throughout. With them ``nominal`` is the first, and the angles are offsets about the
-        interpolated nominal: ``R = R_n(sigma) R(nominal)^T R(rpy)``.
-      source: label of the file a ``points`` path was read from (not a pytree field).
-      corners: which inner corners of a polyline carry a blend arc (static, derived from the
-        points: collinear corners do not).
-      tables: the path's piece table or spline coefficients and arc-length table
-        (:func:`jaxenergy.path.build_tables`), leaves derived from ``points`` and ``blend`` when the
-        task is built or they are replaced, so that a sample does not rebuild them; derivatives
-        with respect to the points and the blend go through them.
-      samples: N = ``sample_count(duration, dt)``, points of the time grid (static; not a
-        constructor argument: ``dataclasses.replace`` recomputes it from duration and dt).
-        :meth:`replace` keeps it (for traced values: the shape stays), :meth:`with_samples`
-        sets it.
+    Positions in the base frame [m], angles ``[roll, pitch, yaw]`` [rad] with
+    ``R = Rx(yaw) Ry(pitch) Rz(roll)``; path kinds and speed laws: docs/model.md, "Tool paths".
     """
 
-    start: tuple
-    end: tuple
-    duration: float
-    ramp: float
-    nominal: tuple
-    free: tuple
-    lower: tuple
+    start: tuple                    # (3,) tool position at t = 0
+    end: tuple                      # (3,) tool position at t = duration
+    duration: float                 # T [s]
+    ramp: float                     # acceleration / deceleration time of the speed law [s]
+    nominal: tuple                  # (3,) nominal angles
+    free: tuple                     # static: the angles the optimiser may vary
+    lower: tuple                    # (3,) bounds of the angles; a fixed angle's are its nominal
     upper: tuple
-    dt: float = 1e-3
-    ik_reference: tuple = (0.0,) * 6
-    name: str = "task"
+    dt: float = 1e-3                # requested sampling step [s] (the actual one: :attr:`step`)
+    ik_reference: tuple = (0.0,) * 6  # (6,) joint angles: the IK branch nearest it at t = 0
+    name: str = "task"              # label (not a pytree field)
+    # static: "line" (start to end, the paper's path), "polyline", "arc", "spline" or "points"
     kind: str = "line"
+    # ((3,), ...) the defining points of the other kinds (arc: start, via, end); ``start`` and
+    # ``end`` are then its first and last
     points: tuple = ()
-    blend: float = 0.0
-    law: str = "trapezoid"
-    jerk_time: float = 0.0
+    blend: float = 0.0              # polyline blend radius [m] (UR's: a sphere about each corner)
+    law: str = "trapezoid"          # static: "trapezoid" or "double_s" (jerk-limited)
+    jerk_time: float = 0.0          # jerk phase of the double-S law [s]
+    # ((3,), ...) a nominal orientation per defining point, slerped over the arc length (empty:
+    # ``nominal`` throughout); with them the angles are offsets about the interpolated nominal,
+    # ``R = R_n(sigma) R(nominal)^T R(rpy)``, and ``nominal`` is the first
     nominal_points: tuple = ()
-    source: str = ""
+    source: str = ""                # label of a ``points`` path's file (not a pytree field)
+    # static: N = sample_count(duration, dt), derived (``dataclasses.replace`` recomputes it,
+    # :meth:`replace` keeps it for traced values, :meth:`with_samples` sets it)
     samples: int = dataclasses.field(init=False)
+    # static, derived from the points: which inner polyline corners carry a blend arc
     corners: tuple = dataclasses.field(init=False, default=())
+    # leaves derived from ``points`` and ``blend`` when built (jaxenergy.path.build_tables): the
+    # piece table or spline tables, so that a sample does not rebuild them
     tables: tuple = dataclasses.field(init=False, default=(), compare=False, repr=False)
 
     def __post_init__(self):
