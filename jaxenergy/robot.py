@@ -37,63 +37,40 @@ IK_KINDS = ("ur", "numeric")
 
 @dataclasses.dataclass(frozen=True)
 class Robot:
-    """Electro-mechanical parameters of an n-joint revolute serial arm (SI units).
+    """Electro-mechanical parameters of an n-joint revolute serial arm (SI units; every array
+    (n,) unless noted; motor-side quantities at the motor, reducer ones at its input)."""
 
-    Attributes:
-      dh_a, dh_d, dh_alpha, dh_theta: (n,) standard DH parameters [m, m, rad, rad];
-        ``dh_theta`` is the constant joint-angle offset.
-      mass: (n,) link masses [kg].
-      com: (n, 3) centre of mass of link i in DH frame i [m].
-      inertia: (n, 3, 3) inertia tensor of link i about its COM, axes of frame i [kg m^2].
-      gravity: (3,) gravity acceleration in the base frame [m/s^2].
-      tool_offset: (3,) tool centre point in the flange frame n [m].
-      gear_ratio: (n,) reduction ratio n_i (motor speed = n_i * joint speed).
-      motor_kt: (n,) torque constants [Nm/A];  motor_kb: (n,) back-emf constants [V s/rad].
-      motor_R: (n,) winding resistances [Ohm];  motor_Jm: (n,) rotor inertias [kg m^2].
-      motor_Tc: (n,) motor Coulomb friction [Nm, motor side].
-      motor_fv: (n,) viscous friction [Nm s/rad, motor side].
-      reducer_Tc: (n,) reducer Coulomb friction [Nm, input (motor) side].
-      reducer_Jr: (n,) reducer inertia [kg m^2, input side].
-      reducer_eta: (n,) average reducer efficiency (0, 1].
-      q_min, q_max: (n,) joint position limits [rad].
-      qd_max: (n,) joint speed limits [rad/s].
-      tau_peak: (n,) peak joint torque the drive delivers [Nm, joint side].
-      tau_cont: (n,) continuous (rated) motor torque T_cs [Nm, motor side].
-      name: static label.
-      ik: static, the inverse kinematics chosen when the robot is built: ``"ur"`` (the closed
-        form of :mod:`jaxenergy.ik`, UR geometry) or ``"numeric"`` (:mod:`jaxenergy.ik_numeric`,
-        any 6-joint arm); its functions: :func:`jaxenergy.trajectory.ik_strategy`.
-      tool_rotation: (3, 3) orientation of the TCP in the flange frame n, ``R_flange_tcp``, or
-        None (the default): the TCP axes are the flange's, and FK and IK run the program
-        without a tool rotation (:func:`jaxenergy.tool.with_tool` sets it).
-    """
-
-    dh_a: Array
-    dh_d: Array
+    dh_a: Array          # standard DH parameters [m, m, rad, rad]; ``dh_theta`` is the constant
+    dh_d: Array          # joint-angle offset
     dh_alpha: Array
     dh_theta: Array
-    mass: Array
-    com: Array
-    inertia: Array
-    gravity: Array
-    tool_offset: Array
-    gear_ratio: Array
-    motor_kt: Array
-    motor_kb: Array
-    motor_R: Array
-    motor_Jm: Array
-    motor_Tc: Array
-    motor_fv: Array
-    reducer_Tc: Array
-    reducer_Jr: Array
-    reducer_eta: Array
-    q_min: Array
+    mass: Array          # link masses [kg]
+    com: Array           # (n, 3) centre of mass of link i in DH frame i [m]
+    inertia: Array       # (n, 3, 3) inertia of link i about its COM, axes of frame i [kg m^2]
+    gravity: Array       # (3,) gravity acceleration in the base frame [m/s^2]
+    tool_offset: Array   # (3,) tool centre point in the flange frame n [m]
+    gear_ratio: Array    # reduction ratio n_i (motor speed = n_i * joint speed)
+    motor_kt: Array      # torque constants [Nm/A]
+    motor_kb: Array      # back-emf constants [V s/rad]
+    motor_R: Array       # winding resistances [Ohm]
+    motor_Jm: Array      # rotor inertias [kg m^2]
+    motor_Tc: Array      # motor Coulomb friction [Nm]
+    motor_fv: Array      # viscous friction [Nm s/rad, motor side]
+    reducer_Tc: Array    # reducer Coulomb friction [Nm, input side]
+    reducer_Jr: Array    # reducer inertia [kg m^2, input side]
+    reducer_eta: Array   # average reducer efficiency (0, 1]
+    q_min: Array         # joint position limits [rad]
     q_max: Array
-    qd_max: Array
-    tau_peak: Array
-    tau_cont: Array
-    name: str = "robot"
+    qd_max: Array        # joint speed limits [rad/s]
+    tau_peak: Array      # peak joint torque the drive delivers [Nm, joint side]
+    tau_cont: Array      # continuous (rated) motor torque T_cs [Nm, motor side]
+    name: str = "robot"  # static label
+    # static, the inverse kinematics chosen when the robot is built: "ur" (the closed form of
+    # jaxenergy.ik, UR geometry) or "numeric" (jaxenergy.ik_numeric, any 6-joint arm); its
+    # functions: jaxenergy.trajectory.ik_strategy
     ik: str = "ur"
+    # (3, 3) orientation of the TCP in the flange frame, R_flange_tcp, or None: the TCP axes are
+    # the flange's, and FK and IK run without a tool rotation (jaxenergy.tool.with_tool sets it)
     tool_rotation: Array = None
 
     @property
