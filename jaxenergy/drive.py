@@ -31,11 +31,8 @@ class DriveOptions:
       sign_eps: None for the exact ``sign(qd)``; a joint speed [rad/s] for ``tanh(qd/eps)``.
       directional_efficiency: eta divides while driving and multiplies while back-driven.
       rest_speed: the exact sign's dead band [rad/s]: a joint with ``|qd| <= rest_speed``
-        is at rest (no Coulomb torque). A still joint's computed speed is rounding noise
-        (1e-16 rad/s in float64, 1e-7 in float32; a joint passing through zero exactly at a
-        sample: up to 1e-5 in float32), and ``sign`` of it would charge the full
-        Coulomb current to it (docs/model.md, "Coulomb friction at rest"). 0 gives the bare
-        ``sign``. Not used by the smooth variant (``tanh`` of noise is noise).
+        is at rest (no Coulomb torque; docs/model.md, "Coulomb friction at rest"); 0 gives the
+        bare ``sign``. Not used by the smooth variant.
     """
 
     sign_eps: float | None = None

@@ -127,11 +127,8 @@ class LimitOptions:
         True: add ``scale * limit_penalty(margin)`` to the objective of stages 1-2 and never
         return a finalist that violates a limit on the exact grid while a feasible one exists
         (if none is feasible, the best is returned with ``feasible=False`` and the reason).
-      scale: weight of the penalty [objective units, J for energy]. The squared hinge is an
-        exterior penalty: the penalised optimum violates by about dE/d(ratio) / (2 scale), so
-        the weight is large (1e4 J: ~1e-3 of a ratio for slopes of ~10 J per unit ratio).
-      margin: relative margin of the penalty in [0, 1) (pushes the optimum inside the limits,
-        since stage 2 sees only the coarse screening grid).
+      scale: weight of the penalty [objective units, J for energy]; margin: its relative
+        margin in [0, 1) (docs/model.md, "Limits as constraints").
       singularity_threshold: manipulability threshold of the report [m^3]; None (default):
         the arm's own, :func:`singularity_threshold`.
     """

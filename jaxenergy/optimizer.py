@@ -39,44 +39,28 @@ OBJECTIVES = {"energy": (1.0, 0.0), "manipulability": (0.0, 1.0)}
 
 @dataclasses.dataclass(frozen=True)
 class OptimizerOptions:
-    """Settings of the three stages (all deterministic; see the module docstring).
+    """Settings of the three stages (all deterministic; the counts and their reasons:
+    docs/model.md, "Optimiser"). Unit-box coordinates map each parameter's bounds to [0, 1]."""
 
-    Attributes:
-      candidates: stage-1 batch of 1-parameter-per-angle families (constant; the count:
-        docs/model.md, "Optimiser").
-      candidates_4: stage-1 batch of families with 2 parameters per angle.
-      n_starts: K, stage-2 starts (best distinct stage-1 candidates).
-      steps: maximum stage-2 steps.
-      learning_rate, final_learning_rate: Adam step in unit-box coordinates, decayed
-        exponentially from the first to the second at 3/4 of ``steps``.
-      temperature: softplus temperature of the smoothed per-motor power [W] (stage 2).
-      sign_eps: ``tanh(qd / eps)`` Coulomb sign of the smoothed model [rad/s] (stage 2).
-      fd_step: finite-difference step in unit-box coordinates (stage 2).
-      gradient: ``"auto"`` (default, :func:`_gradient`'s rule), ``"fd"``: one-sided finite
-        differences of the compiled forward kernel (``P + 1`` forward evaluations, no extra
-        compile), or ``"autodiff"``: ``jax.value_and_grad`` of the smoothed objective (one more
-        kernel, compiled while stage 1 screens); docs/internals.md, "jaxenergy/optimizer.py".
-      screen_samples: samples of the screening grid (also the block size of stage 3).
-      chunk: work items per forward call (bounds memory; fixes the compiled shape).
-      seed: seed of the Halton scrambling.
-      rtol, window, xtol: a start has converged (and stops) when its best smoothed objective
-        changed by at most ``rtol`` (relative) over the last ``window`` steps and its last
-        projected step moved no parameter by more than ``xtol`` (unit box).
-    """
-
-    candidates: int = 3072
-    candidates_4: int = 1024
-    n_starts: int = 4
-    steps: int = 60
-    learning_rate: float = 0.03
-    final_learning_rate: float = 0.001
-    temperature: float = 0.5
-    sign_eps: float = 0.05
-    fd_step: float = 1e-6
+    candidates: int = 3072          # stage-1 batch of the 1-parameter-per-angle families
+    candidates_4: int = 1024        # stage-1 batch of the families with 2+ parameters per angle
+    n_starts: int = 4               # stage-2 starts (the best distinct stage-1 candidates)
+    steps: int = 60                 # maximum stage-2 steps
+    learning_rate: float = 0.03     # Adam step (unit box), decayed exponentially to
+    final_learning_rate: float = 0.001  # this one at 3/4 of ``steps``
+    temperature: float = 0.5        # softplus temperature of the smoothed per-motor power [W]
+    sign_eps: float = 0.05          # ``tanh(qd / eps)`` Coulomb sign of the smoothed model [rad/s]
+    fd_step: float = 1e-6           # finite-difference step (unit box)
+    # stage 2's gradient: "auto" (:func:`_gradient`'s rule), "fd" (one-sided finite differences
+    # of the compiled forward kernel, P + 1 evaluations) or "autodiff" (``jax.value_and_grad``,
+    # one more kernel, compiled while stage 1 screens); docs/internals.md
     gradient: str = "auto"
-    screen_samples: int = 64
-    chunk: int = 64
-    seed: int = 0
+    screen_samples: int = 64        # samples of the screening grid (also stage 3's block size)
+    chunk: int = 64                 # work items per forward call (bounds memory; fixes the shape)
+    seed: int = 0                   # seed of the Halton scrambling
+    # a start has converged (and stops) when its best smoothed objective changed by at most
+    # ``rtol`` (relative) over the last ``window`` steps and its last step moved no parameter
+    # by more than ``xtol`` (unit box)
     rtol: float = 1e-5
     window: int = 8
     xtol: float = 2e-3
@@ -109,23 +93,19 @@ class TimeLawOptions:
     Its K = ``control_points - 3`` raw parameters (:mod:`jaxenergy.timelaw`, box
     ``|raw| <= RAW_BOUND``) are appended to every work item's profile parameters and optimised
     by the same three stages, jointly with the orientation or alone.
-
-    Attributes:
-      control_points: control points of the progress spline (5 to 32).
-      learning_rate: stage-2 Adam step of the law's parameters in unit-box coordinates (the
-        orientation keeps ``OptimizerOptions.learning_rate``; both decay by the same schedule).
-      free_orientation: True: orientation and law jointly; False: the law alone, the orientation
-        held at the first warm start ``x0`` of the problem (else the nominal).
-      x0: the law's warm start, raw parameters (K,); None: the task's trapezoid
-        (:func:`jaxenergy.timelaw.trapezoid_params`), which is also the nominal finalist's law.
-      spread: half width of the screening candidates' raw parameters about the warm start.
     """
 
-    control_points: int = timelaw.DEFAULT_CTRL
+    control_points: int = timelaw.DEFAULT_CTRL  # of the progress spline (5 to 32)
+    # stage-2 Adam step of the law's parameters (unit box; the orientation keeps
+    # ``OptimizerOptions.learning_rate``, both decay by the same schedule)
     learning_rate: float = 0.02
+    # True: orientation and law jointly; False: the law alone, the orientation held at the
+    # problem's first warm start ``x0`` (else the nominal)
     free_orientation: bool = True
+    # the law's warm start, raw parameters (K,); None: the task's trapezoid
+    # (jaxenergy.timelaw.trapezoid_params), also the nominal finalist's law
     x0: tuple | None = None
-    spread: float = 1.0
+    spread: float = 1.0  # half width of the screening candidates' raw parameters about the start
 
     def __post_init__(self):
         timelaw.check_n_ctrl(self.control_points)
