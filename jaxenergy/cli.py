@@ -366,12 +366,9 @@ class Progress:
     """Progress of long work on stderr, drawn by tqdm: the reporter that
     :func:`jaxenergy.paper.reproduce` calls and the optimiser's progress callback.
 
-    On a terminal every stage of the optimiser (screening, descent, final) is a tqdm bar with
-    its count, rate and ETA, under a bar of the study's rows when there are rows to count. On
-    any other stream (a log file, CI) nothing is redrawn: one line per stage at its end (its
-    count, wall time and rate), one line per new stage of the study and per finished row
-    (rows done, elapsed time and the ETA of the rest). The stage lines are written on a
-    terminal too, above the bars, as a record of the run.
+    On a terminal a tqdm bar per stage under a bar of the study's rows; on any other stream
+    nothing is redrawn. Either way one line per finished stage (count, wall time, rate), per
+    new stage of the study and per finished row (rows done, elapsed time, ETA).
 
     Args:
       total_rows: rows of the study (0: none to count, e.g. ``jaxenergy optimize``).
@@ -947,14 +944,6 @@ def cmd_animate(args) -> int:
     return EXIT_OK
 
 
-def add_verify_csv_arguments(p) -> None:
-    """The options of ``jaxenergy verify FILE.csv`` (an exported joint trajectory)."""
-    p.add_argument("--robot", default=None, metavar="NAME",
-                   help="FILE.csv: the arm that runs the trajectory (built-in name or MJCF/URDF file)")
-    p.add_argument("--task", default=None, metavar="T",
-                   help="FILE.csv: also compare the simulated tool point with this task's path")
-
-
 def cmd_verify_csv(args) -> int:
     """``jaxenergy verify FILE.csv --robot NAME [--task T]``: the exported trajectory replayed in
     C MuJoCo, its energy reported (:func:`jaxenergy.export.verify_csv`)."""
@@ -1061,7 +1050,11 @@ def build_parser() -> argparse.ArgumentParser:
                        help="re-simulate planned motions with MuJoCo/MJX (torques, tracking, energy) and "
                             "recompute the figures each row claims (energy, saving, manipulability)")
     add_verify_arguments(p)
-    add_verify_csv_arguments(p)
+    # the options of ``jaxenergy verify FILE.csv`` (an exported joint trajectory)
+    p.add_argument("--robot", default=None, metavar="NAME",
+                   help="FILE.csv: the arm that runs the trajectory (built-in name or MJCF/URDF file)")
+    p.add_argument("--task", default=None, metavar="T",
+                   help="FILE.csv: also compare the simulated tool point with this task's path")
     p.set_defaults(func=cmd_verify_any, outputs=(("out", "file"), ("mjcf", "file")))
 
     p = sub.add_parser("export", parents=common, help="a row's joint trajectory at the control rate: csv, urscript, "

@@ -315,13 +315,11 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
         optimiser's callback, :func:`jaxenergy.optimizer.optimize_many`), ``row_done(n, text)``
         (n more rows finished) and ``finish(text)`` (the run ended); e.g.
         :class:`jaxenergy.cli.Progress`.
-      verify: re-simulate every row with :func:`jaxenergy.verify.verify_rows` on this
-        backend (``"mujoco"``: C MuJoCo, float64, no compilation; ``"mjx"``) and add its
-        figures and pass/fail as each row's ``verified`` (the CLI's default is ``"mujoco"``);
-        None: no verification.
-      tool: the tool and payload the UR5 carries (:class:`jaxenergy.tool.Tool`; default the
-        bare flange, the paper's); a tool is part of each row's cache key, and every row
-        records it under ``tool`` (what ``jaxenergy verify`` builds the robot with).
+      verify: ``"mujoco"`` or ``"mjx"``: every row re-simulated by
+        :func:`jaxenergy.verify.verify_rows` on that backend, its figures and pass/fail in the
+        row's ``verified``; None: no verification.
+      tool: the tool the UR5 carries (:class:`jaxenergy.tool.Tool`; default the bare flange,
+        the paper's), part of each row's cache key and recorded in every row (``tool``).
     """
     if figure_format not in FORMATS:
         raise JaxEnergyError(f"figure format {figure_format!r}: expected one of {', '.join(FORMATS)}")
@@ -329,7 +327,7 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
     robot = with_tool(ur5(), tool)
     rows_dir = os.path.join(out, "rows")
     os.makedirs(rows_dir, exist_ok=True)
-    bar = progress or None
+    bar = progress
     rows = []
     series = {}
     timing = {"cases": {}}

@@ -227,22 +227,18 @@ def plan(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: i
     """Planned trajectory of a batch of rows (R rows, N plan samples, M simulation steps).
 
     Args:
-      robot: parameters of the planner.
-      params: (R, P) profile parameters, each row zero-padded to P.
-      kind_index: (R,) index into ``kinds`` of each row's profile kind.
+      params: (R, P) profile parameters, each row zero-padded to P; kind_index: (R,) index
+        into ``kinds`` (static, with ``substeps`` and ``dtype``) of each row's profile kind.
       task: the task (traced; its shape is static).
-      kinds, substeps, dtype: static.
-      law_params: None (the task's trapezoidal speed law) or (R, K) raw parameters of each
-        row's co-designed time law (:func:`jaxenergy.timelaw.progress_fn`).
+      law_params: None (the task's speed law) or (R, K) raw parameters of each row's
+        co-designed time law (:func:`jaxenergy.timelaw.progress_fn`).
 
     Returns:
-      dict of arrays with a leading R axis: q, qd, qdd, tau, tau_link (N, n) (tau: joint-side
-      torque; tau_link: the link RNEA torque of the pipeline),
-      R (N, 3, 3), p (N, 3) planned tool pose, valid (), and the values at
-      the RK4 stages (t0+, t_mid, t1-) of every simulation step, then the one-sided limits
-      (t_j-, t_j+, t_j+) at each of the path's J junctions (:func:`junction_times`):
-      stage_q, stage_qd, stage_tau (M + J, 3, n); sim_t (M + 1,) the simulation grid and
-      junction_t (J,) the junction times.
+      dict of arrays with a leading R axis: q, qd, qdd, tau (joint side), tau_link (the
+      pipeline's link RNEA torque) (N, n); R (N, 3, 3), p (N, 3) the planned tool pose; valid
+      (); stage_q, stage_qd, stage_tau (M + J, 3, n) at the RK4 stages (t0+, t_mid, t1-) of
+      every step, then at (t_j-, t_j+, t_j+) of the path's J junctions (:func:`junction_times`);
+      sim_t (M + 1,) the simulation grid and junction_t (J,) the junction times.
     """
     if law_params is None:
         return jax.vmap(lambda p, k: _plan_one(robot, p, k, task, kinds, substeps, dtype))(params, kind_index)
