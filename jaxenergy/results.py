@@ -22,8 +22,8 @@ from jaxenergy.limits import (CHECKS, MANIPULABILITY_FLOOR, PHYSICAL_CAUSES, PHY
                               LimitSummary, PhysicalSummary, SingularitySummary, ToolPeaks)
 from jaxenergy.record import Figures, figures
 from jaxenergy.task import Task
-from jaxenergy.taskfile import (MAX_SAMPLES, check_profile_name, check_profile_params, param_names, resolve_task,
-                                validate_task)
+from jaxenergy.taskfile import (MAX_SAMPLES, check_profile_name, check_profile_params, is_number, param_names,
+                                resolve_task, validate_task)
 
 # ---------------------------------------------------------------------------------------
 # Atomic files and JSON.
@@ -132,19 +132,15 @@ def describe(value, limit: int = 60) -> str:
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
 # Value kinds of a schema (see schema_problems): name -> (test, what is expected).
 KINDS = {
     "str": (lambda v: isinstance(v, str), "a string"),
     "int": (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
     "bool": (lambda v: isinstance(v, bool), "true or false"),
     "bool?": (lambda v: v is None or isinstance(v, bool), "true, false or null"),
-    "number": (_is_number, "a number"),
-    "finite": (lambda v: _is_number(v) and math.isfinite(v), "a finite number"),
-    "numbers": (lambda v: isinstance(v, list) and all(_is_number(x) and math.isfinite(x) for x in v),
+    "number": (is_number, "a number"),
+    "finite": (lambda v: is_number(v) and math.isfinite(v), "a finite number"),
+    "numbers": (lambda v: isinstance(v, list) and all(is_number(x) and math.isfinite(x) for x in v),
                 "a list of finite numbers"),
     "object": (lambda v: isinstance(v, dict), "an object"),
     "object?": (lambda v: v is None or isinstance(v, dict), "an object or null"),

@@ -168,12 +168,13 @@ class _Where:
 # Typed readers of TOML values.
 
 
-def _is_number(x) -> bool:
+def is_number(x) -> bool:
+    """A TOML or JSON number: an int or a float, not a bool."""
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
 def _to_float(where: _Where, label: str, x, what: str) -> float:
-    if not _is_number(x):
+    if not is_number(x):
         where.fail(label, x, f"expected {what}")
     try:
         f = float(x)
@@ -971,4 +972,4 @@ def resolve_tool(task_spec: str, tool_file=None):
 
 __all__ = ["load_task", "loads_task", "task_to_toml", "validate_task", "check_profile_params", "check_profile_name",
            "param_names", "builtin_task_names", "load_builtin", "resolve_task", "paper_tc1", "paper_tc2",
-           "MAX_DURATION", "MAX_SAMPLES", "MAX_COORDINATE", "DEFAULT_DT", "format_value"]
+           "MAX_DURATION", "MAX_SAMPLES", "MAX_COORDINATE", "DEFAULT_DT", "format_value", "is_number"]
