@@ -154,6 +154,8 @@ def tool_robot(robot, args):
 
     tool = resolve_tool(args.task, getattr(args, "tool", None))
     return with_tool(robot, tool), tool
+
+
 def is_robot_file(spec: str) -> bool:
     """``--robot SPEC`` names a model file (MJCF or URDF), not a built-in robot."""
     return spec.lower().endswith((".xml", ".urdf", ".mjcf"))

@@ -28,23 +28,16 @@ PowerMode = Literal["per_motor", "regeneration", "bus"]
 
 @dataclasses.dataclass(frozen=True)
 class EnergyOptions:
-    """Static choices of the energy model (docs/model.md).
+    """Static choices of the energy model (docs/model.md)."""
 
-    Attributes:
-      mode: ``"per_motor"`` (paper, default): sum_i max(W_i, 0); ``"regeneration"``:
-        sum_i W_i; ``"bus"``: max(sum_i W_i, 0).
-      temperature: None for the exact positive part; a power [W] for the softplus.
-      drive: drive-train options (smooth sign, directional efficiency).
-      return_efficiency: eta_r in [0, 1], the share of a motor's regenerated (negative)
-        power that reaches the supply (``"regeneration"``: sum_i max(W_i, 0) - eta_r
-        max(-W_i, 0)) or the other motors (``"bus"``: max(sum_i max(W_i, 0) - eta_r
-        max(-W_i, 0), 0)). 1 (default) is the lossless mode as written above; the paper's
-        ``"per_motor"`` mode returns nothing and takes only 1.
-    """
-
+    # "per_motor" (the paper): sum_i max(W_i, 0); "regeneration": sum_i W_i; "bus":
+    # max(sum_i W_i, 0)
     mode: PowerMode = "per_motor"
-    temperature: float | None = None
-    drive: DriveOptions = DriveOptions()
+    temperature: float | None = None     # None: the exact positive part; a power [W]: softplus
+    drive: DriveOptions = DriveOptions()  # drive-train options (smooth sign, efficiency)
+    # eta_r in [0, 1], the share of a motor's regenerated power that reaches the supply
+    # ("regeneration": sum_i max(W_i, 0) - eta_r max(-W_i, 0)) or the other motors ("bus":
+    # max of that sum and 0); 1: lossless; "per_motor" returns nothing and takes only 1
     return_efficiency: float = 1.0
 
     def __post_init__(self):

@@ -36,15 +36,10 @@ BRANCHES.setflags(write=False)
 
 
 class IKSolution(NamedTuple):
-    """All 8 inverse-kinematics branches of one pose.
+    """All 8 inverse-kinematics branches of one pose."""
 
-    Attributes:
-      q: (8, 6) joint angles [rad], wrapped to (-pi, pi]; row k is branch ``BRANCHES[k]``.
-      valid: (8,) True where the branch reaches the pose.
-    """
-
-    q: jax.Array
-    valid: jax.Array
+    q: jax.Array      # (8, 6) joint angles [rad], wrapped to (-pi, pi]; row k: branch BRANCHES[k]
+    valid: jax.Array  # (8,) True where the branch reaches the pose
 
 
 def reach_tol(dtype) -> float:

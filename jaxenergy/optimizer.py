@@ -366,24 +366,17 @@ def _validate(task: Task, kind: str, objective: str) -> None:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Problem:
-    """One (task, kind, objective) of :func:`optimize_many` in the padded, unit-box coordinates.
-
-    Attributes:
-      weights: (2,) objective weights (Eq. 8 / Eq. 10); family: the kind's family index.
-      lower_n, upper_n: (n_params,) native bounds [rad].
-      mask: (P,) 1 on the kind's slots of the padded vector; lower, span: (P,) padded box
-        (``x = lower + span u``, span 1 on unused slots).
-    """
+    """One (task, kind, objective) of :func:`optimize_many` in the padded, unit-box coordinates."""
 
     task: Task
     kind: str
     objective: str
-    weights: np.ndarray
-    family: int
-    lower_n: np.ndarray
+    weights: np.ndarray         # (2,) objective weights (Eq. 8 / Eq. 10)
+    family: int                 # the kind's family index
+    lower_n: np.ndarray         # (n_params,) native bounds [rad]
     upper_n: np.ndarray
-    mask: np.ndarray
-    lower: np.ndarray
+    mask: np.ndarray            # (P,) 1 on the kind's slots of the padded vector
+    lower: np.ndarray           # (P,) padded box: x = lower + span u (span 1 on unused slots)
     span: np.ndarray
 
     ti: int = 0                 # the task's index in the evaluator (jaxenergy.batch.Evaluator.tasks)

@@ -137,24 +137,15 @@ def _unit(x):
 
 
 class Pieces(NamedTuple):
-    """Lines and circular arcs laid end to end, (K, ...) arrays (K static).
+    """Lines and circular arcs laid end to end, (K, ...) arrays (K static)."""
 
-    Attributes:
-      sigma0: (K,) arc length at the start of each piece [m]; length: (K,) [m].
-      origin: (K, 3) start point (line) or centre (arc) [m].
-      e1, e2: (K, 3) line: direction, unused; arc: unit vectors from the centre to the start
-        and along the motion at the start.
-      radius: (K,) arc radius [m] (1 for lines, unused).
-      is_arc: (K,) bool (static values).
-    """
-
-    sigma0: jax.Array
-    length: jax.Array
-    origin: jax.Array
-    e1: jax.Array
-    e2: jax.Array
-    radius: jax.Array
-    is_arc: np.ndarray
+    sigma0: jax.Array   # (K,) arc length at the start of each piece [m]
+    length: jax.Array   # (K,) [m]
+    origin: jax.Array   # (K, 3) start point (line) or centre (arc) [m]
+    e1: jax.Array       # (K, 3) line: direction; arc: unit vector from the centre to the start
+    e2: jax.Array       # (K, 3) line: unused; arc: unit vector along the motion at the start
+    radius: jax.Array   # (K,) arc radius [m] (1 for lines, unused)
+    is_arc: np.ndarray  # (K,) bool (static values)
 
 
 def _safe_arccos(c):
@@ -273,17 +264,12 @@ def pieces_frame(pc: Pieces, sigma):
 
 
 class Spline(NamedTuple):
-    """Cubic spline C(u) in Hermite form with its arc-length table.
+    """Cubic spline C(u) in Hermite form with its arc-length table."""
 
-    Attributes:
-      knots: (n,) chord-length knots u_i [m]; points: (n, 3); slopes: (n, 3) C'(u_i).
-      table_u, table_sigma: (M + 1,) parameter and arc length of the table nodes
-        (:data:`SPLINE_SUBDIVISIONS` per knot interval).
-    """
-
-    knots: jax.Array
-    points: jax.Array
-    slopes: jax.Array
+    knots: jax.Array        # (n,) chord-length knots u_i [m]
+    points: jax.Array       # (n, 3)
+    slopes: jax.Array       # (n, 3) C'(u_i)
+    # (M + 1,) parameter and arc length of the table nodes (SPLINE_SUBDIVISIONS per interval)
     table_u: jax.Array
     table_sigma: jax.Array
 

@@ -35,20 +35,15 @@ PSD_TOL = 1e-12
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Tool:
-    """The TCP and payload of a tool on the flange (SI units; every field a pytree leaf).
+    """The TCP and payload of a tool on the flange (SI units; every field a pytree leaf)."""
 
-    Attributes:
-      tcp: (6,) ``[x, y, z, rx, ry, rz]``: TCP position [m] and orientation as a rotation
-        vector [rad] (axis times angle), both in the flange frame (UR ``set_tcp``).
-      payload: () payload mass [kg] (UR ``set_payload`` mass).
-      payload_com: (3,) payload centre of mass in the flange frame [m] (UR's CoG).
-      payload_inertia: (6,) ``[Ixx, Iyy, Izz, Ixy, Ixz, Iyz]`` [kg m^2] about the payload's
-        centre of mass, flange axes; zero: a point mass.
-    """
-
+    # (6,) [x, y, z, rx, ry, rz]: TCP position [m] and orientation as a rotation vector [rad]
+    # (axis times angle), both in the flange frame (UR set_tcp)
     tcp: Array = (0.0,) * 6
-    payload: Array = 0.0
-    payload_com: Array = (0.0,) * 3
+    payload: Array = 0.0               # () payload mass [kg] (UR set_payload)
+    payload_com: Array = (0.0,) * 3    # (3,) its centre of mass in the flange frame [m] (UR's CoG)
+    # (6,) [Ixx, Iyy, Izz, Ixy, Ixz, Iyz] [kg m^2] about the payload's centre of mass, flange
+    # axes; zero: a point mass
     payload_inertia: Array = (0.0,) * 6
 
     def __post_init__(self):
