@@ -25,18 +25,12 @@ from jaxenergy.robot import Robot
 
 @dataclasses.dataclass(frozen=True)
 class DriveOptions:
-    """Static modelling choices of the drive (docs/model.md).
+    """Static modelling choices of the drive (docs/model.md)."""
 
-    Attributes:
-      sign_eps: None for the exact ``sign(qd)``; a joint speed [rad/s] for ``tanh(qd/eps)``.
-      directional_efficiency: eta divides while driving and multiplies while back-driven.
-      rest_speed: the exact sign's dead band [rad/s]: a joint with ``|qd| <= rest_speed``
-        is at rest (no Coulomb torque; docs/model.md, "Coulomb friction at rest"); 0 gives the
-        bare ``sign``. Not used by the smooth variant.
-    """
-
-    sign_eps: float | None = None
-    directional_efficiency: bool = False
+    sign_eps: float | None = None         # None: the exact sign(qd); a speed [rad/s]: tanh(qd/eps)
+    directional_efficiency: bool = False  # eta divides while driving, multiplies back-driven
+    # the exact sign's dead band [rad/s]: |qd| <= rest_speed is at rest, no Coulomb torque
+    # (docs/model.md, "Coulomb friction at rest"); 0: the bare sign; unused by the smooth one
     rest_speed: float = 1e-4
 
     def __post_init__(self):

@@ -120,22 +120,15 @@ class LimitSummary(NamedTuple):
 
 @dataclasses.dataclass(frozen=True)
 class LimitOptions:
-    """How an optimisation treats the limits (static; see :mod:`jaxenergy.optimizer`).
+    """How an optimisation treats the limits (static; see :mod:`jaxenergy.optimizer`)."""
 
-    Attributes:
-      enforce: False (default, like the paper): report the limits of the optimum only.
-        True: add ``scale * limit_penalty(margin)`` to the objective of stages 1-2 and never
-        return a finalist that violates a limit on the exact grid while a feasible one exists
-        (if none is feasible, the best is returned with ``feasible=False`` and the reason).
-      scale: weight of the penalty [objective units, J for energy]; margin: its relative
-        margin in [0, 1) (docs/model.md, "Limits as constraints").
-      singularity_threshold: manipulability threshold of the report [m^3]; None (default):
-        the arm's own, :func:`singularity_threshold`.
-    """
-
+    # False (like the paper): report the limits of the optimum only. True: add ``scale *
+    # limit_penalty(margin)`` to the objective of stages 1-2 and never return a finalist that
+    # violates a limit on the exact grid while one within them exists
     enforce: bool = False
-    scale: float = 1e4
-    margin: float = 0.02
+    scale: float = 1e4      # weight of the penalty [objective units, J for energy]
+    margin: float = 0.02    # its relative margin in [0, 1) (docs/model.md, "Limits as constraints")
+    # manipulability threshold of the report [m^3]; None: the arm's own (singularity_threshold)
     singularity_threshold: float | None = None
 
     def __post_init__(self):

@@ -196,12 +196,8 @@ class ChunkStore:
     is UTF-8 JSON of that layout, its key is this run's, its index and columns are the ones
     looked up, it has the expected number of rows of strings and its hash matches them; any other
     file (another configuration, truncated, edited, another chunk's) is logged (logger
-    ``jaxenergy.study``) and recomputed, and :attr:`rejected` names it.
-
-    Args:
-      folder: where the chunk files live (created).
-      columns: the columns of every row.
-      key: the configuration key (:func:`config_key`).
+    ``jaxenergy.study``) and recomputed, and :attr:`rejected` names it. ``folder`` is created;
+    ``key``: :func:`config_key`.
     """
 
     def __init__(self, folder, columns: list, key: str):

@@ -304,11 +304,9 @@ def check_claims(rows: Sequence[Any], robot: Robot | None = None,
         claims (``total``) before the first and after each (task, profile) group.
 
     Returns:
-      per row ``{"claims_ok": bool, "claims": {name: compare_claim(...)}, "statements":
-      {name: compare_statement(...)}}``: the figures it states, and its stated outcomes
-      (:data:`STATEMENTS`), parameter bounds (``bounds``) and time grid (``grid``).
-      ``claims_ok`` is their conjunction. ``claims`` is empty for a row that states none, and
-      nothing is evaluated for a row that states neither figures nor outcomes.
+      per row ``{"claims_ok", "claims": {name: compare_claim(...)}, "statements": {name:
+      compare_statement(...)}}``: its stated figures, outcomes (:data:`STATEMENTS`), bounds and
+      grid, ``claims_ok`` their conjunction (a row that states nothing is not evaluated).
     """
     robot = default_robot(robot)
     rows = [parse_row(r, i) for i, r in enumerate(rows)]
