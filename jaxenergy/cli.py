@@ -188,12 +188,8 @@ def robot_record(spec: str, results_path=None) -> dict:
 
 def robot_of_record(name: str, sha256, results_path):
     """The robot a results row names (:func:`robot_record`): a built-in name, or a model file
-    found relative to the results file's folder (else, for files written before paths were
-    stored that way, relative to the current folder) whose content hash, where recorded, is
-    the one the row was computed with.
-
-    Raises:
-      JaxEnergyError: the file is not found, or its content changed (one line)."""
+    found relative to the results file's folder (else relative to the current folder) whose
+    content hash, where recorded, is the row's; else a one-line JaxEnergyError."""
     if not is_robot_file(name):
         return robot_argument(name)
     here = os.path.join(os.path.dirname(os.path.abspath(results_path)), name)
@@ -579,15 +575,11 @@ def cmd_evaluate(args) -> int:
 
 
 def optimize_dict(task, result, base, base_status: str | None = None) -> dict:
-    """JSON-ready outcome of ``jaxenergy optimize`` (a results row ``jaxenergy verify`` reads).
-
-    The figures are the optimum's record against the nominal's (:func:`jaxenergy.results.claims_of`
-    of ``result.figures`` and ``base``, the optimiser's baseline). A saving is computed only
-    between two physical motions: ``energy_J`` is None for a singular or non-physical optimum,
-    ``baseline_energy_J`` for such a nominal motion (``baseline_feasible`` False), and
-    ``saving_percent`` None if either is. ``base_status``: the nominal motion's outcome as
-    ``evaluate`` finds it (:func:`nominal_status`); the nominal is feasible only if both it and
-    the optimiser's figures ``base`` say so.
+    """JSON-ready outcome of ``jaxenergy optimize`` (a results row ``jaxenergy verify`` reads):
+    the optimum's record against the nominal's, ``base`` (:func:`jaxenergy.results.claims_of`;
+    no energy for a singular or non-physical motion, no saving unless both are physical).
+    ``base_status``: the nominal's outcome as ``evaluate`` finds it (:func:`nominal_status`);
+    the nominal is feasible only if both it and ``base`` say so.
     """
     import math
 

@@ -321,23 +321,15 @@ def _ur5_max_manipulability() -> float:
     return max_manipulability_ur(ur5())
 
 
-def payload_check(robot: Robot, payload) -> dict | None:
-    """The payload against the arm's rated payload (:data:`jaxenergy.robots.RATED_PAYLOAD`, by
-    name): ``{"ok", "payload_kg", "rated_kg"}``, None for an arm without a rating on record."""
-    rated = RATED_PAYLOAD.get(robot.name)
-    if rated is None:
-        return None
-    m = float(np.asarray(payload))
-    return {"ok": m <= rated, "payload_kg": m, "rated_kg": float(rated)}
-
-
 def add_payload_check(report: dict, robot: Robot, payload) -> dict:
-    """A :func:`jaxenergy.results.limits_report_dict` report with the payload check added under
-    ``"payload"`` (when the arm has a rating) and ``all_ok`` False above it (a rated limit)."""
-    check = payload_check(robot, payload)
-    if report is not None and check is not None and float(np.asarray(payload)) > 0:
-        report["payload"] = check
-        report["all_ok"] = bool(report["all_ok"] and check["ok"])
+    """A :func:`jaxenergy.results.limits_report_dict` report with the payload [kg] against the
+    arm's rated payload (:data:`jaxenergy.robots.RATED_PAYLOAD`, by name) under ``"payload"``
+    (``{"ok", "payload_kg", "rated_kg"}``; not for a zero payload or an arm without a rating)
+    and ``all_ok`` False above it (a rated limit)."""
+    rated, m = RATED_PAYLOAD.get(robot.name), float(np.asarray(payload))
+    if report is not None and rated is not None and m > 0:
+        report["payload"] = {"ok": m <= rated, "payload_kg": m, "rated_kg": float(rated)}
+        report["all_ok"] = bool(report["all_ok"] and m <= rated)
     return report
 
 

@@ -192,21 +192,15 @@ def scaled_drive(base: Robot, s_big: float, s_small: float) -> dict:
 
 
 def ur_arm(name: str, *, point_masses: bool = False, dtype=np.float64) -> Robot:
-    """A built-in UR arm (``ur3, ur10, ur3e, ur5e, ur10e, ur16e``; ``ur5`` is :func:`ur5`).
-
-    Args:
-      name: model name, lower case.
-      point_masses: zero the link inertia tensors.
-      dtype: floating dtype of every array.
-    """
+    """A built-in UR arm by its lower-case name (``ur3, ur10, ur3e, ur5e, ur10e, ur16e``; ``ur5`` is
+    :func:`ur5`); ``point_masses`` and ``dtype`` as :func:`jaxenergy.robot.ur5`."""
     if name == "ur5":
         return ur5(point_masses=point_masses, dtype=dtype)
     if name not in _UR_DATA:
         raise RobotError(f"robot {name!r}: expected one of {ROBOTS}")
     data = _UR_DATA[name]
     base = ur5()
-    s_big, s_small = DRIVE_SCALE[name]
-    drive = scaled_drive(base, s_big, s_small)
+    drive = scaled_drive(base, *DRIVE_SCALE[name])
     f = lambda x: np.asarray(x, dtype=dtype)  # noqa: E731
     robot = dataclasses.replace(
         base,
