@@ -212,14 +212,9 @@ def optimize_tasks(tasks, kind: str, robot: Robot | None = None, options: Energy
     tasks = list(tasks)
     if not tasks:
         raise JaxEnergyError("optimize_tasks: expected at least one task")
-    if kind == "none":
-        raise JaxEnergyError("optimize_tasks: profile 'none' has no parameters: expected one of "
-                             + ", ".join(prof.family_names()))
-    free = {t.free for t in tasks}
+    free = {t.free for t in tasks}  # the profile and the free angles: optimize_many's checks
     if len(free) > 1:
         raise JaxEnergyError(f"optimize_tasks: tasks with different free angles {sorted(free)}: expected one set")
-    if not tasks[0].free:
-        raise JaxEnergyError("optimize_tasks: the tasks have no free angle: nothing to optimise")
     if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
         raise JaxEnergyError(f"optimize_tasks: chunk = {chunk!r}: expected a positive integer")
     mesh = device_mesh() if mesh is None else mesh
