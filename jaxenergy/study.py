@@ -376,11 +376,9 @@ def result_row(result, j: int, enforced=None, task=None) -> dict:
     if task is not None and ok:
         row["corner"] = _fmt(on_corner(task, result.kind, result.params[j]))
     if enforced is not None:
-        e = enforced
-        good = e.status == "ok"
-        nominal = float(result.nominal_energy[j])
+        e, nominal = enforced, float(result.nominal_energy[j])
         row["enforced_status"] = optimum_status(e)
-        if good:
+        if e.status == "ok":
             with np.errstate(invalid="ignore", divide="ignore"):
                 row.update(enforced_J=_fmt(e.energy), enforced_saving_percent=_fmt(100.0 * (1.0 - e.energy / nominal)),
                            enforced_feasible=_fmt(bool(e.feasible)),

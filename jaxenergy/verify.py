@@ -538,10 +538,9 @@ def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_
                    "ok": not failed, "failed": failed,
                    "backend": backend, "dtype": dtype, "feedforward": feedforward,
                    "timestep_s": task.step / substeps, "breakpoints_on_grid": on_grid}
-            if "objective" in row.extra:
-                res["objective"] = row.extra["objective"]
-            if "energy_J" in row.extra:
-                res["energy_row_J"] = row.extra["energy_J"]
+            for key, name in (("objective", "objective"), ("energy_J", "energy_row_J")):
+                if key in row.extra:
+                    res[name] = row.extra[key]
             if series:
                 res["series"] = {
                     "t": np.linspace(0.0, task.duration, N),
