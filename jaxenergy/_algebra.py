@@ -8,7 +8,6 @@ many tiny batched matmuls (docs/performance.md).
 
 from __future__ import annotations
 
-
 import jax
 import jax.numpy as jnp
 
@@ -81,19 +80,13 @@ def column(m, j):
     return (m[0][j], m[1][j], m[2][j])
 
 
-
 @jax.custom_jvp
 def cis(x):
     """``(cos x, sin x)`` of a real scalar, computed once and stored (to 1 ulp).
 
     Returns ``(c, s) / (c^2 + s^2)`` with ``c, s = cos x, sin x`` (the divisor is 1 to a
-    rounding unit); the derivative is exact, ``(-s, c) dx``, written in terms of the
-    outputs. Why: XLA's CPU fusion counts ``sin`` and ``cos`` as cheap and recomputes them
-    inside every fused loop that reads them (tens of ns per f64 call), while a division
-    counts as expensive and is computed once and stored (a division by a square root would
-    be rewritten into a cheap multiplication by ``rsqrt``, hence ``c^2 + s^2``). Use it for
-    angles whose cosine and sine feed many quantities (the tool orientation;
-    docs/performance.md).
+    rounding unit, and makes XLA:CPU store the pair instead of recomputing it in every fused
+    loop: docs/performance.md); the derivative is exact, ``(-s, c) dx``.
     """
     c, s = jnp.cos(x), jnp.sin(x)
     r = c * c + s * s
@@ -108,12 +101,9 @@ def _cis_jvp(primals, tangents):
 
 
 # ---------------------------------------------------------------------------------------
-# Second-order Taylor arithmetic along time: a scalar with its first two time derivatives.
-# The pipeline propagates the tool pose's (value, d/dt, d2/dt2) through the inverse
-# kinematics with these rules instead of nesting jax.jvp twice: the same exact derivatives,
-# with about one division or square root per primal one (the nested jvp's rules create
-# several), a smaller program to compile and a cheaper one to differentiate
-# (docs/performance.md).
+# Second-order Taylor arithmetic along time: a scalar with its first two time derivatives,
+# propagated through the inverse kinematics instead of nesting jax.jvp twice (the same exact
+# derivatives, a smaller program; docs/performance.md).
 
 
 class J2:
@@ -238,18 +228,10 @@ def jet_of(fn, t):
 
 
 # ---------------------------------------------------------------------------------------
-# Materialisation points of derivative passes.
-#
-# XLA:CPU's fusion copies cheap elementwise producers into every consumer fusion instead of
-# storing them. In a forward pass that is what makes the per-sample pipeline one loop; in a
-# derivative pass, whose many outputs (one per parameter) all read the same forward values,
-# it copies the forward computation into each of them: the module of the full-robot reverse
-# gradient grew from 1 MB to 120 MB of HLO (docs/performance.md). A division is "expensive"
-# to XLA and is never duplicated: it is computed once and stored. :func:`keep` is the
-# identity, and under differentiation (its JVP rule, hence also its transpose) it divides
-# the value and the tangent by a runtime 1.0 (exact: x / 1 == x): the stage boundaries of
-# the pipeline are then stored once in every derivative pass, while the forward pass is
-# unchanged (its primal is the plain identity).
+# Materialisation points of derivative passes: :func:`keep` is the identity, and under
+# differentiation it divides the value and the tangent by a runtime 1.0 (exact), which XLA
+# stores instead of copying the forward computation into every derivative output
+# (docs/performance.md, "Gradients: materialisation points").
 
 
 def _one(x):

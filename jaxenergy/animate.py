@@ -74,29 +74,21 @@ def frame_count(duration: float, fps=None, frames=None) -> tuple[int, float]:
 
 @dataclasses.dataclass(frozen=True)
 class Scene:
-    """What an animation shows, numpy.
+    """What an animation shows, numpy: the motion and, beside it, the nominal motion."""
 
-    Attributes:
-      t: (N,) the row's time grid [s]; frames: (F,) indices into it.
-      q, q_nominal: (N, n) joint angles of the motion and of the nominal motion [rad].
-      power, power_nominal: (N,) drawn power [W].
-      energy_J, energy_nominal_J: their energies (trapezoidal rule, Eq. 6) [J].
-      skeleton, skeleton_nominal: (F, n + 2 + n, 3) the drawn chain at each frame [m]:
-        base, then per joint the point d_i along z_{i-1} and the frame origin, then the tool point.
-      label: the motion's profile.
-    """
-
-    t: np.ndarray
-    frames: np.ndarray
-    q: np.ndarray
+    t: np.ndarray                 # (N,) the row's time grid [s]
+    frames: np.ndarray            # (F,) indices into it
+    q: np.ndarray                 # (N, n) joint angles [rad]
     q_nominal: np.ndarray
-    power: np.ndarray
+    power: np.ndarray             # (N,) drawn power [W]
     power_nominal: np.ndarray
-    energy_J: float
+    energy_J: float               # energy (trapezoidal rule, Eq. 6) [J]
     energy_nominal_J: float
+    # (F, n + 2 + n, 3) the drawn chain at each frame [m]: base, then per joint the point d_i
+    # along z_{i-1} and the frame origin, then the tool point
     skeleton: np.ndarray
     skeleton_nominal: np.ndarray
-    label: str
+    label: str                    # the motion's profile
 
 
 def skeleton(robot, q) -> np.ndarray:
@@ -190,10 +182,8 @@ def _draw_matplotlib(sc: Scene, size):
     for ax, sk, color in zip(axes, (sc.skeleton, sc.skeleton_nominal), ("tab:blue", "tab:gray")):
         for i, c in enumerate("xyz"):
             getattr(ax, f"set_{c}lim")(centre[i] - half, centre[i] + half)
+            getattr(ax, f"set_{c}label")(f"{c} [m]", fontsize=8)
         ax.set_box_aspect((1, 1, 1))
-        ax.set_xlabel("x [m]", fontsize=8)
-        ax.set_ylabel("y [m]", fontsize=8)
-        ax.set_zlabel("z [m]", fontsize=8)
         ax.tick_params(labelsize=7)
         ax.plot(*sk[:, -1].T, color=color, lw=0.8, alpha=0.5)  # the tool's path
         (line,) = ax.plot(*sk[0].T, "-o", color=color, lw=3, ms=3)

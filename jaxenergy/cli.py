@@ -1,16 +1,9 @@
 """Command-line interface: ``jaxenergy evaluate|optimize|reproduce|verify|export|animate``.
 
 All argument parsing and all printing of the package are here; the modules below compute and
-write files. A user error is one line naming the value and what was expected, exit status 2, no
-traceback; a motion beyond a rated limit exits 3, a singular or non-physical one 4
-(:data:`EXIT_STATUS_HELP`, README.md "Command line"). Numeric options accept negative values as
-typed (:func:`join_negative_values`). Every command logs through the ``jaxenergy`` logger
-(``-q``/``-v``), shows progress (:class:`Progress`), uses JAX's persistent compilation cache
-unless ``--no-cache`` and checks every output path before any work (:func:`check_output_path`).
-
-Imports: at module level only the standard library, tqdm and :mod:`jaxenergy.errors`; the library
-(JAX, MuJoCo) is imported after the arguments are parsed, so that ``--help``, ``--version`` and
-argument errors answer without JAX (tests/test_files_and_cli.py). Keep new imports inside functions.
+write files. Exit statuses: :data:`EXIT_STATUS_HELP`. At module level only the standard library,
+tqdm and :mod:`jaxenergy.errors` are imported: keep library imports inside functions, so that
+``--help`` and argument errors answer without JAX (docs/internals.md, "jaxenergy/cli.py").
 """
 
 from __future__ import annotations
@@ -91,25 +84,17 @@ def join_negative_values(argv, options=NUMBER_OPTIONS) -> list:
     return out
 
 
-def parse_floats(text: str) -> list[float]:
-    """``"v1,v2,..."`` -> floats; a clear error otherwise."""
-    if text.strip() == "":
-        return []
+def floats_argument(text: str) -> list[float]:
+    """argparse ``type`` of ``--params``: ``"v1,v2,..."`` -> floats; one line naming the value
+    otherwise (reported by argparse)."""
     values = []
-    for item in text.split(","):
+    for item in text.split(",") if text.strip() else ():
         try:
             values.append(float(item))
         except ValueError:
-            raise JaxEnergyError(f"value {item!r} in {text!r}: expected a comma-separated list of numbers") from None
+            raise argparse.ArgumentTypeError(f"value {item!r} in {text!r}: expected a comma-separated list of "
+                                             "numbers") from None
     return values
-
-
-def floats_argument(text: str) -> list[float]:
-    """argparse ``type`` of ``--params``: :func:`parse_floats`, its error reported by argparse."""
-    try:
-        return parse_floats(text)
-    except JaxEnergyError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def int_argument(text: str, minimum: int, expected: str) -> int:
@@ -123,11 +108,6 @@ def int_argument(text: str, minimum: int, expected: str) -> int:
     return value
 
 
-def seed_argument(text: str) -> int:
-    """argparse ``type`` of ``--seed``: an integer >= 0 (NumPy's generators take no negative seed)."""
-    return int_argument(text, 0, "an integer >= 0")
-
-
 def prepare_task(spec: str, profile: str | None = None, params=None, robot=None):
     """Resolve and check a task before any evaluation or optimisation; returns the Task.
 
@@ -135,7 +115,7 @@ def prepare_task(spec: str, profile: str | None = None, params=None, robot=None)
     (:func:`jaxenergy.taskfile.resolve_task`); the profile name and, when ``params`` is
     given, their count, finiteness and bounds (:func:`jaxenergy.taskfile.check_profile_params`);
     then reachability of the nominal path and of the bound box on ``robot`` (default UR5;
-    :func:`jaxenergy.reach.check_reachable`, a small compiled IK check, ~2 s on CPU).
+    :func:`jaxenergy.reach.check_reachable`, a small compiled IK check).
 
     Raises:
       TaskError, UnreachableError: one line each (printed by :func:`main`, exit status 2).
@@ -174,6 +154,8 @@ def tool_robot(robot, args):
 
     tool = resolve_tool(args.task, getattr(args, "tool", None))
     return with_tool(robot, tool), tool
+
+
 def is_robot_file(spec: str) -> bool:
     """``--robot SPEC`` names a model file (MJCF or URDF), not a built-in robot."""
     return spec.lower().endswith((".xml", ".urdf", ".mjcf"))
@@ -206,12 +188,8 @@ def robot_record(spec: str, results_path=None) -> dict:
 
 def robot_of_record(name: str, sha256, results_path):
     """The robot a results row names (:func:`robot_record`): a built-in name, or a model file
-    found relative to the results file's folder (else, for files written before paths were
-    stored that way, relative to the current folder) whose content hash, where recorded, is
-    the one the row was computed with.
-
-    Raises:
-      JaxEnergyError: the file is not found, or its content changed (one line)."""
+    found relative to the results file's folder (else relative to the current folder) whose
+    content hash, where recorded, is the row's; else a one-line JaxEnergyError."""
     if not is_robot_file(name):
         return robot_argument(name)
     here = os.path.join(os.path.dirname(os.path.abspath(results_path)), name)
@@ -279,15 +257,9 @@ def configure_logging(verbosity: int = 0, stream=None) -> int:
 
 
 def quiet_native_logs(verbosity: int = 0) -> None:
-    """Hide XLA's and JAX's own log lines ("Very slow compile?", "Constant folding an
-    instruction is taking > 1s", the absl banner) unless ``-v``.
-
-    Runs before the first JAX import: XLA's C++ logging reads ``TF_CPP_MIN_LOG_LEVEL`` when
-    jaxlib loads (3 hides its INFO, WARNING and ERROR lines; a real error still reaches the
-    user as a Python exception), and JAX sets the C++ level again from its Python logger's
-    level when it loads (``jax_logging_level``: CRITICAL maps to 3, ERROR to 2, which would
-    let the alarms through). A ``TF_CPP_MIN_LOG_LEVEL`` or ``JAX_LOGGING_LEVEL`` the user set
-    wins. The command line only: importing the library changes nothing.
+    """Hide XLA's and JAX's own log lines ("Very slow compile?", the absl banner) unless ``-v``;
+    before the first JAX import (``TF_CPP_MIN_LOG_LEVEL=3`` and JAX's logger at CRITICAL, which
+    maps to the same C++ level; docs/internals.md, "jaxenergy/cli.py"). A level the user set wins.
     """
     if verbosity > 0 or "TF_CPP_MIN_LOG_LEVEL" in os.environ or "JAX_LOGGING_LEVEL" in os.environ:
         return
@@ -392,12 +364,9 @@ class Progress:
     """Progress of long work on stderr, drawn by tqdm: the reporter that
     :func:`jaxenergy.paper.reproduce` calls and the optimiser's progress callback.
 
-    On a terminal every stage of the optimiser (screening, descent, final) is a tqdm bar with
-    its count, rate and ETA, under a bar of the study's rows when there are rows to count. On
-    any other stream (a log file, CI) nothing is redrawn: one line per stage at its end (its
-    count, wall time and rate), one line per new stage of the study and per finished row
-    (rows done, elapsed time and the ETA of the rest). The stage lines are written on a
-    terminal too, above the bars, as a record of the run.
+    On a terminal a tqdm bar per stage under a bar of the study's rows; on any other stream
+    nothing is redrawn. Either way one line per finished stage (count, wall time, rate), per
+    new stage of the study and per finished row (rows done, elapsed time, ETA).
 
     Args:
       total_rows: rows of the study (0: none to count, e.g. ``jaxenergy optimize``).
@@ -606,15 +575,11 @@ def cmd_evaluate(args) -> int:
 
 
 def optimize_dict(task, result, base, base_status: str | None = None) -> dict:
-    """JSON-ready outcome of ``jaxenergy optimize`` (a results row ``jaxenergy verify`` reads).
-
-    The figures are the optimum's record against the nominal's (:func:`jaxenergy.results.claims_of`
-    of ``result.figures`` and ``base``, the optimiser's baseline). A saving is computed only
-    between two physical motions: ``energy_J`` is None for a singular or non-physical optimum,
-    ``baseline_energy_J`` for such a nominal motion (``baseline_feasible`` False), and
-    ``saving_percent`` None if either is. ``base_status``: the nominal motion's outcome as
-    ``evaluate`` finds it (:func:`nominal_status`); the nominal is feasible only if both it and
-    the optimiser's figures ``base`` say so.
+    """JSON-ready outcome of ``jaxenergy optimize`` (a results row ``jaxenergy verify`` reads):
+    the optimum's record against the nominal's, ``base`` (:func:`jaxenergy.results.claims_of`;
+    no energy for a singular or non-physical motion, no saving unless both are physical).
+    ``base_status``: the nominal's outcome as ``evaluate`` finds it (:func:`nominal_status`);
+    the nominal is feasible only if both it and ``base`` say so.
     """
     import math
 
@@ -800,19 +765,20 @@ def format_claims(results: list[dict]) -> str:
     from jaxenergy.verify import CLAIM_RTOL
 
     lines = []
-    for what, key, head in (("claims", "claims", "figures stated"), ("statements", "statements", "statements")):
+    for key in ("claims", "statements"):
         from_rows = [r.get(key, {}) for r in results]
         stated = sum(len(c) for c in from_rows)
         bad = [(i, k, c) for i, claims in enumerate(from_rows) for k, c in claims.items() if not c["ok"]]
         with_claims = sum(bool(c) for c in from_rows)
-        if what == "claims":
-            text = (f"claims: {stated - len(bad)} of {stated} {head} by {with_claims} of {len(results)} rows agree "
-                    f"with the recomputed ones (relative tolerance {CLAIM_RTOL:g})")
-        elif not stated:
-            continue
-        else:
+        if key == "claims":
+            text = (f"claims: {stated - len(bad)} of {stated} figures stated by {with_claims} of "
+                    f"{len(results)} rows agree with the recomputed ones (relative tolerance "
+                    f"{CLAIM_RTOL:g})")
+        elif stated:
             text = (f"statements: {stated - len(bad)} of {stated} (outcome, bounds, time grid) of {with_claims} rows "
                     "agree with the recomputed ones")
+        else:
+            continue
         lines.append(text + ("" if not bad else f"; {len(bad)} DISAGREE:"))
         for i, k, c in bad:
             r = results[i]
@@ -972,14 +938,6 @@ def cmd_animate(args) -> int:
     return EXIT_OK
 
 
-def add_verify_csv_arguments(p) -> None:
-    """The options of ``jaxenergy verify FILE.csv`` (an exported joint trajectory)."""
-    p.add_argument("--robot", default=None, metavar="NAME",
-                   help="FILE.csv: the arm that runs the trajectory (built-in name or MJCF/URDF file)")
-    p.add_argument("--task", default=None, metavar="T",
-                   help="FILE.csv: also compare the simulated tool point with this task's path")
-
-
 def cmd_verify_csv(args) -> int:
     """``jaxenergy verify FILE.csv --robot NAME [--task T]``: the exported trajectory replayed in
     C MuJoCo, its energy reported (:func:`jaxenergy.export.verify_csv`)."""
@@ -1061,7 +1019,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, metavar="FILE",
                    help="also write the JSON object to FILE (atomically; checked before the optimisation)")
     add_arm_arguments(p)
-    p.add_argument("--seed", type=seed_argument, default=0, help="seed of the quasi-random screening, >= 0 (default 0)")
+    p.add_argument("--seed", type=lambda s: int_argument(s, 0, "an integer >= 0"), default=0,  # NumPy: no seed < 0
+                   help="seed of the quasi-random screening, >= 0 (default 0)")
     p.add_argument("--enforce-limits", action="store_true",
                    help="constrain the optimum to the joint position, speed and torque limits (default: report them)")
     p.set_defaults(func=cmd_optimize, outputs=(("out", "file"),))
@@ -1085,7 +1044,11 @@ def build_parser() -> argparse.ArgumentParser:
                        help="re-simulate planned motions with MuJoCo/MJX (torques, tracking, energy) and "
                             "recompute the figures each row claims (energy, saving, manipulability)")
     add_verify_arguments(p)
-    add_verify_csv_arguments(p)
+    # the options of ``jaxenergy verify FILE.csv`` (an exported joint trajectory)
+    p.add_argument("--robot", default=None, metavar="NAME",
+                   help="FILE.csv: the arm that runs the trajectory (built-in name or MJCF/URDF file)")
+    p.add_argument("--task", default=None, metavar="T",
+                   help="FILE.csv: also compare the simulated tool point with this task's path")
     p.set_defaults(func=cmd_verify_any, outputs=(("out", "file"), ("mjcf", "file")))
 
     p = sub.add_parser("export", parents=common, help="a row's joint trajectory at the control rate: csv, urscript, "
@@ -1098,10 +1061,6 @@ def build_parser() -> argparse.ArgumentParser:
     add_animate_arguments(p)
     p.set_defaults(func=cmd_animate, outputs=(("out", "file"),))
     return parser
-
-
-def _os_error_text(e: OSError) -> str:
-    return f"{e.filename}: {e.strerror}" if e.filename and e.strerror else str(e)
 
 
 def main(argv=None) -> int:
@@ -1137,7 +1096,8 @@ def main(argv=None) -> int:
         return EXIT_USAGE
     except OSError as e:  # a file the work could not read or write
         LOG.debug("%s", e, exc_info=True)
-        print(f"jaxenergy: error: {_os_error_text(e)}", file=sys.stderr)
+        text = f"{e.filename}: {e.strerror}" if e.filename and e.strerror else e
+        print(f"jaxenergy: error: {text}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("jaxenergy: interrupted", file=sys.stderr)

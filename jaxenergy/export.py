@@ -1,14 +1,10 @@
 """The motion out: a results row's planned joint trajectory at a controller's rate, as CSV,
 URScript or a ROS 2 ``trajectory_msgs/JointTrajectory``, and its re-simulation from a CSV.
 
-:func:`read_motion` is the one reader of a row to export (task, profile, parameters, time
-law, robot); :func:`control_trajectory` evaluates the pipeline itself at the control ticks,
-so that q, qd, qdd are the plan's own values (no finite differences); :func:`feasibility`
-is the row's limits report (the checks of ``jaxenergy evaluate``); the writers
-(:data:`WRITERS`) turn a :class:`ControlTrajectory` into text; :func:`verify_csv` replays an
-exported CSV in C MuJoCo (:mod:`jaxenergy.simulate`) and recomputes its energy.
-
-Like :mod:`jaxenergy.api`, this module jit-compiles its entry points.
+:func:`read_motion` reads the row, :func:`control_trajectory` evaluates the pipeline itself at
+the control ticks (q, qd, qdd are the plan's own values), :func:`feasibility` is the row's limits
+report, the writers turn a :class:`ControlTrajectory` into text and :func:`verify_csv` replays a
+CSV in C MuJoCo. Like :mod:`jaxenergy.api`, this module jit-compiles its entry points.
 """
 
 from __future__ import annotations
@@ -72,26 +68,16 @@ STOP_ACCEL = 2.0           # rad/s^2
 
 @dataclasses.dataclass(frozen=True)
 class Motion:
-    """One planned motion read from a results file (:func:`read_motion`).
-
-    Attributes:
-      task, profile, params: the row's task, orientation profile and its parameters [rad].
-      law: raw parameters of a co-designed time law (:func:`jaxenergy.timelaw.progress_fn`),
-        or None (the task's trapezoid).
-      robot: the robot the row names (``robot``; the UR5 where it names none).
-      robot_name: that name, as in the row.
-      energy_J: the energy the row states [J], or None.
-      source: ``"FILE row N"``, for notes in the written files.
-    """
+    """One planned motion read from a results file (:func:`read_motion`)."""
 
     task: Task
     profile: str
-    params: tuple
-    law: tuple | None
-    robot: Robot
-    robot_name: str
-    energy_J: float | None
-    source: str
+    params: tuple             # the profile's parameters [rad]
+    law: tuple | None         # raw parameters of a co-designed time law; None: the task's own
+    robot: Robot              # the robot the row names (the UR5 where it names none)
+    robot_name: str           # that name, as in the row
+    energy_J: float | None    # the energy the row states [J], or None
+    source: str               # "FILE row N", for notes in the written files
 
 
 def _resolve_robot(spec):
@@ -171,16 +157,13 @@ def tick_times(duration: float, rate: float) -> np.ndarray:
     return t
 
 
-def _law_fn(task, law):
-    return None if law is None else progress_fn(task.duration, law)
-
-
 @functools.partial(jax.jit, static_argnames=("kind", "options"))
 def samples_at(robot: Robot, params, task: Task, kind: str, t, law=None, options: EnergyOptions = EnergyOptions()):
     """The pipeline (:func:`jaxenergy.pipeline.sample`) at the times ``t`` (K,) [s] of one
     motion, on the branch the task's grid starts on; stacked, ``q`` unwrapped along time
     (as :func:`jaxenergy.pipeline.series`)."""
-    rpy_fn, law_fn = orientation(task, kind, params), _law_fn(task, law)
+    rpy_fn = orientation(task, kind, params)
+    law_fn = None if law is None else progress_fn(task.duration, law)
     branch = select_branch(robot, task, rpy_fn, jnp.zeros((), t.dtype), law_fn)
     s = map_samples(lambda a, ti: sample(a[0], a[1], rpy_fn, branch, ti, options, law_fn), (robot, task), t).stacked()
     return s._replace(q=jnp.unwrap(s.q, axis=0))
@@ -208,25 +191,16 @@ def feasibility(motion: Motion) -> tuple[str, str, dict]:
 
 @dataclasses.dataclass(frozen=True)
 class ControlTrajectory:
-    """A joint trajectory at the control ticks.
+    """A joint trajectory at the control ticks."""
 
-    Attributes:
-      t: (K,) tick times [s] (0, 1/rate, ..., T).
-      q, qd, qdd: (K, n) joint positions [rad], velocities [rad/s], accelerations [rad/s^2].
-      drawn: (K,) power drawn from the supply [W] (the pipeline's).
-      rate: the control rate [Hz].
-      joint_names: n names.
-      note: a line every written file carries ("" for none: a forced export's reason).
-    """
-
-    t: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    drawn: np.ndarray
-    rate: float
-    joint_names: tuple
-    note: str = ""
+    t: np.ndarray       # (K,) tick times [s] (0, 1/rate, ..., T)
+    q: np.ndarray       # (K, n) joint positions [rad]
+    qd: np.ndarray      # (K, n) velocities [rad/s]
+    qdd: np.ndarray     # (K, n) accelerations [rad/s^2]
+    drawn: np.ndarray   # (K,) power drawn from the supply [W] (the pipeline's)
+    rate: float         # the control rate [Hz]
+    joint_names: tuple  # n names
+    note: str = ""      # a line every written file carries ("": none; a forced export's reason)
 
     @property
     def energy_J(self) -> float:
@@ -288,7 +262,7 @@ def csv_text(traj: ControlTrajectory) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _ur_list(q) -> str:
+def _list(q) -> str:  # a URScript list, a YAML flow sequence
     return "[" + ", ".join(_num(x) for x in q) + "]"
 
 
@@ -302,11 +276,11 @@ def urscript_text(traj: ControlTrajectory, source: str = "", lookahead: float = 
     lines += [f"  # written by jaxenergy from {source}" if source else "  # written by jaxenergy",
               f"  # {traj.t.size} control ticks at {traj.rate:g} Hz over {traj.t[-1]:g} s; servoj lookahead_time "
               f"{lookahead:g} s, gain {gain:g}",
-              f"  movej({_ur_list(traj.q[0])}, a={APPROACH_ACCEL:g}, v={APPROACH_SPEED:g})",
+              f"  movej({_list(traj.q[0])}, a={APPROACH_ACCEL:g}, v={APPROACH_SPEED:g})",
               f"  sleep({SETTLE_S:g})"]
     for k in range(1, traj.t.size):
         period = round(float(traj.t[k] - traj.t[k - 1]), 9)  # to 1 ns: 0.006, not 0.006000000000000005
-        lines.append(f"  servoj({_ur_list(traj.q[k])}, 0, 0, {period!r}, {lookahead:g}, {gain:g})")
+        lines.append(f"  servoj({_list(traj.q[k])}, 0, 0, {period!r}, {lookahead:g}, {gain:g})")
     lines += [f"  stopj({STOP_ACCEL:g})", "end"]
     return "\n".join(lines) + "\n"
 
@@ -327,10 +301,6 @@ def ros2_message(traj: ControlTrajectory) -> dict:
     }
 
 
-def _flow(xs) -> str:
-    return "[" + ", ".join(_num(x) for x in xs) + "]"
-
-
 def ros2_text(traj: ControlTrajectory, fmt: str = "yaml", source: str = "") -> str:
     """The JointTrajectory as YAML (``ros2 topic pub`` / ``echo`` layout) or JSON; a forced
     export says so in a comment (YAML) or a ``comment`` key (JSON)."""
@@ -345,8 +315,10 @@ def ros2_text(traj: ControlTrajectory, fmt: str = "yaml", source: str = "") -> s
     lines += [f"- {name}" for name in msg["joint_names"]]
     lines.append("points:")
     for p in msg["points"]:
-        lines += [f"- positions: {_flow(p['positions'])}", f"  velocities: {_flow(p['velocities'])}",
-                  f"  accelerations: {_flow(p['accelerations'])}", "  effort: []", "  time_from_start:",
+        lines += [f"- positions: {_list(p['positions'])}",
+                  f"  velocities: {_list(p['velocities'])}",
+                  f"  accelerations: {_list(p['accelerations'])}", "  effort: []",
+                  "  time_from_start:",
                   f"    sec: {p['time_from_start']['sec']}", f"    nanosec: {p['time_from_start']['nanosec']}"]
     return "\n".join(lines) + "\n"
 

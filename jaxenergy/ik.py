@@ -36,15 +36,10 @@ BRANCHES.setflags(write=False)
 
 
 class IKSolution(NamedTuple):
-    """All 8 inverse-kinematics branches of one pose.
+    """All 8 inverse-kinematics branches of one pose."""
 
-    Attributes:
-      q: (8, 6) joint angles [rad], wrapped to (-pi, pi]; row k is branch ``BRANCHES[k]``.
-      valid: (8,) True where the branch reaches the pose.
-    """
-
-    q: jax.Array
-    valid: jax.Array
+    q: jax.Array      # (8, 6) joint angles [rad], wrapped to (-pi, pi]; row k: branch BRANCHES[k]
+    valid: jax.Array  # (8,) True where the branch reaches the pose
 
 
 def reach_tol(dtype) -> float:
@@ -267,14 +262,10 @@ def ik_solve_branch(robot: Robot, R_0e, p_0e, s1, s5, s3):
     """DH angles ``theta_1..6``, their ``(cos, sin)`` pairs and validity of one branch.
 
     The tuple-of-scalars core of :func:`ik_branch` (pose as arrays or tuples, signs as
-    scalars of the pose's dtype). The ``(cos, sin)`` pairs come out of the solution itself
-    (no trigonometric call: each is a normalised ``atan2`` argument pair), so a caller that
-    needs only them, and derivatives of the angles, never evaluates ``atan2`` or ``cos``
-    (the dead angles are removed by the compiler; docs/performance.md).
-
-    The pose may also be given as second-order Taylor jets along time (``A.J2`` entries):
-    the angles then come back as jets (value, d/dt, d2/dt2; the ``(cos, sin)`` pairs as
-    values), which is how the trajectory gets exact qd, qdd (docs/performance.md).
+    scalars of the pose's dtype). The ``(cos, sin)`` pairs are normalised ``atan2`` argument
+    pairs (no trigonometric call; docs/performance.md). A pose of second-order Taylor jets
+    along time (``A.J2`` entries) gives the angles as jets (value, d/dt, d2/dt2; the pairs as
+    values): the trajectory's exact qd, qdd.
 
     Returns:
       thetas: 6-tuple of DH joint angles [rad] (not wrapped); cs: 6-tuple of
@@ -318,8 +309,7 @@ def ik(robot: Robot, R_0e, p_0e) -> IKSolution:
     """All 8 closed-form IK branches, in the order of :data:`BRANCHES`.
 
     ``ik_branch`` mapped over the rows of ``BRANCHES`` (one small graph, batched 8 wide;
-    on CPU this compiles ~5x faster than unrolling the 8 branches with the shoulder and
-    wrist stages shared, and runs no slower).
+    docs/ik_notes.md says why).
 
     Args:
       robot: parameters with UR geometry.

@@ -1,17 +1,10 @@
 """Feasibility of a motion: joint limits, drive torque limits, singularities, numerical status.
 
-Four checks on the time series of one candidate (:class:`jaxenergy.pipeline.Sample`, leading
-time axis N), each reduced to the joint closest to (or furthest beyond) its limit: ``position``
-(q against ``[q_min, q_max]``), ``speed`` (|qd| against ``qd_max``), ``torque_peak`` (the motor
-torque at the joint, ``n eta |tau_m|``, against ``tau_peak``) and ``torque_rms`` (RMS motor torque
-against ``tau_cont``). Near-singular poses are reported (minimum of m = |det J|, first time below
-:data:`SINGULARITY_THRESHOLD`), not infeasible; a *singular or non-physical* motion
-(:func:`physical_summary`) is. The definitions and their sources: docs/model.md, "Limits and
-feasibility" and "Singular and non-physical motions".
-
-Traced JAX code for one candidate (vmap for a batch; no jit), except the NumPy helpers
-(:func:`limit_penalty_weighted`, :func:`physical_ok` with ``xp=numpy``, :func:`limit_summary_batch`,
-:func:`describe_reasons`, :func:`check_finite_result`). The report as JSON and text: :mod:`jaxenergy.results`.
+The four limit checks (``position``, ``speed``, ``torque_peak``, ``torque_rms``) of one candidate's
+time series, the near-singularity report and the physical check (:func:`physical_summary`); the
+definitions and their sources: docs/model.md, "Limits and feasibility" and "Singular and
+non-physical motions". Traced JAX for one candidate (vmap for a batch), except the NumPy helpers
+(``xp=numpy``); the report as JSON and text: :mod:`jaxenergy.results`.
 """
 
 from __future__ import annotations
@@ -34,38 +27,16 @@ from jaxenergy.pipeline import MIN_MANIPULABILITY
 from jaxenergy.robot import Robot, ur5
 from jaxenergy.robots import RATED_PAYLOAD
 
-# Manipulability m = |det J| [m^3] below which a sample counts as near-singular. UR5 figures
-# (measured): max over 20,000 random q 0.119 (median 0.014); paper tasks 0.035-0.078;
-# at the test-case-1 posture m = 0.0092 with the wrist 0.1 rad (5.7 deg) from its singularity
-# (theta5 = 0) and m = 0.0075 with the elbow 0.1 rad from stretched (theta3 = 0).
+# Manipulability m = |det J| [m^3] below which a UR5 sample counts as near-singular; other arms
+# take the same fraction (8.3 %) of their largest m (docs/model.md, "Limits and feasibility").
 SINGULARITY_THRESHOLD = 0.01
-# Other arms: the same fraction of their largest manipulability (singularity_threshold): the
-# UR5's largest m = |det J| is 0.1199 m^3 (max_manipulability_ur), so 0.01 is 8.3 % of it.
 
-# Singular / non-physical motion (docs/model.md, "Singular and non-physical motions").
-# A sampled joint speed beyond PHYSICAL_FACTOR x qd_max (UR5 datasheet: pi rad/s), or a torque
-# at the joint beyond PHYSICAL_FACTOR x max(tau_peak, n eta T_cs) (Section 3: 150 / 28 Nm;
-# Table 3 T_cs = 2.87 / 1.41 Nm through n = 100, eta = 0.75 of Table 4: 215 / 106 Nm), is
-# beyond any drive of the arm: the hardware ceilings lie within ~3x the ratings (Harmonic
-# Drive gearheads take 4000-8500 rpm at the input, machinedesign.com/print/archive/
-# flat-and-compact-harmonic-drive-gearheads: 8.9 rad/s at the joint through 100:1 = 2.8
-# qd_max; a servo motor's peak torque is a few times its continuous torque), and the paper's
-# own motions reach 1.3 qd_max (a rated limit exceeded, reported as such, not non-physical).
-# 10 leaves a factor >= 3 above any ceiling and >= 6 above those motions (docs/model.md).
+# Singular / non-physical motion; the numbers and their sources: docs/model.md, "Singular and
+# non-physical motions". A joint speed or torque beyond PHYSICAL_FACTOR x its rating:
 PHYSICAL_FACTOR = 10.0
-# Manipulability [m^3] below which a sample counts as on a singularity: the pipeline's own
-# floor of 1/m (jaxenergy/pipeline.py). m = a2 a3 |s3| |s5| |a2 c2 + a3 c23 + d5 s234| with
-# the arm factors at most a2 a3 (|a2| + |a3| + d5) = 0.152 m^3 (Table 1), so m < 1e-9 puts one
-# factor (sin theta3, sin theta5 or the shoulder term) below 1e-8 ~ sqrt(float64 eps): the
-# closed form's derivatives there (of sqrt and acos near their branch points) are rounding
-# noise, and the joint rates are not defined.
+# m below which a sample is on a singularity (the pipeline's own floor of 1/m):
 MANIPULABILITY_FLOOR = MIN_MANIPULABILITY
-# A singular pose passed between two samples (a fixed IK branch flips or kinks there, and no
-# sample shows it): m has a V-shaped local minimum, relative second difference
-# (m[k-1] + m[k+1] - 2 m[k]) / m[k] >= 2 (apex anywhere within the step); a smooth minimum
-# that lasts tau gives about (h / tau)^2 (paper tasks: below 2e-5). Above 1: the passage is
-# shorter than one sample step, and the sampled motion misses its kink (the C MuJoCo rollout
-# of such a plan leaves it: jaxenergy/verify.py, tests/test_infeasible.py).
+# relative second difference of m above which a singular pose passed between two samples:
 PASSAGE_CURVATURE = 1.0
 
 CHECKS = ("position", "speed", "torque_peak", "torque_rms")
@@ -77,71 +48,45 @@ PHYSICAL_UNITS = ("rad/s", "rad/s", "Nm", "Nm", "m^3", "1")
 
 
 class Check(NamedTuple):
-    """One limit check of one candidate (scalars unless noted; vmap adds a leading axis).
+    """One limit check of one candidate (scalars unless noted; vmap adds a leading axis)."""
 
-    Attributes:
-      peak: value of the worst joint at its worst instant (position: signed q [rad]; speed:
-        |qd| [rad/s]; torque_peak: n eta |tau_m| [Nm, joint side]; torque_rms: RMS tau_m [Nm]).
-      limit: the limit ``peak`` is compared with (position: q_max or q_min, the nearer side).
-      joint: int32, 0-based index of the worst joint.
-      time: time of the peak [s] (torque_rms: the end of the motion, the RMS window's end).
-      ok: bool, ``ratio <= 1`` (False for non-finite values).
-      ratio: peak utilisation of the worst joint (> 1: violated).
-      per_joint: (n,) each joint's peak value (same convention as ``peak``).
-      per_joint_ratio: (n,) each joint's peak utilisation.
-    """
-
+    # value of the worst joint at its worst instant (position: signed q [rad]; speed: |qd|
+    # [rad/s]; torque_peak: n eta |tau_m| [Nm, joint side]; torque_rms: RMS tau_m [Nm])
     peak: jax.Array
-    limit: jax.Array
-    joint: jax.Array
-    time: jax.Array
-    ok: jax.Array
-    ratio: jax.Array
-    per_joint: jax.Array
-    per_joint_ratio: jax.Array
+    limit: jax.Array            # the limit of ``peak`` (position: the nearer of q_min, q_max)
+    joint: jax.Array            # int32, 0-based index of the worst joint
+    time: jax.Array             # time of the peak [s] (torque_rms: the end of the motion)
+    ok: jax.Array               # bool, ``ratio <= 1`` (False for non-finite values)
+    ratio: jax.Array            # peak utilisation of the worst joint (> 1: violated)
+    per_joint: jax.Array        # (n,) each joint's peak value (the convention of ``peak``)
+    per_joint_ratio: jax.Array  # (n,) each joint's peak utilisation
 
 
 class SingularitySummary(NamedTuple):
-    """Manipulability along the path (scalars).
+    """Manipulability along the path (scalars)."""
 
-    Attributes:
-      min: smallest m = |det J| [m^3]; time: when it occurs [s].
-      threshold: the threshold used [m^3].
-      below: m < threshold somewhere; first_time: first sample time with m < threshold
-        [s] (NaN if never).
-      ok: not ``below``.
-    """
-
-    min: jax.Array
-    time: jax.Array
-    threshold: jax.Array
-    below: jax.Array
-    first_time: jax.Array
-    ok: jax.Array
+    min: jax.Array         # smallest m = |det J| [m^3]
+    time: jax.Array        # when it occurs [s]
+    threshold: jax.Array   # the threshold used [m^3]
+    below: jax.Array       # m < threshold somewhere
+    first_time: jax.Array  # first sample time with m < threshold [s] (NaN if never)
+    ok: jax.Array          # not ``below``
 
 
 class PhysicalSummary(NamedTuple):
-    """Whether a sampled motion is a motion at all (scalars; see :func:`physical_summary`).
+    """Whether a sampled motion is a motion at all (scalars; see :func:`physical_summary`)."""
 
-    Attributes:
-      ok: bool, every criterion finite and within its ceiling (the motion is physical).
-      cause: int32, index into :data:`PHYSICAL_CAUSES` of the worst criterion.
-      joint: int32, 0-based joint of the worst value (-1 for the manipulability; a singular
-        passage: the joint whose speed changes most across it).
-      time: time of the worst value [s] (a criterion between samples: the step's midpoint).
-      value: the worst value (rad/s, Nm at the joint, m^3, or the passage's relative
-        curvature of m); NaN or inf if not finite.
-      limit: its ceiling (the floor for the manipulability).
-      ratio: value / ceiling (floor / m for the manipulability); > 1 or NaN: not physical.
-    """
-
-    ok: jax.Array
-    cause: jax.Array
+    ok: jax.Array     # bool, every criterion finite and within its ceiling (the motion is physical)
+    cause: jax.Array  # int32, index into :data:`PHYSICAL_CAUSES` of the worst criterion
+    # int32, 0-based joint of the worst value (-1 for the manipulability; a singular passage:
+    # the joint whose speed changes most across it)
     joint: jax.Array
-    time: jax.Array
+    time: jax.Array   # time of the worst value [s] (between samples: the step's midpoint)
+    # the worst value (rad/s, Nm at the joint, m^3, or the passage's relative curvature of m);
+    # NaN or inf if not finite
     value: jax.Array
-    limit: jax.Array
-    ratio: jax.Array
+    limit: jax.Array  # its ceiling (the floor for the manipulability)
+    ratio: jax.Array  # value / ceiling (floor / m for the manipulability); > 1 or NaN: not physical
 
 
 class ToolPeaks(NamedTuple):
@@ -175,25 +120,15 @@ class LimitSummary(NamedTuple):
 
 @dataclasses.dataclass(frozen=True)
 class LimitOptions:
-    """How an optimisation treats the limits (static; see :mod:`jaxenergy.optimizer`).
+    """How an optimisation treats the limits (static; see :mod:`jaxenergy.optimizer`)."""
 
-    Attributes:
-      enforce: False (default, like the paper): report the limits of the optimum only.
-        True: add ``scale * limit_penalty(margin)`` to the objective of stages 1-2 and never
-        return a finalist that violates a limit on the exact grid while a feasible one exists
-        (if none is feasible, the best is returned with ``feasible=False`` and the reason).
-      scale: weight of the penalty [objective units, J for energy]. The squared hinge is an
-        exterior penalty: the penalised optimum violates by about dE/d(ratio) / (2 scale), so
-        the weight is large (1e4 J: ~1e-3 of a ratio for slopes of ~10 J per unit ratio).
-      margin: relative margin of the penalty in [0, 1) (pushes the optimum inside the limits,
-        since stage 2 sees only the coarse screening grid).
-      singularity_threshold: manipulability threshold of the report [m^3]; None (default):
-        the arm's own, :func:`singularity_threshold`.
-    """
-
+    # False (like the paper): report the limits of the optimum only. True: add ``scale *
+    # limit_penalty(margin)`` to the objective of stages 1-2 and never return a finalist that
+    # violates a limit on the exact grid while one within them exists
     enforce: bool = False
-    scale: float = 1e4
-    margin: float = 0.02
+    scale: float = 1e4      # weight of the penalty [objective units, J for energy]
+    margin: float = 0.02    # its relative margin in [0, 1) (docs/model.md, "Limits as constraints")
+    # manipulability threshold of the report [m^3]; None: the arm's own (singularity_threshold)
     singularity_threshold: float | None = None
 
     def __post_init__(self):
@@ -232,11 +167,6 @@ def with_speed_caps(robot: Robot, caps) -> Robot:
     return dataclasses.replace(robot, qd_max=jnp.asarray(caps, dtype=jnp.asarray(robot.qd_max).dtype))
 
 
-def unwrapped_q(q):
-    """Joint angles (N, n) made continuous along time (2 pi jumps removed, q[0] kept)."""
-    return jnp.unwrap(q, axis=0)
-
-
 def _limit_ratios(xp, robot: Robot, q, qd, tau_m, w):
     """Utilisation of every limit, for any leading batch shape and array module ``xp``.
 
@@ -248,11 +178,7 @@ def _limit_ratios(xp, robot: Robot, q, qd, tau_m, w):
       q unwrapped (..., N, n); ratios (r_pos, r_speed, r_torque) (..., N, n); the joint-side
       motor torque n eta |tau_m| (..., N, n); RMS motor torque (..., n); its ratio (..., n).
     """
-    lead = (1,) * (q.ndim - 1)
-
-    def row(x):   # (n,) -> (1, ..., 1, n): explicit broadcasting (rank promotion "raise")
-        return xp.reshape(xp.asarray(x), lead + (-1,))
-
+    row = _row(xp, q.ndim)
     q = xp.unwrap(q, axis=-2)
     mid = 0.5 * (robot.q_max + robot.q_min)
     half = 0.5 * (robot.q_max - robot.q_min)
@@ -266,15 +192,15 @@ def _limit_ratios(xp, robot: Robot, q, qd, tau_m, w):
     return q, (r_pos, r_speed, r_torque), tau_joint, rms, r_rms
 
 
+def _row(xp, ndim: int):
+    """(n,) -> (1, ..., 1, n) against a (..., N, n) series of ``ndim`` axes: explicit
+    broadcasting (rank promotion "raise")."""
+    return lambda x: xp.reshape(xp.asarray(x), (1,) * (ndim - 1) + (-1,))
+
+
 def _weighted_mean(xp, x, w):
     """Time mean of x (..., N, n) with weights w (..., N): sum(w x) / sum(w), (..., n)."""
     return xp.sum(w[..., None] * x, axis=-2) / xp.sum(w, axis=-1)[..., None]
-
-
-def _ratios(robot: Robot, series):
-    """:func:`_limit_ratios` of one candidate's Sample series on a uniform grid."""
-    w = trapezoid_weights(series.qd.shape[0], series.qd.dtype)
-    return _limit_ratios(jnp, robot, series.q, series.qd, series.tau_m, w)
 
 
 def _argmax_nan_first(x, axis):
@@ -325,7 +251,9 @@ def limit_summary(robot: Robot, t, series, threshold=SINGULARITY_THRESHOLD, task
     """
     t = jnp.asarray(t)
     threshold = singularity_threshold(robot) if threshold is None else threshold
-    q, (r_pos, r_speed, r_torque), tau_joint, rms, r_rms = _ratios(robot, series)
+    w = trapezoid_weights(series.qd.shape[0], series.qd.dtype)
+    ratios = _limit_ratios(jnp, robot, series.q, series.qd, series.tau_m, w)
+    q, (r_pos, r_speed, r_torque), tau_joint, rms, r_rms = ratios
     shape = r_pos.shape
     mid = jnp.asarray(0.5 * (robot.q_max + robot.q_min))[None, :]
     pos_limit = jnp.where(q >= mid, jnp.asarray(robot.q_max)[None, :], jnp.asarray(robot.q_min)[None, :])
@@ -393,23 +321,15 @@ def _ur5_max_manipulability() -> float:
     return max_manipulability_ur(ur5())
 
 
-def payload_check(robot: Robot, payload) -> dict | None:
-    """The payload against the arm's rated payload (:data:`jaxenergy.robots.RATED_PAYLOAD`, by
-    name): ``{"ok", "payload_kg", "rated_kg"}``, None for an arm without a rating on record."""
-    rated = RATED_PAYLOAD.get(robot.name)
-    if rated is None:
-        return None
-    m = float(np.asarray(payload))
-    return {"ok": m <= rated, "payload_kg": m, "rated_kg": float(rated)}
-
-
 def add_payload_check(report: dict, robot: Robot, payload) -> dict:
-    """A :func:`jaxenergy.results.limits_report_dict` report with the payload check added under
-    ``"payload"`` (when the arm has a rating) and ``all_ok`` False above it (a rated limit)."""
-    check = payload_check(robot, payload)
-    if report is not None and check is not None and float(np.asarray(payload)) > 0:
-        report["payload"] = check
-        report["all_ok"] = bool(report["all_ok"] and check["ok"])
+    """A :func:`jaxenergy.results.limits_report_dict` report with the payload [kg] against the
+    arm's rated payload (:data:`jaxenergy.robots.RATED_PAYLOAD`, by name) under ``"payload"``
+    (``{"ok", "payload_kg", "rated_kg"}``; not for a zero payload or an arm without a rating)
+    and ``all_ok`` False above it (a rated limit)."""
+    rated, m = RATED_PAYLOAD.get(robot.name), float(np.asarray(payload))
+    if report is not None and rated is not None and m > 0:
+        report["payload"] = {"ok": m <= rated, "payload_kg": m, "rated_kg": float(rated)}
+        report["all_ok"] = bool(report["all_ok"] and m <= rated)
     return report
 
 
@@ -459,11 +379,7 @@ def _physical_ratios(xp, robot: Robot, q, qd, tau_m, m, h, factor: float, floor:
       (..., N, n), between samples (..., N - 1, n), the manipulability (..., N) and the
       passage (..., N - 2).
     """
-    lead = (1,) * (q.ndim - 1)
-
-    def row(x):   # (n,) -> (1, ..., 1, n): explicit broadcasting (rank promotion "raise")
-        return xp.reshape(xp.asarray(x), lead + (-1,))
-
+    row = _row(xp, q.ndim)
     speed_max, torque_max = physical_ceilings(robot, factor, xp)
     speed = xp.abs(qd)
     # mean speed over a step: a jump of q (a fixed IK branch crossing a singularity between samples)
@@ -508,26 +424,26 @@ def physical_summary(robot: Robot, t, series, factor: float = PHYSICAL_FACTOR,
     speed_max, torque_max = physical_ceilings(robot, factor)
     mid = 0.5 * (t[:-1] + t[1:])
     times = (t, mid, t, mid, t, t[1:-1])
-    limits = (speed_max, speed_max, torque_max, torque_max, None, None)
+    limits = (speed_max, speed_max, torque_max, torque_max, jnp.asarray(floor, t.dtype),
+              jnp.asarray(PASSAGE_CURVATURE, t.dtype))
     # the joint of a passage: the largest change of speed across it
     swing = jnp.abs(series.qd[2:] - series.qd[:-2])
     worst = []
     for c, (v, r) in enumerate(zip(values, ratios)):
         if r.size == 0:   # a grid of 2 samples has no passage to look at
             zero = jnp.zeros((), t.dtype)
-            worst.append((zero, zero, jnp.asarray(PASSAGE_CURVATURE, t.dtype), jnp.int32(0), t[0]))
+            worst.append((zero, zero, limits[5], jnp.int32(0), t[0]))
             continue
         r2 = r.reshape(r.shape[0], -1)
         k = _argmax_nan_first(r2.reshape(-1), axis=0)
         i, j = k // r2.shape[1], (k % r2.shape[1]).astype(jnp.int32)
-        if c == 4:     # the manipulability: one value per sample, no joint
-            worst.append((r2.reshape(-1)[k], v.reshape(-1)[k], jnp.asarray(floor, t.dtype), jnp.int32(-1), times[c][i]))
-        elif c == 5:   # the passage: relative curvature against its limit
-            joint = _argmax_nan_first(swing[i], axis=0).astype(jnp.int32)
-            worst.append((r2.reshape(-1)[k], v.reshape(-1)[k], jnp.asarray(PASSAGE_CURVATURE, t.dtype), joint,
-                          times[c][i]))
-        else:
-            worst.append((r2.reshape(-1)[k], v.reshape(-1)[k], limits[c][j], j, times[c][i]))
+        if c < 4:
+            limit, joint = limits[c][j], j
+        else:  # the manipulability (c = 4) has no joint; the passage (5) the swing's
+            limit = limits[c]
+            joint = jnp.int32(-1) if c == 4 else _argmax_nan_first(swing[i], axis=0)
+            joint = joint.astype(jnp.int32)
+        worst.append((r2.reshape(-1)[k], v.reshape(-1)[k], limit, joint, times[c][i]))
     r_all = jnp.stack([w[0] for w in worst])
     # report a violation at a sample before one between samples (a fast motion exceeds both;
     # only a jump exceeds the second alone)

@@ -1,13 +1,9 @@
 """MJCF (MuJoCo XML) export of a standard-DH arm, for MuJoCo, MJX and the viewer.
 
-Frames: DH gives ``T_{i-1,i} = Rz(q_i) C_i`` with ``C_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``;
-body ``link{i}`` is DH frame ``i-1`` turned by the joint (hinge on its local z axis), body
-``link{i+1}`` sits in it at the fixed pose ``C_i``, link ``i``'s centre of mass and inertia are
-moved by ``C_i`` into it (``fullinertia``), site ``frame{i}`` is DH frame ``i`` and site ``tool``
-the tool point. Physics: the rigid bodies plus, optionally, the drive's reflected inertia as
-``armature = (J_m + J_r) n^2`` and viscous friction as ``damping = f_v n^2``; no contacts, no
-limit forces, massless visual geoms; one ``motor`` actuator per joint (gear 1: ``ctrl`` is the
-joint torque [Nm]). NumPy and ``mujoco`` (:func:`mj_model`) only; nothing here is traced by JAX.
+One body per link (hinge on its local z axis), sites ``frame{i}`` (DH frame i) and ``tool``, the
+drive's reflected inertia and viscous friction as joint armature and damping, one gear-1 motor per
+joint (``ctrl`` is the joint torque [Nm]); the frame mapping: docs/internals.md. NumPy and
+``mujoco`` only; nothing here is traced by JAX.
 """
 
 from __future__ import annotations
@@ -54,23 +50,10 @@ def _dh_fixed(a: float, d: float, alpha: float, theta: float):
 
 
 def _mat_to_quat(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method)."""
-    t = np.trace(R)
-    k = int(np.argmax([t, R[0, 0], R[1, 1], R[2, 2]]))
-    if k == 0:
-        w = 0.5 * math.sqrt(1.0 + t)
-        q = [w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w)]
-    elif k == 1:
-        x = 0.5 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = [(R[2, 1] - R[1, 2]) / (4 * x), x, (R[0, 1] + R[1, 0]) / (4 * x), (R[0, 2] + R[2, 0]) / (4 * x)]
-    elif k == 2:
-        y = 0.5 * math.sqrt(1.0 - R[0, 0] + R[1, 1] - R[2, 2])
-        q = [(R[0, 2] - R[2, 0]) / (4 * y), (R[0, 1] + R[1, 0]) / (4 * y), y, (R[1, 2] + R[2, 1]) / (4 * y)]
-    else:
-        z = 0.5 * math.sqrt(1.0 - R[0, 0] - R[1, 1] + R[2, 2])
-        q = [(R[1, 0] - R[0, 1]) / (4 * z), (R[0, 2] + R[2, 0]) / (4 * z), (R[1, 2] + R[2, 1]) / (4 * z), z]
-    q = np.asarray(q)
-    return q / np.linalg.norm(q)
+    """Unit quaternion (w, x, y, z) of a rotation matrix (MuJoCo's ``mju_mat2Quat``)."""
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=np.float64).reshape(9))
+    return q
 
 
 def _inertial_xml(com: np.ndarray, mass: float, I: np.ndarray) -> str:
@@ -94,22 +77,16 @@ def _inertial_xml(com: np.ndarray, mass: float, I: np.ndarray) -> str:
 
 
 def link_placements(robot: Robot):
-    """Fixed DH poses ``C_i`` of frame i in the joint-i frame, for every link.
-
-    Returns:
-      list of n tuples (R (3, 3), p (3,) [m], quat (4,) wxyz).
-    """
+    """Fixed DH poses ``C_i`` of frame i in the joint-i frame, for every link: a list of n
+    tuples (R (3, 3), p (3,) [m], quat (4,) wxyz)."""
     a, d = np.asarray(robot.dh_a, float), np.asarray(robot.dh_d, float)
     alpha, theta = np.asarray(robot.dh_alpha, float), np.asarray(robot.dh_theta, float)
     return [_dh_fixed(a[i], d[i], alpha[i], theta[i]) for i in range(robot.n_joints)]
 
 
 def link_inertials(robot: Robot):
-    """Each link's COM and inertia about the COM in its joint frame (body ``link{i}``).
-
-    Returns:
-      com_j: (n, 3) [m]; inertia_j: (n, 3, 3) [kg m^2].
-    """
+    """Each link's COM (n, 3) [m] and inertia about the COM (n, 3, 3) [kg m^2] in its joint
+    frame (body ``link{i}``)."""
     com = np.asarray(robot.com, float)
     inertia = np.asarray(robot.inertia, float)
     coms, inertias = [], []
@@ -215,16 +192,7 @@ def to_mjcf(robot: Robot, *, armature: bool = True, damping: bool = True,
 
 
 def write_mjcf(robot: Robot, path, **kw) -> str:
-    """Write :func:`to_mjcf` to ``path`` atomically (:func:`jaxenergy.results.atomic_write`).
-
-    Args:
-      robot: parameters.
-      path: destination file.
-      **kw: forwarded to :func:`to_mjcf`.
-
-    Returns:
-      The path written, as a string.
-    """
+    """Write :func:`to_mjcf` (``**kw`` forwarded) to ``path`` atomically; returns the path."""
     path = os.fspath(path)
     atomic_write(path, to_mjcf(robot, **kw))
     return path

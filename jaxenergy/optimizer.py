@@ -1,14 +1,9 @@
 """The one optimiser of a profile's parameters (energy or manipulability), three stages.
 
-Stage 1 screens quasi-random candidates (with the nominal point and the box corners) on a
-coarse grid with the exact model; stage 2 runs projected Adam (optax) from the best distinct
-ones on the smoothed model; stage 3 re-evaluates the finalists (the descent's bests, the best
-screening candidate, the nominal) exactly on each task's grid with their limit reports and
-returns the best feasible as an :class:`OptimizeResult` carrying its
-:class:`jaxenergy.record.Figures`. :func:`optimize_many` runs problems of many tasks in
-lockstep on one :class:`jaxenergy.batch.Evaluator`; :func:`optimize` is its one-problem case.
-State is declared (:class:`Screening`, :class:`Descent`, :class:`Finalists`); the rules and
-their reasons are in docs/model.md, "Optimiser".
+Screening of quasi-random candidates, projected Adam (optax) on the smoothed model, exact
+re-evaluation of the finalists: :func:`optimize_many` runs problems of many tasks in lockstep on
+one :class:`jaxenergy.batch.Evaluator`, :func:`optimize` is its one-problem case. The rules and
+their reasons: docs/model.md, "Optimiser", and docs/internals.md.
 """
 
 from __future__ import annotations
@@ -44,47 +39,28 @@ OBJECTIVES = {"energy": (1.0, 0.0), "manipulability": (0.0, 1.0)}
 
 @dataclasses.dataclass(frozen=True)
 class OptimizerOptions:
-    """Settings of the three stages (all deterministic; see the module docstring).
+    """Settings of the three stages (all deterministic; the counts and their reasons:
+    docs/model.md, "Optimiser"). Unit-box coordinates map each parameter's bounds to [0, 1]."""
 
-    Attributes:
-      candidates: stage-1 batch of 1-parameter-per-angle families (constant; the count:
-        docs/model.md, "Optimiser").
-      candidates_4: stage-1 batch of families with 2 parameters per angle.
-      n_starts: K, stage-2 starts (best distinct stage-1 candidates).
-      steps: maximum stage-2 steps.
-      learning_rate, final_learning_rate: Adam step in unit-box coordinates, decayed
-        exponentially from the first to the second at 3/4 of ``steps``.
-      temperature: softplus temperature of the smoothed per-motor power [W] (stage 2).
-      sign_eps: ``tanh(qd / eps)`` Coulomb sign of the smoothed model [rad/s] (stage 2).
-      fd_step: finite-difference step in unit-box coordinates (stage 2).
-      gradient: ``"fd"`` (default): one-sided finite differences of the compiled forward
-        kernel (``P + 1`` forward evaluations, no extra compile); ``"autodiff"``:
-        ``jax.value_and_grad`` of the smoothed objective (one more compiled kernel, compiled
-        in the background while stage 1 screens). Measured on the 2-core CPU (BENCHMARKS.md):
-        ``reproduce`` takes 23 s with the stencil against 74 s with autodiff (the same optima
-        to 7e-8), and the free-form families' descent step costs 0.016-0.06 s against
-        0.14-0.19 s (bspline4-bspline16), so the stencil stays the default.
-      screen_samples: samples of the screening grid (also the block size of stage 3).
-      chunk: work items per forward call (bounds memory; fixes the compiled shape).
-      seed: seed of the Halton scrambling.
-      rtol, window, xtol: a start has converged (and stops) when its best smoothed objective
-        changed by at most ``rtol`` (relative) over the last ``window`` steps and its last
-        projected step moved no parameter by more than ``xtol`` (unit box).
-    """
-
-    candidates: int = 3072
-    candidates_4: int = 1024
-    n_starts: int = 4
-    steps: int = 60
-    learning_rate: float = 0.03
-    final_learning_rate: float = 0.001
-    temperature: float = 0.5
-    sign_eps: float = 0.05
-    fd_step: float = 1e-6
+    candidates: int = 3072          # stage-1 batch of the 1-parameter-per-angle families
+    candidates_4: int = 1024        # stage-1 batch of the families with 2+ parameters per angle
+    n_starts: int = 4               # stage-2 starts (the best distinct stage-1 candidates)
+    steps: int = 60                 # maximum stage-2 steps
+    learning_rate: float = 0.03     # Adam step (unit box), decayed exponentially to
+    final_learning_rate: float = 0.001  # this one at 3/4 of ``steps``
+    temperature: float = 0.5        # softplus temperature of the smoothed per-motor power [W]
+    sign_eps: float = 0.05          # ``tanh(qd / eps)`` Coulomb sign of the smoothed model [rad/s]
+    fd_step: float = 1e-6           # finite-difference step (unit box)
+    # stage 2's gradient: "auto" (:func:`_gradient`'s rule), "fd" (one-sided finite differences
+    # of the compiled forward kernel, P + 1 evaluations) or "autodiff" (``jax.value_and_grad``,
+    # one more kernel, compiled while stage 1 screens); docs/internals.md
     gradient: str = "auto"
-    screen_samples: int = 64
-    chunk: int = 64
-    seed: int = 0
+    screen_samples: int = 64        # samples of the screening grid (also stage 3's block size)
+    chunk: int = 64                 # work items per forward call (bounds memory; fixes the shape)
+    seed: int = 0                   # seed of the Halton scrambling
+    # a start has converged (and stops) when its best smoothed objective changed by at most
+    # ``rtol`` (relative) over the last ``window`` steps and its last step moved no parameter
+    # by more than ``xtol`` (unit box)
     rtol: float = 1e-5
     window: int = 8
     xtol: float = 2e-3
@@ -117,23 +93,19 @@ class TimeLawOptions:
     Its K = ``control_points - 3`` raw parameters (:mod:`jaxenergy.timelaw`, box
     ``|raw| <= RAW_BOUND``) are appended to every work item's profile parameters and optimised
     by the same three stages, jointly with the orientation or alone.
-
-    Attributes:
-      control_points: control points of the progress spline (5 to 32).
-      learning_rate: stage-2 Adam step of the law's parameters in unit-box coordinates (the
-        orientation keeps ``OptimizerOptions.learning_rate``; both decay by the same schedule).
-      free_orientation: True: orientation and law jointly; False: the law alone, the orientation
-        held at the first warm start ``x0`` of the problem (else the nominal).
-      x0: the law's warm start, raw parameters (K,); None: the task's trapezoid
-        (:func:`jaxenergy.timelaw.trapezoid_params`), which is also the nominal finalist's law.
-      spread: half width of the screening candidates' raw parameters about the warm start.
     """
 
-    control_points: int = timelaw.DEFAULT_CTRL
+    control_points: int = timelaw.DEFAULT_CTRL  # of the progress spline (5 to 32)
+    # stage-2 Adam step of the law's parameters (unit box; the orientation keeps
+    # ``OptimizerOptions.learning_rate``, both decay by the same schedule)
     learning_rate: float = 0.02
+    # True: orientation and law jointly; False: the law alone, the orientation held at the
+    # problem's first warm start ``x0`` (else the nominal)
     free_orientation: bool = True
+    # the law's warm start, raw parameters (K,); None: the task's trapezoid
+    # (jaxenergy.timelaw.trapezoid_params), also the nominal finalist's law
     x0: tuple | None = None
-    spread: float = 1.0
+    spread: float = 1.0  # half width of the screening candidates' raw parameters about the start
 
     def __post_init__(self):
         timelaw.check_n_ctrl(self.control_points)
@@ -178,70 +150,45 @@ class Stage(NamedTuple):
 
 
 class OptimizeResult(NamedTuple):
-    """Outcome of :func:`optimize`.
+    """Outcome of :func:`optimize`: the exact figures of the returned motion and diagnostics."""
 
-    Attributes:
-      task, profile, objective: what was optimised.
-      params: (n_params,) optimal parameters [rad], the profile's native layout.
-      energy: exact energy [J] of ``params``.
-      manipulability_index: time integral of m(q) [s] (Tables 5-8).
-      inverse_manipulability: time integral of 1/m(q) [s] (Eq. 10's objective).
-      min_manipulability, peak_joint_speed [rad/s], peak_motor_torque [Nm]: exact figures.
-      objective_value: exact objective of ``params`` (energy or inverse manipulability).
-      winner: the finalist that won: ``"descent"`` or ``"screening"``.
-      converged: (n_starts,) stage-2 convergence flag of each start.
-      ok: (n_starts,) start stayed feasible (no infeasible stencil point).
-      winner_converged: the winning start converged (True for a screening winner).
-      history: per-stage arrays: ``screening`` best-so-far objective over the batch,
-        ``descent`` (steps, n_starts) smoothed objective (NaN after a start stopped),
-        ``finalists`` exact objective of each finalist.
-      stages: name -> :class:`Stage` for ``screening``, ``descent``, ``final``.
-      evaluations: candidate + stencil evaluations of this problem (all stages).
-      wall_s: wall time [s], compilation included.
-      limits: feasibility report of ``params`` on the exact grid
-        (:func:`jaxenergy.limits.limits_report_dict`: joint position, speed, peak torque,
-        RMS torque, singularity, ``all_ok``).
-      feasible: the returned motion satisfies every limit (``limits["all_ok"]``).
-      infeasible_reason: "" when feasible; else which limits the returned motion violates
-        (with ``LimitOptions(enforce=True)``: no finalist satisfied them).
-      active_constraints: the limits the returned motion runs at, e.g. ``"joint_speed[4]"``
-        (utilisation ratio >= 0.97: :func:`jaxenergy.results.active_constraints`).
-      nominal: the record of the task's nominal orientation (a finalist of every problem).
-      status: ``"ok"``; with ``optimize_many(..., on_failure="status")`` also ``"unreachable"``
-        or ``"singular"`` (NaN figures, the reason in ``infeasible_reason``).
-      figures: the record of the returned motion (:class:`jaxenergy.record.Figures`, NumPy
-        scalars, with its limit summary): the one source of the figures above
-        (:func:`jaxenergy.results.figures_to_json` maps it to a row's JSON keys).
-      time_law_params: with a :class:`TimeLawOptions`, the returned motion's raw time-law
-        parameters (K,) (:func:`jaxenergy.timelaw.progress_fn`); None: the task's own law.
-    """
-
-    task: str
+    task: str                       # what was optimised: the task's name, the family, the objective
     profile: str
     objective: str
-    params: np.ndarray
-    energy: float
-    manipulability_index: float
-    inverse_manipulability: float
-    min_manipulability: float
-    peak_joint_speed: float
-    peak_motor_torque: float
-    objective_value: float
-    winner: str
-    converged: np.ndarray
-    ok: np.ndarray
-    winner_converged: bool
+    params: np.ndarray              # (n_params,) optimal parameters [rad], the family's layout
+    energy: float                   # exact energy of ``params`` [J]
+    manipulability_index: float     # time integral of m(q) [s] (Tables 5-8)
+    inverse_manipulability: float   # time integral of 1/m(q) [s] (Eq. 10's objective)
+    min_manipulability: float       # [m^3]
+    peak_joint_speed: float         # [rad/s]
+    peak_motor_torque: float        # [Nm]
+    objective_value: float          # exact objective of ``params`` (energy or 1/m integral)
+    winner: str                     # the finalist that won: "descent", "screening" or "nominal"
+    converged: np.ndarray           # (n_starts,) stage-2 convergence flag of each start
+    ok: np.ndarray                  # (n_starts,) the start met no infeasible stencil point
+    winner_converged: bool          # the winning start converged (True for another winner)
+    # per-stage arrays: "screening" best-so-far objective over the batch, "descent" (steps,
+    # n_starts) smoothed objective (NaN after a start stopped), "finalists" exact objectives
     history: dict
-    stages: dict
-    evaluations: int
-    wall_s: float
-    limits: dict | None = None
-    feasible: bool | None = None
+    stages: dict                    # name -> :class:`Stage` of "screening", "descent", "final"
+    evaluations: int                # candidate + stencil evaluations of this problem
+    wall_s: float                   # wall time [s], compilation included
+    limits: dict | None = None      # limits report of ``params`` (results.limits_report_dict)
+    feasible: bool | None = None    # the returned motion satisfies every limit (``all_ok``)
+    # "" when feasible; else which limits the returned motion violates (with
+    # ``LimitOptions(enforce=True)``: no finalist satisfied them)
     infeasible_reason: str = ""
+    # the limits the motion runs at, e.g. "joint_speed[4]" (results.active_constraints)
     active_constraints: tuple = ()
+    # the record of the returned motion (NumPy scalars, with its limit summary): the one
+    # source of the figures above (results.figures_to_json maps it to a row's keys)
     figures: Figures | None = None
-    nominal: Figures | None = None
+    nominal: Figures | None = None  # the record of the nominal orientation (always a finalist)
+    # "ok"; with ``optimize_many(..., on_failure="status")`` also "unreachable" or "singular"
+    # (NaN figures, the reason in ``infeasible_reason``)
     status: str = "ok"
+    # with a :class:`TimeLawOptions`, the motion's raw time-law parameters (K,); None: the
+    # task's own law
     time_law_params: np.ndarray | None = None
 
 
@@ -266,9 +213,8 @@ def _gradient(opt: OptimizerOptions, ev: Evaluator) -> str:
     """Stage 2's gradient of a profile group: the one rule (``OptimizerOptions.gradient``).
 
     ``"auto"``: one-sided finite differences of the forward kernel where they cost less than
-    reverse mode, i.e. up to :data:`FD_MAX_PARAMS` padded parameters (measured on the 2-core
-    CPU, BENCHMARKS.md "Optimiser": the stencil is the cheaper for the paper's families and for
-    bspline4-bspline32, P = 8-64), ``jax.value_and_grad`` beyond.
+    reverse mode (BENCHMARKS.md, "Optimiser"), i.e. up to :data:`FD_MAX_PARAMS` padded
+    parameters, ``jax.value_and_grad`` beyond.
     """
     if opt.gradient != "auto":
         return opt.gradient
@@ -420,24 +366,17 @@ def _validate(task: Task, kind: str, objective: str) -> None:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Problem:
-    """One (task, kind, objective) of :func:`optimize_many` in the padded, unit-box coordinates.
-
-    Attributes:
-      weights: (2,) objective weights (Eq. 8 / Eq. 10); family: the kind's family index.
-      lower_n, upper_n: (n_params,) native bounds [rad].
-      mask: (P,) 1 on the kind's slots of the padded vector; lower, span: (P,) padded box
-        (``x = lower + span u``, span 1 on unused slots).
-    """
+    """One (task, kind, objective) of :func:`optimize_many` in the padded, unit-box coordinates."""
 
     task: Task
     kind: str
     objective: str
-    weights: np.ndarray
-    family: int
-    lower_n: np.ndarray
+    weights: np.ndarray         # (2,) objective weights (Eq. 8 / Eq. 10)
+    family: int                 # the kind's family index
+    lower_n: np.ndarray         # (n_params,) native bounds [rad]
     upper_n: np.ndarray
-    mask: np.ndarray
-    lower: np.ndarray
+    mask: np.ndarray            # (P,) 1 on the kind's slots of the padded vector
+    lower: np.ndarray           # (P,) padded box: x = lower + span u (span 1 on unused slots)
     span: np.ndarray
 
     ti: int = 0                 # the task's index in the evaluator (jaxenergy.batch.Evaluator.tasks)
@@ -544,13 +483,11 @@ def _screen(ev: Evaluator, probs, opt: OptimizerOptions, progress, limits: lim.L
     fam = np.concatenate([np.full(len(padded[key]), prof.family_index(key[1])) for key in keys])
     tix = np.concatenate([np.full(len(padded[key]), key[0]) for key in keys])
     allp = np.concatenate([padded[key] for key in keys])
-    if progress:
-        progress("screening", 0, len(allp))
+    progress("screening", 0, len(allp))
     parts, step = [], 16 * ev.chunk  # a few chunks at a time: bounded memory, and the progress display
     for a in range(0, len(allp), step):
         parts.append(ev.screen(fam[a:a + step], allp[a:a + step], tix[a:a + step]))
-        if progress:
-            progress("screening", min(a + step, len(allp)), len(allp))
+        progress("screening", min(a + step, len(allp)), len(allp))
     part = Partial(*(np.concatenate(xs) for xs in zip(*parts)))
     by_key, offset = {}, 0
     for key in keys:
@@ -598,29 +535,17 @@ def _screen(ev: Evaluator, probs, opt: OptimizerOptions, progress, limits: lim.L
     return out
 
 
-def _schedule(steps: int, learning_rate: float, final_learning_rate: float):
-    """Exponential decay from ``learning_rate`` to ``final_learning_rate`` at 3/4 of ``steps``."""
-    import optax  # here, not at the top: ``evaluate`` imports this module and never descends
-
-    rate = (final_learning_rate / learning_rate) ** (1.0 / max(1.0, 0.75 * steps))
-    return optax.exponential_decay(learning_rate, 1, rate, end_value=final_learning_rate * rate ** (0.25 * steps))
-
-
-def descent_transform(steps: int, learning_rate: float, final_learning_rate: float):
-    """The optax chain of stage 2 (Adam scaling, :func:`_schedule`'s decayed learning rate), for
-    callers that step their own batch of starts in the unit box (:mod:`jaxenergy.sweep`)."""
-    import optax
-
-    return optax.chain(optax.scale_by_adam(),
-                       optax.scale_by_learning_rate(_schedule(steps, learning_rate, final_learning_rate)))
-
-
 @functools.lru_cache(maxsize=None)
 def _descent_step(steps: int, learning_rate: float, final_learning_rate: float):
-    """(optax chain, jitted projected step) for the stacked starts (M, P) in the unit box."""
-    import optax
+    """(optax chain, jitted projected step) for the stacked starts (M, P) in the unit box: Adam
+    scaling, the learning rate decayed exponentially from ``learning_rate`` to
+    ``final_learning_rate`` at 3/4 of ``steps``."""
+    import optax  # here, not at the top: ``evaluate`` imports this module and never descends
 
-    tx = descent_transform(steps, learning_rate, final_learning_rate)
+    decay = (final_learning_rate / learning_rate) ** (1.0 / max(1.0, 0.75 * steps))
+    schedule = optax.exponential_decay(learning_rate, 1, decay,
+                                       end_value=final_learning_rate * decay ** (0.25 * steps))
+    tx = optax.chain(optax.scale_by_adam(), optax.scale_by_learning_rate(schedule))
 
     @jax.jit
     def update(state, u, g, active, rate=None):
@@ -705,8 +630,7 @@ def _descend(ev: Evaluator, probs, screens, opt: OptimizerOptions, progress):
         rows = np.flatnonzero(d.active)
         if rows.size == 0:
             break
-        if progress:
-            progress("descent", step, opt.steps)
+        progress("descent", step, opt.steps)
         J, g, feasible, evals = _values_and_gradients(ev, probs, owner, rows, d, dims, opt)
         G = np.zeros((M, P))
         d.evaluations[rows] += evals
@@ -725,8 +649,7 @@ def _descend(ev: Evaluator, probs, screens, opt: OptimizerOptions, progress):
         state, Un = update(state, d.u, G * masks, d.active, rate)  # NumPy in: no eager conversion programs
         Un = np.asarray(Un)
         d = d._replace(u=Un, last_move=np.where(d.active, np.max(np.abs(Un - d.u), axis=1), d.last_move))
-    if progress:
-        progress("descent", opt.steps, opt.steps)
+    progress("descent", opt.steps, opt.steps)
     return d, owner, time.perf_counter() - t0, ev.compile_s - c0
 
 
@@ -775,6 +698,7 @@ def _optimize_group(ev: Evaluator, problems, opt: OptimizerOptions, progress,
                     time_law: TimeLawOptions | None = None) -> list:
     """The three stages for problems of the evaluator's tasks and profile group, in lockstep."""
     t_start = time.perf_counter()
+    progress = progress or (lambda stage, done, total: None)
     if time_law is None:
         probs = [Problem.of(*p, ti=ev.index[p[0]]) for p in problems]
     else:
@@ -802,8 +726,7 @@ def _optimize_group(ev: Evaluator, problems, opt: OptimizerOptions, progress,
 
     # Stage 3: exact re-evaluation of the finalists on each task's grid, with their limit reports.
     t0, c0 = time.perf_counter(), ev.compile_s
-    if progress:
-        progress("final", 0, 1)
+    progress("final", 0, 1)
     fins = {i: _finalists(probs[i], screens[i], d, rows_of[i]) for i in alive}
     # a failed problem still gets its nominal's figures (a sweep's nominal column)
     xs = [fins[i].x if i in fins else probs[i].nominal[None] for i in range(len(probs))]
@@ -820,8 +743,7 @@ def _optimize_group(ev: Evaluator, problems, opt: OptimizerOptions, progress,
                            for a, b in zip(cut[:-1], cut[1:]) if b > a])
     lim_ok_all = np.asarray(lim.feasible(fig_all.limits))
     final_wall = time.perf_counter() - t0
-    if progress:
-        progress("final", 1, 1)
+    progress("final", 1, 1)
 
     out, offset = [], 0
     for i, p in enumerate(probs):
@@ -883,9 +805,8 @@ def optimize(task: Task, kind: str, objective: str = "energy", robot: Robot | No
              options: EnergyOptions = EnergyOptions(), opt: OptimizerOptions = OptimizerOptions(),
              progress: Callable | None = None, limits: lim.LimitOptions = lim.LimitOptions(),
              x0=None, time_law: TimeLawOptions | None = None) -> OptimizeResult:
-    """Optimise one profile family's parameters on a task (three stages; deterministic).
-
-    The case of one problem of :func:`optimize_many` (the same code path as the sweeps).
+    """Optimise one profile family's parameters on a task (three stages; deterministic): the
+    case of one problem of :func:`optimize_many` (the same code path as the sweeps).
 
     Args:
       task: the task (free angles and their bounds, path).
@@ -895,20 +816,16 @@ def optimize(task: Task, kind: str, objective: str = "energy", robot: Robot | No
       robot: parameters (default UR5).
       options: the exact energy model used to screen and to report; stage 2 uses
         ``options.smooth(opt.temperature, opt.sign_eps)``.
-      opt: optimiser settings.
-      progress: optional ``progress(stage, done, total)`` callback.
-      limits: :class:`jaxenergy.limits.LimitOptions`. Default: report the joint position,
-        speed and torque limits of the optimum (``result.limits``), like the paper, without
-        constraining it. ``enforce=True``: stages 1-2 minimise objective + smooth limit
-        penalty (screening grid), stage 3 returns the best finalist that satisfies every
-        limit on the exact grid; if none does, the best one with ``feasible=False`` and
-        ``infeasible_reason``.
+      opt: optimiser settings; progress: optional ``progress(stage, done, total)`` callback.
+      limits: :class:`jaxenergy.limits.LimitOptions`. Default: the limits of the optimum are
+        reported (``result.limits``), like the paper. ``enforce=True``: a smooth limit penalty
+        in stages 1-2, and stage 3 returns the best finalist within every limit (if none is,
+        the best one with ``feasible=False`` and ``infeasible_reason``).
       x0: optional warm starts (K, n_params) [rad], screened with the stage-1 candidates
-        (e.g. a free-form family fitted to the best paper family's optimum,
-        :func:`jaxenergy.profiles.fit_params`).
+        (e.g. :func:`jaxenergy.profiles.fit_params` of another family's optimum).
       time_law: optional :class:`TimeLawOptions`: the speed law along the path optimised
-        with the orientation (or alone, the orientation held at ``x0[0]``); the result's
-        ``time_law_params`` then holds it. None: the task's own speed law.
+        with the orientation (or alone, the orientation held at ``x0[0]``), in the result's
+        ``time_law_params``. None: the task's own speed law.
 
     Returns:
       :class:`OptimizeResult` with the exact figures of the best feasible finalist.

@@ -1,15 +1,8 @@
 """The paper's study: the 20 optimisations of Tables 5-8 beside the published numbers.
 
-For each test case (``paper-tc1``, ``paper-tc2``) and objective (energy, Eq. 8; manipulability,
-Eq. 10) the five profile families are optimised; the "no optimisation" row is the nominal
-orientation. :func:`reproduce` writes into ``out``: ``results.json`` (24 rows with the paper's
-figures beside ours, settings, timings, findings), ``results.md`` (the four tables), the figures
-2-6, and ``rows/``, one cache file per finished row keyed by a hash of everything that shapes it
-(:func:`row_key`, :func:`code_fingerprint`), so that a rerun resumes. A cached row is used only
-if its layout, key, fingerprint, content hash (:func:`content_hash`) and schema
-(:data:`ROW_SCHEMA`) check out and its figures equal an exact re-evaluation of its parameters
-(:func:`load_cached_row`); any other entry is recomputed and named in ``row_cache``. Files are
-written atomically; progress goes to an optional reporter; this module prints nothing.
+:func:`reproduce` writes ``results.json``, ``results.md``, the figures 2-6 and a validated,
+resumable row cache (``rows/``, :func:`load_cached_row`) into its output folder (docs/internals.md).
+Files are written atomically; progress goes to an optional reporter; this module prints nothing.
 """
 
 from __future__ import annotations
@@ -322,13 +315,11 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
         optimiser's callback, :func:`jaxenergy.optimizer.optimize_many`), ``row_done(n, text)``
         (n more rows finished) and ``finish(text)`` (the run ended); e.g.
         :class:`jaxenergy.cli.Progress`.
-      verify: re-simulate every row with :func:`jaxenergy.verify.verify_rows` on this
-        backend (``"mujoco"``: C MuJoCo, float64, no compilation; ``"mjx"``) and add its
-        figures and pass/fail as each row's ``verified`` (the CLI's default is ``"mujoco"``);
-        None: no verification.
-      tool: the tool and payload the UR5 carries (:class:`jaxenergy.tool.Tool`; default the
-        bare flange, the paper's); a tool is part of each row's cache key, and every row
-        records it under ``tool`` (what ``jaxenergy verify`` builds the robot with).
+      verify: ``"mujoco"`` or ``"mjx"``: every row re-simulated by
+        :func:`jaxenergy.verify.verify_rows` on that backend, its figures and pass/fail in the
+        row's ``verified``; None: no verification.
+      tool: the tool the UR5 carries (:class:`jaxenergy.tool.Tool`; default the bare flange,
+        the paper's), part of each row's cache key and recorded in every row (``tool``).
     """
     if figure_format not in FORMATS:
         raise JaxEnergyError(f"figure format {figure_format!r}: expected one of {', '.join(FORMATS)}")
@@ -336,7 +327,7 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
     robot = with_tool(ur5(), tool)
     rows_dir = os.path.join(out, "rows")
     os.makedirs(rows_dir, exist_ok=True)
-    bar = progress or None
+    bar = progress
     rows = []
     series = {}
     timing = {"cases": {}}
@@ -493,10 +484,8 @@ def _verified_cell(r) -> str:
 
 
 def _get(rows, case, objective, profile):
-    for r in rows:
-        if (r["test_case"], r["objective"], r["profile"]) == (case, objective, profile):
-            return r
-    return None
+    return next((r for r in rows if (r["test_case"], r["objective"], r["profile"]) == (case, objective, profile)),
+                None)
 
 
 def assess(rows) -> list:
@@ -512,10 +501,8 @@ def assess(rows) -> list:
         return r.get("energy_J") is not None and r.get("saving_percent") is not None
 
     for case in cases:
-        en = [r for r in rows if r["test_case"] == case and r["objective"] == "energy" and r["profile"] != "none"
-              and known(r)]
-        mn = [r for r in rows if r["test_case"] == case and r["objective"] == "manipulability" and r["profile"] != "none"
-              and known(r)]
+        en, mn = ([r for r in rows if (r["test_case"], r["objective"]) == (case, objective)
+                   and r["profile"] != "none" and known(r)] for objective in ("energy", "manipulability"))
         if en:
             add(f"{case}: every energy optimisation saves energy",
                 all(r["saving_percent"] > 0 for r in en), all(r["paper"]["saving_percent"] > 0 for r in en),

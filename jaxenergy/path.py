@@ -2,13 +2,9 @@
 
 A path is the TCP's curve P(sigma) in the base frame, parametrised by its arc length sigma in
 [0, L]; the speed law s(t) in [0, 1] moves the tool along it, ``p(t) = P(L s(t))``
-(docs/model.md, "Tool paths"). Every geometric quantity is computed here from the task's
-leaves with ``jax.numpy``, so ``jax.grad`` reaches the waypoints; what is static (the path
-kind, the number of points, which corners carry a blend arc) comes from the task's structure.
-
-One sample per call; vmap at the call site. Quantities that depend on the task only (piece
-tables, spline coefficients, arc-length tables) are not batched by a vmap over time and are
-computed once per call.
+(docs/model.md, "Tool paths"). Everything is computed from the task's leaves with ``jax.numpy``
+(``jax.grad`` reaches the waypoints); the path kind, the number of points and which corners
+carry a blend arc are static. One sample per call; vmap at the call site.
 """
 
 from __future__ import annotations
@@ -141,24 +137,15 @@ def _unit(x):
 
 
 class Pieces(NamedTuple):
-    """Lines and circular arcs laid end to end, (K, ...) arrays (K static).
+    """Lines and circular arcs laid end to end, (K, ...) arrays (K static)."""
 
-    Attributes:
-      sigma0: (K,) arc length at the start of each piece [m]; length: (K,) [m].
-      origin: (K, 3) start point (line) or centre (arc) [m].
-      e1, e2: (K, 3) line: direction, unused; arc: unit vectors from the centre to the start
-        and along the motion at the start.
-      radius: (K,) arc radius [m] (1 for lines, unused).
-      is_arc: (K,) bool (static values).
-    """
-
-    sigma0: jax.Array
-    length: jax.Array
-    origin: jax.Array
-    e1: jax.Array
-    e2: jax.Array
-    radius: jax.Array
-    is_arc: np.ndarray
+    sigma0: jax.Array   # (K,) arc length at the start of each piece [m]
+    length: jax.Array   # (K,) [m]
+    origin: jax.Array   # (K, 3) start point (line) or centre (arc) [m]
+    e1: jax.Array       # (K, 3) line: direction; arc: unit vector from the centre to the start
+    e2: jax.Array       # (K, 3) line: unused; arc: unit vector along the motion at the start
+    radius: jax.Array   # (K,) arc radius [m] (1 for lines, unused)
+    is_arc: np.ndarray  # (K,) bool (static values)
 
 
 def _safe_arccos(c):
@@ -277,17 +264,12 @@ def pieces_frame(pc: Pieces, sigma):
 
 
 class Spline(NamedTuple):
-    """Cubic spline C(u) in Hermite form with its arc-length table.
+    """Cubic spline C(u) in Hermite form with its arc-length table."""
 
-    Attributes:
-      knots: (n,) chord-length knots u_i [m]; points: (n, 3); slopes: (n, 3) C'(u_i).
-      table_u, table_sigma: (M + 1,) parameter and arc length of the table nodes
-        (:data:`SPLINE_SUBDIVISIONS` per knot interval).
-    """
-
-    knots: jax.Array
-    points: jax.Array
-    slopes: jax.Array
+    knots: jax.Array        # (n,) chord-length knots u_i [m]
+    points: jax.Array       # (n, 3)
+    slopes: jax.Array       # (n, 3) C'(u_i)
+    # (M + 1,) parameter and arc length of the table nodes (SPLINE_SUBDIVISIONS per interval)
     table_u: jax.Array
     table_sigma: jax.Array
 
@@ -408,10 +390,6 @@ def spline_frame(sp: Spline, sigma):
 # A task's path: geometry, length, frame, position jet.
 
 
-def _points(task, dtype):
-    return jnp.asarray(task.points, dtype)
-
-
 def pieces_is_arc(kind, corners) -> np.ndarray:
     """Static (K,) flags of a polyline's or an arc's pieces: which are arcs."""
     if kind == "arc":
@@ -457,7 +435,7 @@ def geometry(task, dtype=jnp.float64):
     """
     if task.kind == "line":
         return None
-    inputs = (_points(task, dtype), jnp.asarray(task.blend, dtype))
+    inputs = (jnp.asarray(task.points, dtype), jnp.asarray(task.blend, dtype))
     if task.tables:
         stored = tuple(jnp.asarray(x, dtype) for x in task.tables)
         tables = _stored(task.kind, task.corners, inputs, stored)
@@ -533,7 +511,7 @@ def defining_arc_lengths(task, dtype=jnp.float64):
     if task.kind == "line":
         return jnp.concatenate([zero, L[None]])
     if task.kind == "arc":
-        P = _points(task, dtype)
+        P = jnp.asarray(task.points, dtype)
         _, r, _, _, via, _ = arc_geometry(P[0], P[1], P[2])
         return jnp.concatenate([zero, (r * via)[None], L[None]])
     if task.kind == "polyline":

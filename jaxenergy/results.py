@@ -1,18 +1,9 @@
 """The files jaxenergy writes: atomic writes, JSON, the rows of a results file, the limits report.
 
-* :func:`atomic_write` is the one writer of every file the package produces (temporary file in
-  the destination's folder, fsync, ``os.replace``): a reader sees the old file or the new one.
-* :func:`dumps_json` / :func:`write_json` are the one JSON encoding (NumPy values as lists and
-  numbers; non-finite floats as Python writes them, ``null`` in the limits report).
-* A *results file* is ``{"rows": [...]}`` stating its :data:`SCHEMA_VERSION`; a row names a task,
-  a ``profile`` and its ``params`` (:class:`Row`, :func:`parse_row`, :func:`load_rows`) and may
-  state *claims* (:data:`CLAIMS`), which :mod:`jaxenergy.verify` recomputes.
-* The record of a motion (:class:`jaxenergy.record.Figures`) as a row's JSON keys and back:
-  :func:`figures_to_json`, :func:`figures_from_json` (rows written before the record load too);
-  the claims of a row against its nominal, :func:`claims_of`.
-* The feasibility report of :mod:`jaxenergy.limits` as JSON (:func:`limits_report_dict`), a
-  one-line note (:func:`violations_text`, :func:`physical_text`), an outcome (:func:`outcome`)
-  and screen text (:func:`format_limits`).
+:func:`atomic_write` writes every file the package produces and :func:`dumps_json` is its one
+JSON encoding; a results file's rows (:func:`load_rows`); the record of a motion as a row's JSON
+keys and back (:func:`figures_to_json`, :func:`figures_from_json`); the limits report as JSON and
+text (:func:`limits_report_dict`, :func:`outcome`, :func:`format_limits`). docs/internals.md.
 """
 
 from __future__ import annotations
@@ -31,8 +22,8 @@ from jaxenergy.limits import (CHECKS, MANIPULABILITY_FLOOR, PHYSICAL_CAUSES, PHY
                               LimitSummary, PhysicalSummary, SingularitySummary, ToolPeaks)
 from jaxenergy.record import Figures, figures
 from jaxenergy.task import Task
-from jaxenergy.taskfile import (MAX_SAMPLES, check_profile_name, check_profile_params, param_names, resolve_task,
-                                validate_task)
+from jaxenergy.taskfile import (MAX_SAMPLES, check_profile_name, check_profile_params, is_number, param_names,
+                                resolve_task, validate_task)
 
 # ---------------------------------------------------------------------------------------
 # Atomic files and JSON.
@@ -42,24 +33,10 @@ def atomic_write(path, data, mode: str = "w") -> None:
     """Write ``data`` (str, or bytes with ``mode="wb"``) to ``path`` atomically.
 
     A temporary file in the destination's folder (created if missing) receives the data, is
-    flushed to disk, then renamed onto the destination (``os.replace``); on any error or
-    interruption the temporary file is removed and the destination keeps its old content.
-    Text is UTF-8.
-
-    Modes and links are left as ``open(path, "w")`` leaves them:
-
-    * a new file gets mode ``0o666`` less the process umask (the temporary file is created
-      by ``os.open`` with that mode, so the kernel applies the umask and a folder's default
-      ACL);
-    * an existing file keeps its permission bits and, where the process may set them, its
-      owner and group;
-    * a symbolic link is followed: the file it points to is replaced and the link stays (a
-      link to a missing file creates that file);
-    * an existing destination that is not a regular file or a folder (``/dev/stdout``, a
-      FIFO) is written in place, not replaced.
-
-    As with any atomic rename, a file with several hard links is replaced under this name
-    only (its other names keep the old content).
+    flushed to disk, then renamed onto the destination (``os.replace``); on any error the
+    destination keeps its old content. Text is UTF-8. Modes, owners, links and non-regular
+    destinations are treated as ``open(path, "w")`` treats them (docs/internals.md,
+    "jaxenergy/results.py").
     """
     path = os.fspath(path)
     target = os.path.realpath(path)  # a symbolic link: replace the file it points to
@@ -155,19 +132,15 @@ def describe(value, limit: int = 60) -> str:
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
 # Value kinds of a schema (see schema_problems): name -> (test, what is expected).
 KINDS = {
     "str": (lambda v: isinstance(v, str), "a string"),
     "int": (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
     "bool": (lambda v: isinstance(v, bool), "true or false"),
     "bool?": (lambda v: v is None or isinstance(v, bool), "true, false or null"),
-    "number": (_is_number, "a number"),
-    "finite": (lambda v: _is_number(v) and math.isfinite(v), "a finite number"),
-    "numbers": (lambda v: isinstance(v, list) and all(_is_number(x) and math.isfinite(x) for x in v),
+    "number": (is_number, "a number"),
+    "finite": (lambda v: is_number(v) and math.isfinite(v), "a finite number"),
+    "numbers": (lambda v: isinstance(v, list) and all(is_number(x) and math.isfinite(x) for x in v),
                 "a list of finite numbers"),
     "object": (lambda v: isinstance(v, dict), "an object"),
     "object?": (lambda v: v is None or isinstance(v, dict), "an object or null"),
@@ -209,14 +182,9 @@ def _task_of(obj, index: int) -> Task:
         if not isinstance(spec, dict):
             raise JaxEnergyError(f"results row {index}: task_spec = {describe(spec)}: expected an object "
                                  "(Task.to_dict())")
-        try:
-            task = Task.from_dict(spec)
-        except (TypeError, ValueError, OverflowError) as e:
-            raise JaxEnergyError(f"results row {index}: bad task_spec: {e}") from None
-        # the rules of a task file (positive duration, sampling, bounds, ...) hold for a spec too
-        try:
-            validate_task(task)
-        except TaskError as e:
+        try:  # the rules of a task file (duration, sampling, bounds, ...) hold for a spec too
+            task = validate_task(Task.from_dict(spec))
+        except (TypeError, ValueError, OverflowError) as e:  # TaskError included
             raise JaxEnergyError(f"results row {index}: bad task_spec: {e}") from None
         if task.samples > MAX_SAMPLES:
             raise JaxEnergyError(f"results row {index}: bad task_spec: samples = {task.samples}: expected at most "
@@ -334,9 +302,14 @@ def _num(x):
     return x if math.isfinite(x) else None
 
 
+_QUANTITIES = {"position": "q unwrapped along time vs [q_min, q_max]", "speed": "|qd| vs qd_max",
+               "torque_peak": "n * eta * |tau_m| (motor torque at the joint) vs peak joint torque",
+               "torque_rms": "RMS of tau_m over the motion vs continuous torque T_cs (motor side)"}
+
+
 def _check_dict(name: str, c: Check) -> dict:
-    per = np.asarray(c.per_joint, dtype=float)
-    d = {
+    ratios = np.asarray(c.per_joint_ratio, dtype=float)
+    return {
         "ok": bool(c.ok),
         "worst_joint": int(c.joint) + 1,
         "peak": _num(c.peak),
@@ -344,20 +317,11 @@ def _check_dict(name: str, c: Check) -> dict:
         "ratio": _num(c.ratio),
         "time_s": None if name == "torque_rms" else _num(c.time),
         "unit": _UNITS[name],
-        "per_joint_peak": [_num(v) for v in per],
-        "per_joint_ratio": [_num(v) for v in np.asarray(c.per_joint_ratio, dtype=float)],
+        "per_joint_peak": [_num(v) for v in np.asarray(c.per_joint, dtype=float)],
+        "per_joint_ratio": [_num(v) for v in ratios],
+        "violating_joints": [int(i) + 1 for i in np.flatnonzero(~(ratios <= 1.0))],
+        "quantity": _QUANTITIES[name],
     }
-    ratios = np.asarray(c.per_joint_ratio, dtype=float)
-    d["violating_joints"] = [int(i) + 1 for i in np.flatnonzero(~(ratios <= 1.0))]
-    if name == "torque_peak":
-        d["quantity"] = "n * eta * |tau_m| (motor torque at the joint) vs peak joint torque"
-    elif name == "torque_rms":
-        d["quantity"] = "RMS of tau_m over the motion vs continuous torque T_cs (motor side)"
-    elif name == "position":
-        d["quantity"] = "q unwrapped along time vs [q_min, q_max]"
-    else:
-        d["quantity"] = "|qd| vs qd_max"
-    return d
 
 
 def _physical_dict(p: PhysicalSummary) -> dict:
@@ -645,9 +609,8 @@ def limits_from_report(report: dict, duration=math.nan) -> LimitSummary:
     except (KeyError, TypeError, ValueError, AttributeError) as e:
         raise JaxEnergyError(f"limits report: {type(e).__name__} {e}: expected the keys of "
                              "jaxenergy.results.limits_report_dict") from None
-    return LimitSummary(position=checks["position"], speed=checks["speed"], torque_peak=checks["torque_peak"],
-                        torque_rms=checks["torque_rms"], singularity=sing, duration=np.float64(duration),
-                        physical=phys, tool=tool)
+    return LimitSummary(**checks, singularity=sing, duration=np.float64(duration), physical=phys,
+                        tool=tool)
 
 
 def figures_from_json(obj: dict) -> Figures:

@@ -37,63 +37,40 @@ IK_KINDS = ("ur", "numeric")
 
 @dataclasses.dataclass(frozen=True)
 class Robot:
-    """Electro-mechanical parameters of an n-joint revolute serial arm (SI units).
+    """Electro-mechanical parameters of an n-joint revolute serial arm (SI units; every array
+    (n,) unless noted; motor-side quantities at the motor, reducer ones at its input)."""
 
-    Attributes:
-      dh_a, dh_d, dh_alpha, dh_theta: (n,) standard DH parameters [m, m, rad, rad];
-        ``dh_theta`` is the constant joint-angle offset.
-      mass: (n,) link masses [kg].
-      com: (n, 3) centre of mass of link i in DH frame i [m].
-      inertia: (n, 3, 3) inertia tensor of link i about its COM, axes of frame i [kg m^2].
-      gravity: (3,) gravity acceleration in the base frame [m/s^2].
-      tool_offset: (3,) tool centre point in the flange frame n [m].
-      gear_ratio: (n,) reduction ratio n_i (motor speed = n_i * joint speed).
-      motor_kt: (n,) torque constants [Nm/A];  motor_kb: (n,) back-emf constants [V s/rad].
-      motor_R: (n,) winding resistances [Ohm];  motor_Jm: (n,) rotor inertias [kg m^2].
-      motor_Tc: (n,) motor Coulomb friction [Nm, motor side].
-      motor_fv: (n,) viscous friction [Nm s/rad, motor side].
-      reducer_Tc: (n,) reducer Coulomb friction [Nm, input (motor) side].
-      reducer_Jr: (n,) reducer inertia [kg m^2, input side].
-      reducer_eta: (n,) average reducer efficiency (0, 1].
-      q_min, q_max: (n,) joint position limits [rad].
-      qd_max: (n,) joint speed limits [rad/s].
-      tau_peak: (n,) peak joint torque the drive delivers [Nm, joint side].
-      tau_cont: (n,) continuous (rated) motor torque T_cs [Nm, motor side].
-      name: static label.
-      ik: static, the inverse kinematics chosen when the robot is built: ``"ur"`` (the closed
-        form of :mod:`jaxenergy.ik`, UR geometry) or ``"numeric"`` (:mod:`jaxenergy.ik_numeric`,
-        any 6-joint arm); its functions: :func:`jaxenergy.trajectory.ik_strategy`.
-      tool_rotation: (3, 3) orientation of the TCP in the flange frame n, ``R_flange_tcp``, or
-        None (the default): the TCP axes are the flange's, and FK and IK run the program
-        without a tool rotation (:func:`jaxenergy.tool.with_tool` sets it).
-    """
-
-    dh_a: Array
-    dh_d: Array
+    dh_a: Array          # standard DH parameters [m, m, rad, rad]; ``dh_theta`` is the constant
+    dh_d: Array          # joint-angle offset
     dh_alpha: Array
     dh_theta: Array
-    mass: Array
-    com: Array
-    inertia: Array
-    gravity: Array
-    tool_offset: Array
-    gear_ratio: Array
-    motor_kt: Array
-    motor_kb: Array
-    motor_R: Array
-    motor_Jm: Array
-    motor_Tc: Array
-    motor_fv: Array
-    reducer_Tc: Array
-    reducer_Jr: Array
-    reducer_eta: Array
-    q_min: Array
+    mass: Array          # link masses [kg]
+    com: Array           # (n, 3) centre of mass of link i in DH frame i [m]
+    inertia: Array       # (n, 3, 3) inertia of link i about its COM, axes of frame i [kg m^2]
+    gravity: Array       # (3,) gravity acceleration in the base frame [m/s^2]
+    tool_offset: Array   # (3,) tool centre point in the flange frame n [m]
+    gear_ratio: Array    # reduction ratio n_i (motor speed = n_i * joint speed)
+    motor_kt: Array      # torque constants [Nm/A]
+    motor_kb: Array      # back-emf constants [V s/rad]
+    motor_R: Array       # winding resistances [Ohm]
+    motor_Jm: Array      # rotor inertias [kg m^2]
+    motor_Tc: Array      # motor Coulomb friction [Nm]
+    motor_fv: Array      # viscous friction [Nm s/rad, motor side]
+    reducer_Tc: Array    # reducer Coulomb friction [Nm, input side]
+    reducer_Jr: Array    # reducer inertia [kg m^2, input side]
+    reducer_eta: Array   # average reducer efficiency (0, 1]
+    q_min: Array         # joint position limits [rad]
     q_max: Array
-    qd_max: Array
-    tau_peak: Array
-    tau_cont: Array
-    name: str = "robot"
+    qd_max: Array        # joint speed limits [rad/s]
+    tau_peak: Array      # peak joint torque the drive delivers [Nm, joint side]
+    tau_cont: Array      # continuous (rated) motor torque T_cs [Nm, motor side]
+    name: str = "robot"  # static label
+    # static, the inverse kinematics chosen when the robot is built: "ur" (the closed form of
+    # jaxenergy.ik, UR geometry) or "numeric" (jaxenergy.ik_numeric, any 6-joint arm); its
+    # functions: jaxenergy.trajectory.ik_strategy
     ik: str = "ur"
+    # (3, 3) orientation of the TCP in the flange frame, R_flange_tcp, or None: the TCP axes are
+    # the flange's, and FK and IK run without a tool rotation (jaxenergy.tool.with_tool sets it)
     tool_rotation: Array = None
 
     @property
@@ -121,20 +98,8 @@ def _cylinder_inertia(radial: float, axial: float, axis: int) -> np.ndarray:
 
 
 def ur5(*, point_masses: bool = False, dtype=np.float64) -> Robot:
-    """The UR5 of Boscariol et al. 2020 (Tables 1-4), inertia from ros-industrial.
-
-    Sources (see docs/model.md):
-      * DH parameters: Table 1 (Universal Robots' published DH table).
-      * masses and COM positions in the DH link frames: Table 2.
-      * link inertia tensors: not given in the paper; the cylinder approximations of
-        ros-industrial ``ur_description`` (UR5 ``physical_parameters.yaml`` radii and lengths
-        through its ``cylinder_inertial`` macro), principal values about the COM, cylinder
-        axis along DH axis y1, x2, x3, y4, y5, z6.
-      * motor constants: Table 3; reducer friction, inertia and efficiency: Table 4.
-      * gear ratio 100:1 (HFUS-2SH, Section 3).
-      * limits: +/-2 pi position and pi rad/s speed on every joint (UR5 datasheet);
-        peak joint torque 150 Nm (joints 1-3) / 28 Nm (joints 4-6) (Section 3);
-        continuous motor torque T_cs (Table 3).
+    """The UR5 of Boscariol et al. 2020 (Tables 1-4), inertia from ros-industrial; the source
+    of every value: docs/model.md, "Robot parameters".
 
     Args:
       point_masses: zero the link inertia tensors (links as point masses).
@@ -226,15 +191,12 @@ def validate_robot(robot: Robot) -> None:
         if not np.all(np.isfinite(value)):
             raise RobotError(f"robot {robot.name!r}: field {name} = {value.tolist()} is not finite")
     positive = ("mass", "gear_ratio", "motor_kt", "reducer_eta", "qd_max", "tau_peak", "tau_cont")
-    for name in positive:
-        value = np.asarray(getattr(robot, name))
-        if np.any(value <= 0):
-            raise RobotError(f"robot {robot.name!r}: field {name} = {value.tolist()}, expected > 0")
     nonneg = ("motor_kb", "motor_R", "motor_Jm", "motor_Tc", "motor_fv", "reducer_Tc", "reducer_Jr")
-    for name in nonneg:
-        value = np.asarray(getattr(robot, name))
-        if np.any(value < 0):
-            raise RobotError(f"robot {robot.name!r}: field {name} = {value.tolist()}, expected >= 0")
+    for names, below, bound in ((positive, np.less_equal, "> 0"), (nonneg, np.less, ">= 0")):
+        for name in names:
+            value = np.asarray(getattr(robot, name))
+            if np.any(below(value, 0)):
+                raise RobotError(f"robot {robot.name!r}: field {name} = {value.tolist()}, expected {bound}")
     eta = np.asarray(robot.reducer_eta)
     if np.any(eta > 1):
         raise RobotError(f"robot {robot.name!r}: reducer_eta = {eta.tolist()}, expected in (0, 1]")

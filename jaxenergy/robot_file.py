@@ -1,22 +1,14 @@
 """Any revolute serial arm from a model file (MJCF or URDF, through MuJoCo's own parser).
 
 :func:`load_robot` compiles the file with ``mujoco.MjModel`` and turns its chain of hinge joints
-into a :class:`jaxenergy.robot.Robot` (drive data from a TOML beside it, :func:`load_drive`).
-From joint frames to DH: any two joint axes have a common normal, so standard DH describes every
-revolute chain (Siciliano et al. 2010, Sec. 2.8.2). At ``qpos = 0`` joint 1 must turn about the
-world ``+z`` axis through the origin; ``x_i`` runs along the common normal of consecutive axes
-(for parallel axes, the perpendicular from ``o_{i-1}``, so ``d_i = 0``), signed so that
-``x_i . x_{i-1} >= 0`` (the UR convention); the flange frame is the tool site's; ``dh_theta`` is
-the DH angle at ``qpos = 0``, so ``q`` is MuJoCo's ``qpos``. Link i is joint i's body with its
-welded children (parallel-axis theorem), in DH frame i. An arm with the UR geometry (to 1e-9)
-gets it exactly and the closed-form IK (``ik="ur"``); any other the numerical IK
-(``ik="numeric"``, 6 joints). NumPy, ``mujoco`` and ``tomllib`` only; nothing is traced by JAX.
+into a :class:`jaxenergy.robot.Robot` in standard DH (drive data from a TOML beside it,
+:func:`load_drive`); an arm with the UR geometry gets the closed-form IK, any other the numerical
+one. The frame conventions: docs/internals.md. NumPy, ``mujoco`` and ``tomllib`` only.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import datetime
 import math
 import os
 import tomllib
@@ -28,6 +20,7 @@ import numpy as np
 from jaxenergy.errors import RobotError
 from jaxenergy.ik import validate_ur_geometry
 from jaxenergy.robot import Robot, validate_robot
+from jaxenergy.taskfile import format_value
 
 # Axes closer than this (sine of the angle, or distance [m]) count as parallel / intersecting.
 _GEOM_TOL = 1e-9
@@ -211,12 +204,10 @@ def _mjcf_fixed_end(model, last_body):
 
 
 def _site_frame(model, data, tool_site, last_body, fixed_end=None):
-    if tool_site is None:
-        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "tool")
-    else:
-        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, tool_site)
-        if sid < 0:
-            raise RobotError(f"tool_site {tool_site!r}: no such site in the model")
+    site = "tool" if tool_site is None else tool_site
+    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
+    if sid < 0 and tool_site is not None:
+        raise RobotError(f"tool_site {tool_site!r}: no such site in the model")
     if sid >= 0:
         return data.site_xmat[sid].reshape(3, 3).copy(), data.site_xpos[sid].copy()
     R_b, p_b = data.xmat[last_body].reshape(3, 3).copy(), data.xpos[last_body].copy()
@@ -305,45 +296,15 @@ _UNITS = {"gear_ratio": "", "motor_kt": " [Nm/A]", "motor_kb": " [V s/rad]", "mo
 _POSITIVE = ("gear_ratio", "motor_kt", "tau_peak", "tau_cont", "qd_max")
 
 
-def _range_of(key: str) -> str:
+def _range(key: str):
+    """(text, test) of the range a drive value must lie in."""
     if key == "reducer_eta":
-        return "in (0, 1]"
+        return "in (0, 1]", lambda x: 0.0 < x <= 1.0
     if key in _POSITIVE:
-        return "> 0"
+        return "> 0", lambda x: x > 0.0
     if key in ("q_min", "q_max"):
-        return "finite"
-    return ">= 0"
-
-
-def _in_range(key: str, x: float) -> bool:
-    if key == "reducer_eta":
-        return 0.0 < x <= 1.0
-    if key in _POSITIVE:
-        return x > 0.0
-    if key in ("q_min", "q_max"):
-        return True
-    return x >= 0.0
-
-
-def _fmt_value(value, depth: int = 0) -> str:
-    """A TOML value as the file spells it (``true``, ``"9"``, ``{a = 1}``, ``1979-05-27``, ``nan``)."""
-    if isinstance(value, np.ndarray):
-        value = value.tolist()
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf") if math.isinf(value) else repr(value)
-    if isinstance(value, str):
-        return '"' + (value if len(value) <= 40 else value[:37] + "...").replace('"', '\\"') + '"'
-    if isinstance(value, (list, tuple)):
-        items = [_fmt_value(v, depth + 1) if depth < 3 else "..." for v in value[:8]]
-        return "[" + ", ".join(items + (["..."] if len(value) > 8 else [])) + "]"
-    if isinstance(value, dict):
-        items = [f"{k} = {_fmt_value(v, depth + 1) if depth < 3 else '...'}" for k, v in list(value.items())[:6]]
-        return "{" + ", ".join(items + (["..."] if len(value) > 6 else [])) + "}"
-    if isinstance(value, (datetime.date, datetime.time)):
-        return value.isoformat()
-    return repr(value)
+        return "finite", lambda x: True
+    return ">= 0", lambda x: x >= 0.0
 
 
 def check_drive(table: dict, n: int, where: str = "drive") -> dict:
@@ -361,7 +322,8 @@ def check_drive(table: dict, n: int, where: str = "drive") -> dict:
             continue
         if key not in DRIVE_FIELDS:
             raise RobotError(f"{where}: unknown key {key!r}, expected one of {', '.join(DRIVE_FIELDS)}")
-        what = f"a number{_UNITS[key]} {_range_of(key)}"
+        text, in_range = _range(key)
+        what = f"a number{_UNITS[key]} {text}"
         expected = f"expected {what} or a list of {n} numbers (one per joint)"
         if hasattr(value, "__array__") and not isinstance(value, (bool, int, float, str)):
             arr_in = np.asarray(value)
@@ -369,7 +331,7 @@ def check_drive(table: dict, n: int, where: str = "drive") -> dict:
                 value = arr_in.tolist()
         if isinstance(value, (list, tuple)):
             if len(value) != n:
-                raise RobotError(f"{where}: {key} = {_fmt_value(value)}: {expected}")
+                raise RobotError(f"{where}: {key} = {format_value(value)}: {expected}")
             items = list(value)
         else:
             items = None
@@ -379,16 +341,16 @@ def check_drive(table: dict, n: int, where: str = "drive") -> dict:
             if isinstance(x, np.generic) and not isinstance(x, np.bool_):
                 x = x.item()
             if not isinstance(x, (int, float)) or isinstance(x, bool):
-                raise RobotError(f"{where}: {label}{_fmt_value(x)}: "
+                raise RobotError(f"{where}: {label}{format_value(x)}: "
                                  + (f"expected {what}" if items is not None else expected))
             try:
                 f = float(x)
             except OverflowError:
                 f = math.inf
             if not math.isfinite(f):
-                raise RobotError(f"{where}: {label}{_fmt_value(x)}: expected {what} (a finite number, not nan or inf)")
-            if not _in_range(key, f):
-                raise RobotError(f"{where}: {label}{_fmt_value(x)}: expected {what}")
+                raise RobotError(f"{where}: {label}{format_value(x)}: expected {what} (a finite number, not nan or inf)")
+            if not in_range(f):
+                raise RobotError(f"{where}: {label}{format_value(x)}: expected {what}")
             arr[j] = f
         out[key] = arr
     if "q_min" in out and "q_max" in out:
@@ -424,7 +386,7 @@ def load_drive(path, n: int) -> dict:
             raise RobotError(f"{where}: unknown key or table {unknown[0]!r} beside [drive]: expected only [drive]")
         table = doc["drive"]
         if not isinstance(table, dict):
-            raise RobotError(f"{where}: drive = {_fmt_value(table)}: expected the table [drive]")
+            raise RobotError(f"{where}: drive = {format_value(table)}: expected the table [drive]")
         where += ": [drive]"
     else:  # the keys at the top level
         table = doc

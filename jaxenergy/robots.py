@@ -183,33 +183,24 @@ _SCALED_FIELDS = ("motor_kt", "motor_kb", "motor_R", "motor_Jm", "motor_Tc", "mo
 def scaled_drive(base: Robot, s_big: float, s_small: float) -> dict:
     """Drive fields of ``base`` scaled by ``s_big`` (joints 1-3) and ``s_small`` (joints 4-6).
 
-    The rule (an assumption, docs/model.md): a motor and reducer ``s`` times the size of the
-    UR5's, made by lengthening the active part at the same winding and cross-section, so
-    torque constant, back-emf constant, resistance, rotor inertia, friction torques, reducer
-    inertia, peak and continuous torque all scale with ``s``; gear ratio (100:1) and reducer
-    efficiency are kept. At equal torque per unit ``s`` the current is unchanged and the
-    copper loss grows with ``s``.
+    The rule (an assumption, docs/model.md, "Drive scaling"): torque and back-emf constants,
+    resistance, rotor inertia, friction torques, reducer inertia, peak and continuous torque
+    scale with ``s``; gear ratio (100:1) and reducer efficiency are kept.
     """
     scale = np.array([s_big] * 3 + [s_small] * 3)
     return {f: np.asarray(getattr(base, f)) * scale for f in _SCALED_FIELDS}
 
 
 def ur_arm(name: str, *, point_masses: bool = False, dtype=np.float64) -> Robot:
-    """A built-in UR arm (``ur3, ur10, ur3e, ur5e, ur10e, ur16e``; ``ur5`` is :func:`ur5`).
-
-    Args:
-      name: model name, lower case.
-      point_masses: zero the link inertia tensors.
-      dtype: floating dtype of every array.
-    """
+    """A built-in UR arm by its lower-case name (``ur3, ur10, ur3e, ur5e, ur10e, ur16e``; ``ur5`` is
+    :func:`ur5`); ``point_masses`` and ``dtype`` as :func:`jaxenergy.robot.ur5`."""
     if name == "ur5":
         return ur5(point_masses=point_masses, dtype=dtype)
     if name not in _UR_DATA:
         raise RobotError(f"robot {name!r}: expected one of {ROBOTS}")
     data = _UR_DATA[name]
     base = ur5()
-    s_big, s_small = DRIVE_SCALE[name]
-    drive = scaled_drive(base, s_big, s_small)
+    drive = scaled_drive(base, *DRIVE_SCALE[name])
     f = lambda x: np.asarray(x, dtype=dtype)  # noqa: E731
     robot = dataclasses.replace(
         base,

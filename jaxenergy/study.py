@@ -1,16 +1,10 @@
 """The runner, files and progress of the studies (``experiments/*.py``).
 
-* :func:`run`: every study's ``main``: arguments parsed and validated before any work (a bad
-  value is one line, exit 2), the numerical setup, then the study; Ctrl-C is exit 130.
-* :func:`config_key`: the hash of a study's whole configuration and of the code;
-  :class:`ChunkStore`: a study split into numbered chunk files, each stamped with that key and
-  validated like the reproduce row cache before a rerun trusts it (resume after an interruption;
-  a rerun with another configuration recomputes).
-* The headline of every study, the optimum with the rated limits enforced beside the
-  unconstrained one: :func:`result_row` and :func:`headline` (sweeps), :func:`optimum_point` and
-  :func:`points_markdown` (studies of a few points); ``--tool FILE`` (:func:`add_tool_argument`).
-* CSV tables (:func:`write_csv`, :func:`read_csv`), :func:`progress_bar`, :func:`save_figure`,
-  :func:`plot_saving` of the sweeps, :func:`sweep_variants` (their loop).
+:func:`run` is every study's ``main`` (arguments validated before any work, one line and exit 2
+for a bad one, exit 130 on Ctrl-C); :class:`ChunkStore` keeps a study's rows in chunk files keyed
+by its whole configuration (:func:`config_key`), validated before a rerun trusts them; the
+headline rows and tables (:func:`result_row`, :func:`headline`, :func:`optimum_point`), CSV,
+progress and figure helpers, and :func:`sweep_variants`, the loop of the one-quantity sweeps.
 """
 
 from __future__ import annotations
@@ -202,12 +196,8 @@ class ChunkStore:
     is UTF-8 JSON of that layout, its key is this run's, its index and columns are the ones
     looked up, it has the expected number of rows of strings and its hash matches them; any other
     file (another configuration, truncated, edited, another chunk's) is logged (logger
-    ``jaxenergy.study``) and recomputed, and :attr:`rejected` names it.
-
-    Args:
-      folder: where the chunk files live (created).
-      columns: the columns of every row.
-      key: the configuration key (:func:`config_key`).
+    ``jaxenergy.study``) and recomputed, and :attr:`rejected` names it. ``folder`` is created;
+    ``key``: :func:`config_key`.
     """
 
     def __init__(self, folder, columns: list, key: str):
@@ -386,11 +376,9 @@ def result_row(result, j: int, enforced=None, task=None) -> dict:
     if task is not None and ok:
         row["corner"] = _fmt(on_corner(task, result.kind, result.params[j]))
     if enforced is not None:
-        e = enforced
-        good = e.status == "ok"
-        nominal = float(result.nominal_energy[j])
+        e, nominal = enforced, float(result.nominal_energy[j])
         row["enforced_status"] = optimum_status(e)
-        if good:
+        if e.status == "ok":
             with np.errstate(invalid="ignore", divide="ignore"):
                 row.update(enforced_J=_fmt(e.energy), enforced_saving_percent=_fmt(100.0 * (1.0 - e.energy / nominal)),
                            enforced_feasible=_fmt(bool(e.feasible)),
@@ -523,11 +511,11 @@ def sweep_variants(out_dir, columns: list, cases, families, values, make_task, d
 
     Part ``k`` of ``[(case, family) for case in cases for family in families]`` is one
     :class:`ChunkStore` chunk in ``out_dir/chunks``: the tasks ``make_task(task, v)`` for every
-    ``v`` of ``values`` (``task`` resolved from ``case`` by :func:`jaxenergy.taskfile.resolve_task`),
-    optimised at once by :func:`jaxenergy.sweep.optimize_tasks` (``opt``, ``batch`` tasks per
-    compiled call; on ``robot``, None: the UR5) and with the limits enforced (:func:`enforced_optima`), and saved as rows ``{"task": case, **describe(v, variant), **result_row(...)}``
-    under ``columns``. A finished part (a valid chunk of configuration ``key``) is skipped. Returns (all rows in order, tasks computed in
-    this run, wall seconds).
+    ``v`` of ``values``, optimised at once by :func:`jaxenergy.sweep.optimize_tasks` (``opt``,
+    ``batch`` tasks per compiled call, on ``robot``) and with the limits enforced
+    (:func:`enforced_optima`), saved as rows ``{"task": case, **describe(v, variant),
+    **result_row(...)}``; a valid chunk of configuration ``key`` is skipped. Returns (all rows
+    in order, tasks computed in this run, wall seconds).
     """
     import time
 
@@ -598,13 +586,11 @@ def plot_saving(rows, x_key: str, xlabel: str, path, title: str, group_key: str 
             if k == 0:
                 axes[1, c].plot(x, _floats(pts, "nominal_J"), "k:", label="nominal")
         axes[0, c].set_title(str(g), fontsize=10)
-        axes[0, c].set_ylabel("saving [%]")
-        axes[1, c].set_ylabel("energy [J]")
         axes[1, c].set_xlabel(xlabel)
-        axes[0, c].grid(alpha=0.3)
-        axes[1, c].grid(alpha=0.3)
-        axes[0, c].legend(fontsize=7)
-        axes[1, c].legend(fontsize=7)
+        for ax, ylabel in zip(axes[:, c], ("saving [%]", "energy [J]")):
+            ax.set_ylabel(ylabel)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
     fig.suptitle(title + " (solid: limits enforced, hollow marker: no optimum within the limits; dashed: "
                  "unconstrained)", fontsize=9)
     save_figure(fig, path)

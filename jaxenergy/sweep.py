@@ -1,14 +1,9 @@
 """Sweeps: many tasks through the one engine, batched over tasks, sharded over devices.
 
-* :func:`optimize_tasks`: one profile family optimised for every task, the problems of
-  :func:`jaxenergy.optimizer.optimize_many` in lockstep (a row equals ``optimize``'s), as the
-  per-task columns of a :class:`SweepResult`; a task without a reachable candidate or a
-  physical finalist is skipped with its ``status`` and reason.
-* :func:`nominal_energies`: the exact energy of each task's nominal orientation, ``vmap``
-  over stacked tasks, grouped by sample count or padded to the largest (docs/performance.md).
-* Devices and hosts: :func:`device_mesh` (a 1-D mesh, axis ``"tasks"``: every batch of work
-  items is split over it with ``jax.sharding.NamedSharding``), :func:`init_distributed` and
-  :func:`process_share` (each process its share of the chunks).
+:func:`optimize_tasks` (one family optimised for every task by
+:func:`jaxenergy.optimizer.optimize_many`: a row equals ``optimize``'s), :func:`nominal_energies`,
+and the devices and hosts (:func:`device_mesh`, :func:`init_distributed`, :func:`process_share`);
+docs/internals.md.
 """
 
 from __future__ import annotations
@@ -83,10 +78,6 @@ def _shard(mesh: Mesh, x):
     return jax.device_put(x, NamedSharding(mesh, PartitionSpec(AXIS)))
 
 
-def _replicate(mesh: Mesh, x):
-    return jax.device_put(x, NamedSharding(mesh, PartitionSpec()))
-
-
 def _pad_rows(x: np.ndarray, size: int) -> np.ndarray:
     """Rows of ``x`` padded to ``size`` by repeating its first row (a real task: finite work)."""
     pad = size - x.shape[0]
@@ -145,7 +136,7 @@ def nominal_energies(tasks, robot: Robot | None = None, options: EnergyOptions =
         return np.zeros(0)
     robot = default_robot(robot)
     mesh = device_mesh() if mesh is None else mesh
-    rob = _replicate(mesh, robot)
+    rob = jax.device_put(robot, NamedSharding(mesh, PartitionSpec()))  # replicated
     out = np.full(len(tasks), np.nan)
     if mode == "group":
         by_n: dict = {}
@@ -182,39 +173,22 @@ def nominal_energies(tasks, robot: Robot | None = None, options: EnergyOptions =
 
 
 class SweepResult(NamedTuple):
-    """Per-task outcome of :func:`optimize_tasks` (NumPy arrays, leading axis = tasks).
+    """Per-task outcome of :func:`optimize_tasks` (NumPy arrays, leading axis = tasks)."""
 
-    Attributes:
-      kind: the profile family.
-      nominal_energy: exact energy of the nominal orientation [J] (NaN when not a motion).
-      energy: exact energy of the optimum [J] (NaN when skipped).
-      params: (B, n_params) optimum in the family's native layout [rad] (NaN when skipped).
-      saving_percent: ``100 (1 - energy / nominal_energy)``.
-      winner: ``"descent"``, ``"screening"`` or ``"nominal"``: the finalist that won.
-      feasible: the optimum satisfies the joint speed, torque and position limits and is
-        physical (:func:`jaxenergy.limits.feasible`).
-      nominal_feasible: the same for the nominal orientation.
-      peak_joint_speed: of the optimum [rad/s]; min_manipulability: of the optimum.
-      status: ``"ok"``, ``"unreachable"`` or ``"singular"``; reason: why (``""`` when ok), and for an
-        ok task that violates limits, which.
-      stage_s: wall seconds of each stage (``screening``, ``descent``, ``final``), compile included.
-      results: the per-task :class:`jaxenergy.optimizer.OptimizeResult` (each with its record).
-    """
-
-    kind: str
-    nominal_energy: np.ndarray
-    energy: np.ndarray
-    params: np.ndarray
-    saving_percent: np.ndarray
-    winner: np.ndarray
-    feasible: np.ndarray
-    nominal_feasible: np.ndarray
-    peak_joint_speed: np.ndarray
-    min_manipulability: np.ndarray
-    status: np.ndarray
-    reason: np.ndarray
-    stage_s: dict
-    results: list = None
+    kind: str                      # the profile family
+    nominal_energy: np.ndarray     # exact energy of the nominal orientation [J] (NaN: no motion)
+    energy: np.ndarray             # exact energy of the optimum [J] (NaN when skipped)
+    params: np.ndarray             # (B, n_params) optimum, the family's layout [rad]
+    saving_percent: np.ndarray     # ``100 (1 - energy / nominal_energy)``
+    winner: np.ndarray             # "descent", "screening" or "nominal": the finalist that won
+    feasible: np.ndarray           # the optimum is physical and within every limit
+    nominal_feasible: np.ndarray   # the same for the nominal orientation
+    peak_joint_speed: np.ndarray   # of the optimum [rad/s]
+    min_manipulability: np.ndarray  # of the optimum [m^3]
+    status: np.ndarray             # "ok", "unreachable" or "singular"
+    reason: np.ndarray             # why ("" when ok), and for an ok task the violated limits
+    stage_s: dict                  # wall seconds of each stage, compile included
+    results: list = None           # the per-task OptimizeResult (each with its record)
 
 
 def optimize_tasks(tasks, kind: str, robot: Robot | None = None, options: EnergyOptions = EnergyOptions(),
@@ -238,14 +212,9 @@ def optimize_tasks(tasks, kind: str, robot: Robot | None = None, options: Energy
     tasks = list(tasks)
     if not tasks:
         raise JaxEnergyError("optimize_tasks: expected at least one task")
-    if kind == "none":
-        raise JaxEnergyError("optimize_tasks: profile 'none' has no parameters: expected one of "
-                             + ", ".join(prof.family_names()))
-    free = {t.free for t in tasks}
+    free = {t.free for t in tasks}  # the profile and the free angles: optimize_many's checks
     if len(free) > 1:
         raise JaxEnergyError(f"optimize_tasks: tasks with different free angles {sorted(free)}: expected one set")
-    if not tasks[0].free:
-        raise JaxEnergyError("optimize_tasks: the tasks have no free angle: nothing to optimise")
     if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
         raise JaxEnergyError(f"optimize_tasks: chunk = {chunk!r}: expected a positive integer")
     mesh = device_mesh() if mesh is None else mesh

@@ -1,18 +1,10 @@
 """Task files: tasks as hand-written TOML data, validated in Python before any tracing.
 
-A task file has ``name`` (optional, default the file's stem), ``[path]`` (``start``, ``end`` [m],
-``duration``, ``ramp`` [s]: a straight line with a trapezoidal speed law), ``[orientation]``
-(``nominal`` [roll, pitch, yaw] with R = Rx(yaw) Ry(pitch) Rz(roll), ``free`` angles, and
-``bound`` either side of nominal, per angle, or absolute ``lower``/``upper``), optional
-``[sampling] dt`` (default 0.001 s) and ``[ik] reference`` (joint angles, default 0). The full
-format with every rule: docs/internals.md, "Task files" (and README.md's example).
-
-Every rule is checked here, in Python; a violation raises :class:`TaskError`, one line naming the
-file, the key, the value and what was expected. Unknown keys, wrong types and non-finite numbers
-are rejected; :func:`validate_task` applies the same rules to a :class:`Task` built in Python.
-The optional ``[tool]`` table (TCP, payload) is read by :func:`tool_table`. Built-in task files
-ship in ``jaxenergy/tasks/`` (:func:`load_builtin`): the paper's tasks and ``weld-seam``,
-``paint-arc``. Path kinds and speed laws: docs/model.md, "Tool paths".
+:func:`load_task` / :func:`loads_task` read a file, :func:`validate_task` applies the same rules
+to a :class:`Task` built in Python, :func:`tool_table` reads a ``[tool]`` table; a violated rule
+is a :class:`TaskError`, one line naming the file, the key, the value and what was expected. The
+format: docs/internals.md, "Task files"; path kinds and speed laws: docs/model.md, "Tool paths".
+Built-in task files ship in ``jaxenergy/tasks/`` (:func:`load_builtin`).
 """
 
 from __future__ import annotations
@@ -103,6 +95,10 @@ def _fmt(value, depth: int = 0) -> str:
     return _quote(repr(value))
 
 
+format_value = _fmt
+"""A value as a message shows it: TOML-like, one line, ASCII, bounded (also the drive files')."""
+
+
 def _quote(s: str) -> str:
     """A TOML basic string (ASCII: every non-printable or non-ASCII character escaped)."""
     out = ['"']
@@ -172,12 +168,13 @@ class _Where:
 # Typed readers of TOML values.
 
 
-def _is_number(x) -> bool:
+def is_number(x) -> bool:
+    """A TOML or JSON number: an int or a float, not a bool."""
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
 def _to_float(where: _Where, label: str, x, what: str) -> float:
-    if not _is_number(x):
+    if not is_number(x):
         where.fail(label, x, f"expected {what}")
     try:
         f = float(x)
@@ -606,16 +603,12 @@ def _path_geometry(where: _Where, path: dict, source: str, base_dir) -> dict:
                                            "ramp, law, jerk_time)")
     geo = dict(kind=kind, points=(), blend=0.0, source="")
     if kind in ("line", "arc"):
-        start = _vector(where, "start", _required(where, path, "path", "start", "a list of 3 coordinates [m]"), 3,
-                        "coordinates [m]")
+        need = "a list of 3 coordinates [m]"
+        pts = tuple(_vector(where, k, _required(where, path, "path", k, need), 3, "coordinates [m]")
+                    for k in _KIND_KEYS[kind])
         if kind == "arc":
-            via = _vector(where, "via", _required(where, path, "path", "via", "a list of 3 coordinates [m]"), 3,
-                          "coordinates [m]")
-        end = _vector(where, "end", _required(where, path, "path", "end", "a list of 3 coordinates [m]"), 3,
-                      "coordinates [m]")
-        if kind == "arc":
-            geo["points"] = (start, via, end)
-        return dict(geo, start=start, end=end)
+            geo["points"] = pts
+        return dict(geo, start=pts[0], end=pts[-1])
     if kind == "points":
         points, nominal_points, src = _read_points_file(where, path, source, base_dir)
         geo.update(points=points, source=src, nominal_points=nominal_points)
@@ -680,16 +673,10 @@ def _read_points_file(where: _Where, path: dict, source: str, base_dir):
     for n, row in cells:
         if len(row) != ncol:
             where.fail(f"{lab} line {n}", ",".join(row)[:60], f"expected {ncol} comma-separated numbers")
-        out = []
         for c in row:
-            try:
-                x = float(c)
-            except ValueError:
-                x = None
-            if x is None or not math.isfinite(x):
+            if not (_is_float_text(c) and math.isfinite(float(c))):
                 where.fail(f"{lab} line {n}", c[:60], "expected a finite number")
-            out.append(x)
-        values.append(tuple(out))
+        values.append(tuple(float(c) for c in row))
     points = tuple(v[:3] for v in values)
     nominal_points = tuple(v[3:] for v in values) if ncol == 6 else ()
     return points, nominal_points, name
@@ -871,10 +858,8 @@ def load_builtin(name: str) -> Task:
 
 
 def resolve_task(spec: str) -> Task:
-    """The task a user names: a built-in task name (:func:`builtin_task_names`: ``paper-tc1``,
-    ``paper-tc2``, ``paper-tc2-as-printed``) or the path of a TOML task file.
-
-    Validated here, in Python, before any JAX computation.
+    """The task a user names: a built-in task name (:func:`builtin_task_names`) or the path of
+    a TOML task file, validated.
 
     Raises:
       TaskError: unknown name, unreadable file or any rule of the format violated (one line).
@@ -882,9 +867,6 @@ def resolve_task(spec: str) -> Task:
     if spec in builtin_task_names():
         return load_builtin(spec)
     return load_task(spec)
-
-
-
 
 
 def paper_tc1() -> Task:
@@ -990,4 +972,4 @@ def resolve_tool(task_spec: str, tool_file=None):
 
 __all__ = ["load_task", "loads_task", "task_to_toml", "validate_task", "check_profile_params", "check_profile_name",
            "param_names", "builtin_task_names", "load_builtin", "resolve_task", "paper_tc1", "paper_tc2",
-           "MAX_DURATION", "MAX_SAMPLES", "MAX_COORDINATE", "DEFAULT_DT"]
+           "MAX_DURATION", "MAX_SAMPLES", "MAX_COORDINATE", "DEFAULT_DT", "format_value", "is_number"]

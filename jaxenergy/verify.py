@@ -1,18 +1,9 @@
 """Verification of planned motions by MuJoCo simulation: figures and pass/fail of each row.
 
-The motions are simulated by :mod:`jaxenergy.simulate`. For each row :func:`verify_rows` reports
-the inverse check (MuJoCo's inverse dynamics against our joint-side torque), the rollout's joint
-tracking error, tool-path and orientation deviations, the PD share, and the electrical energy
-recomputed by our drive model from the *simulated* motion and the *applied* torque (Coulomb
-friction's sign taken from the plan where both speeds are below :data:`REST_SPEED`); each figure
-against its threshold (:class:`Tolerances`). ``dtype="float32"`` runs MJX with x64 off;
-``backend="mujoco"`` is C MuJoCo in float64.
-
-Claims: every figure a row states (:data:`jaxenergy.results.CLAIMS`) is recomputed from its task
-and parameters by the optimiser's exact kernel (:func:`recompute_claims`) and passes within
-:data:`CLAIM_RTOL` (1e-6 relative) plus :data:`CLAIM_ATOL` per unit; a missing required claim
-fails, an infeasible motion's claims must be null; the row's stated outcome, bounds and grid
-(:data:`STATEMENTS`) are recomputed too. Formulas, tolerances: docs/model.md, docs/internals.md.
+:func:`verify_rows` simulates each row (:mod:`jaxenergy.simulate`) and checks its figures against
+:class:`Tolerances`, and recomputes every figure and outcome the row states (:func:`check_claims`)
+with the optimiser's exact kernel. Formulas and tolerances: docs/model.md, "MJX verification",
+and docs/internals.md.
 """
 
 from __future__ import annotations
@@ -57,29 +48,20 @@ CLAIM_RTOL = 1e-6
 CLAIM_ATOL = {"J": 1e-9, "s": 1e-12, "m^3": 1e-12, "%": 1e-4, "rad/s": 1e-9, "Nm": 1e-9}
 
 # Joint speed [rad/s] below which the rollout energy takes a joint as still for the sign of
-# Coulomb friction (when the plan is still there too). Far above the integration noise of a
-# still joint (float64 ~1e-12, float32 ~1e-6 rad/s measured on the paper tasks) and far
-# below any planned motion.
+# Coulomb friction (when the plan is still there too): far above the integration noise of a
+# still joint and far below any planned motion (docs/internals.md, "jaxenergy/verify.py").
 REST_SPEED = {"float64": 1e-8, "float32": 1e-4}
 
 
 @dataclasses.dataclass(frozen=True)
 class Tolerances:
-    """Pass/fail thresholds of one verified row.
+    """Pass/fail thresholds of one verified row."""
 
-    Attributes:
-      torque_Nm: inverse check, max |tau_MuJoCo - tau_ours| over joints and samples [Nm].
-      tracking_rad: max |q_sim - q_plan| [rad].
-      path_mm: max distance of the simulated tool point from the planned segment [mm].
-      orientation_deg: max angle between simulated and planned tool rotation [deg].
-      energy_rel: |E_rollout - E_planned| / E_planned.
-    """
-
-    torque_Nm: float = 1e-8
-    tracking_rad: float = 1e-3
-    path_mm: float = 0.5
-    orientation_deg: float = 0.1
-    energy_rel: float = 5e-3
+    torque_Nm: float = 1e-8        # inverse check: max |tau_MuJoCo - tau_ours| [Nm]
+    tracking_rad: float = 1e-3     # max |q_sim - q_plan| [rad]
+    path_mm: float = 0.5           # max distance of the simulated tool point from the plan [mm]
+    orientation_deg: float = 0.1   # max angle between simulated and planned tool rotation [deg]
+    energy_rel: float = 5e-3       # |E_rollout - E_planned| / E_planned
 
     @classmethod
     def float32(cls) -> "Tolerances":
@@ -178,15 +160,9 @@ def _exact_records(task: Task, profile: str, params, robot: Robot, options: Ener
                        for p in rows])
     ev = evaluator(robot, task, options, OptimizerOptions(), group=prof.group_of(kind))
     fig = ev.exact(np.full(len(padded), prof.family_index(kind)), padded, lim.singularity_threshold(robot))
-    records, status = [], []
-    for k in range(len(padded)):
-        rec = fig.take(k)
-        st = outcome(limits_report_dict(rec.limits))[0]
-        if not (bool(rec.admissible) and math.isfinite(float(rec.energy))):
-            st = "infeasible"
-        records.append(rec)
-        status.append(st)
-    return records, status
+    records = [fig.take(k) for k in range(len(padded))]
+    return records, ["infeasible" if not (bool(r.admissible) and math.isfinite(float(r.energy)))
+                     else outcome(limits_report_dict(r.limits))[0] for r in records]
 
 
 def recompute_claims(task: Task, profile: str, params, robot: Robot | None = None,
@@ -201,13 +177,11 @@ def recompute_claims(task: Task, profile: str, params, robot: Robot | None = Non
       robot, options: the model (default UR5, exact energy).
 
     Returns:
-      B dicts keyed like :data:`~jaxenergy.results.CLAIMS` (the record's JSON keys,
-      :func:`jaxenergy.results.figures_to_json`), plus ``status`` (``"feasible"``,
-      ``"limits"``, ``"infeasible"``), ``all_ok`` (every rated limit held) and
-      ``baseline_status``: the exact figures (the optimiser's exact kernel) and the nominal's,
-      saving and manipulability change in percent of the nominal. An energy that is no energy
-      (an infeasible motion: singular, non-physical, not finite) is None, and so is a saving
-      against or of one (as ``optimize`` and ``reproduce`` write them).
+      B dicts keyed like :data:`~jaxenergy.results.CLAIMS` (:func:`jaxenergy.results.claims_of`
+      of the optimiser's exact figures against the nominal's), plus ``status``
+      (``"feasible"``, ``"limits"``, ``"infeasible"``), ``all_ok`` (every rated limit held)
+      and ``baseline_status``; the energy of an infeasible motion, and a saving against or of
+      one, is None (as ``optimize`` and ``reproduce`` write them).
     """
     robot = default_robot(robot)
     params = [list(p) for p in params]
@@ -330,11 +304,9 @@ def check_claims(rows: Sequence[Any], robot: Robot | None = None,
         claims (``total``) before the first and after each (task, profile) group.
 
     Returns:
-      per row ``{"claims_ok": bool, "claims": {name: compare_claim(...)}, "statements":
-      {name: compare_statement(...)}}``: the figures it states, and its stated outcomes
-      (:data:`STATEMENTS`), parameter bounds (``bounds``) and time grid (``grid``).
-      ``claims_ok`` is their conjunction. ``claims`` is empty for a row that states none, and
-      nothing is evaluated for a row that states neither figures nor outcomes.
+      per row ``{"claims_ok", "claims": {name: compare_claim(...)}, "statements": {name:
+      compare_statement(...)}}``: its stated figures, outcomes (:data:`STATEMENTS`), bounds and
+      grid, ``claims_ok`` their conjunction (a row that states nothing is not evaluated).
     """
     robot = default_robot(robot)
     rows = [parse_row(r, i) for i, r in enumerate(rows)]
@@ -399,15 +371,12 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
       timings: a dict that receives the wall time [s] of the phases (plan_s, rollout_s,
         inverse_s, metrics_s, claims_s), compile included.
       claims: also recompute and compare the figures each row states (:func:`check_claims`).
-      progress: None, or a callback ``progress(stage, done, total)`` (the form of the
-        optimiser's, e.g. :class:`jaxenergy.cli.Progress`), called as the work goes: stages
-        ``"plan"``, ``"rollout"``, ``"inverse"``, ``"metrics"`` and ``"claims"`` in this
-        order, each counting rows from ``(stage, 0, total)`` to ``(stage, total, total)``
-        (the rollout row by row on ``"mujoco"``; the claims count the rows that state any).
-      law_params: None (every row on the task's trapezoidal speed law, the paper's setting) or
-        one raw parameter vector (K,) per row of a co-designed time law
-        (:func:`jaxenergy.timelaw.progress_fn`); the claims, recomputed on the
-        trapezoid, are then not available (``claims=False``).
+      progress: None, or the optimiser's form of callback ``progress(stage, done, total)``,
+        counting rows through the stages ``"plan"``, ``"rollout"``, ``"inverse"``,
+        ``"metrics"`` and ``"claims"`` in this order.
+      law_params: None (the task's own speed law) or one raw parameter vector (K,) per row of
+        a co-designed time law (:func:`jaxenergy.timelaw.progress_fn`); needs ``claims=False``
+        (the claims are recomputed on the task's law).
 
     Returns:
       list of dicts in the order of ``rows``: task, profile, params, the figures of
@@ -451,7 +420,7 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
     # float32 runs with x64 off, so that MJX's own intermediates are float32 too
     with jax.enable_x64(dtype == "float64"):
         results = _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_a, tol, options, series,
-                          timings, progress or _no_progress, law_params)
+                          timings, progress or (lambda stage, done, total: None), law_params)
     t0 = time.perf_counter()
     reports = (check_claims(rows, robot, options, progress) if claims
                else [{"claims_ok": True, "claims": {}, "statements": {}} for _ in rows])
@@ -471,10 +440,6 @@ def _plan_rows(robot, params, kind_index, task, laws, *, kinds, substeps, dtype)
     return plan(robot, params, kind_index, task, kinds, substeps, dtype, laws)
 
 
-def _no_progress(stage: str, done: int, total: int) -> None:
-    """The progress callback of :func:`verify_rows` when none is given."""
-
-
 def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_a, tol, options, series, timings,
             progress, law_params=None):
     """The body of :func:`verify_rows` (arguments validated)."""
@@ -490,7 +455,14 @@ def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_
     armature = jnp.asarray(model.dof_armature, dtype=jdt)
     damping = jnp.asarray(model.dof_damping, dtype=jdt)
 
-    clock = _Clock(timings)
+    last = [time.perf_counter()]
+
+    def clock(name):  # the wall time of a phase, into ``timings`` (or nowhere)
+        now = time.perf_counter()
+        if timings is not None:
+            timings[name] = timings.get(name, 0.0) + now - last[0]
+        last[0] = now
+
     groups: dict[Task, list[int]] = {}
     for i, r in enumerate(rows):
         groups.setdefault(r.task, []).append(i)
@@ -566,10 +538,9 @@ def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_
                    "ok": not failed, "failed": failed,
                    "backend": backend, "dtype": dtype, "feedforward": feedforward,
                    "timestep_s": task.step / substeps, "breakpoints_on_grid": on_grid}
-            if "objective" in row.extra:
-                res["objective"] = row.extra["objective"]
-            if "energy_J" in row.extra:
-                res["energy_row_J"] = row.extra["energy_J"]
+            for key, name in (("objective", "objective"), ("energy_J", "energy_row_J")):
+                if key in row.extra:
+                    res[name] = row.extra[key]
             if series:
                 res["series"] = {
                     "t": np.linspace(0.0, task.duration, N),
@@ -581,21 +552,6 @@ def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_
         progress("metrics", r0, R)
     clock("metrics_s")
     return results
-
-
-class _Clock:
-    """Wall time of the phases of :func:`verify_rows`, into a dict (or nowhere)."""
-
-    def __init__(self, store):
-        self._time = time.perf_counter
-        self._store = store
-        self._last = self._time()
-
-    def __call__(self, name):
-        now = self._time()
-        if self._store is not None:
-            self._store[name] = self._store.get(name, 0.0) + now - self._last
-        self._last = now
 
 
 def verify_results_file(path, **kw) -> list[dict]:
