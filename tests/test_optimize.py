@@ -20,7 +20,6 @@ from jaxenergy import optimizer as O
 from jaxenergy import profiles as prof
 from jaxenergy.errors import JaxEnergyError, NumericalError
 from jaxenergy.robot import ur5
-from jaxenergy.task import Task
 from jaxenergy.taskfile import paper_tc1, paper_tc2
 
 # one xdist worker with test_freeform.py / test_optimize.py: both compile the optimiser's stage programs

@@ -15,7 +15,6 @@ import pytest
 from scipy.integrate import quad
 from scipy.interpolate import CubicSpline
 
-from jaxenergy import _algebra as A
 from jaxenergy import path as P
 from jaxenergy.errors import TaskError, UnreachableError
 from jaxenergy.reach import check_reachable
