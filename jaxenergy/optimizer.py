@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import importlib.metadata
 import math
 import time
 from typing import Callable, NamedTuple
@@ -19,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxenergy import limits as lim
+from jaxenergy import programs
 from jaxenergy import profiles as prof
 from jaxenergy import timelaw
 from jaxenergy.batch import Evaluator, Partial, compile_stats, clear_compiled, enable_compilation_cache
@@ -272,9 +274,15 @@ def halton(n: int, dim: int, seed: int = 0) -> np.ndarray:
 
 @functools.lru_cache(maxsize=64)
 def _halton(n: int, dim: int, seed: int) -> np.ndarray:
-    from scipy.stats import qmc
+    """SciPy's points, kept in the program cache's folder (keyed by SciPy's version): a warm
+    process does not import ``scipy.stats`` (about half the import floor)."""
+    def draw():
+        from scipy.stats import qmc
 
-    return qmc.Halton(d=dim, scramble=True, seed=seed).random(n)   # (the same points for every task)
+        return qmc.Halton(d=dim, scramble=True, seed=seed).random(n)  # the same for every task
+
+    key = (n, dim, seed, importlib.metadata.version("scipy"))
+    return programs.cached_array("halton", key, (n, dim), draw)
 
 
 MAX_CORNER_DIM = 4

@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import logging
+import math
 import os
 import pickle
 import tempfile
@@ -91,18 +92,51 @@ def _read(path: str):
 
 def _write(path: str, exp, out_tree) -> None:
     tree = pickle.dumps(out_tree)
-    body = len(tree).to_bytes(8, "little") + tree + bytes(exp.serialize())
+    _write_checked(path, MAGIC, len(tree).to_bytes(8, "little") + tree + bytes(exp.serialize()))
+
+
+def _write_checked(path: str, magic: bytes, body: bytes) -> None:
+    """Write ``magic``, the SHA-256 of ``body`` and ``body`` to ``path`` atomically."""
     folder = os.path.dirname(path)
     os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=".prog")
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.splitext(path)[1])
     try:
         with os.fdopen(fd, "wb") as f:
-            f.write(MAGIC + hashlib.sha256(body).digest() + body)
+            f.write(magic + hashlib.sha256(body).digest() + body)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+ARRAY_MAGIC = b"jaxenergy-array\n"
+
+
+def cached_array(name: str, key: tuple, shape: tuple, compute: Callable[[], np.ndarray]) -> np.ndarray:
+    """A float64 host array of ``shape`` that ``compute`` returns for ``key``, kept in the cache
+    folder (``arrays/``) so that a later process neither recomputes it nor imports what computes
+    it; an entry that fails its checksum or its shape is recomputed and written again."""
+    if _DIR is None:
+        return np.asarray(compute(), dtype=np.float64)
+    digest = hashlib.sha256("\0".join([SCHEMA, name, repr(key), repr(shape)]).encode()).hexdigest()
+    path = os.path.join(_DIR, "arrays", f"{name}-{digest[:32]}.bin")
+    size = 8 * math.prod(shape)
+    try:
+        with open(path, "rb") as f:
+            data = f.read()
+        head = len(ARRAY_MAGIC)
+        body = data[head + 32:]
+        if (data[:head] == ARRAY_MAGIC and len(body) == size
+                and hashlib.sha256(body).digest() == data[head:head + 32]):
+            return np.frombuffer(body, dtype="<f8").reshape(shape).copy()
+    except OSError:
+        pass
+    x = np.asarray(compute(), dtype=np.float64)
+    if x.shape != tuple(shape):
+        raise ValueError(f"cached_array {name}: computed shape {x.shape}, expected {tuple(shape)}")
+    _write_checked(path, ARRAY_MAGIC, x.astype("<f8").tobytes())
+    return x
 
 
 def _weak(x) -> bool:
@@ -347,4 +381,4 @@ if os.environ.get("JAXENERGY_COMPILE_REPORT"):  # a debug option of the process,
     _report_at_exit(os.environ["JAXENERGY_COMPILE_REPORT"])
 
 
-__all__ = ["leaf_signature", "set_cache_dir", "cache_dir", "load_or_export", "compiled_program", "run", "program_key", "package_fingerprint", "CompileCounter"]
+__all__ = ["leaf_signature", "set_cache_dir", "cache_dir", "load_or_export", "compiled_program", "run", "program_key", "package_fingerprint", "cached_array", "CompileCounter"]

@@ -239,3 +239,37 @@ def test_verify_from_the_program_cache_equals_the_traced_check(tmp_path, monkeyp
     warm = check()
     assert len(traced) == n == 2 and len(os.listdir(tmp_path)) == 2  # plan and figures, read back
     assert plain == cold == warm and plain[0]["ok"]
+
+
+def test_halton_points_kept_on_disk_are_scipys_and_a_warm_process_skips_scipy(tmp_path):
+    """The screening's points from the cache folder equal SciPy's bit for bit; a process that
+    finds them there does not import scipy.stats; a damaged entry is recomputed, not trusted."""
+    import subprocess
+    import sys
+
+    from scipy.stats import qmc
+
+    code = ("import sys, numpy as np; from jaxenergy import programs, optimizer as O; "
+            f"programs.set_cache_dir({str(tmp_path)!r}); x = O.halton(300, 4, 3); "
+            "np.save(sys.argv[1], x); print('scipy.stats' in sys.modules)")
+    ref = qmc.Halton(d=4, scramble=True, seed=3).random(300)
+    runs = []
+    for i in range(2):
+        out = tmp_path / f"x{i}.npy"
+        res = subprocess.run([sys.executable, "-c", code, str(out)], check=True,
+                             capture_output=True, text=True)
+        runs.append(res.stdout.strip())
+        np.testing.assert_array_equal(np.load(out), ref)
+    assert runs == ["True", "False"], runs
+    (entry,) = (tmp_path / "arrays").iterdir()
+    data = bytearray(entry.read_bytes())
+    data[-1] ^= 0xFF
+    entry.write_bytes(bytes(data))
+    programs.set_cache_dir(str(tmp_path))
+    try:
+        x = programs.cached_array("halton", (300, 4, 3, __import__("scipy").__version__), (300, 4),
+                                  lambda: ref)
+    finally:
+        programs.set_cache_dir(None)
+    np.testing.assert_array_equal(x, ref)
+    assert entry.read_bytes()[-8:] == ref.astype("<f8").tobytes()[-8:]
