@@ -32,7 +32,7 @@ from jaxenergy.robot import Robot
 # sample from the table's Taylor seed (joint_motion).
 PATH_KNOTS = 64
 PATH_NEWTON = 3
-SAMPLE_NEWTON = 3
+SAMPLE_NEWTON = 2
 # Chord steps of solve_pose from its guess.
 POLISH_STEPS = 5
 # Continuation steps from t = 0 to one sample and Newton corrections per step (track).
@@ -244,15 +244,6 @@ def _newton(robot: Robot, q, R_t, p_t, max_step=None):
     return jnp.where(jnp.all(jnp.isfinite(q_new)), q_new, q)
 
 
-def inverse_det(A_):
-    """(inverse (n, n), determinant ()) of a small square matrix (:func:`lu_factor`, unrolled
-    elimination with partial pivoting). A singular matrix gives non-finite entries."""
-    n = A_.shape[0]
-    factors = lu_factor(tuple(tuple(A_[i, j] for j in range(n)) for i in range(n)))
-    eye = [tuple(jnp.asarray(float(i == j), A_.dtype) for i in range(n)) for j in range(n)]
-    return jnp.stack([jnp.stack(lu_solve(factors, e)) for e in eye], axis=1), factors[4]
-
-
 @jax.custom_jvp
 def solve_pose(robot: Robot, R_t, p_t, q_guess):
     """Joint angles (6,) [rad] reaching the pose (R_t, p_t) near ``q_guess`` (chord steps).
@@ -409,5 +400,5 @@ def manipulability_cs(robot: Robot, cs):
     return jnp.abs(lu_factor(_rows(jacobian_frames(robot, link_frames_cs(robot, cs))))[4])
 
 
-__all__ = ["IKConvergenceError", "converged", "inverse_det", "joint_motion", "lu_factor", "lu_solve",
+__all__ = ["IKConvergenceError", "converged", "joint_motion", "lu_factor", "lu_solve",
            "manipulability_cs", "pose_residual", "residual_tol", "solve_path", "solve_pose", "solve_start", "track"]

@@ -118,9 +118,10 @@ class IKStrategy(NamedTuple):
     Attributes:
       start: ``(robot, task, R, p, pose_fn) -> start``, the *IK start* that fixes which
         solution the path follows, from the tool pose (R, p) at t0 (``pose_fn``: ``tau -> (R,
-        p)`` along the path): the UR closed form's branch (a sign triple (3,) nearest
-        ``task.ik_reference``), the numerical IK's path table (PATH_KNOTS + 1, n) [rad] whose
-        row 0 is its start configuration (:func:`jaxenergy.ik_numeric.solve_path`).
+        R', R'', p, p', p'')`` the pose and its time derivatives along the path): the UR
+        closed form's branch (a sign triple (3,) nearest ``task.ik_reference``), the numerical
+        IK's path table (PATH_KNOTS + 1, 5, n) of q, qd, qdd, cos and sin at its knots, whose
+        ``[0, TABLE_Q]`` is its start configuration (:func:`jaxenergy.ik_numeric.solve_path`).
       joint_state: ``(robot, task, rpy_fn, start, t, law_fn) -> JointState`` at time t.
       manipulability: ``(robot, JointState) -> m = |det J|`` of that joint state.
       closed_form: every pose is solved exactly, so an unreachable pose is proven so (the
@@ -155,7 +156,7 @@ def _tool_pose_jet_arrays(task: Task, rpy_fn: OrientationFn, t, law_fn: Progress
 def select_branch(robot: Robot, task: Task, rpy_fn: OrientationFn, t0=None, law_fn: ProgressFn | None = None):
     """The IK start at t0 (default 0) of the robot's IK (:attr:`IKStrategy.start`): the sign
     triple (3,) of the valid closed-form branch nearest ``task.ik_reference``, or the numerical
-    IK's path table from the start configuration reached from it (row 0;
+    IK's path table from the start configuration reached from it (its ``[0, TABLE_Q]``;
     :func:`jaxenergy.ik_numeric.solve_path`)."""
     t0 = jnp.zeros(()) if t0 is None else t0
     R, p = tool_pose(task, rpy_fn, t0, law_fn)
@@ -190,9 +191,10 @@ def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, q_start
                         law_fn: ProgressFn | None = None) -> JointState:
     """:func:`joint_state` by the numerical IK (:mod:`jaxenergy.ik_numeric`), any 6-joint arm.
 
-    q by Newton polish from the path table ``q_start`` (:func:`select_branch`) interpolated at
-    t (:func:`jaxenergy.ik_numeric.seed`), differentiable by the implicit function theorem; qd
-    and qdd from the tool pose's Taylor jet through ``J^-1``; each q within pi of
+    q by Newton steps from the path table ``q_start`` (:func:`select_branch`) at t
+    (:func:`jaxenergy.ik_numeric.joint_motion`), differentiable by the implicit function
+    theorem; qd and qdd from the tool pose's Taylor jet through one LU of ``J``; the (cos, sin)
+    pairs carried by the Newton steps (no trigonometric call); each q within pi of
     ``task.ik_reference`` as in the closed form.
     """
     dtype = jnp.result_type(t)
