@@ -41,6 +41,8 @@ TRACK_NEWTON = 2
 # Iterations and the largest joint step [rad] of the damped solve from the IK reference.
 START_ITERATIONS = 60
 START_MAX_STEP = 0.5
+# A damped step below this [rad] ends the start's iterations (float64; float32: 1e3 times it).
+START_STEP_TOL = 1e-12
 # Largest angle [rad] by which a sample's q may differ from its knot's: the angle-sum
 # polynomials (_cos_sin_poly) are exact to rounding within it.
 SEED_MAX_ANGLE = math.pi / 4
@@ -285,13 +287,22 @@ def converged(robot: Robot, q, R_t, p_t):
 def solve_start(robot: Robot, R_t, p_t, q_ref):
     """Start configuration (6,) [rad]: damped Newton from ``q_ref`` to the pose, then polish.
 
-    Steps are limited to ``START_MAX_STEP`` rad, so the solution is the one the reference
-    leads to (its branch). No derivative (a warm start; the pipeline solves every sample
-    again).
+    At most ``START_ITERATIONS`` steps, until one is below ``START_STEP_TOL``; steps are limited
+    to ``START_MAX_STEP`` rad, so the solution is the one the reference leads to (its branch).
+    No derivative (a warm start; the pipeline solves every sample again).
     """
     R_t, p_t, q_ref = (jax.lax.stop_gradient(x) for x in (R_t, p_t, q_ref))
     robot = jax.lax.stop_gradient(robot)
-    q = jax.lax.fori_loop(0, START_ITERATIONS, lambda _, q: _newton(robot, q, R_t, p_t, START_MAX_STEP), q_ref)
+    tol = START_STEP_TOL if q_ref.dtype == jnp.float64 else 1e3 * START_STEP_TOL
+
+    def body(carry):
+        i, q, _ = carry
+        q_new = _newton(robot, q, R_t, p_t, START_MAX_STEP)
+        return i + 1, q_new, jnp.max(jnp.abs(q_new - q))
+
+    # until a step is below tol (the rest would change q by rounding), at most START_ITERATIONS
+    _, q, _ = jax.lax.while_loop(lambda c: (c[0] < START_ITERATIONS) & (c[2] > tol), body,
+                                 (jnp.zeros((), jnp.int32), q_ref, jnp.asarray(jnp.inf, q_ref.dtype)))
     return solve_pose(robot, R_t, p_t, q)
 
 
