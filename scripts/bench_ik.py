@@ -20,8 +20,7 @@ Usage:
 ``--cost``: XLA's cost analysis per sample (FLOP, transcendental calls, bytes) of four kernels
 of each IK at the first K: the IK start (the numerical IK's path table), the joint state as the
 ``joint_state`` stage keeps it (q alone: XLA drops the rates), q with qd and qdd, and the
-pipeline; the table's cost is spread over
-the N samples of its motion.
+pipeline; the table's cost is spread over the N samples of its motion.
 
 Each row is also written to stderr as soon as it is measured. The agreement check needs the
 ``joint_state`` stage (it is skipped, and said so, without it).
