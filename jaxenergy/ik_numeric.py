@@ -18,6 +18,7 @@ One sample per function; batch with ``jax.vmap`` at the call site.
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 
 import jax
@@ -31,8 +32,12 @@ from jaxenergy.robot import Robot
 # Intervals of the path table (solve_path) and Newton corrections per knot; Newton steps per
 # sample from the table's Taylor seed (joint_motion).
 PATH_KNOTS = 64
-PATH_NEWTON = 3
-SAMPLE_NEWTON = 2
+PATH_NEWTON = 5
+# Knots of the path table solved side by side, from the same prediction (solve_path).
+PATH_BLOCK = 8
+CHORD_STEPS = 4
+# Iterative-refinement steps of qd, qdd and the IFT tangents against J at the solution.
+RATE_REFINE = 4
 # Chord steps of solve_pose from its guess.
 POLISH_STEPS = 5
 # Continuation steps from t = 0 to one sample and Newton corrections per step (track).
@@ -48,6 +53,7 @@ START_STEP_TOL = 1e-12
 SEED_MAX_ANGLE = math.pi / 4
 # Rows of the path table's second axis (solve_path).
 TABLE_Q, TABLE_QD, TABLE_QDD, TABLE_COS, TABLE_SIN = range(5)
+TABLE_JINV, TABLE_JINV_DOT, TABLE_ROWS = 5, 11, 17
 
 
 def residual_tol(dtype) -> float:
@@ -68,62 +74,22 @@ def _residual_frames(robot: Robot, frames, R_t, p_t):
     return (*A.sub(p, p_t), *A.scale(0.5, e_rot))
 
 
-def _rows(cols):
-    """Row tuples of a matrix given as column tuples."""
-    return tuple(tuple(col[i] for col in cols) for i in range(len(cols[0])))
+def _det3(M, rows, cols):
+    """Determinant of the 3x3 minor of M (column tuples) on ``rows`` x ``cols``."""
+    (a, b, c), (d, e, f), (g, h, i) = (tuple(M[k][r] for k in cols) for r in rows)
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
-def lu_factor(M):
-    """LU factors of a small square matrix (row tuples) by Gaussian elimination with partial
-    pivoting, unrolled on scalars (elementwise under ``jax.vmap``: no LAPACK call per matrix).
-
-    Returns ``(pivot rows, multipliers, U rows, 1 / pivots, det)`` for :func:`lu_solve`; a
-    singular matrix gives non-finite entries.
-    """
-    n = len(M)
-    M = [list(r) for r in M]
-    piv, mult, inv = [], [], []
-    det = jnp.ones_like(M[0][0])
-    for k in range(n):
-        p, best = jnp.zeros((), jnp.int32) + k, jnp.abs(M[k][k])
-        for i in range(k + 1, n):
-            a = jnp.abs(M[i][k])
-            p, best = jnp.where(a > best, i, p), jnp.maximum(a, best)
-        row = list(M[k][k:])
-        for i in range(k + 1, n):
-            take = p == i
-            row = [jnp.where(take, M[i][j], r) for j, r in zip(range(k, n), row)]
-            M[i][k:] = [jnp.where(take, M[k][j], M[i][j]) for j in range(k, n)]
-        M[k][k:] = row
-        det = det * jnp.where(p == k, row[0], -row[0])
-        inv.append(1.0 / row[0])
-        m = [M[i][k] * inv[k] for i in range(k + 1, n)]
-        for i, mi in zip(range(k + 1, n), m):
-            M[i][k + 1:] = [M[i][j] - mi * M[k][j] for j in range(k + 1, n)]
-        piv.append(p)
-        mult.append(m)
-    return piv, mult, [tuple(r) for r in M], inv, det
-
-
-def lu_solve(factors, b):
-    """``x`` (tuple) with ``M x = b`` (tuple) from :func:`lu_factor`'s factors."""
-    piv, mult, U, inv, _ = factors
-    n = len(b)
-    b = list(b)
-    for k in range(n):
-        bk = b[k]
-        for i in range(k + 1, n):
-            bk, b[i] = jnp.where(piv[k] == i, b[i], bk), jnp.where(piv[k] == i, b[k], b[i])
-        b[k] = bk
-        for i, mi in zip(range(k + 1, n), mult[k]):
-            b[i] = b[i] - mi * bk
-    x = [None] * n
-    for k in reversed(range(n)):
-        acc = b[k]
-        for j in range(k + 1, n):
-            acc = acc - U[k][j] * x[j]
-        x[k] = acc * inv[k]
-    return tuple(x)
+def det6(cols):
+    """Determinant of a 6x6 matrix given as column 6-tuples, by Laplace expansion along the
+    first three rows (20 products of complementary 3x3 minors): no pivot, no division, no
+    data-dependent control (elementwise under ``jax.vmap``)."""
+    out = 0.0
+    for S in itertools.combinations(range(6), 3):
+        rest = tuple(k for k in range(6) if k not in S)
+        sign = -1.0 if (sum(S) - 3) % 2 else 1.0  # (-1)^(sum of rows + sum of columns), 0-based
+        out = out + sign * _det3(cols, (0, 1, 2), S) * _det3(cols, (3, 4, 5), rest)
+    return out
 
 
 def _cos_sin_poly(d):
@@ -147,33 +113,46 @@ def _rotate(c, s, d):
     return tuple(out_c), tuple(out_s)
 
 
-def _newton_cs(robot: Robot, q, c, s, R_t, p_t, q_knot, c_knot, s_knot):
-    """One Newton step on tuples: (q, cos, sin) -> the next, cos/sin by angle sums from the knot."""
-    frames = link_frames_cs(robot, tuple(zip(c, s)))
-    e = _residual_frames(robot, frames, R_t, p_t)
-    dq = lu_solve(lu_factor(_rows(jacobian_frames(robot, frames))), e)
-    q_new = tuple(qi - di for qi, di in zip(q, dq))
-    c_new, s_new = _rotate(c_knot, s_knot, tuple(qn - qk for qn, qk in zip(q_new, q_knot)))
-    return q_new, c_new, s_new
+def _vsub(a, b):
+    return tuple(x - y for x, y in zip(a, b))
+
+
+def _matvec(M, v):
+    """``M v`` on tuples (M row tuples)."""
+    return tuple(sum((m * x for m, x in zip(row, v)), 0.0) for row in M)
+
+
+def _refine(M, cols, b, x):
+    """``RATE_REFINE`` steps ``x <- x + M (b - J x)`` of iterative refinement towards
+    ``J x = b`` (J given by its column tuples ``cols``, M an approximate inverse of J)."""
+    def step(_, x):
+        Jx = tuple(sum((col[i] * xj for col, xj in zip(cols, x)), 0.0) for i in range(len(b)))
+        return tuple(xi + di for xi, di in zip(x, _matvec(M, _vsub(b, Jx))))
+
+    return jax.lax.fori_loop(0, RATE_REFINE, step, x)
 
 
 @jax.custom_jvp
-def _solve_cs(robot: Robot, R_t, p_t, knot, q0):
-    """(q, cos theta, sin theta) tuples at the pose (R_t rows, p_t) by ``SAMPLE_NEWTON`` Newton
-    steps from ``q0``; ``knot = (q, cos, sin)`` of a nearby solution (the angle-sum base)."""
+def _solve_cs(robot: Robot, R_t, p_t, knot, q0, M):
+    """(q, cos theta, sin theta) tuples at the pose (R_t rows, p_t) by ``CHORD_STEPS`` chord
+    steps ``q <- q - M e(q)`` from ``q0``, ``M`` (row tuples) the path table's inverse Jacobian
+    at the sample's time; ``knot = (q, cos, sin)`` of a nearby solution (the angle-sum base)."""
     q_k, c_k, s_k = knot
-    c, s = _rotate(c_k, s_k, tuple(a - b for a, b in zip(q0, q_k)))
-    q = q0
-    for _ in range(SAMPLE_NEWTON):
-        q, c, s = _newton_cs(robot, q, c, s, R_t, p_t, q_k, c_k, s_k)
-    return q, c, s
+
+    def step(_, x):
+        q, c, s = x
+        e = _residual_frames(robot, link_frames_cs(robot, tuple(zip(c, s))), R_t, p_t)
+        q = _vsub(q, _matvec(M, e))
+        return (q, *_rotate(c_k, s_k, _vsub(q, q_k)))
+
+    return jax.lax.fori_loop(0, CHORD_STEPS, step, (q0, *_rotate(c_k, s_k, _vsub(q0, q_k))))
 
 
 @_solve_cs.defjvp
 def _solve_cs_jvp(primals, tangents):
-    robot, R_t, p_t, knot, q0 = primals
-    d_robot, dR, dp, _, _ = tangents
-    q, c, s = _solve_cs(robot, R_t, p_t, knot, q0)
+    robot, R_t, p_t, knot, q0, M = primals
+    d_robot, dR, dp, _, _, _ = tangents
+    q, c, s = _solve_cs(robot, R_t, p_t, knot, q0, M)
 
     def residual(r, R, p):
         # theta = dh_theta + q at fixed q: cos/sin turned by the change of dh_theta (zero here)
@@ -181,8 +160,8 @@ def _solve_cs_jvp(primals, tangents):
         return _residual_frames(r, link_frames_cs(r, tuple(zip(cr, sr))), R, p)
 
     _, de = jax.jvp(residual, (robot, R_t, p_t), (d_robot, dR, dp))
-    frames = link_frames_cs(robot, tuple(zip(c, s)))
-    dq = tuple(-x for x in lu_solve(lu_factor(_rows(jacobian_frames(robot, frames))), de))
+    cols = jacobian_frames(robot, link_frames_cs(robot, tuple(zip(c, s))))
+    dq = tuple(-x for x in _refine(M, cols, de, _matvec(M, de)))
     dth = tuple(dq[i] + d_robot.dh_theta[i] for i in range(len(q)))
     return (q, c, s), (dq, tuple(-si * di for si, di in zip(s, dth)), tuple(ci * di for ci, di in zip(c, dth)))
 
@@ -192,24 +171,21 @@ def _vee(S):
     return (0.5 * (S[2][1] - S[1][2]), 0.5 * (S[0][2] - S[2][0]), 0.5 * (S[1][0] - S[0][1]))
 
 
-def _rates(robot: Robot, c, s, R, Rd, Rdd, pd, pdd):
-    """qd, qdd (tuples) and the factors of J at a solution given by its cos/sin (tuples)."""
-    frames = link_frames_cs(robot, tuple(zip(c, s)))
-    factors = lu_factor(_rows(jacobian_frames(robot, frames)))
+def _twist_jet(R, Rd, Rdd):
+    """Angular velocity and acceleration (3-tuples) of the orientation R(t) (row tuples)."""
     Rt = A.transpose(R)
     w = _vee(A.matmul(Rd, Rt))
     wd = _vee(tuple(tuple(x + y for x, y in zip(r1, r2))
                     for r1, r2 in zip(A.matmul(Rdd, Rt), A.matmul(Rd, A.transpose(Rd)))))
-    qd = lu_solve(factors, (*pd, *w))
+    return w, wd
 
+
+def _jacobian_dot(robot: Robot, c, s, qd):
+    """Column tuples of ``J'`` along ``theta' = qd`` (cos' = -sin qd, sin' = cos qd)."""
     def jac(cc, ss):
         return jacobian_frames(robot, link_frames_cs(robot, tuple(zip(cc, ss))))
 
-    # J' qd: J along theta' = qd, i.e. cos' = -sin qd, sin' = cos qd
-    _, Jd = jax.jvp(jac, (c, s), (tuple(-si * v for si, v in zip(s, qd)), tuple(ci * v for ci, v in zip(c, qd))))
-    Jd_qd = tuple(sum((Jd[j][i] * qd[j] for j in range(len(qd))), 0.0) for i in range(6))
-    qdd = lu_solve(factors, tuple(a - b for a, b in zip((*pdd, *wd), Jd_qd)))
-    return qd, qdd, factors
+    return jax.jvp(jac, (c, s), (tuple(-si * v for si, v in zip(s, qd)), tuple(ci * v for ci, v in zip(c, qd))))[1]
 
 
 def _as_tuples(R, p):
@@ -234,11 +210,7 @@ def pose_residual(robot: Robot, q, R_t, p_t):
 def _newton(robot: Robot, q, R_t, p_t, max_step=None):
     """One Newton step (optionally limited to ``max_step`` rad) on arrays; a non-finite step
     keeps the last iterate (the residual then flags it)."""
-    th = robot.dh_theta + q
-    cs = tuple(zip(jnp.cos(th), jnp.sin(th)))
-    frames = link_frames_cs(robot, cs)
-    e = _residual_frames(robot, frames, *_as_tuples(R_t, p_t))
-    dq = jnp.stack(lu_solve(lu_factor(_rows(jacobian_frames(robot, frames))), e))
+    dq = jnp.linalg.solve(jacobian(robot, q), pose_residual(robot, q, R_t, p_t))
     if max_step is not None:
         norm = jnp.sqrt(jnp.sum(dq * dq))
         dq = dq * jnp.minimum(1.0, max_step / jnp.maximum(norm, max_step * 1e-12))
@@ -256,14 +228,10 @@ def solve_pose(robot: Robot, R_t, p_t, q_guess):
     to the pose and the robot's parameters by the implicit function theorem (module
     docstring); none with respect to ``q_guess``.
     """
-    factors = lu_factor(_rows(jacobian_frames(robot, link_frames_cs(
-        robot, tuple(zip(jnp.cos(robot.dh_theta + q_guess), jnp.sin(robot.dh_theta + q_guess)))))))
-    Rt, pt = _as_tuples(R_t, p_t)
+    factors = jax.scipy.linalg.lu_factor(jacobian(robot, q_guess))
 
     def step(_, q):
-        th = robot.dh_theta + q
-        e = _residual_frames(robot, link_frames_cs(robot, tuple(zip(jnp.cos(th), jnp.sin(th)))), Rt, pt)
-        q_new = q - jnp.stack(lu_solve(factors, e))
+        q_new = q - jax.scipy.linalg.lu_solve(factors, pose_residual(robot, q, R_t, p_t))
         return jnp.where(jnp.all(jnp.isfinite(q_new)), q_new, q)
 
     return jax.lax.fori_loop(0, POLISH_STEPS, step, q_guess)
@@ -327,15 +295,52 @@ def track(robot: Robot, pose_fn, q0, t):
     return jax.lax.stop_gradient(q)
 
 
-def solve_path(robot: Robot, pose_jet_fn, q0, duration):
-    """Path table (PATH_KNOTS + 1, 5, 6) at the knots ``tau_j = j duration / PATH_KNOTS``:
-    per knot the rows q [rad], qd [rad/s], qdd [rad/s^2], cos theta and sin theta
-    (``theta = dh_theta + q``; rows ``TABLE_*``); ``table[0, TABLE_Q]`` is ``q0``.
+def _knot(robot: Robot, pose_jet_fn, steps, tau, q):
+    """One row (TABLE_ROWS, 6) of the path table at ``tau`` by ``steps`` damped Newton steps
+    from ``q``; qd, qdd by ``J^-1`` and one refinement step each."""
+    R, Rd, Rdd, p, pd, pdd = pose_jet_fn(tau)
+    Rt, pt = _as_tuples(R, p)
+    th = robot.dh_theta + q
+    base = (q, tuple(jnp.cos(th)), tuple(jnp.sin(th)))
 
-    One ``lax.scan`` along the knots from the start configuration ``q0``: each knot starts from
-    the second-order Taylor prediction of the knot before it, then ``PATH_NEWTON`` Newton steps
-    limited to ``START_MAX_STEP`` rad, so the table stays on the start's branch. No derivative
-    (warm starts; every sample is solved again by :func:`joint_motion`).
+    def newton(_, x):  # on cos/sin turned from the seed's by the angle sums (no libm call)
+        q, c, s = x
+        frames = link_frames_cs(robot, tuple(zip(c, s)))
+        e = jnp.stack(_residual_frames(robot, frames, Rt, pt))
+        dq = jnp.linalg.solve(jnp.stack([jnp.stack(col) for col in jacobian_frames(robot, frames)], axis=1), e)
+        dq = dq * jnp.minimum(1.0, START_MAX_STEP / jnp.maximum(jnp.sqrt(jnp.sum(dq * dq)), START_MAX_STEP * 1e-12))
+        q_new = q - dq
+        q_new = jnp.where(jnp.all(jnp.isfinite(q_new)), q_new, q)
+        return (q_new, *_rotate(base[1], base[2], tuple(q_new - base[0])))
+
+    q = jax.lax.fori_loop(0, steps, newton, base)[0]
+    th = robot.dh_theta + q
+    c, s = jnp.cos(th), jnp.sin(th)
+    cols = jacobian_frames(robot, link_frames_cs(robot, tuple(zip(c, s))))
+    J = jnp.stack([jnp.stack(col) for col in cols], axis=1)
+    Jinv = jnp.linalg.inv(J)
+    w, wd = _twist_jet(*(_as_tuples(X, p)[0] for X in (R, Rd, Rdd)))
+    v = jnp.concatenate([pd, jnp.stack(w)])
+    qd = Jinv @ v
+    qd = qd + Jinv @ (v - J @ qd)
+    Jd = jnp.stack([jnp.stack(col) for col in _jacobian_dot(robot, tuple(c), tuple(s), tuple(qd))], axis=1)
+    a = jnp.concatenate([pdd, jnp.stack(wd)]) - Jd @ qd
+    qdd = Jinv @ a
+    qdd = qdd + Jinv @ (a - J @ qdd)
+    return jnp.concatenate([jnp.stack([q, qd, qdd, c, s]), Jinv, -Jinv @ Jd @ Jinv])
+
+
+def solve_path(robot: Robot, pose_jet_fn, q0, duration):
+    """Path table (PATH_KNOTS + 1, TABLE_ROWS, 6) at the knots ``tau_j = j duration / PATH_KNOTS``:
+    per knot the rows q [rad], qd [rad/s], qdd [rad/s^2], cos theta and sin theta
+    (``theta = dh_theta + q``), then the six rows of ``J^-1`` and the six of its time derivative
+    ``-J^-1 J' J^-1`` (rows ``TABLE_*``); ``table[0, TABLE_Q]`` is ``q0``.
+
+    A ``lax.scan`` over blocks of ``PATH_BLOCK`` consecutive knots, solved side by side: each
+    knot of a block starts from the second-order Taylor prediction of the last knot of the
+    block before (knot 0: ``q0``), then ``PATH_NEWTON`` Newton steps limited to
+    ``START_MAX_STEP`` rad, so the table stays on the start's branch. No derivative (warm
+    starts and preconditioners; every sample is solved again by :func:`joint_motion`).
 
     Args:
       pose_jet_fn: ``tau -> (R, R', R'', p, p', p'')`` the target pose along the path and its
@@ -344,43 +349,37 @@ def solve_path(robot: Robot, pose_jet_fn, q0, duration):
       duration: () the path's duration [s].
     """
     robot, q0, duration = (jax.lax.stop_gradient(x) for x in (robot, q0, duration))
-    h = duration / PATH_KNOTS
-    taus = duration * jnp.arange(PATH_KNOTS + 1, dtype=q0.dtype) / PATH_KNOTS
-    steps = jnp.where(jnp.arange(PATH_KNOTS + 1) == 0, 0.0, h).astype(q0.dtype)
+    taus = duration * jnp.arange(1, PATH_KNOTS + 1, dtype=q0.dtype).reshape(-1, PATH_BLOCK) / PATH_KNOTS
+    knot = functools.partial(_knot, robot, pose_jet_fn, PATH_NEWTON)
+    first = _knot(robot, pose_jet_fn, 1, jnp.zeros_like(duration), q0)
 
-    def step(carry, x):
-        tau, dt = x
-        q, qd, qdd = carry
-        R, Rd, Rdd, p, pd, pdd = pose_jet_fn(tau)
-        q_new = jax.lax.fori_loop(0, PATH_NEWTON, lambda _, y: _newton(robot, y, R, p, START_MAX_STEP),
-                                  q + dt * qd + 0.5 * dt * dt * qdd)
-        th = robot.dh_theta + q_new
-        c, s = jnp.cos(th), jnp.sin(th)
-        Rt, pt = _as_tuples(R, p)
-        (Rdt, pdt), (Rddt, pddt) = _as_tuples(Rd, pd), _as_tuples(Rdd, pdd)
-        qd_new, qdd_new, _ = _rates(robot, tuple(c), tuple(s), Rt, Rdt, Rddt, pdt, pddt)
-        qd_new, qdd_new = jnp.stack(qd_new), jnp.stack(qdd_new)
-        return (q_new, qd_new, qdd_new), jnp.stack([q_new, qd_new, qdd_new, c, s])
+    def block(last, tau):
+        tau0 = last[0]
+        q, qd, qdd = last[1][TABLE_Q], last[1][TABLE_QD], last[1][TABLE_QDD]
+        dt = (tau - tau0)[:, None]
+        rows = jax.vmap(knot)(tau, q[None] + dt * qd[None] + 0.5 * dt * dt * qdd[None])
+        return (tau[-1], rows[-1]), rows
 
-    zero = jnp.zeros_like(q0)
-    _, table = jax.lax.scan(step, (q0, zero, zero), (taus, steps))
-    return jax.lax.stop_gradient(table)
+    _, rows = jax.lax.scan(block, (jnp.zeros_like(duration), first), taus)
+    return jax.lax.stop_gradient(jnp.concatenate([first[None], rows.reshape(PATH_KNOTS, TABLE_ROWS, -1)]))
 
 
 def joint_motion(robot: Robot, R, p, table, t, duration):
     """q, qd, qdd, (cos, sin) of theta (n-tuples) and valid at time t [s] from the path table.
 
-    The seed is the second-order Taylor expansion of the nearest knot of ``table``
-    (:func:`solve_path`), with cos and sin of the knot turned by the angle-sum polynomials;
-    ``SAMPLE_NEWTON`` Newton steps reach the pose (derivatives by the implicit function
-    theorem; none through the table); qd, qdd by one LU of ``J`` at the solution:
-    ``qd = J^-1 [p'; w]``, ``qdd = J^-1 ([p''; w'] - J' qd)``. ``valid``: the residual at q
-    within :func:`residual_tol`, q finite and within ``SEED_MAX_ANGLE`` of the knot.
+    From the nearest knot of ``table`` (:func:`solve_path`): the seed is its second-order
+    Taylor expansion in time, ``M = J^-1 + dt (J^-1)'`` the inverse Jacobian at t to second
+    order; ``CHORD_STEPS`` chord steps ``q <- q - M e(q)`` reach the pose, with cos and sin of
+    the knot turned by the angle-sum polynomials (derivatives by the implicit function theorem;
+    none through the table). qd, qdd solve ``J qd = [p'; w]``, ``J qdd = [p''; w'] - J' qd``
+    with J at the solution, by ``M`` and ``RATE_REFINE`` steps of iterative refinement (no
+    factorisation per sample). ``valid``: the residual at q within :func:`residual_tol`, q
+    finite and within ``SEED_MAX_ANGLE`` of the knot.
 
     Args:
       R: tool orientation as row tuples of :class:`jaxenergy._algebra.J2` (value, d/dt, d2/dt2).
       p: tool point as a 3-tuple of ``J2`` [m].
-      table: (PATH_KNOTS + 1, 5, 6) the path table; t: () time; duration: () [s].
+      table: (PATH_KNOTS + 1, TABLE_ROWS, 6) the path table; t: () time; duration: () [s].
     """
     table, t_s, duration = (jax.lax.stop_gradient(x) for x in (table, t, duration))
     m = table.shape[0] - 1
@@ -390,6 +389,7 @@ def joint_motion(robot: Robot, R, p, table, t, duration):
     dt = (u - j) * (duration / m)
     n = table.shape[-1]
     q_k, qd_k, qdd_k, c_k, s_k = (tuple(row[r, i] for i in range(n)) for r in range(5))
+    M = tuple(tuple(row[TABLE_JINV + i, k] + dt * row[TABLE_JINV_DOT + i, k] for k in range(n)) for i in range(n))
     q0 = tuple(q_k[i] + dt * (qd_k[i] + 0.5 * dt * qdd_k[i]) for i in range(n))
 
     def part(jets, k):
@@ -397,9 +397,16 @@ def joint_motion(robot: Robot, R, p, table, t, duration):
 
     Rv, Rd, Rdd = part(R, "v"), part(R, "d"), part(R, "dd")
     pv, pd, pdd = (tuple(getattr(x, k) for x in p) for k in ("v", "d", "dd"))
-    q, c, s = _solve_cs(robot, Rv, pv, (q_k, c_k, s_k), q0)
-    qd, qdd, _ = _rates(robot, c, s, Rv, Rd, Rdd, pd, pdd)
-    e = _residual_frames(robot, link_frames_cs(robot, tuple(zip(c, s))), Rv, pv)
+    q, c, s = _solve_cs(robot, Rv, pv, (q_k, c_k, s_k), q0, M)
+    frames = link_frames_cs(robot, tuple(zip(c, s)))
+    e = _residual_frames(robot, frames, Rv, pv)
+    cols = jacobian_frames(robot, frames)
+    w, wd = _twist_jet(Rv, Rd, Rdd)
+    v = (*pd, *w)
+    qd = _refine(M, cols, v, _matvec(M, v))
+    Jd = _jacobian_dot(robot, c, s, qd)
+    a = _vsub((*pdd, *wd), tuple(sum((col[i] * x for col, x in zip(Jd, qd)), 0.0) for i in range(6)))
+    qdd = _refine(M, cols, a, _matvec(M, a))
     tol = residual_tol(table.dtype)
     valid = functools.reduce(jnp.logical_and, [jnp.abs(x) <= tol for x in e]
                              + [jnp.abs(q[i] - q_k[i]) <= SEED_MAX_ANGLE for i in range(n)])
@@ -408,8 +415,8 @@ def joint_motion(robot: Robot, R, p, table, t, duration):
 
 def manipulability_cs(robot: Robot, cs):
     """``|det J|`` (the manipulability of a 6-joint arm) from cos, sin of theta (tuples)."""
-    return jnp.abs(lu_factor(_rows(jacobian_frames(robot, link_frames_cs(robot, cs))))[4])
+    return jnp.abs(det6(jacobian_frames(robot, link_frames_cs(robot, cs))))
 
 
-__all__ = ["IKConvergenceError", "converged", "joint_motion", "lu_factor", "lu_solve",
+__all__ = ["IKConvergenceError", "converged", "det6", "joint_motion",
            "manipulability_cs", "pose_residual", "residual_tol", "solve_path", "solve_pose", "solve_start", "track"]

@@ -12,6 +12,7 @@ import pytest
 from jaxenergy import ik as ik_mod
 from jaxenergy import ik_numeric
 from jaxenergy.errors import IKConvergenceError, UnreachableError
+from jaxenergy.kinematics import jacobian
 from jaxenergy.optimizer import OptimizerOptions, optimize
 from jaxenergy.pipeline import sample
 from jaxenergy.profiles import nominal_params, orientation
@@ -156,28 +157,18 @@ def test_path_table_equals_per_sample_continuation(which):
     assert np.isfinite(dq).all()
 
 
-def test_lu_factor_solve_against_numpy():
-    """The unrolled LU (partial pivoting) solves and its determinant against NumPy, on random
-    matrices and on ones whose leading entries are zero (pivoting needed)."""
+def test_det6_against_numpy():
+    """The Laplace-expansion determinant against NumPy's, on random matrices and on ones whose
+    leading entries are zero (where an elimination without pivoting fails)."""
     rng = np.random.default_rng(3)
     M = rng.normal(size=(40, 6, 6))
-    M[:10, 0, 0] = 0.0  # a zero first pivot
-    M[10:20] = (np.triu(rng.normal(size=(10, 6, 6))) + 3.0 * np.eye(6))[:, rng.permutation(6)]  # rows of a triangle
-    M[20:25] = np.eye(6)[rng.permutation(6)]  # permutation matrices
-    b = rng.normal(size=(40, 6))
+    M[:10, 0, 0] = 0.0
+    M[10:20] = (np.triu(rng.normal(size=(10, 6, 6))) + 3.0 * np.eye(6))[:, rng.permutation(6)]
+    M[20:25] = np.eye(6)[rng.permutation(6)]  # permutation matrices: det +-1
 
-    @jax.jit
-    def solve(M, b):
-        def one(M, b):
-            f = ik_numeric.lu_factor(tuple(tuple(M[i, j] for j in range(6)) for i in range(6)))
-            return jnp.stack(ik_numeric.lu_solve(f, tuple(b[i] for i in range(6)))), f[4]
-        return jax.vmap(one)(M, b)
-
-    x, det = jax.device_get(solve(jnp.asarray(M), jnp.asarray(b)))
-    ok = np.abs(np.linalg.det(M)) > 1e-8
-    assert ok.sum() >= 30
-    np.testing.assert_allclose(x[ok], np.linalg.solve(M[ok], b[ok][..., None])[..., 0], rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(det, np.linalg.det(M), rtol=1e-10, atol=1e-12)
+    det = jax.device_get(jax.jit(jax.vmap(lambda m: ik_numeric.det6(tuple(tuple(m[i, j] for i in range(6))
+                                                                            for j in range(6)))))(jnp.asarray(M)))
+    np.testing.assert_allclose(det, np.linalg.det(M), rtol=1e-12, atol=1e-12)
 
 
 def test_angle_sum_polynomials():
@@ -205,10 +196,13 @@ def test_path_table_rates_equal_closed_form():
         return table, jnp.stack(js.q, -1), jnp.stack(js.qd, -1), jnp.stack(js.qdd, -1)
 
     table, q, qd, qdd = jax.device_get(run(params))
-    assert table.shape == (ik_numeric.PATH_KNOTS + 1, 5, 6)
+    assert table.shape == (ik_numeric.PATH_KNOTS + 1, ik_numeric.TABLE_ROWS, 6)
     np.testing.assert_allclose(ik_mod.unwrap_near(table[:, ik_numeric.TABLE_Q], q), q, atol=Q_TOL, rtol=0)
     np.testing.assert_allclose(table[:, ik_numeric.TABLE_QD], qd, atol=RATE_TOL, rtol=0)
     np.testing.assert_allclose(table[:, ik_numeric.TABLE_QDD], qdd, atol=RATE_TOL * 10, rtol=0)
     theta = table[:, ik_numeric.TABLE_Q] + np.asarray(robot.dh_theta)
     np.testing.assert_allclose(table[:, ik_numeric.TABLE_COS], np.cos(theta), atol=1e-15, rtol=0)
     np.testing.assert_allclose(table[:, ik_numeric.TABLE_SIN], np.sin(theta), atol=1e-15, rtol=0)
+    J = np.stack([np.asarray(jacobian(robot, jnp.asarray(x))) for x in table[:, ik_numeric.TABLE_Q]])
+    inv = table[:, ik_numeric.TABLE_JINV:ik_numeric.TABLE_JINV + 6]
+    np.testing.assert_allclose(inv @ J, np.broadcast_to(np.eye(6), J.shape), atol=1e-12, rtol=0)
