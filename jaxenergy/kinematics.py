@@ -27,16 +27,10 @@ def dh_transform_cs(a, d, alpha, ct, st):
 
 def link_frames(robot: Robot, q):
     """World poses (R_0i, p_0i) of DH frames 1..n as tuples."""
-    return link_frames_cs(robot, [(jnp.cos(robot.dh_theta[i] + q[i]), jnp.sin(robot.dh_theta[i] + q[i]))
-                                  for i in range(robot.n_joints)])
-
-
-def link_frames_cs(robot: Robot, cs):
-    """:func:`link_frames` from ``cs[i] = (cos theta_i, sin theta_i)``, ``theta_i = dh_theta_i + q_i``."""
     frames = []
     R, p = None, None
     for i in range(robot.n_joints):
-        Ri, pi = dh_transform_cs(robot.dh_a[i], robot.dh_d[i], robot.dh_alpha[i], cs[i][0], cs[i][1])
+        Ri, pi = dh_transform(robot.dh_a[i], robot.dh_d[i], robot.dh_alpha[i], robot.dh_theta[i] + q[i])
         if R is None:
             R, p = Ri, pi
         else:
@@ -75,17 +69,11 @@ def fk(robot: Robot, q):
       R_0e: (3, 3) TCP orientation (flange frame n turned by ``robot.tool_rotation``, if set);
       p_0e: (3,) tool point [m].
     """
-    R, p = tool_pose_frames(robot, link_frames(robot, q))
-    return A.mat_to_array(R), A.to_array(p)
-
-
-def tool_pose_frames(robot: Robot, frames):
-    """:func:`fk` as tuples (R rows, p) from the link frames (:func:`link_frames_cs`)."""
-    R, p = frames[-1]
+    R, p = link_frames(robot, q)[-1]
     p_e = _tool(robot, R, p)
     if robot.tool_rotation is not None:  # T_0e = T_0n T_n,tcp
         R = A.matmul(R, A.mat(robot.tool_rotation))
-    return R, p_e
+    return A.mat_to_array(R), A.to_array(p_e)
 
 
 def jacobian(robot: Robot, q):
@@ -95,22 +83,18 @@ def jacobian(robot: Robot, q):
       J: (6, n); rows 0-2 linear velocity of the tool point [m/s per rad/s],
       rows 3-5 angular velocity [rad/s per rad/s].
     """
-    return jnp.stack([jnp.stack(col) for col in jacobian_frames(robot, link_frames(robot, q))], axis=1)
-
-
-def jacobian_frames(robot: Robot, frames):
-    """:func:`jacobian` as n column 6-tuples from the link frames (:func:`link_frames_cs`)."""
+    frames = link_frames(robot, q)
     R_e, p_e = frames[-1]
     p_e = _tool(robot, R_e, p_e)
-    zero = jnp.zeros_like(p_e[0])
+    zero = jnp.zeros_like(q[0])
     z_prev, o_prev = (zero, zero, zero + 1.0), (zero, zero, zero)
     cols = []
     for i in range(robot.n_joints):
         jv = A.cross(z_prev, A.sub(p_e, o_prev))
-        cols.append((*jv, *z_prev))
+        cols.append(jnp.stack([*jv, *z_prev]))
         R_i, o_prev = frames[i]
         z_prev = A.column(R_i, 2)
-    return tuple(cols)
+    return jnp.stack(cols, axis=1)
 
 
 def det_jacobian_ur(robot: Robot, q):

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 from jaxenergy import _algebra as A
 from jaxenergy import ik as ik_mod
 from jaxenergy import ik_numeric
-from jaxenergy.kinematics import det_jacobian_ur_cs
+from jaxenergy.kinematics import det_jacobian_ur_cs, jacobian
 from jaxenergy.path import nominal_rotation_jet, position_jet, speed_law, trapezoidal_law
 from jaxenergy.robot import Robot
 from jaxenergy.rotation import rpy_matrix_cs, rpy_to_matrix
@@ -118,10 +118,9 @@ class IKStrategy(NamedTuple):
     Attributes:
       start: ``(robot, task, R, p, pose_fn) -> start``, the *IK start* that fixes which
         solution the path follows, from the tool pose (R, p) at t0 (``pose_fn``: ``tau -> (R,
-        R', R'', p, p', p'')`` the pose and its time derivatives along the path): the UR
-        closed form's branch (a sign triple (3,) nearest ``task.ik_reference``), the numerical
-        IK's path table (PATH_KNOTS + 1, 5, n) of q, qd, qdd, cos and sin at its knots, whose
-        ``[0, TABLE_Q]`` is its start configuration (:func:`jaxenergy.ik_numeric.solve_path`).
+        p)`` along the path): the UR closed form's branch (a sign triple (3,) nearest
+        ``task.ik_reference``), the numerical IK's path table (PATH_KNOTS + 1, n) [rad] whose
+        row 0 is its start configuration (:func:`jaxenergy.ik_numeric.solve_path`).
       joint_state: ``(robot, task, rpy_fn, start, t, law_fn) -> JointState`` at time t.
       manipulability: ``(robot, JointState) -> m = |det J|`` of that joint state.
       closed_form: every pose is solved exactly, so an unreachable pose is proven so (the
@@ -146,21 +145,14 @@ def _start_numeric(robot: Robot, task: Task, R, p, pose_fn):
     return ik_numeric.solve_path(robot, pose_fn, q0, jnp.asarray(task.duration, R.dtype))
 
 
-def _tool_pose_jet_arrays(task: Task, rpy_fn: OrientationFn, t, law_fn: ProgressFn | None = None):
-    """(R, R', R'', p, p', p'') arrays ((3, 3), (3,)) of :func:`tool_pose_jet`."""
-    R, p = tool_pose_jet(task, rpy_fn, t, law_fn)
-    return (*(A.mat_to_array(tuple(tuple(getattr(x, k) for x in row) for row in R)) for k in ("v", "d", "dd")),
-            *(jnp.stack([getattr(x, k) for x in p]) for k in ("v", "d", "dd")))
-
-
 def select_branch(robot: Robot, task: Task, rpy_fn: OrientationFn, t0=None, law_fn: ProgressFn | None = None):
     """The IK start at t0 (default 0) of the robot's IK (:attr:`IKStrategy.start`): the sign
     triple (3,) of the valid closed-form branch nearest ``task.ik_reference``, or the numerical
-    IK's path table from the start configuration reached from it (its ``[0, TABLE_Q]``;
+    IK's path table from the start configuration reached from it (row 0;
     :func:`jaxenergy.ik_numeric.solve_path`)."""
     t0 = jnp.zeros(()) if t0 is None else t0
     R, p = tool_pose(task, rpy_fn, t0, law_fn)
-    return ik_strategy(robot).start(robot, task, R, p, lambda tau: _tool_pose_jet_arrays(task, rpy_fn, tau, law_fn))
+    return ik_strategy(robot).start(robot, task, R, p, lambda tau: tool_pose(task, rpy_fn, tau, law_fn))
 
 
 def joint_state(robot: Robot, task: Task, rpy_fn: OrientationFn, start, t,
@@ -191,19 +183,28 @@ def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, q_start
                         law_fn: ProgressFn | None = None) -> JointState:
     """:func:`joint_state` by the numerical IK (:mod:`jaxenergy.ik_numeric`), any 6-joint arm.
 
-    q by Newton steps from the path table ``q_start`` (:func:`select_branch`) at t
-    (:func:`jaxenergy.ik_numeric.joint_motion`), differentiable by the implicit function
-    theorem; qd and qdd from the tool pose's Taylor jet through one LU of ``J``; the (cos, sin)
-    pairs carried by the Newton steps (no trigonometric call); each q within pi of
+    q by Newton polish from the path table ``q_start`` (:func:`select_branch`) interpolated at
+    t (:func:`jaxenergy.ik_numeric.seed`), differentiable by the implicit function theorem; qd
+    and qdd from the tool pose's Taylor jet through ``J^-1``; each q within pi of
     ``task.ik_reference`` as in the closed form.
     """
     dtype = jnp.result_type(t)
     Rj, pj = tool_pose_jet(task, rpy_fn, t, law_fn)
-    q, qd, qdd, cs, valid = ik_numeric.joint_motion(robot, Rj, pj, jnp.asarray(q_start, dtype), t,
-                                                    jnp.asarray(task.duration, dtype))
+
+    def part(jets, k):
+        return jnp.stack([jnp.stack([getattr(x, k) for x in row]) for row in jets])
+
+    R, Rd, Rdd = part(Rj, "v"), part(Rj, "d"), part(Rj, "dd")
+    p, pd, pdd = (jnp.stack([getattr(x, k) for x in pj]) for k in ("v", "d", "dd"))
+    guess = ik_numeric.seed(jnp.asarray(q_start, dtype), t, jnp.asarray(task.duration, dtype))
+    q = ik_numeric.solve_pose(robot, R, p, guess)
+    valid = ik_numeric.converged(robot, q, R, p)
+    qd, qdd = ik_numeric.joint_rates(robot, q, R, Rd, Rdd, pd, pdd)
     ref = _task_vec(task.ik_reference, dtype)
-    qs = tuple(ik_mod.unwrap_near(q[i], ref[i]) for i in range(robot.n_joints))
-    return JointState(qs, qd, qdd, cs, valid)
+    n = robot.n_joints
+    qs = tuple(ik_mod.unwrap_near(q[i], ref[i]) for i in range(n))
+    cs = tuple(A.cis(robot.dh_theta[i] + q[i]) for i in range(n))
+    return JointState(qs, tuple(qd[i] for i in range(n)), tuple(qdd[i] for i in range(n)), cs, valid)
 
 
 IK_STRATEGIES = {
@@ -213,7 +214,8 @@ IK_STRATEGIES = {
                      closed_form=True),
     # any 6-joint arm: Newton along the path; m(q) = |det J| by unrolled elimination
     "numeric": IKStrategy(start=_start_numeric, joint_state=joint_state_numeric,
-                          manipulability=lambda robot, js: ik_numeric.manipulability_cs(robot, js.cs),
+                          manipulability=lambda robot, js: jnp.abs(
+                              ik_numeric.inverse_det(jacobian(robot, jnp.stack(js.q)))[1]),
                           closed_form=False),
 }
 

@@ -15,12 +15,7 @@ blocked on, the first run dropped, the median of the rest.
 
 Usage:
   python scripts/bench_ik.py [--ks 1,64,1024] [--stages joint_state,pipeline] [--repeats 5]
-                             [--dtype float64] [--json] [--cost]
-
-``--cost``: XLA's cost analysis per sample (FLOP, transcendental calls, bytes) of four kernels
-of each IK at the first K: the IK start (the numerical IK's path table), the joint state as the
-``joint_state`` stage keeps it (q alone: XLA drops the rates), q with qd and qdd, and the
-pipeline; the table's cost is spread over the N samples of its motion.
+                             [--dtype float64] [--json]
 
 Each row is also written to stderr as soon as it is measured. The agreement check needs the
 ``joint_state`` stage (it is skipped, and said so, without it).
@@ -58,20 +53,6 @@ Q_TOL = 1e-10  # rad, float64: the issue's agreement bound
 
 
 def kernels(robot, task, t):
-    def start(params):
-        return jax.vmap(lambda p: select_branch(robot, task, orientation(task, "poly5", p), t[0]))(params)
-
-    def rates(params):  # q, qd, qdd (the joint_state stage keeps q alone: XLA drops the rates)
-        def one(p):
-            fn = orientation(task, "poly5", p)
-            b = select_branch(robot, task, fn, t[0])
-
-            def total(ti):
-                js = joint_state(robot, task, fn, b, ti)
-                return sum(js.q) + sum(js.qd) + sum(js.qdd)
-            return jnp.sum(jax.vmap(total)(t))
-        return jax.vmap(one)(params)
-
     def states(params):
         def one(p):
             fn = orientation(task, "poly5", p)
@@ -86,17 +67,7 @@ def kernels(robot, task, t):
             return jnp.sum(jax.vmap(lambda ti: sample(robot, task, fn, b, ti).drawn)(t))
         return jax.vmap(one)(params)
 
-    return {"joint_state": jax.jit(states), "pipeline": jax.jit(energy), "start": jax.jit(start),
-            "joint_rates": jax.jit(rates)}
-
-
-def cost(fn, arg, samples):
-    """FLOP and transcendental calls per sample of a kernel by XLA's cost analysis (loop bodies
-    counted once, as XLA counts them)."""
-    ca = fn.lower(arg).compile().cost_analysis()
-    ca = ca[0] if isinstance(ca, list) else ca
-    return {"flops": ca.get("flops", 0.0) / samples, "transcendentals": ca.get("transcendentals", 0.0) / samples,
-            "bytes": ca.get("bytes accessed", 0.0) / samples}
+    return {"joint_state": jax.jit(states), "pipeline": jax.jit(energy)}
 
 
 def timed(fn, arg, repeats):
@@ -118,9 +89,6 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--dtype", default="float64", choices=("float64", "float32"))
     ap.add_argument("--json", action="store_true")
-    ap.add_argument("--cost", action="store_true",
-                    help="also XLA's FLOP, transcendental and byte counts per sample of the IK start, q alone, "
-                         "the joint state and the pipeline, at the first K")
     args = ap.parse_args()
     stages = [x for x in args.stages.split(",") if x]
     for x in stages:
@@ -136,13 +104,6 @@ def main() -> int:
     report = {"device": jax.devices()[0].device_kind, "platform": jax.default_backend(), "dtype": args.dtype,
               "samples_per_candidate": int(t.shape[0]), "load_average": os.getloadavg(), "rows": []}
     ok = True
-    if args.cost:
-        K = int(args.ks.split(",")[0])
-        params = jnp.asarray(rng.uniform(lo, hi, (K, lo.size)), dtype)
-        report["cost_per_sample"] = {kind: {stage: cost(fn, params, K * t.shape[0])
-                                            for stage, fn in kernels(robot, task, t).items()}
-                                     for kind, robot in robots.items()}
-        print(json.dumps(report["cost_per_sample"]), file=sys.stderr, flush=True)
     for K in (int(k) for k in args.ks.split(",")):
         params = jnp.asarray(rng.uniform(lo, hi, (K, lo.size)), dtype)
         outs = {}
@@ -172,10 +133,6 @@ def main() -> int:
             print(f"  K={row['K']:6d} {row['stage']:12s} closed {row['closed_samples_per_s']:12.4g} /s  numeric "
                   f"{row['numeric_samples_per_s']:12.4g} /s  ratio {row['numeric_over_closed']:.3f}  (compile "
                   f"{row['closed_compile_s']:.1f} s / {row['numeric_compile_s']:.1f} s)")
-        for kind, stages_ in report.get("cost_per_sample", {}).items():
-            print(f"  {kind:8s} per sample: " + "; ".join(
-                f"{s} {c['flops']:.0f} FLOP, {c['transcendentals']:.1f} transc., {c['bytes']:.0f} B"
-                for s, c in stages_.items()))
         print(f"  max |q numeric - q closed| = {report.get('max_q_difference_rad', 'not checked')} rad; check "
               f"{'ok' if ok else 'FAILED'}")
     return 0 if ok else 1

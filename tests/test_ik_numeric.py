@@ -12,7 +12,6 @@ import pytest
 from jaxenergy import ik as ik_mod
 from jaxenergy import ik_numeric
 from jaxenergy.errors import IKConvergenceError, UnreachableError
-from jaxenergy.kinematics import jacobian
 from jaxenergy.optimizer import OptimizerOptions, optimize
 from jaxenergy.pipeline import sample
 from jaxenergy.profiles import nominal_params, orientation
@@ -155,54 +154,3 @@ def test_path_table_equals_per_sample_continuation(which):
     q, q_ref, dq = jax.device_get(_table_and_reference(robot, task, params, t))
     np.testing.assert_allclose(q, q_ref, atol=1e-12, rtol=0)
     assert np.isfinite(dq).all()
-
-
-def test_det6_against_numpy():
-    """The Laplace-expansion determinant against NumPy's, on random matrices and on ones whose
-    leading entries are zero (where an elimination without pivoting fails)."""
-    rng = np.random.default_rng(3)
-    M = rng.normal(size=(40, 6, 6))
-    M[:10, 0, 0] = 0.0
-    M[10:20] = (np.triu(rng.normal(size=(10, 6, 6))) + 3.0 * np.eye(6))[:, rng.permutation(6)]
-    M[20:25] = np.eye(6)[rng.permutation(6)]  # permutation matrices: det +-1
-
-    det = jax.device_get(jax.jit(jax.vmap(lambda m: ik_numeric.det6(tuple(tuple(m[i, j] for i in range(6))
-                                                                            for j in range(6)))))(jnp.asarray(M)))
-    np.testing.assert_allclose(det, np.linalg.det(M), rtol=1e-12, atol=1e-12)
-
-
-def test_angle_sum_polynomials():
-    """cos and sin by the Taylor polynomials within SEED_MAX_ANGLE against NumPy's to 2 ulp."""
-    d = np.linspace(-ik_numeric.SEED_MAX_ANGLE, ik_numeric.SEED_MAX_ANGLE, 4001)
-    c, s = jax.device_get(jax.jit(ik_numeric._cos_sin_poly)(jnp.asarray(d)))
-    np.testing.assert_allclose(c, np.cos(d), rtol=0, atol=2.3e-16)
-    np.testing.assert_allclose(s, np.sin(d), rtol=0, atol=2.3e-16)
-
-
-def test_path_table_rates_equal_closed_form():
-    """The path table's rows at its knots: q, qd, qdd equal the UR closed form's at the knot
-    times, cos and sin those of dh_theta + q (UR5, a linear profile)."""
-    task = resolve_task("paper-tc1")
-    params = jnp.asarray(nominal_params(task, "linear")) + jnp.asarray([0.1, -0.15, 0.05, 0.2])
-    robot = ur5()
-    knots = jnp.linspace(0.0, task.duration, ik_numeric.PATH_KNOTS + 1)
-
-    @jax.jit
-    def run(params):
-        fn = orientation(task, "linear", params)
-        table = select_branch(_numeric(robot), task, fn, jnp.zeros(()))
-        branch = select_branch(robot, task, fn, jnp.zeros(()))
-        js = jax.vmap(lambda ti: joint_state(robot, task, fn, branch, ti))(knots)
-        return table, jnp.stack(js.q, -1), jnp.stack(js.qd, -1), jnp.stack(js.qdd, -1)
-
-    table, q, qd, qdd = jax.device_get(run(params))
-    assert table.shape == (ik_numeric.PATH_KNOTS + 1, ik_numeric.TABLE_ROWS, 6)
-    np.testing.assert_allclose(ik_mod.unwrap_near(table[:, ik_numeric.TABLE_Q], q), q, atol=Q_TOL, rtol=0)
-    np.testing.assert_allclose(table[:, ik_numeric.TABLE_QD], qd, atol=RATE_TOL, rtol=0)
-    np.testing.assert_allclose(table[:, ik_numeric.TABLE_QDD], qdd, atol=RATE_TOL * 10, rtol=0)
-    theta = table[:, ik_numeric.TABLE_Q] + np.asarray(robot.dh_theta)
-    np.testing.assert_allclose(table[:, ik_numeric.TABLE_COS], np.cos(theta), atol=1e-15, rtol=0)
-    np.testing.assert_allclose(table[:, ik_numeric.TABLE_SIN], np.sin(theta), atol=1e-15, rtol=0)
-    J = np.stack([np.asarray(jacobian(robot, jnp.asarray(x))) for x in table[:, ik_numeric.TABLE_Q]])
-    inv = table[:, ik_numeric.TABLE_JINV:ik_numeric.TABLE_JINV + 6]
-    np.testing.assert_allclose(inv @ J, np.broadcast_to(np.eye(6), J.shape), atol=1e-12, rtol=0)
