@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxenergy.errors import IKConvergenceError
-from jaxenergy.kinematics import fk, jacobian
+from jaxenergy.kinematics import fk, fk_cs, jacobian, jacobian_cs
 from jaxenergy.robot import Robot
 
 # Intervals of the path table (solve_path) and Newton corrections per knot; chord steps per
@@ -84,6 +84,17 @@ def inverse_det(A):
     return M[:, n:], det
 
 
+def _cos_sin_poly(d):
+    """``(cos d, sin d)`` by their Taylor polynomials to d^16 and d^17 (Horner): exact to
+    rounding for ``|d| <= pi/4`` (the next term is below 2e-18), no libm call."""
+    x = d * d
+    c = s = 1.0
+    for k in range(8, 0, -1):
+        c = 1.0 - x * (1.0 / ((2 * k - 1) * (2 * k))) * c
+        s = 1.0 - x * (1.0 / ((2 * k) * (2 * k + 1))) * s
+    return c, d * s
+
+
 @jax.custom_jvp
 def solve_pose(robot: Robot, R_t, p_t, q_guess):
     """Joint angles (6,) [rad] reaching the pose (R_t, p_t) near ``q_guess`` (chord steps).
@@ -94,10 +105,16 @@ def solve_pose(robot: Robot, R_t, p_t, q_guess):
     to the pose and the robot's parameters by the implicit function theorem (module
     docstring); none with respect to ``q_guess``.
     """
-    J_inv, _ = inverse_det(jacobian(robot, q_guess))
+    th = robot.dh_theta + q_guess
+    c0, s0 = jnp.cos(th), jnp.sin(th)
+    J_inv, _ = inverse_det(jacobian_cs(robot, c0, s0))
 
     def step(_, q):
-        q_new = q - J_inv @ pose_residual(robot, q, R_t, p_t)
+        # cos, sin of the iterate from the guess's by the angle sums (no libm call per step)
+        cd, sd = _cos_sin_poly(q - q_guess)
+        R, p = fk_cs(robot, c0 * cd - s0 * sd, s0 * cd + c0 * sd)
+        e = jnp.concatenate([p - p_t, 0.5 * jnp.sum(jnp.cross(R_t.T, R.T), axis=0)])
+        q_new = q - J_inv @ e
         # a singular step (non-finite) keeps the last iterate; the residual then flags it
         return jnp.where(jnp.all(jnp.isfinite(q_new)), q_new, q)
 
@@ -113,9 +130,14 @@ def _solve_pose_jvp(primals, tangents):
     return q, -jnp.linalg.solve(jacobian(robot, q), de)
 
 
-def converged(robot: Robot, q, R_t, p_t):
-    """() bool: ``q`` reaches the pose within :func:`residual_tol` and is finite."""
-    e = pose_residual(robot, q, R_t, p_t)
+def converged(robot: Robot, q, R_t, p_t, cs=None):
+    """() bool: ``q`` reaches the pose within :func:`residual_tol` and is finite; ``cs``:
+    optional ``(cos, sin)`` of ``dh_theta + q`` ((n,) each), used in place of trigonometry."""
+    if cs is None:
+        e = pose_residual(robot, q, R_t, p_t)
+    else:
+        R, p = fk_cs(robot, *cs)
+        e = jnp.concatenate([p - p_t, 0.5 * jnp.sum(jnp.cross(R_t.T, R.T), axis=0)])
     return jnp.all(jnp.isfinite(q)) & (jnp.max(jnp.abs(e)) <= residual_tol(q.dtype))
 
 
@@ -196,18 +218,25 @@ def _vee(S):
     return jnp.stack([A[2, 1], A[0, 2], A[1, 0]])
 
 
-def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd):
+def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd, cs=None):
     """qd, qdd (6,) from the pose's time derivatives at a solution ``q`` (module docstring).
 
     Args:
       R, Rd, Rdd: (3, 3) tool orientation and its first and second time derivatives.
       pd, pdd: (3,) tool point velocity [m/s] and acceleration [m/s^2].
+      cs: optional ``(cos, sin)`` of ``dh_theta + q`` ((n,) each), used in place of
+        trigonometry.
     """
-    J_inv, _ = inverse_det(jacobian(robot, q))
+    if cs is None:
+        th = robot.dh_theta + q
+        cs = (jnp.cos(th), jnp.sin(th))
+    c, s = cs
+    J_inv, _ = inverse_det(jacobian_cs(robot, c, s))
     w = _vee(Rd @ R.T)
     wd = _vee(Rdd @ R.T + Rd @ Rd.T)
     qd = J_inv @ jnp.concatenate([pd, w])
-    _, Jd = jax.jvp(lambda x: jacobian(robot, x), (q,), (qd,))
+    # J' along theta' = qd: cos' = -sin qd, sin' = cos qd
+    _, Jd = jax.jvp(lambda a, b: jacobian_cs(robot, a, b), (c, s), (-s * qd, c * qd))
     qdd = J_inv @ (jnp.concatenate([pdd, wd]) - Jd @ qd)
     return qd, qdd
 

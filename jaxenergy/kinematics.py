@@ -40,6 +40,30 @@ def link_frames(robot: Robot, q):
     return frames
 
 
+def link_frames_cs(robot: Robot, c, s):
+    """:func:`link_frames` from ``c[i], s[i] = cos, sin`` of ``theta_i = dh_theta_i + q_i``."""
+    frames = []
+    R, p = None, None
+    for i in range(robot.n_joints):
+        Ri, pi = dh_transform_cs(robot.dh_a[i], robot.dh_d[i], robot.dh_alpha[i], c[i], s[i])
+        if R is None:
+            R, p = Ri, pi
+        else:
+            p = A.add(p, A.matvec(R, pi))
+            R = A.matmul(R, Ri)
+        frames.append((R, p))
+    return frames
+
+
+def fk_cs(robot: Robot, c, s):
+    """:func:`fk` from cos and sin of ``dh_theta + q`` ((n,) each; no trigonometry)."""
+    R, p = link_frames_cs(robot, c, s)[-1]
+    p_e = _tool(robot, R, p)
+    if robot.tool_rotation is not None:
+        R = A.matmul(R, A.mat(robot.tool_rotation))
+    return A.mat_to_array(R), A.to_array(p_e)
+
+
 def _tool(robot: Robot, R, p):
     """Tool centre point position from the flange pose."""
     return A.add(p, A.matvec(R, A.vec(robot.tool_offset)))
@@ -87,6 +111,22 @@ def jacobian(robot: Robot, q):
     R_e, p_e = frames[-1]
     p_e = _tool(robot, R_e, p_e)
     zero = jnp.zeros_like(q[0])
+    z_prev, o_prev = (zero, zero, zero + 1.0), (zero, zero, zero)
+    cols = []
+    for i in range(robot.n_joints):
+        jv = A.cross(z_prev, A.sub(p_e, o_prev))
+        cols.append(jnp.stack([*jv, *z_prev]))
+        R_i, o_prev = frames[i]
+        z_prev = A.column(R_i, 2)
+    return jnp.stack(cols, axis=1)
+
+
+def jacobian_cs(robot: Robot, c, s):
+    """:func:`jacobian` from cos and sin of ``dh_theta + q`` ((n,) each; no trigonometry)."""
+    frames = link_frames_cs(robot, c, s)
+    R_e, p_e = frames[-1]
+    p_e = _tool(robot, R_e, p_e)
+    zero = jnp.zeros_like(c[0])
     z_prev, o_prev = (zero, zero, zero + 1.0), (zero, zero, zero)
     cols = []
     for i in range(robot.n_joints):
