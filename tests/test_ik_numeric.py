@@ -154,3 +154,28 @@ def test_path_table_equals_per_sample_continuation(which):
     q, q_ref, dq = jax.device_get(_table_and_reference(robot, task, params, t))
     np.testing.assert_allclose(q, q_ref, atol=1e-12, rtol=0)
     assert np.isfinite(dq).all()
+
+
+def test_trigonometry_free_forms_against_the_angle_forms():
+    """fk_cs and jacobian_cs from cos/sin equal fk and jacobian (UR10e, random q), and the
+    chord steps' angle-sum polynomials equal NumPy's cos and sin within pi/4 to 2 ulp."""
+    from jaxenergy.kinematics import fk, fk_cs, jacobian, jacobian_cs
+
+    robot = get_robot("ur10e")
+    qs = np.random.default_rng(5).uniform(-np.pi, np.pi, (16, 6))
+
+    @jax.jit
+    def run(q, d):
+        th = robot.dh_theta + q
+        c, s = jnp.cos(th), jnp.sin(th)
+        return fk(robot, q), fk_cs(robot, c, s), jacobian(robot, q), jacobian_cs(robot, c, s), \
+            ik_numeric._cos_sin_poly(d)
+
+    d = np.linspace(-np.pi / 4, np.pi / 4, 4001)
+    for q in qs:
+        (R, p), (Rc, pc), J, Jc, (cd, sd) = jax.device_get(run(jnp.asarray(q), jnp.asarray(d)))
+        np.testing.assert_allclose(Rc, R, atol=1e-15, rtol=0)
+        np.testing.assert_allclose(pc, p, atol=1e-15, rtol=0)
+        np.testing.assert_allclose(Jc, J, atol=1e-15, rtol=0)
+    np.testing.assert_allclose(cd, np.cos(d), atol=2.3e-16, rtol=0)
+    np.testing.assert_allclose(sd, np.sin(d), atol=2.3e-16, rtol=0)
