@@ -5,8 +5,8 @@ For arms without the UR closed form (:mod:`jaxenergy.ik`), the ``"numeric"`` ent
 from the task's IK reference at t = 0 (it fixes the branch); :func:`solve_path` follows the
 path from it once per motion (a ``lax.scan`` over evenly spaced knots); :func:`seed`
 interpolates that table at a sample's time (a warm start, no gradient); :func:`solve_pose`
-polishes by chord steps, with derivatives by the implicit function theorem
-(``dq = -J^-1 (de/dx) dx``); :func:`joint_rates` gives qd, qdd through ``J^-1``;
+polishes by chord steps (each iterate's cos/sin by angle sums from the seed's), with
+derivatives by the IFT (``dq = -J^-1 (de/dx) dx``); :func:`joint_rates`: qd, qdd by ``J^-1``;
 :func:`track` is per-sample continuation from t = 0 (the table's reference). A sample whose
 residual exceeds :func:`residual_tol` is not ``valid``. The method in full: docs/ik_notes.md,
 "Arms without the closed form".
