@@ -28,6 +28,8 @@ from jaxenergy.robot import Robot
 PATH_KNOTS = 64
 PATH_NEWTON = 3
 POLISH_STEPS = 5
+# Iterative-refinement steps of qd, qdd with the seed's inverse Jacobian (joint_rates).
+RATE_REFINE = 5
 # Continuation steps from t = 0 to one sample and Newton corrections per step (track).
 TRACK_STEPS = 16
 TRACK_NEWTON = 2
@@ -95,6 +97,14 @@ def _cos_sin_poly(d):
     return c, d * s
 
 
+def guess_inverse(robot: Robot, q_guess):
+    """cos, sin of ``dh_theta + q_guess`` ((n,) each) and ``J^-1`` (n, 6) there: the chord
+    steps' matrix (:func:`solve_pose`), and the approximate inverse of :func:`joint_rates`."""
+    th = robot.dh_theta + q_guess
+    c, s = jnp.cos(th), jnp.sin(th)
+    return c, s, inverse_det(jacobian_cs(robot, c, s))[0]
+
+
 @jax.custom_jvp
 def solve_pose(robot: Robot, R_t, p_t, q_guess):
     """Joint angles (6,) [rad] reaching the pose (R_t, p_t) near ``q_guess`` (chord steps).
@@ -105,9 +115,7 @@ def solve_pose(robot: Robot, R_t, p_t, q_guess):
     to the pose and the robot's parameters by the implicit function theorem (module
     docstring); none with respect to ``q_guess``.
     """
-    th = robot.dh_theta + q_guess
-    c0, s0 = jnp.cos(th), jnp.sin(th)
-    J_inv, _ = inverse_det(jacobian_cs(robot, c0, s0))
+    c0, s0, J_inv = guess_inverse(robot, q_guess)
 
     def step(_, q):
         # cos, sin of the iterate from the guess's by the angle sums (no libm call per step)
@@ -218,7 +226,7 @@ def _vee(S):
     return jnp.stack([A[2, 1], A[0, 2], A[1, 0]])
 
 
-def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd, cs=None):
+def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd, cs=None, J_inv=None):
     """qd, qdd (6,) from the pose's time derivatives at a solution ``q`` (module docstring).
 
     Args:
@@ -226,20 +234,28 @@ def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd, cs=None):
       pd, pdd: (3,) tool point velocity [m/s] and acceleration [m/s^2].
       cs: optional ``(cos, sin)`` of ``dh_theta + q`` ((n,) each), used in place of
         trigonometry.
+      J_inv: optional approximate inverse of J (the seed's, :func:`guess_inverse`): in place
+        of an inversion at q, ``RATE_REFINE`` steps of iterative refinement against J at q.
     """
     if cs is None:
         th = robot.dh_theta + q
         cs = (jnp.cos(th), jnp.sin(th))
     c, s = cs
-    J_inv, _ = inverse_det(jacobian_cs(robot, c, s))
+    J = jacobian_cs(robot, c, s)
+    if J_inv is None:
+        J_inv, _ = inverse_det(J)
+        solve = lambda b: J_inv @ b  # noqa: E731
+    else:  # iterative refinement x <- x + M (b - J x) with the approximate inverse M
+        def solve(b):
+            return jax.lax.fori_loop(0, RATE_REFINE, lambda _, x: x + J_inv @ (b - J @ x), J_inv @ b)
     w = _vee(Rd @ R.T)
     wd = _vee(Rdd @ R.T + Rd @ Rd.T)
-    qd = J_inv @ jnp.concatenate([pd, w])
+    qd = solve(jnp.concatenate([pd, w]))
     # J' along theta' = qd: cos' = -sin qd, sin' = cos qd
     _, Jd = jax.jvp(lambda a, b: jacobian_cs(robot, a, b), (c, s), (-s * qd, c * qd))
-    qdd = J_inv @ (jnp.concatenate([pdd, wd]) - Jd @ qd)
+    qdd = solve(jnp.concatenate([pdd, wd]) - Jd @ qd)
     return qd, qdd
 
 
-__all__ = ["IKConvergenceError", "converged", "inverse_det", "joint_rates", "pose_residual", "residual_tol", "seed",
+__all__ = ["IKConvergenceError", "converged", "guess_inverse", "inverse_det", "joint_rates", "pose_residual", "residual_tol", "seed",
            "solve_path", "solve_pose", "solve_start", "track"]

@@ -202,7 +202,8 @@ def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, q_start
     cs = tuple(A.cis(robot.dh_theta[i] + q[i]) for i in range(n))
     cs_arrays = (jnp.stack([c for c, _ in cs]), jnp.stack([s for _, s in cs]))  # one trigonometry of q
     valid = ik_numeric.converged(robot, q, R, p, cs_arrays)
-    qd, qdd = ik_numeric.joint_rates(robot, q, R, Rd, Rdd, pd, pdd, cs_arrays)
+    qd, qdd = ik_numeric.joint_rates(robot, q, R, Rd, Rdd, pd, pdd, cs_arrays,
+                                     ik_numeric.guess_inverse(robot, guess)[2])
     ref = _task_vec(task.ik_reference, dtype)
     qs = tuple(ik_mod.unwrap_near(q[i], ref[i]) for i in range(n))
     return JointState(qs, tuple(qd[i] for i in range(n)), tuple(qdd[i] for i in range(n)), cs, valid)
