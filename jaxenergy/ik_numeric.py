@@ -30,6 +30,8 @@ PATH_NEWTON = 3
 POLISH_STEPS = 5
 # Iterative-refinement steps of qd, qdd with the seed's inverse Jacobian (joint_rates).
 RATE_REFINE = 5
+# Rows of the path table's second axis (solve_path).
+TABLE_Q, TABLE_JINV = 0, 1
 # Continuation steps from t = 0 to one sample and Newton corrections per step (track).
 TRACK_STEPS = 16
 TRACK_NEWTON = 2
@@ -105,17 +107,24 @@ def guess_inverse(robot: Robot, q_guess):
     return c, s, inverse_det(jacobian_cs(robot, c, s))[0]
 
 
-@jax.custom_jvp
-def solve_pose(robot: Robot, R_t, p_t, q_guess):
+def solve_pose(robot: Robot, R_t, p_t, q_guess, J_inv=None):
     """Joint angles (6,) [rad] reaching the pose (R_t, p_t) near ``q_guess`` (chord steps).
 
-    ``POLISH_STEPS`` chord (simplified Newton) steps: the Jacobian at ``q_guess`` factored once
-    and reused, the residual evaluated at every iterate; from a seed within ~1e-3 rad each
-    step gains that factor, so the result is converged to rounding. Derivatives with respect
-    to the pose and the robot's parameters by the implicit function theorem (module
-    docstring); none with respect to ``q_guess``.
+    ``POLISH_STEPS`` chord (simplified Newton) steps: ``J_inv`` (default: the Jacobian at
+    ``q_guess`` inverted once) reused, the residual evaluated at every iterate; from a seed
+    within ~1e-3 rad each step gains that factor, so the result is converged to rounding.
+    Derivatives with respect to the pose and the robot's parameters by the implicit function
+    theorem (module docstring); none with respect to ``q_guess`` or ``J_inv``.
     """
-    c0, s0, J_inv = guess_inverse(robot, q_guess)
+    if J_inv is None:
+        J_inv = guess_inverse(robot, q_guess)[2]
+    return _chord(robot, R_t, p_t, q_guess, jax.lax.stop_gradient(J_inv))
+
+
+@jax.custom_jvp
+def _chord(robot: Robot, R_t, p_t, q_guess, J_inv):
+    th = robot.dh_theta + q_guess
+    c0, s0 = jnp.cos(th), jnp.sin(th)
 
     def step(_, q):
         # cos, sin of the iterate from the guess's by the angle sums (no libm call per step)
@@ -129,11 +138,11 @@ def solve_pose(robot: Robot, R_t, p_t, q_guess):
     return jax.lax.fori_loop(0, POLISH_STEPS, step, q_guess)
 
 
-@solve_pose.defjvp
-def _solve_pose_jvp(primals, tangents):
-    robot, R_t, p_t, q_guess = primals
-    d_robot, dR, dp, _ = tangents
-    q = solve_pose(robot, R_t, p_t, q_guess)
+@_chord.defjvp
+def _chord_jvp(primals, tangents):
+    robot, R_t, p_t, q_guess, J_inv = primals
+    d_robot, dR, dp, _, _ = tangents
+    q = _chord(robot, R_t, p_t, q_guess, J_inv)
     _, de = jax.jvp(lambda r, R, p: pose_residual(r, q, R, p), (robot, R_t, p_t), (d_robot, dR, dp))
     return q, -jnp.linalg.solve(jacobian(robot, q), de)
 
@@ -184,7 +193,8 @@ def track(robot: Robot, pose_fn, q0, t):
 
 
 def solve_path(robot: Robot, pose_fn, q0, duration):
-    """Path table (PATH_KNOTS + 1, 6) [rad]: the solutions at ``tau_j = j duration / PATH_KNOTS``.
+    """Path table (PATH_KNOTS + 1, 7, 6) at ``tau_j = j duration / PATH_KNOTS``: per knot the
+    solution q [rad] (row ``TABLE_Q``) and ``J^-1`` there (rows ``TABLE_JINV:``).
 
     One ``lax.scan`` along the knots from the start configuration ``q0``: each knot starts from
     the secant prediction ``2 q_j - q_(j-1)`` of the two before it, then ``PATH_NEWTON`` Newton
@@ -206,19 +216,28 @@ def solve_path(robot: Robot, pose_fn, q0, duration):
                                   2.0 * q - q_prev)
         return (q, q_new), q_new
 
-    _, table = jax.lax.scan(step, (q0, q0), taus)
-    return jax.lax.stop_gradient(table)
+    _, q = jax.lax.scan(step, (q0, q0), taus)
+    J_inv = jax.vmap(lambda x: inverse_det(jacobian(robot, x))[0])(q)
+    return jax.lax.stop_gradient(jnp.concatenate([q[:, None], J_inv], axis=1))
 
 
 def seed(table, t, duration):
-    """Warm start (6,) at time ``t`` [s]: the path table (:func:`solve_path`) interpolated
+    """Warm start (6,) at time ``t`` [s]: the path table's q (:func:`solve_path`) interpolated
     linearly between its two knots around ``t`` (clamped to the path); no gradient."""
+    return seed_inverse(table, t, duration)[0]
+
+
+def seed_inverse(table, t, duration):
+    """(warm start (6,), approximate ``J^-1`` (6, 6)) at time ``t`` [s]: the path table's q
+    and inverse Jacobians (:func:`solve_path`) interpolated linearly between the two knots
+    around ``t`` (clamped to the path); no gradient."""
     table, t, duration = (jax.lax.stop_gradient(x) for x in (table, t, duration))
     m = table.shape[0] - 1
     u = jnp.clip(t / duration * m, 0.0, float(m))
     j = jnp.clip(jnp.floor(u), 0, m - 1).astype(jnp.int32)
     w = u - j
-    return (1.0 - w) * table[j] + w * table[j + 1]
+    row = (1.0 - w) * table[j] + w * table[j + 1]
+    return row[TABLE_Q], row[TABLE_JINV:]
 
 
 def _vee(S):
@@ -257,5 +276,5 @@ def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd, cs=None, J_inv=None):
     return qd, qdd
 
 
-__all__ = ["IKConvergenceError", "converged", "guess_inverse", "inverse_det", "joint_rates", "pose_residual", "residual_tol", "seed",
+__all__ = ["IKConvergenceError", "converged", "guess_inverse", "inverse_det", "joint_rates", "pose_residual", "residual_tol", "seed", "seed_inverse",
            "solve_path", "solve_pose", "solve_start", "track"]

@@ -119,8 +119,9 @@ class IKStrategy(NamedTuple):
       start: ``(robot, task, R, p, pose_fn) -> start``, the *IK start* that fixes which
         solution the path follows, from the tool pose (R, p) at t0 (``pose_fn``: ``tau -> (R,
         p)`` along the path): the UR closed form's branch (a sign triple (3,) nearest
-        ``task.ik_reference``), the numerical IK's path table (PATH_KNOTS + 1, n) [rad] whose
-        row 0 is its start configuration (:func:`jaxenergy.ik_numeric.solve_path`).
+        ``task.ik_reference``), the numerical IK's path table (PATH_KNOTS + 1, 7, n) of q
+        [rad] and ``J^-1`` at its knots, whose ``[0, 0]`` is its start configuration
+        (:func:`jaxenergy.ik_numeric.solve_path`).
       joint_state: ``(robot, task, rpy_fn, start, t, law_fn) -> JointState`` at time t.
       manipulability: ``(robot, JointState) -> m = |det J|`` of that joint state.
       closed_form: every pose is solved exactly, so an unreachable pose is proven so (the
@@ -196,14 +197,13 @@ def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, q_start
 
     R, Rd, Rdd = part(Rj, "v"), part(Rj, "d"), part(Rj, "dd")
     p, pd, pdd = (jnp.stack([getattr(x, k) for x in pj]) for k in ("v", "d", "dd"))
-    guess = ik_numeric.seed(jnp.asarray(q_start, dtype), t, jnp.asarray(task.duration, dtype))
-    q = ik_numeric.solve_pose(robot, R, p, guess)
+    guess, J_inv = ik_numeric.seed_inverse(jnp.asarray(q_start, dtype), t, jnp.asarray(task.duration, dtype))
+    q = ik_numeric.solve_pose(robot, R, p, guess, J_inv)
     n = robot.n_joints
     cs = tuple(A.cis(robot.dh_theta[i] + q[i]) for i in range(n))
     cs_arrays = (jnp.stack([c for c, _ in cs]), jnp.stack([s for _, s in cs]))  # one trigonometry of q
     valid = ik_numeric.converged(robot, q, R, p, cs_arrays)
-    qd, qdd = ik_numeric.joint_rates(robot, q, R, Rd, Rdd, pd, pdd, cs_arrays,
-                                     ik_numeric.guess_inverse(robot, guess)[2])
+    qd, qdd = ik_numeric.joint_rates(robot, q, R, Rd, Rdd, pd, pdd, cs_arrays, J_inv)
     ref = _task_vec(task.ik_reference, dtype)
     qs = tuple(ik_mod.unwrap_near(q[i], ref[i]) for i in range(n))
     return JointState(qs, tuple(qd[i] for i in range(n)), tuple(qdd[i] for i in range(n)), cs, valid)
