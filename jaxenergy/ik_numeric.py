@@ -5,8 +5,8 @@ For arms without the UR closed form (:mod:`jaxenergy.ik`), the ``"numeric"`` ent
 from the task's IK reference at t = 0 (it fixes the branch); :func:`solve_path` follows the
 path from it once per motion (a ``lax.scan`` over evenly spaced knots); :func:`seed`
 interpolates that table at a sample's time (a warm start, no gradient); :func:`solve_pose`
-polishes by chord steps, with derivatives by the implicit function theorem
-(``dq = -J^-1 (de/dx) dx``); :func:`joint_rates` gives qd, qdd through ``J^-1``;
+polishes by chord steps (each iterate's cos/sin by angle sums from the seed's), with
+derivatives by the IFT (``dq = -J^-1 (de/dx) dx``); :func:`joint_rates`: qd, qdd by ``J^-1``;
 :func:`track` is per-sample continuation from t = 0 (the table's reference). A sample whose
 residual exceeds :func:`residual_tol` is not ``valid``. The method in full: docs/ik_notes.md,
 "Arms without the closed form".
@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxenergy.errors import IKConvergenceError
-from jaxenergy.kinematics import fk, jacobian
+from jaxenergy.kinematics import fk, fk_cs, jacobian, jacobian_cs
 from jaxenergy.robot import Robot
 
 # Intervals of the path table (solve_path) and Newton corrections per knot; chord steps per
@@ -28,6 +28,10 @@ from jaxenergy.robot import Robot
 PATH_KNOTS = 64
 PATH_NEWTON = 3
 POLISH_STEPS = 5
+# Iterative-refinement steps of qd, qdd with the seed's inverse Jacobian (joint_rates).
+RATE_REFINE = 5
+# Rows of the path table's second axis (solve_path).
+TABLE_Q, TABLE_JINV = 0, 1
 # Continuation steps from t = 0 to one sample and Newton corrections per step (track).
 TRACK_STEPS = 16
 TRACK_NEWTON = 2
@@ -84,38 +88,73 @@ def inverse_det(A):
     return M[:, n:], det
 
 
-@jax.custom_jvp
-def solve_pose(robot: Robot, R_t, p_t, q_guess):
+def _cos_sin_poly(d):
+    """``(cos d, sin d)`` by their Taylor polynomials to d^16 and d^17 (Horner): exact to
+    rounding for ``|d| <= pi/4`` (the next term is below 2e-18), no libm call."""
+    x = d * d
+    c = s = 1.0
+    for k in range(8, 0, -1):
+        c = 1.0 - x * (1.0 / ((2 * k - 1) * (2 * k))) * c
+        s = 1.0 - x * (1.0 / ((2 * k) * (2 * k + 1))) * s
+    return c, d * s
+
+
+def guess_inverse(robot: Robot, q_guess):
+    """cos, sin of ``dh_theta + q_guess`` ((n,) each) and ``J^-1`` (n, 6) there: the chord
+    steps' matrix (:func:`solve_pose`), and the approximate inverse of :func:`joint_rates`."""
+    th = robot.dh_theta + q_guess
+    c, s = jnp.cos(th), jnp.sin(th)
+    return c, s, inverse_det(jacobian_cs(robot, c, s))[0]
+
+
+def solve_pose(robot: Robot, R_t, p_t, q_guess, J_inv=None):
     """Joint angles (6,) [rad] reaching the pose (R_t, p_t) near ``q_guess`` (chord steps).
 
-    ``POLISH_STEPS`` chord (simplified Newton) steps: the Jacobian at ``q_guess`` factored once
-    and reused, the residual evaluated at every iterate; from a seed within ~1e-3 rad each
-    step gains that factor, so the result is converged to rounding. Derivatives with respect
-    to the pose and the robot's parameters by the implicit function theorem (module
-    docstring); none with respect to ``q_guess``.
+    ``POLISH_STEPS`` chord (simplified Newton) steps: ``J_inv`` (default: the Jacobian at
+    ``q_guess`` inverted once) reused, the residual evaluated at every iterate; from a seed
+    within ~1e-3 rad each step gains that factor, so the result is converged to rounding.
+    Derivatives with respect to the pose and the robot's parameters by the implicit function
+    theorem (module docstring); none with respect to ``q_guess`` or ``J_inv``.
     """
-    J_inv, _ = inverse_det(jacobian(robot, q_guess))
+    if J_inv is None:
+        J_inv = guess_inverse(robot, q_guess)[2]
+    return _chord(robot, R_t, p_t, q_guess, jax.lax.stop_gradient(J_inv))
+
+
+@jax.custom_jvp
+def _chord(robot: Robot, R_t, p_t, q_guess, J_inv):
+    th = robot.dh_theta + q_guess
+    c0, s0 = jnp.cos(th), jnp.sin(th)
 
     def step(_, q):
-        q_new = q - J_inv @ pose_residual(robot, q, R_t, p_t)
+        # cos, sin of the iterate from the guess's by the angle sums (no libm call per step)
+        cd, sd = _cos_sin_poly(q - q_guess)
+        R, p = fk_cs(robot, c0 * cd - s0 * sd, s0 * cd + c0 * sd)
+        e = jnp.concatenate([p - p_t, 0.5 * jnp.sum(jnp.cross(R_t.T, R.T), axis=0)])
+        q_new = q - J_inv @ e
         # a singular step (non-finite) keeps the last iterate; the residual then flags it
         return jnp.where(jnp.all(jnp.isfinite(q_new)), q_new, q)
 
     return jax.lax.fori_loop(0, POLISH_STEPS, step, q_guess)
 
 
-@solve_pose.defjvp
-def _solve_pose_jvp(primals, tangents):
-    robot, R_t, p_t, q_guess = primals
-    d_robot, dR, dp, _ = tangents
-    q = solve_pose(robot, R_t, p_t, q_guess)
+@_chord.defjvp
+def _chord_jvp(primals, tangents):
+    robot, R_t, p_t, q_guess, J_inv = primals
+    d_robot, dR, dp, _, _ = tangents
+    q = _chord(robot, R_t, p_t, q_guess, J_inv)
     _, de = jax.jvp(lambda r, R, p: pose_residual(r, q, R, p), (robot, R_t, p_t), (d_robot, dR, dp))
     return q, -jnp.linalg.solve(jacobian(robot, q), de)
 
 
-def converged(robot: Robot, q, R_t, p_t):
-    """() bool: ``q`` reaches the pose within :func:`residual_tol` and is finite."""
-    e = pose_residual(robot, q, R_t, p_t)
+def converged(robot: Robot, q, R_t, p_t, cs=None):
+    """() bool: ``q`` reaches the pose within :func:`residual_tol` and is finite; ``cs``:
+    optional ``(cos, sin)`` of ``dh_theta + q`` ((n,) each), used in place of trigonometry."""
+    if cs is None:
+        e = pose_residual(robot, q, R_t, p_t)
+    else:
+        R, p = fk_cs(robot, *cs)
+        e = jnp.concatenate([p - p_t, 0.5 * jnp.sum(jnp.cross(R_t.T, R.T), axis=0)])
     return jnp.all(jnp.isfinite(q)) & (jnp.max(jnp.abs(e)) <= residual_tol(q.dtype))
 
 
@@ -154,7 +193,8 @@ def track(robot: Robot, pose_fn, q0, t):
 
 
 def solve_path(robot: Robot, pose_fn, q0, duration):
-    """Path table (PATH_KNOTS + 1, 6) [rad]: the solutions at ``tau_j = j duration / PATH_KNOTS``.
+    """Path table (PATH_KNOTS + 1, 7, 6) at ``tau_j = j duration / PATH_KNOTS``: per knot the
+    solution q [rad] (row ``TABLE_Q``) and ``J^-1`` there (rows ``TABLE_JINV:``).
 
     One ``lax.scan`` along the knots from the start configuration ``q0``: each knot starts from
     the secant prediction ``2 q_j - q_(j-1)`` of the two before it, then ``PATH_NEWTON`` Newton
@@ -176,19 +216,28 @@ def solve_path(robot: Robot, pose_fn, q0, duration):
                                   2.0 * q - q_prev)
         return (q, q_new), q_new
 
-    _, table = jax.lax.scan(step, (q0, q0), taus)
-    return jax.lax.stop_gradient(table)
+    _, q = jax.lax.scan(step, (q0, q0), taus)
+    J_inv = jax.vmap(lambda x: inverse_det(jacobian(robot, x))[0])(q)
+    return jax.lax.stop_gradient(jnp.concatenate([q[:, None], J_inv], axis=1))
 
 
 def seed(table, t, duration):
-    """Warm start (6,) at time ``t`` [s]: the path table (:func:`solve_path`) interpolated
+    """Warm start (6,) at time ``t`` [s]: the path table's q (:func:`solve_path`) interpolated
     linearly between its two knots around ``t`` (clamped to the path); no gradient."""
+    return seed_inverse(table, t, duration)[0]
+
+
+def seed_inverse(table, t, duration):
+    """(warm start (6,), approximate ``J^-1`` (6, 6)) at time ``t`` [s]: the path table's q
+    and inverse Jacobians (:func:`solve_path`) interpolated linearly between the two knots
+    around ``t`` (clamped to the path); no gradient."""
     table, t, duration = (jax.lax.stop_gradient(x) for x in (table, t, duration))
     m = table.shape[0] - 1
     u = jnp.clip(t / duration * m, 0.0, float(m))
     j = jnp.clip(jnp.floor(u), 0, m - 1).astype(jnp.int32)
     w = u - j
-    return (1.0 - w) * table[j] + w * table[j + 1]
+    row = (1.0 - w) * table[j] + w * table[j + 1]
+    return row[TABLE_Q], row[TABLE_JINV:]
 
 
 def _vee(S):
@@ -196,21 +245,36 @@ def _vee(S):
     return jnp.stack([A[2, 1], A[0, 2], A[1, 0]])
 
 
-def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd):
+def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd, cs=None, J_inv=None):
     """qd, qdd (6,) from the pose's time derivatives at a solution ``q`` (module docstring).
 
     Args:
       R, Rd, Rdd: (3, 3) tool orientation and its first and second time derivatives.
       pd, pdd: (3,) tool point velocity [m/s] and acceleration [m/s^2].
+      cs: optional ``(cos, sin)`` of ``dh_theta + q`` ((n,) each), used in place of
+        trigonometry.
+      J_inv: optional approximate inverse of J (the seed's, :func:`guess_inverse`): in place
+        of an inversion at q, ``RATE_REFINE`` steps of iterative refinement against J at q.
     """
-    J_inv, _ = inverse_det(jacobian(robot, q))
+    if cs is None:
+        th = robot.dh_theta + q
+        cs = (jnp.cos(th), jnp.sin(th))
+    c, s = cs
+    J = jacobian_cs(robot, c, s)
+    if J_inv is None:
+        J_inv, _ = inverse_det(J)
+        solve = lambda b: J_inv @ b  # noqa: E731
+    else:  # iterative refinement x <- x + M (b - J x) with the approximate inverse M
+        def solve(b):
+            return jax.lax.fori_loop(0, RATE_REFINE, lambda _, x: x + J_inv @ (b - J @ x), J_inv @ b)
     w = _vee(Rd @ R.T)
     wd = _vee(Rdd @ R.T + Rd @ Rd.T)
-    qd = J_inv @ jnp.concatenate([pd, w])
-    _, Jd = jax.jvp(lambda x: jacobian(robot, x), (q,), (qd,))
-    qdd = J_inv @ (jnp.concatenate([pdd, wd]) - Jd @ qd)
+    qd = solve(jnp.concatenate([pd, w]))
+    # J' along theta' = qd: cos' = -sin qd, sin' = cos qd
+    _, Jd = jax.jvp(lambda a, b: jacobian_cs(robot, a, b), (c, s), (-s * qd, c * qd))
+    qdd = solve(jnp.concatenate([pdd, wd]) - Jd @ qd)
     return qd, qdd
 
 
-__all__ = ["IKConvergenceError", "converged", "inverse_det", "joint_rates", "pose_residual", "residual_tol", "seed",
+__all__ = ["IKConvergenceError", "converged", "guess_inverse", "inverse_det", "joint_rates", "pose_residual", "residual_tol", "seed", "seed_inverse",
            "solve_path", "solve_pose", "solve_start", "track"]
