@@ -148,7 +148,7 @@ def limits_kernel(threshold: float):
     (without the tool's peaks: they depend on the task alone, :func:`task_tool_peaks`)."""
 
     def run(robot, t, q, qd, tau_m, m):
-        return jax.vmap(lambda *x: lim.limit_summary(robot, t, _LimitSeries(*x), threshold))(q, qd, tau_m, m)
+        return jax.vmap(lambda *x: lim.limit_summary(robot, t, lim.LimitSeries(*x), threshold))(q, qd, tau_m, m)
 
     return run
 
@@ -158,13 +158,6 @@ def task_tool_peaks(task: Task, t_grid, n: int) -> lim.ToolPeaks:
     ``n`` candidates (NumPy): every candidate of a task follows the same path in the same time."""
     peaks = programs.run("tool_peaks", lim.tool_peaks, (task, np.asarray(t_grid)))
     return lim.ToolPeaks(*(np.broadcast_to(np.asarray(x), (n,)).copy() for x in peaks))
-
-
-class _LimitSeries(NamedTuple):
-    q: jax.Array
-    qd: jax.Array
-    tau_m: jax.Array
-    manipulability: jax.Array
 
 
 def reduce_streams(st: Streams, w: np.ndarray) -> Partial:

@@ -51,9 +51,11 @@ def pose_residual(robot: Robot, q, R_t, p_t):
     Rows 0-2: tool point minus target [m]; rows 3-5: the small rotation from the target to
     the flange orientation [rad] (``1/2 sum_k r*_k x r_k``), so ``de/dq = J`` at a solution.
     """
-    R, p = fk(robot, q)
-    e_rot = 0.5 * jnp.sum(jnp.cross(R_t.T, R.T), axis=0)
-    return jnp.concatenate([p - p_t, e_rot])
+    return _pose_error(*fk(robot, q), R_t, p_t)
+
+
+def _pose_error(R, p, R_t, p_t):
+    return jnp.concatenate([p - p_t, 0.5 * jnp.sum(jnp.cross(R_t.T, R.T), axis=0)])
 
 
 def _newton(robot: Robot, q, R_t, p_t, max_step=None):
@@ -129,8 +131,7 @@ def _chord(robot: Robot, R_t, p_t, q_guess, J_inv):
     def step(_, q):
         # cos, sin of the iterate from the guess's by the angle sums (no libm call per step)
         cd, sd = _cos_sin_poly(q - q_guess)
-        R, p = fk_cs(robot, c0 * cd - s0 * sd, s0 * cd + c0 * sd)
-        e = jnp.concatenate([p - p_t, 0.5 * jnp.sum(jnp.cross(R_t.T, R.T), axis=0)])
+        e = _pose_error(*fk_cs(robot, c0 * cd - s0 * sd, s0 * cd + c0 * sd), R_t, p_t)
         q_new = q - J_inv @ e
         # a singular step (non-finite) keeps the last iterate; the residual then flags it
         return jnp.where(jnp.all(jnp.isfinite(q_new)), q_new, q)
@@ -153,8 +154,7 @@ def converged(robot: Robot, q, R_t, p_t, cs=None):
     if cs is None:
         e = pose_residual(robot, q, R_t, p_t)
     else:
-        R, p = fk_cs(robot, *cs)
-        e = jnp.concatenate([p - p_t, 0.5 * jnp.sum(jnp.cross(R_t.T, R.T), axis=0)])
+        e = _pose_error(*fk_cs(robot, *cs), R_t, p_t)
     return jnp.all(jnp.isfinite(q)) & (jnp.max(jnp.abs(e)) <= residual_tol(q.dtype))
 
 
@@ -180,16 +180,21 @@ def track(robot: Robot, pose_fn, q0, t):
       t: () time [s].
     """
     robot, q0, t = (jax.lax.stop_gradient(x) for x in (robot, q0, t))
+    taus = t * (jnp.arange(TRACK_STEPS, dtype=t.dtype) + 1) / TRACK_STEPS
+    return jax.lax.stop_gradient(_follow(robot, pose_fn, q0, taus, TRACK_NEWTON)[-1])
 
-    def step(carry, j):
+
+def _follow(robot: Robot, pose_fn, q0, taus, newton_steps):
+    """q at every ``taus[j]``: from the secant prediction ``2 q_j - q_(j-1)`` (q0 twice at the
+    start), ``newton_steps`` Newton steps limited to ``START_MAX_STEP`` rad (one ``lax.scan``)."""
+    def step(carry, tau):
         q_prev, q = carry
-        R, p = pose_fn(t * (j + 1) / TRACK_STEPS)
-        q_new = jax.lax.fori_loop(0, TRACK_NEWTON, lambda _, x: _newton(robot, x, R, p, START_MAX_STEP),
-                                  2.0 * q - q_prev)  # secant predictor, then Newton
-        return (q, q_new), None
+        R, p = pose_fn(tau)
+        q_new = jax.lax.fori_loop(0, newton_steps, lambda _, x: _newton(robot, x, R, p, START_MAX_STEP),
+                                  2.0 * q - q_prev)
+        return (q, q_new), q_new
 
-    (_, q), _ = jax.lax.scan(step, (q0, q0), jnp.arange(TRACK_STEPS, dtype=t.dtype))
-    return jax.lax.stop_gradient(q)
+    return jax.lax.scan(step, (q0, q0), taus)[1]
 
 
 def solve_path(robot: Robot, pose_fn, q0, duration):
@@ -208,15 +213,7 @@ def solve_path(robot: Robot, pose_fn, q0, duration):
     """
     robot, q0, duration = (jax.lax.stop_gradient(x) for x in (robot, q0, duration))
     taus = duration * jnp.arange(PATH_KNOTS + 1, dtype=q0.dtype) / PATH_KNOTS
-
-    def step(carry, tau):
-        q_prev, q = carry
-        R, p = pose_fn(tau)
-        q_new = jax.lax.fori_loop(0, PATH_NEWTON, lambda _, x: _newton(robot, x, R, p, START_MAX_STEP),
-                                  2.0 * q - q_prev)
-        return (q, q_new), q_new
-
-    _, q = jax.lax.scan(step, (q0, q0), taus)
+    q = _follow(robot, pose_fn, q0, taus, PATH_NEWTON)
     J_inv = jax.vmap(lambda x: inverse_det(jacobian(robot, x))[0])(q)
     return jax.lax.stop_gradient(jnp.concatenate([q[:, None], J_inv], axis=1))
 

@@ -11,13 +11,9 @@ from jaxenergy import _algebra as A
 from jaxenergy.robot import Robot
 
 
-def dh_transform(a, d, alpha, theta):
-    """Standard DH transform ``Rz(theta) Tz(d) Tx(a) Rx(alpha)`` as (R rows, p) tuples."""
-    return dh_transform_cs(a, d, alpha, jnp.cos(theta), jnp.sin(theta))
-
-
 def dh_transform_cs(a, d, alpha, ct, st):
-    """:func:`dh_transform` from ``ct, st = cos(theta), sin(theta)`` (no trigonometry of theta)."""
+    """Standard DH transform ``Rz(theta) Tz(d) Tx(a) Rx(alpha)`` as (R rows, p) tuples, from
+    ``ct, st = cos(theta), sin(theta)``."""
     ca, sa = A.cis(alpha)  # alpha is a robot constant: computed once, not per fused sample
     zero = jnp.zeros_like(ct * ca)
     R = ((ct, -st * ca, st * sa), (st, ct * ca, -ct * sa), (zero, sa + zero, ca + zero))
@@ -27,17 +23,12 @@ def dh_transform_cs(a, d, alpha, ct, st):
 
 def link_frames(robot: Robot, q):
     """World poses (R_0i, p_0i) of DH frames 1..n as tuples."""
-    frames = []
-    R, p = None, None
-    for i in range(robot.n_joints):
-        Ri, pi = dh_transform(robot.dh_a[i], robot.dh_d[i], robot.dh_alpha[i], robot.dh_theta[i] + q[i])
-        if R is None:
-            R, p = Ri, pi
-        else:
-            p = A.add(p, A.matvec(R, pi))
-            R = A.matmul(R, Ri)
-        frames.append((R, p))
-    return frames
+    return link_frames_cs(robot, *_cos_sin(robot, q))
+
+
+def _cos_sin(robot: Robot, q):
+    theta = [robot.dh_theta[i] + q[i] for i in range(robot.n_joints)]
+    return [jnp.cos(t) for t in theta], [jnp.sin(t) for t in theta]
 
 
 def link_frames_cs(robot: Robot, c, s):
@@ -56,7 +47,7 @@ def link_frames_cs(robot: Robot, c, s):
 
 
 def fk_cs(robot: Robot, c, s):
-    """:func:`fk` from cos and sin of ``dh_theta + q`` ((n,) each; no trigonometry)."""
+    """:func:`fk` from cos and sin of ``dh_theta + q`` (n each; no trigonometry)."""
     R, p = link_frames_cs(robot, c, s)[-1]
     p_e = _tool(robot, R, p)
     if robot.tool_rotation is not None:
@@ -93,11 +84,7 @@ def fk(robot: Robot, q):
       R_0e: (3, 3) TCP orientation (flange frame n turned by ``robot.tool_rotation``, if set);
       p_0e: (3,) tool point [m].
     """
-    R, p = link_frames(robot, q)[-1]
-    p_e = _tool(robot, R, p)
-    if robot.tool_rotation is not None:  # T_0e = T_0n T_n,tcp
-        R = A.matmul(R, A.mat(robot.tool_rotation))
-    return A.mat_to_array(R), A.to_array(p_e)
+    return fk_cs(robot, *_cos_sin(robot, q))
 
 
 def jacobian(robot: Robot, q):
@@ -107,22 +94,11 @@ def jacobian(robot: Robot, q):
       J: (6, n); rows 0-2 linear velocity of the tool point [m/s per rad/s],
       rows 3-5 angular velocity [rad/s per rad/s].
     """
-    frames = link_frames(robot, q)
-    R_e, p_e = frames[-1]
-    p_e = _tool(robot, R_e, p_e)
-    zero = jnp.zeros_like(q[0])
-    z_prev, o_prev = (zero, zero, zero + 1.0), (zero, zero, zero)
-    cols = []
-    for i in range(robot.n_joints):
-        jv = A.cross(z_prev, A.sub(p_e, o_prev))
-        cols.append(jnp.stack([*jv, *z_prev]))
-        R_i, o_prev = frames[i]
-        z_prev = A.column(R_i, 2)
-    return jnp.stack(cols, axis=1)
+    return jacobian_cs(robot, *_cos_sin(robot, q))
 
 
 def jacobian_cs(robot: Robot, c, s):
-    """:func:`jacobian` from cos and sin of ``dh_theta + q`` ((n,) each; no trigonometry)."""
+    """:func:`jacobian` from cos and sin of ``dh_theta + q`` (n each; no trigonometry)."""
     frames = link_frames_cs(robot, c, s)
     R_e, p_e = frames[-1]
     p_e = _tool(robot, R_e, p_e)

@@ -279,7 +279,7 @@ def limit_summary_batch(robot: Robot, t, series, threshold=None) -> LimitSummary
         (K, N, n) and ``manipulability`` (K, N) (a Sample series or the optimiser's streams).
     """
     threshold = singularity_threshold(robot) if threshold is None else threshold
-    batched = _LimitSeries(*(jnp.asarray(getattr(series, name)) for name in _LimitSeries._fields))
+    batched = LimitSeries(*(jnp.asarray(getattr(series, name)) for name in LimitSeries._fields))
     out = jax.vmap(limit_summary, in_axes=(None, None, 0, None))(robot, jnp.asarray(t), batched, threshold)
     return jax.tree_util.tree_map(np.asarray, out)
 
@@ -333,7 +333,9 @@ def add_payload_check(report: dict, robot: Robot, payload) -> dict:
     return report
 
 
-class _LimitSeries(NamedTuple):
+class LimitSeries(NamedTuple):
+    """The time series a limits report reads ((N, n) each, manipulability (N,))."""
+
     q: jax.Array
     qd: jax.Array
     tau_m: jax.Array

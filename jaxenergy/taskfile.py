@@ -697,21 +697,26 @@ def load_task(path) -> Task:
       TaskError: unreadable file, invalid TOML or any rule violated (one line).
     """
     source = os.fspath(path)
+    text = _read_toml_text(source, "task", "not found (expected a TOML task file or a built-in name: "
+                           f"{', '.join(builtin_task_names())})")
+    return loads_task(text, source=source, default_name=_name_from(source))
+
+
+def _read_toml_text(source: str, kind: str, not_found: str | None = None) -> str:
+    """The text of the UTF-8 ``kind`` file ``source``, or a one-line TaskError; ``not_found``:
+    what a missing file is told (None: as any file that cannot be read)."""
     try:
         with open(source, "rb") as f:
-            data = f.read()
-    except FileNotFoundError:
-        raise TaskError(f"task file {source}: not found (expected a TOML task file or a built-in name: "
-                        f"{', '.join(builtin_task_names())})") from None
+            return f.read().decode("utf-8")
+    except FileNotFoundError as e:
+        why = not_found or f"cannot be read: {e.strerror or e}"
     except IsADirectoryError:
-        raise TaskError(f"task file {source}: is a directory, expected a TOML task file") from None
+        why = f"is a directory, expected a TOML {kind} file"
     except OSError as e:
-        raise TaskError(f"task file {source}: cannot be read: {e.strerror or e}") from None
-    try:
-        text = data.decode("utf-8")
+        why = f"cannot be read: {e.strerror or e}"
     except UnicodeDecodeError as e:
-        raise TaskError(f"task file {source}: byte {e.start} is not UTF-8: expected a UTF-8 TOML file") from None
-    return loads_task(text, source=source, default_name=_name_from(source))
+        why = f"byte {e.start} is not UTF-8: expected a UTF-8 TOML file"
+    raise TaskError(f"{kind} file {source}: {why}")
 
 
 # ---------------------------------------------------------------------------------------
@@ -942,14 +947,7 @@ def load_tool(path):
       TaskError: unreadable, not UTF-8, invalid TOML, no tool or any rule violated (one line).
     """
     source = os.fspath(path)
-    try:
-        with open(source, "rb") as f:
-            text = f.read().decode("utf-8")
-    except OSError as e:
-        raise TaskError(f"tool file {source}: cannot be read: {e.strerror or e}") from None
-    except UnicodeDecodeError as e:
-        raise TaskError(f"tool file {source}: byte {e.start} is not UTF-8: expected a UTF-8 TOML file") from None
-    tool = loads_tool(text, source)
+    tool = loads_tool(_read_toml_text(source, "tool"), source)
     if tool is None:
         raise TaskError(f"tool file {source}: no [tool] table, expected [tool] with keys {', '.join(TOOL_KEYS)}")
     return tool
