@@ -3,7 +3,7 @@
 For arms without the UR closed form (:mod:`jaxenergy.ik`), the ``"numeric"`` entry of
 :data:`jaxenergy.trajectory.IK_STRATEGIES`. :func:`solve_start` finds the start configuration
 from the task's IK reference at t = 0 (it fixes the branch); :func:`solve_path` follows the
-path from it once per motion (a ``lax.scan`` over evenly spaced knots); :func:`seed`
+path from it once per motion (a ``lax.scan`` over evenly spaced knots); :func:`seed_inverse`
 interpolates that table at a sample's time (a warm start, no gradient); :func:`solve_pose`
 polishes by chord steps (each iterate's cos/sin by angle sums from the seed's), with
 derivatives by the IFT (``dq = -J^-1 (de/dx) dx``); :func:`joint_rates`: qd, qdd by ``J^-1``;
@@ -190,8 +190,8 @@ def _follow(robot: Robot, pose_fn, q0, taus, newton_steps):
     def step(carry, tau):
         q_prev, q = carry
         R, p = pose_fn(tau)
-        q_new = jax.lax.fori_loop(0, newton_steps, lambda _, x: _newton(robot, x, R, p, START_MAX_STEP),
-                                  2.0 * q - q_prev)
+        newton = lambda _, x: _newton(robot, x, R, p, START_MAX_STEP)  # noqa: E731
+        q_new = jax.lax.fori_loop(0, newton_steps, newton, 2.0 * q - q_prev)
         return (q, q_new), q_new
 
     return jax.lax.scan(step, (q0, q0), taus)[1]
@@ -216,12 +216,6 @@ def solve_path(robot: Robot, pose_fn, q0, duration):
     q = _follow(robot, pose_fn, q0, taus, PATH_NEWTON)
     J_inv = jax.vmap(lambda x: inverse_det(jacobian(robot, x))[0])(q)
     return jax.lax.stop_gradient(jnp.concatenate([q[:, None], J_inv], axis=1))
-
-
-def seed(table, t, duration):
-    """Warm start (6,) at time ``t`` [s]: the path table's q (:func:`solve_path`) interpolated
-    linearly between its two knots around ``t`` (clamped to the path); no gradient."""
-    return seed_inverse(table, t, duration)[0]
 
 
 def seed_inverse(table, t, duration):
@@ -273,5 +267,5 @@ def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd, cs=None, J_inv=None):
     return qd, qdd
 
 
-__all__ = ["IKConvergenceError", "converged", "guess_inverse", "inverse_det", "joint_rates", "pose_residual", "residual_tol", "seed", "seed_inverse",
+__all__ = ["IKConvergenceError", "converged", "guess_inverse", "inverse_det", "joint_rates", "pose_residual", "residual_tol", "seed_inverse",
            "solve_path", "solve_pose", "solve_start", "track"]
