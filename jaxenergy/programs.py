@@ -71,15 +71,8 @@ def program_key(name: str, args, static=()) -> str:
 
 def _read(path: str):
     """(exported, out_tree) of a cache entry, or None when absent, truncated or corrupt."""
-    try:
-        with open(path, "rb") as f:
-            data = f.read()
-    except OSError:
-        return None
-    if not data.startswith(MAGIC) or len(data) < len(MAGIC) + 32:
-        return None
-    digest, body = data[len(MAGIC):len(MAGIC) + 32], data[len(MAGIC) + 32:]
-    if hashlib.sha256(body).digest() != digest:
+    body = _read_checked(path, MAGIC)
+    if body is None:
         return None
     try:
         n = int.from_bytes(body[:8], "little")
@@ -88,6 +81,21 @@ def _read(path: str):
     except Exception as e:  # noqa: BLE001 - a bad entry of any kind is rebuilt
         log.debug("program cache entry %s unreadable (%s): rebuilt", path, e)
         return None
+
+
+def _read_checked(path: str, magic: bytes) -> bytes | None:
+    """The body of a file :func:`_write_checked` wrote, or None when absent, truncated, of
+    another kind (``magic``) or failing its SHA-256."""
+    try:
+        with open(path, "rb") as f:
+            data = f.read()
+    except OSError:
+        return None
+    head = len(magic)
+    if not data.startswith(magic) or len(data) < head + 32:
+        return None
+    body = data[head + 32:]
+    return body if hashlib.sha256(body).digest() == data[head:head + 32] else None
 
 
 def _write(path: str, exp, out_tree) -> None:
@@ -121,17 +129,9 @@ def cached_array(name: str, key: tuple, shape: tuple, compute: Callable[[], np.n
         return np.asarray(compute(), dtype=np.float64)
     digest = hashlib.sha256("\0".join([SCHEMA, name, repr(key), repr(shape)]).encode()).hexdigest()
     path = os.path.join(_DIR, "arrays", f"{name}-{digest[:32]}.bin")
-    size = 8 * math.prod(shape)
-    try:
-        with open(path, "rb") as f:
-            data = f.read()
-        head = len(ARRAY_MAGIC)
-        body = data[head + 32:]
-        if (data[:head] == ARRAY_MAGIC and len(body) == size
-                and hashlib.sha256(body).digest() == data[head:head + 32]):
-            return np.frombuffer(body, dtype="<f8").reshape(shape).copy()
-    except OSError:
-        pass
+    body = _read_checked(path, ARRAY_MAGIC)
+    if body is not None and len(body) == 8 * math.prod(shape):
+        return np.frombuffer(body, dtype="<f8").reshape(shape).copy()
     x = np.asarray(compute(), dtype=np.float64)
     if x.shape != tuple(shape):
         raise ValueError(f"cached_array {name}: computed shape {x.shape}, expected {tuple(shape)}")

@@ -185,8 +185,8 @@ def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, q_start
     """:func:`joint_state` by the numerical IK (:mod:`jaxenergy.ik_numeric`), any 6-joint arm.
 
     q by Newton polish from the path table ``q_start`` (:func:`select_branch`) interpolated at
-    t (:func:`jaxenergy.ik_numeric.seed_inverse`), differentiable by the implicit function theorem; qd
-    and qdd from the tool pose's Taylor jet through ``J^-1``; each q within pi of
+    t (:func:`jaxenergy.ik_numeric.seed_inverse`), differentiable by the implicit function
+    theorem; qd and qdd from the tool pose's Taylor jet through ``J^-1``; each q within pi of
     ``task.ik_reference`` as in the closed form.
     """
     dtype = jnp.result_type(t)
