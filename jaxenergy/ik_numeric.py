@@ -104,9 +104,13 @@ def _cos_sin_poly(d):
 def guess_inverse(robot: Robot, q_guess):
     """cos, sin of ``dh_theta + q_guess`` ((n,) each) and ``J^-1`` (n, 6) there: the chord
     steps' matrix (:func:`solve_pose`), and the approximate inverse of :func:`joint_rates`."""
-    th = robot.dh_theta + q_guess
-    c, s = jnp.cos(th), jnp.sin(th)
+    c, s = _cos_sin(robot, q_guess)
     return c, s, inverse_det(jacobian_cs(robot, c, s))[0]
+
+
+def _cos_sin(robot: Robot, q):
+    th = robot.dh_theta + q
+    return jnp.cos(th), jnp.sin(th)
 
 
 def solve_pose(robot: Robot, R_t, p_t, q_guess, J_inv=None):
@@ -125,8 +129,7 @@ def solve_pose(robot: Robot, R_t, p_t, q_guess, J_inv=None):
 
 @jax.custom_jvp
 def _chord(robot: Robot, R_t, p_t, q_guess, J_inv):
-    th = robot.dh_theta + q_guess
-    c0, s0 = jnp.cos(th), jnp.sin(th)
+    c0, s0 = _cos_sin(robot, q_guess)
 
     def step(_, q):
         # cos, sin of the iterate from the guess's by the angle sums (no libm call per step)
@@ -247,10 +250,7 @@ def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd, cs=None, J_inv=None):
       J_inv: optional approximate inverse of J (the seed's, :func:`guess_inverse`): in place
         of an inversion at q, ``RATE_REFINE`` steps of iterative refinement against J at q.
     """
-    if cs is None:
-        th = robot.dh_theta + q
-        cs = (jnp.cos(th), jnp.sin(th))
-    c, s = cs
+    c, s = _cos_sin(robot, q) if cs is None else cs
     J = jacobian_cs(robot, c, s)
     if J_inv is None:
         J_inv, _ = inverse_det(J)
