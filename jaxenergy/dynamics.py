@@ -53,10 +53,8 @@ def rnea_cs(robot: Robot, cs, qd, qdd, *, gravity: bool = True):
 
     The joint angles enter the recursion only through these pairs; the pipeline gets them
     from the inverse kinematics without any trigonometric call (docs/performance.md). The
-    recursion's inputs, per-link values (the parameters' COM and inertia, the velocities before
-    they enter the accelerations, the inner cross products ``w x r``) and torques pass through
-    :func:`jaxenergy._algebra.keep` (the identity in value): derivative passes store them once
-    instead of recomputing them in every cotangent (docs/performance.md, "Gradients").
+    recursion's inputs, per-link values and torques pass through :func:`jaxenergy._algebra.keep`
+    (the identity in value): derivative passes store them once instead of recomputing them.
     """
     keep = A.keep
     n = len(cs)
@@ -69,7 +67,7 @@ def rnea_cs(robot: Robot, cs, qd, qdd, *, gravity: bool = True):
         ca, sa = A.cis(robot.dh_alpha[i])  # computed once per call, not per fused sample
         r = keep((robot.dh_a[i] + zero, robot.dh_d[i] * sa + zero, robot.dh_d[i] * ca + zero))
         axis = keep((zero, sa + zero, ca + zero))  # z_{i-1} in frame i = R_i^T z0
-        consts.append((keep(R), r, keep(A.vec(robot.com[i])), keep(A.mat(robot.inertia[i])), axis))
+        consts.append((keep(R), r, A.vec(robot.com[i]), A.mat(robot.inertia[i]), axis))
 
     # Forward recursion: angular velocity/acceleration, linear acceleration of origin and COM.
     z3 = (zero, zero, zero)
@@ -83,12 +81,10 @@ def rnea_cs(robot: Robot, cs, qd, qdd, *, gravity: bool = True):
         # wd_i = R_i^T (wd_{i-1} + qdd_i z0 + qd_i w_{i-1} x z0)           (7.108)
         wd_new = A.matTvec(R, (wd[0] + qd[i] * w[1], wd[1] - qd[i] * w[0], wd[2] + qdd[i]))
         # a_i = R_i^T a_{i-1} + wd_i x r_i + w_i x (w_i x r_i)             (7.109)
-        w_new, wd_new = keep(w_new), keep(wd_new)
-        acc = A.add(A.add(A.matTvec(R, acc), A.cross(wd_new, r)), A.cross(w_new, keep(A.cross(w_new, r))))
+        acc = A.add(A.add(A.matTvec(R, acc), A.cross(wd_new, r)), A.cross(w_new, A.cross(w_new, r)))
         # a_Ci = a_i + wd_i x r_Ci + w_i x (w_i x r_Ci)                     (7.110)
-        acc = keep(acc)
-        acc_c.append(keep(A.add(A.add(acc, A.cross(wd_new, rc)), A.cross(w_new, keep(A.cross(w_new, rc))))))
-        w, wd = w_new, wd_new
+        acc_c.append(keep(A.add(A.add(acc, A.cross(wd_new, rc)), A.cross(w_new, A.cross(w_new, rc)))))
+        w, wd, acc = keep(w_new), keep(wd_new), keep(acc)
         ws.append(w)
         wds.append(wd)
 
