@@ -12,7 +12,8 @@ evaluation, tracing and compiling the full-robot gradient, running it) and, besi
 compile of ``jax.grad`` of the same energy with respect to the 4 profile parameters and to the 6
 masses alone (empty compilation cache; the CPU flag only with ``--with-cpu-flag``).
 ``--compiler-options JSON`` (with ``--phases``) compiles the full-robot gradient alone with those
-XLA options (``lower(...).compile(compiler_options=...)``); ``rerun_s`` is its mean over 5 calls.
+XLA options (``lower(...).compile(compiler_options=...)``); ``rerun_s`` is its mean over 5 calls;
+``hlo_instructions`` and ``fusions`` count the optimised HLO (figures that load does not move).
 
 Usage: python scripts/time_readme_example.py [--repeat N] [--phases [--with-cpu-flag] [--compiler-options JSON]]
 """
@@ -28,7 +29,7 @@ def example() -> str:
 
 
 PHASES = r"""
-import json, time, dataclasses
+import json, re, time, dataclasses
 OPTS = json.loads({opts!r})
 T0 = time.perf_counter()
 import jax, jax.numpy as jnp
@@ -50,7 +51,9 @@ for name, f, args in (("all_robot", jax.grad(E), (robot, params)),
     t2 = time.perf_counter(); jax.block_until_ready(c(*args)); t3 = time.perf_counter()
     for _ in range(5):
         jax.block_until_ready(c(*args))
-    out[name] = {{"trace_s": t1 - t, "compile_s": t2 - t1, "run_s": t3 - t2, "rerun_s": (time.perf_counter() - t3) / 5}}
+    text = c.as_text()
+    out[name] = {{"trace_s": t1 - t, "compile_s": t2 - t1, "run_s": t3 - t2, "rerun_s": (time.perf_counter() - t3) / 5,
+                 "hlo_instructions": len(re.findall(r"\n\s+(?:ROOT )?%\S+ = ", text)), "fusions": text.count(" fusion(")}}
     if {only_robot}:
         break
 print("PHASES " + json.dumps(out))
