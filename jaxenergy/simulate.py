@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from jaxenergy import programs
 from jaxenergy.drive import joint_torque_from_link
 from jaxenergy.errors import JaxEnergyError
 from jaxenergy.grid import time_grid
@@ -186,64 +187,144 @@ def one_sided(tj, sides, x):
     return x[:, :, 0] + f * (x[:, :, 0] - x[:, :, 1])
 
 
-def _plan_one(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: int, dtype, law=None):
-    """Planned quantities of one row (no simulation): see :func:`plan`."""
-    rpy = _rpy_fn(task, kinds, kind_index, params)
+def plan_times(task: Task, substeps: int, dtype, law=None):
+    """The times at which one row's plan evaluates the pipeline (:func:`plan_state`).
+
+    Returns:
+      dict: t_plan (N,) the plan samples; sim_t (M + 1,) the simulation grid
+      (:func:`sim_grid`); stages (M, 3) the RK4 stage times of every step, t0+, (t0 + t1) / 2,
+      t1- (one-sided limits, :func:`stage_offset`); junction_t (J,) and junction_sides (J, 2, 2)
+      the path's junctions and the times on either side (:func:`junction_times`). ``law``:
+      None (the task's speed law) or the raw parameters (K,) of a co-designed time law.
+    """
     law_fn = None if law is None else progress_fn(task.duration, law)
-    t_plan = time_grid(task, dtype)
-    branch = select_branch(robot, task, rpy, t_plan[0], law_fn)
-
-    def state(t):  # the pipeline's joint motion and link torques; MuJoCo's joint-side torque
-        s = sample(robot, task, rpy, branch, t, law_fn=law_fn).stacked()
-        return s.q, s.qd, s.qdd, joint_torque_from_link(robot, s.tau_link, s.qd, s.qdd), s.tau_link, s.valid
-
-    # RK4 stage times of every simulation step: t0+, (t0 + t1) / 2, t1- (one-sided limits)
     ts = sim_grid(task, substeps, dtype)
     t0, t1 = ts[:-1], ts[1:]
     eps = stage_offset(task, dtype)
-    stages = jnp.stack([t0 + eps, 0.5 * (t0 + t1), t1 - eps], axis=1)
-    # one vmapped pipeline over plan samples and stage times (one copy in the compiled graph)
-    # and, for a path with junctions, the one-sided limits at each (rows M.. of the stage
-    # arrays: t_j-, t_j+, t_j+), where the rollout splits its step (stage_sequence)
     progress = law_fn if law_fn is not None else (lambda t: speed_law(task, t))
-    tj, tj_sides = junction_times(task, progress, dtype)
-    J = tj.shape[0]
-    N, M = task.samples, stages.shape[0]
-    times = [t_plan, stages.reshape(-1)] + ([tj_sides.reshape(-1)] if J else [])
-    q, qd, qdd, tau, tau_link, valid = jax.vmap(state)(jnp.concatenate(times))
-    sq, sqd, stau = (x[N:N + 3 * M].reshape(M, 3, -1) for x in (q, qd, tau))
-    if J:
-        lim = [one_sided(tj, tj_sides, x[N + 3 * M:].reshape(J, 2, 2, -1)) for x in (q, qd, tau)]
-        sq, sqd, stau = (jnp.concatenate([a, b[:, [0, 1, 1]]]) for a, b in zip((sq, sqd, stau), lim))
-    q, qd, qdd, tau, tau_link, valid = q[:N], qd[:N], qdd[:N], tau[:N], tau_link[:N], valid[:N]
-    R, p = jax.vmap(lambda t: tool_pose(task, rpy, t, law_fn))(t_plan)
-    return dict(q=q, qd=qd, qdd=qdd, tau=tau, tau_link=tau_link, valid=jnp.all(valid), R=R, p=p,
-                stage_q=sq, stage_qd=sqd, stage_tau=stau, sim_t=ts, junction_t=tj)
+    tj, sides = junction_times(task, progress, dtype)
+    return dict(t_plan=time_grid(task, dtype), sim_t=ts, stages=jnp.stack([t0 + eps, 0.5 * (t0 + t1), t1 - eps], axis=1),
+                junction_t=tj, junction_sides=sides)
 
 
-@functools.partial(jax.jit, static_argnames=("kinds", "substeps", "dtype"))
+def plan_state(robot: Robot, task: Task, params, kind_index, t0, t, kinds: tuple, law=None):
+    """The pipeline's joint motion and torques, and the planned tool pose, of one row at the
+    times ``t`` (T,) [s], on the IK branch of time ``t0``: a dict of q, qd, qdd, tau (MuJoCo's
+    joint-side torque), tau_link (the pipeline's link torque) (T, n), valid (T,), R (T, 3, 3)
+    and p (T, 3). Nothing in it depends on the task's sample count (one program serves every
+    task of the same kind, :func:`plan`)."""
+    rpy = _rpy_fn(task, kinds, kind_index, params)
+    law_fn = None if law is None else progress_fn(task.duration, law)
+    branch = select_branch(robot, task, rpy, t0, law_fn)
+
+    def state(ti):
+        s = sample(robot, task, rpy, branch, ti, law_fn=law_fn).stacked()
+        R, p = tool_pose(task, rpy, ti, law_fn)
+        return dict(q=s.q, qd=s.qd, qdd=s.qdd, tau=joint_torque_from_link(robot, s.tau_link, s.qd, s.qdd),
+                    tau_link=s.tau_link, valid=s.valid, R=R, p=p)
+
+    return jax.vmap(state)(t)
+
+
+def _times_rows(task, laws, *, substeps, dtype):
+    """:func:`plan_times` of a batch of rows: one set (no leading axis) without time laws."""
+    if laws is None:
+        return plan_times(task, substeps, dtype)
+    return jax.vmap(lambda w: plan_times(task, substeps, dtype, w))(laws)
+
+
+def _states_rows(robot, task, params, kind_index, t0, t, laws, *, kinds):
+    """:func:`plan_state` of a chunk of rows (R, ...) at times t (T,) shared by the rows (and t0
+    ()), or (R, T) and (R,) with their time laws (R, K). Each output comes in two slices (the
+    fusion, and so the round-off, of the planned arrays is the one-program plan's)."""
+    if laws is None:
+        out = jax.vmap(lambda p, k: plan_state(robot, task, p, k, t0, t, kinds))(params, kind_index)
+    else:
+        out = jax.vmap(lambda p, k, a, b, w: plan_state(robot, task, p, k, a, b, kinds, w))(
+            params, kind_index, t0, t, laws)
+    h = out["q"].shape[1] // 2
+    return {k: (v[:, :h], v[:, h:]) for k, v in out.items()}
+
+
+# Fixed chunk of the plan's pipeline (rows, times): one program serves every task, row count
+# and sample count (the task is data; its sample count fixes no shape of the program).
+PLAN_ROWS = 4
+PLAN_TIMES = 1024
+
+
+def _pad(x, size: int, axis: int):
+    """``x`` padded along ``axis`` to a multiple of ``size`` by repeating its last entry."""
+    n = x.shape[axis]
+    return x if not -n % size else np.concatenate([x, np.repeat(np.take(x, [n - 1], axis=axis), -n % size, axis=axis)],
+                                                  axis=axis)
+
+
 def plan(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: int, dtype=jnp.float64,
          law_params=None):
     """Planned trajectory of a batch of rows (R rows, N plan samples, M simulation steps).
 
+    The pipeline runs once at every time the rows need (:func:`plan_times`: the plan samples,
+    the RK4 stage times and, on a path with junctions, the times either side of each), in fixed
+    chunks (:data:`PLAN_ROWS` x :data:`PLAN_TIMES`) of one program (:func:`plan_state`) through
+    :func:`jaxenergy.programs.run`; the stage arrays and one-sided limits are cut from it here.
+
     Args:
       params: (R, P) profile parameters, each row zero-padded to P; kind_index: (R,) index
-        into ``kinds`` (static, with ``substeps`` and ``dtype``) of each row's profile kind.
-      task: the task (traced; its shape is static).
+        into ``kinds`` of each row's profile kind.
+      task: the task; substeps: simulation steps per plan step; dtype: the float type.
       law_params: None (the task's speed law) or (R, K) raw parameters of each row's
         co-designed time law (:func:`jaxenergy.timelaw.progress_fn`).
 
     Returns:
-      dict of arrays with a leading R axis: q, qd, qdd, tau (joint side), tau_link (the
+      dict of NumPy arrays with a leading R axis: q, qd, qdd, tau (joint side), tau_link (the
       pipeline's link RNEA torque) (N, n); R (N, 3, 3), p (N, 3) the planned tool pose; valid
       (); stage_q, stage_qd, stage_tau (M + J, 3, n) at the RK4 stages (t0+, t_mid, t1-) of
       every step, then at (t_j-, t_j+, t_j+) of the path's J junctions (:func:`junction_times`);
       sim_t (M + 1,) the simulation grid and junction_t (J,) the junction times.
     """
-    if law_params is None:
-        return jax.vmap(lambda p, k: _plan_one(robot, p, k, task, kinds, substeps, dtype))(params, kind_index)
-    return jax.vmap(lambda p, k, w: _plan_one(robot, p, k, task, kinds, substeps, dtype, w))(
-        params, kind_index, law_params)
+    dtype = np.dtype(dtype)
+    params, kind_index = np.asarray(params, dtype), np.asarray(kind_index)
+    R = params.shape[0]
+    laws = None if law_params is None else np.asarray(law_params, dtype)
+    times = jax.device_get(programs.run(
+        "simulate.plan_times", functools.partial(_times_rows, substeps=substeps, dtype=dtype),
+        (task, None if laws is None else jnp.asarray(laws)), static=(substeps, dtype.str)))
+    lead = times["sim_t"].shape[:-1]  # () shared by the rows, or (R,)
+    N, M, J = task.samples, times["stages"].shape[-2], times["junction_t"].shape[-1]
+    flat = np.concatenate([times["t_plan"], times["stages"].reshape(lead + (-1,)),
+                           times["junction_sides"].reshape(lead + (-1,))], axis=-1)
+    T = flat.shape[-1]
+    rows = dict(params=params, kind_index=kind_index)
+    if laws is not None:
+        rows.update(laws=laws, t0=times["t_plan"][:, 0])
+    per = 1 if R == 1 else PLAN_ROWS  # a single row: XLA fuses a batch of one otherwise (round-off)
+    rows = {k: _pad(v, per, 0) for k, v in rows.items()}
+    flat = _pad(flat, PLAN_TIMES, flat.ndim - 1)
+    kernel_task = task.with_samples(2)  # the sample count shapes nothing of the program
+    fn = functools.partial(_states_rows, kinds=kinds)
+    parts = []
+    for r0 in range(0, R, per):
+        chunk = {k: jnp.asarray(v[r0:r0 + per]) for k, v in rows.items()}
+        t0 = chunk["t0"] if laws is not None else jnp.asarray(times["t_plan"][0])
+        parts.append([programs.run("simulate.plan_state", fn, (
+            robot, kernel_task, chunk["params"], chunk["kind_index"], t0,
+            jnp.asarray(flat[..., c0:c0 + PLAN_TIMES] if laws is None else flat[r0:r0 + per, c0:c0 + PLAN_TIMES]),
+            chunk.get("laws")), static=(kinds,)) for c0 in range(0, T, PLAN_TIMES)])
+    parts = jax.device_get(parts)
+    out = {k: np.concatenate([np.concatenate([x for c in row for x in c[k]], axis=1) for row in parts])[:R, :T]
+           for k in parts[0][0]}
+    planned = {k: out[k][:, :N] for k in ("q", "qd", "qdd", "tau", "tau_link", "R", "p")}
+    planned["valid"] = np.all(out["valid"][:, :N], axis=1)
+    stage = {k: out[k][:, N:N + 3 * M].reshape(R, M, 3, -1) for k in ("q", "qd", "tau")}
+    tj, sides = (np.broadcast_to(times[k], (R,) + times[k].shape[len(lead):]) for k in ("junction_t", "junction_sides"))
+    if J:  # the one-sided limits at the junctions (t_j-, t_j+, t_j+), rows M.. of the stage arrays
+        for k in stage:
+            x = out[k][:, N + 3 * M:].reshape(R, J, 2, 2, -1)
+            lim = np.stack([one_sided(tj[r], sides[r], x[r]) for r in range(R)])
+            stage[k] = np.concatenate([stage[k], lim[:, :, [0, 1, 1]]], axis=1)
+    planned.update(stage_q=stage["q"], stage_qd=stage["qd"], stage_tau=stage["tau"],
+                   sim_t=np.array(np.broadcast_to(times["sim_t"], (R, M + 1))), junction_t=np.array(tj))
+    return planned
 
 
 def _junction_count(planned) -> int:
@@ -537,7 +618,7 @@ def mujoco_inverse_batch(model, q, qd, qdd):
 
 
 __all__ = ["FEEDFORWARD", "BACKENDS", "import_mjx", "allow_rank_promotion", "make_data", "mjx_model", "cast_floats",
-           "check_model", "tool_site", "junction_arc_lengths", "time_at_progress", "junction_times", "one_sided", "sim_grid", "breakpoints_on_grid", "stage_offset", "plan", "stage_feedforward",
+           "check_model", "tool_site", "junction_arc_lengths", "time_at_progress", "junction_times", "one_sided", "sim_grid", "breakpoints_on_grid", "stage_offset", "plan_times", "plan_state", "PLAN_ROWS", "PLAN_TIMES", "plan", "stage_feedforward",
            "RK_C", "RK_W", "RK_SLOT", "stage_sequence", "JUNCTION_SNAP", "merged_junctions", "split_step", "pad_sequence", "stage_scan", "mjx_stages", "mjx_inverse",
            "STAGE_CHUNK", "INVERSE_CHUNK", "mjx_rollout", "mjx_inverse_batch", "mujoco_rollout",
            "mujoco_inverse_batch"]

@@ -435,11 +435,6 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
     return results
 
 
-def _plan_rows(robot, params, kind_index, task, laws, *, kinds, substeps, dtype):
-    """:func:`jaxenergy.simulate.plan` with the arrays first (the program cache's argument order)."""
-    return plan(robot, params, kind_index, task, kinds, substeps, dtype, laws)
-
-
 def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_a, tol, options, series, timings,
             progress, law_params=None):
     """The body of :func:`verify_rows` (arguments validated)."""
@@ -477,11 +472,8 @@ def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_
         for j, i in enumerate(idx):
             params[j, :len(rows[i].params)] = rows[i].params
         kind_index = np.array([kinds.index(rows[i].profile) for i in idx])
-        laws = None if law_params is None else jnp.asarray(law_params[idx], dtype=jdt)
-        planned = jax.device_get(programs.run(  # traced once per shape on this machine
-            "verify.plan", functools.partial(_plan_rows, kinds=kinds, substeps=substeps, dtype=jdt),
-            (rob, jnp.asarray(params, dtype=jdt), jnp.asarray(kind_index), task, laws),
-            static=(kinds, substeps, np.dtype(jdt).str)))
+        laws = None if law_params is None else law_params[idx]
+        planned = plan(rob, params, kind_index, task, kinds, substeps, jdt, laws)
         plans[task] = planned
         seqs[task], recs[task] = stage_sequence(planned, stage_feedforward(planned, feedforward, substeps), substeps)
         progress("plan", sum(len(groups[t]) for t in plans), R)
