@@ -8,6 +8,7 @@ trusted. The key and the file layout are in docs/performance.md ("Program cache"
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import hashlib
 import logging
@@ -240,20 +241,45 @@ def _always_to_xla_cache():
 
 
 _RUN: dict = {}
+_POOL = None  # the thread of prepare()'s compilations, made on first use
+
+
+def _run_key(name, args, static):
+    return (name, static, _DIR, jax.tree_util.tree_structure(args), leaf_signature(args))
+
+
+def _program(name: str, fn: Callable, args, static):
+    folder = _DIR
+    return jax.jit(fn) if folder is None else compiled_program(name, fn, args, folder, static)[0]
 
 
 def run(name: str, fn: Callable, args, static=()):
     """``fn(*args)`` by a program kept per process and, where the cache is on, on disk
     (:func:`compiled_program`): the helper of entry-point modules whose checks run once per
     command (one dispatch, no tracing in a warm process). ``fn`` must be the same function for
-    one ``name`` and ``static``."""
-    folder = _DIR
-    key = (name, static, folder, jax.tree_util.tree_structure(args), leaf_signature(args))
+    one ``name`` and ``static``. A program :func:`prepare` started is waited for."""
+    key = _run_key(name, args, static)
     call = _RUN.get(key)
     if call is None:
-        call = jax.jit(fn) if folder is None else compiled_program(name, fn, args, folder, static)[0]
-        _RUN[key] = call
+        call = _RUN[key] = _program(name, fn, args, static)
+    elif isinstance(call, concurrent.futures.Future):
+        call = _RUN[key] = call.result()
     return call(*args)
+
+
+def prepare(name: str, fn: Callable, args, static=()) -> None:
+    """Start making :func:`run`'s program for arguments shaped like ``args`` (their values
+    unused) in a background thread, without waiting: XLA compiles without the GIL, so the
+    compile overlaps the caller's next work; the first :func:`run` of those shapes waits for
+    what is left, and a compile error surfaces there. Only where the cache is on (else a no-op:
+    ``run`` traces with ``jax.jit``)."""
+    global _POOL
+    key = _run_key(name, args, static)
+    if _DIR is None or key in _RUN:
+        return
+    if _POOL is None:
+        _POOL = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="jaxenergy-programs")
+    _RUN[key] = _POOL.submit(_program, name, fn, args, static)
 
 
 _SKIP_LAPACK = threading.local()
@@ -381,4 +407,4 @@ if os.environ.get("JAXENERGY_COMPILE_REPORT"):  # a debug option of the process,
     _report_at_exit(os.environ["JAXENERGY_COMPILE_REPORT"])
 
 
-__all__ = ["leaf_signature", "set_cache_dir", "cache_dir", "load_or_export", "compiled_program", "run", "program_key", "package_fingerprint", "cached_array", "CompileCounter"]
+__all__ = ["leaf_signature", "set_cache_dir", "cache_dir", "load_or_export", "compiled_program", "run", "prepare", "program_key", "package_fingerprint", "cached_array", "CompileCounter"]

@@ -259,6 +259,35 @@ def _pad(x, size: int, axis: int):
                                                   axis=axis)
 
 
+def _rows_per_call(R: int) -> int:
+    """Rows per call of the plan's program: :data:`PLAN_ROWS`, or 1 for a single row (XLA
+    fuses a batch of one otherwise, which would move the round-off of the planned arrays)."""
+    return 1 if R == 1 else PLAN_ROWS
+
+
+def _state_program(robot, kernel_task, kinds, params, kind_index, t0, t, laws):
+    """(name, fn, args, static) of one call of the plan's program (:func:`jaxenergy.programs.run`);
+    ``kernel_task``: the task on 2 samples (its sample count shapes nothing of the program)."""
+    return ("simulate.plan_state", functools.partial(_states_rows, kinds=kinds),
+            (robot, kernel_task, params, kind_index, t0, np.ascontiguousarray(t), laws), (kinds,))
+
+
+def _index_dtype():
+    """The integer type JAX gives an index array now (int64 with x64 on, else int32)."""
+    return jax.dtypes.canonicalize_dtype(np.int64)
+
+
+def prepare_plan(robot: Robot, task: Task, kinds: tuple, n_params: int, rows: int, dtype=jnp.float64) -> None:
+    """Start compiling the program :func:`plan` runs for ``rows`` (> 0) rows of ``kinds`` with
+    ``n_params`` padded parameters on tasks shaped like ``task`` (no time laws) in the
+    background (:func:`jaxenergy.programs.prepare`): the work before the plan hides it."""
+    dtype = np.dtype(dtype)
+    per = _rows_per_call(rows)
+    programs.prepare(*_state_program(robot, task.with_samples(2), kinds, np.zeros((per, max(1, n_params)), dtype),
+                                     np.zeros(per, _index_dtype()), np.zeros((), dtype), np.zeros(PLAN_TIMES, dtype),
+                                     None))
+
+
 def plan(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: int, dtype=jnp.float64,
          law_params=None):
     """Planned trajectory of a batch of rows (R rows, N plan samples, M simulation steps).
@@ -283,33 +312,29 @@ def plan(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: i
       sim_t (M + 1,) the simulation grid and junction_t (J,) the junction times.
     """
     dtype = np.dtype(dtype)
-    params, kind_index = np.asarray(params, dtype), np.asarray(kind_index)
+    params, kind_index = np.asarray(params, dtype), np.asarray(kind_index, _index_dtype())
     R = params.shape[0]
     laws = None if law_params is None else np.asarray(law_params, dtype)
     times = jax.device_get(programs.run(
-        "simulate.plan_times", functools.partial(_times_rows, substeps=substeps, dtype=dtype),
-        (task, None if laws is None else jnp.asarray(laws)), static=(substeps, dtype.str)))
+        "simulate.plan_times", functools.partial(_times_rows, substeps=substeps, dtype=dtype), (task, laws),
+        static=(substeps, dtype.str)))
     lead = times["sim_t"].shape[:-1]  # () shared by the rows, or (R,)
     N, M, J = task.samples, times["stages"].shape[-2], times["junction_t"].shape[-1]
     flat = np.concatenate([times["t_plan"], times["stages"].reshape(lead + (-1,)),
                            times["junction_sides"].reshape(lead + (-1,))], axis=-1)
     T = flat.shape[-1]
-    rows = dict(params=params, kind_index=kind_index)
+    per = _rows_per_call(R)
+    params, kind_index, flat = _pad(params, per, 0), _pad(kind_index, per, 0), _pad(flat, PLAN_TIMES, flat.ndim - 1)
+    t0 = np.asarray(times["t_plan"][..., 0])
     if laws is not None:
-        rows.update(laws=laws, t0=times["t_plan"][:, 0])
-    per = 1 if R == 1 else PLAN_ROWS  # a single row: XLA fuses a batch of one otherwise (round-off)
-    rows = {k: _pad(v, per, 0) for k, v in rows.items()}
-    flat = _pad(flat, PLAN_TIMES, flat.ndim - 1)
-    kernel_task = task.with_samples(2)  # the sample count shapes nothing of the program
-    fn = functools.partial(_states_rows, kinds=kinds)
-    parts = []
+        laws, t0, flat = _pad(laws, per, 0), _pad(t0, per, 0), _pad(flat, per, 0)
+    kernel_task, parts = task.with_samples(2), []
     for r0 in range(0, R, per):
-        chunk = {k: jnp.asarray(v[r0:r0 + per]) for k, v in rows.items()}
-        t0 = chunk["t0"] if laws is not None else jnp.asarray(times["t_plan"][0])
-        parts.append([programs.run("simulate.plan_state", fn, (
-            robot, kernel_task, chunk["params"], chunk["kind_index"], t0,
-            jnp.asarray(flat[..., c0:c0 + PLAN_TIMES] if laws is None else flat[r0:r0 + per, c0:c0 + PLAN_TIMES]),
-            chunk.get("laws")), static=(kinds,)) for c0 in range(0, T, PLAN_TIMES)])
+        rows = slice(r0, r0 + per)
+        parts.append([programs.run(*_state_program(
+            robot, kernel_task, kinds, params[rows], kind_index[rows], t0 if laws is None else t0[rows],
+            flat[..., c0:c0 + PLAN_TIMES] if laws is None else flat[rows, c0:c0 + PLAN_TIMES],
+            None if laws is None else laws[rows])) for c0 in range(0, T, PLAN_TIMES)])
     parts = jax.device_get(parts)
     out = {k: np.concatenate([np.concatenate([x for c in row for x in c[k]], axis=1) for row in parts])[:R, :T]
            for k in parts[0][0]}
@@ -618,7 +643,7 @@ def mujoco_inverse_batch(model, q, qd, qdd):
 
 
 __all__ = ["FEEDFORWARD", "BACKENDS", "import_mjx", "allow_rank_promotion", "make_data", "mjx_model", "cast_floats",
-           "check_model", "tool_site", "junction_arc_lengths", "time_at_progress", "junction_times", "one_sided", "sim_grid", "breakpoints_on_grid", "stage_offset", "plan_times", "plan_state", "PLAN_ROWS", "PLAN_TIMES", "plan", "stage_feedforward",
+           "check_model", "tool_site", "junction_arc_lengths", "time_at_progress", "junction_times", "one_sided", "sim_grid", "breakpoints_on_grid", "stage_offset", "plan_times", "plan_state", "PLAN_ROWS", "PLAN_TIMES", "prepare_plan", "plan", "stage_feedforward",
            "RK_C", "RK_W", "RK_SLOT", "stage_sequence", "JUNCTION_SNAP", "merged_junctions", "split_step", "pad_sequence", "stage_scan", "mjx_stages", "mjx_inverse",
            "STAGE_CHUNK", "INVERSE_CHUNK", "mjx_rollout", "mjx_inverse_batch", "mujoco_rollout",
            "mujoco_inverse_batch"]
