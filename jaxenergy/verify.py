@@ -511,7 +511,7 @@ def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_
         r0, b0 = r0 + Rg, b0 + Rg * N
         metrics = jax.device_get(programs.run(
             "verify.rollout_metrics", functools.partial(rollout_metrics, options=options),
-            (rob, armature, damping, planned, sim, jnp.asarray(REST_SPEED[dtype], jdt), task), static=(options,)))
+            (rob, armature, damping, planned, sim, np.asarray(REST_SPEED[dtype], jdt), task), static=(options,)))
         on_grid = breakpoints_on_grid(task, substeps)
         for j, i in enumerate(idx):
             m = {k: (bool(v[j]) if v.dtype == bool else float(v[j])) for k, v in metrics.items()}

@@ -182,6 +182,34 @@ def test_run_serves_one_program_per_shape(tmp_path, monkeypatch):
     np.testing.assert_allclose(np.asarray(a), np.sin(x) * w + np.cos(x) ** 2, rtol=1e-15)
 
 
+def test_prepare_compiles_in_the_background_for_run(tmp_path, monkeypatch):
+    """programs.prepare: the program of those shapes is made in a background thread (traced
+    there, once); run() of those shapes waits for it and traces nothing; other shapes still
+    trace; without a cache folder prepare does nothing."""
+    import threading
+
+    threads = []
+
+    def f(x, w):
+        threads.append(threading.current_thread().name)
+        return _fn2(x, w)
+
+    x, w = np.linspace(0, 1, 9), np.float64(0.25)
+    monkeypatch.setattr(programs, "_RUN", {})
+    monkeypatch.setattr(programs, "_DIR", str(tmp_path))
+    programs.prepare("g", f, (np.zeros(9), np.float64(0.0)))
+    programs.prepare("g", f, (np.zeros(9), np.float64(0.0)))  # once per shape
+    a = programs.run("g", f, (x, w))
+    assert len(threads) == 1 and threads[0].startswith("jaxenergy-programs")
+    np.testing.assert_allclose(np.asarray(a), np.sin(x) * w + np.cos(x) ** 2, rtol=1e-15)
+    programs.run("g", f, (np.linspace(0, 1, 5), w))
+    assert len(threads) == 2 and threads[1] == threading.current_thread().name
+    monkeypatch.setattr(programs, "_RUN", {})
+    monkeypatch.setattr(programs, "_DIR", None)
+    programs.prepare("g", f, (x, w))
+    assert programs._RUN == {}
+
+
 def test_warm_command_traces_and_compiles_nothing(tmp_path):
     """A second ``jaxenergy evaluate`` with the same cache folder: every program from the
     program cache (none exported) and every XLA compilation a persistent-cache hit; its
@@ -215,17 +243,18 @@ def test_verify_from_the_program_cache_equals_the_traced_check(tmp_path, monkeyp
     """The MuJoCo verification's plan and figures through the program cache (written, then read
     back untraced in a 'later process') equal the plainly traced ones exactly. Default-suite
     stand-in: test_run_serves_one_program_per_shape (programs.run, which serves them)."""
+    from jaxenergy import simulate as sim
     from jaxenergy import verify as vf
 
     rows = [{"task": "paper-tc1", "profile": "poly5", "params": [0.2, -0.2, 4.9, 4.5]}]
     traced = []
-    plan = vf.plan
+    plan_state = sim.plan_state
 
     def counting(*a, **k):
         traced.append(1)
-        return plan(*a, **k)
+        return plan_state(*a, **k)
 
-    monkeypatch.setattr(vf, "plan", counting)
+    monkeypatch.setattr(sim, "plan_state", counting)
 
     def check():
         monkeypatch.setattr(programs, "_RUN", {})
@@ -237,7 +266,7 @@ def test_verify_from_the_program_cache_equals_the_traced_check(tmp_path, monkeyp
     cold = check()
     n = len(traced)
     warm = check()
-    assert len(traced) == n == 2 and len(os.listdir(tmp_path)) == 2  # plan and figures, read back
+    assert len(traced) == n == 2 and len(os.listdir(tmp_path)) == 3  # plan times and states, figures: read back
     assert plain == cold == warm and plain[0]["ok"]
 
 

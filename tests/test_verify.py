@@ -204,6 +204,57 @@ def test_sim_grid_contains_the_switch_instants():
     assert not sim.breakpoints_on_grid(odd, 1)
 
 
+def test_plan_is_one_program_for_every_task_and_row_count(tmp_path, monkeypatch):
+    """The plan's pipeline (simulate.plan_state) is one program for both paper tasks (751 and
+    1251 samples) and any row count above one, made in the background by prepare_plan (traced
+    once, in its thread); its arrays are the pipeline's (pipeline.series) at the plan samples,
+    its stage arrays the plan's at the step ends, and a row's values do not depend on its place
+    in the chunk (bit for bit). Bit-identity with the one-program plan it replaced was checked
+    on both paper tasks and the weld seam by comparing arrays (docs/performance.md)."""
+    import threading
+
+    from jaxenergy import programs
+    from jaxenergy.pipeline import series
+    from jaxenergy.profiles import n_params, orientation
+
+    traced = []
+    plan_state = sim.plan_state
+
+    def counting(*a, **k):
+        traced.append(threading.current_thread().name)
+        return plan_state(*a, **k)
+
+    monkeypatch.setattr(sim, "plan_state", counting)
+    monkeypatch.setattr(programs, "_RUN", {})
+    monkeypatch.setattr(programs, "_DIR", str(tmp_path))
+    kinds = ("constant", "linear", "none", "poly5")
+    p = np.array([[0.1, 4.6, 0, 0, 0, 0], [0.2, -0.2, 4.9, 4.5, 0, 0], [0.0] * 6, [0.2, -0.2, 0.1, 4.9, 4.5, 0.1],
+                  [1.7, 1.4, 4.5, 5.0, 0, 0]])
+    k = np.array([0, 1, 2, 3, 1])
+    sim.prepare_plan(ur5(), TC1, kinds, 6, rows=5)
+    a = sim.plan(ur5(), p, k, TC1, kinds, 1)
+    b = sim.plan(ur5(), p[::-1], k[::-1], TC1, kinds, 1)
+    c = sim.plan(ur5(), p[2:], k[2:], TC2, kinds, 1)
+    assert len(traced) == 1 and traced[0].startswith("jaxenergy-programs")
+    for key, x in a.items():
+        np.testing.assert_array_equal(x, b[key][::-1], err_msg=key)
+    for task, pl, j, r in ((TC1, a, 3, 3), (TC2, c, 0, 2)):  # a poly5 row of tc1, the nominal of tc2
+        N = task.samples
+        assert pl["q"].shape == (len(pl["valid"]), N, 6) and pl["stage_q"].shape == (len(pl["valid"]), N - 1, 3, 6)
+        assert pl["sim_t"].shape == (len(pl["valid"]), N) and pl["valid"].all()
+        if task is TC1:
+            kind = kinds[k[r]]
+            _, _, s = series(ur5(), task, orientation(task, kind, p[r][:n_params(task, kind)]))
+            dq = np.asarray(s.q) - pl["q"][j]  # series unwraps q along time: 2 pi k apart
+            np.testing.assert_allclose(dq - 2 * np.pi * np.round(dq / (2 * np.pi)), 0.0, rtol=0, atol=1e-9)
+            for name in ("qd", "qdd", "tau_link"):
+                np.testing.assert_allclose(pl[name][j], np.asarray(getattr(s, name)), rtol=1e-12, atol=1e-9,
+                                           err_msg=name)
+        for name in ("q", "qd"):  # continuous: the one-sided stage values at the step ends are the samples'
+            np.testing.assert_allclose(pl[f"stage_{name}"][j, :, 0], pl[name][j, :-1], rtol=0, atol=1e-9)
+            np.testing.assert_allclose(pl[f"stage_{name}"][j, :, 2], pl[name][j, 1:], rtol=0, atol=1e-9)
+
+
 def test_stage_sequence_layout():
     pl = {k: np.zeros((2, 4, 6)) for k in ("q", "qd", "tau")}
     pl["tau"] = np.arange(4.0)[None, :, None] * np.ones((2, 4, 6))
