@@ -26,10 +26,9 @@ from jaxenergy.limits import add_payload_check
 from jaxenergy.results import (CLAIMS, SCHEMA_VERSION, atomic_write, claims_of, describe, dumps_json, parse_row,
                                physical_text, schema_problems, write_json)
 from jaxenergy.robot import Robot, ur5
-from jaxenergy.simulate import prepare_plan
 from jaxenergy.tool import NO_TOOL, Tool, is_zero, tool_to_dict, with_tool
 from jaxenergy.taskfile import check_profile_params, load_builtin, param_names
-from jaxenergy.verify import SUMMARY_KEYS, compare_claim, verify_rows
+from jaxenergy.verify import SUMMARY_KEYS, compare_claim, prepare_verification, verify_rows
 
 log = logging.getLogger(__name__)
 
@@ -332,8 +331,9 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
     if verify:  # the verification's plan program compiles in the background while the rows are optimised
         for case in cases:
             task = load_builtin(case)
-            prepare_plan(robot, task, tuple(sorted({"none", *profiles})),
-                         max([prof.n_params(task, p) for p in profiles] + [1]), 1 + len(objectives) * len(profiles))
+            prepare_verification(robot, task, tuple(sorted({"none", *profiles})),
+                                 max([prof.n_params(task, p) for p in profiles] + [1]),
+                                 1 + len(objectives) * len(profiles), options)
     rows = []
     series = {}
     timing = {"cases": {}}

@@ -34,7 +34,8 @@ from jaxenergy.taskfile import check_profile_params
 from jaxenergy.robot import Robot, default_robot
 from jaxenergy.simulate import (BACKENDS, FEEDFORWARD, STAGE_CHUNK, breakpoints_on_grid, cast_floats, check_model,
                                 make_data, mjx_inverse_batch, mjx_model, mjx_rollout, mujoco_inverse_batch,
-                                mujoco_rollout, pad_sequence, plan, stage_feedforward, stage_sequence, tool_site)
+                                mujoco_rollout, pad_sequence, plan, prepare_plan, stage_feedforward, stage_sequence,
+                                tool_site)
 from jaxenergy.task import Task
 
 # Keys of the per-row summary (the CLI table, its --json objects and a reproduced row's
@@ -435,6 +436,46 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
     return results
 
 
+# What the figures' program reads of a plan (jaxenergy.simulate.plan).
+_PLANNED_KEYS = ("q", "qd", "qdd", "tau", "tau_link", "p", "R", "valid")
+
+
+def _metric_rows(R: int) -> int:
+    """Rows per call of the figures' program: a bucket of four (one program for 9-12 rows), or
+    a single row alone (XLA fuses a batch of one differently: the round-off would move)."""
+    return 1 if R == 1 else 4 * -(-R // 4)
+
+
+def _metrics_program(robot, armature, damping, planned, sim, rest_speed, task, options):
+    """(name, fn, args, static) of :func:`rollout_metrics` for :func:`jaxenergy.programs.run`,
+    the rows padded to :func:`_metric_rows` by repeating the last (their figures dropped)."""
+    R = len(planned["valid"])
+    Rb = _metric_rows(R)
+
+    def pad(x):
+        x = np.asarray(x)
+        return np.concatenate([x, np.repeat(x[-1:], Rb - R, axis=0)]) if Rb > R else x
+
+    planned = {k: pad(planned[k]) for k in _PLANNED_KEYS}
+    sim = {k: pad(v) for k, v in sim.items()}
+    return ("verify.rollout_metrics", functools.partial(rollout_metrics, options=options),
+            (robot, armature, damping, planned, sim, rest_speed, task), (options,))
+
+
+def prepare_verification(robot: Robot, task: Task, kinds: tuple, n_params: int, rows: int,
+                         options: EnergyOptions = EnergyOptions()) -> None:
+    """Start compiling, in the background, the programs :func:`verify_rows` runs in float64
+    for ``rows`` rows of ``kinds`` (``n_params`` padded parameters) on ``task`` with the model
+    of ``robot`` (:func:`jaxenergy.programs.prepare`): the plan's and the figures'."""
+    prepare_plan(robot, task, kinds, n_params, rows)
+    N, n = task.samples, robot.n_joints
+    z = lambda *shape: np.zeros((rows, N) + shape)  # noqa: E731
+    planned = dict(q=z(n), qd=z(n), qdd=z(n), tau=z(n), tau_link=z(n), p=z(3), R=z(3, 3), valid=np.zeros(rows, bool))
+    sim = dict(q=z(n), v=z(n), qacc=z(n), tau_applied=z(n), tool_p=z(3), tool_R=z(3, 3), tau_mj=z(n))
+    programs.prepare(*_metrics_program(robot, np.zeros(n), np.zeros(n), planned, sim,
+                                       np.asarray(REST_SPEED["float64"]), task, options))
+
+
 def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_a, tol, options, series, timings,
             progress, law_params=None):
     """The body of :func:`verify_rows` (arguments validated)."""
@@ -447,8 +488,8 @@ def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_
         dx = make_data(mx)
         if dtype == "float32":
             dx = cast_floats(dx, np.float32)
-    armature = jnp.asarray(model.dof_armature, dtype=jdt)
-    damping = jnp.asarray(model.dof_damping, dtype=jdt)
+    armature = np.asarray(model.dof_armature, dtype=jdt)
+    damping = np.asarray(model.dof_damping, dtype=jdt)
 
     last = [time.perf_counter()]
 
@@ -506,12 +547,12 @@ def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_
     progress("metrics", 0, R)
     for task, idx in groups.items():
         planned, rec, Rg, N = plans[task], recs[task], len(idx), task.samples
-        sim = {k: jnp.asarray(v[r0:r0 + Rg][:, rec], dtype=jdt) for k, v in out.items()}
-        sim["tau_mj"] = jnp.asarray(tau_mj[b0:b0 + Rg * N].reshape(Rg, N, n), dtype=jdt)
+        sim = {k: np.asarray(v[r0:r0 + Rg][:, rec], dtype=jdt) for k, v in out.items()}
+        sim["tau_mj"] = np.asarray(tau_mj[b0:b0 + Rg * N].reshape(Rg, N, n), dtype=jdt)
         r0, b0 = r0 + Rg, b0 + Rg * N
-        metrics = jax.device_get(programs.run(
-            "verify.rollout_metrics", functools.partial(rollout_metrics, options=options),
-            (rob, armature, damping, planned, sim, np.asarray(REST_SPEED[dtype], jdt), task), static=(options,)))
+        metrics = jax.device_get(programs.run(*_metrics_program(
+            rob, armature, damping, planned, sim, np.asarray(REST_SPEED[dtype], jdt), task, options)))
+        metrics = {k: v[:Rg] for k, v in metrics.items()}
         on_grid = breakpoints_on_grid(task, substeps)
         for j, i in enumerate(idx):
             m = {k: (bool(v[j]) if v.dtype == bool else float(v[j])) for k, v in metrics.items()}
@@ -552,4 +593,5 @@ def verify_results_file(path, **kw) -> list[dict]:
 
 
 __all__ = ["Tolerances", "REST_SPEED", "SUMMARY_KEYS", "CLAIM_RTOL", "CLAIM_ATOL", "ABSENT", "rollout_metrics",
-           "recompute_claims", "stated_claims", "compare_claim", "check_claims", "verify_rows", "verify_results_file"]
+           "recompute_claims", "stated_claims", "compare_claim", "check_claims", "verify_rows", "prepare_verification",
+           "verify_results_file"]
