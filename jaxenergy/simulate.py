@@ -234,14 +234,17 @@ def _times_rows(task, laws, *, substeps, dtype):
 
 
 def _states_rows(robot, task, params, kind_index, t0, t, laws, *, kinds):
-    """:func:`plan_state` of a chunk of rows (R, ...) at times t (T,) shared by the rows (and t0
-    ()), or (R, T) and (R,) with their time laws (R, K). Each output comes in two slices (the
-    fusion, and so the round-off, of the planned arrays is the one-program plan's)."""
+    """:func:`plan_state` of a chunk of rows (R, ...) from the IK branch of time t0 () at times
+    t (T,) shared by the rows, or (R, T) each row's, with the rows' time laws (R, K) or None.
+    Each output comes in two slices: the fusion, and so the round-off, of the planned arrays
+    is then the one-program plan's (docs/performance.md, "Program cache")."""
+    t_axis = None if t.ndim == 1 else 0
     if laws is None:
-        out = jax.vmap(lambda p, k: plan_state(robot, task, p, k, t0, t, kinds))(params, kind_index)
+        out = jax.vmap(lambda p, k, b: plan_state(robot, task, p, k, t0, b, kinds), in_axes=(0, 0, t_axis))(
+            params, kind_index, t)
     else:
-        out = jax.vmap(lambda p, k, a, b, w: plan_state(robot, task, p, k, a, b, kinds, w))(
-            params, kind_index, t0, t, laws)
+        out = jax.vmap(lambda p, k, b, w: plan_state(robot, task, p, k, t0, b, kinds, w), in_axes=(0, 0, t_axis, 0))(
+            params, kind_index, t, laws)
     h = out["q"].shape[1] // 2
     return {k: (v[:, :h], v[:, h:]) for k, v in out.items()}
 
@@ -318,22 +321,25 @@ def plan(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: i
     times = jax.device_get(programs.run(
         "simulate.plan_times", functools.partial(_times_rows, substeps=substeps, dtype=dtype), (task, laws),
         static=(substeps, dtype.str)))
-    lead = times["sim_t"].shape[:-1]  # () shared by the rows, or (R,)
+    lead = times["sim_t"].shape[:-1]  # () shared by the rows, or (R,) with time laws
     N, M, J = task.samples, times["stages"].shape[-2], times["junction_t"].shape[-1]
     flat = np.concatenate([times["t_plan"], times["stages"].reshape(lead + (-1,)),
                            times["junction_sides"].reshape(lead + (-1,))], axis=-1)
+    if lead and not J:  # only the junctions' times follow a row's time law: else the rows share them
+        flat = flat[0]
     T = flat.shape[-1]
     per = _rows_per_call(R)
     params, kind_index, flat = _pad(params, per, 0), _pad(kind_index, per, 0), _pad(flat, PLAN_TIMES, flat.ndim - 1)
-    t0 = np.asarray(times["t_plan"][..., 0])
-    if laws is not None:
-        laws, t0, flat = _pad(laws, per, 0), _pad(t0, per, 0), _pad(flat, per, 0)
+    if flat.ndim == 2:
+        flat = _pad(flat, per, 0)
+    laws = None if laws is None else _pad(laws, per, 0)
+    t0 = np.asarray(times["t_plan"][(0,) * len(lead) + (0,)])  # the plan's first sample, 0 (no time law moves it)
     kernel_task, parts = task.with_samples(2), []
     for r0 in range(0, R, per):
         rows = slice(r0, r0 + per)
         parts.append([programs.run(*_state_program(
-            robot, kernel_task, kinds, params[rows], kind_index[rows], t0 if laws is None else t0[rows],
-            flat[..., c0:c0 + PLAN_TIMES] if laws is None else flat[rows, c0:c0 + PLAN_TIMES],
+            robot, kernel_task, kinds, params[rows], kind_index[rows], t0,
+            flat[c0:c0 + PLAN_TIMES] if flat.ndim == 1 else flat[rows, c0:c0 + PLAN_TIMES],
             None if laws is None else laws[rows])) for c0 in range(0, T, PLAN_TIMES)])
     parts = jax.device_get(parts)
     out = {k: np.concatenate([np.concatenate([x for c in row for x in c[k]], axis=1) for row in parts])[:R, :T]
