@@ -203,8 +203,8 @@ def plan_times(task: Task, substeps: int, dtype, law=None):
     eps = stage_offset(task, dtype)
     progress = law_fn if law_fn is not None else (lambda t: speed_law(task, t))
     tj, sides = junction_times(task, progress, dtype)
-    return dict(t_plan=time_grid(task, dtype), sim_t=ts, stages=jnp.stack([t0 + eps, 0.5 * (t0 + t1), t1 - eps], axis=1),
-                junction_t=tj, junction_sides=sides)
+    stages = jnp.stack([t0 + eps, 0.5 * (t0 + t1), t1 - eps], axis=1)
+    return dict(t_plan=time_grid(task, dtype), sim_t=ts, stages=stages, junction_t=tj, junction_sides=sides)
 
 
 def plan_state(robot: Robot, task: Task, params, kind_index, t0, t, kinds: tuple, law=None):
