@@ -16,28 +16,34 @@ One sample per function; batch with ``jax.vmap`` at the call site.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 
+from jaxenergy import _algebra as A
 from jaxenergy.errors import IKConvergenceError
-from jaxenergy.kinematics import fk, fk_cs, jacobian, jacobian_cs
+from jaxenergy.kinematics import fk, fk_cs, jacobian, jacobian_columns, jacobian_cs, link_frames_cs, tool_frame
 from jaxenergy.robot import Robot
 
-# Intervals of the path table (solve_path) and Newton corrections per knot; chord steps per
-# sample from the table's interpolated seed (solve_pose).
+# Intervals of the path table (solve_path) and corrections per knot (each after a
+# Newton-Schulz update of the carried inverse); chord steps per sample from the table's
+# interpolated seed (solve_pose).
 PATH_KNOTS = 64
-PATH_NEWTON = 3
+PATH_STEPS = 2
 POLISH_STEPS = 5
-# Iterative-refinement steps of qd, qdd with the seed's inverse Jacobian (joint_rates).
+# Iterative-refinement steps of qd, qdd and the IFT tangents with the seed's inverse Jacobian.
 RATE_REFINE = 5
-# Rows of the path table's second axis (solve_path).
-TABLE_Q, TABLE_JINV = 0, 1
+# Rows of the path table's second axis (solve_path): q, cos and sin of dh_theta + q, J^-1.
+TABLE_Q, TABLE_COS, TABLE_SIN, TABLE_JINV = 0, 1, 2, 3
 # Continuation steps from t = 0 to one sample and Newton corrections per step (track).
 TRACK_STEPS = 16
 TRACK_NEWTON = 2
-# Iterations and the largest joint step [rad] of the damped solve from the IK reference.
+# The damped solve from the IK reference: at most START_ITERATIONS steps of at most
+# START_MAX_STEP [rad], ended by a step below START_STEP_TOL [rad].
 START_ITERATIONS = 60
 START_MAX_STEP = 0.5
+START_STEP_TOL = 1e-13
 
 
 def residual_tol(dtype) -> float:
@@ -51,22 +57,31 @@ def pose_residual(robot: Robot, q, R_t, p_t):
     Rows 0-2: tool point minus target [m]; rows 3-5: the small rotation from the target to
     the flange orientation [rad] (``1/2 sum_k r*_k x r_k``), so ``de/dq = J`` at a solution.
     """
-    return _pose_error(*fk(robot, q), R_t, p_t)
+    R, p = fk(robot, q)
+    return jnp.stack(_pose_error(A.mat(R), A.vec(p), A.mat(R_t), A.vec(p_t)))
 
 
 def _pose_error(R, p, R_t, p_t):
-    return jnp.concatenate([p - p_t, 0.5 * jnp.sum(jnp.cross(R_t.T, R.T), axis=0)])
+    """:func:`pose_residual` on tuples: (R, p) the tool pose, (R_t, p_t) the target."""
+    er = (0.0, 0.0, 0.0)
+    for k in range(3):
+        er = A.add(er, A.cross(A.column(R_t, k), A.column(R, k)))
+    return (*A.sub(p, p_t), *A.scale(0.5, er))
 
 
 def _newton(robot: Robot, q, R_t, p_t, max_step=None):
     e = pose_residual(robot, q, R_t, p_t)
     dq = jnp.linalg.solve(jacobian(robot, q), e)
     if max_step is not None:
-        norm = jnp.sqrt(jnp.sum(dq * dq))
-        dq = dq * jnp.minimum(1.0, max_step / jnp.maximum(norm, max_step * 1e-12))
+        dq = _limit(dq, max_step)
     q_new = q - dq
     # a singular step (non-finite) keeps the last iterate; the residual then flags it
     return jnp.where(jnp.all(jnp.isfinite(q_new)), q_new, q)
+
+
+def _limit(dq, max_step):
+    norm = jnp.sqrt(jnp.sum(dq * dq))
+    return dq * jnp.minimum(1.0, max_step / jnp.maximum(norm, max_step * 1e-12))
 
 
 def inverse_det(A):
@@ -90,6 +105,23 @@ def inverse_det(A):
     return M[:, n:], det
 
 
+def det6(M):
+    """Determinant of a 6x6 matrix given as row tuples of scalars, by Laplace expansion along
+    rows 0-2 (20 products of 3x3 minors, each from 2x2 minors): elementwise, no pivoting."""
+    def minors3(r0, r1, r2):
+        m2 = {(b, c): r1[b] * r2[c] - r1[c] * r2[b] for b in range(6) for c in range(b + 1, 6)}
+        return {(a, b, c): r0[a] * m2[b, c] - r0[b] * m2[a, c] + r0[c] * m2[a, b]
+                for a in range(6) for b in range(a + 1, 6) for c in range(b + 1, 6)}
+
+    top, bottom = minors3(*M[:3]), minors3(*M[3:])
+    det = 0.0
+    for S, m in top.items():
+        rest = tuple(j for j in range(6) if j not in S)
+        term = m * bottom[rest]
+        det = det + term if (3 + sum(S)) % 2 == 0 else det - term
+    return det
+
+
 def _cos_sin_poly(d):
     """``(cos d, sin d)`` by their Taylor polynomials to d^16 and d^17 (Horner): exact to
     rounding for ``|d| <= pi/4`` (the next term is below 2e-18), no libm call."""
@@ -101,54 +133,111 @@ def _cos_sin_poly(d):
     return c, d * s
 
 
-def guess_inverse(robot: Robot, q_guess):
-    """cos, sin of ``dh_theta + q_guess`` ((n,) each) and ``J^-1`` (n, 6) there: the chord
-    steps' matrix (:func:`solve_pose`), and the approximate inverse of :func:`joint_rates`."""
-    c, s = _cos_sin(robot, q_guess)
-    return c, s, inverse_det(jacobian_cs(robot, c, s))[0]
-
-
 def _cos_sin(robot: Robot, q):
     th = robot.dh_theta + q
     return jnp.cos(th), jnp.sin(th)
 
 
-def solve_pose(robot: Robot, R_t, p_t, q_guess, J_inv=None):
-    """Joint angles (6,) [rad] reaching the pose (R_t, p_t) near ``q_guess`` (chord steps).
+def _dot(a, b):
+    out = a[0] * b[0]
+    for x, y in zip(a[1:], b[1:]):
+        out = out + x * y
+    return out
 
-    ``POLISH_STEPS`` chord (simplified Newton) steps: ``J_inv`` (default: the Jacobian at
-    ``q_guess`` inverted once) reused, the residual evaluated at every iterate; from a seed
-    within ~1e-3 rad each step gains that factor, so the result is converged to rounding.
-    Derivatives with respect to the pose and the robot's parameters by the implicit function
-    theorem (module docstring); none with respect to ``q_guess`` or ``J_inv``.
+
+def _matvec(M, v):
+    return tuple(_dot(row, v) for row in M)
+
+
+def _rows(cols):
+    return tuple(zip(*cols))
+
+
+def _mat(M):
+    return tuple(tuple(M[i, j] for j in range(M.shape[1])) for i in range(M.shape[0]))
+
+
+class Seed(NamedTuple):
+    """A sample's warm start from the path table (:func:`seed_at`), tuples of scalars.
+
+    Attributes:
+      q: (6) the interpolated solution [rad]; J_inv: 6 rows of 6, the interpolated ``J^-1``.
+      q_ref, c_ref, s_ref: (6) the left knot's q and cos, sin of ``dh_theta + q`` there (every
+        iterate's cos, sin by the angle sums from these).
     """
-    if J_inv is None:
-        J_inv = guess_inverse(robot, q_guess)[2]
-    return _chord(robot, R_t, p_t, q_guess, jax.lax.stop_gradient(J_inv))
+
+    q: tuple
+    J_inv: tuple
+    q_ref: tuple
+    c_ref: tuple
+    s_ref: tuple
+
+
+def cos_sin(robot: Robot, seed: Seed, q):
+    """cos, sin (6-tuples) of ``dh_theta + q`` by the angle sums from the seed's knot (Taylor
+    polynomials of the difference, exact to rounding within pi/4 of it; no libm call). The
+    derivative with respect to ``q`` and ``robot.dh_theta`` is exact."""
+    dth = robot.dh_theta - jax.lax.stop_gradient(robot.dh_theta)  # zero, with the offsets' tangent
+    out_c, out_s = [], []
+    for i in range(len(q)):
+        cd, sd = _cos_sin_poly(q[i] - seed.q_ref[i] + dth[i])
+        out_c.append(seed.c_ref[i] * cd - seed.s_ref[i] * sd)
+        out_s.append(seed.s_ref[i] * cd + seed.c_ref[i] * sd)
+    return tuple(out_c), tuple(out_s)
+
+
+def _tool_error(robot: Robot, c, s, R_t, p_t):
+    return _pose_error(*tool_frame(robot, *link_frames_cs(robot, c, s)[-1]), R_t, p_t)
+
+
+def _refine(M, J, b):
+    """``J^-1 b`` by ``RATE_REFINE`` steps of iterative refinement ``x <- x + M (b - J x)``
+    from ``M b`` (M an approximate inverse; tuples)."""
+    x = _matvec(M, b)
+    for _ in range(RATE_REFINE):
+        r = tuple(bi - ji for bi, ji in zip(b, _matvec(J, x)))
+        x = tuple(xi + di for xi, di in zip(x, _matvec(M, r)))
+    return x
+
+
+def _finite(q):
+    ok = jnp.isfinite(q[0])
+    for x in q[1:]:
+        ok = ok & jnp.isfinite(x)
+    return ok
+
+
+def solve_pose(robot: Robot, R_t, p_t, seed: Seed):
+    """Joint angles (6-tuple) [rad] reaching the pose (R_t row tuples, p_t 3-tuple) from
+    ``seed`` (:func:`seed_at`) by ``POLISH_STEPS`` chord (simplified Newton) steps with the
+    seed's ``J^-1``, the residual evaluated at every iterate (cos, sin by :func:`cos_sin`);
+    from a seed within ~1e-3 rad each step gains that factor, so the result is converged to
+    rounding. Derivatives with respect to the pose and the robot's parameters by the implicit
+    function theorem (module docstring); none with respect to the seed."""
+    return _chord(robot, R_t, p_t, jax.lax.stop_gradient(seed))
 
 
 @jax.custom_jvp
-def _chord(robot: Robot, R_t, p_t, q_guess, J_inv):
-    c0, s0 = _cos_sin(robot, q_guess)
-
-    def step(_, q):
-        # cos, sin of the iterate from the guess's by the angle sums (no libm call per step)
-        cd, sd = _cos_sin_poly(q - q_guess)
-        e = _pose_error(*fk_cs(robot, c0 * cd - s0 * sd, s0 * cd + c0 * sd), R_t, p_t)
-        q_new = q - J_inv @ e
+def _chord(robot: Robot, R_t, p_t, seed):
+    q = seed.q
+    for _ in range(POLISH_STEPS):
+        dq = _matvec(seed.J_inv, _tool_error(robot, *cos_sin(robot, seed, q), R_t, p_t))
+        q_new = tuple(x - d for x, d in zip(q, dq))
         # a singular step (non-finite) keeps the last iterate; the residual then flags it
-        return jnp.where(jnp.all(jnp.isfinite(q_new)), q_new, q)
-
-    return jax.lax.fori_loop(0, POLISH_STEPS, step, q_guess)
+        ok = _finite(q_new)
+        q = tuple(jnp.where(ok, a, b) for a, b in zip(q_new, q))
+    return q
 
 
 @_chord.defjvp
 def _chord_jvp(primals, tangents):
-    robot, R_t, p_t, q_guess, J_inv = primals
-    d_robot, dR, dp, _, _ = tangents
-    q = _chord(robot, R_t, p_t, q_guess, J_inv)
-    _, de = jax.jvp(lambda r, R, p: pose_residual(r, q, R, p), (robot, R_t, p_t), (d_robot, dR, dp))
-    return q, -jnp.linalg.solve(jacobian(robot, q), de)
+    robot, R_t, p_t, seed = primals
+    d_robot, dR, dp, _ = tangents
+    q = _chord(robot, R_t, p_t, seed)
+    c, s = cos_sin(robot, seed, q)
+    _, de = jax.jvp(lambda r, R, p: _tool_error(r, *cos_sin(r, seed, q), R, p), (robot, R_t, p_t), (d_robot, dR, dp))
+    J = _rows(jacobian_columns(robot, link_frames_cs(robot, c, s)))
+    return q, tuple(-x for x in _refine(seed.J_inv, J, de))
 
 
 def converged(robot: Robot, q, R_t, p_t, cs=None):
@@ -157,21 +246,33 @@ def converged(robot: Robot, q, R_t, p_t, cs=None):
     if cs is None:
         e = pose_residual(robot, q, R_t, p_t)
     else:
-        e = _pose_error(*fk_cs(robot, *cs), R_t, p_t)
+        R, p = fk_cs(robot, *cs)
+        e = jnp.stack(_pose_error(A.mat(R), A.vec(p), A.mat(R_t), A.vec(p_t)))
     return jnp.all(jnp.isfinite(q)) & (jnp.max(jnp.abs(e)) <= residual_tol(q.dtype))
 
 
 def solve_start(robot: Robot, R_t, p_t, q_ref):
-    """Start configuration (6,) [rad]: damped Newton from ``q_ref`` to the pose, then polish.
+    """Start configuration (6,) [rad]: damped Newton from ``q_ref`` to the pose.
 
     Steps are limited to ``START_MAX_STEP`` rad, so the solution is the one the reference
-    leads to (its branch). No derivative (a warm start; the pipeline solves every sample
+    leads to (its branch); they end once a step is below ``START_STEP_TOL`` (at most
+    ``START_ITERATIONS``). No derivative (a warm start; the pipeline solves every sample
     again with :func:`solve_pose`).
     """
     R_t, p_t, q_ref = (jax.lax.stop_gradient(x) for x in (R_t, p_t, q_ref))
     robot = jax.lax.stop_gradient(robot)
-    q = jax.lax.fori_loop(0, START_ITERATIONS, lambda _, q: _newton(robot, q, R_t, p_t, START_MAX_STEP), q_ref)
-    return solve_pose(robot, R_t, p_t, q)
+
+    def body(state):
+        k, q, _ = state
+        q_new = _newton(robot, q, R_t, p_t, START_MAX_STEP)
+        return k + 1, q_new, jnp.max(jnp.abs(q_new - q))
+
+    def cond(state):
+        k, _, step = state
+        return (k < START_ITERATIONS) & (step > START_STEP_TOL)
+
+    inf = jnp.asarray(jnp.inf, q_ref.dtype)
+    return jax.lax.while_loop(cond, body, (jnp.zeros((), jnp.int32), q_ref, inf))[1]
 
 
 def track(robot: Robot, pose_fn, q0, t):
@@ -184,30 +285,46 @@ def track(robot: Robot, pose_fn, q0, t):
     """
     robot, q0, t = (jax.lax.stop_gradient(x) for x in (robot, q0, t))
     taus = t * (jnp.arange(TRACK_STEPS, dtype=t.dtype) + 1) / TRACK_STEPS
-    return jax.lax.stop_gradient(_follow(robot, pose_fn, q0, taus, TRACK_NEWTON)[-1])
+    return jax.lax.stop_gradient(_follow(robot, pose_fn, q0, taus, TRACK_NEWTON)[0][-1])
 
 
-def _follow(robot: Robot, pose_fn, q0, taus, newton_steps):
-    """q at every ``taus[j]``: from the secant prediction ``2 q_j - q_(j-1)`` (q0 twice at the
-    start), ``newton_steps`` Newton steps limited to ``START_MAX_STEP`` rad (one ``lax.scan``)."""
+def _schulz(X, J):
+    """One Newton-Schulz step ``X (2 I - J X)`` towards ``J^-1`` (the error squares)."""
+    return 2.0 * X - X @ (J @ X)
+
+
+def _follow(robot: Robot, pose_fn, q0, taus, steps):
+    """q and an approximate ``J^-1`` there at every ``taus[j]`` (one ``lax.scan``): from the
+    secant prediction ``2 q_j - q_(j-1)`` (q0 twice at the start), ``steps`` corrections, each
+    a Newton-Schulz step of the carried inverse to the iterate's Jacobian, then a step
+    ``-J^-1 e`` limited to ``START_MAX_STEP`` rad (the start's inverse by LAPACK)."""
     def step(carry, tau):
-        q_prev, q = carry
+        q_prev, q, X = carry
         R, p = pose_fn(tau)
-        newton = lambda _, x: _newton(robot, x, R, p, START_MAX_STEP)  # noqa: E731
-        q_new = jax.lax.fori_loop(0, newton_steps, newton, 2.0 * q - q_prev)
-        return (q, q_new), q_new
+        x = 2.0 * q - q_prev
+        for _ in range(steps):
+            c, s = _cos_sin(robot, x)
+            X = _schulz(X, jacobian_cs(robot, c, s))
+            Rx, px = fk_cs(robot, c, s)
+            e = jnp.stack(_pose_error(A.mat(Rx), A.vec(px), A.mat(R), A.vec(p)))
+            x_new = x - _limit(X @ e, START_MAX_STEP)
+            x = jnp.where(jnp.all(jnp.isfinite(x_new)), x_new, x)
+        return (q, x, X), (x, X)
 
-    return jax.lax.scan(step, (q0, q0), taus)[1]
+    X0 = jnp.linalg.inv(jacobian(robot, q0))
+    return jax.lax.scan(step, (q0, q0, X0), taus)[1]
 
 
 def solve_path(robot: Robot, pose_fn, q0, duration):
-    """Path table (PATH_KNOTS + 1, 7, 6) at ``tau_j = j duration / PATH_KNOTS``: per knot the
-    solution q [rad] (row ``TABLE_Q``) and ``J^-1`` there (rows ``TABLE_JINV:``).
+    """Path table (PATH_KNOTS + 1, 9, 6) at ``tau_j = j duration / PATH_KNOTS``: per knot the
+    solution q [rad] (row ``TABLE_Q``), cos and sin of ``dh_theta + q`` (``TABLE_COS``,
+    ``TABLE_SIN``) and ``J^-1`` there (rows ``TABLE_JINV:``).
 
-    One ``lax.scan`` along the knots from the start configuration ``q0``: each knot starts from
-    the secant prediction ``2 q_j - q_(j-1)`` of the two before it, then ``PATH_NEWTON`` Newton
-    steps limited to ``START_MAX_STEP`` rad, so the table stays on the start's branch. No
-    derivative (warm starts; every sample is solved again by :func:`solve_pose`).
+    One ``lax.scan`` along the knots from the start configuration ``q0`` (:func:`_follow`:
+    secant prediction, ``PATH_STEPS`` corrections with a Newton-Schulz-updated inverse, steps
+    limited to ``START_MAX_STEP`` rad, so the table stays on the start's branch), then one
+    more Newton-Schulz step of every knot's inverse at its q. No derivative (warm starts;
+    every sample is solved again by :func:`solve_pose`).
 
     Args:
       pose_fn: ``tau -> (R (3, 3), p (3,))`` the target pose along the path.
@@ -216,56 +333,77 @@ def solve_path(robot: Robot, pose_fn, q0, duration):
     """
     robot, q0, duration = (jax.lax.stop_gradient(x) for x in (robot, q0, duration))
     taus = duration * jnp.arange(PATH_KNOTS + 1, dtype=q0.dtype) / PATH_KNOTS
-    q = _follow(robot, pose_fn, q0, taus, PATH_NEWTON)
-    J_inv = jax.vmap(lambda x: inverse_det(jacobian(robot, x))[0])(q)
-    return jax.lax.stop_gradient(jnp.concatenate([q[:, None], J_inv], axis=1))
+    q, X = _follow(robot, pose_fn, q0, taus, PATH_STEPS)
+    c, s = jax.vmap(lambda x: _cos_sin(robot, x))(q)
+    J_inv = jax.vmap(lambda X, c, s: _schulz(X, jacobian_cs(robot, c, s)))(X, c, s)
+    return jax.lax.stop_gradient(jnp.concatenate([q[:, None], c[:, None], s[:, None], J_inv], axis=1))
 
 
-def seed_inverse(table, t, duration):
-    """(warm start (6,), approximate ``J^-1`` (6, 6)) at time ``t`` [s]: the path table's q
-    and inverse Jacobians (:func:`solve_path`) interpolated linearly between the two knots
-    around ``t`` (clamped to the path); no gradient."""
+def seed_at(table, t, duration) -> Seed:
+    """The warm start of the sample at time ``t`` [s]: the path table's q and inverse
+    Jacobians (:func:`solve_path`) interpolated linearly between the two knots around ``t``
+    (clamped to the path), and the left knot's q, cos, sin; no gradient."""
     table, t, duration = (jax.lax.stop_gradient(x) for x in (table, t, duration))
     m = table.shape[0] - 1
     u = jnp.clip(t / duration * m, 0.0, float(m))
     j = jnp.clip(jnp.floor(u), 0, m - 1).astype(jnp.int32)
     w = u - j
-    row = (1.0 - w) * table[j] + w * table[j + 1]
-    return row[TABLE_Q], row[TABLE_JINV:]
+    a, b = _mat(table[j]), _mat(table[j + 1])
+    row = tuple(tuple((1.0 - w) * x + w * y for x, y in zip(ra, rb)) for ra, rb in zip(a, b))
+    return Seed(row[TABLE_Q], row[TABLE_JINV:], a[TABLE_Q], a[TABLE_COS], a[TABLE_SIN])
 
 
 def _vee(S):
-    A = 0.5 * (S - S.T)
-    return jnp.stack([A[2, 1], A[0, 2], A[1, 0]])
+    return tuple(0.5 * (S[i][j] - S[j][i]) for i, j in ((2, 1), (0, 2), (1, 0)))
 
 
-def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd, cs=None, J_inv=None):
-    """qd, qdd (6,) from the pose's time derivatives at a solution ``q`` (module docstring).
+def _mul_t(X, Y):
+    """X @ Y.T of 3x3 row tuples."""
+    return tuple(tuple(A.dot(X[i], Y[j]) for j in range(3)) for i in range(3))
+
+
+def joint_motion(robot: Robot, table, duration, t, R, p):
+    """The joint motion at time ``t`` [s] from the path table (:func:`solve_path`).
 
     Args:
-      R, Rd, Rdd: (3, 3) tool orientation and its first and second time derivatives.
-      pd, pdd: (3,) tool point velocity [m/s] and acceleration [m/s^2].
-      cs: optional ``(cos, sin)`` of ``dh_theta + q`` ((n,) each), used in place of
-        trigonometry.
-      J_inv: optional approximate inverse of J (the seed's, :func:`guess_inverse`): in place
-        of an inversion at q, ``RATE_REFINE`` steps of iterative refinement against J at q.
+      R: the tool orientation, 3 rows of 3 ``A.J2`` Taylor jets in t; p: 3 ``A.J2`` (the tool
+        point [m]).
+
+    Returns:
+      q, qd, qdd (6-tuples) [rad, rad/s, rad/s^2], cs: ``(cos, sin)`` 6-tuples of
+      ``dh_theta + q``, valid: () bool (finite, residual within :func:`residual_tol`).
+      qd, qdd by ``RATE_REFINE`` refinement steps with the seed's ``J^-1`` against J at q:
+      ``J qd = [p'; w]``, ``J qdd = [p''; w'] - J' qd``.
     """
-    c, s = _cos_sin(robot, q) if cs is None else cs
-    J = jacobian_cs(robot, c, s)
-    if J_inv is None:
-        J_inv, _ = inverse_det(J)
-        solve = lambda b: J_inv @ b  # noqa: E731
-    else:  # iterative refinement x <- x + M (b - J x) with the approximate inverse M
-        def solve(b):
-            return jax.lax.fori_loop(0, RATE_REFINE, lambda _, x: x + J_inv @ (b - J @ x), J_inv @ b)
-    w = _vee(Rd @ R.T)
-    wd = _vee(Rdd @ R.T + Rd @ Rd.T)
-    qd = solve(jnp.concatenate([pd, w]))
-    # J' along theta' = qd: cos' = -sin qd, sin' = cos qd
-    _, Jd = jax.jvp(lambda a, b: jacobian_cs(robot, a, b), (c, s), (-s * qd, c * qd))
-    qdd = solve(jnp.concatenate([pdd, wd]) - Jd @ qd)
-    return qd, qdd
+    Rv, Rd, Rdd = (tuple(tuple(getattr(x, k) for x in row) for row in R) for k in ("v", "d", "dd"))
+    pv, pd, pdd = (tuple(getattr(x, k) for x in p) for k in ("v", "d", "dd"))
+    seed = seed_at(table, t, duration)
+    q = solve_pose(robot, Rv, pv, seed)
+    c, s = cos_sin(robot, seed, q)
+    frames = link_frames_cs(robot, c, s)
+    e = _pose_error(*tool_frame(robot, *frames[-1]), Rv, pv)
+    tol = residual_tol(jnp.result_type(q[0]))
+    valid = _finite(q)
+    for x in e:
+        valid = valid & (jnp.abs(x) <= tol)
+    for x, x0 in zip(q, seed.q_ref):  # the angle sums' range
+        valid = valid & (jnp.abs(x - x0) <= 0.75)
+    J = _rows(jacobian_columns(robot, frames))
+    w = _vee(_mul_t(Rd, Rv))
+    wd = _vee(tuple(tuple(a + b for a, b in zip(r1, r2)) for r1, r2 in zip(_mul_t(Rdd, Rv), _mul_t(Rd, Rd))))
+    qd = _refine(seed.J_inv, J, (*pd, *w))
+    # J' qd along theta' = qd: cos' = -sin qd, sin' = cos qd
+    _, Jd_qd = jax.jvp(lambda a, b: _matvec(_rows(jacobian_columns(robot, link_frames_cs(robot, a, b))), qd),
+                       (c, s), (tuple(-x * y for x, y in zip(s, qd)), tuple(x * y for x, y in zip(c, qd))))
+    qdd = _refine(seed.J_inv, J, tuple(a - b for a, b in zip((*pdd, *wd), Jd_qd)))
+    return q, qd, qdd, (c, s), valid
 
 
-__all__ = ["IKConvergenceError", "converged", "guess_inverse", "inverse_det", "joint_rates", "pose_residual", "residual_tol", "seed_inverse",
-           "solve_path", "solve_pose", "solve_start", "track"]
+def manipulability_cs(robot: Robot, c, s):
+    """``|det J|`` (Yoshikawa's m of a 6-joint arm) from cos, sin of ``dh_theta + q``
+    (6-tuples), by :func:`det6`."""
+    return jnp.abs(det6(_rows(jacobian_columns(robot, link_frames_cs(robot, c, s)))))
+
+
+__all__ = ["IKConvergenceError", "Seed", "converged", "cos_sin", "det6", "inverse_det", "joint_motion", "manipulability_cs",
+           "pose_residual", "residual_tol", "seed_at", "solve_path", "solve_pose", "solve_start", "track"]

@@ -48,11 +48,17 @@ def link_frames_cs(robot: Robot, c, s):
 
 def fk_cs(robot: Robot, c, s):
     """:func:`fk` from cos and sin of ``dh_theta + q`` (n each; no trigonometry)."""
-    R, p = link_frames_cs(robot, c, s)[-1]
+    R, p_e = tool_frame(robot, *link_frames_cs(robot, c, s)[-1])
+    return A.mat_to_array(R), A.to_array(p_e)
+
+
+def tool_frame(robot: Robot, R, p):
+    """TCP orientation and tool point (tuples, as :func:`fk`) from the flange pose (R, p) of
+    :func:`link_frames_cs` (its last frame)."""
     p_e = _tool(robot, R, p)
     if robot.tool_rotation is not None:
         R = A.matmul(R, A.mat(robot.tool_rotation))
-    return A.mat_to_array(R), A.to_array(p_e)
+    return R, p_e
 
 
 def _tool(robot: Robot, R, p):
@@ -99,18 +105,24 @@ def jacobian(robot: Robot, q):
 
 def jacobian_cs(robot: Robot, c, s):
     """:func:`jacobian` from cos and sin of ``dh_theta + q`` (n each; no trigonometry)."""
-    frames = link_frames_cs(robot, c, s)
+    cols = jacobian_columns(robot, link_frames_cs(robot, c, s))
+    return jnp.stack([jnp.stack(col) for col in cols], axis=1)
+
+
+def jacobian_columns(robot: Robot, frames):
+    """:func:`jacobian`'s columns, each a 6-tuple of scalars (linear, angular), from the link
+    frames of :func:`link_frames_cs`."""
     R_e, p_e = frames[-1]
     p_e = _tool(robot, R_e, p_e)
-    zero = jnp.zeros_like(c[0])
+    zero = jnp.zeros_like(p_e[0])
     z_prev, o_prev = (zero, zero, zero + 1.0), (zero, zero, zero)
     cols = []
     for i in range(robot.n_joints):
         jv = A.cross(z_prev, A.sub(p_e, o_prev))
-        cols.append(jnp.stack([*jv, *z_prev]))
+        cols.append((*jv, *z_prev))
         R_i, o_prev = frames[i]
         z_prev = A.column(R_i, 2)
-    return jnp.stack(cols, axis=1)
+    return tuple(cols)
 
 
 def det_jacobian_ur(robot: Robot, q):

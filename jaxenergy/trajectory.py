@@ -24,7 +24,7 @@ import jax.numpy as jnp
 from jaxenergy import _algebra as A
 from jaxenergy import ik as ik_mod
 from jaxenergy import ik_numeric
-from jaxenergy.kinematics import det_jacobian_ur_cs, jacobian
+from jaxenergy.kinematics import det_jacobian_ur_cs
 from jaxenergy.path import nominal_rotation_jet, position_jet, speed_law, trapezoidal_law
 from jaxenergy.robot import Robot
 from jaxenergy.rotation import rpy_matrix_cs, rpy_to_matrix
@@ -119,8 +119,8 @@ class IKStrategy(NamedTuple):
       start: ``(robot, task, R, p, pose_fn) -> start``, the *IK start* that fixes which
         solution the path follows, from the tool pose (R, p) at t0 (``pose_fn``: ``tau -> (R,
         p)`` along the path): the UR closed form's branch (a sign triple (3,) nearest
-        ``task.ik_reference``), the numerical IK's path table (PATH_KNOTS + 1, 7, n) of q
-        [rad] and ``J^-1`` at its knots, whose ``[0, 0]`` is its start configuration
+        ``task.ik_reference``), the numerical IK's path table (PATH_KNOTS + 1, 9, n) of q
+        [rad], cos, sin and ``J^-1`` at its knots, whose ``[0, 0]`` is its start configuration
         (:func:`jaxenergy.ik_numeric.solve_path`).
       joint_state: ``(robot, task, rpy_fn, start, t, law_fn) -> JointState`` at time t.
       manipulability: ``(robot, JointState) -> m = |det J|`` of that joint state.
@@ -180,33 +180,22 @@ def joint_state_ur(robot: Robot, task: Task, rpy_fn: OrientationFn, branch, t,
     return JointState(q, tuple(th.d for th in thetas), tuple(th.dd for th in thetas), cs, valid)
 
 
-def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, q_start, t,
+def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, table, t,
                         law_fn: ProgressFn | None = None) -> JointState:
     """:func:`joint_state` by the numerical IK (:mod:`jaxenergy.ik_numeric`), any 6-joint arm.
 
-    q by Newton polish from the path table ``q_start`` (:func:`select_branch`) interpolated at
-    t (:func:`jaxenergy.ik_numeric.seed_inverse`), differentiable by the implicit function
-    theorem; qd and qdd from the tool pose's Taylor jet through ``J^-1``; each q within pi of
+    q by chord steps from the path table ``table`` (:func:`select_branch`) interpolated at t,
+    differentiable by the implicit function theorem; qd and qdd from the tool pose's Taylor
+    jet through ``J^-1`` (:func:`jaxenergy.ik_numeric.joint_motion`); each q within pi of
     ``task.ik_reference`` as in the closed form.
     """
     dtype = jnp.result_type(t)
-    Rj, pj = tool_pose_jet(task, rpy_fn, t, law_fn)
-
-    def part(jets, k):
-        return jnp.stack([jnp.stack([getattr(x, k) for x in row]) for row in jets])
-
-    R, Rd, Rdd = part(Rj, "v"), part(Rj, "d"), part(Rj, "dd")
-    p, pd, pdd = (jnp.stack([getattr(x, k) for x in pj]) for k in ("v", "d", "dd"))
-    guess, J_inv = ik_numeric.seed_inverse(jnp.asarray(q_start, dtype), t, jnp.asarray(task.duration, dtype))
-    q = ik_numeric.solve_pose(robot, R, p, guess, J_inv)
-    n = robot.n_joints
-    cs = tuple(A.cis(robot.dh_theta[i] + q[i]) for i in range(n))
-    cs_arrays = (jnp.stack([c for c, _ in cs]), jnp.stack([s for _, s in cs]))  # one trigonometry of q
-    valid = ik_numeric.converged(robot, q, R, p, cs_arrays)
-    qd, qdd = ik_numeric.joint_rates(robot, q, R, Rd, Rdd, pd, pdd, cs_arrays, J_inv)
+    R, p = tool_pose_jet(task, rpy_fn, t, law_fn)
+    q, qd, qdd, (c, s), valid = ik_numeric.joint_motion(robot, jnp.asarray(table, dtype),
+                                                        jnp.asarray(task.duration, dtype), t, R, p)
     ref = _task_vec(task.ik_reference, dtype)
-    qs = tuple(ik_mod.unwrap_near(q[i], ref[i]) for i in range(n))
-    return JointState(qs, tuple(qd[i] for i in range(n)), tuple(qdd[i] for i in range(n)), cs, valid)
+    qs = tuple(ik_mod.unwrap_near(q[i], ref[i]) for i in range(robot.n_joints))
+    return JointState(qs, qd, qdd, tuple(zip(c, s)), valid)
 
 
 IK_STRATEGIES = {
@@ -214,10 +203,10 @@ IK_STRATEGIES = {
     "ur": IKStrategy(start=_start_ur, joint_state=joint_state_ur,
                      manipulability=lambda robot, js: jnp.abs(det_jacobian_ur_cs(robot, js.cs)),
                      closed_form=True),
-    # any 6-joint arm: Newton along the path; m(q) = |det J| by unrolled elimination
+    # any 6-joint arm: Newton along the path; m(q) = |det J| by Laplace expansion from the (cos, sin)
     "numeric": IKStrategy(start=_start_numeric, joint_state=joint_state_numeric,
-                          manipulability=lambda robot, js: jnp.abs(
-                              ik_numeric.inverse_det(jacobian(robot, jnp.stack(js.q)))[1]),
+                          manipulability=lambda robot, js: ik_numeric.manipulability_cs(
+                              robot, tuple(c for c, _ in js.cs), tuple(s for _, s in js.cs)),
                           closed_form=False),
 }
 
