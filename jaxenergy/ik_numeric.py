@@ -138,6 +138,31 @@ def _cos_sin(robot: Robot, q):
     return jnp.cos(th), jnp.sin(th)
 
 
+def _one(x):
+    """A runtime 1.0 of x's dtype that XLA cannot fold (2 where x is NaN; x / 2 stays NaN)."""
+    return jax.lax.stop_gradient(jnp.where(x == x, 1.0, 2.0).astype(jnp.result_type(x)))
+
+
+@jax.custom_jvp
+def _store1(x):
+    return x / _one(x)
+
+
+@_store1.defjvp
+def _store1_jvp(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    return _store1(x), dx
+
+
+def _stored(x):
+    """``x`` (a scalar array or nested tuples of them), computed once and stored: divided by a
+    runtime 1.0, so that XLA:CPU counts it expensive and does not recompute it in every fused
+    loop that reads it (docs/performance.md, "What the profile showed"); the identity."""
+    if isinstance(x, (tuple, list)):
+        return type(x)(_stored(y) for y in x)
+    return _store1(x)
+
+
 def _dot(a, b):
     out = a[0] * b[0]
     for x, y in zip(a[1:], b[1:]):
@@ -225,7 +250,7 @@ def _chord(robot: Robot, R_t, p_t, seed):
         q_new = tuple(x - d for x, d in zip(q, dq))
         # a singular step (non-finite) keeps the last iterate; the residual then flags it
         ok = _finite(q_new)
-        q = tuple(jnp.where(ok, a, b) for a, b in zip(q_new, q))
+        q = _stored(tuple(jnp.where(ok, a, b) for a, b in zip(q_new, q)))
     return q
 
 
@@ -379,7 +404,7 @@ def joint_motion(robot: Robot, table, duration, t, R, p):
     pv, pd, pdd = (tuple(getattr(x, k) for x in p) for k in ("v", "d", "dd"))
     seed = seed_at(table, t, duration)
     q = solve_pose(robot, Rv, pv, seed)
-    c, s = cos_sin(robot, seed, q)
+    c, s = _stored(cos_sin(robot, seed, q))
     frames = link_frames_cs(robot, c, s)
     e = _pose_error(*tool_frame(robot, *frames[-1]), Rv, pv)
     tol = residual_tol(jnp.result_type(q[0]))
@@ -388,14 +413,14 @@ def joint_motion(robot: Robot, table, duration, t, R, p):
         valid = valid & (jnp.abs(x) <= tol)
     for x, x0 in zip(q, seed.q_ref):  # the angle sums' range
         valid = valid & (jnp.abs(x - x0) <= 0.75)
-    J = _rows(jacobian_columns(robot, frames))
+    J = _stored(_rows(jacobian_columns(robot, frames)))
     w = _vee(_mul_t(Rd, Rv))
     wd = _vee(tuple(tuple(a + b for a, b in zip(r1, r2)) for r1, r2 in zip(_mul_t(Rdd, Rv), _mul_t(Rd, Rd))))
-    qd = _refine(seed.J_inv, J, (*pd, *w))
+    qd = _stored(_refine(seed.J_inv, J, (*pd, *w)))
     # J' qd along theta' = qd: cos' = -sin qd, sin' = cos qd
     _, Jd_qd = jax.jvp(lambda a, b: _matvec(_rows(jacobian_columns(robot, link_frames_cs(robot, a, b))), qd),
                        (c, s), (tuple(-x * y for x, y in zip(s, qd)), tuple(x * y for x, y in zip(c, qd))))
-    qdd = _refine(seed.J_inv, J, tuple(a - b for a, b in zip((*pdd, *wd), Jd_qd)))
+    qdd = _stored(_refine(seed.J_inv, J, tuple(a - b for a, b in zip((*pdd, *wd), Jd_qd))))
     return q, qd, qdd, (c, s), valid
 
 
