@@ -31,11 +31,16 @@ from jaxenergy.robot import Robot
 # interpolated seed (solve_pose).
 PATH_KNOTS = 64
 PATH_STEPS = 2
-POLISH_STEPS = 5
+POLISH_STEPS = 2
 # Iterative-refinement steps of qd, qdd and the IFT tangents with the seed's inverse Jacobian.
-RATE_REFINE = 5
-# Rows of the path table's second axis (solve_path): q, cos and sin of dh_theta + q, J^-1.
-TABLE_Q, TABLE_COS, TABLE_SIN, TABLE_JINV = 0, 1, 2, 3
+RATE_REFINE = 2
+# Rows of the path table's second axis (solve_path): q, qd, cos and sin of dh_theta + q,
+# J^-1 (6 rows) and its time derivative (6 rows).
+TABLE_Q, TABLE_QD, TABLE_COS, TABLE_SIN, TABLE_JINV, TABLE_JINV_D = 0, 1, 2, 3, 4, 10
+# Largest |q - seed| [rad] of a solution: the chord steps' cos/sin polynomials are exact to
+# rounding within it (_cos_sin_poly with SEED_TERMS terms).
+SEED_RANGE = 0.05
+SEED_TERMS = 4
 # Continuation steps from t = 0 to one sample and Newton corrections per step (track).
 TRACK_STEPS = 16
 TRACK_NEWTON = 2
@@ -122,12 +127,13 @@ def det6(M):
     return det
 
 
-def _cos_sin_poly(d):
-    """``(cos d, sin d)`` by their Taylor polynomials to d^16 and d^17 (Horner): exact to
-    rounding for ``|d| <= pi/4`` (the next term is below 2e-18), no libm call."""
+def _cos_sin_poly(d, terms=8):
+    """``(cos d, sin d)`` by their Taylor polynomials to d^(2 terms) and d^(2 terms + 1)
+    (Horner), no libm call: exact to rounding for ``|d| <= pi/4`` with 8 terms (the next term
+    is below 2e-18), for ``|d| <= SEED_RANGE`` with ``SEED_TERMS`` (below 3e-20)."""
     x = d * d
     c = s = 1.0
-    for k in range(8, 0, -1):
+    for k in range(terms, 0, -1):
         c = 1.0 - x * (1.0 / ((2 * k - 1) * (2 * k))) * c
         s = 1.0 - x * (1.0 / ((2 * k) * (2 * k + 1))) * s
     return c, d * s
@@ -187,28 +193,32 @@ class Seed(NamedTuple):
 
     Attributes:
       q: (6) the interpolated solution [rad]; J_inv: 6 rows of 6, the interpolated ``J^-1``.
-      q_ref, c_ref, s_ref: (6) the left knot's q and cos, sin of ``dh_theta + q`` there (every
-        iterate's cos, sin by the angle sums from these).
+      c, s: (6) cos, sin of ``dh_theta + q`` (every iterate's by the angle sums from these).
     """
 
     q: tuple
     J_inv: tuple
-    q_ref: tuple
-    c_ref: tuple
-    s_ref: tuple
+    c: tuple
+    s: tuple
+
+
+def _turn(c0, s0, q0, q, terms, dth=None):
+    """cos, sin of ``theta0 + (q - q0)`` from ``c0, s0`` of theta0 by the angle sums."""
+    out_c, out_s = [], []
+    for i in range(len(q)):
+        d = q[i] - q0[i] if dth is None else q[i] - q0[i] + dth[i]
+        cd, sd = _cos_sin_poly(d, terms)
+        out_c.append(c0[i] * cd - s0[i] * sd)
+        out_s.append(s0[i] * cd + c0[i] * sd)
+    return tuple(out_c), tuple(out_s)
 
 
 def cos_sin(robot: Robot, seed: Seed, q):
-    """cos, sin (6-tuples) of ``dh_theta + q`` by the angle sums from the seed's knot (Taylor
-    polynomials of the difference, exact to rounding within pi/4 of it; no libm call). The
-    derivative with respect to ``q`` and ``robot.dh_theta`` is exact."""
+    """cos, sin (6-tuples) of ``dh_theta + q`` by the angle sums from the seed's (Taylor
+    polynomials of the difference, exact to rounding within ``SEED_RANGE`` of it; no libm
+    call). The derivative with respect to ``q`` and ``robot.dh_theta`` is exact."""
     dth = robot.dh_theta - jax.lax.stop_gradient(robot.dh_theta)  # zero, with the offsets' tangent
-    out_c, out_s = [], []
-    for i in range(len(q)):
-        cd, sd = _cos_sin_poly(q[i] - seed.q_ref[i] + dth[i])
-        out_c.append(seed.c_ref[i] * cd - seed.s_ref[i] * sd)
-        out_s.append(seed.s_ref[i] * cd + seed.c_ref[i] * sd)
-    return tuple(out_c), tuple(out_s)
+    return _turn(seed.c, seed.s, seed.q, q, SEED_TERMS, dth)
 
 
 def _tool_error(robot: Robot, c, s, R_t, p_t):
@@ -341,14 +351,16 @@ def _follow(robot: Robot, pose_fn, q0, taus, steps):
 
 
 def solve_path(robot: Robot, pose_fn, q0, duration):
-    """Path table (PATH_KNOTS + 1, 9, 6) at ``tau_j = j duration / PATH_KNOTS``: per knot the
-    solution q [rad] (row ``TABLE_Q``), cos and sin of ``dh_theta + q`` (``TABLE_COS``,
-    ``TABLE_SIN``) and ``J^-1`` there (rows ``TABLE_JINV:``).
+    """Path table (PATH_KNOTS + 1, 16, 6) at ``tau_j = j duration / PATH_KNOTS``: per knot the
+    solution q [rad] and qd [rad/s] (rows ``TABLE_Q``, ``TABLE_QD``), cos and sin of
+    ``dh_theta + q`` (``TABLE_COS``, ``TABLE_SIN``), ``J^-1`` there (6 rows from
+    ``TABLE_JINV``) and its time derivative ``-J^-1 J' J^-1`` (6 rows from ``TABLE_JINV_D``).
 
     One ``lax.scan`` along the knots from the start configuration ``q0`` (:func:`_follow`:
     secant prediction, ``PATH_STEPS`` corrections with a Newton-Schulz-updated inverse, steps
     limited to ``START_MAX_STEP`` rad, so the table stays on the start's branch), then one
-    more Newton-Schulz step of every knot's inverse at its q. No derivative (warm starts;
+    more Newton-Schulz step of every knot's inverse at its q, and qd = ``J^-1 [p'; w]`` from
+    the pose's time derivative (``jax.jvp`` of ``pose_fn``). No derivative (warm starts;
     every sample is solved again by :func:`solve_pose`).
 
     Args:
@@ -359,23 +371,40 @@ def solve_path(robot: Robot, pose_fn, q0, duration):
     robot, q0, duration = (jax.lax.stop_gradient(x) for x in (robot, q0, duration))
     taus = duration * jnp.arange(PATH_KNOTS + 1, dtype=q0.dtype) / PATH_KNOTS
     q, X = _follow(robot, pose_fn, q0, taus, PATH_STEPS)
-    c, s = jax.vmap(lambda x: _cos_sin(robot, x))(q)
-    J_inv = jax.vmap(lambda X, c, s: _schulz(X, jacobian_cs(robot, c, s)))(X, c, s)
-    return jax.lax.stop_gradient(jnp.concatenate([q[:, None], c[:, None], s[:, None], J_inv], axis=1))
+
+    def knot(tau, q, X):
+        c, s = _cos_sin(robot, q)
+        X = _schulz(X, jacobian_cs(robot, c, s))
+        (R, p), (Rd, pd) = jax.jvp(pose_fn, (tau,), (jnp.ones_like(tau),))
+        qd = X @ jnp.concatenate([pd, jnp.stack(_vee(_mul_t(A.mat(Rd), A.mat(R))))])
+        _, Jd = jax.jvp(lambda a, b: jacobian_cs(robot, a, b), (c, s), (-s * qd, c * qd))
+        return jnp.concatenate([q[None], qd[None], c[None], s[None], X, -X @ Jd @ X])
+
+    return jax.lax.stop_gradient(jax.vmap(knot)(taus, q, X))
 
 
 def seed_at(table, t, duration) -> Seed:
     """The warm start of the sample at time ``t`` [s]: the path table's q and inverse
-    Jacobians (:func:`solve_path`) interpolated linearly between the two knots around ``t``
-    (clamped to the path), and the left knot's q, cos, sin; no gradient."""
+    Jacobians (:func:`solve_path`) by cubic Hermite interpolation between the two knots around
+    ``t`` (clamped to the path; their time derivatives from the table), its cos, sin by the
+    angle sums from the left knot's; no gradient."""
     table, t, duration = (jax.lax.stop_gradient(x) for x in (table, t, duration))
     m = table.shape[0] - 1
     u = jnp.clip(t / duration * m, 0.0, float(m))
     j = jnp.clip(jnp.floor(u), 0, m - 1).astype(jnp.int32)
     w = u - j
+    h = duration / m
     a, b = _mat(table[j]), _mat(table[j + 1])
-    row = tuple(tuple((1.0 - w) * x + w * y for x, y in zip(ra, rb)) for ra, rb in zip(a, b))
-    return Seed(row[TABLE_Q], row[TABLE_JINV:], a[TABLE_Q], a[TABLE_COS], a[TABLE_SIN])
+    v = 1.0 - w
+    h00, h10, h01, h11 = (1.0 + 2.0 * w) * v * v, h * w * v * v, w * w * (3.0 - 2.0 * w), -h * w * w * v
+
+    def hermite(r, rd):
+        return tuple(h00 * x0 + h10 * d0 + h01 * x1 + h11 * d1 for x0, d0, x1, d1 in zip(a[r], a[rd], b[r], b[rd]))
+
+    q = _stored(hermite(TABLE_Q, TABLE_QD))
+    J_inv = _stored(tuple(hermite(TABLE_JINV + i, TABLE_JINV_D + i) for i in range(6)))
+    c, s = _stored(_turn(a[TABLE_COS], a[TABLE_SIN], a[TABLE_Q], q, 8))
+    return Seed(q, J_inv, c, s)
 
 
 def _vee(S):
@@ -411,9 +440,9 @@ def joint_motion(robot: Robot, table, duration, t, R, p):
     valid = _finite(q)
     for x in e:
         valid = valid & (jnp.abs(x) <= tol)
-    for x, x0 in zip(q, seed.q_ref):  # the angle sums' range
-        valid = valid & (jnp.abs(x - x0) <= 0.75)
-    J = _stored(_rows(jacobian_columns(robot, frames)))
+    for x, x0 in zip(q, seed.q):  # the angle sums' range
+        valid = valid & (jnp.abs(x - x0) <= SEED_RANGE)
+    J = _rows(jacobian_columns(robot, frames))
     w = _vee(_mul_t(Rd, Rv))
     wd = _vee(tuple(tuple(a + b for a, b in zip(r1, r2)) for r1, r2 in zip(_mul_t(Rdd, Rv), _mul_t(Rd, Rd))))
     qd = _stored(_refine(seed.J_inv, J, (*pd, *w)))
