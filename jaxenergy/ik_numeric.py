@@ -16,14 +16,11 @@ One sample per function; batch with ``jax.vmap`` at the call site.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import jax
 import jax.numpy as jnp
 
-from jaxenergy import _algebra as A
 from jaxenergy.errors import IKConvergenceError
-from jaxenergy.kinematics import fk, fk_cs, jacobian, jacobian_columns, jacobian_cs, link_frames_cs, tool_frame
+from jaxenergy.kinematics import fk, fk_cs, jacobian, jacobian_columns, jacobian_cs, link_frames_cs
 from jaxenergy.robot import Robot
 
 # Intervals of the path table (solve_path) and corrections per knot (each after a
@@ -31,16 +28,11 @@ from jaxenergy.robot import Robot
 # interpolated seed (solve_pose).
 PATH_KNOTS = 64
 PATH_STEPS = 2
-POLISH_STEPS = 2
-# Iterative-refinement steps of qd, qdd and the IFT tangents with the seed's inverse Jacobian.
-RATE_REFINE = 2
-# Rows of the path table's second axis (solve_path): q, qd, cos and sin of dh_theta + q,
-# J^-1 (6 rows) and its time derivative (6 rows).
-TABLE_Q, TABLE_QD, TABLE_COS, TABLE_SIN, TABLE_JINV, TABLE_JINV_D = 0, 1, 2, 3, 4, 10
-# Largest |q - seed| [rad] of a solution: the chord steps' cos/sin polynomials are exact to
-# rounding within it (_cos_sin_poly with SEED_TERMS terms).
-SEED_RANGE = 0.05
-SEED_TERMS = 4
+POLISH_STEPS = 5
+# Iterative-refinement steps of qd, qdd with the seed's inverse Jacobian (joint_rates).
+RATE_REFINE = 5
+# Rows of the path table's second axis (solve_path).
+TABLE_Q, TABLE_JINV = 0, 1
 # Continuation steps from t = 0 to one sample and Newton corrections per step (track).
 TRACK_STEPS = 16
 TRACK_NEWTON = 2
@@ -62,16 +54,11 @@ def pose_residual(robot: Robot, q, R_t, p_t):
     Rows 0-2: tool point minus target [m]; rows 3-5: the small rotation from the target to
     the flange orientation [rad] (``1/2 sum_k r*_k x r_k``), so ``de/dq = J`` at a solution.
     """
-    R, p = fk(robot, q)
-    return jnp.stack(_pose_error(A.mat(R), A.vec(p), A.mat(R_t), A.vec(p_t)))
+    return _pose_error(*fk(robot, q), R_t, p_t)
 
 
 def _pose_error(R, p, R_t, p_t):
-    """:func:`pose_residual` on tuples: (R, p) the tool pose, (R_t, p_t) the target."""
-    er = (0.0, 0.0, 0.0)
-    for k in range(3):
-        er = A.add(er, A.cross(A.column(R_t, k), A.column(R, k)))
-    return (*A.sub(p, p_t), *A.scale(0.5, er))
+    return jnp.concatenate([p - p_t, 0.5 * jnp.sum(jnp.cross(R_t.T, R.T), axis=0)])
 
 
 def _newton(robot: Robot, q, R_t, p_t, max_step=None):
@@ -87,6 +74,29 @@ def _newton(robot: Robot, q, R_t, p_t, max_step=None):
 def _limit(dq, max_step):
     norm = jnp.sqrt(jnp.sum(dq * dq))
     return dq * jnp.minimum(1.0, max_step / jnp.maximum(norm, max_step * 1e-12))
+
+
+def det6(M):
+    """Determinant of a 6x6 matrix given as row tuples of scalars, by Laplace expansion along
+    rows 0-2 (20 products of 3x3 minors, each from 2x2 minors): elementwise, no pivoting."""
+    def minors3(r0, r1, r2):
+        m2 = {(b, c): r1[b] * r2[c] - r1[c] * r2[b] for b in range(6) for c in range(b + 1, 6)}
+        return {(a, b, c): r0[a] * m2[b, c] - r0[b] * m2[a, c] + r0[c] * m2[a, b]
+                for a in range(6) for b in range(a + 1, 6) for c in range(b + 1, 6)}
+
+    top, bottom = minors3(*M[:3]), minors3(*M[3:])
+    det = 0.0
+    for S, m in top.items():
+        term = m * bottom[tuple(j for j in range(6) if j not in S)]
+        det = det + term if sum(S) % 2 == 1 else det - term  # sign (-1)^(0+1+2 + sum S)
+    return det
+
+
+def manipulability_cs(robot: Robot, c, s):
+    """``|det J|`` (Yoshikawa's m of a 6-joint arm) from cos, sin of ``dh_theta + q`` (n-tuples
+    of scalars; no trigonometry), by :func:`det6` of the Jacobian's columns."""
+    cols = jacobian_columns(robot, link_frames_cs(robot, c, s))
+    return jnp.abs(det6(tuple(zip(*cols))))
 
 
 def inverse_det(A):
@@ -110,33 +120,22 @@ def inverse_det(A):
     return M[:, n:], det
 
 
-def det6(M):
-    """Determinant of a 6x6 matrix given as row tuples of scalars, by Laplace expansion along
-    rows 0-2 (20 products of 3x3 minors, each from 2x2 minors): elementwise, no pivoting."""
-    def minors3(r0, r1, r2):
-        m2 = {(b, c): r1[b] * r2[c] - r1[c] * r2[b] for b in range(6) for c in range(b + 1, 6)}
-        return {(a, b, c): r0[a] * m2[b, c] - r0[b] * m2[a, c] + r0[c] * m2[a, b]
-                for a in range(6) for b in range(a + 1, 6) for c in range(b + 1, 6)}
-
-    top, bottom = minors3(*M[:3]), minors3(*M[3:])
-    det = 0.0
-    for S, m in top.items():
-        rest = tuple(j for j in range(6) if j not in S)
-        term = m * bottom[rest]
-        det = det + term if (3 + sum(S)) % 2 == 0 else det - term
-    return det
-
-
-def _cos_sin_poly(d, terms=8):
-    """``(cos d, sin d)`` by their Taylor polynomials to d^(2 terms) and d^(2 terms + 1)
-    (Horner), no libm call: exact to rounding for ``|d| <= pi/4`` with 8 terms (the next term
-    is below 2e-18), for ``|d| <= SEED_RANGE`` with ``SEED_TERMS`` (below 3e-20)."""
+def _cos_sin_poly(d):
+    """``(cos d, sin d)`` by their Taylor polynomials to d^16 and d^17 (Horner): exact to
+    rounding for ``|d| <= pi/4`` (the next term is below 2e-18), no libm call."""
     x = d * d
     c = s = 1.0
-    for k in range(terms, 0, -1):
+    for k in range(8, 0, -1):
         c = 1.0 - x * (1.0 / ((2 * k - 1) * (2 * k))) * c
         s = 1.0 - x * (1.0 / ((2 * k) * (2 * k + 1))) * s
     return c, d * s
+
+
+def guess_inverse(robot: Robot, q_guess):
+    """cos, sin of ``dh_theta + q_guess`` ((n,) each) and ``J^-1`` (n, 6) there: the chord
+    steps' matrix (:func:`solve_pose`), and the approximate inverse of :func:`joint_rates`."""
+    c, s = _cos_sin(robot, q_guess)
+    return c, s, inverse_det(jacobian_cs(robot, c, s))[0]
 
 
 def _cos_sin(robot: Robot, q):
@@ -144,135 +143,42 @@ def _cos_sin(robot: Robot, q):
     return jnp.cos(th), jnp.sin(th)
 
 
-def _one(x):
-    """A runtime 1.0 of x's dtype that XLA cannot fold (2 where x is NaN; x / 2 stays NaN)."""
-    return jax.lax.stop_gradient(jnp.where(x == x, 1.0, 2.0).astype(jnp.result_type(x)))
+def solve_pose(robot: Robot, R_t, p_t, q_guess, J_inv=None):
+    """Joint angles (6,) [rad] reaching the pose (R_t, p_t) near ``q_guess`` (chord steps).
 
-
-@jax.custom_jvp
-def _store1(x):
-    return x / _one(x)
-
-
-@_store1.defjvp
-def _store1_jvp(primals, tangents):
-    (x,), (dx,) = primals, tangents
-    return _store1(x), dx
-
-
-def _stored(x):
-    """``x`` (a scalar array or nested tuples of them), computed once and stored: divided by a
-    runtime 1.0, so that XLA:CPU counts it expensive and does not recompute it in every fused
-    loop that reads it (docs/performance.md, "What the profile showed"); the identity."""
-    if isinstance(x, (tuple, list)):
-        return type(x)(_stored(y) for y in x)
-    return _store1(x)
-
-
-def _dot(a, b):
-    out = a[0] * b[0]
-    for x, y in zip(a[1:], b[1:]):
-        out = out + x * y
-    return out
-
-
-def _matvec(M, v):
-    return tuple(_dot(row, v) for row in M)
-
-
-def _rows(cols):
-    return tuple(zip(*cols))
-
-
-def _mat(M):
-    return tuple(tuple(M[i, j] for j in range(M.shape[1])) for i in range(M.shape[0]))
-
-
-class Seed(NamedTuple):
-    """A sample's warm start from the path table (:func:`seed_at`), tuples of scalars.
-
-    Attributes:
-      q: (6) the interpolated solution [rad]; J_inv: 6 rows of 6, the interpolated ``J^-1``.
-      c, s: (6) cos, sin of ``dh_theta + q`` (every iterate's by the angle sums from these).
+    ``POLISH_STEPS`` chord (simplified Newton) steps: ``J_inv`` (default: the Jacobian at
+    ``q_guess`` inverted once) reused, the residual evaluated at every iterate; from a seed
+    within ~1e-3 rad each step gains that factor, so the result is converged to rounding.
+    Derivatives with respect to the pose and the robot's parameters by the implicit function
+    theorem (module docstring); none with respect to ``q_guess`` or ``J_inv``.
     """
-
-    q: tuple
-    J_inv: tuple
-    c: tuple
-    s: tuple
-
-
-def _turn(c0, s0, q0, q, terms, dth=None):
-    """cos, sin of ``theta0 + (q - q0)`` from ``c0, s0`` of theta0 by the angle sums."""
-    out_c, out_s = [], []
-    for i in range(len(q)):
-        d = q[i] - q0[i] if dth is None else q[i] - q0[i] + dth[i]
-        cd, sd = _cos_sin_poly(d, terms)
-        out_c.append(c0[i] * cd - s0[i] * sd)
-        out_s.append(s0[i] * cd + c0[i] * sd)
-    return tuple(out_c), tuple(out_s)
-
-
-def cos_sin(robot: Robot, seed: Seed, q):
-    """cos, sin (6-tuples) of ``dh_theta + q`` by the angle sums from the seed's (Taylor
-    polynomials of the difference, exact to rounding within ``SEED_RANGE`` of it; no libm
-    call). The derivative with respect to ``q`` and ``robot.dh_theta`` is exact."""
-    dth = robot.dh_theta - jax.lax.stop_gradient(robot.dh_theta)  # zero, with the offsets' tangent
-    return _turn(seed.c, seed.s, seed.q, q, SEED_TERMS, dth)
-
-
-def _tool_error(robot: Robot, c, s, R_t, p_t):
-    return _pose_error(*tool_frame(robot, *link_frames_cs(robot, c, s)[-1]), R_t, p_t)
-
-
-def _refine(M, J, b):
-    """``J^-1 b`` by ``RATE_REFINE`` steps of iterative refinement ``x <- x + M (b - J x)``
-    from ``M b`` (M an approximate inverse; tuples)."""
-    x = _matvec(M, b)
-    for _ in range(RATE_REFINE):
-        r = tuple(bi - ji for bi, ji in zip(b, _matvec(J, x)))
-        x = tuple(xi + di for xi, di in zip(x, _matvec(M, r)))
-    return x
-
-
-def _finite(q):
-    ok = jnp.isfinite(q[0])
-    for x in q[1:]:
-        ok = ok & jnp.isfinite(x)
-    return ok
-
-
-def solve_pose(robot: Robot, R_t, p_t, seed: Seed):
-    """Joint angles (6-tuple) [rad] reaching the pose (R_t row tuples, p_t 3-tuple) from
-    ``seed`` (:func:`seed_at`) by ``POLISH_STEPS`` chord (simplified Newton) steps with the
-    seed's ``J^-1``, the residual evaluated at every iterate (cos, sin by :func:`cos_sin`);
-    from a seed within ~1e-3 rad each step gains that factor, so the result is converged to
-    rounding. Derivatives with respect to the pose and the robot's parameters by the implicit
-    function theorem (module docstring); none with respect to the seed."""
-    return _chord(robot, R_t, p_t, jax.lax.stop_gradient(seed))
+    if J_inv is None:
+        J_inv = guess_inverse(robot, q_guess)[2]
+    return _chord(robot, R_t, p_t, q_guess, jax.lax.stop_gradient(J_inv))
 
 
 @jax.custom_jvp
-def _chord(robot: Robot, R_t, p_t, seed):
-    q = seed.q
-    for _ in range(POLISH_STEPS):
-        dq = _matvec(seed.J_inv, _tool_error(robot, *cos_sin(robot, seed, q), R_t, p_t))
-        q_new = tuple(x - d for x, d in zip(q, dq))
+def _chord(robot: Robot, R_t, p_t, q_guess, J_inv):
+    c0, s0 = _cos_sin(robot, q_guess)
+
+    def step(_, q):
+        # cos, sin of the iterate from the guess's by the angle sums (no libm call per step)
+        cd, sd = _cos_sin_poly(q - q_guess)
+        e = _pose_error(*fk_cs(robot, c0 * cd - s0 * sd, s0 * cd + c0 * sd), R_t, p_t)
+        q_new = q - J_inv @ e
         # a singular step (non-finite) keeps the last iterate; the residual then flags it
-        ok = _finite(q_new)
-        q = _stored(tuple(jnp.where(ok, a, b) for a, b in zip(q_new, q)))
-    return q
+        return jnp.where(jnp.all(jnp.isfinite(q_new)), q_new, q)
+
+    return jax.lax.fori_loop(0, POLISH_STEPS, step, q_guess)
 
 
 @_chord.defjvp
 def _chord_jvp(primals, tangents):
-    robot, R_t, p_t, seed = primals
-    d_robot, dR, dp, _ = tangents
-    q = _chord(robot, R_t, p_t, seed)
-    c, s = cos_sin(robot, seed, q)
-    _, de = jax.jvp(lambda r, R, p: _tool_error(r, *cos_sin(r, seed, q), R, p), (robot, R_t, p_t), (d_robot, dR, dp))
-    J = _rows(jacobian_columns(robot, link_frames_cs(robot, c, s)))
-    return q, tuple(-x for x in _refine(seed.J_inv, J, de))
+    robot, R_t, p_t, q_guess, J_inv = primals
+    d_robot, dR, dp, _, _ = tangents
+    q = _chord(robot, R_t, p_t, q_guess, J_inv)
+    _, de = jax.jvp(lambda r, R, p: pose_residual(r, q, R, p), (robot, R_t, p_t), (d_robot, dR, dp))
+    return q, -jnp.linalg.solve(jacobian(robot, q), de)
 
 
 def converged(robot: Robot, q, R_t, p_t, cs=None):
@@ -281,13 +187,12 @@ def converged(robot: Robot, q, R_t, p_t, cs=None):
     if cs is None:
         e = pose_residual(robot, q, R_t, p_t)
     else:
-        R, p = fk_cs(robot, *cs)
-        e = jnp.stack(_pose_error(A.mat(R), A.vec(p), A.mat(R_t), A.vec(p_t)))
+        e = _pose_error(*fk_cs(robot, *cs), R_t, p_t)
     return jnp.all(jnp.isfinite(q)) & (jnp.max(jnp.abs(e)) <= residual_tol(q.dtype))
 
 
 def solve_start(robot: Robot, R_t, p_t, q_ref):
-    """Start configuration (6,) [rad]: damped Newton from ``q_ref`` to the pose.
+    """Start configuration (6,) [rad]: damped Newton from ``q_ref`` to the pose, then polish.
 
     Steps are limited to ``START_MAX_STEP`` rad, so the solution is the one the reference
     leads to (its branch); they end once a step is below ``START_STEP_TOL`` (at most
@@ -306,8 +211,8 @@ def solve_start(robot: Robot, R_t, p_t, q_ref):
         k, _, step = state
         return (k < START_ITERATIONS) & (step > START_STEP_TOL)
 
-    inf = jnp.asarray(jnp.inf, q_ref.dtype)
-    return jax.lax.while_loop(cond, body, (jnp.zeros((), jnp.int32), q_ref, inf))[1]
+    state = (jnp.zeros((), jnp.int32), q_ref, jnp.asarray(jnp.inf, q_ref.dtype))
+    return solve_pose(robot, R_t, p_t, jax.lax.while_loop(cond, body, state)[1])
 
 
 def track(robot: Robot, pose_fn, q0, t):
@@ -324,15 +229,16 @@ def track(robot: Robot, pose_fn, q0, t):
 
 
 def _schulz(X, J):
-    """One Newton-Schulz step ``X (2 I - J X)`` towards ``J^-1`` (the error squares)."""
+    """One Newton-Schulz step ``X (2 I - J X)`` towards ``J^-1`` (its error squares)."""
     return 2.0 * X - X @ (J @ X)
 
 
 def _follow(robot: Robot, pose_fn, q0, taus, steps):
     """q and an approximate ``J^-1`` there at every ``taus[j]`` (one ``lax.scan``): from the
     secant prediction ``2 q_j - q_(j-1)`` (q0 twice at the start), ``steps`` corrections, each
-    a Newton-Schulz step of the carried inverse to the iterate's Jacobian, then a step
-    ``-J^-1 e`` limited to ``START_MAX_STEP`` rad (the start's inverse by LAPACK)."""
+    a Newton-Schulz step of the carried inverse to the iterate's Jacobian (so no factorisation
+    along the path; the start's inverse by LAPACK), then the step ``-J^-1 e`` limited to
+    ``START_MAX_STEP`` rad."""
     def step(carry, tau):
         q_prev, q, X = carry
         R, p = pose_fn(tau)
@@ -340,9 +246,8 @@ def _follow(robot: Robot, pose_fn, q0, taus, steps):
         for _ in range(steps):
             c, s = _cos_sin(robot, x)
             X = _schulz(X, jacobian_cs(robot, c, s))
-            Rx, px = fk_cs(robot, c, s)
-            e = jnp.stack(_pose_error(A.mat(Rx), A.vec(px), A.mat(R), A.vec(p)))
-            x_new = x - _limit(X @ e, START_MAX_STEP)
+            x_new = x - _limit(X @ _pose_error(*fk_cs(robot, c, s), R, p), START_MAX_STEP)
+            # a singular step (non-finite) keeps the last iterate; the residual then flags it
             x = jnp.where(jnp.all(jnp.isfinite(x_new)), x_new, x)
         return (q, x, X), (x, X)
 
@@ -351,17 +256,14 @@ def _follow(robot: Robot, pose_fn, q0, taus, steps):
 
 
 def solve_path(robot: Robot, pose_fn, q0, duration):
-    """Path table (PATH_KNOTS + 1, 16, 6) at ``tau_j = j duration / PATH_KNOTS``: per knot the
-    solution q [rad] and qd [rad/s] (rows ``TABLE_Q``, ``TABLE_QD``), cos and sin of
-    ``dh_theta + q`` (``TABLE_COS``, ``TABLE_SIN``), ``J^-1`` there (6 rows from
-    ``TABLE_JINV``) and its time derivative ``-J^-1 J' J^-1`` (6 rows from ``TABLE_JINV_D``).
+    """Path table (PATH_KNOTS + 1, 7, 6) at ``tau_j = j duration / PATH_KNOTS``: per knot the
+    solution q [rad] (row ``TABLE_Q``) and ``J^-1`` there (rows ``TABLE_JINV:``).
 
-    One ``lax.scan`` along the knots from the start configuration ``q0`` (:func:`_follow`:
-    secant prediction, ``PATH_STEPS`` corrections with a Newton-Schulz-updated inverse, steps
-    limited to ``START_MAX_STEP`` rad, so the table stays on the start's branch), then one
-    more Newton-Schulz step of every knot's inverse at its q, and qd = ``J^-1 [p'; w]`` from
-    the pose's time derivative (``jax.jvp`` of ``pose_fn``). No derivative (warm starts;
-    every sample is solved again by :func:`solve_pose`).
+    One ``lax.scan`` along the knots from the start configuration ``q0`` (:func:`_follow`: the
+    secant prediction ``2 q_j - q_(j-1)``, then ``PATH_STEPS`` corrections limited to
+    ``START_MAX_STEP`` rad, so the table stays on the start's branch), then one more
+    Newton-Schulz step of each knot's inverse at its q (the knots side by side). No
+    derivative (warm starts; every sample is solved again by :func:`solve_pose`).
 
     Args:
       pose_fn: ``tau -> (R (3, 3), p (3,))`` the target pose along the path.
@@ -371,93 +273,55 @@ def solve_path(robot: Robot, pose_fn, q0, duration):
     robot, q0, duration = (jax.lax.stop_gradient(x) for x in (robot, q0, duration))
     taus = duration * jnp.arange(PATH_KNOTS + 1, dtype=q0.dtype) / PATH_KNOTS
     q, X = _follow(robot, pose_fn, q0, taus, PATH_STEPS)
-
-    def knot(tau, q, X):
-        c, s = _cos_sin(robot, q)
-        X = _schulz(X, jacobian_cs(robot, c, s))
-        (R, p), (Rd, pd) = jax.jvp(pose_fn, (tau,), (jnp.ones_like(tau),))
-        qd = X @ jnp.concatenate([pd, jnp.stack(_vee(_mul_t(A.mat(Rd), A.mat(R))))])
-        _, Jd = jax.jvp(lambda a, b: jacobian_cs(robot, a, b), (c, s), (-s * qd, c * qd))
-        return jnp.concatenate([q[None], qd[None], c[None], s[None], X, -X @ Jd @ X])
-
-    return jax.lax.stop_gradient(jax.vmap(knot)(taus, q, X))
+    J_inv = jax.vmap(lambda x, X: _schulz(X, jacobian(robot, x)))(q, X)
+    return jax.lax.stop_gradient(jnp.concatenate([q[:, None], J_inv], axis=1))
 
 
-def seed_at(table, t, duration) -> Seed:
-    """The warm start of the sample at time ``t`` [s]: the path table's q and inverse
-    Jacobians (:func:`solve_path`) by cubic Hermite interpolation between the two knots around
-    ``t`` (clamped to the path; their time derivatives from the table), its cos, sin by the
-    angle sums from the left knot's; no gradient."""
+def seed_inverse(table, t, duration):
+    """(warm start (6,), approximate ``J^-1`` (6, 6)) at time ``t`` [s]: the path table's q
+    and inverse Jacobians (:func:`solve_path`) interpolated linearly between the two knots
+    around ``t`` (clamped to the path); no gradient."""
     table, t, duration = (jax.lax.stop_gradient(x) for x in (table, t, duration))
     m = table.shape[0] - 1
     u = jnp.clip(t / duration * m, 0.0, float(m))
     j = jnp.clip(jnp.floor(u), 0, m - 1).astype(jnp.int32)
     w = u - j
-    h = duration / m
-    a, b = _mat(table[j]), _mat(table[j + 1])
-    v = 1.0 - w
-    h00, h10, h01, h11 = (1.0 + 2.0 * w) * v * v, h * w * v * v, w * w * (3.0 - 2.0 * w), -h * w * w * v
-
-    def hermite(r, rd):
-        return tuple(h00 * x0 + h10 * d0 + h01 * x1 + h11 * d1 for x0, d0, x1, d1 in zip(a[r], a[rd], b[r], b[rd]))
-
-    q = _stored(hermite(TABLE_Q, TABLE_QD))
-    J_inv = _stored(tuple(hermite(TABLE_JINV + i, TABLE_JINV_D + i) for i in range(6)))
-    c, s = _stored(_turn(a[TABLE_COS], a[TABLE_SIN], a[TABLE_Q], q, 8))
-    return Seed(q, J_inv, c, s)
+    row = (1.0 - w) * table[j] + w * table[j + 1]
+    return row[TABLE_Q], row[TABLE_JINV:]
 
 
 def _vee(S):
-    return tuple(0.5 * (S[i][j] - S[j][i]) for i, j in ((2, 1), (0, 2), (1, 0)))
+    A = 0.5 * (S - S.T)
+    return jnp.stack([A[2, 1], A[0, 2], A[1, 0]])
 
 
-def _mul_t(X, Y):
-    """X @ Y.T of 3x3 row tuples."""
-    return tuple(tuple(A.dot(X[i], Y[j]) for j in range(3)) for i in range(3))
-
-
-def joint_motion(robot: Robot, table, duration, t, R, p):
-    """The joint motion at time ``t`` [s] from the path table (:func:`solve_path`).
+def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd, cs=None, J_inv=None):
+    """qd, qdd (6,) from the pose's time derivatives at a solution ``q`` (module docstring).
 
     Args:
-      R: the tool orientation, 3 rows of 3 ``A.J2`` Taylor jets in t; p: 3 ``A.J2`` (the tool
-        point [m]).
-
-    Returns:
-      q, qd, qdd (6-tuples) [rad, rad/s, rad/s^2], cs: ``(cos, sin)`` 6-tuples of
-      ``dh_theta + q``, valid: () bool (finite, residual within :func:`residual_tol`).
-      qd, qdd by ``RATE_REFINE`` refinement steps with the seed's ``J^-1`` against J at q:
-      ``J qd = [p'; w]``, ``J qdd = [p''; w'] - J' qd``.
+      R, Rd, Rdd: (3, 3) tool orientation and its first and second time derivatives.
+      pd, pdd: (3,) tool point velocity [m/s] and acceleration [m/s^2].
+      cs: optional ``(cos, sin)`` of ``dh_theta + q`` ((n,) each), used in place of
+        trigonometry.
+      J_inv: optional approximate inverse of J (the seed's, :func:`guess_inverse`): in place
+        of an inversion at q, ``RATE_REFINE`` steps of iterative refinement against J at q.
     """
-    Rv, Rd, Rdd = (tuple(tuple(getattr(x, k) for x in row) for row in R) for k in ("v", "d", "dd"))
-    pv, pd, pdd = (tuple(getattr(x, k) for x in p) for k in ("v", "d", "dd"))
-    seed = seed_at(table, t, duration)
-    q = solve_pose(robot, Rv, pv, seed)
-    c, s = _stored(cos_sin(robot, seed, q))
-    frames = link_frames_cs(robot, c, s)
-    e = _pose_error(*tool_frame(robot, *frames[-1]), Rv, pv)
-    tol = residual_tol(jnp.result_type(q[0]))
-    valid = _finite(q)
-    for x in e:
-        valid = valid & (jnp.abs(x) <= tol)
-    for x, x0 in zip(q, seed.q):  # the angle sums' range
-        valid = valid & (jnp.abs(x - x0) <= SEED_RANGE)
-    J = _rows(jacobian_columns(robot, frames))
-    w = _vee(_mul_t(Rd, Rv))
-    wd = _vee(tuple(tuple(a + b for a, b in zip(r1, r2)) for r1, r2 in zip(_mul_t(Rdd, Rv), _mul_t(Rd, Rd))))
-    qd = _stored(_refine(seed.J_inv, J, (*pd, *w)))
-    # J' qd along theta' = qd: cos' = -sin qd, sin' = cos qd
-    _, Jd_qd = jax.jvp(lambda a, b: _matvec(_rows(jacobian_columns(robot, link_frames_cs(robot, a, b))), qd),
-                       (c, s), (tuple(-x * y for x, y in zip(s, qd)), tuple(x * y for x, y in zip(c, qd))))
-    qdd = _stored(_refine(seed.J_inv, J, tuple(a - b for a, b in zip((*pdd, *wd), Jd_qd))))
-    return q, qd, qdd, (c, s), valid
+    c, s = _cos_sin(robot, q) if cs is None else cs
+    J = jacobian_cs(robot, c, s)
+    if J_inv is None:
+        J_inv, _ = inverse_det(J)
+        solve = lambda b: J_inv @ b  # noqa: E731
+    else:  # iterative refinement x <- x + M (b - J x) with the approximate inverse M
+        def solve(b):
+            return jax.lax.fori_loop(0, RATE_REFINE, lambda _, x: x + J_inv @ (b - J @ x), J_inv @ b)
+    w = _vee(Rd @ R.T)
+    wd = _vee(Rdd @ R.T + Rd @ Rd.T)
+    qd = solve(jnp.concatenate([pd, w]))
+    # J' along theta' = qd: cos' = -sin qd, sin' = cos qd
+    _, Jd = jax.jvp(lambda a, b: jacobian_cs(robot, a, b), (c, s), (-s * qd, c * qd))
+    qdd = solve(jnp.concatenate([pdd, wd]) - Jd @ qd)
+    return qd, qdd
 
 
-def manipulability_cs(robot: Robot, c, s):
-    """``|det J|`` (Yoshikawa's m of a 6-joint arm) from cos, sin of ``dh_theta + q``
-    (6-tuples), by :func:`det6`."""
-    return jnp.abs(det6(_rows(jacobian_columns(robot, link_frames_cs(robot, c, s)))))
-
-
-__all__ = ["IKConvergenceError", "Seed", "converged", "cos_sin", "det6", "inverse_det", "joint_motion", "manipulability_cs",
-           "pose_residual", "residual_tol", "seed_at", "solve_path", "solve_pose", "solve_start", "track"]
+__all__ = ["IKConvergenceError", "converged", "det6", "guess_inverse", "inverse_det", "manipulability_cs", "joint_rates", "pose_residual", "residual_tol", "seed_inverse",
+           "solve_path", "solve_pose", "solve_start", "track"]

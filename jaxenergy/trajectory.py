@@ -119,8 +119,8 @@ class IKStrategy(NamedTuple):
       start: ``(robot, task, R, p, pose_fn) -> start``, the *IK start* that fixes which
         solution the path follows, from the tool pose (R, p) at t0 (``pose_fn``: ``tau -> (R,
         p)`` along the path): the UR closed form's branch (a sign triple (3,) nearest
-        ``task.ik_reference``), the numerical IK's path table (PATH_KNOTS + 1, 9, n) of q
-        [rad], cos, sin and ``J^-1`` at its knots, whose ``[0, 0]`` is its start configuration
+        ``task.ik_reference``), the numerical IK's path table (PATH_KNOTS + 1, 7, n) of q
+        [rad] and ``J^-1`` at its knots, whose ``[0, 0]`` is its start configuration
         (:func:`jaxenergy.ik_numeric.solve_path`).
       joint_state: ``(robot, task, rpy_fn, start, t, law_fn) -> JointState`` at time t.
       manipulability: ``(robot, JointState) -> m = |det J|`` of that joint state.
@@ -180,22 +180,33 @@ def joint_state_ur(robot: Robot, task: Task, rpy_fn: OrientationFn, branch, t,
     return JointState(q, tuple(th.d for th in thetas), tuple(th.dd for th in thetas), cs, valid)
 
 
-def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, table, t,
+def joint_state_numeric(robot: Robot, task: Task, rpy_fn: OrientationFn, q_start, t,
                         law_fn: ProgressFn | None = None) -> JointState:
     """:func:`joint_state` by the numerical IK (:mod:`jaxenergy.ik_numeric`), any 6-joint arm.
 
-    q by chord steps from the path table ``table`` (:func:`select_branch`) interpolated at t,
-    differentiable by the implicit function theorem; qd and qdd from the tool pose's Taylor
-    jet through ``J^-1`` (:func:`jaxenergy.ik_numeric.joint_motion`); each q within pi of
+    q by Newton polish from the path table ``q_start`` (:func:`select_branch`) interpolated at
+    t (:func:`jaxenergy.ik_numeric.seed_inverse`), differentiable by the implicit function
+    theorem; qd and qdd from the tool pose's Taylor jet through ``J^-1``; each q within pi of
     ``task.ik_reference`` as in the closed form.
     """
     dtype = jnp.result_type(t)
-    R, p = tool_pose_jet(task, rpy_fn, t, law_fn)
-    q, qd, qdd, (c, s), valid = ik_numeric.joint_motion(robot, jnp.asarray(table, dtype),
-                                                        jnp.asarray(task.duration, dtype), t, R, p)
+    Rj, pj = tool_pose_jet(task, rpy_fn, t, law_fn)
+
+    def part(jets, k):
+        return jnp.stack([jnp.stack([getattr(x, k) for x in row]) for row in jets])
+
+    R, Rd, Rdd = part(Rj, "v"), part(Rj, "d"), part(Rj, "dd")
+    p, pd, pdd = (jnp.stack([getattr(x, k) for x in pj]) for k in ("v", "d", "dd"))
+    guess, J_inv = ik_numeric.seed_inverse(jnp.asarray(q_start, dtype), t, jnp.asarray(task.duration, dtype))
+    q = ik_numeric.solve_pose(robot, R, p, guess, J_inv)
+    n = robot.n_joints
+    cs = tuple(A.cis(robot.dh_theta[i] + q[i]) for i in range(n))
+    cs_arrays = (jnp.stack([c for c, _ in cs]), jnp.stack([s for _, s in cs]))  # one trigonometry of q
+    valid = ik_numeric.converged(robot, q, R, p, cs_arrays)
+    qd, qdd = ik_numeric.joint_rates(robot, q, R, Rd, Rdd, pd, pdd, cs_arrays, J_inv)
     ref = _task_vec(task.ik_reference, dtype)
-    qs = tuple(ik_mod.unwrap_near(q[i], ref[i]) for i in range(robot.n_joints))
-    return JointState(qs, qd, qdd, tuple(zip(c, s)), valid)
+    qs = tuple(ik_mod.unwrap_near(q[i], ref[i]) for i in range(n))
+    return JointState(qs, tuple(qd[i] for i in range(n)), tuple(qdd[i] for i in range(n)), cs, valid)
 
 
 IK_STRATEGIES = {
