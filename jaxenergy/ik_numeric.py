@@ -33,7 +33,7 @@ POLISH_STEPS = 5
 RATE_REFINE = 5
 # Rows of the path table's second axis (solve_path).
 TABLE_Q, TABLE_JINV = 0, 1
-# Continuation steps from t = 0 to one sample and Newton corrections per step (track).
+# Continuation steps from t = 0 to one sample and corrections per step (track).
 TRACK_STEPS = 16
 TRACK_NEWTON = 2
 # The damped solve from the IK reference: at most START_ITERATIONS steps of at most

@@ -179,3 +179,29 @@ def test_trigonometry_free_forms_against_the_angle_forms():
         np.testing.assert_allclose(Jc, J, atol=1e-15, rtol=0)
     np.testing.assert_allclose(cd, np.cos(d), atol=2.3e-16, rtol=0)
     np.testing.assert_allclose(sd, np.sin(d), atol=2.3e-16, rtol=0)
+
+
+def test_det6_and_manipulability_against_numpy():
+    """det6 (Laplace expansion) equals NumPy's LU determinant on random 6x6 matrices, a singular
+    one gives 0, and manipulability_cs equals |det| of the Jacobian on the non-UR arm."""
+    from jaxenergy.kinematics import jacobian
+
+    rng = np.random.default_rng(7)
+    Ms = rng.normal(size=(8, 6, 6))
+    Ms[0, 5] = Ms[0, 1] + 2.0 * Ms[0, 3]  # rank 5
+    dets = jax.device_get(jax.jit(jax.vmap(lambda M: ik_numeric.det6(tuple(tuple(M[i, j] for j in range(6))
+                                                                            for i in range(6)))))(jnp.asarray(Ms)))
+    ref = np.linalg.det(Ms)
+    np.testing.assert_allclose(dets[1:], ref[1:], rtol=1e-12, atol=0)
+    assert abs(dets[0]) <= 1e-12 * np.abs(Ms[0]).max() ** 6
+    robot = load_robot(os.path.join(MODELS, "arm6.xml"))
+    qs = jnp.asarray(rng.uniform(-np.pi, np.pi, (8, 6)))
+
+    @jax.jit
+    def both(q):
+        th = robot.dh_theta + q
+        m = ik_numeric.manipulability_cs(robot, tuple(jnp.cos(th)), tuple(jnp.sin(th)))
+        return m, jnp.abs(jnp.linalg.det(jacobian(robot, q)))
+
+    m, m_ref = jax.device_get(jax.vmap(both)(qs))
+    np.testing.assert_allclose(m, m_ref, rtol=1e-10, atol=1e-15)
