@@ -242,13 +242,15 @@ def _follow(robot: Robot, pose_fn, q0, taus, steps):
     def step(carry, tau):
         q_prev, q, X = carry
         R, p = pose_fn(tau)
-        x = 2.0 * q - q_prev
-        for _ in range(steps):
+        def correct(_, state):
+            x, X = state
             c, s = _cos_sin(robot, x)
             X = _schulz(X, jacobian_cs(robot, c, s))
             x_new = x - _limit(X @ _pose_error(*fk_cs(robot, c, s), R, p), START_MAX_STEP)
             # a singular step (non-finite) keeps the last iterate; the residual then flags it
-            x = jnp.where(jnp.all(jnp.isfinite(x_new)), x_new, x)
+            return jnp.where(jnp.all(jnp.isfinite(x_new)), x_new, x), X
+
+        x, X = jax.lax.fori_loop(0, steps, correct, (2.0 * q - q_prev, X))
         return (q, x, X), (x, X)
 
     X0 = jnp.linalg.inv(jacobian(robot, q0))
