@@ -20,24 +20,27 @@ import jax
 import jax.numpy as jnp
 
 from jaxenergy.errors import IKConvergenceError
-from jaxenergy.kinematics import fk, fk_cs, jacobian, jacobian_cs
+from jaxenergy.kinematics import fk, fk_cs, jacobian, jacobian_columns, jacobian_cs, link_frames_cs
 from jaxenergy.robot import Robot
 
-# Intervals of the path table (solve_path) and Newton corrections per knot; chord steps per
-# sample from the table's interpolated seed (solve_pose).
+# Intervals of the path table (solve_path) and corrections per knot (each after a
+# Newton-Schulz update of the carried inverse); chord steps per sample from the table's
+# interpolated seed (solve_pose).
 PATH_KNOTS = 64
-PATH_NEWTON = 3
+PATH_STEPS = 2
 POLISH_STEPS = 5
 # Iterative-refinement steps of qd, qdd with the seed's inverse Jacobian (joint_rates).
 RATE_REFINE = 5
 # Rows of the path table's second axis (solve_path).
 TABLE_Q, TABLE_JINV = 0, 1
-# Continuation steps from t = 0 to one sample and Newton corrections per step (track).
+# Continuation steps from t = 0 to one sample and corrections per step (track).
 TRACK_STEPS = 16
 TRACK_NEWTON = 2
-# Iterations and the largest joint step [rad] of the damped solve from the IK reference.
+# The damped solve from the IK reference: at most START_ITERATIONS steps of at most
+# START_MAX_STEP [rad], ended by a step below START_STEP_TOL [rad].
 START_ITERATIONS = 60
 START_MAX_STEP = 0.5
+START_STEP_TOL = 1e-13
 
 
 def residual_tol(dtype) -> float:
@@ -62,11 +65,38 @@ def _newton(robot: Robot, q, R_t, p_t, max_step=None):
     e = pose_residual(robot, q, R_t, p_t)
     dq = jnp.linalg.solve(jacobian(robot, q), e)
     if max_step is not None:
-        norm = jnp.sqrt(jnp.sum(dq * dq))
-        dq = dq * jnp.minimum(1.0, max_step / jnp.maximum(norm, max_step * 1e-12))
+        dq = _limit(dq, max_step)
     q_new = q - dq
     # a singular step (non-finite) keeps the last iterate; the residual then flags it
     return jnp.where(jnp.all(jnp.isfinite(q_new)), q_new, q)
+
+
+def _limit(dq, max_step):
+    norm = jnp.sqrt(jnp.sum(dq * dq))
+    return dq * jnp.minimum(1.0, max_step / jnp.maximum(norm, max_step * 1e-12))
+
+
+def det6(M):
+    """Determinant of a 6x6 matrix given as row tuples of scalars, by Laplace expansion along
+    rows 0-2 (20 products of 3x3 minors, each from 2x2 minors): elementwise, no pivoting."""
+    def minors3(r0, r1, r2):
+        m2 = {(b, c): r1[b] * r2[c] - r1[c] * r2[b] for b in range(6) for c in range(b + 1, 6)}
+        return {(a, b, c): r0[a] * m2[b, c] - r0[b] * m2[a, c] + r0[c] * m2[a, b]
+                for a in range(6) for b in range(a + 1, 6) for c in range(b + 1, 6)}
+
+    top, bottom = minors3(*M[:3]), minors3(*M[3:])
+    det = 0.0
+    for S, m in top.items():
+        term = m * bottom[tuple(j for j in range(6) if j not in S)]
+        det = det + term if sum(S) % 2 == 1 else det - term  # sign (-1)^(0+1+2 + sum S)
+    return det
+
+
+def manipulability_cs(robot: Robot, c, s):
+    """``|det J|`` (Yoshikawa's m of a 6-joint arm) from cos, sin of ``dh_theta + q`` (n-tuples
+    of scalars; no trigonometry), by :func:`det6` of the Jacobian's columns."""
+    cols = jacobian_columns(robot, link_frames_cs(robot, c, s))
+    return jnp.abs(det6(tuple(zip(*cols))))
 
 
 def inverse_det(A):
@@ -165,13 +195,24 @@ def solve_start(robot: Robot, R_t, p_t, q_ref):
     """Start configuration (6,) [rad]: damped Newton from ``q_ref`` to the pose, then polish.
 
     Steps are limited to ``START_MAX_STEP`` rad, so the solution is the one the reference
-    leads to (its branch). No derivative (a warm start; the pipeline solves every sample
+    leads to (its branch); they end once a step is below ``START_STEP_TOL`` (at most
+    ``START_ITERATIONS``). No derivative (a warm start; the pipeline solves every sample
     again with :func:`solve_pose`).
     """
     R_t, p_t, q_ref = (jax.lax.stop_gradient(x) for x in (R_t, p_t, q_ref))
     robot = jax.lax.stop_gradient(robot)
-    q = jax.lax.fori_loop(0, START_ITERATIONS, lambda _, q: _newton(robot, q, R_t, p_t, START_MAX_STEP), q_ref)
-    return solve_pose(robot, R_t, p_t, q)
+
+    def body(state):
+        k, q, _ = state
+        q_new = _newton(robot, q, R_t, p_t, START_MAX_STEP)
+        return k + 1, q_new, jnp.max(jnp.abs(q_new - q))
+
+    def cond(state):
+        k, _, step = state
+        return (k < START_ITERATIONS) & (step > START_STEP_TOL)
+
+    state = (jnp.zeros((), jnp.int32), q_ref, jnp.asarray(jnp.inf, q_ref.dtype))
+    return solve_pose(robot, R_t, p_t, jax.lax.while_loop(cond, body, state)[1])
 
 
 def track(robot: Robot, pose_fn, q0, t):
@@ -184,29 +225,46 @@ def track(robot: Robot, pose_fn, q0, t):
     """
     robot, q0, t = (jax.lax.stop_gradient(x) for x in (robot, q0, t))
     taus = t * (jnp.arange(TRACK_STEPS, dtype=t.dtype) + 1) / TRACK_STEPS
-    return jax.lax.stop_gradient(_follow(robot, pose_fn, q0, taus, TRACK_NEWTON)[-1])
+    return jax.lax.stop_gradient(_follow(robot, pose_fn, q0, taus, TRACK_NEWTON)[0][-1])
 
 
-def _follow(robot: Robot, pose_fn, q0, taus, newton_steps):
-    """q at every ``taus[j]``: from the secant prediction ``2 q_j - q_(j-1)`` (q0 twice at the
-    start), ``newton_steps`` Newton steps limited to ``START_MAX_STEP`` rad (one ``lax.scan``)."""
+def _schulz(X, J):
+    """One Newton-Schulz step ``X (2 I - J X)`` towards ``J^-1`` (its error squares)."""
+    return 2.0 * X - X @ (J @ X)
+
+
+def _follow(robot: Robot, pose_fn, q0, taus, steps):
+    """q and an approximate ``J^-1`` there at every ``taus[j]`` (one ``lax.scan``): from the
+    secant prediction ``2 q_j - q_(j-1)`` (q0 twice at the start), ``steps`` corrections, each
+    a Newton-Schulz step of the carried inverse to the iterate's Jacobian (so no factorisation
+    along the path; the start's inverse by LAPACK), then the step ``-J^-1 e`` limited to
+    ``START_MAX_STEP`` rad."""
     def step(carry, tau):
-        q_prev, q = carry
+        q_prev, q, X = carry
         R, p = pose_fn(tau)
-        newton = lambda _, x: _newton(robot, x, R, p, START_MAX_STEP)  # noqa: E731
-        q_new = jax.lax.fori_loop(0, newton_steps, newton, 2.0 * q - q_prev)
-        return (q, q_new), q_new
+        def correct(_, state):
+            x, X = state
+            c, s = _cos_sin(robot, x)
+            X = _schulz(X, jacobian_cs(robot, c, s))
+            x_new = x - _limit(X @ _pose_error(*fk_cs(robot, c, s), R, p), START_MAX_STEP)
+            # a singular step (non-finite) keeps the last iterate; the residual then flags it
+            return jnp.where(jnp.all(jnp.isfinite(x_new)), x_new, x), X
 
-    return jax.lax.scan(step, (q0, q0), taus)[1]
+        x, X = jax.lax.fori_loop(0, steps, correct, (2.0 * q - q_prev, X))
+        return (q, x, X), (x, X)
+
+    X0 = jnp.linalg.inv(jacobian(robot, q0))
+    return jax.lax.scan(step, (q0, q0, X0), taus)[1]
 
 
 def solve_path(robot: Robot, pose_fn, q0, duration):
     """Path table (PATH_KNOTS + 1, 7, 6) at ``tau_j = j duration / PATH_KNOTS``: per knot the
     solution q [rad] (row ``TABLE_Q``) and ``J^-1`` there (rows ``TABLE_JINV:``).
 
-    One ``lax.scan`` along the knots from the start configuration ``q0``: each knot starts from
-    the secant prediction ``2 q_j - q_(j-1)`` of the two before it, then ``PATH_NEWTON`` Newton
-    steps limited to ``START_MAX_STEP`` rad, so the table stays on the start's branch. No
+    One ``lax.scan`` along the knots from the start configuration ``q0`` (:func:`_follow`: the
+    secant prediction ``2 q_j - q_(j-1)``, then ``PATH_STEPS`` corrections limited to
+    ``START_MAX_STEP`` rad, so the table stays on the start's branch), then one more
+    Newton-Schulz step of each knot's inverse at its q (the knots side by side). No
     derivative (warm starts; every sample is solved again by :func:`solve_pose`).
 
     Args:
@@ -216,8 +274,8 @@ def solve_path(robot: Robot, pose_fn, q0, duration):
     """
     robot, q0, duration = (jax.lax.stop_gradient(x) for x in (robot, q0, duration))
     taus = duration * jnp.arange(PATH_KNOTS + 1, dtype=q0.dtype) / PATH_KNOTS
-    q = _follow(robot, pose_fn, q0, taus, PATH_NEWTON)
-    J_inv = jax.vmap(lambda x: inverse_det(jacobian(robot, x))[0])(q)
+    q, X = _follow(robot, pose_fn, q0, taus, PATH_STEPS)
+    J_inv = jax.vmap(lambda x, X: _schulz(X, jacobian(robot, x)))(q, X)
     return jax.lax.stop_gradient(jnp.concatenate([q[:, None], J_inv], axis=1))
 
 
@@ -267,5 +325,5 @@ def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd, cs=None, J_inv=None):
     return qd, qdd
 
 
-__all__ = ["IKConvergenceError", "converged", "guess_inverse", "inverse_det", "joint_rates", "pose_residual", "residual_tol", "seed_inverse",
+__all__ = ["IKConvergenceError", "converged", "det6", "guess_inverse", "inverse_det", "manipulability_cs", "joint_rates", "pose_residual", "residual_tol", "seed_inverse",
            "solve_path", "solve_pose", "solve_start", "track"]

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 from jaxenergy import _algebra as A
 from jaxenergy import ik as ik_mod
 from jaxenergy import ik_numeric
-from jaxenergy.kinematics import det_jacobian_ur_cs, jacobian
+from jaxenergy.kinematics import det_jacobian_ur_cs
 from jaxenergy.path import nominal_rotation_jet, position_jet, speed_law, trapezoidal_law
 from jaxenergy.robot import Robot
 from jaxenergy.rotation import rpy_matrix_cs, rpy_to_matrix
@@ -214,10 +214,10 @@ IK_STRATEGIES = {
     "ur": IKStrategy(start=_start_ur, joint_state=joint_state_ur,
                      manipulability=lambda robot, js: jnp.abs(det_jacobian_ur_cs(robot, js.cs)),
                      closed_form=True),
-    # any 6-joint arm: Newton along the path; m(q) = |det J| by unrolled elimination
+    # any 6-joint arm: Newton along the path; m(q) = |det J| by Laplace expansion from the (cos, sin)
     "numeric": IKStrategy(start=_start_numeric, joint_state=joint_state_numeric,
-                          manipulability=lambda robot, js: jnp.abs(
-                              ik_numeric.inverse_det(jacobian(robot, jnp.stack(js.q)))[1]),
+                          manipulability=lambda robot, js: ik_numeric.manipulability_cs(
+                              robot, tuple(c for c, _ in js.cs), tuple(s for _, s in js.cs)),
                           closed_form=False),
 }
 
