@@ -48,17 +48,11 @@ def link_frames_cs(robot: Robot, c, s):
 
 def fk_cs(robot: Robot, c, s):
     """:func:`fk` from cos and sin of ``dh_theta + q`` (n each; no trigonometry)."""
-    R, p_e = tool_frame(robot, *link_frames_cs(robot, c, s)[-1])
-    return A.mat_to_array(R), A.to_array(p_e)
-
-
-def tool_frame(robot: Robot, R, p):
-    """TCP orientation and tool point (tuples, as :func:`fk`) from the flange pose (R, p) of
-    :func:`link_frames_cs` (its last frame)."""
+    R, p = link_frames_cs(robot, c, s)[-1]
     p_e = _tool(robot, R, p)
     if robot.tool_rotation is not None:
         R = A.matmul(R, A.mat(robot.tool_rotation))
-    return R, p_e
+    return A.mat_to_array(R), A.to_array(p_e)
 
 
 def _tool(robot: Robot, R, p):
