@@ -255,16 +255,18 @@ PLAN_ROWS = 4
 PLAN_TIMES = 1024
 
 
-def _pad(x, size: int, axis: int):
+def pad_to_multiple(x, size: int, axis: int = 0):
     """``x`` padded along ``axis`` to a multiple of ``size`` by repeating its last entry."""
+    x = np.asarray(x)
     n = x.shape[axis]
     return x if not -n % size else np.concatenate([x, np.repeat(np.take(x, [n - 1], axis=axis), -n % size, axis=axis)],
                                                   axis=axis)
 
 
-def _rows_per_call(R: int) -> int:
-    """Rows per call of the plan's program: :data:`PLAN_ROWS`, or 1 for a single row (XLA
-    fuses a batch of one otherwise, which would move the round-off of the planned arrays)."""
+def row_bucket(R: int) -> int:
+    """Rows per call of the verification's row programs (the plan's, the figures'): a bucket
+    of :data:`PLAN_ROWS`, or 1 for a single row (XLA fuses a batch of one otherwise, which
+    would move the round-off)."""
     return 1 if R == 1 else PLAN_ROWS
 
 
@@ -285,7 +287,7 @@ def prepare_plan(robot: Robot, task: Task, kinds: tuple, n_params: int, rows: in
     ``n_params`` padded parameters on tasks shaped like ``task`` (no time laws) in the
     background (:func:`jaxenergy.programs.prepare`): the work before the plan hides it."""
     dtype = np.dtype(dtype)
-    per = _rows_per_call(rows)
+    per = row_bucket(rows)
     programs.prepare(*_state_program(robot, task.with_samples(2), kinds, np.zeros((per, max(1, n_params)), dtype),
                                      np.zeros(per, _index_dtype()), np.zeros((), dtype), np.zeros(PLAN_TIMES, dtype),
                                      None))
@@ -328,11 +330,12 @@ def plan(robot: Robot, params, kind_index, task: Task, kinds: tuple, substeps: i
     if lead and not J:  # only the junctions' times follow a row's time law: else the rows share them
         flat = flat[0]
     T = flat.shape[-1]
-    per = _rows_per_call(R)
-    params, kind_index, flat = _pad(params, per, 0), _pad(kind_index, per, 0), _pad(flat, PLAN_TIMES, flat.ndim - 1)
+    per = row_bucket(R)
+    params, kind_index = pad_to_multiple(params, per), pad_to_multiple(kind_index, per)
+    flat = pad_to_multiple(flat, PLAN_TIMES, flat.ndim - 1)
     if flat.ndim == 2:
-        flat = _pad(flat, per, 0)
-    laws = None if laws is None else _pad(laws, per, 0)
+        flat = pad_to_multiple(flat, per)
+    laws = None if laws is None else pad_to_multiple(laws, per)
     t0 = np.asarray(times["t_plan"][(0,) * len(lead) + (0,)])  # the plan's first sample, 0 (no time law moves it)
     kernel_task, parts = task.with_samples(2), []
     for r0 in range(0, R, per):
@@ -649,7 +652,7 @@ def mujoco_inverse_batch(model, q, qd, qdd):
 
 
 __all__ = ["FEEDFORWARD", "BACKENDS", "import_mjx", "allow_rank_promotion", "make_data", "mjx_model", "cast_floats",
-           "check_model", "tool_site", "junction_arc_lengths", "time_at_progress", "junction_times", "one_sided", "sim_grid", "breakpoints_on_grid", "stage_offset", "plan_times", "plan_state", "PLAN_ROWS", "PLAN_TIMES", "prepare_plan", "plan", "stage_feedforward",
+           "check_model", "tool_site", "junction_arc_lengths", "time_at_progress", "junction_times", "one_sided", "sim_grid", "breakpoints_on_grid", "stage_offset", "plan_times", "plan_state", "PLAN_ROWS", "PLAN_TIMES", "pad_to_multiple", "row_bucket", "prepare_plan", "plan", "stage_feedforward",
            "RK_C", "RK_W", "RK_SLOT", "stage_sequence", "JUNCTION_SNAP", "merged_junctions", "split_step", "pad_sequence", "stage_scan", "mjx_stages", "mjx_inverse",
            "STAGE_CHUNK", "INVERSE_CHUNK", "mjx_rollout", "mjx_inverse_batch", "mujoco_rollout",
            "mujoco_inverse_batch"]

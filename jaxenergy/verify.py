@@ -34,8 +34,8 @@ from jaxenergy.taskfile import check_profile_params
 from jaxenergy.robot import Robot, default_robot
 from jaxenergy.simulate import (BACKENDS, FEEDFORWARD, STAGE_CHUNK, breakpoints_on_grid, cast_floats, check_model,
                                 make_data, mjx_inverse_batch, mjx_model, mjx_rollout, mujoco_inverse_batch,
-                                mujoco_rollout, pad_sequence, plan, prepare_plan, stage_feedforward, stage_sequence,
-                                tool_site)
+                                mujoco_rollout, pad_sequence, pad_to_multiple, plan, prepare_plan, row_bucket,
+                                stage_feedforward, stage_sequence, tool_site)
 from jaxenergy.task import Task
 
 # Keys of the per-row summary (the CLI table, its --json objects and a reproduced row's
@@ -440,24 +440,13 @@ def verify_rows(rows: Sequence[Any], robot: Robot | None = None, *, model=None, 
 _PLANNED_KEYS = ("q", "qd", "qdd", "tau", "tau_link", "p", "R", "valid")
 
 
-def _metric_rows(R: int) -> int:
-    """Rows per call of the figures' program: a bucket of four (one program for 9-12 rows), or
-    a single row alone (XLA fuses a batch of one differently: the round-off would move)."""
-    return 1 if R == 1 else 4 * -(-R // 4)
-
-
 def _metrics_program(robot, armature, damping, planned, sim, rest_speed, task, options):
     """(name, fn, args, static) of :func:`rollout_metrics` for :func:`jaxenergy.programs.run`,
-    the rows padded to :func:`_metric_rows` by repeating the last (their figures dropped)."""
-    R = len(planned["valid"])
-    Rb = _metric_rows(R)
-
-    def pad(x):
-        x = np.asarray(x)
-        return np.concatenate([x, np.repeat(x[-1:], Rb - R, axis=0)]) if Rb > R else x
-
-    planned = {k: pad(planned[k]) for k in _PLANNED_KEYS}
-    sim = {k: pad(v) for k, v in sim.items()}
+    the rows padded to a multiple of :func:`jaxenergy.simulate.row_bucket` (one program for 9-12
+    rows) by repeating the last (their figures dropped)."""
+    size = row_bucket(len(planned["valid"]))
+    planned = {k: pad_to_multiple(planned[k], size) for k in _PLANNED_KEYS}
+    sim = {k: pad_to_multiple(v, size) for k, v in sim.items()}
     return ("verify.rollout_metrics", functools.partial(rollout_metrics, options=options),
             (robot, armature, damping, planned, sim, rest_speed, task), (options,))
 
