@@ -11,8 +11,7 @@ INSTALL = $(PIP) install -q -c $(CONSTRAINTS)
 # so two workers use both of CI's cores. The default suite goes file by file, or group by group
 # where files share programs (`--dist loadgroup`: tests/conftest.py; module fixtures built once,
 # the longest groups of the previous run first); the slow suite test by test (one file holds a
-# third of its time), after its `heavy` tests (plain AD of the whole robot: 4.3 GB and 9.1 GB,
-# measured alone) have run alone in one process (BENCHMARKS.md, "Test suites"). The tests keep
+# third of its time; BENCHMARKS.md, "Test suites"). The tests keep
 # their compilations in $(VENV)/cache (tests/conftest.py; versioned): a second run is warm.
 TEST_WORKERS ?= $(shell $(PYTHON) -c 'import os; print(max(1, min(4, os.cpu_count() or 1)))')
 PYTEST_ARGS ?=
@@ -50,8 +49,7 @@ test: $(VENV)/.dev
 	$(PYTEST) --dist loadgroup $(TEST_DIR)
 
 test-slow: $(VENV)/.dev
-	$(RUN_PYTEST) -q $(PYTEST_ARGS) -m 'slow and heavy' $(TEST_DIR)
-	$(PYTEST) --dist worksteal -m 'slow and not heavy' $(TEST_DIR)
+	$(PYTEST) --dist worksteal -m slow $(TEST_DIR)
 
 reproduce: $(VENV)/.runtime
 	$(VENV)/bin/jaxenergy reproduce --out results

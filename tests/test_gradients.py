@@ -3,11 +3,11 @@ scalars, by ``jax.grad`` / ``jax.vjp`` / ``jax.jacfwd`` / ``jax.vmap`` as a user
 
 References: central finite differences of the forward pass (to 1e-6 of each leaf group's
 largest component; the smoothed energy is C-infinity, the step 1e-6 relative), and jax's own
-AD of the plain forward pass (``A.keep`` replaced by the identity and a plain ``vmap`` over
-the samples: none of the library's derivative structure) to 1e-10. States: the nominal motion
-of test case 1 (joint 6 stands still: the smooth sign at rest), a poly5 candidate on a corner of
-the angle box, and a constant orientation near the wrist singularity (min manipulability 1/50
-of the nominal's). Derivatives with respect to the duration use T = 0.7537 s, where no grid point
+AD of the plain forward pass, run op by op (``A.keep`` replaced by the identity, a plain
+``vmap`` over the samples and no jit: none of the library's derivative structure) to 1e-10.
+States: the nominal motion of test case 1 (joint 6 stands still: the smooth sign at rest), a
+poly5 candidate on a corner of the angle box, and a constant orientation near the wrist
+singularity (min manipulability 1/50 of the nominal's). Derivatives with respect to the duration use T = 0.7537 s, where no grid point
 sits on a switch instant of the speed law (there the sampled energy jumps).
 """
 
@@ -161,39 +161,47 @@ def test_profile_gradient_equals_central_differences(grads, forward, state):
     _close_to_group({"p": gp}, {"p": fd}, 1e-6)
 
 
-def _plain_reference(grads, leaves, states):
-    def plain(sub, q, kind):
-        return plain_energy(dataclasses.replace(ROBOT, **dict(zip(leaves, sub))), TASK, kind, q)
+LIMITS = ("q_min", "q_max", "qd_max", "tau_peak", "tau_cont")  # do not enter the energy
+ALL_LEAVES = tuple(n for names in GROUPS.values() for n in names) + LIMITS
+
+
+def _plain_reference(grads, states):
+    """jax.grad of the plain forward pass with respect to every Robot leaf and the profile, run
+    op by op (no jit): neither the library's materialisation points nor XLA's fusion of the
+    whole are in the reference, and it costs seconds where a compiled plain AD of the whole
+    robot took minutes and GBs to compile."""
+    def plain(leaves, q, kind):
+        return plain_energy(dataclasses.replace(ROBOT, **dict(zip(ALL_LEAVES, leaves))), TASK, kind, q)
 
     keep = A.keep
     A.keep = lambda x: x  # the identity: no materialisation points in this reference
     try:
         for state in states:
             kind, p = STATES[state]
-            ref = jax.jit(jax.grad(plain, argnums=(0, 1)), static_argnums=2)(
-                tuple(getattr(ROBOT, n) for n in leaves), jnp.asarray(p), kind)
+            ref, ref_p = jax.grad(plain, argnums=(0, 1))(tuple(getattr(ROBOT, n) for n in ALL_LEAVES), jnp.asarray(p), kind)
+            ref = dict(zip(ALL_LEAVES, ref))
             _, gr, gp = grads[state]
-            _close_to_group({n: getattr(gr, n) for n in leaves}, dict(zip(leaves, ref[0])), 1e-10)
-            _close_to_group({"p": gp}, {"p": ref[1]}, 1e-10)
+            for names in GROUPS.values():
+                _close_to_group({n: getattr(gr, n) for n in names}, {n: ref[n] for n in names}, 1e-10)
+            for n in LIMITS:
+                assert np.all(np.asarray(ref[n]) == 0.0) and np.all(np.asarray(getattr(gr, n)) == 0.0), n
+            _close_to_group({"p": gp}, {"p": ref_p}, 1e-10)
     finally:
         A.keep = keep
 
 
 @pytest.mark.slow
-@pytest.mark.heavy  # plain AD's compile takes GBs (4.3 GB here, 9.1 GB below): run alone (make test-slow)
 def test_gradients_equal_plain_autodiff(grads):
-    """The library's derivative structure changes no value: equal to jax's plain AD to 1e-10
-    (two leaves and the profile: plain AD of the full robot takes minutes to compile; slow)."""
-    _plain_reference(grads, ("mass", "motor_R"), ("nominal",))
+    """The library's derivative structure changes no value: dE/d(every Robot leaf) and
+    dE/d(profile) equal jax's plain AD to 1e-10 of each leaf group's largest component, at the
+    nominal motion."""
+    _plain_reference(grads, ("nominal",))
 
 
 @pytest.mark.slow
-@pytest.mark.heavy
-@pytest.mark.timeout(2700)  # 895 s measured (BENCHMARKS.md): 3x that, past the slow suite's 1,800 s
 def test_gradients_equal_plain_autodiff_every_group(grads):
-    """As above for a leaf of every kind (inertial, drive, DH) on a corner of the box and near the
-    wrist singularity (a few minutes of compilation)."""
-    _plain_reference(grads, ("inertia", "reducer_eta", "dh_d"), ("corner", "near_singular"))
+    """As above on a corner of the box and near the wrist singularity."""
+    _plain_reference(grads, ("corner", "near_singular"))
 
 
 @pytest.mark.slow

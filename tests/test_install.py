@@ -69,16 +69,18 @@ def test_installed_versions_are_the_pinned_ones():
 
 
 def test_time_limits():
-    """pytest-timeout is on: 600 s per test, 1,800 s for slow tests, the 895 s heavy test 3x its time."""
+    """pytest-timeout is on: 600 s per test, 1,800 s for slow tests, and no test needs its own."""
     from importlib.util import find_spec
 
     assert find_spec("pytest_timeout") is not None
     with open(os.path.join(ROOT, "pyproject.toml"), "rb") as f:
         ini = tomllib.load(f)["tool"]["pytest"]["ini_options"]
     assert ini["timeout"] == 600 and ini["timeout_method"] == "thread" and SLOW_TIMEOUT_S == 1800
-    tree = ast.parse(open(os.path.join(ROOT, "tests", "test_gradients.py")).read())
-    fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef)
-              and n.name == "test_gradients_equal_plain_autodiff_every_group")
-    limits = [d.args[0].value for d in fn.decorator_list
-              if isinstance(d, ast.Call) and getattr(d.func, "attr", "") == "timeout"]
-    assert limits and limits[0] >= 3 * 895
+    own = []  # a test with its own limit (@pytest.mark.timeout(...)) would escape these
+    for name in sorted(os.listdir(os.path.join(ROOT, "tests"))):
+        if name.startswith("test_") and name.endswith(".py"):
+            for node in ast.walk(ast.parse(open(os.path.join(ROOT, "tests", name)).read())):
+                if isinstance(node, ast.Call) and getattr(node.func, "attr", "") == "timeout" \
+                        and getattr(getattr(node.func, "value", None), "attr", "") == "mark":
+                    own.append(f"{name}:{node.lineno}")
+    assert own == []
