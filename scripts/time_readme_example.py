@@ -12,8 +12,9 @@ evaluation, tracing and compiling the full-robot gradient, running it) and, besi
 compile of ``jax.grad`` of the same energy with respect to the 4 profile parameters and to the 6
 masses alone (empty compilation cache; the CPU flag only with ``--with-cpu-flag``).
 ``--compiler-options JSON`` (with ``--phases``) compiles the full-robot gradient alone with those
-XLA options (``lower(...).compile(compiler_options=...)``); ``rerun_s`` is its mean over 5 calls;
-``hlo_instructions`` and ``fusions`` count the optimised HLO (figures that load does not move).
+XLA options (``lower(...).compile(compiler_options=...)``); ``compile_cpu_s`` is the compile's
+CPU time (the machine's load moves it less than the wall time); ``rerun_s`` is the mean of 5
+calls; ``hlo_instructions`` and ``fusions`` count the optimised HLO (figures load does not move).
 
 Usage: python scripts/time_readme_example.py [--repeat N] [--phases [--with-cpu-flag] [--compiler-options JSON]]
 """
@@ -46,13 +47,13 @@ E = lambda r, p: je.candidate_energy(r, task, je.orientation(task, "linear", p),
 for name, f, args in (("all_robot", jax.grad(E), (robot, params)),
                       ("profile_params", jax.grad(E, argnums=1), (robot, params)),
                       ("masses", jax.grad(lambda m, p: E(dataclasses.replace(robot, mass=m), p)), (robot.mass, params))):
-    t = time.perf_counter(); lo = jax.jit(f).lower(*args); t1 = time.perf_counter()
+    t = time.perf_counter(); lo = jax.jit(f).lower(*args); t1 = time.perf_counter(); p1 = time.process_time()
     c = lo.compile(compiler_options=OPTS) if OPTS else lo.compile()
-    t2 = time.perf_counter(); jax.block_until_ready(c(*args)); t3 = time.perf_counter()
+    t2 = time.perf_counter(); p2 = time.process_time(); jax.block_until_ready(c(*args)); t3 = time.perf_counter()
     for _ in range(5):
         jax.block_until_ready(c(*args))
     text = c.as_text()
-    out[name] = {{"trace_s": t1 - t, "compile_s": t2 - t1, "run_s": t3 - t2, "rerun_s": (time.perf_counter() - t3) / 5,
+    out[name] = {{"trace_s": t1 - t, "compile_s": t2 - t1, "compile_cpu_s": p2 - p1, "run_s": t3 - t2, "rerun_s": (time.perf_counter() - t3) / 5,
                  "hlo_instructions": len(re.findall(r"\n\s+(?:ROOT )?%\S+ = ", text)), "fusions": text.count(" fusion(")}}
     if {only_robot}:
         break

@@ -1,9 +1,12 @@
-"""docs/api.md: every python block runs, in order, in one namespace (the documented API works)."""
+"""docs/api.md: every python block runs, in order, in one namespace (the documented API works);
+README.md's Python example runs as a user runs it (slow)."""
 
 import contextlib
 import io
 import os
 import re
+
+import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -71,3 +74,28 @@ def test_former_names_warn_and_agree():
     assert isinstance(rec, je.Figures) and summary is rec.limits and float(rec.energy) == new
     with pytest.raises(AttributeError):
         je.no_such_name
+
+
+@pytest.mark.slow  # a fresh process compiles the full-robot gradient (about 10 CPU s)
+def test_readme_example_runs_and_its_gradient_equals_the_default_compile():
+    """README.md's Python block, run as a user runs it (a fresh process): the documented nominal
+    figures, and the one-shot gradient equal to the default compile's to 1e-12 of each leaf's
+    largest component (the backend optimisation level moves the last bits only)."""
+    import subprocess
+    import sys
+
+    text = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+    code = re.search(r"```python\n(.*?)```", text.split("## Python", 1)[1], re.S).group(1)
+    check = """
+import numpy as np
+ref = jax.jit(jax.grad(energy))(robot)
+worst = max(float(np.max(np.abs(np.asarray(a) - np.asarray(b))) / np.max(np.abs(np.asarray(b))))
+            for a, b in zip(jax.tree_util.tree_leaves(grads), jax.tree_util.tree_leaves(ref)) if np.any(np.asarray(b)))
+print("WORST", worst)
+"""
+    out = subprocess.run([sys.executable, "-c", code + check], capture_output=True, text=True, timeout=1200)
+    assert out.returncode == 0, out.stderr[-2000:]
+    first = out.stdout.splitlines()[0].split()
+    assert abs(float(first[0]) - 82.22) < 0.005 and abs(float(first[1]) - 0.04765) < 5e-6   # README's comment
+    worst = float(re.search(r"WORST (\S+)", out.stdout).group(1))
+    assert worst < 1e-12
