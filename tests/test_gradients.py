@@ -7,8 +7,9 @@ AD of the plain forward pass, run op by op (``A.keep`` replaced by the identity,
 ``vmap`` over the samples and no jit: none of the library's derivative structure) to 1e-10.
 States: the nominal motion of test case 1 (joint 6 stands still: the smooth sign at rest), a
 poly5 candidate on a corner of the angle box, and a constant orientation near the wrist
-singularity (min manipulability 1/50 of the nominal's). Derivatives with respect to the duration use T = 0.7537 s, where no grid point
-sits on a switch instant of the speed law (there the sampled energy jumps).
+singularity (min manipulability 1/50 of the nominal's). Derivatives with respect to the
+duration use T = 0.7537 s, where no grid point sits on a switch instant of the speed law
+(there the sampled energy jumps).
 """
 
 from __future__ import annotations
@@ -65,7 +66,12 @@ def plain_energy(robot, task, kind, params, options=SMOOTH):
     return trapezoid(jax.vmap(lambda ti: sample(robot, task, rpy, branch, ti, options).drawn)(t), task.step)
 
 
-GRAD_U = jax.jit(jax.value_and_grad(lambda r, f, x: energy_u(r, TASK, f, x), argnums=(0, 2)))
+# Gradient programs compiled for a few calls: XLA's lowest backend optimisation level (the
+# README's one-shot gradient: a third of the compile's CPU time, values equal to 1e-15; the
+# README's test compares it with the default compile, and the forward programs that finite
+# differences call hundreds of times keep the default)
+ONE_SHOT = {"xla_backend_optimization_level": 0}
+GRAD_U = jax.jit(jax.value_and_grad(lambda r, f, x: energy_u(r, TASK, f, x), argnums=(0, 2)), compiler_options=ONE_SHOT)
 FORWARD_U = jax.jit(lambda r, f, x: energy_u(r, TASK, f, x))
 
 
@@ -76,7 +82,7 @@ class _Grads(dict):
     def __missing__(self, name):
         kind, p = STATES[name]
         if name == "nominal":
-            f = jax.jit(jax.value_and_grad(lambda r, q: energy(r, TASK, kind, q), argnums=(0, 1)))
+            f = jax.jit(jax.value_and_grad(lambda r, q: energy(r, TASK, kind, q), argnums=(0, 1)), compiler_options=ONE_SHOT)
             e, (gr, gp) = f(ROBOT, jnp.asarray(p))
             self[name] = (float(e), gr, np.asarray(gp))
         else:
@@ -213,12 +219,12 @@ def test_batch_vmap_vjp_and_jacfwd():
     fam = jnp.asarray(prof.family_index(kind))
     X = jnp.asarray(np.stack([prof.pad_params(TASK, kind, x) for x in rng.uniform(lo, hi, (3, lo.size))]))
     f = lambda x: energy_u(ROBOT, TASK, fam, x)  # noqa: E731
-    g_batch = np.asarray(jax.jit(jax.vmap(jax.grad(f)))(X))
+    g_batch = np.asarray(jax.jit(jax.vmap(jax.grad(f)), compiler_options=ONE_SHOT)(X))
     g_one = np.stack([np.asarray(GRAD_U(ROBOT, fam, x)[1][1]) for x in X])  # the fixture's compilation
     np.testing.assert_allclose(g_batch, g_one, rtol=1e-12, atol=1e-12)
-    pull = jax.jit(lambda x: jax.vjp(f, x)[1](jnp.ones(()))[0])(X[0])
+    pull = jax.jit(lambda x: jax.vjp(f, x)[1](jnp.ones(()))[0], compiler_options=ONE_SHOT)(X[0])
     np.testing.assert_allclose(np.asarray(pull), g_one[0], rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(np.asarray(jax.jit(jax.jacfwd(f))(X[0])), g_one[0], rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(np.asarray(jax.jit(jax.jacfwd(f), compiler_options=ONE_SHOT)(X[0])), g_one[0], rtol=1e-10, atol=1e-10)
 
 
 @pytest.mark.slow
@@ -231,8 +237,8 @@ def test_task_scalar_derivatives():
         return energy(ROBOT, base.replace(duration=x[0], ramp=x[1]), kind, jnp.asarray(p))
 
     x0 = jnp.asarray([0.7537, 0.15])
-    g = np.asarray(jax.jit(jax.grad(e))(x0))
-    jf = np.asarray(jax.jit(jax.jacfwd(e))(x0))
+    g = np.asarray(jax.jit(jax.grad(e), compiler_options=ONE_SHOT)(x0))
+    jf = np.asarray(jax.jit(jax.jacfwd(e), compiler_options=ONE_SHOT)(x0))
     np.testing.assert_allclose(jf, g, rtol=1e-10)
     fe = jax.jit(e)
     fd = [(float(fe(x0.at[i].add(h))) - float(fe(x0.at[i].add(-h)))) / (2 * h) for i, h in ((0, 1e-6), (1, 1e-6))]
@@ -248,8 +254,8 @@ def test_hessian_vector_product_equals_difference_of_gradients():
     p = jnp.asarray(p) * 0.999 + 0.001 * jnp.asarray(NOMINAL[1])  # inside the box
     v = jnp.asarray([0.3, -0.2, 0.5, 0.1])
     grad = jax.grad(lambda q: energy(ROBOT, TASK, kind, q))
-    hvp = np.asarray(jax.jit(lambda q, u: jax.jvp(grad, (q,), (u,))[1])(p, v))
-    g = jax.jit(grad)
+    hvp = np.asarray(jax.jit(lambda q, u: jax.jvp(grad, (q,), (u,))[1], compiler_options=ONE_SHOT)(p, v))
+    g = jax.jit(grad, compiler_options=ONE_SHOT)
     h = 1e-5
     fd = (np.asarray(g(p + h * v)) - np.asarray(g(p - h * v))) / (2 * h)
     np.testing.assert_allclose(hvp, fd, rtol=0, atol=1e-6 * np.max(np.abs(fd)))
@@ -262,7 +268,7 @@ def test_exact_energy_gradient_at_rest_equals_central_differences():
     has no Coulomb torque, so nothing jumps), to 1e-6 of the largest component."""
     kind, p = NOMINAL
     f = lambda q: energy(ROBOT, TASK, kind, q, je.EnergyOptions())  # noqa: E731
-    g = np.asarray(jax.jit(jax.grad(f))(jnp.asarray(p)))
+    g = np.asarray(jax.jit(jax.grad(f), compiler_options=ONE_SHOT)(jnp.asarray(p)))
     fd = _central(jax.jit(f), p, 1e-6)
     assert np.max(np.abs(fd)) > 1.0
     np.testing.assert_allclose(g, fd, rtol=0, atol=1e-6 * np.max(np.abs(fd)))
@@ -284,7 +290,7 @@ def test_manipulability_objective_gradient_equals_central_differences():
         r = dataclasses.replace(ROBOT, dh_d=jnp.asarray(ROBOT.dh_d).at[4].set(d5))
         return evaluate(r, TASK, je.orientation(TASK, kind, q), SMOOTH).inverse_manipulability
 
-    g = jax.jit(jax.grad(inv_m, argnums=(0, 1)))
+    g = jax.jit(jax.grad(inv_m, argnums=(0, 1)), compiler_options=ONE_SHOT)
     gq, gd5 = (np.asarray(x) for x in g(jnp.asarray(p), ROBOT.dh_d[4]))
     f = jax.jit(inv_m)
     fd_q = _central(f, p, 1e-6)
@@ -312,7 +318,7 @@ def test_limit_penalty_gradient_equals_central_differences():
         _, _, s = series(r, TASK, je.orientation(TASK, kind, q), SMOOTH)
         return limit_penalty(r, s, scale=1.0, margin=0.02)
 
-    g = jax.jit(jax.grad(pen, argnums=(0, 1)))
+    g = jax.jit(jax.grad(pen, argnums=(0, 1)), compiler_options=ONE_SHOT)
     gq, gl = (np.asarray(x) for x in g(jnp.asarray(p), ROBOT.qd_max))
     f = jax.jit(pen)
     assert float(f(jnp.asarray(p))) > 0
