@@ -614,13 +614,15 @@ def _record_of(result):
                               if hasattr(result, name)} | {"limits": result.limits})
 
 
-def nominal_status(task, robot) -> str:
+def nominal_status(task, robot, record=None) -> str:
     """The outcome of the task's nominal motion as ``jaxenergy evaluate`` reports it
-    (``"feasible"``, ``"limits"`` or ``"infeasible"``; :func:`outcome_status`)."""
+    (``"feasible"``, ``"limits"`` or ``"infeasible"``; :func:`outcome_status`), from ``record``
+    (the nominal's record with its limits report, ``baseline(..., limits=True)``: no program
+    beyond the optimiser's) or else by :func:`jaxenergy.api.evaluate`."""
     from jaxenergy.api import evaluate
     from jaxenergy.results import limits_report_dict, outcome
 
-    rec = evaluate(task, "none", robot=robot, limits=True)
+    rec = evaluate(task, "none", robot=robot, limits=True) if record is None else record.take(0)
     if not bool(rec.valid):
         return "infeasible"
     return outcome_status(*outcome(limits_report_dict(rec.limits)), float(rec.energy))[0]
@@ -642,10 +644,11 @@ def cmd_optimize(args) -> int:
     try:
         result = optimize(task, args.profile, args.objective, robot=robot, opt=opt, progress=progress, limits=limits)
         base = baseline(task, robot=robot, opt=opt)
+        base_status = nominal_status(task, robot, baseline(task, robot=robot, opt=opt, limits=True))
     finally:
         if progress:
             progress.close()
-    out = {**robot_record(args.robot, args.out), **optimize_dict(task, result, base, nominal_status(task, robot))}
+    out = {**robot_record(args.robot, args.out), **optimize_dict(task, result, base, base_status)}
     out["wall_s"] = time.perf_counter() - t0
 
     def lines(o):

@@ -230,11 +230,13 @@ def _n_item_params(ev: Evaluator) -> int:
 
 def evaluate_candidates(task: Task, kind: str, params, robot: Robot | None = None,
                         options: EnergyOptions = EnergyOptions(),
-                        opt: OptimizerOptions = OptimizerOptions()) -> Figures:
+                        opt: OptimizerOptions = OptimizerOptions(), limits: bool = False) -> Figures:
     """Exact figures of a batch of candidates (B, n_params) on the task's own grid.
 
     Compiled once per task shape (shared with :func:`optimize`), chunked; equal to
     :func:`jaxenergy.api.evaluate_batch` up to summation order. ``kind="none"``: nominal.
+    ``limits``: with the limits report (``.limits``, the arm's singularity threshold), by the
+    kernels of the optimiser's final stage.
     """
     robot = default_robot(robot)
     if kind == "none":
@@ -247,13 +249,14 @@ def evaluate_candidates(task: Task, kind: str, params, robot: Robot | None = Non
     padded = np.stack([prof.pad_params(task, kind, check_profile_params(task, kind, p.tolist(), check_bounds=False))
                        for p in rows])
     return evaluator(robot, task, options, opt, group=prof.group_of(kind)).exact(
-        np.full(len(padded), prof.family_index(kind)), padded)
+        np.full(len(padded), prof.family_index(kind)), padded, lim.singularity_threshold(robot) if limits else None)
 
 
 def baseline(task: Task, robot: Robot | None = None, options: EnergyOptions = EnergyOptions(),
-             opt: OptimizerOptions = OptimizerOptions()) -> Figures:
-    """Exact figures (1,) of the nominal orientation: the paper's "no optimisation" row."""
-    return evaluate_candidates(task, "none", None, robot, options, opt)
+             opt: OptimizerOptions = OptimizerOptions(), limits: bool = False) -> Figures:
+    """Exact figures (1,) of the nominal orientation: the paper's "no optimisation" row
+    (``limits``: with its limits report, :func:`evaluate_candidates`)."""
+    return evaluate_candidates(task, "none", None, robot, options, opt, limits)
 
 
 # ---------------------------------------------------------------------------------------

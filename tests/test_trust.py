@@ -317,11 +317,30 @@ def test_optimize_never_calls_a_nominal_feasible_that_evaluate_calls_infeasible(
     assert json.loads(capsys.readouterr().out)["status"] == "infeasible"
     believed = SimpleNamespace(energy=np.array([8.3]), feasible=np.array([True]),
                                manipulability_index=base.manipulability_index)
+    real = O.baseline
     monkeypatch.setattr(O, "optimize", lambda *a, **k: r)
-    monkeypatch.setattr(O, "baseline", lambda *a, **k: believed)
+    # the figures without the limits report believe feasible; the nominal's status comes from
+    # its record with the report (what evaluate reads)
+    monkeypatch.setattr(O, "baseline", lambda *a, limits=False, **k: real(*a, limits=True, **k) if limits else believed)
     main(["optimize", str(path), "--profile", "constant", "--json", "--no-cache", "-q"])
     d = json.loads(capsys.readouterr().out)
     assert d["baseline_feasible"] is False and d["baseline_energy_J"] is None and d["saving_percent"] is None
+
+
+@pytest.mark.parametrize("case", ["singular", "paper-tc1", "paper-tc2"])
+def test_the_nominal_status_from_the_optimisers_record_is_evaluates(singular_nominal, case):
+    """``optimize`` takes the nominal's outcome from the optimiser's record with its limits report
+    (no evaluation program of its own): the same outcome ``jaxenergy evaluate`` reports."""
+    from jaxenergy.cli import nominal_status
+    from jaxenergy.robot import ur5
+    from jaxenergy.taskfile import load_builtin
+
+    task = singular_nominal[0] if case == "singular" else load_builtin(case)
+    record = baseline(task, opt=QUICK, limits=True)
+    assert record.limits is not None and record.energy.shape == (1,)
+    assert nominal_status(task, ur5(), record) == nominal_status(task, ur5())
+    assert nominal_status(task, ur5(), record) == {"singular": "infeasible", "paper-tc1": "limits",
+                                                   "paper-tc2": "feasible"}[case]
 
 
 def test_a_robot_file_is_stored_relative_to_the_results_file_with_its_hash(tmp_path, monkeypatch, capsys):
