@@ -366,7 +366,7 @@ class Evaluator:
         each leaf concatenated over the items (NumPy).
         """
         out = []
-        key = key + (None if self.mesh is None else tuple(d.id for d in self.mesh.devices.flat),)
+        key = key + (self._mesh_ids,)
         for a in range(0, n, self.chunk):
             b = min(a + self.chunk, n)
             pad = self.chunk - (b - a)
@@ -381,6 +381,11 @@ class Evaluator:
             out.append(jax.tree_util.tree_map(lambda x: np.asarray(x)[:b - a], jax.device_get(exe(*args))))
         self.items += n
         return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *out)
+
+    @property
+    def _mesh_ids(self):
+        """The devices of the mesh, ending every kernel's key (None: one device)."""
+        return None if self.mesh is None else tuple(d.id for d in self.mesh.devices.flat)
 
     def _tasks(self, take, idx):
         """The stacked kernel tasks of a chunk of items (their task indices ``idx``)."""
@@ -432,10 +437,29 @@ class Evaluator:
         the background (:func:`precompile`); its first call waits for what is left."""
         c = self.chunk
         idx = np.zeros(c, dtype=np.int64)
-        precompile(self._gradient_key + (None if self.mesh is None else tuple(d.id for d in self.mesh.devices.flat),),
+        precompile(self._gradient_key + (self._mesh_ids,),
                    lambda: gradient_kernel(self.smooth, self.penalty, self.group, self.law),
                    self._put((self.robot, self._tasks(lambda x: x, idx), np.zeros(c, np.int32),
                               np.zeros((c, n_params)), self.screen_t[idx], self.screen_w[idx], np.zeros((c, 2))), 1))
+
+    @staticmethod
+    def _limits_kernel(threshold: float):
+        """(key, build) of the limits report's kernel at singularity threshold ``threshold``."""
+        return ("limits", float(threshold)), lambda: limits_kernel(float(threshold))
+
+    def prepare_limits(self, threshold: float) -> None:
+        """Start compiling the programs of :meth:`exact`'s limits report (``limits=threshold``) in
+        the background: its kernel on every task's grid (:func:`precompile`) and each task's tool
+        peaks (:func:`jaxenergy.programs.prepare`); their first calls wait for what is left."""
+        key, build = self._limits_kernel(threshold)
+        c, n = self.chunk, self.robot.n_joints
+        for task in self.tasks:
+            t_grid, _ = grid.uniform(float(task.duration), task.samples)
+            N = t_grid.shape[0]
+            precompile(key + (self._mesh_ids,), build,
+                       self._put((self.robot, t_grid, np.zeros((c, N, n)), np.zeros((c, N, n)), np.zeros((c, N, n)),
+                                  np.zeros((c, N))), 2))
+            programs.prepare("tool_peaks", lim.tool_peaks, (task, t_grid))
 
     def screen(self, family, padded, task_index=None) -> Partial:
         """Every padded candidate (n, P) of ``family`` (n,) on its task's screening grid."""
@@ -489,7 +513,7 @@ class Evaluator:
         if limits is not None:
             t_grid, _ = grid.uniform(float(task.duration), N)
             with np.errstate(invalid="ignore"):
-                summary = self._chunked(("limits", float(limits)), lambda: limits_kernel(float(limits)), n,
+                summary = self._chunked(*self._limits_kernel(limits), n,
                                         lambda take: (self.robot, t_grid, take(series.q), take(series.qd),
                                                       take(series.tau_m), take(series.manipulability)), replicated=2)
             summary = summary._replace(tool=task_tool_peaks(task, t_grid, n))

@@ -715,8 +715,11 @@ def _optimize_group(ev: Evaluator, problems, opt: OptimizerOptions, progress,
     else:
         held = [None if x0 is None else x0.get((p[0], p[1])) for p in problems]
         probs = [Problem.of(*p, ti=ev.index[p[0]], law=time_law, held=h) for p, h in zip(problems, held)]
+    threshold = (lim.singularity_threshold(ev.robot) if limits.singularity_threshold is None
+                 else limits.singularity_threshold)  # None: the arm's own
     if _gradient(opt, ev) == "autodiff":  # compile stage 2's kernel while stage 1 screens
         ev.prepare_gradient(_n_item_params(ev))
+    ev.prepare_limits(threshold)  # and stage 3's limit report
     screens = _screen(ev, probs, opt, progress, limits, x0)
     failures = {i: s for i, s in enumerate(screens) if isinstance(s, Failure)}
     alive = [i for i in range(len(probs)) if i not in failures]
@@ -748,8 +751,6 @@ def _optimize_group(ev: Evaluator, problems, opt: OptimizerOptions, progress,
     tix = np.concatenate([np.full(len(x), p.ti) for p, x in zip(probs, xs)])
     X = np.vstack(xs)
     cut = np.concatenate([[0], np.cumsum([len(x) for x in xs])])[::per].tolist() + [len(X)]
-    threshold = (lim.singularity_threshold(ev.robot) if limits.singularity_threshold is None
-                 else limits.singularity_threshold)  # None: the arm's own
     fig_all = concatenate([ev.exact(fam[a:b], X[a:b], threshold, tix[a:b])
                            for a, b in zip(cut[:-1], cut[1:]) if b > a])
     lim_ok_all = np.asarray(lim.feasible(fig_all.limits))
