@@ -199,14 +199,24 @@ def _full_key(key, args):
     return (key, treedef, tuple((np.shape(x), np.asarray(x).dtype.str) for x in leaves))
 
 
-def _compile(full, build, args):
+def _lower(full, build, args):
+    """(compile, seconds): the kernel traced (or read) and lowered in this thread; ``compile()``
+    returns the executable (XLA's compilation, without the GIL)."""
     t0 = time.perf_counter()
     key, sharded = full[0], full[0][-1] is not None  # a mesh's device ids end a sharded key
     if programs.cache_dir() is None or sharded:
-        exe = jax.jit(build()).lower(*args).compile()
+        compile_ = jax.jit(build()).lower(*args).compile
     else:  # traced once per key and shapes on this machine, whatever the process
-        exe, _ = programs.compiled_program(repr(key), build(), args, programs.cache_dir())
-    dt = time.perf_counter() - t0
+        compile_, _ = programs.lowered_program(repr(key), build(), args, programs.cache_dir())
+    return compile_, time.perf_counter() - t0
+
+
+def _compile(full, build, args, lowered=None):
+    """Compile (``lowered``: :func:`_lower`'s outcome, else lowered here) and keep the executable."""
+    compile_, dt = lowered or _lower(full, build, args)
+    t0 = time.perf_counter()
+    exe = compile_()
+    dt += time.perf_counter() - t0
     with _LOCK:
         _COMPILED[full] = exe
         _COMPILE_SECONDS[full] = dt
@@ -229,21 +239,27 @@ def executable(key, build, args):
     return exe, time.perf_counter() - t0
 
 
-def precompile(key, build, args) -> None:
+def precompile(key, build, args, lower_here: bool = False) -> None:
     """Start compiling ``executable(key, build, args)`` in a background thread (no wait).
 
     XLA compiles without the GIL, so the compile overlaps the work the caller does next (the
     optimiser's screening, while the gradient kernel of its descent compiles); the first
     :func:`executable` call of that key waits for what is left. A compile error surfaces there.
+    ``lower_here``: trace and lower in the calling thread first (Python work, holding the GIL),
+    so that only XLA's compilation overlaps the caller's next work.
     """
     global _POOL
     full = _full_key(key, args)
     with _LOCK:
         if full in _COMPILED or full in _PENDING:
             return
-        if _POOL is None:
-            _POOL = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="jaxenergy-compile")
-        _PENDING[full] = _POOL.submit(_compile, full, build, args)
+    lowered = _lower(full, build, args) if lower_here else None
+    with _LOCK:
+        if full in _COMPILED or full in _PENDING:
+            return
+        if _POOL is None:  # two: the screening's kernel and the final stage's compile side by side
+            _POOL = concurrent.futures.ThreadPoolExecutor(max_workers=2, thread_name_prefix="jaxenergy-compile")
+        _PENDING[full] = _POOL.submit(_compile, full, build, args, lowered)
 
 
 def compile_stats() -> dict:
@@ -397,11 +413,26 @@ class Evaluator:
         stacked streams (NumPy)."""
         n = params.shape[0]
         idx = self.task_of(task_index, n)
-        st = self._chunked(("forward", self.options, self.smooth, self.group) + self._law_key,
-                           lambda: forward_kernel(self.options, self.smooth, self.group, self.law), n,
+        st = self._chunked(*self._forward_kernel(), n,
                            lambda take: (self.robot, self._tasks(take, idx), take(family).astype(np.int32),
                                          take(params), take(t)))
         return st.stacked()
+
+    def _forward_kernel(self):
+        """(key, build) of :meth:`streams`' kernel."""
+        return (("forward", self.options, self.smooth, self.group) + self._law_key,
+                lambda: forward_kernel(self.options, self.smooth, self.group, self.law))
+
+    def prepare_streams(self, n_params: int) -> None:
+        """Trace and lower :meth:`streams`' kernel for ``n_params`` padded parameters (on the
+        screening grid's block) here, and compile it in the background (:func:`precompile`):
+        the caller's next work (the screening's candidates) runs while XLA compiles."""
+        key, build = self._forward_kernel()
+        c = self.chunk
+        idx = np.zeros(c, dtype=np.int64)
+        precompile(key + (self._mesh_ids,), build,
+                   self._put((self.robot, self._tasks(lambda x: x, idx), np.zeros(c, np.int32),
+                              np.zeros((c, n_params)), self.screen_t[idx]), 1), lower_here=True)
 
     def run(self, family, params, t, w, task_index=None) -> Partial:
         """Partial figures of items (times and weights (n, block))."""
@@ -449,8 +480,9 @@ class Evaluator:
 
     def prepare_limits(self, threshold: float) -> None:
         """Start compiling the programs of :meth:`exact`'s limits report (``limits=threshold``) in
-        the background: its kernel on every task's grid (:func:`precompile`) and each task's tool
-        peaks (:func:`jaxenergy.programs.prepare`); their first calls wait for what is left."""
+        the background: its kernel on every task's grid (:func:`precompile`, lowered here) and
+        each task's tool peaks (:func:`jaxenergy.programs.prepare`); their first calls wait for
+        what is left."""
         key, build = self._limits_kernel(threshold)
         c, n = self.chunk, self.robot.n_joints
         for task in self.tasks:
@@ -458,7 +490,7 @@ class Evaluator:
             N = t_grid.shape[0]
             precompile(key + (self._mesh_ids,), build,
                        self._put((self.robot, t_grid, np.zeros((c, N, n)), np.zeros((c, N, n)), np.zeros((c, N, n)),
-                                  np.zeros((c, N))), 2))
+                                  np.zeros((c, N))), 2), lower_here=True)
             programs.prepare("tool_peaks", lim.tool_peaks, (task, t_grid))
 
     def screen(self, family, padded, task_index=None) -> Partial:

@@ -717,9 +717,12 @@ def _optimize_group(ev: Evaluator, problems, opt: OptimizerOptions, progress,
         probs = [Problem.of(*p, ti=ev.index[p[0]], law=time_law, held=h) for p, h in zip(problems, held)]
     threshold = (lim.singularity_threshold(ev.robot) if limits.singularity_threshold is None
                  else limits.singularity_threshold)  # None: the arm's own
-    if _gradient(opt, ev) == "autodiff":  # compile stage 2's kernel while stage 1 screens
+    # XLA compiles stage 1's kernel and stage 3's limit report while stage 1 draws its candidates,
+    # and stage 2's gradient kernel (autodiff) while stage 1 screens
+    ev.prepare_streams(_n_item_params(ev))
+    ev.prepare_limits(threshold)
+    if _gradient(opt, ev) == "autodiff":
         ev.prepare_gradient(_n_item_params(ev))
-    ev.prepare_limits(threshold)  # and stage 3's limit report
     screens = _screen(ev, probs, opt, progress, limits, x0)
     failures = {i: s for i, s in enumerate(screens) if isinstance(s, Failure)}
     alive = [i for i in range(len(probs)) if i not in failures]

@@ -219,13 +219,24 @@ def load_or_export(name: str, fn: Callable, args, cache_dir: str | None, static=
 def compiled_program(name: str, fn: Callable, args, cache_dir: str, static=()) -> tuple[Callable, bool]:
     """:func:`load_or_export`, compiled ahead of time for exactly ``args``' shapes (XLA's own
     persistent cache, where enabled, serves the compilation)."""
+    compile_, loaded = lowered_program(name, fn, args, cache_dir, static)
+    return compile_(), loaded
+
+
+def lowered_program(name: str, fn: Callable, args, cache_dir: str, static=()) -> tuple[Callable, bool]:
+    """:func:`compiled_program` up to XLA's compilation: ``(compile, loaded)``, traced (or read)
+    and lowered in this thread; ``compile()`` returns the call. XLA compiles without the GIL:
+    another thread may run ``compile`` while this one goes on."""
     exp, out_tree, loaded = _entry(name, fn, args, cache_dir, static)
     leaves = jax.tree_util.tree_leaves(args)
     with _lapack_only_if_called(exp):
         lowered = jax.jit(exp.call).lower(*_specs(leaves))
-    with _always_to_xla_cache():
-        compiled = lowered.compile()
-    return _unflattening(compiled, out_tree), loaded
+
+    def compile_():
+        with _always_to_xla_cache():
+            return _unflattening(lowered.compile(), out_tree)
+
+    return compile_, loaded
 
 
 def _always_to_xla_cache():
@@ -407,4 +418,4 @@ if os.environ.get("JAXENERGY_COMPILE_REPORT"):  # a debug option of the process,
     _report_at_exit(os.environ["JAXENERGY_COMPILE_REPORT"])
 
 
-__all__ = ["leaf_signature", "set_cache_dir", "cache_dir", "load_or_export", "compiled_program", "run", "prepare", "program_key", "package_fingerprint", "cached_array", "CompileCounter"]
+__all__ = ["leaf_signature", "set_cache_dir", "cache_dir", "load_or_export", "compiled_program", "lowered_program", "run", "prepare", "program_key", "package_fingerprint", "cached_array", "CompileCounter"]
