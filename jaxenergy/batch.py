@@ -485,7 +485,8 @@ class Evaluator:
         what is left."""
         key, build = self._limits_kernel(threshold)
         c, n = self.chunk, self.robot.n_joints
-        for task in self.tasks:
+        first = {(t.samples, float(t.duration)): t for t in reversed(self.tasks)}  # as exact() groups them
+        for task in first.values():
             t_grid, _ = grid.uniform(float(task.duration), task.samples)
             N = t_grid.shape[0]
             precompile(key + (self._mesh_ids,), build,
