@@ -480,3 +480,52 @@ def test_precompile_runs_in_the_background_and_is_reused():
     assert exe2 is exe and waited == 0.0
     assert batch.compile_stats()["count"] == before + 1
     np.testing.assert_allclose(np.asarray(exe(x)), 2.0 * np.sin(x), rtol=0, atol=1e-15)
+
+
+def test_precompile_lowered_here_traces_in_the_caller_and_compiles_in_the_background():
+    """``precompile(..., lower_here=True)``: the kernel is traced in the calling thread (the
+    Python work) and only XLA's compilation runs in the pool; the executable is the one a
+    later executable() call returns, computing what the plain jit does."""
+    import threading
+
+    from jaxenergy import batch
+
+    traced_in = []
+
+    def build():
+        def f(a):
+            traced_in.append(threading.current_thread().name)
+            return jnp.cos(a) + a
+
+        return f
+
+    key = ("test-precompile-lowered-here", float(np.e))
+    x = np.linspace(0.0, 1.0, 5)
+    batch.precompile(key, build, (x,), lower_here=True)
+    assert traced_in == [threading.current_thread().name]
+    exe, _ = batch.executable(key, build, (x,))
+    assert traced_in == [threading.current_thread().name]  # not traced again
+    np.testing.assert_allclose(np.asarray(exe(x)), np.cos(x) + x, rtol=0, atol=1e-15)
+
+
+def test_the_optimiser_prepares_exactly_the_programs_it_runs(monkeypatch):
+    """Stage 1's kernel and stage 3's limit report are prepared before the screening, at the
+    shapes the stages then call: every prepared kernel is one the stages use (no program
+    compiled in vain), and the result equals the run without preparing."""
+    from jaxenergy import batch
+
+    opt = O.OptimizerOptions(candidates=16, candidates_4=16, n_starts=1, steps=2)
+    prepared, used = [], []
+    real_pre, real_exe = batch.precompile, batch.executable
+    monkeypatch.setattr(batch, "precompile", lambda key, build, args, lower_here=False: (
+        prepared.append(batch._full_key(key, args)), real_pre(key, build, args, lower_here))[1])
+    monkeypatch.setattr(batch, "executable", lambda key, build, args: (
+        used.append(batch._full_key(key, args)), real_exe(key, build, args))[1])
+    r = O.optimize(TC1, "poly3", opt=opt)
+    assert {k[0][0] for k in prepared} == {"forward", "limits"}
+    assert set(prepared) <= set(used)
+    monkeypatch.setattr(batch.Evaluator, "prepare_streams", lambda *a: None)
+    monkeypatch.setattr(batch.Evaluator, "prepare_limits", lambda *a: None)
+    r0 = O.optimize(TC1, "poly3", opt=opt)
+    np.testing.assert_array_equal(r.params, r0.params)
+    assert r.energy == r0.energy and r.limits == r0.limits
