@@ -479,10 +479,10 @@ class Evaluator:
         return ("limits", float(threshold)), lambda: limits_kernel(float(threshold))
 
     def prepare_limits(self, threshold: float) -> None:
-        """Start compiling the programs of :meth:`exact`'s limits report (``limits=threshold``) in
-        the background: its kernel on every task's grid (:func:`precompile`, lowered here) and
-        each task's tool peaks (:func:`jaxenergy.programs.prepare`); their first calls wait for
-        what is left."""
+        """Start compiling :meth:`exact`'s limits report (``limits=threshold``) in the background:
+        its kernel on every task's grid (:func:`precompile`, lowered here; its first call waits
+        for what is left); then the tool's peaks, here (:func:`task_tool_peaks`, a small program
+        compiled beside the background's, not queued behind another's in the program pool)."""
         key, build = self._limits_kernel(threshold)
         c, n = self.chunk, self.robot.n_joints
         first = {(t.samples, float(t.duration)): t for t in reversed(self.tasks)}  # as exact() groups them
@@ -492,7 +492,8 @@ class Evaluator:
             precompile(key + (self._mesh_ids,), build,
                        self._put((self.robot, t_grid, np.zeros((c, N, n)), np.zeros((c, N, n)), np.zeros((c, N, n)),
                                   np.zeros((c, N))), 2), lower_here=True)
-            programs.prepare("tool_peaks", lim.tool_peaks, (task, t_grid))
+        for task in first.values():
+            task_tool_peaks(task, grid.uniform(float(task.duration), task.samples)[0], 0)
 
     def screen(self, family, padded, task_index=None) -> Partial:
         """Every padded candidate (n, P) of ``family`` (n,) on its task's screening grid."""
