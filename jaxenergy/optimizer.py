@@ -230,11 +230,13 @@ def _n_item_params(ev: Evaluator) -> int:
 
 def evaluate_candidates(task: Task, kind: str, params, robot: Robot | None = None,
                         options: EnergyOptions = EnergyOptions(),
-                        opt: OptimizerOptions = OptimizerOptions()) -> Figures:
+                        opt: OptimizerOptions = OptimizerOptions(), limits: bool = False) -> Figures:
     """Exact figures of a batch of candidates (B, n_params) on the task's own grid.
 
     Compiled once per task shape (shared with :func:`optimize`), chunked; equal to
     :func:`jaxenergy.api.evaluate_batch` up to summation order. ``kind="none"``: nominal.
+    ``limits``: with the limits report (``.limits``, the arm's singularity threshold), by the
+    kernels of the optimiser's final stage.
     """
     robot = default_robot(robot)
     if kind == "none":
@@ -247,13 +249,14 @@ def evaluate_candidates(task: Task, kind: str, params, robot: Robot | None = Non
     padded = np.stack([prof.pad_params(task, kind, check_profile_params(task, kind, p.tolist(), check_bounds=False))
                        for p in rows])
     return evaluator(robot, task, options, opt, group=prof.group_of(kind)).exact(
-        np.full(len(padded), prof.family_index(kind)), padded)
+        np.full(len(padded), prof.family_index(kind)), padded, lim.singularity_threshold(robot) if limits else None)
 
 
 def baseline(task: Task, robot: Robot | None = None, options: EnergyOptions = EnergyOptions(),
-             opt: OptimizerOptions = OptimizerOptions()) -> Figures:
-    """Exact figures (1,) of the nominal orientation: the paper's "no optimisation" row."""
-    return evaluate_candidates(task, "none", None, robot, options, opt)
+             opt: OptimizerOptions = OptimizerOptions(), limits: bool = False) -> Figures:
+    """Exact figures (1,) of the nominal orientation: the paper's "no optimisation" row
+    (``limits``: with its limits report, :func:`evaluate_candidates`)."""
+    return evaluate_candidates(task, "none", None, robot, options, opt, limits)
 
 
 # ---------------------------------------------------------------------------------------
@@ -712,7 +715,13 @@ def _optimize_group(ev: Evaluator, problems, opt: OptimizerOptions, progress,
     else:
         held = [None if x0 is None else x0.get((p[0], p[1])) for p in problems]
         probs = [Problem.of(*p, ti=ev.index[p[0]], law=time_law, held=h) for p, h in zip(problems, held)]
-    if _gradient(opt, ev) == "autodiff":  # compile stage 2's kernel while stage 1 screens
+    threshold = (lim.singularity_threshold(ev.robot) if limits.singularity_threshold is None
+                 else limits.singularity_threshold)  # None: the arm's own
+    # XLA compiles stage 1's kernel and stage 3's limit report while stage 1 draws its candidates,
+    # and stage 2's gradient kernel (autodiff) while stage 1 screens
+    ev.prepare_streams(_n_item_params(ev))
+    ev.prepare_limits(threshold)
+    if _gradient(opt, ev) == "autodiff":
         ev.prepare_gradient(_n_item_params(ev))
     screens = _screen(ev, probs, opt, progress, limits, x0)
     failures = {i: s for i, s in enumerate(screens) if isinstance(s, Failure)}
@@ -745,8 +754,6 @@ def _optimize_group(ev: Evaluator, problems, opt: OptimizerOptions, progress,
     tix = np.concatenate([np.full(len(x), p.ti) for p, x in zip(probs, xs)])
     X = np.vstack(xs)
     cut = np.concatenate([[0], np.cumsum([len(x) for x in xs])])[::per].tolist() + [len(X)]
-    threshold = (lim.singularity_threshold(ev.robot) if limits.singularity_threshold is None
-                 else limits.singularity_threshold)  # None: the arm's own
     fig_all = concatenate([ev.exact(fam[a:b], X[a:b], threshold, tix[a:b])
                            for a, b in zip(cut[:-1], cut[1:]) if b > a])
     lim_ok_all = np.asarray(lim.feasible(fig_all.limits))
