@@ -521,7 +521,7 @@ class Evaluator:
             rows = np.concatenate([np.arange(stop[k] - nb[k], stop[k]) for k in sel])
             records.append(self._figures(self.tasks[idx[sel[0]]], len(sel),
                                          jax.tree_util.tree_map(lambda x: x[rows], st),
-                                         Partial(*(x[rows] for x in part)), limits)[0])
+                                         Partial(*(x[rows] for x in part)), limits, idx[sel])[0])
             order.append(sel)
         return concatenate(records).take(np.argsort(np.concatenate(order), kind="stable"))
 
@@ -534,8 +534,10 @@ class Evaluator:
         st = self.streams(np.repeat(family, nb), np.repeat(padded, nb, axis=0), np.tile(tb, (n, 1)))
         return self._figures(self.task, n, st, reduce_streams(st, np.tile(wb, (n, 1))), limits)
 
-    def _figures(self, task: Task, n: int, st: Streams, part: Partial, limits):
-        """The record of ``n`` candidates of ``task`` from their blocks' streams and partial figures."""
+    def _figures(self, task: Task, n: int, st: Streams, part: Partial, limits, task_index=None):
+        """The record of ``n`` candidates on ``task``'s time grid from their blocks' streams and
+        partial figures; ``task_index`` (n,): each candidate's task (the tool's peaks follow its
+        path), None: every one is ``task``'s."""
         N = task.samples
         nb = -(-N // self.block)
         series = Streams(*(np.asarray(x).reshape((n, nb * self.block) + np.shape(x)[2:])[:, :N] for x in st))
@@ -550,7 +552,13 @@ class Evaluator:
                 summary = self._chunked(*self._limits_kernel(limits), n,
                                         lambda take: (self.robot, t_grid, take(series.q), take(series.qd),
                                                       take(series.tau_m), take(series.manipulability)), replicated=2)
-            summary = summary._replace(tool=task_tool_peaks(task, t_grid, n))
+            if task_index is None:
+                tool = task_tool_peaks(task, t_grid, n)
+            else:  # one program run per task of the group, each candidate given its own task's
+                own = {i: task_tool_peaks(self.tasks[i], t_grid, 1) for i in dict.fromkeys(task_index.tolist())}
+                tool = lim.ToolPeaks(*(np.concatenate([np.asarray(own[i][k]) for i in task_index.tolist()])
+                                       for k in range(len(lim.ToolPeaks._fields))))
+            summary = summary._replace(tool=tool)
         w = grid.trapezoid_weights(N, series.tau_m.dtype, xp=np)
         with np.errstate(invalid="ignore", over="ignore"):
             rms = np.sqrt(np.sum(w[None, :, None] * series.tau_m**2, axis=1) / np.sum(w))

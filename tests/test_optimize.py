@@ -165,6 +165,27 @@ def test_exact_evaluation_equals_public_evaluate(rng):
     np.testing.assert_allclose(base.energy[0], paper_energy_from_q(ur5(), TC1, q, O.EnergyOptions()), rtol=1e-10)
 
 
+@pytest.mark.slow  # ~16 s of its own compiles (two tasks stacked); the default-suite budget
+def test_exact_of_many_tasks_reports_each_tasks_tool_peaks():
+    """Candidates of two tasks on one time grid (test case 1, and a 0.8 m line in the same time):
+    each candidate's limit report carries its own task's TCP peaks, equal to a one-task
+    evaluator's and to the trapezoidal law's closed form L / (T - ramp)."""
+    from jaxenergy.limits import singularity_threshold
+
+    short = TC1.replace(end=(0.3, 0.5, 0.3))
+    ev = O.evaluator(ur5(), [TC1, short], O.EnergyOptions(), O.OptimizerOptions())
+    fam = np.full(2, prof.family_index("constant"))
+    x = np.stack([prof.pad_params(TC1, "constant", prof.nominal_params(TC1, "constant"))] * 2)
+    thr = singularity_threshold(ur5())
+    both = ev.exact(fam, x, limits=thr, task_index=np.array([1, 0])).limits.tool
+    for k, task in ((1, TC1), (0, short)):
+        one = O.evaluator(ur5(), task, O.EnergyOptions(), O.OptimizerOptions()).exact(fam[:1], x[:1], limits=thr).limits.tool
+        for f in one._fields:
+            assert float(np.asarray(getattr(both, f))[k]) == float(np.asarray(getattr(one, f))[0]), (task.name, f)
+        length = float(np.linalg.norm(np.subtract(task.end, task.start)))
+        np.testing.assert_allclose(float(np.asarray(both.speed)[k]), length / (task.duration - task.ramp), rtol=1e-9)
+
+
 def test_series_matches_figures():
     ev = O.evaluator(ur5(), TC1, O.EnergyOptions(), O.OptimizerOptions())
     s = ev.series("constant", prof.nominal_params(TC1, "constant"))
