@@ -604,37 +604,50 @@ def mjx_inverse_batch(mx, dx, q, qd, qdd):
 
 
 def mujoco_rollout(model, seq: dict, x0, h, kp, kd, site: int, on_row=None):
-    """The stage sequence with C MuJoCo ``mj_forward`` in float64, row after row (numpy);
-    ``on_row(done)``, if given, is called after each row with the count of rows done."""
-    data = mujoco.MjData(model)
+    """The stage sequence with C MuJoCo ``mj_forward`` in float64 (numpy).
+
+    The rows advance together, one stage at a time: the stage arithmetic is one NumPy operation
+    on all rows, and each row has its own ``MjData`` (a row's numbers do not depend on the rows
+    before it, a model with constraints included), written and read through views taken once.
+    Each element sees the operations of a row-by-row loop, in its order (the same numbers).
+    ``on_row(done)``, if given, is called as the stages advance with the rows' worth of stages
+    done (each count from 1 to R once when L >= R).
+    """
     R, L = seq["c"].shape
     n = model.nv
-    out = {k: np.zeros((R, L, n)) for k in ("q", "v", "qacc", "tau_applied")}
-    out["tool_p"], out["tool_R"] = np.zeros((R, L, 3)), np.zeros((R, L, 3, 3))
+    data = [mujoco.MjData(model) for _ in range(R)]
+    views = [(d, d.qpos, d.qvel, d.ctrl, d.qacc, d.site_xpos[site], d.site_xmat[site]) for d in data]
+    out = {k: np.empty((L, R, n)) for k in ("q", "v", "qacc", "tau_applied")}
+    out["tool_p"], out["tool_R"] = np.empty((L, R, 3)), np.empty((L, R, 9))
     kp, kd = np.asarray(kp, np.float64), np.asarray(kd, np.float64)
-    for r in range(R):
-        hr = float(h[r])
-        q0, v0 = np.array(x0[0][r], np.float64), np.array(x0[1][r], np.float64)
-        aq, av, kq, kv = (np.zeros(n) for _ in range(4))
-        tau, qp, qdp = (np.asarray(seq[k][r], np.float64) for k in ("tau", "q_p", "qd_p"))
-        c, w, end = seq["c"][r], seq["w"][r], seq["end"][r]
-        for i in range(L):
-            q = q0 + c[i] * hr * kq
-            v = v0 + c[i] * hr * kv
-            u = tau[i] + kp * (qp[i] - q) + kd * (qdp[i] - v)
-            data.qpos[:], data.qvel[:], data.ctrl[:] = q, v, u
-            mujoco.mj_forward(model, data)
-            a = data.qacc.copy()
-            out["q"][r, i], out["v"][r, i], out["qacc"][r, i], out["tau_applied"][r, i] = q, v, a, u
-            out["tool_p"][r, i] = data.site_xpos[site]
-            out["tool_R"][r, i] = data.site_xmat[site].reshape(3, 3)
-            aq, av = aq + w[i] * hr * v, av + w[i] * hr * a
-            if end[i]:
-                q0, v0 = q0 + aq, v0 + av
-                aq, av = np.zeros(n), np.zeros(n)
-            kq, kv = v, a
-        if on_row is not None:
-            on_row(r + 1)
+    h = np.asarray(h, np.float64).reshape(R, 1)
+    # x_in = x0 + (c h) k and acc += (w h) k of every stage, (L, R, 1) each
+    ch, wh = (np.asarray(seq[k], np.float64).T[:, :, None] * h for k in ("c", "w"))
+    end = np.asarray(seq["end"], bool).T
+    tau, qp, qdp = (np.asarray(seq[k], np.float64).transpose(1, 0, 2) for k in ("tau", "q_p", "qd_p"))
+    q0, v0 = (np.array(x, np.float64).reshape(R, n) for x in x0)
+    aq, av, kq, kv = (np.zeros((R, n)) for _ in range(4))
+    reported = 0
+    for i in range(L):
+        q, v, a, u, p, rot = (out[k][i] for k in ("q", "v", "qacc", "tau_applied", "tool_p", "tool_R"))
+        np.add(q0, ch[i] * kq, out=q)
+        np.add(v0, ch[i] * kv, out=v)
+        np.add(tau[i] + kp * (qp[i] - q), kd * (qdp[i] - v), out=u)
+        for (d, d_q, d_v, d_u, d_a, d_p, d_rot), q_r, v_r, u_r, a_r, p_r, rot_r in zip(views, q, v, u, a, p, rot):
+            d_q[:], d_v[:], d_u[:] = q_r, v_r, u_r
+            mujoco.mj_forward(model, d)
+            a_r[:], p_r[:], rot_r[:] = d_a, d_p, d_rot
+        aq, av = aq + wh[i] * v, av + wh[i] * a
+        e = end[i][:, None]
+        if e.any():
+            q0, v0 = np.where(e, q0 + aq, q0), np.where(e, v0 + av, v0)
+            aq, av = np.where(e, 0.0, aq), np.where(e, 0.0, av)
+        kq, kv = v, a
+        if on_row is not None and R * (i + 1) // L > reported:
+            reported = R * (i + 1) // L
+            on_row(reported)
+    out = {k: np.ascontiguousarray(x.swapaxes(0, 1)) for k, x in out.items()}
+    out["tool_R"] = out["tool_R"].reshape(R, L, 3, 3)
     return out
 
 
