@@ -149,32 +149,40 @@ def rollout_metrics(robot: Robot, armature, damping, planned: dict, sim: dict, r
 # ----------------------------------------------------------------------------- claims
 
 
-def _exact_records(task: Task, profile: str, params, robot: Robot, options: EnergyOptions):
+def _exact_records(task: Task, profiles: Sequence[str], params, robot: Robot, options: EnergyOptions):
     """The records (:class:`jaxenergy.record.Figures`, one per candidate) of candidates on the
     task's grid with their limit summaries, and the outcome of each motion (``"feasible"``,
     ``"limits"`` or ``"infeasible"``), as the optimiser's stage 3 finds them (the same kernel,
     limit summary and report; a motion that is not admissible or whose energy is not finite is
-    infeasible)."""
-    kind = "constant" if profile == "none" else profile
-    rows = [prof.nominal_params(task, "constant")] * len(params) if profile == "none" else params
-    padded = np.stack([prof.pad_params(task, kind, check_profile_params(task, kind, list(p), check_bounds=False))
-                       for p in rows])
-    ev = evaluator(robot, task, options, OptimizerOptions(), group=prof.group_of(kind))
-    fig = ev.exact(np.full(len(padded), prof.family_index(kind)), padded, lim.singularity_threshold(robot))
-    records = [fig.take(k) for k in range(len(padded))]
+    infeasible). ``profiles``: each candidate's kind (``"none"``: the nominal orientation);
+    the candidates of one kernel group go through one call of the kernel (a candidate's
+    figures do not depend on the others in the call)."""
+    kinds = ["constant" if p == "none" else p for p in profiles]
+    padded = [prof.pad_params(task, k, check_profile_params(
+        task, k, prof.nominal_params(task, k) if p == "none" else list(x), check_bounds=False))
+        for p, k, x in zip(profiles, kinds, params)]
+    records: list = [None] * len(kinds)
+    for group in dict.fromkeys(prof.group_of(k) for k in kinds):
+        sel = [i for i, k in enumerate(kinds) if prof.group_of(k) == group]
+        ev = evaluator(robot, task, options, OptimizerOptions(), group=group)
+        fig = ev.exact(np.array([prof.family_index(kinds[i]) for i in sel]), np.stack([padded[i] for i in sel]),
+                       lim.singularity_threshold(robot))
+        for k, i in enumerate(sel):
+            records[i] = fig.take(k)
     return records, ["infeasible" if not (bool(r.admissible) and math.isfinite(float(r.energy)))
                      else outcome(limits_report_dict(r.limits))[0] for r in records]
 
 
-def recompute_claims(task: Task, profile: str, params, robot: Robot | None = None,
+def recompute_claims(task: Task, profile: str | Sequence[str], params, robot: Robot | None = None,
                      options: EnergyOptions = EnergyOptions()) -> list[dict]:
     """Every figure of :data:`jaxenergy.results.CLAIMS` of candidates on one task, recomputed,
     and the outcome of each motion.
 
     Args:
       task: the task (validated).
-      profile: the profile kind (``"none"``: nominal orientation).
-      params: (B, n_params) parameters [rad] (B rows of ``[]`` for ``"none"``).
+      profile: the profile kind (``"none"``: nominal orientation) of every candidate, or a
+        sequence of B kinds, one per candidate.
+      params: (B, n_params) parameters [rad] (a row of ``[]`` for ``"none"``).
       robot, options: the model (default UR5, exact energy).
 
     Returns:
@@ -182,14 +190,18 @@ def recompute_claims(task: Task, profile: str, params, robot: Robot | None = Non
       of the optimiser's exact figures against the nominal's), plus ``status``
       (``"feasible"``, ``"limits"``, ``"infeasible"``), ``all_ok`` (every rated limit held)
       and ``baseline_status``; the energy of an infeasible motion, and a saving against or of
-      one, is None (as ``optimize`` and ``reproduce`` write them).
+      one, is None (as ``optimize`` and ``reproduce`` write them). The nominal and the
+      candidates are evaluated together (:func:`_exact_records`).
     """
     robot = default_robot(robot)
     params = [list(p) for p in params]
     if not params:
         return []
-    (nominal,), (nominal_status,) = _exact_records(task, "none", [[]], robot, options)
-    records, status = _exact_records(task, profile, params, robot, options)
+    profiles = [profile] * len(params) if isinstance(profile, str) else list(profile)
+    if len(profiles) != len(params):
+        raise JaxEnergyError(f"{len(profiles)} profile kinds for {len(params)} parameter rows: expected one per row")
+    (nominal, *records), (nominal_status, *status) = _exact_records(task, ["none", *profiles], [[], *params], robot,
+                                                                    options)
     return [{**claims_of(rec, nominal.energy, nominal.manipulability_index, st != "infeasible",
                        nominal_status != "infeasible"), "status": st,
              "all_ok": bool(limits_report_dict(rec.limits)["all_ok"]), "baseline_status": nominal_status}
@@ -302,7 +314,7 @@ def check_claims(rows: Sequence[Any], robot: Robot | None = None,
       rows: results-file rows (dicts or :class:`jaxenergy.results.Row`).
       robot, options: the model the claims are recomputed with (default UR5, exact energy).
       progress: None, or ``progress("claims", done, total)``, called with the rows that state
-        claims (``total``) before the first and after each (task, profile) group.
+        claims (``total``) before the first and after each task's rows.
 
     Returns:
       per row ``{"claims_ok", "claims": {name: compare_claim(...)}, "statements": {name:
@@ -313,10 +325,10 @@ def check_claims(rows: Sequence[Any], robot: Robot | None = None,
     rows = [parse_row(r, i) for i, r in enumerate(rows)]
     stated = [stated_claims(r.extra) for r in rows]
     outcomes = [{k: r.extra[k] for k in STATEMENTS if k in r.extra} for r in rows]
-    groups: dict = {}
+    groups: dict = {}  # the rows of each task: recomputed in one call (recompute_claims)
     for i, (r, c, o) in enumerate(zip(rows, stated, outcomes)):
         if c or o:
-            groups.setdefault((r.task, r.profile), []).append(i)
+            groups.setdefault(r.task, []).append(i)
     recomputed: dict[int, dict] = {}
     total = sum(len(idx) for idx in groups.values())
     if progress is not None and total:
@@ -324,8 +336,9 @@ def check_claims(rows: Sequence[Any], robot: Robot | None = None,
     # claims are float64 numbers: recompute them in float64 whatever the simulation's dtype
     with jax.enable_x64(True):
         rob = robot.astype(np.float64)
-        for (task, profile), idx in groups.items():
-            for i, figs in zip(idx, recompute_claims(task, profile, [rows[i].params for i in idx], rob, options)):
+        for task, idx in groups.items():
+            for i, figs in zip(idx, recompute_claims(task, [rows[i].profile for i in idx],
+                                                     [rows[i].params for i in idx], rob, options)):
                 recomputed[i] = figs
             if progress is not None:
                 progress("claims", len(recomputed), total)
