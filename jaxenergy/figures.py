@@ -13,8 +13,10 @@ speed equals motor 5's, and a plain line of one would hide the other. Titles are
 
 from __future__ import annotations
 
+import concurrent.futures
 import io
 import os
+import time
 
 import numpy as np
 
@@ -183,4 +185,40 @@ def paper_figures(series: dict, out: str, fmt: str = "png") -> list:
     return paths
 
 
-__all__ = ["FIGURES", "FORMATS", "coincident_curves", "draw_figures", "paper_figures"]
+class BackgroundFigures:
+    """:func:`paper_figures` in one background thread, a test case at a time (:meth:`add`), so
+    that the drawing runs while the caller waits on XLA, MuJoCo or the disk (matplotlib holds
+    the GIL only while it runs Python). The thread imports matplotlib first. :meth:`result`
+    waits for every figure and raises what the drawing raised."""
+
+    def __init__(self, out: str, fmt: str = "png"):
+        if fmt not in FORMATS:
+            raise ValueError(f"figure format {fmt!r}: expected one of {', '.join(FORMATS)}")
+        self.out, self.fmt = out, fmt
+        self._pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="jaxenergy-figures")
+        self._jobs = [self._pool.submit(self._timed, _plt)]
+
+    @staticmethod
+    def _timed(fn, *args):
+        t0 = time.perf_counter()
+        return fn(*args), time.perf_counter() - t0
+
+    def add(self, series: dict) -> None:
+        """Queue the figures of the cases in ``series`` (as :func:`paper_figures`)."""
+        self._jobs.append(self._pool.submit(self._timed, paper_figures, series, self.out, self.fmt))
+
+    def done(self) -> bool:
+        """Whether every queued figure is written."""
+        return all(j.done() for j in self._jobs)
+
+    def result(self) -> tuple[list, float]:
+        """(the paths written, in the order queued; the thread's wall time [s], the matplotlib
+        import included), once every figure is written; the thread then ends."""
+        try:
+            done = [j.result() for j in self._jobs]
+        finally:
+            self._pool.shutdown(wait=True)
+        return [p for paths, _ in done[1:] for p in paths], sum(dt for _, dt in done)
+
+
+__all__ = ["FIGURES", "FORMATS", "coincident_curves", "draw_figures", "paper_figures", "BackgroundFigures"]

@@ -19,7 +19,7 @@ import numpy as np
 
 from jaxenergy import profiles as prof
 from jaxenergy.electrical import EnergyOptions
-from jaxenergy.figures import FORMATS, paper_figures
+from jaxenergy.figures import FORMATS, BackgroundFigures
 from jaxenergy.optimizer import OptimizerOptions, compile_stats, evaluator, optimize_many
 from jaxenergy.errors import JaxEnergyError
 from jaxenergy.limits import add_payload_check
@@ -307,7 +307,9 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
       cases, objectives, profiles: subsets of the study (default: all 20 optimisations).
       opt, options: optimiser and energy-model settings (part of each row's cache key).
       figures: also write the figures (matplotlib, Agg) of the cases in ``figure_cases``
-        (default test case 1, as in the paper; test case 2 adds ``*_tc2.png``).
+        (default test case 1, as in the paper; test case 2 adds ``*_tc2.png``), each case's
+        drawn in a background thread once its series is known, while the study goes on
+        (:class:`jaxenergy.figures.BackgroundFigures`).
       figure_format: their file format, one of :data:`jaxenergy.figures.FORMATS` (``"png"``,
         the default; ``"svg"`` or ``"pdf"``: vector), checked before any work.
       progress: None, or a reporter of the study's progress for :func:`row_count` rows, with
@@ -334,6 +336,9 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
             prepare_verification(robot, task, tuple(sorted({"none", *profiles})),
                                  max([prof.n_params(task, p) for p in profiles] + [1]),
                                  1 + len(objectives) * len(profiles), options)
+    # the figures, drawn in a background thread as their series come (BackgroundFigures)
+    drawing = (BackgroundFigures(out, figure_format) if figures and "energy" in objectives
+               and "trapezoidal" in profiles and any(c in figure_cases for c in cases) else None)
     rows = []
     series = {}
     timing = {"cases": {}}
@@ -416,6 +421,8 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
                 np.savez(buf, **data)
                 atomic_write(spath, buf.getvalue(), mode="wb")
             series[case] = data
+            if drawing is not None:
+                drawing.add({case: data})
         timing["cases"][case] = time.perf_counter() - t_case
     timing["optimise_s"] = time.perf_counter() - t_start
     for r in rows if not is_zero(tool) else ():  # the robot the rows were planned with
@@ -443,12 +450,10 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
         "compile": compile_stats(),
         "timing": timing,
     }
-    if figures and series:
-        if bar:
+    if drawing is not None:
+        if bar and not drawing.done():
             bar.stage("figures")
-        t0 = time.perf_counter()
-        result["figures"] = paper_figures(series, out, fmt=figure_format)
-        timing["figures_s"] = time.perf_counter() - t0
+        result["figures"], timing["figures_s"] = drawing.result()
     timing["total_s"] = time.perf_counter() - t_start
     write_json(os.path.join(out, "results.json"), result)
     atomic_write(os.path.join(out, "results.md"), markdown(result))

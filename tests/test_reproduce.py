@@ -185,6 +185,42 @@ def test_figures_in_a_vector_format(tmp_path):
     assert not (tmp_path / "eps").exists()
 
 
+def _figure_series(scale=1.0, n=61):
+    """A case's series for the figures (the keys jaxenergy.figures reads), motor 1 = motor 5."""
+    t = np.linspace(0.0, 0.75, n)
+    s = np.sin(2 * np.pi * t / 0.75)
+    speed = scale * np.stack([-400 * s, 260 * s, 380 * np.cos(t), 110 * s, -400 * s, 0 * t], axis=1)
+    rpy = np.stack([0 * t, 0 * t, 4.712 + 0 * t], axis=1)
+    opt = np.stack([0 * t, -0.349 + 0.698 * t / 0.75, 5.06 + 0 * t], axis=1)
+    return {"nominal_t": t, "nominal_motor_speed": speed, "nominal_tau_m": speed / 400, "nominal_power": speed / 4,
+            "nominal_rpy": rpy, "optimal_rpy": opt, "nominal_drawn": 100 + 50 * s, "optimal_drawn": 90 + 40 * s}
+
+
+def test_background_figures_write_what_paper_figures_writes(tmp_path):
+    """BackgroundFigures (reproduce's figures, a case at a time in a thread) writes the files
+    of paper_figures of all the cases, byte for byte and in the same order, and raises at
+    result() what the drawing raised."""
+    from jaxenergy.figures import BackgroundFigures, paper_figures
+
+    series = {"paper-tc1": _figure_series(), "paper-tc2": _figure_series(0.5)}
+    direct = paper_figures(series, str(tmp_path / "direct"))
+    drawing = BackgroundFigures(str(tmp_path / "thread"))
+    for case, data in series.items():
+        drawing.add({case: data})
+    paths, seconds = drawing.result()
+    assert drawing.done() and seconds > 0.0
+    assert [os.path.basename(p) for p in paths] == [os.path.basename(p) for p in direct]
+    assert len(paths) == 10 and os.path.basename(paths[5]) == "fig2_motor_speed_tc2.png"
+    for a, b in zip(paths, direct):
+        assert open(a, "rb").read() == open(b, "rb").read(), a
+    broken = BackgroundFigures(str(tmp_path / "broken"))
+    broken.add({"paper-tc1": {k: v for k, v in _figure_series().items() if k != "nominal_t"}})
+    with pytest.raises(KeyError, match="nominal_t"):
+        broken.result()
+    with pytest.raises(ValueError, match="figure format 'eps': expected one of png, svg, pdf"):
+        BackgroundFigures(str(tmp_path), "eps")
+
+
 def test_rerun_resumes_from_the_row_cache(study, monkeypatch):
     out, result = study
     rows_dir = out / "rows"

@@ -113,6 +113,65 @@ def test_rollout_moves_the_arm_along_the_line(c_results):
         assert np.abs(s["sim_q"][-1] - s["sim_q"][0]).max() > 0.3  # the joints move
 
 
+def _rollout_row_by_row(model, seq, x0, h, kp, kd, site):
+    """The reference of jaxenergy.simulate.mujoco_rollout: each row's stages in turn, one MjData
+    (the stage update of the comment above simulate.RK_C, written out)."""
+    data = mujoco.MjData(model)
+    R, L = seq["c"].shape
+    n = model.nv
+    out = {k: np.zeros((R, L) + s) for k, s in (("q", (n,)), ("v", (n,)), ("qacc", (n,)), ("tau_applied", (n,)),
+                                                 ("tool_p", (3,)), ("tool_R", (3, 3)))}
+    for r in range(R):
+        q0, v0 = x0[0][r].copy(), x0[1][r].copy()
+        aq = av = kq = kv = np.zeros(n)
+        for i in range(L):
+            c, w = seq["c"][r, i] * h[r], seq["w"][r, i] * h[r]
+            q, v = q0 + c * kq, v0 + c * kv
+            u = seq["tau"][r, i] + kp * (seq["q_p"][r, i] - q) + kd * (seq["qd_p"][r, i] - v)
+            data.qpos[:], data.qvel[:], data.ctrl[:] = q, v, u
+            mujoco.mj_forward(model, data)
+            a = data.qacc.copy()
+            for k, x in (("q", q), ("v", v), ("qacc", a), ("tau_applied", u), ("tool_p", data.site_xpos[site]),
+                         ("tool_R", data.site_xmat[site].reshape(3, 3))):
+                out[k][r, i] = x
+            aq, av = aq + w * v, av + w * a
+            if seq["end"][r, i]:
+                q0, v0, aq, av = q0 + aq, v0 + av, np.zeros(n), np.zeros(n)
+            kq, kv = v, a
+    return out
+
+
+def test_c_rollout_of_rows_together_equals_row_by_row(rng):
+    """mujoco_rollout advances every row together: its numbers equal, bit for bit, those of
+    each row simulated in turn (rows of two lengths padded with inert stages, a step split in
+    two Heun steps in one row only, its own step size per row, PD gains on), and its progress
+    counts the rows' worth of stages."""
+    model = mj_model(ur5())
+    n, site = model.nv, sim.tool_site(model)
+    seqs = []
+    for R, N in ((2, 9), (2, 6)):  # two "tasks": 2 rows of 9 plan samples, 2 of 6
+        planned = {k: rng.normal(size=(R, N, n)) for k in ("q", "qd", "tau")}
+        planned.update(stage_q=rng.normal(size=(R, N - 1, 3, n)), stage_qd=rng.normal(size=(R, N - 1, 3, n)))
+        seq, _ = sim.stage_sequence(planned, 20.0 * rng.normal(size=(R, N - 1, 3, n)), 1)
+        seqs.append(seq)
+    sim.split_step(seqs[0], 1, 6, 0.3, 0.7, *({k: rng.normal(size=n) for k in ("tau", "q_p", "qd_p")}
+                                            for _ in range(2)))
+    L = seqs[0]["c"].shape[1]
+    seq = {k: np.concatenate([sim.pad_sequence(s, L)[k] for s in seqs]) for k in seqs[0]}
+    x0 = (0.3 * rng.normal(size=(4, n)), rng.normal(size=(4, n)))
+    h, kp, kd = np.array([1e-3, 2e-3, 1e-3, 5e-4]), np.full(n, 50.0), np.full(n, 2.0)
+    done = []
+    out = sim.mujoco_rollout(model, seq, x0, h, kp, kd, site, on_row=done.append)
+    ref = _rollout_row_by_row(model, seq, x0, h, kp, kd, site)
+    assert set(out) == set(ref)
+    for k in ref:
+        assert out[k].shape == ref[k].shape and np.array_equal(out[k], ref[k]), k
+    assert done == [1, 2, 3, 4]
+    # the motion is real (the arm moves) and one row has the split step
+    assert np.abs(out["q"][:, -1] - out["q"][:, 0]).max() > 1e-3
+    assert seq["end"][1].sum() == seq["end"][0].sum() + 1
+
+
 def test_planned_energy_is_the_pipeline_energy(c_results):
     """energy_planned_J equals the pipeline's energy of the planned samples (Eq. 6) and the row's energy."""
     for r, task in zip(c_results, (TC1, TC1, TC2, TC2)):
@@ -314,7 +373,8 @@ def _xml_without_tool():
 
 def test_progress_of_each_stage(c_results):
     """verify_rows reports its stages in order, each counting the rows from 0 to all of them
-    (the C MuJoCo rollout row by row); these rows state no claims, so there is no claims stage."""
+    (the C MuJoCo rollout in rows' worth of stages); these rows state no claims, so there is no
+    claims stage."""
     calls = []
     again = vf.verify_rows(ROWS, backend="mujoco", progress=lambda *a: calls.append(a))
     assert [r["energy_rollout_J"] for r in again] == [r["energy_rollout_J"] for r in c_results]
