@@ -654,13 +654,14 @@ def mujoco_rollout(model, seq: dict, x0, h, kp, kd, site: int, on_row=None):
 def mujoco_inverse_batch(model, q, qd, qdd):
     """C MuJoCo ``mj_inverse`` over any (..., n) batch of states (numpy, float64)."""
     data = mujoco.MjData(model)
+    d_q, d_v, d_a, d_tau = data.qpos, data.qvel, data.qacc, data.qfrc_inverse  # views, taken once
     shape = q.shape
     flat = [np.asarray(x, np.float64).reshape(-1, shape[-1]) for x in (q, qd, qdd)]
     out = np.empty_like(flat[0])
-    for b in range(flat[0].shape[0]):
-        data.qpos[:], data.qvel[:], data.qacc[:] = flat[0][b], flat[1][b], flat[2][b]
+    for q_b, v_b, a_b, tau_b in zip(*flat, out):
+        d_q[:], d_v[:], d_a[:] = q_b, v_b, a_b
         mujoco.mj_inverse(model, data)
-        out[b] = data.qfrc_inverse
+        tau_b[:] = d_tau
     return out.reshape(shape)
 
 
