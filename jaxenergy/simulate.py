@@ -603,50 +603,65 @@ def mjx_inverse_batch(mx, dx, q, qd, qdd):
 # ----------------------------------------------------------------------------- C MuJoCo rollout
 
 
-def mujoco_rollout(model, seq: dict, x0, h, kp, kd, site: int, on_row=None):
+def mujoco_rollout(model, seq: dict, x0, h, kp, kd, site: int, on_row=None, lengths=None):
     """The stage sequence with C MuJoCo ``mj_forward`` in float64 (numpy).
 
     The rows advance together, one stage at a time: the stage arithmetic is one NumPy operation
     on all rows, and each row has its own ``MjData`` (a row's numbers do not depend on the rows
-    before it, a model with constraints included), written and read through views taken once.
+    before it, a model with constraints included), its input set by one ``mj_setState`` and
+    its output read through views taken once.
     Each element sees the operations of a row-by-row loop, in its order (the same numbers).
-    ``on_row(done)``, if given, is called as the stages advance with the rows' worth of stages
-    done (each count from 1 to R once when L >= R).
+    ``lengths``: None, or (R,) stages of each row before its padding (:func:`pad_sequence`),
+    which is not simulated (its outputs NaN). ``on_row(done)``, if given, is called as the
+    stages advance with the rows' worth of stages done (each count from 1 to R once when every
+    row has R stages or more).
     """
     R, L = seq["c"].shape
     n = model.nv
+    lengths = np.full(R, L) if lengths is None else np.minimum(np.asarray(lengths, int), L)
+    # the rows, longest first: those still running at a stage are the first `live`
+    order = np.argsort(-lengths, kind="stable")
+    lengths = lengths[order]
     data = [mujoco.MjData(model) for _ in range(R)]
-    views = [(d, d.qpos, d.qvel, d.ctrl, d.qacc, d.site_xpos[site], d.site_xmat[site]) for d in data]
-    out = {k: np.empty((L, R, n)) for k in ("q", "v", "qacc", "tau_applied")}
-    out["tool_p"], out["tool_R"] = np.empty((L, R, 3)), np.empty((L, R, 9))
+    views = [(d, d.qacc, d.site_xpos[site], d.site_xmat[site]) for d in data]
+    # each stage's input state [q | v | u] of every row, set in one call (mj_setState)
+    state = np.full((L, R, 3 * n), np.nan)
+    spec = int(mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL | mujoco.mjtState.mjSTATE_CTRL)
+    out = {"q": state[..., :n], "v": state[..., n:2 * n], "tau_applied": state[..., 2 * n:],
+           "qacc": np.full((L, R, n), np.nan), "tool_p": np.full((L, R, 3), np.nan), "tool_R": np.full((L, R, 9), np.nan)}
     kp, kd = np.asarray(kp, np.float64), np.asarray(kd, np.float64)
-    h = np.asarray(h, np.float64).reshape(R, 1)
+    h = np.asarray(h, np.float64)[order].reshape(R, 1)
     # x_in = x0 + (c h) k and acc += (w h) k of every stage, (L, R, 1) each
-    ch, wh = (np.asarray(seq[k], np.float64).T[:, :, None] * h for k in ("c", "w"))
-    end = np.asarray(seq["end"], bool).T
-    tau, qp, qdp = (np.asarray(seq[k], np.float64).transpose(1, 0, 2) for k in ("tau", "q_p", "qd_p"))
-    q0, v0 = (np.array(x, np.float64).reshape(R, n) for x in x0)
+    ch, wh = (np.asarray(seq[k], np.float64)[order].T[:, :, None] * h for k in ("c", "w"))
+    end = np.asarray(seq["end"], bool)[order].T
+    tau, qp, qdp = (np.asarray(seq[k], np.float64)[order].transpose(1, 0, 2) for k in ("tau", "q_p", "qd_p"))
+    q0, v0 = (np.array(x, np.float64).reshape(R, n)[order] for x in x0)
     aq, av, kq, kv = (np.zeros((R, n)) for _ in range(4))
-    reported = 0
-    for i in range(L):
-        q, v, a, u, p, rot = (out[k][i] for k in ("q", "v", "qacc", "tau_applied", "tool_p", "tool_R"))
-        np.add(q0, ch[i] * kq, out=q)
-        np.add(v0, ch[i] * kv, out=v)
-        np.add(tau[i] + kp * (qp[i] - q), kd * (qdp[i] - v), out=u)
-        for (d, d_q, d_v, d_u, d_a, d_p, d_rot), q_r, v_r, u_r, a_r, p_r, rot_r in zip(views, q, v, u, a, p, rot):
-            d_q[:], d_v[:], d_u[:] = q_r, v_r, u_r
+    steps = int(lengths[0]) if R else 0
+    running = np.count_nonzero(lengths[None, :] > np.arange(steps)[:, None], axis=1)  # rows live at each stage
+    done = R * np.cumsum(running) // max(int(lengths.sum()), 1)  # rows' worth of stages done after each
+    for i in range(steps):
+        live = int(running[i])
+        q, v, a, u, p, rot = (out[k][i, :live] for k in ("q", "v", "qacc", "tau_applied", "tool_p", "tool_R"))
+        q0, v0, aq, av, kq, kv = q0[:live], v0[:live], aq[:live], av[:live], kq[:live], kv[:live]
+        c, w = ch[i, :live], wh[i, :live]
+        np.add(q0, c * kq, out=q)
+        np.add(v0, c * kv, out=v)
+        np.add(tau[i, :live] + kp * (qp[i, :live] - q), kd * (qdp[i, :live] - v), out=u)
+        for (d, d_a, d_p, d_rot), x_r, a_r, p_r, rot_r in zip(views, state[i], a, p, rot):
+            mujoco.mj_setState(model, d, x_r, spec)
             mujoco.mj_forward(model, d)
             a_r[:], p_r[:], rot_r[:] = d_a, d_p, d_rot
-        aq, av = aq + wh[i] * v, av + wh[i] * a
-        e = end[i][:, None]
+        aq, av = aq + w * v, av + w * a
+        e = end[i, :live, None]
         if e.any():
             q0, v0 = np.where(e, q0 + aq, q0), np.where(e, v0 + av, v0)
             aq, av = np.where(e, 0.0, aq), np.where(e, 0.0, av)
         kq, kv = v, a
-        if on_row is not None and R * (i + 1) // L > reported:
-            reported = R * (i + 1) // L
-            on_row(reported)
-    out = {k: np.ascontiguousarray(x.swapaxes(0, 1)) for k, x in out.items()}
+        if on_row is not None and done[i] > (done[i - 1] if i else 0):
+            on_row(int(done[i]))
+    back = np.argsort(order, kind="stable")
+    out = {k: x.swapaxes(0, 1)[back] for k, x in out.items()}
     out["tool_R"] = out["tool_R"].reshape(R, L, 3, 3)
     return out
 

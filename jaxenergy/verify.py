@@ -532,7 +532,9 @@ def _verify(rows, robot, model, backend, dtype, feedforward, substeps, kp_a, kd_
         out = mjx_rollout(mx, dx, seq, x0, h, jnp.asarray(kp_a, jdt), jnp.asarray(kd_a, jdt), site)
         progress("rollout", R, R)
     else:
-        out = mujoco_rollout(model, seq, x0, h, kp_a, kd_a, site, on_row=lambda done: progress("rollout", done, R))
+        lengths = np.concatenate([np.full(len(idx), seqs[task]["c"].shape[1]) for task, idx in groups.items()])
+        out = mujoco_rollout(model, seq, x0, h, kp_a, kd_a, site, on_row=lambda done: progress("rollout", done, R),
+                             lengths=lengths)
     clock("rollout_s")
     # 3. inverse check on every planned sample of every row
     flat = {k: np.concatenate([plans[t][k].reshape(-1, n) for t in groups]) for k in ("q", "qd", "qdd")}

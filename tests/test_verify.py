@@ -144,8 +144,8 @@ def _rollout_row_by_row(model, seq, x0, h, kp, kd, site):
 def test_c_rollout_of_rows_together_equals_row_by_row(rng):
     """mujoco_rollout advances every row together: its numbers equal, bit for bit, those of
     each row simulated in turn (rows of two lengths padded with inert stages, a step split in
-    two Heun steps in one row only, its own step size per row, PD gains on), and its progress
-    counts the rows' worth of stages."""
+    two Heun steps in one row only, its own step size per row, PD gains on), with or without
+    the padding simulated, and its progress counts the rows' worth of stages."""
     model = mj_model(ur5())
     n, site = model.nv, sim.tool_site(model)
     seqs = []
@@ -166,6 +166,15 @@ def test_c_rollout_of_rows_together_equals_row_by_row(rng):
     assert set(out) == set(ref)
     for k in ref:
         assert out[k].shape == ref[k].shape and np.array_equal(out[k], ref[k]), k
+    assert done == [1, 2, 3, 4]
+    # the padding of the shorter rows left out: the same numbers before it, NaN in it
+    lengths = [s["c"].shape[1] for s in seqs for _ in range(2)]
+    assert lengths[2] < L
+    done = []
+    short = sim.mujoco_rollout(model, seq, x0, h, kp, kd, site, on_row=done.append, lengths=lengths)
+    for k in ref:
+        for r, m in enumerate(lengths):
+            assert np.array_equal(short[k][r, :m], ref[k][r, :m]) and np.isnan(short[k][r, m:]).all(), (k, r)
     assert done == [1, 2, 3, 4]
     # the motion is real (the arm moves) and one row has the split step
     assert np.abs(out["q"][:, -1] - out["q"][:, 0]).max() > 1e-3
