@@ -186,10 +186,10 @@ def paper_figures(series: dict, out: str, fmt: str = "png") -> list:
 
 
 class BackgroundFigures:
-    """:func:`paper_figures` in one background thread, a test case at a time (:meth:`add`), so
-    that the drawing runs while the caller waits on XLA, MuJoCo or the disk (matplotlib holds
-    the GIL only while it runs Python). The thread imports matplotlib first. :meth:`result`
-    waits for every figure and raises what the drawing raised."""
+    """:func:`paper_figures` in one background thread (each :meth:`add` in turn), so that the
+    drawing runs while the caller waits on XLA, MuJoCo or the disk (matplotlib holds the GIL
+    only while it runs Python). The thread imports matplotlib first. :meth:`result` waits for
+    every figure and raises what the drawing raised."""
 
     def __init__(self, out: str, fmt: str = "png"):
         if fmt not in FORMATS:

@@ -307,8 +307,8 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
       cases, objectives, profiles: subsets of the study (default: all 20 optimisations).
       opt, options: optimiser and energy-model settings (part of each row's cache key).
       figures: also write the figures (matplotlib, Agg) of the cases in ``figure_cases``
-        (default test case 1, as in the paper; test case 2 adds ``*_tc2.png``), each case's
-        drawn in a background thread once its series is known, while the study goes on
+        (default test case 1, as in the paper; test case 2 adds ``*_tc2.png``), drawn in a
+        background thread while the rows are verified
         (:class:`jaxenergy.figures.BackgroundFigures`).
       figure_format: their file format, one of :data:`jaxenergy.figures.FORMATS` (``"png"``,
         the default; ``"svg"`` or ``"pdf"``: vector), checked before any work.
@@ -336,9 +336,6 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
             prepare_verification(robot, task, tuple(sorted({"none", *profiles})),
                                  max([prof.n_params(task, p) for p in profiles] + [1]),
                                  1 + len(objectives) * len(profiles), options)
-    # the figures, drawn in a background thread as their series come (BackgroundFigures)
-    drawing = (BackgroundFigures(out, figure_format) if figures and "energy" in objectives
-               and "trapezoidal" in profiles and any(c in figure_cases for c in cases) else None)
     rows = []
     series = {}
     timing = {"cases": {}}
@@ -421,10 +418,13 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
                 np.savez(buf, **data)
                 atomic_write(spath, buf.getvalue(), mode="wb")
             series[case] = data
-            if drawing is not None:
-                drawing.add({case: data})
         timing["cases"][case] = time.perf_counter() - t_case
     timing["optimise_s"] = time.perf_counter() - t_start
+    # the figures, drawn in a background thread while the rows are verified (BackgroundFigures)
+    drawing = None
+    if figures and series:
+        drawing = BackgroundFigures(out, figure_format)
+        drawing.add(series)
     for r in rows if not is_zero(tool) else ():  # the robot the rows were planned with
         r["tool"] = tool_to_dict(tool)
         add_payload_check(r.get("limits"), robot, tool.payload)
