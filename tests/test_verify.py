@@ -446,3 +446,17 @@ def test_mjx_rollout_float32():
         assert r["max_tracking_error_rad"] < 1e-4
         assert r["max_path_deviation_mm"] < 0.05
         assert r["energy_rel_error"] < 1e-3
+
+
+def test_claims_of_a_task_in_one_call_equal_those_of_each_profile():
+    """recompute_claims of rows of several profiles (one call of the exact kernel with the
+    nominal, as check_claims runs a task's rows) equals, value for value, its calls per
+    profile; a profile list of the wrong length is refused."""
+    params = [[0.2, -0.2, 4.9, 4.5], [0.1, 4.8], [0.3, 4.6]]
+    profiles = ["poly5", "constant", "constant"]
+    together = vf.recompute_claims(TC1, profiles, params)
+    apart = [*vf.recompute_claims(TC1, "poly5", params[:1]), *vf.recompute_claims(TC1, "constant", params[1:])]
+    assert together == apart
+    assert together[0]["energy_J"] > 0 and together[0]["energy_J"] != together[1]["energy_J"]
+    with pytest.raises(JaxEnergyError, match="2 profile kinds for 3 parameter rows: expected one per row"):
+        vf.recompute_claims(TC1, profiles[:2], params)
