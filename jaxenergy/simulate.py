@@ -603,51 +603,80 @@ def mjx_inverse_batch(mx, dx, q, qd, qdd):
 # ----------------------------------------------------------------------------- C MuJoCo rollout
 
 
-def mujoco_rollout(model, seq: dict, x0, h, kp, kd, site: int, on_row=None):
-    """The stage sequence with C MuJoCo ``mj_forward`` in float64, row after row (numpy);
-    ``on_row(done)``, if given, is called after each row with the count of rows done."""
-    data = mujoco.MjData(model)
+def mujoco_rollout(model, seq: dict, x0, h, kp, kd, site: int, on_row=None, lengths=None):
+    """The stage sequence with C MuJoCo ``mj_forward`` in float64 (numpy).
+
+    The rows advance together, one stage at a time: the stage arithmetic is one NumPy operation
+    on all rows, and each row has its own ``MjData`` (a row's numbers do not depend on the rows
+    before it, a model with constraints included), its input set by one ``mj_setState`` and
+    its output read through views taken once.
+    Each element sees the operations of a row-by-row loop, in its order (the same numbers).
+    ``lengths``: None, or (R,) stages of each row before its padding (:func:`pad_sequence`),
+    which is not simulated (its outputs NaN). ``on_row(done)``, if given, is called as the
+    stages advance with the rows' worth of stages done (each count from 1 to R once when every
+    row has R stages or more).
+    """
     R, L = seq["c"].shape
     n = model.nv
-    out = {k: np.zeros((R, L, n)) for k in ("q", "v", "qacc", "tau_applied")}
-    out["tool_p"], out["tool_R"] = np.zeros((R, L, 3)), np.zeros((R, L, 3, 3))
+    lengths = np.full(R, L) if lengths is None else np.minimum(np.asarray(lengths, int), L)
+    # the rows, longest first: those still running at a stage are the first `live`
+    order = np.argsort(-lengths, kind="stable")
+    lengths = lengths[order]
+    data = [mujoco.MjData(model) for _ in range(R)]
+    views = [(d, d.qacc, d.site_xpos[site], d.site_xmat[site]) for d in data]
+    # each stage's input state [q | v | u] of every row, set in one call (mj_setState)
+    state = np.full((L, R, 3 * n), np.nan)
+    spec = int(mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL | mujoco.mjtState.mjSTATE_CTRL)
+    out = {"q": state[..., :n], "v": state[..., n:2 * n], "tau_applied": state[..., 2 * n:],
+           "qacc": np.full((L, R, n), np.nan), "tool_p": np.full((L, R, 3), np.nan), "tool_R": np.full((L, R, 9), np.nan)}
     kp, kd = np.asarray(kp, np.float64), np.asarray(kd, np.float64)
-    for r in range(R):
-        hr = float(h[r])
-        q0, v0 = np.array(x0[0][r], np.float64), np.array(x0[1][r], np.float64)
-        aq, av, kq, kv = (np.zeros(n) for _ in range(4))
-        tau, qp, qdp = (np.asarray(seq[k][r], np.float64) for k in ("tau", "q_p", "qd_p"))
-        c, w, end = seq["c"][r], seq["w"][r], seq["end"][r]
-        for i in range(L):
-            q = q0 + c[i] * hr * kq
-            v = v0 + c[i] * hr * kv
-            u = tau[i] + kp * (qp[i] - q) + kd * (qdp[i] - v)
-            data.qpos[:], data.qvel[:], data.ctrl[:] = q, v, u
-            mujoco.mj_forward(model, data)
-            a = data.qacc.copy()
-            out["q"][r, i], out["v"][r, i], out["qacc"][r, i], out["tau_applied"][r, i] = q, v, a, u
-            out["tool_p"][r, i] = data.site_xpos[site]
-            out["tool_R"][r, i] = data.site_xmat[site].reshape(3, 3)
-            aq, av = aq + w[i] * hr * v, av + w[i] * hr * a
-            if end[i]:
-                q0, v0 = q0 + aq, v0 + av
-                aq, av = np.zeros(n), np.zeros(n)
-            kq, kv = v, a
-        if on_row is not None:
-            on_row(r + 1)
+    h = np.asarray(h, np.float64)[order].reshape(R, 1)
+    # x_in = x0 + (c h) k and acc += (w h) k of every stage, (L, R, 1) each
+    ch, wh = (np.asarray(seq[k], np.float64)[order].T[:, :, None] * h for k in ("c", "w"))
+    end = np.asarray(seq["end"], bool)[order].T
+    tau, qp, qdp = (np.asarray(seq[k], np.float64)[order].transpose(1, 0, 2) for k in ("tau", "q_p", "qd_p"))
+    q0, v0 = (np.array(x, np.float64).reshape(R, n)[order] for x in x0)
+    aq, av, kq, kv = (np.zeros((R, n)) for _ in range(4))
+    steps = int(lengths[0]) if R else 0
+    running = np.count_nonzero(lengths[None, :] > np.arange(steps)[:, None], axis=1)  # rows live at each stage
+    done = R * np.cumsum(running) // max(int(lengths.sum()), 1)  # rows' worth of stages done after each
+    for i in range(steps):
+        live = int(running[i])
+        q, v, a, u, p, rot = (out[k][i, :live] for k in ("q", "v", "qacc", "tau_applied", "tool_p", "tool_R"))
+        q0, v0, aq, av, kq, kv = q0[:live], v0[:live], aq[:live], av[:live], kq[:live], kv[:live]
+        c, w = ch[i, :live], wh[i, :live]
+        np.add(q0, c * kq, out=q)
+        np.add(v0, c * kv, out=v)
+        np.add(tau[i, :live] + kp * (qp[i, :live] - q), kd * (qdp[i, :live] - v), out=u)
+        for (d, d_a, d_p, d_rot), x_r, a_r, p_r, rot_r in zip(views, state[i], a, p, rot):
+            mujoco.mj_setState(model, d, x_r, spec)
+            mujoco.mj_forward(model, d)
+            a_r[:], p_r[:], rot_r[:] = d_a, d_p, d_rot
+        aq, av = aq + w * v, av + w * a
+        e = end[i, :live, None]
+        if e.any():
+            q0, v0 = np.where(e, q0 + aq, q0), np.where(e, v0 + av, v0)
+            aq, av = np.where(e, 0.0, aq), np.where(e, 0.0, av)
+        kq, kv = v, a
+        if on_row is not None and done[i] > (done[i - 1] if i else 0):
+            on_row(int(done[i]))
+    back = np.argsort(order, kind="stable")
+    out = {k: x.swapaxes(0, 1)[back] for k, x in out.items()}
+    out["tool_R"] = out["tool_R"].reshape(R, L, 3, 3)
     return out
 
 
 def mujoco_inverse_batch(model, q, qd, qdd):
     """C MuJoCo ``mj_inverse`` over any (..., n) batch of states (numpy, float64)."""
     data = mujoco.MjData(model)
+    d_q, d_v, d_a, d_tau = data.qpos, data.qvel, data.qacc, data.qfrc_inverse  # views, taken once
     shape = q.shape
     flat = [np.asarray(x, np.float64).reshape(-1, shape[-1]) for x in (q, qd, qdd)]
     out = np.empty_like(flat[0])
-    for b in range(flat[0].shape[0]):
-        data.qpos[:], data.qvel[:], data.qacc[:] = flat[0][b], flat[1][b], flat[2][b]
+    for q_b, v_b, a_b, tau_b in zip(*flat, out):
+        d_q[:], d_v[:], d_a[:] = q_b, v_b, a_b
         mujoco.mj_inverse(model, data)
-        out[b] = data.qfrc_inverse
+        tau_b[:] = d_tau
     return out.reshape(shape)
 
 
