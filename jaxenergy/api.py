@@ -9,6 +9,7 @@ deprecated aliases (CHANGELOG.md).
 
 from __future__ import annotations
 
+import concurrent.futures
 import functools
 import importlib
 import inspect
@@ -48,31 +49,56 @@ def _compiled(fn):
     its default filled in: a call that omits ``options`` and one that passes the default share
     one compilation (``jax.jit`` alone keys them apart). Where the program cache is on
     (:func:`jaxenergy.programs.cache_dir`), the program comes from it: a later process skips
-    the tracing."""
+    the tracing; ``.prepare(*args)`` reads and lowers a program the cache holds and starts its
+    compilation (a load from XLA's cache) in the background
+    (:func:`jaxenergy.programs.in_background`); the call of those shapes waits for it."""
     jitted = jax.jit(fn, static_argnames=_STATIC)
     signature = inspect.signature(fn)
+    name = f"api.{fn.__name__}"
     kept: dict = {}
+
+    def bind(args, kwargs):
+        bound = signature.bind(*args, **kwargs)
+        bound.apply_defaults()
+        return bound.arguments
+
+    def request(arguments, folder):
+        static = tuple(arguments[k] for k in _STATIC)
+        names = [k for k in arguments if k not in _STATIC]
+        dynamic = tuple(arguments[k] for k in names)
+        key = (folder, static, jax.tree_util.tree_structure(dynamic), programs.leaf_signature(dynamic))
+        return key, static, names, dynamic
+
+    def lowered(static, names, dynamic, folder):
+        def traced(*dyn):
+            return fn(**dict(zip(names, dyn)), **dict(zip(_STATIC, static)))
+
+        return programs.lowered_program(name, traced, dynamic, folder, repr(static))[:2]
 
     @functools.wraps(fn)
     def call(*args, **kwargs):
-        bound = signature.bind(*args, **kwargs)
-        bound.apply_defaults()
+        arguments = bind(args, kwargs)
         folder = programs.cache_dir()
         if folder is None:
-            return jitted(**bound.arguments)
-        static = tuple(bound.arguments[k] for k in _STATIC)
-        names = [k for k in bound.arguments if k not in _STATIC]
-        dynamic = tuple(bound.arguments[k] for k in names)
-        key = (static, jax.tree_util.tree_structure(dynamic),
-               programs.leaf_signature(dynamic))
-        if key not in kept:
-            def traced(*dyn):
-                return fn(**dict(zip(names, dyn)), **dict(zip(_STATIC, static)))
+            return jitted(**arguments)
+        key, static, names, dynamic = request(arguments, folder)
+        made = kept.get(key)
+        if made is None:
+            made = kept[key] = programs.compile_lowered(*lowered(static, names, dynamic, folder))
+        elif isinstance(made, concurrent.futures.Future):
+            made = kept[key] = made.result()
+        return made(*dynamic)
 
-            kept[key] = programs.compiled_program(f"api.{fn.__name__}", traced, dynamic, folder, repr(static))[0]
-        return kept[key](*dynamic)
+    def prepare(*args, **kwargs) -> None:
+        folder = programs.cache_dir()
+        if folder is None:
+            return
+        key, static, names, dynamic = request(bind(args, kwargs), folder)
+        if key not in kept and programs.has_entry(name, dynamic, repr(static)):  # read and lowered here
+            kept[key] = programs.in_background(programs.compile_lowered, *lowered(static, names, dynamic, folder))
 
     call.jitted = jitted
+    call.prepare = prepare
     return call
 
 
@@ -142,12 +168,28 @@ def evaluate(task: Task, profile: str = "none", params=(), *, robot: Robot | Non
       params; ``q0`` and ``ik_start`` its start), with its report in ``.limits`` (and the
       physical check, the RMS torques) when ``limits=True``.
     """
+    kernel, args = _evaluation(task, profile, params, robot, energy, limits, singularity_threshold)
+    return kernel(*args)
+
+
+def _evaluation(task, profile, params, robot, energy, limits, singularity_threshold):
+    """(kernel, arguments) of :func:`evaluate`: the inputs validated and on the device."""
     robot = default_robot(robot)
     arr = jax.device_put(check_params(task, profile, params))  # as jnp.asarray, no compile
     if limits:
         threshold = singularity_threshold_of(robot) if singularity_threshold is None else singularity_threshold
-        return _with_limits(robot, arr, task, profile, energy, _threshold(threshold))
-    return _evaluate(robot, arr, task, profile, energy)
+        return _with_limits, (robot, arr, task, profile, energy, _threshold(threshold))
+    return _evaluate, (robot, arr, task, profile, energy)
+
+
+def prepare_evaluate(task: Task, profile: str = "none", params=(), *, robot: Robot | None = None,
+                     energy: EnergyOptions = EnergyOptions(), limits: bool = False,
+                     singularity_threshold: float | None = None) -> None:
+    """Start loading the program of :func:`evaluate` for these arguments (the same arguments)
+    in a background thread, where the program cache holds it: the work before the call (a
+    command's pre-flight) hides the load, and the call waits for what is left. Else a no-op."""
+    kernel, args = _evaluation(task, profile, params, robot, energy, limits, singularity_threshold)
+    kernel.prepare(*args)
 
 
 def time_series(task: Task, profile: str = "none", params=(), *, robot: Robot | None = None,

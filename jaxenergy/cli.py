@@ -111,10 +111,8 @@ def int_argument(text: str, minimum: int, expected: str) -> int:
 def prepare_task(spec: str, profile: str | None = None, params=None, robot=None):
     """Resolve and check a task before any evaluation or optimisation; returns the Task.
 
-    Order (cheapest first, all before tracing): the task file's rules
-    (:func:`jaxenergy.taskfile.resolve_task`); the profile name and, when ``params`` is
-    given, their count, finiteness and bounds (:func:`jaxenergy.taskfile.check_profile_params`);
-    then reachability of the nominal path and of the bound box on ``robot`` (default UR5;
+    Order (cheapest first, all before tracing): :func:`checked_task`, then reachability of the
+    nominal path and of the bound box on ``robot`` (default UR5;
     :func:`jaxenergy.reach.check_reachable`, a small compiled IK check).
 
     Raises:
@@ -122,6 +120,16 @@ def prepare_task(spec: str, profile: str | None = None, params=None, robot=None)
     """
     from jaxenergy.reach import check_reachable
     from jaxenergy.robot import default_robot
+
+    task = checked_task(spec, profile, params)
+    check_reachable(default_robot(robot), task)
+    return task
+
+
+def checked_task(spec: str, profile: str | None = None, params=None):
+    """The task of ``spec`` checked in Python: the task file's rules
+    (:func:`jaxenergy.taskfile.resolve_task`); the profile name and, when ``params`` is given,
+    their count, finiteness and bounds (:func:`jaxenergy.taskfile.check_profile_params`)."""
     from jaxenergy.taskfile import check_profile_name, check_profile_params, resolve_task
 
     task = resolve_task(spec)
@@ -129,7 +137,6 @@ def prepare_task(spec: str, profile: str | None = None, params=None, robot=None)
         check_profile_name(profile)
         if params is not None:
             check_profile_params(task, profile, params)
-    check_reachable(default_robot(robot), task)
     return task
 
 
@@ -532,21 +539,24 @@ def report_motion(args, out: dict, robot, tool, energy, heading: str, lines, lin
 def cmd_evaluate(args) -> int:
     import numpy as np
 
-    from jaxenergy.api import evaluate
+    from jaxenergy import api
     from jaxenergy.electrical import EnergyOptions
     from jaxenergy.limits import singularity_threshold
     from jaxenergy.profiles import nominal_params
+    from jaxenergy.reach import check_reachable
     from jaxenergy.results import figures_to_json
 
     params = args.params  # a list of floats (floats_argument) or None
     robot, tool = tool_robot(robot_argument(args.robot), args)
-    task = prepare_task(args.task, args.profile, params, robot=robot)
+    task = checked_task(args.task, args.profile, params)
     if params is None:
         params = nominal_params(task, args.profile)
     threshold = singularity_threshold(robot) if args.singularity_threshold is None else args.singularity_threshold
     options = EnergyOptions(mode=args.energy_mode, return_efficiency=args.return_efficiency)
-    rec = evaluate(task, args.profile, params, robot=robot, energy=options, limits=True,
-                   singularity_threshold=threshold)
+    request = dict(robot=robot, energy=options, limits=True, singularity_threshold=threshold)
+    api.prepare_evaluate(task, args.profile, params, **request)  # a kept program loads during the pre-flight
+    check_reachable(robot, task)  # prepare_task's pre-flight
+    rec = api.evaluate(task, args.profile, params, **request)
     fig, start = figures_to_json(rec), np.asarray(rec.ik_start)   # the record's keys, its grid and start
     out = {"task": task.name, **{k: fig[k] for k in ("energy_J", "manipulability_index", "inverse_manipulability_s",
                                                      "min_manipulability")},

@@ -173,10 +173,20 @@ def _export(fn: Callable, leaves, in_tree):
     return exp, out_tree[0]
 
 
+def _entry_path(name: str, args, cache_dir: str, static) -> str:
+    return os.path.join(cache_dir, program_key(name, args, static) + ".prog")
+
+
+def has_entry(name: str, args, static=()) -> bool:
+    """Whether the program cache holds an entry of ``name`` for arguments shaped like ``args``
+    (its checksum is verified when it is read)."""
+    return _DIR is not None and os.path.exists(_entry_path(name, args, _DIR, static))
+
+
 def _entry(name: str, fn: Callable, args, cache_dir: str, static):
     """(exported, out_tree, loaded) for ``fn`` at ``args``' shapes: read, or exported and written."""
     leaves, in_tree = jax.tree_util.tree_flatten(args)
-    path = os.path.join(cache_dir, program_key(name, args, static) + ".prog")
+    path = _entry_path(name, args, cache_dir, static)
     entry = _read(path)
     for c in _COUNTERS:
         c.loaded += entry is not None
@@ -219,13 +229,27 @@ def load_or_export(name: str, fn: Callable, args, cache_dir: str | None, static=
 def compiled_program(name: str, fn: Callable, args, cache_dir: str, static=()) -> tuple[Callable, bool]:
     """:func:`load_or_export`, compiled ahead of time for exactly ``args``' shapes (XLA's own
     persistent cache, where enabled, serves the compilation)."""
+    lowered, out_tree, loaded = lowered_program(name, fn, args, cache_dir, static)
+    return compile_lowered(lowered, out_tree), loaded
+
+
+def lowered_program(name: str, fn: Callable, args, cache_dir: str, static=()):
+    """``(lowered, out_tree, loaded)``: the first half of :func:`compiled_program`, the
+    program read (or exported) and lowered for ``args``' shapes; :func:`compile_lowered`
+    makes the callable (XLA compiles, or loads from its cache, without the GIL: a thread
+    of :func:`in_background` can do it while the caller works)."""
     exp, out_tree, loaded = _entry(name, fn, args, cache_dir, static)
     leaves = jax.tree_util.tree_leaves(args)
     with _lapack_only_if_called(exp):
         lowered = jax.jit(exp.call).lower(*_specs(leaves))
+    return lowered, out_tree, loaded
+
+
+def compile_lowered(lowered, out_tree) -> Callable:
+    """The callable of a :func:`lowered_program`: compiled, pytrees in and out."""
     with _always_to_xla_cache():
         compiled = lowered.compile()
-    return _unflattening(compiled, out_tree), loaded
+    return _unflattening(compiled, out_tree)
 
 
 def _always_to_xla_cache():
@@ -273,13 +297,19 @@ def prepare(name: str, fn: Callable, args, static=()) -> None:
     compile overlaps the caller's next work; the first :func:`run` of those shapes waits for
     what is left, and a compile error surfaces there. Only where the cache is on (else a no-op:
     ``run`` traces with ``jax.jit``)."""
-    global _POOL
     key = _run_key(name, args, static)
     if _DIR is None or key in _RUN:
         return
+    _RUN[key] = in_background(_program, name, fn, args, static)
+
+
+def in_background(fn: Callable, *args) -> concurrent.futures.Future:
+    """``fn(*args)`` in the thread of :func:`prepare`'s compilations (made on first use), one
+    at a time in the order submitted; the Future's ``result()`` waits and re-raises."""
+    global _POOL
     if _POOL is None:
         _POOL = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="jaxenergy-programs")
-    _RUN[key] = _POOL.submit(_program, name, fn, args, static)
+    return _POOL.submit(fn, *args)
 
 
 _SKIP_LAPACK = threading.local()
@@ -407,4 +437,5 @@ if os.environ.get("JAXENERGY_COMPILE_REPORT"):  # a debug option of the process,
     _report_at_exit(os.environ["JAXENERGY_COMPILE_REPORT"])
 
 
-__all__ = ["leaf_signature", "set_cache_dir", "cache_dir", "load_or_export", "compiled_program", "run", "prepare", "program_key", "package_fingerprint", "cached_array", "CompileCounter"]
+__all__ = ["leaf_signature", "set_cache_dir", "cache_dir", "has_entry", "load_or_export", "compiled_program",
+           "lowered_program", "compile_lowered", "run", "prepare", "in_background", "program_key", "package_fingerprint", "cached_array", "CompileCounter"]
