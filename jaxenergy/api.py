@@ -49,9 +49,9 @@ def _compiled(fn):
     its default filled in: a call that omits ``options`` and one that passes the default share
     one compilation (``jax.jit`` alone keys them apart). Where the program cache is on
     (:func:`jaxenergy.programs.cache_dir`), the program comes from it: a later process skips
-    the tracing; ``.prepare(*args)`` reads and lowers a program the cache holds and starts its
-    compilation (a load from XLA's cache) in the background
-    (:func:`jaxenergy.programs.in_background`); the call of those shapes waits for it."""
+    the tracing and the compilation; ``.prepare(*args)`` reads a program the cache holds and
+    starts loading its executable in the background (:func:`jaxenergy.programs.in_background`);
+    the call of those shapes waits for it."""
     jitted = jax.jit(fn, static_argnames=_STATIC)
     signature = inspect.signature(fn)
     name = f"api.{fn.__name__}"
@@ -69,11 +69,11 @@ def _compiled(fn):
         key = (folder, static, jax.tree_util.tree_structure(dynamic), programs.leaf_signature(dynamic))
         return key, static, names, dynamic
 
-    def lowered(static, names, dynamic, folder):
+    def exported(static, names, dynamic, folder):
         def traced(*dyn):
             return fn(**dict(zip(names, dyn)), **dict(zip(_STATIC, static)))
 
-        return programs.lowered_program(name, traced, dynamic, folder, repr(static))[:2]
+        return programs.exported_program(name, traced, dynamic, folder, repr(static))[:2]
 
     @functools.wraps(fn)
     def call(*args, **kwargs):
@@ -84,7 +84,7 @@ def _compiled(fn):
         key, static, names, dynamic = request(arguments, folder)
         made = kept.get(key)
         if made is None:
-            made = kept[key] = programs.compile_lowered(*lowered(static, names, dynamic, folder))
+            made = kept[key] = programs.executable(name, *exported(static, names, dynamic, folder), dynamic, folder)
         elif isinstance(made, concurrent.futures.Future):
             made = kept[key] = made.result()
         return made(*dynamic)
@@ -94,8 +94,9 @@ def _compiled(fn):
         if folder is None:
             return
         key, static, names, dynamic = request(bind(args, kwargs), folder)
-        if key not in kept and programs.has_entry(name, dynamic, repr(static)):  # read and lowered here
-            kept[key] = programs.in_background(programs.compile_lowered, *lowered(static, names, dynamic, folder))
+        if key not in kept and programs.has_entry(name, dynamic, repr(static)):  # read here, loaded there
+            kept[key] = programs.in_background(programs.executable, name, *exported(static, names, dynamic, folder),
+                                               dynamic, folder)
 
     call.jitted = jitted
     call.prepare = prepare

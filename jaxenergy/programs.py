@@ -227,29 +227,114 @@ def load_or_export(name: str, fn: Callable, args, cache_dir: str | None, static=
 
 
 def compiled_program(name: str, fn: Callable, args, cache_dir: str, static=()) -> tuple[Callable, bool]:
-    """:func:`load_or_export`, compiled ahead of time for exactly ``args``' shapes (XLA's own
-    persistent cache, where enabled, serves the compilation)."""
-    lowered, out_tree, loaded = lowered_program(name, fn, args, cache_dir, static)
-    return compile_lowered(lowered, out_tree), loaded
+    """:func:`load_or_export`, compiled ahead of time for exactly ``args``' shapes: the two
+    halves :func:`exported_program` and :func:`executable` (the executable kept in the cache
+    folder too, so that a later process neither traces, nor lowers, nor compiles)."""
+    exp, out_tree, loaded = exported_program(name, fn, args, cache_dir, static)
+    return executable(name, exp, out_tree, args, cache_dir), loaded
 
 
-def lowered_program(name: str, fn: Callable, args, cache_dir: str, static=()):
-    """``(lowered, out_tree, loaded)``: the first half of :func:`compiled_program`, the
-    program read (or exported) and lowered for ``args``' shapes; :func:`compile_lowered`
-    makes the callable (XLA compiles, or loads from its cache, without the GIL: a thread
-    of :func:`in_background` can do it while the caller works)."""
-    exp, out_tree, loaded = _entry(name, fn, args, cache_dir, static)
-    leaves = jax.tree_util.tree_leaves(args)
+def exported_program(name: str, fn: Callable, args, cache_dir: str, static=()):
+    """``(exported, out_tree, loaded)``: the entry of ``fn`` at ``args``' shapes read, or traced,
+    exported and written (``loaded``: read)."""
+    return _entry(name, fn, args, cache_dir, static)
+
+
+EXE_MAGIC = b"jaxenergy-executable\n"
+
+
+def _executable_path(name: str, exp, args, cache_dir: str) -> str:
+    """The entry of an exported program's executable: keyed by the exported module itself (a
+    package change that leaves the program as it was keeps it) and its calling convention,
+    the arguments' signature, and what XLA's own cache keys a compilation by besides the
+    module: jaxlib, the backend and its version, the devices, ``XLA_FLAGS`` (an exported
+    program read back has lost its inputs' weak types: the signature says them)."""
+    import jaxlib
+
+    device = jax.devices()[0]
+    parts = [SCHEMA, name, repr(leaf_signature(args)),
+             repr(([(a.shape, str(a.dtype)) for a in (*exp.in_avals, *exp.out_avals)], exp.module_kept_var_idx,
+                   exp.calling_convention_version, exp.platforms, exp.nr_devices, exp.ordered_effects)),
+             jax.__version__, jaxlib.__version__, device.client.platform, device.client.platform_version,
+             str(jax.device_count()), str(device.id), os.environ.get("XLA_FLAGS", ""),
+             str(bool(jax.config.jax_enable_x64))]
+    h = hashlib.sha256("\0".join(parts).encode() + b"\0")
+    h.update(bytes(exp.mlir_module_serialized))
+    return os.path.join(cache_dir, h.hexdigest()[:32] + ".exe")
+
+
+def _read_executable(path: str):
+    """The compiled program of an executable entry, or None when absent, corrupt or not loadable."""
+    body = _read_checked(path, EXE_MAGIC)
+    if body is None:
+        return None
+    try:
+        from jax.experimental import serialize_executable
+
+        n = int.from_bytes(body[:8], "little")
+        in_tree, out_tree = pickle.loads(body[8:8 + n])
+        return serialize_executable.deserialize_and_load(body[8 + n:], in_tree, out_tree)
+    except Exception as e:  # noqa: BLE001 - a bad entry of any kind is rebuilt
+        log.debug("executable %s not loadable (%s): compiled again", path, e)
+        return None
+
+
+def executable(name: str, exp, out_tree, args, cache_dir: str) -> Callable:
+    """The callable (pytrees in and out) of an :func:`exported_program` for ``args``' shapes:
+    its executable read from the cache folder, else compiled and written there. Loading an
+    executable runs without the GIL (XLA rebuilds it), so an :func:`in_background` thread can
+    do it while the caller works."""
+    path = _executable_path(name, exp, args, cache_dir)
+    compiled = _read_executable(path)
+    for c in _COUNTERS:
+        c.executables += compiled is not None
+    if compiled is None:
+        compiled = _compile(exp, args, path)
+    return _unflattening(compiled, out_tree)
+
+
+def _compile(exp, args, path: str):
+    """Compile an exported program and keep its executable at ``path``. Only an executable
+    compiled here is written: one that XLA's persistent cache served serializes without its
+    machine code (jaxlib 0.10; loading it fails), and the program's jit is named for kept
+    programs so that XLA's cache holds none written before the executables were kept."""
+    def kept_program(*leaves):
+        return exp.call(*leaves)
+
     with _lapack_only_if_called(exp):
-        lowered = jax.jit(exp.call).lower(*_specs(leaves))
-    return lowered, out_tree, loaded
-
-
-def compile_lowered(lowered, out_tree) -> Callable:
-    """The callable of a :func:`lowered_program`: compiled, pytrees in and out."""
+        lowered = jax.jit(kept_program).lower(*_specs(jax.tree_util.tree_leaves(args)))
+    hits = _hits_in_this_thread()
     with _always_to_xla_cache():
         compiled = lowered.compile()
-    return _unflattening(compiled, out_tree)
+    if _hits_in_this_thread() == hits:
+        try:
+            from jax.experimental import serialize_executable
+
+            blob, in_tree, out_tree = serialize_executable.serialize(compiled)
+            trees = pickle.dumps((in_tree, out_tree))
+            _write_checked(path, EXE_MAGIC, len(trees).to_bytes(8, "little") + trees + blob)
+        except Exception as e:  # noqa: BLE001 - not kept: the next process compiles (or XLA's cache serves) it
+            log.debug("executable %s not written (%s)", path, e)
+    return compiled
+
+
+_HITS = threading.local()
+_WATCHING = False
+
+
+def _on_hit(name: str, **_):
+    if name == "/jax/compilation_cache/cache_hits":
+        _HITS.n = getattr(_HITS, "n", 0) + 1
+
+
+def _hits_in_this_thread() -> int:
+    """XLA persistent-cache hits of this thread so far (JAX records the event in the thread
+    that compiles)."""
+    global _WATCHING
+    if not _WATCHING:
+        jax.monitoring.register_event_listener(_on_hit)
+        _WATCHING = True
+    return getattr(_HITS, "n", 0)
 
 
 def _always_to_xla_cache():
@@ -379,6 +464,7 @@ class CompileCounter:
         self.cache_hits = 0
         self.loaded = 0
         self.exported = 0
+        self.executables = 0
         self.seconds = {"trace": 0.0, "lower": 0.0, "compile": 0.0}
 
     def __enter__(self):
@@ -392,7 +478,7 @@ class CompileCounter:
 
     def as_dict(self) -> dict:
         return {"programs": self.programs, "cache_hits": self.cache_hits, "loaded": self.loaded,
-                "exported": self.exported,
+                "exported": self.exported, "executables": self.executables,
                 **{f"{k}_s": round(v, 3) for k, v in self.seconds.items()}}
 
 
@@ -438,4 +524,4 @@ if os.environ.get("JAXENERGY_COMPILE_REPORT"):  # a debug option of the process,
 
 
 __all__ = ["leaf_signature", "set_cache_dir", "cache_dir", "has_entry", "load_or_export", "compiled_program",
-           "lowered_program", "compile_lowered", "run", "prepare", "in_background", "program_key", "package_fingerprint", "cached_array", "CompileCounter"]
+           "exported_program", "executable", "run", "prepare", "in_background", "program_key", "package_fingerprint", "cached_array", "CompileCounter"]
