@@ -245,7 +245,8 @@ EXE_MAGIC = b"jaxenergy-executable\n"
 
 def _executable_path(name: str, exp, args, cache_dir: str) -> str:
     """The entry of an exported program's executable: keyed by the exported module itself (a
-    package change that leaves the program as it was keeps it) and its calling convention,
+    package change that leaves the program and its source lines as they were keeps it), its
+    calling convention,
     the arguments' signature, and what XLA's own cache keys a compilation by besides the
     module: jaxlib, the backend and its version, the devices, ``XLA_FLAGS`` (an exported
     program read back has lost its inputs' weak types: the signature says them)."""
@@ -285,6 +286,10 @@ def executable(name: str, exp, out_tree, args, cache_dir: str) -> Callable:
     executable runs without the GIL (XLA rebuilds it), so an :func:`in_background` thread can
     do it while the caller works."""
     path = _executable_path(name, exp, args, cache_dir)
+    if _calls_lapack(bytes(exp.mlir_module_serialized)):  # the set-up lowering does (_lapack_only_if_called)
+        from jax._src.export import _export as X
+
+        X._ensure_backends_initialized(exp.platforms)
     compiled = _read_executable(path)
     for c in _COUNTERS:
         c.executables += compiled is not None

@@ -111,7 +111,7 @@ def test_engine_kernels_from_the_program_cache_equal_the_traced_ones(tmp_path, m
     folder = tmp_path / "programs"
     monkeypatch.setattr(programs, "_DIR", str(folder))
     cold = figures()
-    [entry] = os.listdir(folder)
+    [entry] = [n for n in os.listdir(folder) if n.endswith(".prog")]  # and its executable, unless XLA's cache served it
     warm = figures()
     (folder / entry).write_bytes(b"corrupt")
     rebuilt = figures()
@@ -120,7 +120,8 @@ def test_engine_kernels_from_the_program_cache_equal_the_traced_ones(tmp_path, m
         for a, b in zip(plain, other):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert np.all(np.isfinite(plain.energy)) and plain.energy.min() > 10.0  # real motions, tens of J
-    assert os.listdir(folder) == [entry] and (folder / entry).read_bytes() != b"corrupt"
+    assert [n for n in os.listdir(folder) if n.endswith(".prog")] == [entry]
+    assert (folder / entry).read_bytes() != b"corrupt"
 
 
 def test_api_evaluate_through_the_program_cache_keeps_dtypes_and_values(tmp_path, monkeypatch):
@@ -140,6 +141,60 @@ def test_api_evaluate_through_the_program_cache_keeps_dtypes_and_values(tmp_path
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
+@pytest.mark.parametrize("damage", ["flip", "garbage"])
+def test_executable_is_kept_and_a_corrupt_one_rebuilt(tmp_path, monkeypatch, damage):
+    """compiled_program keeps the executable beside the exported program: a later call (the
+    in-memory executables forgotten) loads it, compiling nothing; a corrupt one is not
+    trusted (compiled again); the values equal NumPy's every time."""
+    import time
+
+    x, w = np.linspace(0, 1, 6), np.float64(0.4)
+    ref = np.sin(x) * w + np.cos(x) ** 2
+    nonce = float(time.time_ns() % 10**9)  # a module of its own: no XLA cache entry of an earlier run serves it
+
+    def f(x, w):
+        return _fn2(x, w) + 0.0 * jnp.minimum(x[0] - nonce, 0.0)  # + (-0.0): the same values
+
+    def call():
+        jax.clear_caches()
+        with programs.CompileCounter() as c:
+            g, _ = programs.compiled_program("k", f, (x, w), str(tmp_path))
+            y = np.asarray(g(x, w))
+        np.testing.assert_allclose(y, ref, rtol=1e-15, atol=1e-15)
+        return c, y
+
+    first, y0 = call()
+    [exe] = [n for n in os.listdir(tmp_path) if n.endswith(".exe")]
+    again, y1 = call()
+    assert first.programs >= 1 and first.executables == 0 and (again.programs, again.executables) == (0, 1)
+    data = (tmp_path / exe).read_bytes()
+    bad = data[:-10] + bytes([data[-10] ^ 0xFF]) + data[-9:] if damage == "flip" else b"x"
+    (tmp_path / exe).write_bytes(bad)
+    rebuilt, y2 = call()  # never trusted: compiled again (XLA's cache, which the first compile filled, serves it)
+    assert rebuilt.executables == 0 and rebuilt.programs >= 1
+    np.testing.assert_array_equal(y0, y1)
+    np.testing.assert_array_equal(y0, y2)
+
+
+def test_executable_key_follows_the_module_not_the_package(tmp_path, monkeypatch):
+    """The executable's entry is keyed by the exported module: a new package fingerprint (a
+    new exported entry) finds the executable of the same module; XLA_FLAGS and the arguments'
+    types are part of the key."""
+    x, w = np.linspace(0, 1, 4), np.float64(0.5)
+
+    def export():  # one call site: the module's source locations are part of it
+        return programs.exported_program("k", _fn2, (x, w), str(tmp_path))
+
+    exp, _, _ = export()
+    path = programs._executable_path("k", exp, (x, w), str(tmp_path))
+    monkeypatch.setattr(programs, "_FINGERPRINT", "another-package")
+    exp2, _, loaded = export()
+    assert not loaded and programs._executable_path("k", exp2, (x, w), str(tmp_path)) == path
+    monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", "") + " --xla_cpu_enable_fast_math=false")
+    assert programs._executable_path("k", exp2, (x, w), str(tmp_path)) != path
+    assert programs._executable_path("k", exp2, (x, np.float32(0.5)), str(tmp_path)) != path
+
+
 def test_lapack_set_up_only_for_programs_that_call_it(tmp_path):
     """Lowering an exported program skips JAX's LAPACK set-up only when the program has no
     LAPACK call; a program with one (a linear solve) still runs and matches NumPy."""
@@ -147,6 +202,8 @@ def test_lapack_set_up_only_for_programs_that_call_it(tmp_path):
     b = np.array([1.0, -2.0, 0.5])
     solve, _ = programs.compiled_program("solve", jnp.linalg.solve, (A, b), str(tmp_path))
     np.testing.assert_allclose(np.asarray(solve(A, b)), np.linalg.solve(A, b), rtol=1e-14)
+    again, loaded = programs.compiled_program("solve", jnp.linalg.solve, (A, b), str(tmp_path))  # its executable
+    assert loaded and np.array_equal(np.asarray(again(A, b)), np.asarray(solve(A, b)))
     flags = {}
     for name, fn, args in (("solve", jnp.linalg.solve, (A, b)), ("f", _fn2, (b, np.float64(0.5)))):
         exp = programs._entry(name, fn, args, str(tmp_path), ())[0]
@@ -211,8 +268,8 @@ def test_prepare_compiles_in_the_background_for_run(tmp_path, monkeypatch):
 
 
 def test_warm_command_traces_and_compiles_nothing(tmp_path):
-    """A second ``jaxenergy evaluate`` with the same cache folder: every program from the
-    program cache (none exported) and every XLA compilation a persistent-cache hit; its
+    """A second ``jaxenergy evaluate`` with the same cache folder: every program and its
+    executable from the program cache (none exported, no XLA compilation or cache read); its
     numbers equal the first run's and a ``--no-cache`` run's."""
     import json
     import subprocess
@@ -233,7 +290,7 @@ def test_warm_command_traces_and_compiles_nothing(tmp_path):
     plain, third = run(2, "--no-cache")
     assert cold["exported"] >= 2 and cold["loaded"] == 0  # the pre-flight and the evaluation
     assert warm["exported"] == 0 and warm["loaded"] == cold["exported"]
-    assert warm["programs"] == warm["cache_hits"] >= 2
+    assert warm["programs"] == warm["cache_hits"] == 0 and warm["executables"] == warm["loaded"]  # no XLA at all
     assert plain["exported"] == plain["loaded"] == 0
     assert first == second == third and '"energy_J"' in first
 
