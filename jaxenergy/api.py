@@ -14,7 +14,7 @@ import functools
 import importlib
 import inspect
 import warnings
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import jax
 import jax.numpy as jnp
@@ -26,15 +26,16 @@ from jaxenergy.limits import SINGULARITY_THRESHOLD, LimitOptions, limit_summary
 from jaxenergy.limits import singularity_threshold as singularity_threshold_of
 from jaxenergy.metrics import evaluate as _evaluate_core
 from jaxenergy.metrics import metrics_from_series
-from jaxenergy import optimizer as _optimizer
 from jaxenergy import programs
-from jaxenergy.optimizer import OptimizeResult, OptimizerOptions
 from jaxenergy.pipeline import series
 from jaxenergy.profiles import orientation
 from jaxenergy.record import Figures
 from jaxenergy.robot import Robot, default_robot
 from jaxenergy.task import Task
 from jaxenergy.taskfile import check_profile_params
+
+if TYPE_CHECKING:  # the optimiser's modules load with the first optimisation (evaluate needs none)
+    from jaxenergy.optimizer import OptimizeResult, OptimizerOptions
 
 
 def _dtype(robot: Robot):
@@ -223,7 +224,7 @@ time_series = _former_order(time_series, _series, "time_series(robot, params, ta
 
 
 def optimize(task: Task, profile: str, params=None, *, objective: str = "energy", robot: Robot | None = None,
-             energy: EnergyOptions = EnergyOptions(), optimizer: OptimizerOptions = OptimizerOptions(),
+             energy: EnergyOptions = EnergyOptions(), optimizer: OptimizerOptions | None = None,
              limits: LimitOptions = LimitOptions(), progress: Callable | None = None) -> OptimizeResult:
     """Optimise a profile family's parameters on a task (:func:`jaxenergy.optimizer.optimize`).
 
@@ -234,14 +235,17 @@ def optimize(task: Task, profile: str, params=None, *, objective: str = "energy"
       objective: ``"energy"`` (Eq. 8) or ``"manipulability"`` (Eq. 10).
       robot: as :func:`evaluate`.
       energy: the energy model; optimizer: :class:`jaxenergy.optimizer.OptimizerOptions`
-        (screening, local stage, stops); limits: :class:`jaxenergy.limits.LimitOptions`
+        (screening, local stage, stops; None: its defaults); limits: :class:`jaxenergy.limits.LimitOptions`
         (ratings enforced); progress: a callback.
 
     Returns:
       :class:`jaxenergy.optimizer.OptimizeResult`.
     """
-    return _optimizer.optimize(task, profile, objective, robot=default_robot(robot), options=energy, opt=optimizer,
-                               progress=progress, limits=limits, x0=params)
+    from jaxenergy import optimizer as engine
+
+    opt = engine.OptimizerOptions() if optimizer is None else optimizer
+    return engine.optimize(task, profile, objective, robot=default_robot(robot), options=energy, opt=opt,
+                           progress=progress, limits=limits, x0=params)
 
 
 # --- deprecated, one release (CHANGELOG.md) -------------------------------------------------------

@@ -1,9 +1,9 @@
 """Command-line interface: ``jaxenergy evaluate|optimize|reproduce|verify|export|animate``.
 
 All argument parsing and all printing of the package are here; the modules below compute and
-write files. Exit statuses: :data:`EXIT_STATUS_HELP`. At module level only the standard library,
-tqdm and :mod:`jaxenergy.errors` are imported: keep library imports inside functions, so that
-``--help`` and argument errors answer without JAX (docs/internals.md, "jaxenergy/cli.py").
+write files. Exit statuses: :data:`EXIT_STATUS_HELP`. At module level only the standard library
+and :mod:`jaxenergy.errors` are imported: keep library imports (tqdm too) inside functions, so
+that ``--help`` and argument errors answer without JAX (docs/internals.md, "jaxenergy/cli.py").
 """
 
 from __future__ import annotations
@@ -15,8 +15,6 @@ import re
 import sys
 import tempfile
 import time
-
-from tqdm import tqdm
 
 from jaxenergy import __version__
 from jaxenergy.errors import JaxEnergyError, NumericalError
@@ -237,12 +235,20 @@ class _LogFormatter(logging.Formatter):
         return text
 
 
+def _tqdm():
+    """tqdm's bar class, imported on first use (a command that draws no bar and logs no line
+    never imports it)."""
+    from tqdm import tqdm
+
+    return tqdm
+
+
 class _TqdmHandler(logging.StreamHandler):
     """Writes through ``tqdm.write`` so that a line does not tear a progress bar."""
 
     def emit(self, record):
         try:
-            tqdm.write(self.format(record), file=self.stream)
+            _tqdm().write(self.format(record), file=self.stream)
             self.flush()
         except Exception:  # pragma: no cover - logging's own policy
             self.handleError(record)
@@ -393,7 +399,7 @@ class Progress:
         self.done = 0
         self.t0 = time.perf_counter()
         self.label = label
-        self._rows = (tqdm(total=total_rows, desc="rows", unit="row", file=self.stream, dynamic_ncols=True)
+        self._rows = (_tqdm()(total=total_rows, desc="rows", unit="row", file=self.stream, dynamic_ncols=True)
                       if self.tty and total_rows else None)
         self._bar = None         # tqdm bar of the stage in progress (terminal)
         self._stage = None       # (label, stage) in progress
@@ -406,12 +412,12 @@ class Progress:
         if self.total:
             eta = ""
             if 0 < self.done < self.total:
-                eta = f", ETA {tqdm.format_interval(elapsed / self.done * (self.total - self.done))}"
+                eta = f", ETA {_tqdm().format_interval(elapsed / self.done * (self.total - self.done))}"
             head = f"[{self.done:2d}/{self.total} rows, {elapsed:6.1f} s{eta}]"
         else:
             head = f"[{elapsed:6.1f} s]"
         if self.tty:
-            tqdm.write(f"{head} {text}", file=self.stream)
+            _tqdm().write(f"{head} {text}", file=self.stream)
         else:
             self.stream.write(f"{head} {text}\n")
         self.stream.flush()
@@ -443,7 +449,7 @@ class Progress:
             self._end_stage()
             self._stage, self._stage_t0 = key, time.perf_counter()
             if self.tty:
-                self._bar = tqdm(total=total, desc=f"{self.label} {stage}".strip(),
+                self._bar = _tqdm()(total=total, desc=f"{self.label} {stage}".strip(),
                                  unit=" " + self.UNITS.get(stage, "it"), file=self.stream, leave=False,
                                  dynamic_ncols=True)
         self._count = (done, total)

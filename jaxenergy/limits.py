@@ -293,7 +293,12 @@ def max_manipulability_ur(robot: Robot, samples: int = 200_001) -> float:
     a maximum over one angle taken on a grid of ``samples`` points in [0, pi] (a smooth
     maximum: relative error ~ (pi / samples)^2 / 2, 1e-10). NumPy, concrete robot.
     """
-    a2, a3, d5 = float(robot.dh_a[1]), float(robot.dh_a[2]), abs(float(robot.dh_d[4]))
+    return _max_manipulability(float(robot.dh_a[1]), float(robot.dh_a[2]), abs(float(robot.dh_d[4])), samples)
+
+
+@functools.lru_cache(maxsize=16)
+def _max_manipulability(a2: float, a3: float, d5: float, samples: int) -> float:
+    """:func:`max_manipulability_ur` of the geometry (a2, a3, |d5|), once per process."""
     th3 = np.linspace(0.0, math.pi, samples)
     f = np.abs(np.sin(th3)) * (np.sqrt(np.maximum(a2 * a2 + a3 * a3 + 2 * a2 * a3 * np.cos(th3), 0.0)) + d5)
     return abs(a2 * a3) * float(np.max(f))
