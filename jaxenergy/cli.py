@@ -549,8 +549,6 @@ def cmd_evaluate(args) -> int:
     from jaxenergy.electrical import EnergyOptions
     from jaxenergy.limits import singularity_threshold
     from jaxenergy.profiles import nominal_params
-    from jaxenergy.reach import check_reachable
-    from jaxenergy.results import figures_to_json
 
     params = args.params  # a list of floats (floats_argument) or None
     robot, tool = tool_robot(robot_argument(args.robot), args)
@@ -561,6 +559,9 @@ def cmd_evaluate(args) -> int:
     options = EnergyOptions(mode=args.energy_mode, return_efficiency=args.return_efficiency)
     request = dict(robot=robot, energy=options, limits=True, singularity_threshold=threshold)
     api.prepare_evaluate(task, args.profile, params, **request)  # a kept program loads during the pre-flight
+    from jaxenergy.reach import check_reachable  # imported while it loads
+    from jaxenergy.results import figures_to_json
+
     check_reachable(robot, task)  # prepare_task's pre-flight
     rec = api.evaluate(task, args.profile, params, **request)
     fig, start = figures_to_json(rec), np.asarray(rec.ik_start)   # the record's keys, its grid and start
