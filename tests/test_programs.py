@@ -359,3 +359,43 @@ def test_halton_points_kept_on_disk_are_scipys_and_a_warm_process_skips_scipy(tm
         programs.set_cache_dir(None)
     np.testing.assert_array_equal(x, ref)
     assert entry.read_bytes()[-8:] == ref.astype("<f8").tobytes()[-8:]
+
+
+def test_prepare_evaluate_loads_a_kept_program_in_the_background(tmp_path, monkeypatch):
+    """api.prepare_evaluate: with no entry for the shapes it does nothing; with one (another
+    folder holding the same files: a later process) the program and its executable load in
+    the background thread and the evaluate that follows waits for them; the figures equal the
+    traced ones bit for bit."""
+    import shutil
+    import threading
+
+    import jaxenergy as je
+    from jaxenergy import api
+
+    task = je.paper_tc1()
+    params = np.asarray(je.nominal_params(task, "linear")) + 0.03
+    where = []
+    executable = programs.executable
+
+    def watched(*a, **k):
+        where.append(threading.current_thread().name)
+        return executable(*a, **k)
+
+    monkeypatch.setattr(programs, "executable", watched)
+    monkeypatch.setattr(programs, "_DIR", None)
+    plain = je.evaluate(task, "linear", params, limits=True)
+    first = tmp_path / "first"
+    monkeypatch.setattr(programs, "_DIR", str(first))
+    api.prepare_evaluate(task, "linear", params, limits=True)  # nothing kept yet: no-op
+    assert where == [] and not first.exists()
+    cold = je.evaluate(task, "linear", params, limits=True)
+    assert where == [threading.current_thread().name]
+    later = tmp_path / "later"
+    shutil.copytree(first, later)
+    monkeypatch.setattr(programs, "_DIR", str(later))
+    api.prepare_evaluate(task, "linear", params, limits=True)
+    warm = je.evaluate(task, "linear", params, limits=True)
+    assert len(where) == 2 and where[1].startswith("jaxenergy-programs")
+    for other in (cold, warm):
+        for a, b in zip(jax.tree_util.tree_leaves(plain), jax.tree_util.tree_leaves(other)):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
