@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
+import dataclasses
 import hashlib
 import logging
 import math
@@ -170,7 +171,26 @@ def _export(fn: Callable, leaves, in_tree):
         return out_leaves
 
     exp = export.export(jax.jit(flat))(*_specs(leaves))
-    return exp, out_tree[0]
+    return _without_locations(exp), out_tree[0]
+
+
+def _without_locations(exp):
+    """The exported program with its source locations stripped (MLIR's ``strip-debuginfo``):
+    the module, and so its executable's key (:func:`_executable_path`), depend on the program
+    alone, not on the lines of the code that traced it. The ops are the same; the exported
+    program as it was where the pass is not available."""
+    try:
+        from jax._src.export import _export as X
+        from jax._src.interpreters import mlir as jmlir
+        from jax._src.lib.mlir import ir, passmanager
+
+        with jmlir.make_ir_context():
+            module = ir.Module.parse(exp.mlir_module())
+            passmanager.PassManager.parse("builtin.module(strip-debuginfo)").run(module.operation)
+            return dataclasses.replace(exp, mlir_module_serialized=X._module_to_bytecode(module))
+    except Exception as e:  # noqa: BLE001 - another jax: the locations stay in the key
+        log.debug("exported program kept with its source locations (%s)", e)
+        return exp
 
 
 def _entry_path(name: str, args, cache_dir: str, static) -> str:
@@ -244,9 +264,9 @@ EXE_MAGIC = b"jaxenergy-executable\n"
 
 
 def _executable_path(name: str, exp, args, cache_dir: str) -> str:
-    """The entry of an exported program's executable: keyed by the exported module itself (a
-    package change that leaves the program and its source lines as they were keeps it), its
-    calling convention,
+    """The entry of an exported program's executable: keyed by the exported module itself (its
+    source locations stripped at export, so a package change that leaves the program as it was
+    keeps it), its calling convention,
     the arguments' signature, and what XLA's own cache keys a compilation by besides the
     module: jaxlib, the backend and its version, the devices, ``XLA_FLAGS`` (an exported
     program read back has lost its inputs' weak types: the signature says them)."""

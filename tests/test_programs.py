@@ -182,14 +182,12 @@ def test_executable_key_follows_the_module_not_the_package(tmp_path, monkeypatch
     types are part of the key."""
     x, w = np.linspace(0, 1, 4), np.float64(0.5)
 
-    paths, loaded = [], []
-    for fingerprint in (programs.package_fingerprint(), "another-package"):  # one call site: the
-        monkeypatch.setattr(programs, "_FINGERPRINT", fingerprint)           # source locations alike
-        exp2, _, was_read = programs.exported_program("k", _fn2, (x, w), str(tmp_path))
-        paths.append(programs._executable_path("k", exp2, (x, w), str(tmp_path)))
-        loaded.append(was_read)
-    assert loaded == [False, False] and paths[0] == paths[1]
-    path = paths[0]
+    exp, _, _ = programs.exported_program("k", _fn2, (x, w), str(tmp_path))
+    path = programs._executable_path("k", exp, (x, w), str(tmp_path))
+    monkeypatch.setattr(programs, "_FINGERPRINT", "another-package")
+    exp2, _, loaded = programs.exported_program("k", _fn2, (x, w), str(tmp_path))  # traced from another line
+    assert not loaded and programs._executable_path("k", exp2, (x, w), str(tmp_path)) == path
+    assert ".py\"" not in exp2.mlir_module()  # source locations stripped
     monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", "") + " --xla_cpu_enable_fast_math=false")
     assert programs._executable_path("k", exp2, (x, w), str(tmp_path)) != path
     assert programs._executable_path("k", exp2, (x, np.float32(0.5)), str(tmp_path)) != path
