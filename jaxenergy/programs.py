@@ -479,9 +479,11 @@ class CompileCounter:
     ``with CompileCounter() as c: ...`` then ``c.programs``, ``c.seconds`` (dict). Counts every
     XLA compilation of the process in that span (persistent-cache hits included: they still
     pass through the backend's compile step, at the cost of a load), from ``jax.monitoring``;
-    and the program-cache entries read (``loaded``) and traced and written (``exported``).
+    and the program-cache entries read (``loaded``) and traced and written (``exported``), and
+    the kept executables loaded (``executables``, no XLA compilation).
     ``JAXENERGY_COMPILE_REPORT=FILE`` in the environment writes the whole process's counts to
-    FILE (JSON) at exit: a warm command shows ``exported`` 0 and ``programs == cache_hits``.
+    FILE (JSON) at exit: a warm command shows ``exported`` 0 and ``programs == cache_hits``
+    (0 where every program's executable is kept).
     """
 
     def __init__(self):
