@@ -9,11 +9,12 @@ deprecated aliases (CHANGELOG.md).
 
 from __future__ import annotations
 
+import concurrent.futures
 import functools
 import importlib
 import inspect
 import warnings
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import jax
 import jax.numpy as jnp
@@ -25,15 +26,16 @@ from jaxenergy.limits import SINGULARITY_THRESHOLD, LimitOptions, limit_summary
 from jaxenergy.limits import singularity_threshold as singularity_threshold_of
 from jaxenergy.metrics import evaluate as _evaluate_core
 from jaxenergy.metrics import metrics_from_series
-from jaxenergy import optimizer as _optimizer
 from jaxenergy import programs
-from jaxenergy.optimizer import OptimizeResult, OptimizerOptions
 from jaxenergy.pipeline import series
 from jaxenergy.profiles import orientation
 from jaxenergy.record import Figures
 from jaxenergy.robot import Robot, default_robot
 from jaxenergy.task import Task
 from jaxenergy.taskfile import check_profile_params
+
+if TYPE_CHECKING:  # the optimiser's modules load with the first optimisation (evaluate needs none)
+    from jaxenergy.optimizer import OptimizeResult, OptimizerOptions
 
 
 def _dtype(robot: Robot):
@@ -48,31 +50,57 @@ def _compiled(fn):
     its default filled in: a call that omits ``options`` and one that passes the default share
     one compilation (``jax.jit`` alone keys them apart). Where the program cache is on
     (:func:`jaxenergy.programs.cache_dir`), the program comes from it: a later process skips
-    the tracing."""
+    the tracing and the compilation; ``.prepare(*args)`` reads a program the cache holds and
+    starts loading its executable in the background (:func:`jaxenergy.programs.in_background`);
+    the call of those shapes waits for it."""
     jitted = jax.jit(fn, static_argnames=_STATIC)
     signature = inspect.signature(fn)
+    name = f"api.{fn.__name__}"
     kept: dict = {}
+
+    def bind(args, kwargs):
+        bound = signature.bind(*args, **kwargs)
+        bound.apply_defaults()
+        return bound.arguments
+
+    def request(arguments, folder):
+        static = tuple(arguments[k] for k in _STATIC)
+        names = [k for k in arguments if k not in _STATIC]
+        dynamic = tuple(arguments[k] for k in names)
+        key = (folder, static, jax.tree_util.tree_structure(dynamic), programs.leaf_signature(dynamic))
+        return key, static, names, dynamic
+
+    def exported(static, names, dynamic, folder):
+        def traced(*dyn):
+            return fn(**dict(zip(names, dyn)), **dict(zip(_STATIC, static)))
+
+        return programs.exported_program(name, traced, dynamic, folder, repr(static))[:2]
 
     @functools.wraps(fn)
     def call(*args, **kwargs):
-        bound = signature.bind(*args, **kwargs)
-        bound.apply_defaults()
+        arguments = bind(args, kwargs)
         folder = programs.cache_dir()
         if folder is None:
-            return jitted(**bound.arguments)
-        static = tuple(bound.arguments[k] for k in _STATIC)
-        names = [k for k in bound.arguments if k not in _STATIC]
-        dynamic = tuple(bound.arguments[k] for k in names)
-        key = (static, jax.tree_util.tree_structure(dynamic),
-               programs.leaf_signature(dynamic))
-        if key not in kept:
-            def traced(*dyn):
-                return fn(**dict(zip(names, dyn)), **dict(zip(_STATIC, static)))
+            return jitted(**arguments)
+        key, static, names, dynamic = request(arguments, folder)
+        made = kept.get(key)
+        if made is None:
+            made = kept[key] = programs.executable(name, *exported(static, names, dynamic, folder), dynamic, folder)
+        elif isinstance(made, concurrent.futures.Future):
+            made = kept[key] = made.result()
+        return made(*dynamic)
 
-            kept[key] = programs.compiled_program(f"api.{fn.__name__}", traced, dynamic, folder, repr(static))[0]
-        return kept[key](*dynamic)
+    def prepare(*args, **kwargs) -> None:
+        folder = programs.cache_dir()
+        if folder is None:
+            return
+        key, static, names, dynamic = request(bind(args, kwargs), folder)
+        if key not in kept and programs.has_entry(name, dynamic, repr(static)):  # read here, loaded there
+            kept[key] = programs.in_background(programs.executable, name, *exported(static, names, dynamic, folder),
+                                               dynamic, folder)
 
     call.jitted = jitted
+    call.prepare = prepare
     return call
 
 
@@ -142,12 +170,28 @@ def evaluate(task: Task, profile: str = "none", params=(), *, robot: Robot | Non
       params; ``q0`` and ``ik_start`` its start), with its report in ``.limits`` (and the
       physical check, the RMS torques) when ``limits=True``.
     """
+    kernel, args = _evaluation(task, profile, params, robot, energy, limits, singularity_threshold)
+    return kernel(*args)
+
+
+def _evaluation(task, profile, params, robot, energy, limits, singularity_threshold):
+    """(kernel, arguments) of :func:`evaluate`: the inputs validated and on the device."""
     robot = default_robot(robot)
     arr = jax.device_put(check_params(task, profile, params))  # as jnp.asarray, no compile
     if limits:
         threshold = singularity_threshold_of(robot) if singularity_threshold is None else singularity_threshold
-        return _with_limits(robot, arr, task, profile, energy, _threshold(threshold))
-    return _evaluate(robot, arr, task, profile, energy)
+        return _with_limits, (robot, arr, task, profile, energy, _threshold(threshold))
+    return _evaluate, (robot, arr, task, profile, energy)
+
+
+def prepare_evaluate(task: Task, profile: str = "none", params=(), *, robot: Robot | None = None,
+                     energy: EnergyOptions = EnergyOptions(), limits: bool = False,
+                     singularity_threshold: float | None = None) -> None:
+    """Start loading the program of :func:`evaluate` for these arguments (the same arguments)
+    in a background thread, where the program cache holds it: the work before the call (a
+    command's pre-flight) hides the load, and the call waits for what is left. Else a no-op."""
+    kernel, args = _evaluation(task, profile, params, robot, energy, limits, singularity_threshold)
+    kernel.prepare(*args)
 
 
 def time_series(task: Task, profile: str = "none", params=(), *, robot: Robot | None = None,
@@ -180,7 +224,7 @@ time_series = _former_order(time_series, _series, "time_series(robot, params, ta
 
 
 def optimize(task: Task, profile: str, params=None, *, objective: str = "energy", robot: Robot | None = None,
-             energy: EnergyOptions = EnergyOptions(), optimizer: OptimizerOptions = OptimizerOptions(),
+             energy: EnergyOptions = EnergyOptions(), optimizer: OptimizerOptions | None = None,
              limits: LimitOptions = LimitOptions(), progress: Callable | None = None) -> OptimizeResult:
     """Optimise a profile family's parameters on a task (:func:`jaxenergy.optimizer.optimize`).
 
@@ -191,14 +235,17 @@ def optimize(task: Task, profile: str, params=None, *, objective: str = "energy"
       objective: ``"energy"`` (Eq. 8) or ``"manipulability"`` (Eq. 10).
       robot: as :func:`evaluate`.
       energy: the energy model; optimizer: :class:`jaxenergy.optimizer.OptimizerOptions`
-        (screening, local stage, stops); limits: :class:`jaxenergy.limits.LimitOptions`
+        (screening, local stage, stops; None: its defaults); limits: :class:`jaxenergy.limits.LimitOptions`
         (ratings enforced); progress: a callback.
 
     Returns:
       :class:`jaxenergy.optimizer.OptimizeResult`.
     """
-    return _optimizer.optimize(task, profile, objective, robot=default_robot(robot), options=energy, opt=optimizer,
-                               progress=progress, limits=limits, x0=params)
+    from jaxenergy import optimizer as engine
+
+    opt = engine.OptimizerOptions() if optimizer is None else optimizer
+    return engine.optimize(task, profile, objective, robot=default_robot(robot), options=energy, opt=opt,
+                           progress=progress, limits=limits, x0=params)
 
 
 # --- deprecated, one release (CHANGELOG.md) -------------------------------------------------------

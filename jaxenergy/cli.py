@@ -1,9 +1,9 @@
 """Command-line interface: ``jaxenergy evaluate|optimize|reproduce|verify|export|animate``.
 
 All argument parsing and all printing of the package are here; the modules below compute and
-write files. Exit statuses: :data:`EXIT_STATUS_HELP`. At module level only the standard library,
-tqdm and :mod:`jaxenergy.errors` are imported: keep library imports inside functions, so that
-``--help`` and argument errors answer without JAX (docs/internals.md, "jaxenergy/cli.py").
+write files. Exit statuses: :data:`EXIT_STATUS_HELP`. At module level only the standard library
+and :mod:`jaxenergy.errors` are imported: keep library imports (tqdm too) inside functions, so
+that ``--help`` and argument errors answer without JAX (docs/internals.md, "jaxenergy/cli.py").
 """
 
 from __future__ import annotations
@@ -15,8 +15,6 @@ import re
 import sys
 import tempfile
 import time
-
-from tqdm import tqdm
 
 from jaxenergy import __version__
 from jaxenergy.errors import JaxEnergyError, NumericalError
@@ -111,10 +109,8 @@ def int_argument(text: str, minimum: int, expected: str) -> int:
 def prepare_task(spec: str, profile: str | None = None, params=None, robot=None):
     """Resolve and check a task before any evaluation or optimisation; returns the Task.
 
-    Order (cheapest first, all before tracing): the task file's rules
-    (:func:`jaxenergy.taskfile.resolve_task`); the profile name and, when ``params`` is
-    given, their count, finiteness and bounds (:func:`jaxenergy.taskfile.check_profile_params`);
-    then reachability of the nominal path and of the bound box on ``robot`` (default UR5;
+    Order (cheapest first, all before tracing): :func:`checked_task`, then reachability of the
+    nominal path and of the bound box on ``robot`` (default UR5;
     :func:`jaxenergy.reach.check_reachable`, a small compiled IK check).
 
     Raises:
@@ -122,6 +118,16 @@ def prepare_task(spec: str, profile: str | None = None, params=None, robot=None)
     """
     from jaxenergy.reach import check_reachable
     from jaxenergy.robot import default_robot
+
+    task = checked_task(spec, profile, params)
+    check_reachable(default_robot(robot), task)
+    return task
+
+
+def checked_task(spec: str, profile: str | None = None, params=None):
+    """The task of ``spec`` checked in Python: the task file's rules
+    (:func:`jaxenergy.taskfile.resolve_task`); the profile name and, when ``params`` is given,
+    their count, finiteness and bounds (:func:`jaxenergy.taskfile.check_profile_params`)."""
     from jaxenergy.taskfile import check_profile_name, check_profile_params, resolve_task
 
     task = resolve_task(spec)
@@ -129,7 +135,6 @@ def prepare_task(spec: str, profile: str | None = None, params=None, robot=None)
         check_profile_name(profile)
         if params is not None:
             check_profile_params(task, profile, params)
-    check_reachable(default_robot(robot), task)
     return task
 
 
@@ -230,12 +235,20 @@ class _LogFormatter(logging.Formatter):
         return text
 
 
+def _tqdm():
+    """tqdm's bar class, imported on first use (a command that draws no bar and logs no line
+    never imports it)."""
+    from tqdm import tqdm
+
+    return tqdm
+
+
 class _TqdmHandler(logging.StreamHandler):
     """Writes through ``tqdm.write`` so that a line does not tear a progress bar."""
 
     def emit(self, record):
         try:
-            tqdm.write(self.format(record), file=self.stream)
+            _tqdm().write(self.format(record), file=self.stream)
             self.flush()
         except Exception:  # pragma: no cover - logging's own policy
             self.handleError(record)
@@ -386,7 +399,7 @@ class Progress:
         self.done = 0
         self.t0 = time.perf_counter()
         self.label = label
-        self._rows = (tqdm(total=total_rows, desc="rows", unit="row", file=self.stream, dynamic_ncols=True)
+        self._rows = (_tqdm()(total=total_rows, desc="rows", unit="row", file=self.stream, dynamic_ncols=True)
                       if self.tty and total_rows else None)
         self._bar = None         # tqdm bar of the stage in progress (terminal)
         self._stage = None       # (label, stage) in progress
@@ -399,12 +412,12 @@ class Progress:
         if self.total:
             eta = ""
             if 0 < self.done < self.total:
-                eta = f", ETA {tqdm.format_interval(elapsed / self.done * (self.total - self.done))}"
+                eta = f", ETA {_tqdm().format_interval(elapsed / self.done * (self.total - self.done))}"
             head = f"[{self.done:2d}/{self.total} rows, {elapsed:6.1f} s{eta}]"
         else:
             head = f"[{elapsed:6.1f} s]"
         if self.tty:
-            tqdm.write(f"{head} {text}", file=self.stream)
+            _tqdm().write(f"{head} {text}", file=self.stream)
         else:
             self.stream.write(f"{head} {text}\n")
         self.stream.flush()
@@ -436,7 +449,7 @@ class Progress:
             self._end_stage()
             self._stage, self._stage_t0 = key, time.perf_counter()
             if self.tty:
-                self._bar = tqdm(total=total, desc=f"{self.label} {stage}".strip(),
+                self._bar = _tqdm()(total=total, desc=f"{self.label} {stage}".strip(),
                                  unit=" " + self.UNITS.get(stage, "it"), file=self.stream, leave=False,
                                  dynamic_ncols=True)
         self._count = (done, total)
@@ -532,21 +545,25 @@ def report_motion(args, out: dict, robot, tool, energy, heading: str, lines, lin
 def cmd_evaluate(args) -> int:
     import numpy as np
 
-    from jaxenergy.api import evaluate
+    from jaxenergy import api
     from jaxenergy.electrical import EnergyOptions
     from jaxenergy.limits import singularity_threshold
     from jaxenergy.profiles import nominal_params
-    from jaxenergy.results import figures_to_json
 
     params = args.params  # a list of floats (floats_argument) or None
     robot, tool = tool_robot(robot_argument(args.robot), args)
-    task = prepare_task(args.task, args.profile, params, robot=robot)
+    task = checked_task(args.task, args.profile, params)
     if params is None:
         params = nominal_params(task, args.profile)
     threshold = singularity_threshold(robot) if args.singularity_threshold is None else args.singularity_threshold
     options = EnergyOptions(mode=args.energy_mode, return_efficiency=args.return_efficiency)
-    rec = evaluate(task, args.profile, params, robot=robot, energy=options, limits=True,
-                   singularity_threshold=threshold)
+    request = dict(robot=robot, energy=options, limits=True, singularity_threshold=threshold)
+    api.prepare_evaluate(task, args.profile, params, **request)  # a kept program loads during the pre-flight
+    from jaxenergy.reach import check_reachable  # imported while it loads
+    from jaxenergy.results import figures_to_json
+
+    check_reachable(robot, task)  # prepare_task's pre-flight
+    rec = api.evaluate(task, args.profile, params, **request)
     fig, start = figures_to_json(rec), np.asarray(rec.ik_start)   # the record's keys, its grid and start
     out = {"task": task.name, **{k: fig[k] for k in ("energy_J", "manipulability_index", "inverse_manipulability_s",
                                                      "min_manipulability")},

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
+import dataclasses
 import hashlib
 import logging
 import math
@@ -170,13 +171,42 @@ def _export(fn: Callable, leaves, in_tree):
         return out_leaves
 
     exp = export.export(jax.jit(flat))(*_specs(leaves))
-    return exp, out_tree[0]
+    return _without_locations(exp), out_tree[0]
+
+
+def _without_locations(exp):
+    """The exported program with its source locations stripped (MLIR's ``strip-debuginfo``):
+    the module, and so its executable's key (:func:`_executable_path`), depend on the program
+    alone, not on the lines of the code that traced it. The ops are the same; the exported
+    program as it was where the pass is not available."""
+    try:
+        from jax._src.export import _export as X
+        from jax._src.interpreters import mlir as jmlir
+        from jax._src.lib.mlir import ir, passmanager
+
+        with jmlir.make_ir_context():
+            module = ir.Module.parse(exp.mlir_module())
+            passmanager.PassManager.parse("builtin.module(strip-debuginfo)").run(module.operation)
+            return dataclasses.replace(exp, mlir_module_serialized=X._module_to_bytecode(module))
+    except Exception as e:  # noqa: BLE001 - another jax: the locations stay in the key
+        log.debug("exported program kept with its source locations (%s)", e)
+        return exp
+
+
+def _entry_path(name: str, args, cache_dir: str, static) -> str:
+    return os.path.join(cache_dir, program_key(name, args, static) + ".prog")
+
+
+def has_entry(name: str, args, static=()) -> bool:
+    """Whether the program cache holds an entry of ``name`` for arguments shaped like ``args``
+    (its checksum is verified when it is read)."""
+    return _DIR is not None and os.path.exists(_entry_path(name, args, _DIR, static))
 
 
 def _entry(name: str, fn: Callable, args, cache_dir: str, static):
     """(exported, out_tree, loaded) for ``fn`` at ``args``' shapes: read, or exported and written."""
     leaves, in_tree = jax.tree_util.tree_flatten(args)
-    path = os.path.join(cache_dir, program_key(name, args, static) + ".prog")
+    path = _entry_path(name, args, cache_dir, static)
     entry = _read(path)
     for c in _COUNTERS:
         c.loaded += entry is not None
@@ -217,26 +247,141 @@ def load_or_export(name: str, fn: Callable, args, cache_dir: str | None, static=
 
 
 def compiled_program(name: str, fn: Callable, args, cache_dir: str, static=()) -> tuple[Callable, bool]:
-    """:func:`load_or_export`, compiled ahead of time for exactly ``args``' shapes (XLA's own
-    persistent cache, where enabled, serves the compilation)."""
-    compile_, loaded = lowered_program(name, fn, args, cache_dir, static)
-    return compile_(), loaded
+    """:func:`load_or_export`, compiled ahead of time for exactly ``args``' shapes: the two
+    halves :func:`exported_program` and :func:`executable` (the executable kept in the cache
+    folder too, so that a later process neither traces, nor lowers, nor compiles)."""
+    exp, out_tree, loaded = exported_program(name, fn, args, cache_dir, static)
+    return executable(name, exp, out_tree, args, cache_dir), loaded
+
+
+def exported_program(name: str, fn: Callable, args, cache_dir: str, static=()):
+    """``(exported, out_tree, loaded)``: the entry of ``fn`` at ``args``' shapes read, or traced,
+    exported and written (``loaded``: read)."""
+    return _entry(name, fn, args, cache_dir, static)
 
 
 def lowered_program(name: str, fn: Callable, args, cache_dir: str, static=()) -> tuple[Callable, bool]:
     """:func:`compiled_program` up to XLA's compilation: ``(compile, loaded)``, traced (or read)
-    and lowered in this thread; ``compile()`` returns the call. XLA compiles without the GIL:
+    and lowered in this thread; ``compile()`` returns the call (its kept executable, else XLA's
+    compilation, kept). Neither XLA's compilation nor loading an executable holds the GIL:
     another thread may run ``compile`` while this one goes on."""
-    exp, out_tree, loaded = _entry(name, fn, args, cache_dir, static)
-    leaves = jax.tree_util.tree_leaves(args)
+    exp, out_tree, loaded = exported_program(name, fn, args, cache_dir, static)
+    path = _executable_path(name, exp, args, cache_dir)
+    if os.path.exists(path):  # kept: nothing to lower (a corrupt entry is compiled again there)
+        return (lambda: executable(name, exp, out_tree, args, cache_dir)), loaded
+    lowered = _lower(exp, args)
+    return (lambda: _unflattening(_compile_lowered(lowered, path), out_tree)), loaded
+
+
+EXE_MAGIC = b"jaxenergy-executable\n"
+
+
+def _executable_path(name: str, exp, args, cache_dir: str) -> str:
+    """The entry of an exported program's executable: keyed by the exported module itself (its
+    source locations stripped at export, so a package change that leaves the program as it was
+    keeps it), its calling convention,
+    the arguments' signature, and what XLA's own cache keys a compilation by besides the
+    module: jaxlib, the backend and its version, the devices, ``XLA_FLAGS`` (an exported
+    program read back has lost its inputs' weak types: the signature says them)."""
+    import jaxlib
+
+    device = jax.devices()[0]
+    parts = [SCHEMA, name, repr(leaf_signature(args)),
+             repr(([(a.shape, str(a.dtype)) for a in (*exp.in_avals, *exp.out_avals)], exp.module_kept_var_idx,
+                   exp.calling_convention_version, exp.platforms, exp.nr_devices, exp.ordered_effects)),
+             jax.__version__, jaxlib.__version__, device.client.platform, device.client.platform_version,
+             str(jax.device_count()), str(device.id), os.environ.get("XLA_FLAGS", ""),
+             str(bool(jax.config.jax_enable_x64))]
+    h = hashlib.sha256("\0".join(parts).encode() + b"\0")
+    h.update(bytes(exp.mlir_module_serialized))
+    return os.path.join(cache_dir, h.hexdigest()[:32] + ".exe")
+
+
+def _read_executable(path: str):
+    """The compiled program of an executable entry, or None when absent, corrupt or not loadable."""
+    body = _read_checked(path, EXE_MAGIC)
+    if body is None:
+        return None
+    try:
+        from jax.experimental import serialize_executable
+
+        n = int.from_bytes(body[:8], "little")
+        in_tree, out_tree = pickle.loads(body[8:8 + n])
+        return serialize_executable.deserialize_and_load(body[8 + n:], in_tree, out_tree)
+    except Exception as e:  # noqa: BLE001 - a bad entry of any kind is rebuilt
+        log.debug("executable %s not loadable (%s): compiled again", path, e)
+        return None
+
+
+def executable(name: str, exp, out_tree, args, cache_dir: str) -> Callable:
+    """The callable (pytrees in and out) of an :func:`exported_program` for ``args``' shapes:
+    its executable read from the cache folder, else compiled and written there. Loading an
+    executable runs without the GIL (XLA rebuilds it), so an :func:`in_background` thread can
+    do it while the caller works."""
+    path = _executable_path(name, exp, args, cache_dir)
+    if _calls_lapack(bytes(exp.mlir_module_serialized)):  # the set-up lowering does (_lapack_only_if_called)
+        from jax._src.export import _export as X
+
+        X._ensure_backends_initialized(exp.platforms)
+    compiled = _read_executable(path)
+    for c in _COUNTERS:
+        c.executables += compiled is not None
+    if compiled is None:
+        compiled = _compile(exp, args, path)
+    return _unflattening(compiled, out_tree)
+
+
+def _lower(exp, args):
+    """The exported program lowered for ``args``' shapes, its jit named for kept programs so that
+    XLA's cache holds none written before the executables were kept."""
+    def kept_program(*leaves):
+        return exp.call(*leaves)
+
     with _lapack_only_if_called(exp):
-        lowered = jax.jit(exp.call).lower(*_specs(leaves))
+        return jax.jit(kept_program).lower(*_specs(jax.tree_util.tree_leaves(args)))
 
-    def compile_():
-        with _always_to_xla_cache():
-            return _unflattening(lowered.compile(), out_tree)
 
-    return compile_, loaded
+def _compile(exp, args, path: str):
+    """Compile an exported program and keep its executable at ``path`` (:func:`_compile_lowered`)."""
+    return _compile_lowered(_lower(exp, args), path)
+
+
+def _compile_lowered(lowered, path: str):
+    """Compile a lowered program and keep its executable at ``path``. Only an executable compiled
+    here is written: one that XLA's persistent cache served serializes without its machine code
+    (jaxlib 0.10; loading it fails)."""
+    hits = _hits_in_this_thread()
+    with _always_to_xla_cache():
+        compiled = lowered.compile()
+    if _hits_in_this_thread() == hits:
+        try:
+            from jax.experimental import serialize_executable
+
+            blob, in_tree, out_tree = serialize_executable.serialize(compiled)
+            trees = pickle.dumps((in_tree, out_tree))
+            _write_checked(path, EXE_MAGIC, len(trees).to_bytes(8, "little") + trees + blob)
+        except Exception as e:  # noqa: BLE001 - not kept: the next process compiles (or XLA's cache serves) it
+            log.debug("executable %s not written (%s)", path, e)
+    return compiled
+
+
+_HITS = threading.local()
+_WATCHING = False
+
+
+def _on_hit(name: str, **_):
+    if name == "/jax/compilation_cache/cache_hits":
+        _HITS.n = getattr(_HITS, "n", 0) + 1
+
+
+def _hits_in_this_thread() -> int:
+    """XLA persistent-cache hits of this thread so far (JAX records the event in the thread
+    that compiles)."""
+    global _WATCHING
+    if not _WATCHING:
+        jax.monitoring.register_event_listener(_on_hit)
+        _WATCHING = True
+    return getattr(_HITS, "n", 0)
 
 
 def _always_to_xla_cache():
@@ -284,13 +429,19 @@ def prepare(name: str, fn: Callable, args, static=()) -> None:
     compile overlaps the caller's next work; the first :func:`run` of those shapes waits for
     what is left, and a compile error surfaces there. Only where the cache is on (else a no-op:
     ``run`` traces with ``jax.jit``)."""
-    global _POOL
     key = _run_key(name, args, static)
     if _DIR is None or key in _RUN:
         return
+    _RUN[key] = in_background(_program, name, fn, args, static)
+
+
+def in_background(fn: Callable, *args) -> concurrent.futures.Future:
+    """``fn(*args)`` in the thread of :func:`prepare`'s compilations (made on first use), one
+    at a time in the order submitted; the Future's ``result()`` waits and re-raises."""
+    global _POOL
     if _POOL is None:
         _POOL = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="jaxenergy-programs")
-    _RUN[key] = _POOL.submit(_program, name, fn, args, static)
+    return _POOL.submit(fn, *args)
 
 
 _SKIP_LAPACK = threading.local()
@@ -350,9 +501,11 @@ class CompileCounter:
     ``with CompileCounter() as c: ...`` then ``c.programs``, ``c.seconds`` (dict). Counts every
     XLA compilation of the process in that span (persistent-cache hits included: they still
     pass through the backend's compile step, at the cost of a load), from ``jax.monitoring``;
-    and the program-cache entries read (``loaded``) and traced and written (``exported``).
+    and the program-cache entries read (``loaded``) and traced and written (``exported``), and
+    the kept executables loaded (``executables``, no XLA compilation).
     ``JAXENERGY_COMPILE_REPORT=FILE`` in the environment writes the whole process's counts to
-    FILE (JSON) at exit: a warm command shows ``exported`` 0 and ``programs == cache_hits``.
+    FILE (JSON) at exit: a warm command shows ``exported`` 0 and ``programs == cache_hits``
+    (0 where every program's executable is kept).
     """
 
     def __init__(self):
@@ -360,6 +513,7 @@ class CompileCounter:
         self.cache_hits = 0
         self.loaded = 0
         self.exported = 0
+        self.executables = 0
         self.seconds = {"trace": 0.0, "lower": 0.0, "compile": 0.0}
 
     def __enter__(self):
@@ -373,7 +527,7 @@ class CompileCounter:
 
     def as_dict(self) -> dict:
         return {"programs": self.programs, "cache_hits": self.cache_hits, "loaded": self.loaded,
-                "exported": self.exported,
+                "exported": self.exported, "executables": self.executables,
                 **{f"{k}_s": round(v, 3) for k, v in self.seconds.items()}}
 
 
@@ -418,4 +572,6 @@ if os.environ.get("JAXENERGY_COMPILE_REPORT"):  # a debug option of the process,
     _report_at_exit(os.environ["JAXENERGY_COMPILE_REPORT"])
 
 
-__all__ = ["leaf_signature", "set_cache_dir", "cache_dir", "load_or_export", "compiled_program", "lowered_program", "run", "prepare", "program_key", "package_fingerprint", "cached_array", "CompileCounter"]
+__all__ = ["leaf_signature", "set_cache_dir", "cache_dir", "has_entry", "load_or_export", "compiled_program",
+           "exported_program", "lowered_program", "executable", "run", "prepare", "in_background", "program_key",
+           "package_fingerprint", "cached_array", "CompileCounter"]
