@@ -11,6 +11,7 @@ from __future__ import annotations
 import concurrent.futures
 import contextlib
 import dataclasses
+import functools
 import hashlib
 import logging
 import math
@@ -276,13 +277,34 @@ def lowered_program(name: str, fn: Callable, args, cache_dir: str, static=()) ->
 EXE_MAGIC = b"jaxenergy-executable\n"
 
 
+@functools.lru_cache(maxsize=None)
+def host_cpu() -> str:
+    """The host CPU's identity for keys of machine code: its model and instruction-set flags
+    (Linux ``/proc/cpuinfo``; elsewhere the platform's names). A cache folder shared by
+    machines (a network home) then never hands one CPU another's machine code."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:
+            fields = {}
+            for line in f:
+                if not line.strip():
+                    break  # the first processor's block
+                key, _, value = line.partition(":")
+                fields[key.strip()] = value.strip()
+        return " | ".join(fields.get(k, "") for k in ("vendor_id", "model name", "flags", "Features", "CPU part"))
+    except OSError:
+        import platform
+
+        return f"{platform.machine()} | {platform.processor()}"
+
+
 def _executable_path(name: str, exp, args, cache_dir: str) -> str:
     """The entry of an exported program's executable: keyed by the exported module itself (its
     source locations stripped at export, so a package change that leaves the program as it was
     keeps it), its calling convention,
     the arguments' signature, and what XLA's own cache keys a compilation by besides the
-    module: jaxlib, the backend and its version, the devices, ``XLA_FLAGS`` (an exported
-    program read back has lost its inputs' weak types: the signature says them)."""
+    module: jaxlib, the backend and its version, the devices, ``XLA_FLAGS``, and the host CPU
+    (:func:`host_cpu`; an exported program read back has lost its inputs' weak types: the
+    signature says them)."""
     import jaxlib
 
     device = jax.devices()[0]
@@ -291,7 +313,7 @@ def _executable_path(name: str, exp, args, cache_dir: str) -> str:
                    exp.calling_convention_version, exp.platforms, exp.nr_devices, exp.ordered_effects)),
              jax.__version__, jaxlib.__version__, device.client.platform, device.client.platform_version,
              str(jax.device_count()), str(device.id), os.environ.get("XLA_FLAGS", ""),
-             str(bool(jax.config.jax_enable_x64))]
+             str(bool(jax.config.jax_enable_x64)), host_cpu()]
     h = hashlib.sha256("\0".join(parts).encode() + b"\0")
     h.update(bytes(exp.mlir_module_serialized))
     return os.path.join(cache_dir, h.hexdigest()[:32] + ".exe")

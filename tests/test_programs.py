@@ -178,8 +178,8 @@ def test_executable_is_kept_and_a_corrupt_one_rebuilt(tmp_path, monkeypatch, dam
 
 def test_executable_key_follows_the_module_not_the_package(tmp_path, monkeypatch):
     """The executable's entry is keyed by the exported module: a new package fingerprint (a
-    new exported entry) finds the executable of the same module; XLA_FLAGS and the arguments'
-    types are part of the key."""
+    new exported entry) finds the executable of the same module; XLA_FLAGS, the arguments'
+    types and the host CPU are part of the key."""
     x, w = np.linspace(0, 1, 4), np.float64(0.5)
 
     exp, _, _ = programs.exported_program("k", _fn2, (x, w), str(tmp_path))
@@ -191,6 +191,11 @@ def test_executable_key_follows_the_module_not_the_package(tmp_path, monkeypatch
     monkeypatch.setenv("XLA_FLAGS", os.environ.get("XLA_FLAGS", "") + " --xla_cpu_enable_fast_math=false")
     assert programs._executable_path("k", exp2, (x, w), str(tmp_path)) != path
     assert programs._executable_path("k", exp2, (x, np.float32(0.5)), str(tmp_path)) != path
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    base = programs._executable_path("k", exp2, (x, w), str(tmp_path))
+    assert "flags" not in programs.host_cpu() and programs.host_cpu()  # the first block's values
+    monkeypatch.setattr(programs, "host_cpu", lambda: "another CPU | avx512f")
+    assert programs._executable_path("k", exp2, (x, w), str(tmp_path)) != base  # another machine's code
 
 
 def test_lapack_set_up_only_for_programs_that_call_it(tmp_path):
