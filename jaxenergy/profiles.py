@@ -228,6 +228,9 @@ def get_profile(kind: str) -> Profile:
         m = _BSPLINE_NAME.fullmatch(kind)
         if m and BSPLINE_MIN <= int(m.group(1)) <= BSPLINE_MAX:
             register_bspline(int(m.group(1)), rest=not m.group(2))
+    if kind == "none":  # a profile argument's name, not a registered family
+        raise JaxEnergyError("profile 'none' (the nominal orientation) has no family of parameters here: expected "
+                             f"one of {', '.join(family_names())} (or bspline<M>, bspline<M>f)")
     if kind not in PROFILES:
         raise JaxEnergyError(f"unknown profile {kind!r}: expected {expected_profiles()}")
     return PROFILES[kind]

@@ -89,6 +89,9 @@ def test_profile_rest_to_rest_shapes_hit_their_end_values():
 def test_unknown_profile_is_a_one_line_error():
     with pytest.raises(JaxEnergyError, match="unknown profile 'spline'.*linear"):
         prof.family_index("spline")
+    with pytest.raises(JaxEnergyError, match=r"profile 'none' \(the nominal orientation\) has no family.*: "
+                                             r"expected one of constant, linear"):
+        prof.family_index("none")  # not "unknown profile 'none': expected one of none, ..."
 
 
 # --- screening sequence and grids -------------------------------------------------------------
