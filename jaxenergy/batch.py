@@ -455,21 +455,22 @@ class Evaluator:
         n = padded.shape[0]
         idx = self.task_of(task_index, n)
         return self._chunked(
-            self._gradient_key, lambda: gradient_kernel(self.smooth, self.penalty, self.group, self.law), n,
+            *self._gradient_kernel(), n,
             lambda take: (self.robot, self._tasks(take, idx), take(family).astype(np.int32), take(padded),
                           take(self.screen_t[idx]), take(self.screen_w[idx]), take(weights)))
 
-    @property
-    def _gradient_key(self):
-        return ("gradient", self.smooth, self.penalty, self.group) + self._law_key
+    def _gradient_kernel(self):
+        """(key, build) of :meth:`value_and_grad`'s kernel."""
+        return (("gradient", self.smooth, self.penalty, self.group) + self._law_key,
+                lambda: gradient_kernel(self.smooth, self.penalty, self.group, self.law))
 
     def prepare_gradient(self, n_params: int) -> None:
         """Start compiling :meth:`value_and_grad`'s kernel for ``n_params`` padded parameters in
         the background (:func:`precompile`); its first call waits for what is left."""
+        key, build = self._gradient_kernel()
         c = self.chunk
         idx = np.zeros(c, dtype=np.int64)
-        precompile(self._gradient_key + (self._mesh_ids,),
-                   lambda: gradient_kernel(self.smooth, self.penalty, self.group, self.law),
+        precompile(key + (self._mesh_ids,), build,
                    self._put((self.robot, self._tasks(lambda x: x, idx), np.zeros(c, np.int32),
                               np.zeros((c, n_params)), self.screen_t[idx], self.screen_w[idx], np.zeros((c, 2))), 1))
 
