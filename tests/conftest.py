@@ -1,6 +1,6 @@
-"""Test configuration: which package is tested, time limits, float64, strict promotion, seeded
-RNG, one versioned compilation cache kept between runs, the files' grouping on xdist workers
-and a per-file table of durations."""
+"""Test configuration: which package is tested, XLA's backend optimisation level (tests/paths.py),
+time limits, float64, strict promotion, seeded RNG, one versioned compilation cache kept between
+runs, the files' grouping on xdist workers and a per-file table of durations."""
 
 import json
 import os
@@ -10,14 +10,18 @@ import sysconfig
 import tempfile
 import time
 
-import jax
-import numpy as np
-import pytest
+from paths import add_test_xla_flag
 
-import jaxenergy
-from jaxenergy.batch import enable_compilation_cache
-from jaxenergy.config import enable_x64, set_cpu_xla_flags
-from paths import INSTALLED, ROOT
+add_test_xla_flag()  # XLA reads XLA_FLAGS when JAX creates its backend: before any computation
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import jaxenergy  # noqa: E402
+from jaxenergy.batch import enable_compilation_cache  # noqa: E402
+from jaxenergy.config import enable_x64, set_cpu_xla_flags  # noqa: E402
+from paths import INSTALLED, ROOT  # noqa: E402
 
 # Installed mode (CI): the package must come from site-packages, never from the checkout, so a
 # module or data file the wheel leaves out fails the tests that need it. PYTHONSAFEPATH keeps
@@ -255,7 +259,8 @@ class _PerFile:
         tr = terminalreporter
         tr.write_sep("=", f"durations per file ({total:.1f} s of tests in all)")
         tr.write_line("seconds: setup, call and teardown of the file's tests; cpu: its process's CPU time; "
-                      "trace, lower, compile: JAX's seconds; compiled: XLA compilations (hits: from the disk cache)")
+                      "trace, lower, compile: JAX's seconds; compiled: XLA compilations (hits: from the disk cache); "
+                      f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
         tr.write_line(f"{'seconds':>8} {'share':>6} {'tests':>5} {'cpu':>7} {'trace':>6} {'lower':>6} {'compile':>7} "
                       f"{'compiled':>8} {'hits':>5}  file")
         for name, r in rows:

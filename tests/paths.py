@@ -16,6 +16,36 @@ MODELS = os.path.join(ROOT, "tests", "models")
 RESULTS = os.path.join(ROOT, "experiments", "results")
 INSTALLED = os.environ.get("JAXENERGY_TEST_INSTALLED") == "1"
 
+# The tests compile with XLA's backend (LLVM) optimisation at level 0: the suites are
+# compile-bound, and the same programs then compile in about 0.7x the CPU time, run about 2x
+# slower and agree with the full compile to the last bits (FMA contraction; BENCHMARKS.md,
+# "Test suites"). The commands, the API and the benchmarks compile in full, and
+# ``JAXENERGY_TEST_FULL_COMPILE=1`` runs the tests so too. ``tests/conftest.py`` adds the flag
+# to ``XLA_FLAGS`` before JAX's first computation; subprocesses inherit it, except where a test
+# runs a block as a user does (:func:`user_environ`).
+TEST_XLA_FLAG = "--xla_backend_optimization_level=0"
+FULL_COMPILE = os.environ.get("JAXENERGY_TEST_FULL_COMPILE") == "1"
+
+
+def add_test_xla_flag() -> None:
+    """Add :data:`TEST_XLA_FLAG` to ``XLA_FLAGS`` (unless :data:`FULL_COMPILE`, or a backend
+    optimisation level is set there already)."""
+    current = os.environ.get("XLA_FLAGS", "")
+    if not FULL_COMPILE and "--xla_backend_optimization_level" not in current:
+        os.environ["XLA_FLAGS"] = f"{current} {TEST_XLA_FLAG}".strip()
+
+
+def user_environ(env: dict | None = None) -> dict:
+    """``env`` (default: this process's environment) without :data:`TEST_XLA_FLAG`: a
+    subprocess that compiles as a user's process does."""
+    env = dict(os.environ if env is None else env)
+    flags = " ".join(f for f in env.get("XLA_FLAGS", "").split() if f != TEST_XLA_FLAG)
+    if flags:
+        env["XLA_FLAGS"] = flags
+    else:
+        env.pop("XLA_FLAGS", None)
+    return env
+
 
 def source_pythonpath() -> str:
     """The PYTHONPATH a subprocess needs to import the package under test: the checkout when

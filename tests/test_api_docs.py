@@ -8,6 +8,8 @@ import re
 
 import pytest
 
+from paths import user_environ
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -93,7 +95,8 @@ worst = max(float(np.max(np.abs(np.asarray(a) - np.asarray(b))) / np.max(np.abs(
             for a, b in zip(jax.tree_util.tree_leaves(grads), jax.tree_util.tree_leaves(ref)) if np.any(np.asarray(b)))
 print("WORST", worst)
 """
-    out = subprocess.run([sys.executable, "-c", code + check], capture_output=True, text=True, timeout=1200)
+    out = subprocess.run([sys.executable, "-c", code + check], capture_output=True, text=True, timeout=1200,
+                         env=user_environ())  # compiled as a user's process compiles (no test flag)
     assert out.returncode == 0, out.stderr[-2000:]
     first = out.stdout.splitlines()[0].split()
     assert abs(float(first[0]) - 82.22) < 0.005 and abs(float(first[1]) - 0.04765) < 5e-6   # README's comment

@@ -86,3 +86,15 @@ def test_the_cli_sets_the_flag_before_jax_computes():
 
     src = inspect.getsource(cli.main)
     assert src.index("set_cpu_xla_flags()") < src.index("args.func(args)")
+
+
+def test_the_tests_compile_at_backend_level_0_and_user_subprocesses_do_not():
+    """tests/paths.py: the suite's XLA_FLAGS carry the backend optimisation level 0 (unless
+    JAXENERGY_TEST_FULL_COMPILE=1), and user_environ drops that flag alone."""
+    from paths import FULL_COMPILE, TEST_XLA_FLAG, user_environ
+
+    flags = os.environ.get("XLA_FLAGS", "").split()
+    assert (TEST_XLA_FLAG in flags) != FULL_COMPILE
+    env = user_environ({"XLA_FLAGS": f"--xla_foo=1 {TEST_XLA_FLAG} --xla_bar=2", "PATH": "/bin"})
+    assert env == {"XLA_FLAGS": "--xla_foo=1 --xla_bar=2", "PATH": "/bin"}
+    assert "XLA_FLAGS" not in user_environ({"XLA_FLAGS": TEST_XLA_FLAG})
