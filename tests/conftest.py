@@ -109,6 +109,19 @@ enable_x64()
 jax.config.update("jax_numpy_rank_promotion", "raise")
 
 
+@pytest.fixture(autouse=True)
+def _caches_as_the_session_set_them():
+    """A test that points the program cache or XLA's cache elsewhere (a folder of its own) must
+    put it back: else the worker's later tests compile into that folder or without a cache, a
+    warm run recompiles what they compiled, and the suite's timing depends on file order."""
+    from jaxenergy import programs
+
+    before = (programs.cache_dir(), jax.config.jax_compilation_cache_dir)
+    yield
+    after = (programs.cache_dir(), jax.config.jax_compilation_cache_dir)
+    assert after == before, f"the test left the caches at {after}: expected {before} (the session's)"
+
+
 @pytest.fixture
 def rng():
     """Seeded NumPy generator (each test gets the same stream)."""

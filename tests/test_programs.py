@@ -354,12 +354,13 @@ def test_halton_points_kept_on_disk_are_scipys_and_a_warm_process_skips_scipy(tm
     data = bytearray(entry.read_bytes())
     data[-1] ^= 0xFF
     entry.write_bytes(bytes(data))
+    previous = programs.cache_dir()
     programs.set_cache_dir(str(tmp_path))
     try:
         x = programs.cached_array("halton", (300, 4, 3, __import__("scipy").__version__), (300, 4),
                                   lambda: ref)
     finally:
-        programs.set_cache_dir(None)
+        programs.set_cache_dir(previous)  # the session's folder again (tests/conftest.py checks)
     np.testing.assert_array_equal(x, ref)
     assert entry.read_bytes()[-8:] == ref.astype("<f8").tobytes()[-8:]
 
