@@ -35,6 +35,27 @@ def add_test_xla_flag() -> None:
         os.environ["XLA_FLAGS"] = f"{current} {TEST_XLA_FLAG}".strip()
 
 
+def run_in_full_compile(module: str, function: str, timeout: float = 1500) -> None:
+    """Run ``tests/<module>.py``'s ``function()`` in a fresh interpreter that compiles in full
+    (:func:`user_environ`; float64, the CPU flag, strict rank promotion and the session's
+    caches, as tests/conftest.py sets them). For the tests that replay committed optimiser
+    output to the last digits: the optimiser's descent amplifies the level-0 compile's
+    last-bit differences (an optimum moved by 2e-9 rad). An assertion fails the test with the
+    subprocess's output."""
+    import subprocess
+    import sys
+
+    code = (f"import sys; sys.path.insert(0, {os.path.join(ROOT, 'tests')!r})\n"
+            "import jax, jaxenergy as je\n"
+            "je.set_cpu_xla_flags(); je.enable_x64(); jax.config.update('jax_numpy_rank_promotion', 'raise')\n"
+            "from jaxenergy.batch import enable_compilation_cache; enable_compilation_cache()\n"
+            f"import {module}; {module}.{function}()\n")
+    env = user_environ()
+    env["PYTHONPATH"] = source_pythonpath()
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, env=env)
+    assert out.returncode == 0, f"{module}.{function}() in full compile:\n{out.stdout[-3000:]}\n{out.stderr[-6000:]}"
+
+
 def user_environ(env: dict | None = None) -> dict:
     """``env`` (default: this process's environment) without :data:`TEST_XLA_FLAG`: a
     subprocess that compiles as a user's process does."""

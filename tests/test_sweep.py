@@ -15,7 +15,7 @@ import pytest
 
 import jaxenergy as je
 from jaxenergy import sweep
-from paths import source_pythonpath
+from paths import run_in_full_compile, source_pythonpath
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TC1 = je.paper_tc1()
@@ -206,7 +206,12 @@ def _bounds_task(r):
 
 
 def test_committed_bounds_sweep_row_replays():
-    """A row of experiments/results/sweep_bounds (test case 1, +/-20 deg, constant), re-run."""
+    """A row of experiments/results/sweep_bounds (test case 1, +/-20 deg, constant), re-run
+    (compiled in full, as the sweep was: tests/paths.py)."""
+    run_in_full_compile("test_sweep", "bounds_row_replay")
+
+
+def bounds_row_replay():
     rows = [r for r in _committed("sweep_bounds") if (r["task"], r["bound_deg"], r["family"])
             == ("paper-tc1", "20", "constant")]
     assert len(rows) == 1
@@ -215,6 +220,11 @@ def test_committed_bounds_sweep_row_replays():
 
 @pytest.mark.slow  # one optimisation each (~1 min): a sample of every committed sweep
 def test_committed_sweep_rows_replay():
+    """Rows of the committed bounds and workspace sweeps, re-run (compiled in full)."""
+    run_in_full_compile("test_sweep", "sweep_rows_replay")
+
+
+def sweep_rows_replay():
     bounds = [r for r in _committed("sweep_bounds") if r["status"] == "ok"]
     _replay([bounds[i] for i in (5, 27, 58, 80)], _bounds_task)
     ws = _script("sweep_workspace")
