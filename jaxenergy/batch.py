@@ -295,6 +295,13 @@ def enable_compilation_cache(path: str | None = None) -> str:
     return path
 
 
+# Chunks of one kernel dispatched before the oldest of them is read back: the next chunk's
+# arguments are sliced, padded and handed over while XLA runs the ones before (warm `optimize
+# paper-tc1 --profile poly5`: 0.93x the wall and CPU time of reading each chunk back at once,
+# 5 pairs; the same numbers).
+IN_FLIGHT = 2
+
+
 # Compilations shorter than this are not written to XLA's cache (JAX's default: 1 s). The
 # pre-flight's program compiles in about 0.8 s and a warm command should load it, not compile
 # it; the dispatches of single operations (a few ms each) stay out of the folder.
@@ -381,8 +388,13 @@ class Evaluator:
         ``replicated`` arguments are the same for every item. Returns the outputs (a pytree),
         each leaf concatenated over the items (NumPy).
         """
-        out = []
+        out, running = [], []
         key = key + (self._mesh_ids,)
+
+        def collect():
+            result, live = running.pop(0)
+            out.append(jax.tree_util.tree_map(lambda x: np.asarray(x)[:live], jax.device_get(result)))
+
         for a in range(0, n, self.chunk):
             b = min(a + self.chunk, n)
             pad = self.chunk - (b - a)
@@ -394,7 +406,11 @@ class Evaluator:
             args = self._put(args_of(take), replicated)
             exe, dt = executable(key, build, args)
             self.compile_s += dt
-            out.append(jax.tree_util.tree_map(lambda x: np.asarray(x)[:b - a], jax.device_get(exe(*args))))
+            running.append((exe(*args), b - a))  # dispatched: XLA runs it while the next chunk is prepared
+            if len(running) > IN_FLIGHT:
+                collect()
+        while running:
+            collect()
         self.items += n
         return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *out)
 
