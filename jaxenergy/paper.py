@@ -303,7 +303,9 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
     """Run the study into folder ``out`` (resumable); returns the results.json content.
 
     Args:
-      out: output folder (created); ``out/rows`` holds the per-row cache.
+      out: output folder (created); ``out/rows`` holds the per-row cache (the rows still to
+        optimise, of every case, are one lockstep run of
+        :func:`jaxenergy.optimizer.optimize_many`, written when it ends).
       cases, objectives, profiles: subsets of the study (default: all 20 optimisations).
       opt, options: optimiser and energy-model settings (part of each row's cache key).
       figures: also write the figures (matplotlib, Agg) of the cases in ``figure_cases``
@@ -340,6 +342,7 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
     series = {}
     timing = {"cases": {}}
     cache_report = {"reused": 0, "recomputed": []}
+    cases_state = {}
     for case in cases:
         t_case = time.perf_counter()
         task = load_builtin(case)
@@ -380,22 +383,35 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
             log.warning("row cache %s: %s; recomputing the row", path, reason)
             cache_report["recomputed"].append({"file": os.path.basename(path), "reason": reason})
         cache_report["reused"] += len(done)
-        todo = [(o, p, paths[(o, p)]) for o, p in order if (o, p) not in done]
         if bar and done:
             bar.row_done(len(done), f"{case}: {len(done)} rows from the cache")
-        if todo:
-            if bar:
-                bar.stage(f"{case}: optimising {len(todo)} rows"
-                          + (f" ({len(rejected)} cache entries rejected: corrupt, edited or stale)" if rejected else ""))
-            results = optimize_many([(task, p, o) for o, p, _ in todo], robot, options, opt,
-                                    progress=bar)
-            for (objective, profile, path), r in zip(todo, results):
-                entry = cache_entry(keys[(objective, profile)],
-                                    _row_dict(case, objective, profile, r.params, r.figures, base, r))
-                write_json(path, entry)
-                done[(objective, profile)] = entry["row"]
-            if bar:
-                bar.row_done(len(todo), f"{case}: {len(todo)} rows optimised")
+        cases_state[case] = {"task": task, "ev": ev, "base": base, "done": done,
+                             "todo": [(o, p, paths[(o, p)], keys[(o, p)]) for o, p in order if (o, p) not in done]}
+        timing["cases"][case] = time.perf_counter() - t_case
+    # the rows still to optimise, of every case, in one lockstep run of the optimiser
+    # (optimize_many: the same results as case by case; one screening, descent and final
+    # stage for all of them)
+    todo = [(case, *item) for case in cases for item in cases_state[case]["todo"]]
+    if todo:
+        t_opt = time.perf_counter()
+        if bar:
+            each = ", ".join(f"{case} {len(cases_state[case]['todo'])}" for case in cases if cases_state[case]["todo"])
+            rejected = len(cache_report["recomputed"])
+            bar.stage(f"optimising {len(todo)} rows ({each})"
+                      + (f" ({rejected} cache entries rejected: corrupt, edited or stale)" if rejected else ""))
+        results = optimize_many([(cases_state[case]["task"], profile, objective)
+                                 for case, objective, profile, _, _ in todo], robot, options, opt, progress=bar)
+        for (case, objective, profile, path, key), r in zip(todo, results):
+            entry = cache_entry(key, _row_dict(case, objective, profile, r.params, r.figures,
+                                               cases_state[case]["base"], r))
+            write_json(path, entry)
+            cases_state[case]["done"][(objective, profile)] = entry["row"]
+        if bar:
+            bar.row_done(len(todo), f"{len(todo)} rows optimised")
+        timing["optimiser_s"] = time.perf_counter() - t_opt
+    for case in cases:
+        t_case = time.perf_counter()
+        task, ev, base, done = (cases_state[case][k] for k in ("task", "ev", "base", "done"))
         for objective in objectives:
             rows.append(_row_dict(case, objective, "none", [], base, base))
             rows.extend(done[(objective, p)] for p in profiles)
@@ -410,7 +426,6 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
             if data is None:
                 if bar:
                     bar.stage(f"{case}: time series for the figures")
-                ev = ev or evaluator(robot, task, options, opt)
                 nominal = ev.series("constant", prof.nominal_params(task, "constant"))
                 optimal = ev.series("trapezoidal", done[("energy", "trapezoidal")]["params"])
                 data = {f"nominal_{k}": v for k, v in nominal.items()} | {f"optimal_{k}": v for k, v in optimal.items()}
@@ -418,7 +433,7 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
                 np.savez(buf, **data)
                 atomic_write(spath, buf.getvalue(), mode="wb")
             series[case] = data
-        timing["cases"][case] = time.perf_counter() - t_case
+        timing["cases"][case] += time.perf_counter() - t_case
     timing["optimise_s"] = time.perf_counter() - t_start
     # the figures, drawn in a background thread while the rows are verified (BackgroundFigures)
     drawing = None
