@@ -297,8 +297,8 @@ def enable_compilation_cache(path: str | None = None) -> str:
 
 # Chunks of one kernel dispatched before the oldest of them is read back: the next chunk's
 # arguments are sliced, padded and handed over while XLA runs the ones before (warm `optimize
-# paper-tc1 --profile poly5`: 0.93x the wall and CPU time of reading each chunk back at once,
-# 5 pairs; the same numbers).
+# paper-tc1 --profile poly5`: 0.93-0.98x the wall time of reading each chunk back at once,
+# paired; the same numbers).
 IN_FLIGHT = 2
 
 
