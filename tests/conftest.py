@@ -19,6 +19,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 import jaxenergy  # noqa: E402
+from jaxenergy import batch as _batch  # noqa: E402
 from jaxenergy.batch import enable_compilation_cache  # noqa: E402
 from jaxenergy.config import enable_x64, set_cpu_xla_flags  # noqa: E402
 from paths import INSTALLED, ROOT  # noqa: E402
@@ -100,6 +101,11 @@ def _atomic_cache_writes() -> None:
 if not os.environ.get("JAXENERGY_CACHE_DIR"):
     os.environ["JAXENERGY_CACHE_DIR"] = _test_cache_dir()
 _atomic_cache_writes()
+# Every compilation to XLA's cache, however short (the commands keep those under 0.2 s out):
+# the suite compiles some 2,700 small programs, which a second run then reads (a warm
+# test_paths.py: 3.1 s of compile against 9.2 s). In the module, so that the command line run
+# in-process (enable_compilation_cache again) keeps it.
+_batch.MIN_CACHED_COMPILE_S = 0.0
 enable_compilation_cache(os.environ["JAXENERGY_CACHE_DIR"])
 
 # Before the first computation (import jaxenergy above has set it already; a no-op then): without
