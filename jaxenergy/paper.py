@@ -396,9 +396,9 @@ def reproduce(out: str = "results", cases=TEST_CASES, objectives=OBJECTIVE_NAMES
         t_opt = time.perf_counter()
         if bar:
             each = ", ".join(f"{case} {len(cases_state[case]['todo'])}" for case in cases if cases_state[case]["todo"])
-            rejected = len(cache_report["recomputed"])
+            n_rejected = len(cache_report["recomputed"])
             bar.stage(f"optimising {len(todo)} rows ({each})"
-                      + (f" ({rejected} cache entries rejected: corrupt, edited or stale)" if rejected else ""))
+                      + (f" ({n_rejected} cache entries rejected: corrupt, edited or stale)" if n_rejected else ""))
         results = optimize_many([(cases_state[case]["task"], profile, objective)
                                  for case, objective, profile, _, _ in todo], robot, options, opt, progress=bar)
         for (case, objective, profile, path, key), r in zip(todo, results):

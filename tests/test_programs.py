@@ -330,7 +330,7 @@ def test_verify_from_the_program_cache_equals_the_traced_check(tmp_path, monkeyp
     assert plain == cold == warm and plain[0]["ok"]
 
 
-def test_halton_points_kept_on_disk_are_scipys_and_a_warm_process_skips_scipy(tmp_path):
+def test_halton_points_kept_on_disk_are_scipys_and_a_warm_process_skips_scipy(tmp_path, monkeypatch):
     """The screening's points from the cache folder equal SciPy's bit for bit; a process that
     finds them there does not import scipy.stats; a damaged entry is recomputed, not trusted."""
     import subprocess
@@ -354,13 +354,8 @@ def test_halton_points_kept_on_disk_are_scipys_and_a_warm_process_skips_scipy(tm
     data = bytearray(entry.read_bytes())
     data[-1] ^= 0xFF
     entry.write_bytes(bytes(data))
-    previous = programs.cache_dir()
-    programs.set_cache_dir(str(tmp_path))
-    try:
-        x = programs.cached_array("halton", (300, 4, 3, __import__("scipy").__version__), (300, 4),
-                                  lambda: ref)
-    finally:
-        programs.set_cache_dir(previous)  # the session's folder again (tests/conftest.py checks)
+    monkeypatch.setattr(programs, "_DIR", str(tmp_path))  # put back after the test (tests/conftest.py checks)
+    x = programs.cached_array("halton", (300, 4, 3, __import__("scipy").__version__), (300, 4), lambda: ref)
     np.testing.assert_array_equal(x, ref)
     assert entry.read_bytes()[-8:] == ref.astype("<f8").tobytes()[-8:]
 
