@@ -6,7 +6,9 @@ PIP := $(PY) -m pip
 # What is installed: the checkout, editable (developers), or a built wheel (CI: PACKAGE=dist/...whl).
 PACKAGE ?= -e .
 CONSTRAINTS ?= constraints.txt
-INSTALL = $(PIP) install -q -c $(CONSTRAINTS)
+# --no-compile: pip byte-compiles nothing at install (about half of the set-up's time: every
+# module of jaxlib, scipy, matplotlib, ...); Python compiles the modules a process imports, once.
+INSTALL = $(PIP) install -q --no-compile -c $(CONSTRAINTS)
 # Test processes (pytest-xdist): the suites are compile-bound and XLA compiles on one thread,
 # so two workers use both of CI's cores. The default suite goes file by file, or group by group
 # where files share programs (`--dist loadgroup`: tests/conftest.py; module fixtures built once,

@@ -44,15 +44,20 @@ def _numeric(robot):
 @jax.jit
 def _states(robot, task, params, t):
     """Joint states and drawn power of a linear profile at times t, with dq/dparams."""
+    def branch(fn):
+        return select_branch(robot, task, fn, jnp.zeros(()))
+
     def one(p, ti):
         fn = orientation(task, "linear", p)
-        s = sample(robot, task, fn, select_branch(robot, task, fn, jnp.zeros(())), ti)
+        s = sample(robot, task, fn, branch(fn), ti)
         return jnp.stack(s.q), jnp.stack(s.qd), jnp.stack(s.qdd), s.drawn, s.manipulability, s.valid
 
+    def q_of(p, ti):  # the joint state alone: no dynamics traced through the Jacobian's tangents
+        fn = orientation(task, "linear", p)
+        return jnp.stack(joint_state(robot, task, fn, branch(fn), ti).q)
+
     def at(ti):
-        out = one(params, ti)
-        dq = jax.jacfwd(lambda p: one(p, ti)[0])(params)
-        return out, dq
+        return one(params, ti), jax.jacfwd(lambda p: q_of(p, ti))(params)
 
     return jax.vmap(at)(t)
 
