@@ -267,10 +267,16 @@ def pytest_sessionfinish(session):
 
 class _PerFile:
     def __init__(self):
-        self.files, self.groups = {}, {}
+        self.files, self.groups, self.workers = {}, {}, {}
+        self.t0 = time.time()
 
     def pytest_runtest_logreport(self, report):
         props = dict(report.user_properties)
+        node = getattr(getattr(report, "node", None), "gateway", None)  # xdist: the worker's report
+        busy = self.workers.setdefault(getattr(node, "id", "main"), [0.0, float("inf"), 0.0])
+        busy[0] += report.duration
+        busy[1] = min(busy[1], getattr(report, "start", self.t0) - self.t0)
+        busy[2] = max(busy[2], getattr(report, "stop", self.t0) - self.t0)
         row = self.files.setdefault(report.nodeid.split("::")[0], {"tests": 0, "s": 0.0, **dict.fromkeys(_COMPILES, 0)})
         row["s"] += report.duration
         row["tests"] += report.when == "call" or (report.when == "setup" and not report.passed)
@@ -296,6 +302,9 @@ class _PerFile:
             tr.write_line(f"{r['s']:8.1f} {r['s'] / max(total, 1e-9):6.1%} {r['tests']:5d} {r['cpu_s']:7.1f} "
                           f"{r['trace_s']:6.1f} {r['lower_s']:6.1f} {r['compile_s']:7.1f} {r['programs']:8d} "
                           f"{r['hits']:5d}  {name}")
+        # each worker's share and span (from the session's start): where the run waits for one worker
+        tr.write_line("workers: " + "; ".join(f"{w} {b[0]:.1f} s of tests, {b[1]:.1f}-{b[2]:.1f} s"
+                                              for w, b in sorted(self.workers.items())))
         if self.groups:
             _write_durations(tr.config, self.groups)
 
