@@ -138,14 +138,9 @@ def rng():
 # Files on xdist workers (`--dist loadgroup`): a file's tests stay on one worker (its module
 # fixtures built once) unless the file names a group of its own (`pytestmark =
 # pytest.mark.xdist_group(...)`: files that compile the same programs, whose in-memory
-# executables the group then shares). The groups go out longest first, so that no long file
-# starts last: by the durations of the previous run in the cache folder, else (a fresh clone)
-# by tests/durations.json, a fresh clone's figures kept with the tests (refresh it from a fresh
-# clone's .venv/cache/tests-*/durations.json after `make test` and `make test-slow`). Without
-# either, xdist sends the files with the most tests first, and few-test long files (the README
-# block, the gradients, the sweep replays) end the run on one worker.
+# executables the group then shares). With the durations of the previous run in the cache
+# folder, the groups go out longest first, so that no long file starts last.
 DURATIONS = "durations.json"
-KEPT_DURATIONS = os.path.join(os.path.dirname(os.path.abspath(__file__)), DURATIONS)
 
 
 def _group(item) -> str:
@@ -160,22 +155,17 @@ def _suite(config) -> str:
     return config.getoption("markexpr", "") or ""
 
 
-def _read_durations(path: str) -> dict:
+def _all_durations() -> dict:
     try:
-        with open(path) as f:
+        with open(os.path.join(os.environ["JAXENERGY_CACHE_DIR"], DURATIONS)) as f:
             data = json.load(f)
         return {str(s): {str(k): float(v) for k, v in g.items()} for s, g in data.items()}
     except (OSError, ValueError, TypeError, AttributeError):
         return {}
 
 
-def _all_durations() -> dict:
-    return _read_durations(os.path.join(os.environ["JAXENERGY_CACHE_DIR"], DURATIONS))
-
-
 def _previous_durations(config) -> dict:
-    suite = _suite(config)
-    return _all_durations().get(suite) or _read_durations(KEPT_DURATIONS).get(suite, {})
+    return _all_durations().get(_suite(config), {})
 
 
 @pytest.hookimpl(trylast=True)

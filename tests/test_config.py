@@ -98,37 +98,3 @@ def test_the_tests_compile_at_backend_level_0_and_user_subprocesses_do_not():
     env = user_environ({"XLA_FLAGS": f"--xla_foo=1 {TEST_XLA_FLAG} --xla_bar=2", "PATH": "/bin"})
     assert env == {"XLA_FLAGS": "--xla_foo=1 --xla_bar=2", "PATH": "/bin"}
     assert "XLA_FLAGS" not in user_environ({"XLA_FLAGS": TEST_XLA_FLAG})
-
-
-def test_a_fresh_clone_orders_the_files_by_the_kept_durations(monkeypatch, tmp_path):
-    """tests/conftest.py: with no durations in the cache folder (a fresh clone) the groups go
-    out by tests/durations.json, longest first; the cache's own figures win once a run wrote
-    them. The kept file names only groups that exist, with a figure for each suite."""
-    import glob
-    import json
-    import types
-
-    import conftest
-
-    monkeypatch.setenv("JAXENERGY_CACHE_DIR", str(tmp_path))
-    default = types.SimpleNamespace(getoption=lambda name, default=None: "not slow")
-    slow = types.SimpleNamespace(getoption=lambda name, default=None: "slow")
-    with open(conftest.KEPT_DURATIONS) as f:
-        kept = json.load(f)
-    assert conftest._previous_durations(default) == kept["not slow"]
-    assert conftest._previous_durations(slow) == kept["slow"]
-    (tmp_path / conftest.DURATIONS).write_text(json.dumps({"not slow": {"tests/test_config.py": 1.0}}))
-    assert conftest._previous_durations(default) == {"tests/test_config.py": 1.0}
-    assert conftest._previous_durations(slow) == kept["slow"]
-
-    here = os.path.dirname(os.path.abspath(__file__))
-    files = {f"tests/{os.path.basename(p)}" for p in glob.glob(os.path.join(here, "test_*.py"))}
-    named = set()
-    for p in glob.glob(os.path.join(here, "test_*.py")):
-        with open(p) as f:
-            for line in f:
-                if line.startswith("pytestmark = pytest.mark.xdist_group("):
-                    named.add(line.split('"')[1])
-    for suite, groups in kept.items():
-        assert groups and set(groups) <= files | named, (suite, sorted(set(groups) - files - named))
-        assert all(v >= 0 for v in groups.values())
