@@ -9,6 +9,7 @@ the run if ``jaxenergy`` was imported from anywhere else, and subprocesses get n
 
 from __future__ import annotations
 
+import collections.abc
 import os
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -75,3 +76,23 @@ def source_pythonpath() -> str:
     if INSTALLED:
         return extra
     return ROOT + (os.pathsep + extra if extra else "")
+
+
+class Lazy(collections.abc.Mapping):
+    """A module's table of values built on first use: every xdist worker imports every test
+    module to collect it, and only the worker that runs the file should pay for its values
+    (tasks of waypoints build their path tables, the architecture check parses the package)."""
+
+    def __init__(self, build: dict):
+        self._build, self._values = build, {}
+
+    def __getitem__(self, key):
+        if key not in self._values:
+            self._values[key] = self._build[key]()
+        return self._values[key]
+
+    def __iter__(self):
+        return iter(self._build)
+
+    def __len__(self):
+        return len(self._build)

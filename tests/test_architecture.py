@@ -18,10 +18,13 @@ hides a module (:func:`shadowed_modules`).
 from __future__ import annotations
 
 import ast
+import functools
 import os
 import types
 
 import pytest
+
+from paths import Lazy
 
 PACKAGE = "jaxenergy"
 ROOT = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), PACKAGE)
@@ -80,7 +83,7 @@ def parse(module: str):
     return {d for d in deps if d in MODULES}, private
 
 
-GRAPH = {m: parse(m) for m in MODULES}
+GRAPH = Lazy({m: functools.partial(parse, m) for m in MODULES})
 
 # The IK seam: the modules that may read ``Robot.ik`` (trajectory.ik_strategy; robot.py validates it).
 IK_SEAM = {"trajectory", "robot"}

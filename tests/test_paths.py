@@ -23,6 +23,7 @@ from jaxenergy.rotation import rpy_to_matrix
 from jaxenergy.task import Task, stack_tasks
 from jaxenergy.taskfile import load_builtin, load_task, loads_task, task_to_toml
 from jaxenergy.trajectory import tool_pose, tool_pose_jet
+from paths import Lazy
 
 T, RAMP = 2.0, 0.4
 BASE = dict(start=(0.0, 0.0, 0.0), end=(0.0, 0.0, 0.0), duration=T, ramp=RAMP, nominal=(0.0, 0.0, math.pi),
@@ -36,8 +37,8 @@ def make(kind, points, **kw):
     return Task(**BASE, kind=kind, points=points, **kw)
 
 
-TASKS = {"polyline": make("polyline", POLY, blend=0.03), "arc": make("arc", ARC), "spline": make("spline", SPL),
-         "double_s": make("spline", SPL, law="double_s", jerk_time=0.1)}
+TASKS = Lazy({"polyline": lambda: make("polyline", POLY, blend=0.03), "arc": lambda: make("arc", ARC),
+              "spline": lambda: make("spline", SPL), "double_s": lambda: make("spline", SPL, law="double_s", jerk_time=0.1)})
 
 
 def jet(task, t):
