@@ -13,6 +13,7 @@ import contextlib
 import dataclasses
 import functools
 import hashlib
+import json
 import logging
 import math
 import os
@@ -140,6 +141,53 @@ def cached_array(name: str, key: tuple, shape: tuple, compute: Callable[[], np.n
         raise ValueError(f"cached_array {name}: computed shape {x.shape}, expected {tuple(shape)}")
     _write_checked(path, ARRAY_MAGIC, x.astype("<f8").tobytes())
     return x
+
+
+ARRAYS_MAGIC = b"jaxenergy-arrays\n"
+
+
+def cached_arrays(name: str, key: tuple, compute: Callable[[], tuple]) -> tuple:
+    """The host arrays (any shapes and dtypes) that ``compute`` returns for ``key``, kept in the
+    cache folder (``arrays/``) with what their bits depend on besides ``key``: the package's
+    modules (:func:`package_fingerprint`) and the machine that computes (:func:`compute_environment`).
+    A later process reads them instead of computing: the same bits, no dispatch, no compile. An
+    entry that fails its checksum or does not parse is recomputed and written again. Without a
+    cache folder, ``compute()`` as NumPy arrays."""
+    if _DIR is None:
+        return tuple(np.asarray(x) for x in compute())
+    parts = [SCHEMA, name, repr(key), package_fingerprint(), *compute_environment()]
+    digest = hashlib.sha256("\0".join(parts).encode()).hexdigest()
+    path = os.path.join(_DIR, "arrays", f"{name}-{digest[:32]}.bin")
+    body = _read_checked(path, ARRAYS_MAGIC)
+    if body is not None:
+        try:
+            n = int.from_bytes(body[:8], "little")
+            layout, data, out = json.loads(body[8:8 + n]), memoryview(body)[8 + n:], []
+            for shape, dtype in layout:
+                size = np.dtype(dtype).itemsize * math.prod(shape)
+                out.append(np.frombuffer(data[:size], dtype=dtype).reshape(shape).copy())
+                data = data[size:]
+            if not len(data):
+                return tuple(out)
+        except (ValueError, TypeError, KeyError):
+            pass
+    arrays = tuple(np.asarray(x) for x in compute())
+    layout = json.dumps([[list(x.shape), x.dtype.str] for x in arrays]).encode()
+    _write_checked(path, ARRAYS_MAGIC, len(layout).to_bytes(8, "little") + layout
+                   + b"".join(np.ascontiguousarray(x).tobytes() for x in arrays))
+    return arrays
+
+
+def compute_environment() -> tuple:
+    """What XLA's results depend on besides the program: the JAX and jaxlib versions, the
+    backend and its version, the device count and device, ``XLA_FLAGS``, the float width and
+    the host CPU (:func:`host_cpu`): part of the keys of kept executables and arrays."""
+    import jaxlib
+
+    device = jax.devices()[0]
+    return (jax.__version__, jaxlib.__version__, device.client.platform, device.client.platform_version,
+            str(jax.device_count()), str(device.id), os.environ.get("XLA_FLAGS", ""),
+            str(bool(jax.config.jax_enable_x64)), host_cpu())
 
 
 def _weak(x) -> bool:
@@ -305,15 +353,10 @@ def _executable_path(name: str, exp, args, cache_dir: str) -> str:
     module: jaxlib, the backend and its version, the devices, ``XLA_FLAGS``, and the host CPU
     (:func:`host_cpu`; an exported program read back has lost its inputs' weak types: the
     signature says them)."""
-    import jaxlib
-
-    device = jax.devices()[0]
     parts = [SCHEMA, name, repr(leaf_signature(args)),
              repr(([(a.shape, str(a.dtype)) for a in (*exp.in_avals, *exp.out_avals)], exp.module_kept_var_idx,
                    exp.calling_convention_version, exp.platforms, exp.nr_devices, exp.ordered_effects)),
-             jax.__version__, jaxlib.__version__, device.client.platform, device.client.platform_version,
-             str(jax.device_count()), str(device.id), os.environ.get("XLA_FLAGS", ""),
-             str(bool(jax.config.jax_enable_x64)), host_cpu()]
+             *compute_environment()]
     h = hashlib.sha256("\0".join(parts).encode() + b"\0")
     h.update(bytes(exp.mlir_module_serialized))
     return os.path.join(cache_dir, h.hexdigest()[:32] + ".exe")
@@ -596,4 +639,4 @@ if os.environ.get("JAXENERGY_COMPILE_REPORT"):  # a debug option of the process,
 
 __all__ = ["leaf_signature", "set_cache_dir", "cache_dir", "has_entry", "load_or_export", "compiled_program",
            "exported_program", "lowered_program", "executable", "run", "prepare", "in_background", "program_key",
-           "package_fingerprint", "cached_array", "CompileCounter"]
+           "package_fingerprint", "cached_array", "cached_arrays", "compute_environment", "CompileCounter"]

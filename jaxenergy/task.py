@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxenergy import programs
 from jaxenergy.errors import TaskError
 from jaxenergy.path import build_tables
 
@@ -58,6 +59,18 @@ def path_tables(kind, points, blend, corners) -> tuple:
     least = {"polyline": 2, "arc": 3, "spline": 3, "points": 3}.get(kind)
     if least is None or len(points) < least or (kind == "arc" and len(points) != 3):
         return ()
+    key = _tables_key(kind, points, blend, corners)
+    if key is None or programs.cache_dir() is None:
+        return _built_tables(kind, points, blend, corners)
+    # concrete inputs and a cache folder: the tables a process built before for them, bit for bit
+    # (built here op by op, some 50-90 small compilations, 1-4 s: the whole of a warm command's
+    # compiling for a task of waypoints)
+    arrays = programs.cached_arrays("path-tables", key,
+                                    lambda: jax.device_get(_built_tables(kind, points, blend, corners)))
+    return tuple(jax.device_put(x) for x in arrays)
+
+
+def _built_tables(kind, points, blend, corners) -> tuple:
     try:
         P = jnp.asarray(points)
         if P.ndim != 2 or P.shape[1] != 3:
@@ -65,6 +78,22 @@ def path_tables(kind, points, blend, corners) -> tuple:
         return build_tables(kind, corners, P, jnp.asarray(blend, P.dtype))
     except (TypeError, ValueError):  # not numbers: validate_task names the value
         return ()
+
+
+def _tables_key(kind, points, blend, corners):
+    """What a path's tables are computed from, or None when that is traced (a task built inside
+    ``jit`` or ``grad``) or not plain numbers."""
+    if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves((points, blend))):
+        return None
+    try:
+        P, b = np.asarray(points), np.asarray(blend)
+    except (TypeError, ValueError):
+        return None
+    if P.dtype.kind not in "biuf" or b.dtype.kind not in "biuf" or b.ndim:
+        return None
+    dtype = jax.dtypes.canonicalize_dtype(P.dtype)  # jnp.asarray's
+    return (kind, tuple(bool(c) for c in corners), P.shape, str(dtype), P.astype(dtype).tobytes(),
+            b.astype(dtype).tobytes())
 
 
 def _sync_ends(task) -> None:

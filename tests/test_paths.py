@@ -468,3 +468,38 @@ def test_builtin_jobs_reachable_by_ur5_and_ur10e(name):
     for robot in ("ur5", "ur10e"):
         rep = check_reachable(get_robot(robot), task)
         assert rep.samples == task.samples and rep.max_distance < rep.reach, (name, robot)
+
+
+@pytest.mark.parametrize("kind", ["polyline", "arc", "spline"])
+def test_path_tables_kept_in_the_cache_folder_equal_the_built_ones(kind, tmp_path, monkeypatch):
+    """A task of waypoints built with a cache folder keeps its path tables there: a later build
+    reads them without building (no operation dispatched, none compiled), equal bit for bit to
+    the tables built without a folder; a task built on traced points (inside jit) builds its own
+    and keeps nothing; a damaged entry is built again."""
+    from jaxenergy import programs
+    from jaxenergy import task as task_mod
+
+    points, extra = {"polyline": (POLY, {"blend": 0.03}), "arc": (ARC, {}), "spline": (SPL, {})}[kind]
+    monkeypatch.setattr(programs, "_DIR", None)
+    plain = make(kind, points, **extra).tables
+    monkeypatch.setattr(programs, "_DIR", str(tmp_path))  # put back after the test (tests/conftest.py checks)
+
+    def same(tables):
+        assert len(tables) == len(plain) > 0
+        for a, b in zip(tables, plain):
+            assert isinstance(a, jax.Array) and a.dtype == b.dtype and not a.weak_type
+            assert np.asarray(a).tobytes() == np.asarray(b).tobytes()
+
+    same(make(kind, points, **extra).tables)
+    (entry,) = (tmp_path / "arrays").iterdir()
+    built = task_mod.build_tables
+    monkeypatch.setattr(task_mod, "build_tables", lambda *a: pytest.fail("built again: the kept tables unread"))
+    same(make(kind, points, **extra).tables)
+    task = make(kind, points, **extra)
+    monkeypatch.setattr(task_mod, "build_tables", built)
+    moved = jax.jit(lambda P: task.replace(points=P).tables)(jnp.asarray(points) * 1.1)  # lengths 1.1x
+    assert len(list((tmp_path / "arrays").iterdir())) == 1
+    assert not all(np.allclose(np.asarray(a), np.asarray(b)) for a, b in zip(moved, plain))  # its own tables
+    entry.write_bytes(entry.read_bytes()[:-5])
+    same(make(kind, points, **extra).tables)
+    assert len(entry.read_bytes()) > 40

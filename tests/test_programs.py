@@ -398,3 +398,35 @@ def test_prepare_evaluate_loads_a_kept_program_in_the_background(tmp_path, monke
     for other in (cold, warm):
         for a, b in zip(jax.tree_util.tree_leaves(plain), jax.tree_util.tree_leaves(other)):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_cached_arrays_round_trip_and_a_damaged_entry_is_recomputed(tmp_path, monkeypatch):
+    """programs.cached_arrays: arrays of any shapes and dtypes (and none) come back equal bit for
+    bit from the folder without computing; a damaged or truncated entry is recomputed and
+    written again; another key is another entry; without a folder it only computes."""
+    calls = []
+    ref = (np.linspace(0.0, 1.0, 7).reshape(7, 1) / 3.0, np.arange(4, dtype=np.int32), np.zeros((0, 3)),
+           np.asarray(np.pi))
+
+    def compute():
+        calls.append(1)
+        return ref
+
+    monkeypatch.setattr(programs, "_DIR", None)
+    assert all(np.array_equal(a, b) for a, b in zip(programs.cached_arrays("t", (1,), compute), ref))
+    assert len(calls) == 1 and not (tmp_path / "arrays").exists()
+    monkeypatch.setattr(programs, "_DIR", str(tmp_path))  # put back after the test (tests/conftest.py checks)
+    for expected_calls in (2, 2):
+        got = programs.cached_arrays("t", (1,), compute)
+        assert len(calls) == expected_calls
+        assert [(g.shape, g.dtype) for g in got] == [(r.shape, r.dtype) for r in ref]
+        assert all(g.tobytes() == r.tobytes() for g, r in zip(got, ref))
+    (entry,) = (tmp_path / "arrays").iterdir()
+    for damage in (lambda d: d[:-3], lambda d: d[:-1] + bytes([d[-1] ^ 0xFF]), lambda d: b""):
+        entry.write_bytes(damage(entry.read_bytes()))
+        got = programs.cached_arrays("t", (1,), compute)
+        assert all(g.tobytes() == r.tobytes() for g, r in zip(got, ref))
+    assert len(calls) == 5
+    assert programs.cached_arrays("t", (1,), compute)[0].tobytes() == ref[0].tobytes() and len(calls) == 5
+    assert programs.cached_arrays("t", (2,), lambda: ()) == () and len(list((tmp_path / "arrays").iterdir())) == 2
+    assert programs.cached_arrays("t", (2,), compute) == ()  # read back, not computed
