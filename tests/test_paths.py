@@ -473,7 +473,7 @@ def test_builtin_jobs_reachable_by_ur5_and_ur10e(name):
 @pytest.mark.parametrize("kind", ["polyline", "arc", "spline"])
 def test_path_tables_kept_in_the_cache_folder_equal_the_built_ones(kind, tmp_path, monkeypatch):
     """A task of waypoints built with a cache folder keeps its path tables there: a later build
-    reads them without building (no operation dispatched, none compiled), equal bit for bit to
+    reads them without building them (path.build_tables is not called), equal bit for bit to
     the tables built without a folder; a task built on traced points (inside jit) builds its own
     and keeps nothing; a damaged entry is built again."""
     from jaxenergy import programs
