@@ -139,8 +139,16 @@ def cached_array(name: str, key: tuple, shape: tuple, compute: Callable[[], np.n
     x = np.asarray(compute(), dtype=np.float64)
     if x.shape != tuple(shape):
         raise ValueError(f"cached_array {name}: computed shape {x.shape}, expected {tuple(shape)}")
-    _write_checked(path, ARRAY_MAGIC, x.astype("<f8").tobytes())
+    _keep(path, ARRAY_MAGIC, x.astype("<f8").tobytes())
     return x
+
+
+def _keep(path: str, magic: bytes, body: bytes) -> None:
+    """:func:`_write_checked`, where a folder that cannot be written costs the entry, not the work."""
+    try:
+        _write_checked(path, magic, body)
+    except OSError as e:
+        log.warning("cache entry %s not written (%s)", path, e)
 
 
 ARRAYS_MAGIC = b"jaxenergy-arrays\n"
@@ -173,8 +181,8 @@ def cached_arrays(name: str, key: tuple, compute: Callable[[], tuple]) -> tuple:
             pass
     arrays = tuple(np.asarray(x) for x in compute())
     layout = json.dumps([[list(x.shape), x.dtype.str] for x in arrays]).encode()
-    _write_checked(path, ARRAYS_MAGIC, len(layout).to_bytes(8, "little") + layout
-                   + b"".join(np.ascontiguousarray(x).tobytes() for x in arrays))
+    _keep(path, ARRAYS_MAGIC, len(layout).to_bytes(8, "little") + layout
+          + b"".join(np.ascontiguousarray(x).tobytes() for x in arrays))
     return arrays
 
 

@@ -430,3 +430,8 @@ def test_cached_arrays_round_trip_and_a_damaged_entry_is_recomputed(tmp_path, mo
     assert programs.cached_arrays("t", (1,), compute)[0].tobytes() == ref[0].tobytes() and len(calls) == 5
     assert programs.cached_arrays("t", (2,), lambda: ()) == () and len(list((tmp_path / "arrays").iterdir())) == 2
     assert programs.cached_arrays("t", (2,), compute) == ()  # read back, not computed
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    monkeypatch.setattr(programs, "_DIR", str(blocked))  # a folder that cannot be made: the work, not the entry
+    assert programs.cached_arrays("t", (3,), compute)[1].tobytes() == ref[1].tobytes() and len(calls) == 6
+    assert programs.cached_array("h", (1,), (7, 1), lambda: ref[0]).tobytes() == ref[0].tobytes()
