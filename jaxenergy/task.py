@@ -55,7 +55,8 @@ def corner_flags(kind, points) -> tuple:
 
 
 def path_tables(kind, points, blend, corners) -> tuple:
-    """The derived leaves of a path other than a line (:func:`jaxenergy.path.build_tables`)."""
+    """The derived leaves of a path other than a line (:func:`jaxenergy.path.build_tables`),
+    kept in the cache folder where one is on and the inputs are concrete (the same bits)."""
     least = {"polyline": 2, "arc": 3, "spline": 3, "points": 3}.get(kind)
     if least is None or len(points) < least or (kind == "arc" and len(points) != 3):
         return ()
