@@ -122,7 +122,7 @@ def _write_checked(path: str, magic: bytes, body: bytes) -> None:
         raise
 
 
-ARRAY_MAGIC = b"jaxenergy-array\n"
+ARRAYS_MAGIC = b"jaxenergy-arrays\n"
 
 
 def cached_array(name: str, key: tuple, shape: tuple, compute: Callable[[], np.ndarray]) -> np.ndarray:
@@ -131,27 +131,18 @@ def cached_array(name: str, key: tuple, shape: tuple, compute: Callable[[], np.n
     it; an entry that fails its checksum or its shape is recomputed and written again."""
     if _DIR is None:
         return np.asarray(compute(), dtype=np.float64)
-    digest = hashlib.sha256("\0".join([SCHEMA, name, repr(key), repr(shape)]).encode()).hexdigest()
-    path = os.path.join(_DIR, "arrays", f"{name}-{digest[:32]}.bin")
-    body = _read_checked(path, ARRAY_MAGIC)
-    if body is not None and len(body) == 8 * math.prod(shape):
-        return np.frombuffer(body, dtype="<f8").reshape(shape).copy()
-    x = np.asarray(compute(), dtype=np.float64)
-    if x.shape != tuple(shape):
-        raise ValueError(f"cached_array {name}: computed shape {x.shape}, expected {tuple(shape)}")
-    _keep(path, ARRAY_MAGIC, x.astype("<f8").tobytes())
+
+    def checked():
+        x = np.asarray(compute(), dtype=np.float64)
+        if x.shape != tuple(shape):
+            raise ValueError(f"cached_array {name}: computed shape {x.shape}, expected {tuple(shape)}")
+        return (x,)
+
+    def fits(arrays):
+        return len(arrays) == 1 and arrays[0].shape == tuple(shape) and arrays[0].dtype == np.float64
+
+    (x,) = _kept_arrays(name, [SCHEMA, name, repr(key), repr(shape)], checked, fits)
     return x
-
-
-def _keep(path: str, magic: bytes, body: bytes) -> None:
-    """:func:`_write_checked`, where a folder that cannot be written costs the entry, not the work."""
-    try:
-        _write_checked(path, magic, body)
-    except OSError as e:
-        log.warning("cache entry %s not written (%s)", path, e)
-
-
-ARRAYS_MAGIC = b"jaxenergy-arrays\n"
 
 
 def cached_arrays(name: str, key: tuple, compute: Callable[[], tuple]) -> tuple:
@@ -164,6 +155,14 @@ def cached_arrays(name: str, key: tuple, compute: Callable[[], tuple]) -> tuple:
     if _DIR is None:
         return tuple(np.asarray(x) for x in compute())
     parts = [SCHEMA, name, repr(key), package_fingerprint(), *compute_environment()]
+    return _kept_arrays(name, parts, lambda: tuple(np.asarray(x) for x in compute()))
+
+
+def _kept_arrays(name: str, parts: list, compute: Callable[[], tuple],
+                 fits: Callable[[tuple], bool] = lambda arrays: True) -> tuple:
+    """The entry ``arrays/<name>-<hash of parts>.bin`` (the arrays' shapes and dtypes, then their
+    bytes, checksummed) where it reads back and ``fits``, else ``compute()`` written there; a
+    folder that cannot be written costs the entry, not the work."""
     digest = hashlib.sha256("\0".join(parts).encode()).hexdigest()
     path = os.path.join(_DIR, "arrays", f"{name}-{digest[:32]}.bin")
     body = _read_checked(path, ARRAYS_MAGIC)
@@ -175,14 +174,17 @@ def cached_arrays(name: str, key: tuple, compute: Callable[[], tuple]) -> tuple:
                 size = np.dtype(dtype).itemsize * math.prod(shape)
                 out.append(np.frombuffer(data[:size], dtype=dtype).reshape(shape).copy())
                 data = data[size:]
-            if not len(data):
+            if not len(data) and fits(tuple(out)):
                 return tuple(out)
         except (ValueError, TypeError, KeyError):
             pass
-    arrays = tuple(np.asarray(x) for x in compute())
+    arrays = compute()
     layout = json.dumps([[list(x.shape), x.dtype.str] for x in arrays]).encode()
-    _keep(path, ARRAYS_MAGIC, len(layout).to_bytes(8, "little") + layout
-          + b"".join(np.ascontiguousarray(x).tobytes() for x in arrays))
+    try:
+        _write_checked(path, ARRAYS_MAGIC, len(layout).to_bytes(8, "little") + layout
+                       + b"".join(np.ascontiguousarray(x).tobytes() for x in arrays))
+    except OSError as e:
+        log.warning("cache entry %s not written (%s)", path, e)
     return arrays
 
 

@@ -68,7 +68,7 @@ def path_tables(kind, points, blend, corners) -> tuple:
     # compiling for a task of waypoints)
     arrays = programs.cached_arrays("path-tables", key,
                                     lambda: jax.device_get(_built_tables(kind, points, blend, corners)))
-    return tuple(jax.device_put(x) for x in arrays)
+    return tuple(jax.device_put(arrays))
 
 
 def _built_tables(kind, points, blend, corners) -> tuple:
