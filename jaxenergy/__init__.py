@@ -77,6 +77,7 @@ _API = {
     # numerical set-up, called explicitly
     "enable_x64": ("config", "enable_x64"),
     "set_cpu_xla_flags": ("_xla_flags", "set_cpu_xla_flags"),
+    "collect_garbage_rarely": ("config", "collect_garbage_rarely"),
     # errors
     "JaxEnergyError": ("errors", "JaxEnergyError"),
     "TaskError": ("errors", "TaskError"),

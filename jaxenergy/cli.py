@@ -1101,12 +1101,13 @@ def main(argv=None) -> int:
         for dest, kind in getattr(args, "outputs", ()):
             if getattr(args, dest, None):
                 check_output_path(getattr(args, dest), folder=kind == "folder")
-        from jaxenergy.config import enable_x64, set_cpu_xla_flags
+        from jaxenergy.config import collect_garbage_rarely, enable_x64, set_cpu_xla_flags
 
         set_cpu_xla_flags()  # before the first JAX computation
         enable_x64()
         if not args.no_cache:
             use_compilation_cache()
+        collect_garbage_rarely()  # after the imports: they are frozen out of later collections
         rc = args.func(args)
     except NumericalError as e:  # no physical motion found (e.g. every finalist non-finite or non-physical)
         print(f"jaxenergy: infeasible: {e}", file=sys.stderr)

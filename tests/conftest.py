@@ -21,7 +21,7 @@ import pytest  # noqa: E402
 import jaxenergy  # noqa: E402
 from jaxenergy import batch as _batch  # noqa: E402
 from jaxenergy.batch import enable_compilation_cache  # noqa: E402
-from jaxenergy.config import enable_x64, set_cpu_xla_flags  # noqa: E402
+from jaxenergy.config import collect_garbage_rarely, enable_x64, set_cpu_xla_flags  # noqa: E402
 from paths import INSTALLED, ROOT  # noqa: E402
 
 # Installed mode (CI): the package must come from site-packages, never from the checkout, so a
@@ -311,6 +311,13 @@ def _write_durations(config, groups: dict) -> None:
         os.replace(tmp, os.path.join(folder, DURATIONS))
     except OSError:
         pass
+
+
+def pytest_collection_finish(session):
+    """Every test module is imported: freeze them, the package and JAX out of the garbage
+    collector's later scans (the tests trace thousands of programs; docs/performance.md,
+    "Garbage collection")."""
+    collect_garbage_rarely()
 
 
 def pytest_configure(config):

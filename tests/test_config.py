@@ -98,3 +98,41 @@ def test_the_tests_compile_at_backend_level_0_and_user_subprocesses_do_not():
     env = user_environ({"XLA_FLAGS": f"--xla_foo=1 {TEST_XLA_FLAG} --xla_bar=2", "PATH": "/bin"})
     assert env == {"XLA_FLAGS": "--xla_foo=1 --xla_bar=2", "PATH": "/bin"}
     assert "XLA_FLAGS" not in user_environ({"XLA_FLAGS": TEST_XLA_FLAG})
+
+
+def _gc_after(code):
+    """The garbage collector's thresholds and frozen count as a fresh interpreter sees them after ``code``."""
+    e = dict(os.environ, PYTHONPATH=source_pythonpath())
+    p = subprocess.run([sys.executable, "-c", code + "\nimport gc; print(gc.get_threshold(), gc.get_freeze_count())"],
+                       env=e, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    return p.stdout.strip().splitlines()[-1]
+
+
+def test_garbage_collector_set_up_by_the_explicit_call_only():
+    plain = _gc_after("import jaxenergy as je; je.evaluate, je.ur5; import jax")
+    thresholds, frozen = plain.rsplit(" ", 1)
+    assert thresholds == "(700, 10, 10)" and frozen == "0", plain  # Python's defaults: no import side effect
+    tuned = _gc_after("import jaxenergy as je; je.collect_garbage_rarely()")
+    thresholds, frozen = tuned.rsplit(" ", 1)
+    assert thresholds == "(10000, 10, 10)", tuned
+    assert int(frozen) > 10_000, tuned  # JAX's and the package's modules are out of later scans
+    assert _gc_after("import jaxenergy as je; je.collect_garbage_rarely(50_000)").startswith("(50000, 10, 10) ")
+
+
+@pytest.mark.parametrize("bad", [0, -5, 2.5, True, "1000"])
+def test_garbage_collector_threshold_checked(bad):
+    from jaxenergy.errors import OptionsError
+
+    with pytest.raises(OptionsError, match=f"young generation threshold {bad!r}: expected a positive whole number"):
+        config.collect_garbage_rarely(bad)
+
+
+def test_the_command_line_sets_the_collector_up_before_its_work(monkeypatch, tmp_path):
+    from jaxenergy import cli
+
+    calls = []
+    monkeypatch.setattr(config, "collect_garbage_rarely", lambda: calls.append("gc"))
+    missing = str(tmp_path / "missing.json")
+    assert cli.main(["verify", missing, "--no-cache"]) == cli.EXIT_USAGE  # after the set-up, the file is missing
+    assert calls == ["gc"]
