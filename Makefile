@@ -6,9 +6,13 @@ PIP := $(PY) -m pip
 # What is installed: the checkout, editable (developers), or a built wheel (CI: PACKAGE=dist/...whl).
 PACKAGE ?= -e .
 CONSTRAINTS ?= constraints.txt
-# --no-compile: pip byte-compiles nothing at install (about half of the set-up's time: every
-# module of jaxlib, scipy, matplotlib, ...); Python compiles the modules a process imports, once.
+# --no-compile: pip byte-compiles one module after another; BYTECODE then compiles what was
+# installed (site-packages and the checkout's package) on every core. Without bytecode, a process
+# whose environment sets PYTHONDONTWRITEBYTECODE (common in containers) compiles every module
+# it imports from source, every time: 2.5-3 s per process (docs/performance.md, "A fresh clone's
+# set-up, collection and end"). A file that does not compile is left as pip leaves it (no error).
 INSTALL = $(PIP) install -q --no-compile -c $(CONSTRAINTS)
+BYTECODE = $(PY) -m compileall -qq -j 0 $$($(PY) -c 'import sysconfig; print(*sorted({sysconfig.get_path(k) for k in ("purelib", "platlib")}))') jaxenergy || true
 # Test processes (pytest-xdist): the suites are compile-bound and XLA compiles on one thread,
 # so two workers use both of CI's cores. The default suite goes file by file, or group by group
 # where files share programs (`--dist loadgroup`: tests/conftest.py; module fixtures built once,
@@ -37,12 +41,14 @@ $(VENV)/.runtime: pyproject.toml $(CONSTRAINTS)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(INSTALL) $(PACKAGE)
+	$(BYTECODE)
 	touch $@
 
 $(VENV)/.dev: pyproject.toml $(CONSTRAINTS)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(INSTALL) $(PACKAGE)'[dev]'
+	$(BYTECODE)
 	touch $(VENV)/.runtime $@
 
 install: $(VENV)/.dev
