@@ -1,7 +1,10 @@
 """config: the CPU XLA flags are added by an explicit call only (never by ``import jaxenergy``),
 only for jaxlib versions that accept them, never against the user's choice, and not once
-JAX's backend exists (where they could no longer act)."""
+JAX's backend exists (where they could no longer act).
+The garbage collector's set-up likewise: only by the explicit call (the CLI makes it), never by
+an import."""
 
+import ast
 import os
 import subprocess
 import sys
@@ -110,14 +113,17 @@ def _gc_after(code):
 
 
 def test_garbage_collector_set_up_by_the_explicit_call_only():
-    plain = _gc_after("import jaxenergy as je; je.evaluate, je.ur5; import jax")
-    thresholds, frozen = plain.rsplit(" ", 1)
-    assert thresholds == "(700, 10, 10)" and frozen == "0", plain  # Python's defaults: no import side effect
+    default = _gc_after("pass")  # this Python's own thresholds, nothing frozen
+    assert default.endswith(" 0"), default
+    # importing the package and the API changes nothing
+    assert _gc_after("import jaxenergy as je; je.evaluate, je.ur5; import jax") == default
+    young, middle, old = ast.literal_eval(default.rsplit(" ", 1)[0])
+    assert young != 10_000  # else the call below could not be told from the default
     tuned = _gc_after("import jaxenergy as je; je.collect_garbage_rarely()")
     thresholds, frozen = tuned.rsplit(" ", 1)
-    assert thresholds == "(10000, 10, 10)", tuned
+    assert thresholds == str((10_000, middle, old)), tuned  # the older generations' as they were
     assert int(frozen) > 10_000, tuned  # JAX's and the package's modules are out of later scans
-    assert _gc_after("import jaxenergy as je; je.collect_garbage_rarely(50_000)").startswith("(50000, 10, 10) ")
+    assert _gc_after("import jaxenergy as je; je.collect_garbage_rarely(50_000)").startswith(f"(50000, {middle}, {old}) ")
 
 
 @pytest.mark.parametrize("bad", [0, -5, 2.5, True, "1000"])
