@@ -10,9 +10,10 @@ CONSTRAINTS ?= constraints.txt
 # installed (site-packages and the checkout's package) on every core. Without bytecode, a process
 # whose environment sets PYTHONDONTWRITEBYTECODE (common in containers) compiles every module
 # it imports from source, every time: 2.5-3 s per process (docs/performance.md, "A fresh clone's
-# set-up, collection and end"). A file that does not compile is left as pip leaves it (no error).
+# set-up, collection and end"). The installed packages' own test folders are left out (nothing
+# imports them; 15.1 -> 10.7 s); a file that does not compile is left as pip leaves it (no error).
 INSTALL = $(PIP) install -q --no-compile -c $(CONSTRAINTS)
-BYTECODE = $(PY) -m compileall -qq -j 0 $$($(PY) -c 'import sysconfig; print(*sorted({sysconfig.get_path(k) for k in ("purelib", "platlib")}))') jaxenergy || true
+BYTECODE = $(PY) -m compileall -qq -j 0 -x '/site-packages/.+/tests/' $$($(PY) -c 'import sysconfig; print(*sorted({sysconfig.get_path(k) for k in ("purelib", "platlib")}))') jaxenergy || true
 # Test processes (pytest-xdist): the suites are compile-bound and XLA compiles on one thread,
 # so two workers use both of CI's cores. The default suite goes file by file, or group by group
 # where files share programs (`--dist loadgroup`: tests/conftest.py; module fixtures built once,
