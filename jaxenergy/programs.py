@@ -152,10 +152,12 @@ def cached_arrays(name: str, key: tuple, compute: Callable[[], tuple]) -> tuple:
     A later process reads them instead of computing: the same bits, no dispatch, no compile. An
     entry that fails its checksum or does not parse is recomputed and written again. Without a
     cache folder, ``compute()`` as NumPy arrays."""
-    if _DIR is None:
+    def host():
         return tuple(np.asarray(x) for x in compute())
-    parts = [SCHEMA, name, repr(key), package_fingerprint(), *compute_environment()]
-    return _kept_arrays(name, parts, lambda: tuple(np.asarray(x) for x in compute()))
+
+    if _DIR is None:
+        return host()
+    return _kept_arrays(name, [SCHEMA, name, repr(key), package_fingerprint(), *compute_environment()], host)
 
 
 def _kept_arrays(name: str, parts: list, compute: Callable[[], tuple],
