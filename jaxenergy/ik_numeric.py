@@ -120,6 +120,21 @@ def inverse_det(A):
     return M[:, n:], det
 
 
+def _mv(M, v):
+    """``M @ v`` for a small matrix (m, k) and vector (k,) as a fixed sum of scaled columns
+    (elementwise: ``jax.vmap`` fuses it into the surrounding loop, where a ``dot`` would be
+    one library call per batch, its operands transposed and stored for it)."""
+    out = M[:, 0] * v[0]
+    for j in range(1, M.shape[1]):
+        out = out + M[:, j] * v[j]
+    return out
+
+
+def _mm(A, B):
+    """``A @ B`` of small matrices by :func:`_mv` of each column of ``B``."""
+    return jnp.stack([_mv(A, B[:, j]) for j in range(B.shape[1])], axis=1)
+
+
 def _cos_sin_poly(d):
     """``(cos d, sin d)`` by their Taylor polynomials to d^16 and d^17 (Horner): exact to
     rounding for ``|d| <= pi/4`` (the next term is below 2e-18), no libm call."""
@@ -165,7 +180,7 @@ def _chord(robot: Robot, R_t, p_t, q_guess, J_inv):
         # cos, sin of the iterate from the guess's by the angle sums (no libm call per step)
         cd, sd = _cos_sin_poly(q - q_guess)
         e = _pose_error(*fk_cs(robot, c0 * cd - s0 * sd, s0 * cd + c0 * sd), R_t, p_t)
-        q_new = q - J_inv @ e
+        q_new = q - _mv(J_inv, e)
         # a singular step (non-finite) keeps the last iterate; the residual then flags it
         return jnp.where(jnp.all(jnp.isfinite(q_new)), q_new, q)
 
@@ -230,7 +245,7 @@ def track(robot: Robot, pose_fn, q0, t):
 
 def _schulz(X, J):
     """One Newton-Schulz step ``X (2 I - J X)`` towards ``J^-1`` (its error squares)."""
-    return 2.0 * X - X @ (J @ X)
+    return 2.0 * X - _mm(X, _mm(J, X))
 
 
 def _follow(robot: Robot, pose_fn, q0, taus, steps):
@@ -246,7 +261,7 @@ def _follow(robot: Robot, pose_fn, q0, taus, steps):
             x, X = state
             c, s = _cos_sin(robot, x)
             X = _schulz(X, jacobian_cs(robot, c, s))
-            x_new = x - _limit(X @ _pose_error(*fk_cs(robot, c, s), R, p), START_MAX_STEP)
+            x_new = x - _limit(_mv(X, _pose_error(*fk_cs(robot, c, s), R, p)), START_MAX_STEP)
             # a singular step (non-finite) keeps the last iterate; the residual then flags it
             return jnp.where(jnp.all(jnp.isfinite(x_new)), x_new, x), X
 
@@ -312,16 +327,16 @@ def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd, cs=None, J_inv=None):
     J = jacobian_cs(robot, c, s)
     if J_inv is None:
         J_inv, _ = inverse_det(J)
-        solve = lambda b: J_inv @ b  # noqa: E731
+        solve = lambda b: _mv(J_inv, b)  # noqa: E731
     else:  # iterative refinement x <- x + M (b - J x) with the approximate inverse M
         def solve(b):
-            return jax.lax.fori_loop(0, RATE_REFINE, lambda _, x: x + J_inv @ (b - J @ x), J_inv @ b)
-    w = _vee(Rd @ R.T)
-    wd = _vee(Rdd @ R.T + Rd @ Rd.T)
+            return jax.lax.fori_loop(0, RATE_REFINE, lambda _, x: x + _mv(J_inv, b - _mv(J, x)), _mv(J_inv, b))
+    w = _vee(_mm(Rd, R.T))
+    wd = _vee(_mm(Rdd, R.T) + _mm(Rd, Rd.T))
     qd = solve(jnp.concatenate([pd, w]))
     # J' along theta' = qd: cos' = -sin qd, sin' = cos qd
     _, Jd = jax.jvp(lambda a, b: jacobian_cs(robot, a, b), (c, s), (-s * qd, c * qd))
-    qdd = solve(jnp.concatenate([pdd, wd]) - Jd @ qd)
+    qdd = solve(jnp.concatenate([pdd, wd]) - _mv(Jd, qd))
     return qd, qdd
 
 
