@@ -231,8 +231,24 @@ def _export(fn: Callable, leaves, in_tree):
         out_tree.append(tree)
         return out_leaves
 
-    exp = export.export(jax.jit(flat))(*_specs(leaves))
-    return _without_locations(exp), out_tree[0]
+    names_only = _names_only_locations()
+    with names_only or contextlib.nullcontext():
+        exp = export.export(jax.jit(flat))(*_specs(leaves))
+    return (exp if names_only else _without_locations(exp)), out_tree[0]
+
+
+def _names_only_locations():
+    """A context in which JAX lowers without Python tracebacks in the MLIR locations (its
+    ``jax_traceback_in_locations_limit`` at 0, in this thread: each op's location is its name
+    alone, ``jit(flat)/.../mul``, no file or line), so the module, and its executable's key,
+    does not depend on the lines of the code that traced it; None for a JAX without that
+    option (:func:`_without_locations` then strips them after the export)."""
+    try:
+        from jax._src import config as jax_config
+
+        return jax_config.traceback_in_locations_limit(0)
+    except Exception:  # noqa: BLE001 - another jax
+        return None
 
 
 def _without_locations(exp):
