@@ -307,9 +307,11 @@ def seed_inverse(table, t, duration):
     return row[TABLE_Q], row[TABLE_JINV:]
 
 
-def _vee(S):
-    A = 0.5 * (S - S.T)
-    return jnp.stack([A[2, 1], A[0, 2], A[1, 0]])
+def _vee_abt(A, B):
+    """``vee`` of the skew part of ``A B^T`` (3, 3 each) from row dot products (no transpose)."""
+    def d(i, j):
+        return jnp.sum(A[i] * B[j])
+    return 0.5 * jnp.stack([d(2, 1) - d(1, 2), d(0, 2) - d(2, 0), d(1, 0) - d(0, 1)])
 
 
 def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd, cs=None, J_inv=None):
@@ -331,8 +333,8 @@ def joint_rates(robot: Robot, q, R, Rd, Rdd, pd, pdd, cs=None, J_inv=None):
     else:  # iterative refinement x <- x + M (b - J x) with the approximate inverse M
         def solve(b):
             return jax.lax.fori_loop(0, RATE_REFINE, lambda _, x: x + _mv(J_inv, b - _mv(J, x)), _mv(J_inv, b))
-    w = _vee(_mm(Rd, R.T))
-    wd = _vee(_mm(Rdd, R.T) + _mm(Rd, Rd.T))
+    # w = vee(Rd R^T); wd = vee(Rdd R^T + Rd Rd^T) = vee(Rdd R^T) (Rd Rd^T is symmetric)
+    w, wd = _vee_abt(Rd, R), _vee_abt(Rdd, R)
     qd = solve(jnp.concatenate([pd, w]))
     # J' along theta' = qd: cos' = -sin qd, sin' = cos qd
     _, Jd = jax.jvp(lambda a, b: jacobian_cs(robot, a, b), (c, s), (-s * qd, c * qd))
