@@ -58,7 +58,8 @@ def pose_residual(robot: Robot, q, R_t, p_t):
 
 
 def _pose_error(R, p, R_t, p_t):
-    return jnp.concatenate([p - p_t, 0.5 * jnp.sum(jnp.cross(R_t.T, R.T), axis=0)])
+    c = jnp.cross(R_t.T, R.T)  # rows r*_k x r_k; their sum written out (no batched reduction)
+    return jnp.concatenate([p - p_t, 0.5 * (c[0] + c[1] + c[2])])
 
 
 def _newton(robot: Robot, q, R_t, p_t, max_step=None):
@@ -309,8 +310,8 @@ def seed_inverse(table, t, duration):
 
 def _vee_abt(A, B):
     """``vee`` of the skew part of ``A B^T`` (3, 3 each) from row dot products (no transpose)."""
-    def d(i, j):
-        return jnp.sum(A[i] * B[j])
+    def d(i, j):  # a written-out sum: a batched reduction of 3 would be a library call
+        return A[i, 0] * B[j, 0] + A[i, 1] * B[j, 1] + A[i, 2] * B[j, 2]
     return 0.5 * jnp.stack([d(2, 1) - d(1, 2), d(0, 2) - d(2, 0), d(1, 0) - d(0, 1)])
 
 
