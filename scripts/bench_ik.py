@@ -11,11 +11,18 @@ load average; and checks that the two agree (max |q difference| <= 1e-10 rad in 
 exiting with status 1 if not: a wrong kernel is never reported as fast.
 
 Every timing: compile separate from run (``jit(...).lower(...).compile()``), the output
-blocked on, the first run dropped, the median of the rest.
+blocked on, the first run dropped, the median of the rest; each kernel's runs back to back
+(run in turn with another kernel, the closed form's runs take up to 1.4x longer: each evicts
+the other's code and data from the caches).
+
+``--batch C`` evaluates the K candidates in batches of C (``jax.lax.map(..., batch_size=C)``,
+each batch one ``vmap`` of C x N samples), as the library's evaluator runs its chunks; the
+default 0 is one ``vmap`` of all K x N samples, whose arrays outgrow the CPU's caches at large
+K (docs/performance.md, "The numerical IK along a path").
 
 Usage:
   python scripts/bench_ik.py [--ks 1,64,1024] [--stages joint_state,pipeline] [--repeats 5]
-                             [--dtype float64] [--json]
+                             [--batch C] [--dtype float64] [--json]
 
 Each row is also written to stderr as soon as it is measured. The agreement check needs the
 ``joint_state`` stage (it is skipped, and said so, without it).
@@ -52,20 +59,23 @@ from jaxenergy.trajectory import joint_state, select_branch  # noqa: E402
 Q_TOL = 1e-10  # rad, float64: the agreement bound
 
 
-def kernels(robot, task, t):
+def kernels(robot, task, t, batch: int = 0):
+    def over(one, params):
+        return jax.vmap(one)(params) if not batch else jax.lax.map(one, params, batch_size=batch)
+
     def states(params):
         def one(p):
             fn = orientation(task, "poly5", p)
             b = select_branch(robot, task, fn, t[0])
             return jax.vmap(lambda ti: jnp.stack(joint_state(robot, task, fn, b, ti).q))(t)
-        return jax.vmap(one)(params)
+        return over(one, params)
 
     def energy(params):
         def one(p):
             fn = orientation(task, "poly5", p)
             b = select_branch(robot, task, fn, t[0])
             return jnp.sum(jax.vmap(lambda ti: sample(robot, task, fn, b, ti).drawn)(t))
-        return jax.vmap(one)(params)
+        return over(one, params)
 
     return {"joint_state": jax.jit(states), "pipeline": jax.jit(energy)}
 
@@ -87,9 +97,13 @@ def main() -> int:
     ap.add_argument("--ks", default="1,64,1024", help="comma-separated candidate counts")
     ap.add_argument("--stages", default="joint_state,pipeline", help="comma-separated: joint_state, pipeline")
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--batch", type=int, default=0,
+                    help="candidates per batch (jax.lax.map over batches; 0: one vmap over all K)")
     ap.add_argument("--dtype", default="float64", choices=("float64", "float32"))
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+    if args.batch < 0:
+        ap.error(f"--batch {args.batch}: expected 0 (one vmap) or a positive number of candidates")
     stages = [x for x in args.stages.split(",") if x]
     for x in stages:
         if x not in ("joint_state", "pipeline"):
@@ -102,7 +116,8 @@ def main() -> int:
     closed = ur5().astype(dtype)
     robots = {"closed": closed, "numeric": dataclasses.replace(closed, ik="numeric")}
     report = {"device": jax.devices()[0].device_kind, "platform": jax.default_backend(), "dtype": args.dtype,
-              "samples_per_candidate": int(t.shape[0]), "load_average": os.getloadavg(), "rows": []}
+              "samples_per_candidate": int(t.shape[0]), "batch": args.batch, "load_average": os.getloadavg(),
+              "rows": []}
     ok = True
     for K in (int(k) for k in args.ks.split(",")):
         params = jnp.asarray(rng.uniform(lo, hi, (K, lo.size)), dtype)
@@ -110,7 +125,7 @@ def main() -> int:
         for stage in stages:
             row = {"K": K, "stage": stage}
             for kind, robot in robots.items():
-                out, c, r = timed(kernels(robot, task, t)[stage], params, args.repeats)
+                out, c, r = timed(kernels(robot, task, t, args.batch)[stage], params, args.repeats)
                 outs[(stage, kind)] = np.asarray(out)
                 row[f"{kind}_samples_per_s"] = K * t.shape[0] / r
                 row[f"{kind}_compile_s"] = c
@@ -128,7 +143,7 @@ def main() -> int:
         print(json.dumps(report, indent=2))
     else:
         print(f"device {report['device']} ({report['platform']}), {args.dtype}, N = {report['samples_per_candidate']}, "
-              f"load {report['load_average']}")
+              f"batch {args.batch or 'all'}, load {report['load_average']}")
         for row in report["rows"]:
             print(f"  K={row['K']:6d} {row['stage']:12s} closed {row['closed_samples_per_s']:12.4g} /s  numeric "
                   f"{row['numeric_samples_per_s']:12.4g} /s  ratio {row['numeric_over_closed']:.3f}  (compile "
