@@ -58,7 +58,7 @@ def pose_residual(robot: Robot, q, R_t, p_t):
 
 
 def _pose_error(R, p, R_t, p_t):
-    c = jnp.cross(R_t.T, R.T)  # rows r*_k x r_k; their sum written out (no batched reduction)
+    c = jnp.unstack(jnp.cross(R_t.T, R.T))  # rows r*_k x r_k; their sum written out (no batched reduction)
     return jnp.concatenate([p - p_t, 0.5 * (c[0] + c[1] + c[2])])
 
 
@@ -124,10 +124,12 @@ def inverse_det(A):
 def _mv(M, v):
     """``M @ v`` for a small matrix (m, k) and vector (k,) as a fixed sum of scaled columns
     (elementwise: ``jax.vmap`` fuses it into the surrounding loop, where a ``dot`` would be
-    one library call per batch, its operands transposed and stored for it)."""
-    out = M[:, 0] * v[0]
-    for j in range(1, M.shape[1]):
-        out = out + M[:, j] * v[j]
+    one library call per batch, its operands transposed and stored for it). ``jnp.unstack``
+    traces in less than half the time of indexing column by column."""
+    cols, xs = jnp.unstack(M, axis=1), jnp.unstack(v)
+    out = cols[0] * xs[0]
+    for c, x in zip(cols[1:], xs[1:]):
+        out = out + c * x
     return out
 
 
@@ -310,8 +312,10 @@ def seed_inverse(table, t, duration):
 
 def _vee_abt(A, B):
     """``vee`` of the skew part of ``A B^T`` (3, 3 each) from row dot products (no transpose)."""
+    a, b = [jnp.unstack(r) for r in jnp.unstack(A)], [jnp.unstack(r) for r in jnp.unstack(B)]
+
     def d(i, j):  # a written-out sum: a batched reduction of 3 would be a library call
-        return A[i, 0] * B[j, 0] + A[i, 1] * B[j, 1] + A[i, 2] * B[j, 2]
+        return a[i][0] * b[j][0] + a[i][1] * b[j][1] + a[i][2] * b[j][2]
     return 0.5 * jnp.stack([d(2, 1) - d(1, 2), d(0, 2) - d(2, 0), d(1, 0) - d(0, 1)])
 
 
