@@ -440,11 +440,12 @@ def _compile(exp, args, path: str):
 
 
 def _compile_lowered(lowered, path: str):
-    """Compile a lowered program and keep its executable at ``path``. Only an executable compiled
-    here is written: one that XLA's persistent cache served serializes without its machine code
+    """Compile a lowered program and keep its executable at ``path`` (not in XLA's cache:
+    :func:`_kept_not_in_xla_cache`). Only an executable compiled here is written: one that XLA's
+    persistent cache served (an entry written before) serializes without its machine code
     (jaxlib 0.10; loading it fails)."""
     hits = _hits_in_this_thread()
-    with _always_to_xla_cache():
+    with _kept_not_in_xla_cache():
         compiled = lowered.compile()
     if _hits_in_this_thread() == hits:
         try:
@@ -453,7 +454,7 @@ def _compile_lowered(lowered, path: str):
             blob, in_tree, out_tree = serialize_executable.serialize(compiled)
             trees = pickle.dumps((in_tree, out_tree))
             _write_checked(path, EXE_MAGIC, len(trees).to_bytes(8, "little") + trees + blob)
-        except Exception as e:  # noqa: BLE001 - not kept: the next process compiles (or XLA's cache serves) it
+        except Exception as e:  # noqa: BLE001 - not kept: the next process compiles it again
             log.debug("executable %s not written (%s)", path, e)
     return compiled
 
@@ -477,14 +478,17 @@ def _hits_in_this_thread() -> int:
     return getattr(_HITS, "n", 0)
 
 
-def _always_to_xla_cache():
-    """A kept program's XLA compilation is written to XLA's cache however short it was (the
-    global threshold keeps single-operation dispatches out; a kept program's next process must
-    load, not compile, whatever this one's compile time was). Thread-local, JAX's own setting."""
+def _kept_not_in_xla_cache():
+    """A kept program's XLA compilation is not written to XLA's cache (JAX's write threshold
+    made infinite for this compile, in this thread; XLA's cache is still read): its executable
+    is kept in its own ``.exe`` entry, which a later process loads, and a copy in XLA's cache
+    would cost the serialization and compression again (0.2 s after the compile of
+    ``evaluate``'s program, on the way to its result) and the disk twice. A program whose
+    executable could not be written is compiled again by the next process."""
     try:
         from jax._src import config as jax_config
 
-        return jax_config.persistent_cache_min_compile_time_secs(0.0)
+        return jax_config.persistent_cache_min_compile_time_secs(float("inf"))
     except (ImportError, AttributeError, TypeError):  # another jax: the global threshold applies
         return contextlib.nullcontext()
 

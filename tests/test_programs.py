@@ -170,10 +170,38 @@ def test_executable_is_kept_and_a_corrupt_one_rebuilt(tmp_path, monkeypatch, dam
     data = (tmp_path / exe).read_bytes()
     bad = data[:-10] + bytes([data[-10] ^ 0xFF]) + data[-9:] if damage == "flip" else b"x"
     (tmp_path / exe).write_bytes(bad)
-    rebuilt, y2 = call()  # never trusted: compiled again (XLA's cache, which the first compile filled, serves it)
+    rebuilt, y2 = call()  # never trusted: compiled again (XLA's cache holds no kept program)
     assert rebuilt.executables == 0 and rebuilt.programs >= 1
     np.testing.assert_array_equal(y0, y1)
     np.testing.assert_array_equal(y0, y2)
+
+
+def test_kept_program_is_not_written_to_xla_cache(tmp_path, monkeypatch):
+    """A kept program's compilation goes to its own ``.exe`` entry only: JAX's persistent cache
+    (on in the test suite) receives no copy of it, while an ordinary jit still writes there."""
+    import time
+
+    from jax._src import compilation_cache
+
+    if not compilation_cache.is_persistent_cache_enabled():
+        pytest.skip("JAX's persistent compilation cache is off in this process")
+    written = []
+    real = compilation_cache.put_executable_and_time
+    monkeypatch.setattr(compilation_cache, "put_executable_and_time",
+                        lambda key, name, *a, **k: (written.append(name), real(key, name, *a, **k))[1])
+    nonce = float(time.time_ns() % 10**9)  # modules of their own: no earlier entry serves them
+    x = np.linspace(0, 1, 5)
+
+    def f(x):
+        return jnp.sin(x) + 0.0 * jnp.minimum(x[0] - nonce, 0.0)
+
+    g, _ = programs.compiled_program("k", f, (x,), str(tmp_path))
+    np.testing.assert_allclose(np.asarray(g(x)), np.sin(x), rtol=1e-15)
+    assert [n for n in os.listdir(tmp_path) if n.endswith(".exe")]  # kept in its own entry
+    assert written == []
+    with jax._src.config.persistent_cache_min_compile_time_secs(0.0):
+        jax.jit(lambda x: jnp.cos(x) - nonce)(x).block_until_ready()
+    assert len(written) == 1  # the probe sees XLA's writes
 
 
 def test_executable_key_follows_the_module_not_the_package(tmp_path, monkeypatch):
