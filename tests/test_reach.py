@@ -156,7 +156,8 @@ def test_preflight_from_the_program_cache_same_answers(robot, tmp_path, monkeypa
     assert len(traced) == 1  # one program for both tasks (the task is an argument)
     monkeypatch.setattr(programs, "_DIR", str(tmp_path))
     cold = both()
-    assert len(traced) == 2 and len(os.listdir(tmp_path)) == 1
+    # one program entry and its executable (compiled here: XLA's cache keeps no kept program)
+    assert len(traced) == 2 and sorted(os.path.splitext(n)[1] for n in os.listdir(tmp_path)) == [".exe", ".prog"]
     warm = both()
     assert len(traced) == 2  # read back, not traced
     assert plain == cold == warm
