@@ -111,7 +111,7 @@ def test_engine_kernels_from_the_program_cache_equal_the_traced_ones(tmp_path, m
     folder = tmp_path / "programs"
     monkeypatch.setattr(programs, "_DIR", str(folder))
     cold = figures()
-    [entry] = [n for n in os.listdir(folder) if n.endswith(".prog")]  # and its executable, unless XLA's cache served it
+    [entry] = [n for n in os.listdir(folder) if n.endswith(".prog")]  # and its executable beside it
     warm = figures()
     (folder / entry).write_bytes(b"corrupt")
     rebuilt = figures()
@@ -354,7 +354,9 @@ def test_verify_from_the_program_cache_equals_the_traced_check(tmp_path, monkeyp
     cold = check()
     n = len(traced)
     warm = check()
-    assert len(traced) == n == 2 and len(os.listdir(tmp_path)) == 3  # plan times and states, figures: read back
+    kinds = sorted(os.path.splitext(x)[1] for x in os.listdir(tmp_path))
+    # plan times and states, figures: read back; each program's executable beside it
+    assert len(traced) == n == 2 and kinds == [".exe"] * 3 + [".prog"] * 3
     assert plain == cold == warm and plain[0]["ok"]
 
 
