@@ -231,23 +231,24 @@ def _export(fn: Callable, leaves, in_tree):
         out_tree.append(tree)
         return out_leaves
 
-    names_only = _names_only_locations()
+    # lowered without Python tracebacks in the MLIR locations: each op's location is its name
+    # alone (``jit(flat)/.../mul``, no file or line), so the module, and its executable's key,
+    # does not depend on the lines of the code that traced it; a JAX without that option
+    # lowers with them and :func:`_without_locations` strips them after the export
+    names_only = _jax_setting("traceback_in_locations_limit", 0)
     with names_only or contextlib.nullcontext():
         exp = export.export(jax.jit(flat))(*_specs(leaves))
     return (exp if names_only else _without_locations(exp)), out_tree[0]
 
 
-def _names_only_locations():
-    """A context in which JAX lowers without Python tracebacks in the MLIR locations (its
-    ``jax_traceback_in_locations_limit`` at 0, in this thread: each op's location is its name
-    alone, ``jit(flat)/.../mul``, no file or line), so the module, and its executable's key,
-    does not depend on the lines of the code that traced it; None for a JAX without that
-    option (:func:`_without_locations` then strips them after the export)."""
+def _jax_setting(name: str, value):
+    """The context in which JAX's setting ``name`` (``jax._src.config``) is ``value`` in this
+    thread only, or None for a JAX without that setting."""
     try:
         from jax._src import config as jax_config
 
-        return jax_config.traceback_in_locations_limit(0)
-    except Exception:  # noqa: BLE001 - another jax
+        return getattr(jax_config, name)(value)
+    except (ImportError, AttributeError, TypeError):  # another jax
         return None
 
 
@@ -484,13 +485,9 @@ def _kept_not_in_xla_cache():
     is kept in its own ``.exe`` entry, which a later process loads, and a copy in XLA's cache
     would cost the serialization and compression again (0.2 s after the compile of
     ``evaluate``'s program, on the way to its result) and the disk twice. A program whose
-    executable could not be written is compiled again by the next process."""
-    try:
-        from jax._src import config as jax_config
-
-        return jax_config.persistent_cache_min_compile_time_secs(float("inf"))
-    except (ImportError, AttributeError, TypeError):  # another jax: the global threshold applies
-        return contextlib.nullcontext()
+    executable could not be written is compiled again by the next process. A JAX without
+    that setting: its global threshold applies."""
+    return _jax_setting("persistent_cache_min_compile_time_secs", float("inf")) or contextlib.nullcontext()
 
 
 _RUN: dict = {}
