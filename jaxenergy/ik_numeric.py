@@ -135,7 +135,7 @@ def _mv(M, v):
 
 def _mm(A, B):
     """``A @ B`` of small matrices by :func:`_mv` of each column of ``B``."""
-    return jnp.stack([_mv(A, B[:, j]) for j in range(B.shape[1])], axis=1)
+    return jnp.stack([_mv(A, b) for b in jnp.unstack(B, axis=1)], axis=1)
 
 
 def _cos_sin_poly(d):
