@@ -27,6 +27,20 @@ def _pins():
     return pins
 
 
+def _bounds():
+    """(normalised name, specifier) of every requirement line of constraints.in."""
+    from packaging.requirements import Requirement
+
+    out = []
+    with open(os.path.join(ROOT, "constraints.in")) as f:
+        for line in f:
+            line = line.split("#")[0].strip()
+            if line:
+                req = Requirement(line)
+                out.append((re.sub(r"[-_.]+", "-", req.name).lower(), req.specifier))
+    return out
+
+
 def test_the_package_under_test_is_the_installed_one_in_installed_mode():
     root = os.path.realpath(ROOT)
     if INSTALLED:  # CI: the wheel's files in site-packages, nothing from the checkout
@@ -55,8 +69,12 @@ def test_installed_versions_are_the_pinned_ones():
     deps = project["dependencies"] + project["optional-dependencies"]["dev"]
     names = {re.sub(r"[-_.]+", "-", re.match(r"[A-Za-z0-9_.-]+", d).group(0)).lower() for d in deps}
     assert names <= set(pins), sorted(names - set(pins))
-    for pkg in ("jax", "jaxlib"):  # constraints.in: < 0.11 (no CPU flag beyond)
-        assert tuple(int(x) for x in pins[pkg].split(".")[:2]) < (0, 11), pins[pkg]
+    # every bound of constraints.in (jax, jaxlib < 0.11: no CPU flag beyond; ml_dtypes < 0.7: its
+    # import's 0.55 s) holds for the pinned version
+    bounds = _bounds()
+    assert {"jax", "jaxlib", "ml-dtypes"} <= {name for name, _ in bounds}, bounds
+    assert [(name, pins.get(name), str(spec)) for name, spec in bounds
+            if name not in pins or not spec.contains(pins[name])] == []
     if INSTALLED:  # a pin of a package nothing requires (constraints only constrain) is not installed
         installed = {}
         for n in pins:
