@@ -16,14 +16,25 @@ from paths import INSTALLED, ROOT
 PACKAGE_DIR = os.path.dirname(os.path.realpath(jaxenergy.__file__))
 
 
-def _pins():
-    pins = {}
-    with open(os.path.join(ROOT, "constraints.txt")) as f:
+def _name(name: str) -> str:
+    """A distribution's name normalised as pip compares them (PEP 503)."""
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def _requirement_lines(filename: str):
+    """The non-comment lines of a requirements file of the checkout."""
+    with open(os.path.join(ROOT, filename)) as f:
         for line in f:
             line = line.split("#")[0].strip()
             if line:
-                name, version = line.split("==")
-                pins[re.sub(r"[-_.]+", "-", name).lower()] = version
+                yield line
+
+
+def _pins():
+    pins = {}
+    for line in _requirement_lines("constraints.txt"):
+        name, version = line.split("==")
+        pins[_name(name)] = version
     return pins
 
 
@@ -31,14 +42,7 @@ def _bounds():
     """(normalised name, specifier) of every requirement line of constraints.in."""
     from packaging.requirements import Requirement
 
-    out = []
-    with open(os.path.join(ROOT, "constraints.in")) as f:
-        for line in f:
-            line = line.split("#")[0].strip()
-            if line:
-                req = Requirement(line)
-                out.append((re.sub(r"[-_.]+", "-", req.name).lower(), req.specifier))
-    return out
+    return [(_name(req.name), req.specifier) for req in map(Requirement, _requirement_lines("constraints.in"))]
 
 
 def test_the_package_under_test_is_the_installed_one_in_installed_mode():
@@ -67,7 +71,7 @@ def test_installed_versions_are_the_pinned_ones():
     with open(os.path.join(ROOT, "pyproject.toml"), "rb") as f:
         project = tomllib.load(f)["project"]
     deps = project["dependencies"] + project["optional-dependencies"]["dev"]
-    names = {re.sub(r"[-_.]+", "-", re.match(r"[A-Za-z0-9_.-]+", d).group(0)).lower() for d in deps}
+    names = {_name(re.match(r"[A-Za-z0-9_.-]+", d).group(0)) for d in deps}
     assert names <= set(pins), sorted(names - set(pins))
     # every bound of constraints.in (jax, jaxlib < 0.11: no CPU flag beyond; ml_dtypes < 0.7: its
     # import's 0.55 s) holds for the pinned version
